@@ -1,0 +1,53 @@
+# robohm: `make demo` runs the sample jobs, `make test` runs the test suite.
+# Both create .venv (Python >= 3.11) and install robohm with its dependencies first.
+
+SHELL := /bin/bash
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.robohm-installed
+# Debian packages the Python wheels need at run time (open3d's rendering libraries).
+SYSTEM_PACKAGES := libegl1 libgl1 libx11-6 libusb-1.0-0
+SAMPLES := $(sort $(dir $(wildcard samples/*/Makefile)))
+
+.PHONY: demo test bench venv system-deps clean
+
+demo: $(STAMP)
+	@set -e; for s in $(SAMPLES); do \
+	  echo "== sample $$s"; $(MAKE) --no-print-directory -C $$s ROBOHM=$(CURDIR)/$(BIN)/robohm; \
+	done
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	@set -e; for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b; done
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml | system-deps
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' || \
+	  { echo "robohm needs Python >= 3.11; found $(PYTHON)"; exit 1; }
+	@$(PYTHON) -c 'import ensurepip, venv' 2>/dev/null || { \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq python3-venv; \
+	  else echo "Python's venv module is missing: run 'sudo apt-get install python3-venv'"; exit 1; fi; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	@touch $@
+
+system-deps:
+	@if command -v dpkg-query >/dev/null 2>&1; then \
+	  missing=""; for p in $(SYSTEM_PACKAGES); do \
+	    dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	  done; \
+	  if [ -n "$$missing" ]; then \
+	    if [ "$$(id -u)" = 0 ]; then echo "installing system packages:$$missing"; \
+	      apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	    else echo "robohm needs these Debian packages:$$missing"; \
+	      echo "install them with: sudo apt-get install$$missing"; exit 1; fi; \
+	  fi; \
+	fi
+
+clean:
+	rm -rf $(VENV) samples/*/out samples/*/.robohm-cache

@@ -1,0 +1,1 @@
+"""Controller program writers, parsers and verification."""

@@ -1,0 +1,538 @@
+"""Batched forward/inverse kinematics and Jacobians for 6R arms, controller angles in degrees.
+
+Everything takes a batch on the leading axis and works column-wise on (N,) arrays in
+cache-sized chunks spread over a small thread pool (numpy ufuncs release the GIL). Radians
+are used only inside this module.
+
+The closed-form IK covers arms with an ortho-parallel base and a spherical wrist written as
+standard DH rows (the NACHI SC300F, ABB IRB-type, KUKA KR-type, Fanuc M-type):
+alpha = (+-90, 0, +-90, +-90, +-90, 0), a4 = a5 = a6 = 0, d5 = 0, a2 > 0; d2 + d3 may be a
+lateral shoulder offset. Paper I §4.2 derives the NACHI case (eqs 25-30); this is the same
+decomposition, written for the whole class: wrist centre -> J1, planar two-link J2/J3, then
+the wrist from R36 = R03^T R06.
+
+Branch order (index = 4*shoulder + 2*elbow + wrist), see BRANCHES:
+- shoulder 0 "front": J1 faces the wrist centre; 1 "back": J1 turned half a turn away.
+- elbow 0 "up": the elbow lies above the shoulder-wrist line when the arm reaches forward;
+  1 "down".
+- wrist 0 "noflip": DH theta5 in [0, 180]; 1 "flip": theta5 in (-180, 0).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable
+
+import numpy as np
+
+from robot.exceptions import InputError, UnsupportedRobotError
+from robot.model import RobotModel
+
+BRANCHES: tuple[str, ...] = tuple(
+    f"{s}/{e}/{w}" for s in ("front", "back") for e in ("up", "down") for w in ("noflip", "flip")
+)
+
+_CHUNK = 8192
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
+    return _POOL
+
+
+def _chunked(n: int, work: Callable[[int, int], None]) -> None:
+    """Run work(start, stop) over [0, n) in chunks, in parallel when there is enough."""
+    if n <= 2 * _CHUNK:
+        work(0, n)
+        return
+    starts = range(0, n, _CHUNK)
+    list(_pool().map(lambda s: work(s, min(s + _CHUNK, n)), starts))
+
+
+def _comb(terms):
+    """Sum of c*v over (c, v) pairs, skipping zero coefficients and multiplying only where needed."""
+    out = None
+    for c, v in terms:
+        if c == 0.0:
+            continue
+        t = v if c == 1.0 else (-v if c == -1.0 else c * v)
+        out = t if out is None else out + t
+    return 0.0 if out is None else out
+
+
+def _rot_cols(R: np.ndarray):
+    """Columns of a constant 3x3 as tuples of floats (for _comb)."""
+    return [tuple(float(x) for x in R[:, k]) for k in range(3)]
+
+
+def _as_joints(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (6,):
+        raise InputError(f"joint angles: expected shape (N, 6) or (6,), got {q.shape}")
+    return q.reshape(-1, 6)
+
+
+def _snap(x: float) -> float:
+    """Round cos/sin of DH angles to exact 0/+-1 where they are (so _comb can skip terms)."""
+    for v in (0.0, 1.0, -1.0):
+        if abs(x - v) < 1e-15:
+            return v
+    return x
+
+
+class _Chain:
+    """Per-model constants for the column-wise DH chain."""
+
+    def __init__(self, model: RobotModel):
+        dh = model.dh_rad
+        self.d = [float(x) for x in dh[:, 0]]
+        self.a = [float(x) for x in dh[:, 1]]
+        self.ca = [_snap(float(np.cos(x))) for x in dh[:, 2]]
+        self.sa = [_snap(float(np.sin(x))) for x in dh[:, 2]]
+        self.base_R = model.base[:3, :3].copy()
+        self.base_p = model.base[:3, 3].copy()
+        self.tool_R = model.tool[:3, :3].copy()
+        self.tool_p = model.tool[:3, 3].copy()
+
+
+def _cache(model: RobotModel, key: str, build):
+    cache = model.__dict__.setdefault("_kin_cache", {})
+    if key not in cache:
+        cache[key] = build(model)
+    return cache[key]
+
+
+def _frames(chain: _Chain, c: np.ndarray, s: np.ndarray, keep: bool):
+    """Walk the DH chain column-wise. c, s: (6, n) cos/sin of DH angles.
+
+    Returns the TCP frame (X, Y, Z, P as lists of (n,) arrays) and, with keep=True, the
+    joint axes z_{i-1} and origins o_{i-1} (i = 1..6) in the world frame.
+    """
+    B = chain.base_R
+    X = [B[0, 0], B[1, 0], B[2, 0]]
+    Y = [B[0, 1], B[1, 1], B[2, 1]]
+    Z = [B[0, 2], B[1, 2], B[2, 2]]
+    P = [chain.base_p[0], chain.base_p[1], chain.base_p[2]]
+    axes, origins = [], []
+    for i in range(6):
+        if keep:
+            axes.append(Z)
+            origins.append(P)
+        ci, si, ca, sa, a, d = c[i], s[i], chain.ca[i], chain.sa[i], chain.a[i], chain.d[i]
+        Xn = [ci * X[k] + si * Y[k] for k in range(3)]
+        T = [ci * Y[k] - si * X[k] for k in range(3)]
+        Yn = [_comb(((ca, T[k]), (sa, Z[k]))) for k in range(3)]
+        Zn = [_comb(((-sa, T[k]), (ca, Z[k]))) for k in range(3)]
+        P = [_comb(((1.0, P[k]), (a, Xn[k]), (d, Z[k]))) for k in range(3)]
+        X, Y, Z = Xn, Yn, Zn
+    tR, tp = chain.tool_R, chain.tool_p
+    Pt = [_comb(((1.0, P[k]), (tp[0], X[k]), (tp[1], Y[k]), (tp[2], Z[k]))) for k in range(3)]
+    cols = [[_comb(((tR[0, j], X[k]), (tR[1, j], Y[k]), (tR[2, j], Z[k]))) for k in range(3)] for j in range(3)]
+    return cols[0], cols[1], cols[2], Pt, axes, origins
+
+
+def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """World -> TCP poses (N,4,4), mm, for controller joint angles q (N,6) or (6,) in degrees."""
+    q = _as_joints(q)
+    n = q.shape[0]
+    chain = _cache(model, "chain", _Chain)
+    theta = model.to_dh(q)
+    out = np.zeros((n, 4, 4))
+    out[:, 3, 3] = 1.0
+
+    def work(lo: int, hi: int) -> None:
+        th = theta[lo:hi].T
+        X, Y, Z, P, _, _ = _frames(chain, np.cos(th), np.sin(th), keep=False)
+        o = out[lo:hi]
+        for k in range(3):
+            o[:, k, 0] = X[k]
+            o[:, k, 1] = Y[k]
+            o[:, k, 2] = Z[k]
+            o[:, k, 3] = P[k]
+
+    _chunked(n, work)
+    return out
+
+
+def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarray:
+    """Geometric Jacobian (N,6,6) at the TCP w.r.t. controller angles in radians.
+
+    Rows are (vx, vy, vz) in mm/rad and (wx, wy, wz) in rad/rad; columns are joints. frame:
+    "world" (the frame of fk's poses), "base" (the robot base, DH frame 0) or "tool" (TCP).
+    """
+    if frame not in ("world", "base", "tool"):
+        raise InputError(f"jacobian frame: expected 'world', 'base' or 'tool', got {frame!r}")
+    q = _as_joints(q)
+    n = q.shape[0]
+    chain = _cache(model, "chain", _Chain)
+    theta = model.to_dh(q)
+    sign = model.joint_sign
+    out = np.empty((n, 6, 6))
+    Rb = model.base[:3, :3]
+
+    def work(lo: int, hi: int) -> None:
+        th = theta[lo:hi].T
+        X, Y, Z, P, axes, origins = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        m = hi - lo
+        o = out[lo:hi]
+        for i in range(6):
+            z = [np.broadcast_to(np.asarray(v, dtype=float), (m,)) for v in axes[i]]
+            r = [P[k] - origins[i][k] for k in range(3)]
+            v = (z[1] * r[2] - z[2] * r[1], z[2] * r[0] - z[0] * r[2], z[0] * r[1] - z[1] * r[0])
+            for k in range(3):
+                o[:, k, i] = sign[i] * v[k]
+                o[:, 3 + k, i] = sign[i] * z[k]
+        if frame == "tool":
+            # Express in the TCP frame: rows become R^T rows (R's columns are X, Y, Z).
+            lin = o[:, :3, :].copy()
+            ang = o[:, 3:, :].copy()
+            for r_, C in enumerate((X, Y, Z)):
+                o[:, r_, :] = C[0][:, None] * lin[:, 0] + C[1][:, None] * lin[:, 1] + C[2][:, None] * lin[:, 2]
+                o[:, 3 + r_, :] = C[0][:, None] * ang[:, 0] + C[1][:, None] * ang[:, 1] + C[2][:, None] * ang[:, 2]
+
+    _chunked(n, work)
+    if frame == "base" and not np.allclose(Rb, np.eye(3)):
+        out[:, :3] = np.einsum("ji,njk->nik", Rb, out[:, :3])
+        out[:, 3:] = np.einsum("ji,njk->nik", Rb, out[:, 3:])
+    return out
+
+
+def manipulability(model: RobotModel, q: np.ndarray, length_mm: float = 1000.0) -> np.ndarray:
+    """Yoshikawa manipulability sqrt(det(J J^T)) = |det J| (N,), translational rows divided by length_mm."""
+    J = jacobian(model, q)
+    J[:, :3] /= length_mm
+    return np.abs(np.linalg.det(J))
+
+
+def min_singular_value(model: RobotModel, q: np.ndarray, length_mm: float = 1000.0) -> np.ndarray:
+    """Smallest singular value of the Jacobian (N,), translational rows divided by length_mm."""
+    J = jacobian(model, q)
+    J[:, :3] /= length_mm
+    return np.linalg.svd(J, compute_uv=False)[:, -1]
+
+
+class _IKGeometry:
+    """Constants of the ortho-parallel / spherical-wrist decomposition of a RobotModel."""
+
+    def __init__(self, model: RobotModel):
+        dh = model.dh_rad
+        d, a, alpha = dh[:, 0], dh[:, 1], dh[:, 2]
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        problems = []
+        for i, want in ((0, "+-90"), (1, "0"), (2, "+-90"), (3, "+-90"), (4, "+-90"), (5, "0")):
+            ok = abs(ca[i]) < 1e-9 if want == "+-90" else abs(sa[i]) < 1e-9 and ca[i] > 0
+            if not ok:
+                problems.append(f"alpha{i + 1} = {np.degrees(alpha[i]):g} deg (expected {want})")
+        for name, v in (("a4", a[3]), ("a5", a[4]), ("a6", a[5]), ("d5", d[4])):
+            if abs(v) > 1e-9:
+                problems.append(f"{name} = {v:g} mm (expected 0 for a spherical wrist)")
+        if a[1] <= 0:
+            problems.append(f"a2 = {a[1]:g} mm (expected > 0)")
+        if problems:
+            raise UnsupportedRobotError(
+                f"{model.name} ({model.source}): the closed-form IK needs an ortho-parallel arm with a "
+                "spherical wrist; " + "; ".join(problems)
+            )
+        self.d1, self.a1, self.a2, self.d6 = float(d[0]), float(a[0]), float(a[1]), float(d[5])
+        self.s = float(d[1] + d[2])  # lateral offset along z1
+        self.sa1, self.sa3, self.sa4, self.sa5 = (float(np.sign(sa[i])) for i in (0, 2, 3, 4))
+        vx, vy = float(a[2]), float(-self.sa3 * d[3])  # forearm vector in frame 2 at theta3 = 0
+        self.vnorm = float(np.hypot(vx, vy))
+        self.psi = float(np.arctan2(vy, vx))
+        if self.vnorm <= 0:
+            raise UnsupportedRobotError(f"{model.name}: a3 and d4 are both zero")
+        self.offset = dh[:, 3].copy()
+        self.sign = model.joint_sign.copy()
+        self.lower = model.joint_limits[:, 0].copy()
+        self.upper = model.joint_limits[:, 1].copy()
+        # degrees-per-radian scale and shift per joint for q = (theta - offset) * sign
+        self.scale = (np.degrees(1.0) * self.sign)[None, :, None]
+        self.shift = (-np.degrees(self.offset) * self.sign)[None, :, None]
+        eps = 1e-9
+        # after wrapping into [-180, 180) a joint can only need +360 if its upper limit is >= 180,
+        # -360 if its lower limit is < -180, and a limit check if its range misses part of a turn
+        self.wrap_up = [j for j in range(6) if self.upper[j] + eps >= 180.0 and self.lower[j] > -180.0]
+        self.wrap_down = [j for j in range(6) if self.lower[j] - eps < -180.0 and self.upper[j] < 180.0]
+        self.limited = [j for j in range(6) if not (self.lower[j] <= -180.0 + eps and self.upper[j] >= 180.0 - eps)]
+        self.base_inv = np.linalg.inv(model.base)
+        self.tool_inv = np.linalg.inv(model.tool)
+        self.base_identity = bool(np.allclose(model.base, np.eye(4), atol=0, rtol=0))
+        self.tool_rot_identity = bool(np.array_equal(model.tool[:3, :3], np.eye(3)))
+
+
+def ik(model: RobotModel, T: np.ndarray, limits: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """All eight closed-form IK branches for world -> TCP poses T (N,4,4) or (4,4).
+
+    Returns q (N,8,6) in controller degrees (wrapped into the joint limits where a 360 deg
+    equivalent fits; NaN where a branch does not exist) and valid (N,8): the branch exists
+    and, with limits=True, lies inside the joint limits. Branch order: BRANCHES.
+    """
+    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    T = np.asarray(T, dtype=float)
+    if T.shape[-2:] != (4, 4):
+        raise InputError(f"poses: expected shape (N, 4, 4) or (4, 4), got {T.shape}")
+    T = T.reshape(-1, 4, 4)
+    n = T.shape[0]
+    q_out = np.empty((n, 8, 6))
+    exists = np.empty((n, 8), dtype=bool)
+
+    def work(lo: int, hi: int) -> None:
+        F = T[lo:hi]
+        if not geo.base_identity:
+            F = geo.base_inv @ F
+        if not geo.tool_rot_identity:
+            F = F @ geo.tool_inv
+        # one transposing copy, so that every element below is a contiguous (m,) row
+        C = F[:, :3, :].reshape(-1, 12).T.copy()
+        R = C[:12].reshape(3, 4, -1)
+        px, py, pz = C[3], C[7], C[11]
+        if geo.tool_rot_identity:
+            tp = -geo.tool_inv[:3, 3]  # the tool's translation (inverse of a pure translation)
+            px = px - _comb(((tp[0], R[0, 0]), (tp[1], R[0, 1]), (tp[2], R[0, 2])))
+            py = py - _comb(((tp[0], R[1, 0]), (tp[1], R[1, 1]), (tp[2], R[1, 2])))
+            pz = pz - _comb(((tp[0], R[2, 0]), (tp[1], R[2, 1]), (tp[2], R[2, 2])))
+        ax, ay, az = R[0, 2], R[1, 2], R[2, 2]  # flange z = z5
+        nx, ny, nz = R[0, 0], R[1, 0], R[2, 0]  # flange x
+        wx, wy, wz = px - geo.d6 * ax, py - geo.d6 * ay, pz - geo.d6 * az  # wrist centre
+        m = hi - lo
+        qs = np.empty((8, 6, m))
+        ok = np.empty((8, m), dtype=bool)
+
+        # J1 (eq 25 generalised): r sin(theta1 - phi) = sa1 * s, s the lateral offset.
+        r = np.hypot(wx, wy)
+        phi = np.arctan2(wy, wx)
+        if geo.s != 0.0:
+            ratio = geo.sa1 * geo.s / np.maximum(r, 1e-300)
+            lat_ok = np.abs(ratio) <= 1.0
+            beta = np.arcsin(np.clip(ratio, -1.0, 1.0))
+            shoulders = []
+            for t1 in (phi + beta, phi + np.pi - beta):
+                shoulders.append((t1, np.cos(t1), np.sin(t1)))
+        else:
+            lat_ok = None
+            rs = np.where(r > 0, r, 1.0)
+            c1 = np.where(r > 0, wx / rs, 1.0)
+            s1 = wy / rs
+            shoulders = [(phi, c1, s1), (phi + np.pi, -c1, -s1)]
+        y1 = geo.sa1 * (wz - geo.d1)
+        cpsi, spsi = np.cos(geo.psi), np.sin(geo.psi)
+        a2, vn = geo.a2, geo.vnorm
+        for sh, (t1, c1, s1) in enumerate(shoulders):
+            x1 = c1 * wx + s1 * wy - geo.a1
+            rho2 = x1 * x1 + y1 * y1
+            # J3 (eq 26 generalised): rho^2 = a2^2 + |v|^2 + 2 a2 |v| cos(theta3 + psi)
+            kappa = (rho2 - (a2 * a2 + vn * vn)) * (1.0 / (2.0 * a2 * vn))
+            reach = np.abs(kappa) <= 1.0 + 1e-10
+            if lat_ok is not None:
+                reach &= lat_ok
+            kappa = np.clip(kappa, -1.0, 1.0)
+            sk = np.sqrt(1.0 - kappa * kappa)
+            gx = a2 + vn * kappa
+            tau = np.arctan2(sk, kappa)  # theta3 + psi for the e = +1 elbow; negated for e = -1
+            delta = np.arctan2(vn * sk, gx)  # angle of (upper arm + forearm) in frame 2, likewise
+            gam = np.arctan2(y1, x1)  # angle of the wrist centre in frame 1
+            # unit complex numbers: e^{i t23} = (x1 + i y1)/rho * (A + i e B) * e^{-i psi}, with
+            # A = (a2 kappa + |v|)/|g|, B = a2 sk/|g|, |g| = |(gx, e |v| sk)|  (eq 27 composed)
+            rho = np.sqrt(rho2)
+            rho = np.where(rho > 0, rho, 1.0)
+            hx = (x1 * cpsi + y1 * spsi) / rho
+            hy = (y1 * cpsi - x1 * spsi) / rho
+            ginv = 1.0 / np.maximum(np.hypot(gx, vn * sk), 1e-300)
+            A = (a2 * kappa + vn) * ginv
+            B = (a2 * sk) * ginv
+            # R03^T on the flange x and z columns, first Rz(-t1) then Rx(-a1)
+            zA0, zA1 = c1 * ax + s1 * ay, c1 * ay - s1 * ax
+            xA0, xA1 = c1 * nx + s1 * ny, c1 * ny - s1 * nx
+            zB1, zB2 = geo.sa1 * az, -geo.sa1 * zA1
+            xB1, xB2 = geo.sa1 * nz, -geo.sa1 * xA1
+            for el in range(2):
+                e = -geo.sa1 if el == 0 else geo.sa1  # elbow "up" lies above the shoulder-wrist line
+                t3 = e * tau - geo.psi
+                t2 = gam - e * delta
+                c23 = hx * A - e * hy * B
+                s23 = hy * A + e * hx * B
+                # then Rz(-t23) and Rx(-a3): columns z and x of R36
+                z0 = c23 * zA0 + s23 * zB1
+                z1 = geo.sa3 * zB2
+                z2 = -geo.sa3 * (c23 * zB1 - s23 * zA0)
+                x0 = c23 * xA0 + s23 * xB1
+                x1_ = geo.sa3 * xB2
+                x2 = -geo.sa3 * (c23 * xB1 - s23 * xA0)
+                # wrist (eqs 28-30 generalised): z36 = (sa5 s5 c4, sa5 s5 s4, -sa4 sa5 c5)
+                c5 = (-geo.sa4 * geo.sa5) * z2
+                h = np.hypot(z0, z1)
+                t5 = np.arctan2(h, c5)
+                regular = h > 1e-12
+                hs = np.where(regular, h, 1.0)
+                c4 = np.where(regular, (geo.sa5 * z0) / hs, 1.0)
+                s4 = np.where(regular, (geo.sa5 * z1) / hs, 0.0)
+                t4 = np.arctan2(s4, c4)
+                # theta6: Rx(-a5) Rz(-t5) Rx(-a4) Rz(-t4) x36 = (c6, s6, 0)
+                u0 = c4 * x0 + s4 * x1_
+                u1 = c4 * x1_ - s4 * x0
+                t6 = np.arctan2((-geo.sa4 * geo.sa5) * u1, c5 * u0 + (geo.sa4 * h) * x2)
+                b = 4 * sh + 2 * el
+                # the flipped wrist (t4 + pi, -t5, t6 + pi) gives the same R36 for alpha4, alpha5 = +-90
+                for w, (v4, v5, v6) in enumerate(((t4, t5, t6), (t4 + np.pi, -t5, t6 + np.pi))):
+                    qs[b + w, 0] = t1
+                    qs[b + w, 1] = t2
+                    qs[b + w, 2] = t3
+                    qs[b + w, 3] = v4
+                    qs[b + w, 4] = v5
+                    qs[b + w, 5] = v6
+                    ok[b + w] = reach
+
+        # controller degrees: q = (theta - offset) * sign, wrapped into [-180, 180)
+        q = qs * geo.scale + geo.shift
+        q = np.remainder(q + 180.0, 360.0)
+        q -= 180.0
+        for j in geo.wrap_up:  # whole-turn shifts only on joints whose limits can take them
+            q[:, j] = np.where((q[:, j] < geo.lower[j] - 1e-9) & (q[:, j] + 360.0 <= geo.upper[j] + 1e-9), q[:, j] + 360.0, q[:, j])
+        for j in geo.wrap_down:
+            q[:, j] = np.where((q[:, j] > geo.upper[j] + 1e-9) & (q[:, j] - 360.0 >= geo.lower[j] - 1e-9), q[:, j] - 360.0, q[:, j])
+        good = ok
+        if limits:
+            for j in geo.limited:
+                good = good & (q[:, j] >= geo.lower[j] - 1e-9) & (q[:, j] <= geo.upper[j] + 1e-9)
+        q = np.where(ok[:, None, :], q, np.nan)
+        q_out[lo:hi] = q.transpose(2, 0, 1)
+        exists[lo:hi] = good.T
+
+    _chunked(n, work)
+    return q_out, exists
+
+
+def wrist_centre_radius(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Distance (N,) in mm of the wrist centre from the J1 axis, for joint angles q (N,6) deg."""
+    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    th = model.to_dh(_as_joints(q))
+    x1 = geo.a2 * np.cos(th[:, 1]) + geo.vnorm * np.cos(th[:, 1] + th[:, 2] + geo.psi)
+    return np.hypot(geo.a1 + x1, geo.s)
+
+
+def elbow_angle(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Angle (N,) in degrees between the upper arm and the wrist-centre vector's line; 0 = stretched/folded."""
+    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    th = model.to_dh(_as_joints(q))
+    return np.degrees(np.abs(np.arcsin(np.sin(th[:, 2] + geo.psi))))
+
+
+def wrist_angle(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """|sin|-distance (N,) in degrees of DH theta5 from 0 or 180 (the wrist singularity)."""
+    th = model.to_dh(_as_joints(q))
+    return np.degrees(np.abs(np.arcsin(np.sin(th[:, 4]))))
+
+
+def singularity_flags(
+    model: RobotModel,
+    q: np.ndarray,
+    wrist_deg: float = 5.0,
+    shoulder_mm: float = 50.0,
+    elbow_deg: float = 5.0,
+) -> np.ndarray:
+    """Flag bits (N,) (robot.jointpath NEAR_*) for joint angles q (N,6) in degrees."""
+    from robot.jointpath import NEAR_ELBOW_SINGULARITY, NEAR_SHOULDER_SINGULARITY, NEAR_WRIST_SINGULARITY
+
+    flags = np.zeros(_as_joints(q).shape[0], dtype=np.uint8)
+    flags[wrist_angle(model, q) < wrist_deg] |= NEAR_WRIST_SINGULARITY
+    flags[wrist_centre_radius(model, q) < shoulder_mm] |= NEAR_SHOULDER_SINGULARITY
+    flags[elbow_angle(model, q) < elbow_deg] |= NEAR_ELBOW_SINGULARITY
+    return flags
+
+
+def _fmt_pose(T: np.ndarray) -> tuple[float, ...]:
+    from robot.poses import pose_vector
+
+    return tuple(round(float(v), 3) for v in pose_vector(T)[0])
+
+
+def solve_path(
+    model: RobotModel,
+    T: np.ndarray,
+    q_start: np.ndarray | None = None,
+    *,
+    max_step_deg: float | None = 45.0,
+    wrist_deg: float = 5.0,
+    shoulder_mm: float = 50.0,
+    elbow_deg: float = 5.0,
+):
+    """Joint angles for a whole path of world -> TCP poses T (N,4,4) in one IK branch.
+
+    Within the branch each point takes the 360-degree equivalent nearest the previous
+    point (the paper's minimum-joint-change rule, Paper I §4.2); the whole path is then
+    shifted by whole turns to fit the joint limits. The branch is the one whose first point
+    is nearest q_start (degrees) if given, else the one with the most joint-limit margin.
+    A step where any joint moves more than max_step_deg counts as a branch break.
+    Raises UnreachableError naming the first failing point index and its pose.
+    """
+    from robot.exceptions import UnreachableError
+    from robot.jointpath import JointPath
+
+    T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
+    n = T.shape[0]
+    if n == 0:
+        raise InputError("solve_path: the path has no points")
+    Q, exists = ik(model, T, limits=False)
+    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+    any_branch = exists.any(axis=1)
+    if not any_branch.all():
+        i = int(np.flatnonzero(~any_branch)[0])
+        raise UnreachableError(
+            f"point {i} {_fmt_pose(T[i:i + 1])} is out of the robot's reach in every IK branch", i, _fmt_pose(T[i:i + 1])
+        )
+    if q_start is not None:
+        q_start = np.asarray(q_start, dtype=float).reshape(6)
+
+    best = None  # (score, branch, q)
+    failures = []  # (first failing index, branch, reason)
+    for b in range(8):
+        ex = exists[:, b]
+        if not ex.all():
+            i = int(np.flatnonzero(~ex)[0])
+            failures.append((i, b, "the branch does not exist there"))
+            continue
+        qb = np.unwrap(Q[:, b], period=360.0, axis=0)
+        if max_step_deg is not None and n > 1:
+            step = np.abs(np.diff(qb, axis=0)).max(axis=1)
+            jumps = np.flatnonzero(step > max_step_deg)
+            if jumps.size:
+                i = int(jumps[0]) + 1
+                j = int(np.abs(qb[i] - qb[i - 1]).argmax())
+                failures.append((i, b, f"J{j + 1} jumps {abs(qb[i, j] - qb[i - 1, j]):.1f} deg from the previous point"))
+                continue
+        # whole turns k per joint so that lo <= qb + 360k <= hi over the whole path
+        kmin = np.ceil((lo - qb.min(axis=0)) / 360.0 - 1e-12)
+        kmax = np.floor((hi - qb.max(axis=0)) / 360.0 + 1e-12)
+        if np.any(kmin > kmax):
+            # name the first point where the path, started at its first point's wrapped value, leaves the limits
+            j = int(np.flatnonzero(kmin > kmax)[0])
+            qj = qb[:, j] + 360.0 * np.round((Q[0, b, j] - qb[0, j]) / 360.0)
+            rows = np.flatnonzero((qj < lo[j] - 1e-9) | (qj > hi[j] + 1e-9))
+            i = int(rows[0]) if rows.size else 0
+            failures.append((i, b, f"J{j + 1} would leave its limits {lo[j]:g}..{hi[j]:g} deg"))
+            continue
+        if q_start is not None:
+            k = np.clip(np.round((q_start - qb[0]) / 360.0), kmin, kmax)
+        else:
+            centre = ((lo + hi) / 2.0 - (qb.min(axis=0) + qb.max(axis=0)) / 2.0) / 360.0
+            k = np.clip(np.round(centre), kmin, kmax)
+        qb = qb + 360.0 * k
+        margin = np.minimum(qb - lo, hi - qb).min(axis=1)
+        score = float(np.abs(qb[0] - q_start).sum()) if q_start is not None else -float(margin.min())
+        if best is None or score < best[0] - 1e-12:
+            best = (score, b, qb, margin)
+    if best is None:
+        i, b, why = max(failures, key=lambda f: (f[0], -f[1]))
+        raise UnreachableError(
+            f"no single IK branch serves the whole path: the furthest-reaching branch ({BRANCHES[b]}) "
+            f"fails at point {i} {_fmt_pose(T[i:i + 1])}: {why}",
+            i,
+            _fmt_pose(T[i:i + 1]),
+        )
+    _, b, qb, margin = best
+    flags = singularity_flags(model, qb, wrist_deg, shoulder_mm, elbow_deg)
+    return JointPath(q=qb, branch=b, label=BRANCHES[b], flags=flags, margin=margin)

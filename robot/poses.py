@@ -1,0 +1,88 @@
+"""Rigid poses: NACHI (x, y, z, Rz, Ry, Rx) vectors and batched 4x4 transforms.
+
+The NACHI convention is R = Rz(Rz) * Ry(Ry) * Rx(Rx) (intrinsic Z-Y'-X''), lengths in mm,
+angles in degrees. All functions take a single item or a batch (leading axis).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot.exceptions import InputError
+
+
+def rotation_zyx(angles_deg: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N,3,3) from (N,3) [Rz, Ry, Rx] in degrees, R = Rz*Ry*Rx."""
+    a = np.radians(np.asarray(angles_deg, dtype=float).reshape(-1, 3))
+    cz, cy, cx = np.cos(a).T
+    sz, sy, sx = np.sin(a).T
+    R = np.empty((a.shape[0], 3, 3))
+    R[:, 0, 0] = cz * cy
+    R[:, 0, 1] = cz * sy * sx - sz * cx
+    R[:, 0, 2] = cz * sy * cx + sz * sx
+    R[:, 1, 0] = sz * cy
+    R[:, 1, 1] = sz * sy * sx + cz * cx
+    R[:, 1, 2] = sz * sy * cx - cz * sx
+    R[:, 2, 0] = -sy
+    R[:, 2, 1] = cy * sx
+    R[:, 2, 2] = cy * cx
+    return R
+
+
+def pose_matrix(xyzrzyx: np.ndarray) -> np.ndarray:
+    """4x4 transforms (N,4,4) from (N,6) NACHI vectors (mm, degrees)."""
+    v = np.asarray(xyzrzyx, dtype=float).reshape(-1, 6)
+    T = np.zeros((v.shape[0], 4, 4))
+    T[:, :3, :3] = rotation_zyx(v[:, 3:])
+    T[:, :3, 3] = v[:, :3]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def pose_vector(T: np.ndarray) -> np.ndarray:
+    """NACHI vectors (N,6) [x, y, z, Rz, Ry, Rx] (mm, degrees) from (N,4,4) or (4,4).
+
+    At gimbal lock (Ry = +-90 deg) Rz is set to 0 and the whole rotation goes into Rx.
+    """
+    T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
+    R = T[:, :3, :3]
+    cy = np.hypot(R[:, 0, 0], R[:, 1, 0])
+    ry = np.arctan2(-R[:, 2, 0], cy)
+    lock = cy < 1e-12
+    rz = np.where(lock, 0.0, np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+    rx = np.where(lock, np.arctan2(-R[:, 1, 2], R[:, 1, 1]), np.arctan2(R[:, 2, 1], R[:, 2, 2]))
+    out = np.empty((T.shape[0], 6))
+    out[:, :3] = T[:, :3, 3]
+    out[:, 3] = np.degrees(rz)
+    out[:, 4] = np.degrees(ry)
+    out[:, 5] = np.degrees(rx)
+    return out
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of rigid transforms, (N,4,4) or (4,4), same shape as given."""
+    T = np.asarray(T, dtype=float)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros_like(T)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def check_rigid(T: np.ndarray, what: str = "pose", tol: float = 1e-6) -> np.ndarray:
+    """Return T as float (N,4,4); raise InputError unless every item is a rigid transform."""
+    T = np.asarray(T, dtype=float)
+    if T.shape[-2:] != (4, 4):
+        raise InputError(f"{what}: expected 4x4 transforms, got shape {T.shape}")
+    T = T.reshape(-1, 4, 4)
+    if not np.all(np.isfinite(T)):
+        bad = int(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))[0])
+        raise InputError(f"{what} {bad}: not finite")
+    R = T[:, :3, :3]
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(R)
+    bad = np.flatnonzero((err > tol) | (det < 0) | (np.abs(T[:, 3] - [0, 0, 0, 1]).max(axis=1) > tol))
+    if bad.size:
+        raise InputError(f"{what} {int(bad[0])}: not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
+    return T

@@ -1,0 +1,1 @@
+"""Model loading, text models, layers, contour points and toolpaths."""

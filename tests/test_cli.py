@@ -1,0 +1,64 @@
+"""The robohm CLI: ik/fk through the installed entry point, bad input as one line and exit 2."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pipeline.cli import main
+from robot.kinematics import fk
+from robot.poses import pose_vector
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
+
+
+def test_version_and_help():
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.startswith("robohm ")
+    r = run("--help")
+    assert r.returncode == 0 and "ik" in r.stdout and "fk" in r.stdout
+
+
+def test_fk_prints_nachi_pose(nachi, capsys):
+    q = [-90, 70, -20, 0, -50, 90]
+    assert main(["fk", "--joints", *map(str, q)]) == 0
+    out = capsys.readouterr().out
+    want = pose_vector(fk(nachi, q))[0]
+    printed = [float(v) for v in out.split("= (")[1].split(")")[0].split(",")]
+    assert np.allclose(printed, want, atol=1e-3)
+
+
+def test_ik_lists_branches_that_reproduce_the_pose(nachi, capsys):
+    pose = [0, -1600, 1000, 0, 0, 180]
+    assert main(["ik", "--pose", *map(str, pose)]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if "/" in line and "│" in line]
+    assert rows
+    for line in rows:
+        cells = [c.strip() for c in line.split("│")[1:-1]]
+        q = np.array([float(c) for c in cells[2:8]])
+        assert np.allclose(pose_vector(fk(nachi, q))[0][:3], pose[:3], atol=1e-2)
+
+
+@pytest.mark.parametrize(
+    "args, text",
+    [
+        (["ik", "--pose", "0", "0", "x", "0", "0", "0"], "'x' is not a number"),
+        (["ik", "--pose", "0", "0", "0"], "expected 6 arguments"),
+        (["fk", "--robot", "nachi_sc999", "--joints", "0", "0", "0", "0", "0", "0"], "unknown robot 'nachi_sc999'"),
+        (["fk", "--joints", "0", "0", "0", "0", "0", "nan"], "not a finite number"),
+    ],
+)
+def test_bad_input_one_line_exit_2(args, text):
+    r = run(*args)
+    assert r.returncode == 2
+    assert text in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in r.stderr
+
+
+def test_unreachable_pose_exit_3():
+    r = run("ik", "--pose", "9000", "0", "0", "0", "0", "0")
+    assert r.returncode == 3 and "out of reach" in r.stderr and len(r.stderr.strip().splitlines()) == 1

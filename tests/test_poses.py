@@ -1,0 +1,47 @@
+"""NACHI (x, y, z, Rz, Ry, Rx) conversions against scipy's Rotation (an independent reference)."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from robot.exceptions import InputError
+from robot.poses import check_rigid, invert, pose_matrix, pose_vector
+
+
+def test_rotation_matches_scipy_intrinsic_zyx(rng):
+    v = np.column_stack([rng.uniform(-1000, 1000, (500, 3)), rng.uniform(-180, 180, (500, 1)),
+                         rng.uniform(-89, 89, (500, 1)), rng.uniform(-180, 180, (500, 1))])
+    T = pose_matrix(v)
+    ref = Rotation.from_euler("ZYX", v[:, 3:], degrees=True).as_matrix()
+    assert np.allclose(T[:, :3, :3], ref, atol=1e-12)
+    assert np.allclose(T[:, :3, 3], v[:, :3])
+
+
+def test_vector_round_trip(rng):
+    v = np.column_stack([rng.uniform(-1000, 1000, (500, 3)), rng.uniform(-179, 179, (500, 1)),
+                         rng.uniform(-89, 89, (500, 1)), rng.uniform(-179, 179, (500, 1))])
+    assert np.allclose(pose_vector(pose_matrix(v)), v, atol=1e-9)
+
+
+def test_tool_down_reads_180_in_last_value():
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    assert abs(abs(pose_vector(T)[0, 5]) - 180.0) < 1e-9
+
+
+def test_gimbal_lock_reproduces_rotation():
+    T = pose_matrix([0, 0, 0, 30, 90, 10])
+    again = pose_matrix(pose_vector(T))
+    assert np.allclose(T, again, atol=1e-9)
+
+
+def test_invert(rng):
+    T = pose_matrix(np.column_stack([rng.uniform(-500, 500, (20, 3)), rng.uniform(-90, 90, (20, 3))]))
+    assert np.allclose(invert(T) @ T, np.eye(4), atol=1e-12)
+
+
+def test_check_rigid_rejects_scaled_rotation():
+    T = np.eye(4)
+    T[0, 0] = 2.0
+    with pytest.raises(InputError, match="not a rigid transform"):
+        check_rigid(T)

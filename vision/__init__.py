@@ -1,0 +1,1 @@
+"""Stereo vision, point clouds, surfaces and path compensation."""
