@@ -64,6 +64,30 @@ def build_parser() -> argparse.ArgumentParser:
     _robot_arg(p)
     p.add_argument("--joints", nargs=6, type=_number, required=True, metavar=("J1", "J2", "J3", "J4", "J5", "J6"),
                    help="controller joint angles in degrees")
+
+    p = sub.add_parser("slice", help="layers, contour points and the zigzag toolpath of a model or a text")
+    p.add_argument("source", metavar="MODEL_OR_TEXT",
+                   help="a model file (STEP/STP/STL/OBJ/PLY/3MF/GLB) or, if no such file exists, a text to write")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    p.add_argument("--layer", type=_number, default=0.2, metavar="MM", help="layer height, mm (default 0.2)")
+    p.add_argument("--track", type=_number, default=2.0, metavar="MM", help="track width, mm (default 2)")
+    p.add_argument("--overlap", type=_number, default=0.3, help="overlap between tracks, 0..1 (default 0.3)")
+    p.add_argument("--angles", type=_number, nargs="+", default=[0.0, 90.0], metavar="DEG",
+                   help="raster angle per layer, cycled (default 0 90)")
+    p.add_argument("--perimeters", type=int, default=0, help="inset contour passes before the raster (default 0)")
+    p.add_argument("--direction", type=_number, nargs=3, default=[0.0, 0.0, 1.0], metavar=("X", "Y", "Z"),
+                   help="slicing direction in the part frame (default 0 0 1)")
+    p.add_argument("--clearance", type=_number, default=5.0, metavar="MM", help="lift for travel moves, mm (default 5)")
+    p.add_argument("--speed", type=_number, default=10.0, metavar="MM_S", help="deposition speed, mm/s (default 10)")
+    p.add_argument("--travel-speed", type=_number, default=50.0, metavar="MM_S", help="travel speed, mm/s (default 50)")
+    p.add_argument("--kind", choices=["deposit", "ink", "machine"], default="deposit", help="what the tool does (default deposit)")
+    p.add_argument("--units", default=None, help="length unit of the model file if it does not say (mm, m, inch)")
+    p.add_argument("--font", default=None, help="font for text: a TTF/OTF/TTC path[#face] or an alias "
+                   "(dejavu-sans, noto-sans-cjk-sc, ...; default dejavu-sans)")
+    p.add_argument("--height", type=_number, default=20.0, metavar="MM", help="text cap height, mm (default 20)")
+    p.add_argument("--depth", type=_number, default=2.0, metavar="MM", help="text extrusion depth, mm (default 2)")
+    p.add_argument("--preview", choices=["none", "svg", "png"], default="none", help="write a picture per layer")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     return parser
 
 
@@ -126,6 +150,21 @@ def _cmd_fk(args: argparse.Namespace, console: Console) -> int:
     console.print(f"{model.name}: TCP (x, y, z, Rz, Ry, Rx) = ({', '.join(f'{x:.3f}' for x in v)})  [mm, deg]")
     if outside:
         console.print(f"[yellow]warning:[/] outside the joint limits: {', '.join(outside)}")
+    return 0
+
+
+@command("slice")
+def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.slicejob import SliceSettings, run_slice
+
+    settings = SliceSettings(
+        layer=args.layer, track=args.track, overlap=args.overlap, angles=tuple(args.angles),
+        perimeters=args.perimeters, direction=tuple(args.direction), clearance=args.clearance,
+        speed=args.speed, travel_speed=args.travel_speed, kind=args.kind, units=args.units,
+        font=args.font, height=args.height, depth=args.depth, preview=args.preview,
+    )
+    result = run_slice(args.source, settings, args.output, console=None if args.quiet else console)
+    console.print(result.summary())
     return 0
 
 

@@ -1,0 +1,134 @@
+"""`robohm slice`: model or text -> layers, contour points, zigzag toolpath and pictures.
+
+Reads and writes files (the slicing stages themselves do no I/O); outputs land atomically.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline.outputs import atomic_dir
+from robot.exceptions import InputError
+from slicing.layers import Layer, slice_layers
+from slicing.models import FORMATS, centre_on_base, load_model
+from slicing.raster import scan_segments, write_contour_points, zigzag_toolpath
+from slicing.text import text_model
+from slicing.toolpath import DEPOSIT, INK, MACHINE, Toolpath
+
+KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
+
+
+@dataclass(frozen=True)
+class SliceSettings:
+    """Settings of a slicing run; lengths in mm, speeds in mm/s, angles in degrees."""
+
+    layer: float = 0.2
+    track: float = 2.0
+    overlap: float = 0.3
+    angles: tuple[float, ...] = (0.0, 90.0)
+    perimeters: int = 0
+    direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    clearance: float = 5.0
+    speed: float = 10.0
+    travel_speed: float = 50.0
+    kind: str = "deposit"
+    units: str | None = None
+    font: str | None = None
+    height: float = 20.0
+    depth: float = 2.0
+    preview: str = "none"
+
+
+@dataclass
+class SliceResult:
+    """What a slicing run produced."""
+
+    source: str
+    layers: list[Layer]
+    toolpath: Toolpath
+    files: list[Path] = field(default_factory=list)
+    repairs: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        lengths = self.toolpath.length_by_kind()
+        work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
+        lines = [
+            f"{self.source}: {len(self.layers)} layers, {len(self.toolpath)} path points, "
+            f"{work:.1f} mm of work and {lengths['travel']:.1f} mm of travel, "
+            f"about {self.toolpath.duration_s() / 60:.1f} min at the set speeds",
+        ]
+        lines += [f"  repaired: {r}" for r in self.repairs]
+        lines += [f"  wrote {p}" for p in self.files]
+        return "\n".join(lines)
+
+
+def model_from_source(source: str, settings: SliceSettings):
+    """The part mesh (part frame) for a model path, or for a text when no such file exists."""
+    path = Path(source)
+    if path.is_file() or path.suffix.lower() in FORMATS:
+        mesh = load_model(path, units=settings.units)
+        return centre_on_base(mesh), list(mesh.metadata.get("robohm_repairs", []))
+    return text_model(source, font=settings.font, height_mm=settings.height, depth_mm=settings.depth), []
+
+
+def _progress(console: Console | None):
+    if console is None:
+        return None
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=Console(stderr=True), transient=True)
+
+
+def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console: Console | None = None) -> SliceResult:
+    """Slice `source` with `settings` and write everything into out_dir (atomically)."""
+    if settings.kind not in KINDS:
+        raise InputError(f"kind must be one of {', '.join(KINDS)}, got {settings.kind!r}")
+    mesh, repairs = model_from_source(source, settings)
+    bar = _progress(console)
+    with (bar if bar is not None else _Null()):
+        task = bar.add_task("slicing", total=None) if bar else None
+        layers = slice_layers(mesh, settings.layer, direction=settings.direction,
+                              progress=(lambda k, n: bar.update(task, completed=k, total=n)) if bar else None)
+        task2 = bar.add_task("toolpath", total=len(layers)) if bar else None
+        path = zigzag_toolpath(layers, settings.track, settings.overlap, settings.angles, settings.perimeters,
+                               settings.clearance, settings.speed, settings.travel_speed, KINDS[settings.kind],
+                               progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None)
+    result = SliceResult(source, layers, path, repairs=repairs)
+    spacing = settings.track * (1.0 - settings.overlap)
+    angles = [settings.angles[i % len(settings.angles)] for i in range(len(layers))]
+    segs, line, owner = scan_segments([l.polygon for l in layers], spacing, angles)
+    out_dir = Path(out_dir)
+    with atomic_dir(out_dir) as tmp:
+        mesh.export(tmp / "model.stl")
+        write_contour_points(tmp / "contour_points.txt", layers, segs, line, owner, spacing, settings.angles,
+                             meta=f"track {settings.track:g} mm; overlap {settings.overlap:g}")
+        path.to_json(tmp / "toolpath.json")
+        path.to_csv(tmp / "toolpath.csv")
+        (tmp / "layers.json").write_text(json.dumps({
+            "settings": asdict(settings),
+            "layers": [{"index": l.index, "z_mm": round(l.z, 6), "top_mm": round(l.top, 6),
+                        "area_mm2": round(l.area, 6)} for l in layers],
+        }, indent=1, sort_keys=True), encoding="utf-8")
+        from pipeline.previews import layer_figure, overview_figure
+
+        overview_figure(layers, path, tmp / "overview.png", title=f"{source}")
+        if settings.preview != "none":
+            (tmp / "layers").mkdir()
+            for layer in layers:
+                layer_figure(layer, path, tmp / "layers" / f"layer_{layer.index:04d}.{settings.preview}")
+        names = sorted(p.relative_to(tmp) for p in tmp.rglob("*") if p.is_file() and p.parent == tmp)
+    result.files = [out_dir / n for n in names]
+    return result
+
+
+class _Null:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False

@@ -1,0 +1,129 @@
+"""Loading part models (STEP/STP, STL, OBJ, PLY, 3MF, GLB) as closed trimesh meshes in mm.
+
+What was repaired is listed in ``mesh.metadata["robohm_repairs"]``; what cannot be repaired
+(no faces, open edges, inverted or zero volume) is an InputError naming the file and defect.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from robot.exceptions import InputError
+from slicing.crosssection import to_manifold
+
+MAX_MODEL_BYTES = 1024 * 1024 * 1024  # 1 GiB
+FORMATS = {".step": "step", ".stp": "step", ".stl": "stl", ".obj": "obj", ".ply": "ply", ".3mf": "3mf", ".glb": "glb"}
+# units assumed when the file does not say: STEP and glTF are metres by their standards
+_DEFAULT_UNITS = {"step": "meters", "glb": "meters"}
+
+
+def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
+    """Load a part model as one watertight trimesh mesh in millimetres.
+
+    ``units`` overrides the file's length unit ("mm", "m", "inch", ...). Merges vertices,
+    drops degenerate and duplicate faces, fixes winding and normals and fills small holes.
+    """
+    path = Path(path)
+    kind = FORMATS.get(path.suffix.lower())
+    if kind is None:
+        raise InputError(f"{path}: unsupported model format '{path.suffix}' (expected {', '.join(sorted(set(FORMATS)))})")
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    size = path.stat().st_size
+    if size == 0:
+        raise InputError(f"{path}: the file is empty")
+    if size > MAX_MODEL_BYTES:
+        raise InputError(f"{path}: larger than {MAX_MODEL_BYTES // 2**20} MB")
+    try:
+        loaded = trimesh.load(str(path), file_type=kind, force=None)
+    except Exception as exc:  # the readers raise many types on malformed files
+        raise InputError(f"{path}: cannot read the {kind.upper()} file ({type(exc).__name__}: {exc})") from None
+    mesh = _as_single_mesh(loaded, path)
+    repairs: list[str] = []
+    scale = _unit_scale(loaded, kind, units, path, repairs)
+    if scale != 1.0:
+        mesh.apply_scale(scale)
+    mesh = repair(mesh, str(path), repairs)
+    mesh.metadata["robohm_repairs"] = repairs
+    mesh.metadata["robohm_source"] = str(path)
+    return mesh
+
+
+def _as_single_mesh(loaded, path: Path) -> trimesh.Trimesh:
+    if isinstance(loaded, trimesh.Scene):
+        if not loaded.geometry:
+            raise InputError(f"{path}: the file holds no geometry")
+        loaded = loaded.to_geometry()
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise InputError(f"{path}: holds {type(loaded).__name__}, not a surface mesh with faces")
+    if len(loaded.faces) == 0:
+        raise InputError(f"{path}: the model has no faces")
+    return loaded
+
+
+def _unit_scale(loaded, kind: str, units: str | None, path: Path, repairs: list[str]) -> float:
+    src = units or getattr(loaded, "units", None) or _DEFAULT_UNITS.get(kind)
+    if src is None:
+        return 1.0  # STL/OBJ/PLY carry no unit: millimetres by convention
+    try:
+        scale = float(trimesh.units.unit_conversion(src, "millimeters"))
+    except Exception:
+        raise InputError(f"{path}: unknown length unit {src!r} (expected e.g. mm, m, inch)") from None
+    if scale != 1.0:
+        repairs.append(f"converted {src} to mm (x{scale:g})")
+    return scale
+
+
+def repair(mesh: trimesh.Trimesh, what: str = "mesh", notes: list[str] | None = None) -> trimesh.Trimesh:
+    """Repair what can be repaired and check the result is a closed volume; returns a new mesh."""
+    notes = notes if notes is not None else []
+    mesh = mesh.copy()
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise InputError(f"{what}: vertex coordinates are not all finite")
+    n_v = len(mesh.vertices)
+    mesh.merge_vertices()
+    if len(mesh.vertices) != n_v:
+        notes.append(f"merged {n_v - len(mesh.vertices)} duplicate vertices")
+    n_f = len(mesh.faces)
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.update_faces(mesh.unique_faces())
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) != n_f:
+        notes.append(f"removed {n_f - len(mesh.faces)} degenerate or duplicate faces")
+    if len(mesh.faces) == 0:
+        raise InputError(f"{what}: no faces left after removing degenerate ones")
+    if not mesh.is_watertight:
+        before = _open_edges(mesh)
+        trimesh.repair.fill_holes(mesh)
+        after = _open_edges(mesh)
+        if after < before:
+            notes.append(f"filled holes ({before - after} open edges closed)")
+        if after:
+            raise InputError(f"{what}: not a closed volume ({after} open edges remain after filling small holes)")
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+        notes.append("made face winding consistent")
+    if mesh.volume < 0:
+        mesh.invert()
+        notes.append("turned inside-out faces outwards")
+    if not mesh.volume > 0:
+        raise InputError(f"{what}: encloses no volume")
+    to_manifold(mesh, what)  # the slicer's own check: an oriented 2-manifold
+    return mesh
+
+
+def _open_edges(mesh: trimesh.Trimesh) -> int:
+    edges = mesh.edges_sorted
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    return int(np.count_nonzero(counts == 1))
+
+
+def centre_on_base(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """A copy moved into the part frame: bounding-box centre on x = y = 0, lowest point at z = 0."""
+    lo, hi = mesh.bounds
+    out = mesh.copy()
+    out.apply_translation([-(lo[0] + hi[0]) / 2.0, -(lo[1] + hi[1]) / 2.0, -lo[2]])
+    return out

@@ -1,0 +1,348 @@
+"""Contour points and zigzag deposition paths (Paper III §2.1, Paper I §7).
+
+Contour points: a family of parallel planes, perpendicular to the layer and spaced
+``track_width * (1 - overlap)``, cut each layer polygon; each cut gives entry/exit pairs.
+In the layer's 2D frame, rotated by the raster angle, the planes are the lines
+y = (k + 1/2) * spacing for integer k (one global grid, so every layer with the same angle
+puts its tracks at the same places). The intersection is an even-odd scanline over all
+polygon edges of all layers at once.
+
+Zigzag linking joins the segments of each connected run into a boustrophedon path: a
+segment's exit is linked to the nearest overlapping segment on the next line, the link is
+deposited when it stays inside the layer and is at most one track width long, otherwise the
+run ends there and the tool travels, lifted by a clearance, to the nearest unvisited run.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+
+from robot.exceptions import InputError
+from slicing.layers import Layer
+from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
+
+
+def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All ring edges of a batch of (Multi)Polygons: start (E,2), end (E,2), owner index (E,)."""
+    geoms = np.asarray(list(polygons), dtype=object)
+    parts, owner = shapely.get_parts(geoms, return_index=True)
+    rings, ring_part = shapely.get_rings(parts, return_index=True)
+    coords, ring_of = shapely.get_coordinates(rings, return_index=True)
+    same = ring_of[:-1] == ring_of[1:]
+    p0, p1 = coords[:-1][same], coords[1:][same]
+    return p0, p1, owner[ring_part[ring_of[:-1][same]]]
+
+
+def scan_segments(
+    polygons: Sequence, spacing: float, angles_deg: Sequence[float] | float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Contour-point segments of many polygons in one vectorised even-odd scanline.
+
+    Returns segs (M,2,2) end points in each polygon's own 2D frame (ordered along the raster
+    direction), line (M,) the integer plane index k, owner (M,) the polygon index. Segments
+    are sorted by owner, then k, then position along the line.
+    """
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise InputError(f"track spacing must be a positive number of mm, got {spacing!r}")
+    n = len(polygons)
+    angles = np.broadcast_to(np.radians(np.asarray(angles_deg, dtype=float)), (n,))
+    empty = (np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
+    if n == 0:
+        return empty
+    p0, p1, owner = _polygon_edges(polygons)
+    if len(p0) == 0:
+        return empty
+    # rotate by -angle so that the planes are the lines y = (k + 1/2) * spacing
+    c, s = np.cos(angles[owner]), np.sin(angles[owner])
+    x0, y0 = c * p0[:, 0] + s * p0[:, 1], -s * p0[:, 0] + c * p0[:, 1]
+    x1, y1 = c * p1[:, 0] + s * p1[:, 1], -s * p1[:, 0] + c * p1[:, 1]
+    # half-open rule: an edge crosses line y when min(y0, y1) <= y < max(y0, y1)
+    lo = np.ceil(np.minimum(y0, y1) / spacing - 0.5).astype(np.int64)
+    hi = np.ceil(np.maximum(y0, y1) / spacing - 0.5).astype(np.int64)
+    count = np.maximum(hi - lo, 0)
+    total = int(count.sum())
+    if total == 0:
+        return empty
+    edge = np.repeat(np.arange(len(count)), count)
+    k = lo[edge] + (np.arange(total) - np.repeat(np.cumsum(count) - count, count))
+    y = (k + 0.5) * spacing
+    t = (y - y0[edge]) / (y1[edge] - y0[edge])
+    x = x0[edge] + t * (x1[edge] - x0[edge])
+    own = owner[edge]
+    order = np.lexsort((x, k, own))
+    x, k, own, y = x[order], k[order], own[order], y[order]
+    # even-odd: crossings pair up in order along each line of each polygon
+    xa, xb = x[0::2], x[1::2]
+    k2, own2, y2 = k[0::2], own[0::2], y[0::2]
+    keep = xb - xa > 1e-9
+    xa, xb, k2, own2, y2 = xa[keep], xb[keep], k2[keep], own2[keep], y2[keep]
+    ca, sa = np.cos(angles[own2]), np.sin(angles[own2])
+    segs = np.empty((len(xa), 2, 2))
+    segs[:, 0, 0], segs[:, 0, 1] = ca * xa - sa * y2, sa * xa + ca * y2
+    segs[:, 1, 0], segs[:, 1, 1] = ca * xb - sa * y2, sa * xb + ca * y2
+    return segs, k2, own2
+
+
+def contour_points(polygon: Polygon | MultiPolygon, spacing: float, angle_deg: float = 0.0) -> np.ndarray:
+    """Entry/exit point pairs (M,2,2) where planes spaced `spacing` mm cut `polygon` (2D mm)."""
+    return scan_segments([polygon], spacing, angle_deg)[0]
+
+
+def void_density(a: float, b: float, gap: float = 0.0, flatten: float = 0.0) -> float:
+    """Area void density of stacked elliptical tracks, Paper V eq 3 (eq 2 for gap = 0).
+
+    rho = 1 - pi*a*b / ((2a + gap) * (2b - flatten)); a, b the track's semi-axes (mm, width
+    and height halves), gap the space between tracks (negative for overlap), flatten the
+    flattening delta of the top and bottom (mm).
+    """
+    cell = (2 * a + gap) * (2 * b - flatten)
+    if not cell > 0:
+        raise InputError("void density: (2a + gap) and (2b - flatten) must be positive")
+    return 1.0 - np.pi * a * b / cell
+
+
+def spacing_for_void_density(a: float, b: float, target: float, flatten: float = 0.0) -> float:
+    """Track spacing 2a + gap (mm) that gives void density `target` (Paper V eq 3 solved for the gap)."""
+    if not (0 <= target < 1):
+        raise InputError(f"target void density must be in [0, 1), got {target!r}")
+    if not (2 * b - flatten) > 0:
+        raise InputError("void density: 2b - flatten must be positive")
+    return np.pi * a * b / ((1.0 - target) * (2 * b - flatten))
+
+
+def write_contour_points(path: str | Path, layers: Sequence[Layer], segs: np.ndarray, line: np.ndarray,
+                         owner: np.ndarray, spacing: float, angles_deg: Sequence[float], meta: str = "") -> None:
+    """Write contour points in robohm's plain text format (like the paper's BOEING.txt).
+
+    Format: '#' comment lines, then per layer a line 'LAYER <index> <top mm> <angle deg>'
+    followed by one line per plane cut: 'x_entry y_entry x_exit y_exit' in mm in the
+    layer's 2D frame (4 decimals). Layers without segments are listed with no lines.
+    """
+    out = [
+        "# robohm contour points v1",
+        "# units: mm; coordinates in each layer's 2D frame (see the toolpath for 3D)",
+        f"# plane spacing {spacing:.4f} mm; {meta}".rstrip("; "),
+        "# LAYER <index> <top_mm> <raster_angle_deg>, then: x_entry y_entry x_exit y_exit",
+    ]
+    starts = np.searchsorted(owner, np.arange(len(layers) + 1))
+    for i, layer in enumerate(layers):
+        out.append(f"LAYER {layer.index} {layer.top:.4f} {float(angles_deg[i % len(angles_deg)]):g}")
+        block = segs[starts[i]:starts[i + 1]].reshape(-1, 4)
+        if len(block):
+            buf = io.StringIO()
+            np.savetxt(buf, block, fmt="%.4f", delimiter=" ")
+            out.append(buf.getvalue().rstrip("\n"))
+    Path(path).write_text("\n".join(out) + "\n", encoding="ascii")
+
+
+def read_contour_points(path: str | Path) -> list[tuple[int, float, float, np.ndarray]]:
+    """Read a contour-point file: [(layer index, top mm, angle deg, segs (M,2,2))]."""
+    path = Path(path)
+    result: list[tuple[int, float, float, list]] = []
+    for no, raw in enumerate(path.read_text(encoding="ascii").splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = line.split()
+        try:
+            if parts[0] == "LAYER":
+                result.append((int(parts[1]), float(parts[2]), float(parts[3]), []))
+                continue
+            if len(parts) != 4 or not result:
+                raise ValueError
+            result[-1][3].append([float(v) for v in parts])
+        except (ValueError, IndexError):
+            raise InputError(f"{path}, line {no}: expected 'LAYER i top angle' or four numbers, got {raw!r}") from None
+    return [(i, top, ang, np.asarray(rows, dtype=float).reshape(-1, 2, 2)) for i, top, ang, rows in result]
+
+
+def _link_runs(segs: np.ndarray, line: np.ndarray, start: np.ndarray, xs: np.ndarray) -> list[list[tuple[int, bool]]]:
+    """Greedy boustrophedon runs over one layer's segments.
+
+    xs: (M,2) positions of each segment's ends along the raster direction. Returns runs as
+    lists of (segment index, reversed?) visits; a run steps one line at a time to the
+    overlapping unvisited segment whose entry is nearest the previous exit.
+    """
+    m = len(segs)
+    used = np.zeros(m, dtype=bool)
+    by_line: dict[int, np.ndarray] = {}
+    bounds = np.flatnonzero(np.diff(line)) + 1
+    for idx in np.split(np.arange(m), bounds):
+        if len(idx):
+            by_line[int(line[idx[0]])] = idx
+    runs: list[list[tuple[int, bool]]] = []
+    pos = start
+    ends = segs.reshape(-1, 2)  # entry/exit points, 2 per segment
+    while not used.all():
+        # nearest unvisited segment end to the current position starts the next run
+        free = np.flatnonzero(~used)
+        d = np.linalg.norm(ends.reshape(m, 2, 2)[free] - pos, axis=2)
+        j = int(np.argmin(d.min(axis=1)))
+        seg, rev = int(free[j]), bool(d[j, 1] < d[j, 0])
+        run = [(seg, rev)]
+        used[seg] = True
+        while True:
+            k = int(line[seg]) + 1
+            cand = by_line.get(k)
+            if cand is None:
+                break
+            lo, hi = xs[seg]
+            cand = cand[~used[cand]]
+            cand = cand[(xs[cand, 1] >= lo) & (xs[cand, 0] <= hi)]
+            if len(cand) == 0:
+                break
+            exit_x = lo if rev else hi
+            # zigzag: the next segment runs the other way, entered at the end nearest our exit
+            nxt = int(cand[np.argmin(np.abs((xs[cand, 1] if not rev else xs[cand, 0]) - exit_x))])
+            rev = not rev
+            run.append((nxt, rev))
+            used[nxt] = True
+            seg = nxt
+        runs.append(run)
+        last, r = run[-1]
+        pos = segs[last, 0 if r else 1]
+    return runs
+
+
+def zigzag_toolpath(
+    layers: Sequence[Layer],
+    track_width: float,
+    overlap: float = 0.3,
+    angles_deg: Sequence[float] = (0.0, 90.0),
+    perimeters: int = 0,
+    clearance: float = 5.0,
+    deposit_speed: float = 10.0,
+    travel_speed: float = 50.0,
+    kind: int = DEPOSIT,
+    max_link: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Toolpath:
+    """Deposition path over `layers`: optional perimeters, then the zigzag raster (part frame).
+
+    Plane spacing is track_width * (1 - overlap); layer i uses angles_deg[i % len]. Perimeter
+    j runs along the polygon inset by track_width/2 + j*spacing; the raster fills the polygon
+    inset by perimeters*spacing. Moves between runs lift by `clearance` mm along the layer
+    normal. A link between neighbouring tracks is worked (not travelled) when it stays inside
+    the layer and is at most max_link mm long (default 3 track widths). Speeds in mm/s. The
+    tool axis is the layer normal.
+    """
+    if not (np.isfinite(track_width) and track_width > 0):
+        raise InputError(f"track width must be a positive number of mm, got {track_width!r}")
+    if not (0 <= overlap < 1):
+        raise InputError(f"overlap must be in [0, 1), got {overlap!r}")
+    if not angles_deg:
+        raise InputError("raster angles: give at least one angle")
+    if perimeters < 0 or int(perimeters) != perimeters:
+        raise InputError(f"perimeters must be a whole number >= 0, got {perimeters!r}")
+    for name, v in (("deposit speed", deposit_speed), ("travel speed", travel_speed)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive number of mm/s, got {v!r}")
+    if not (np.isfinite(clearance) and clearance >= 0):
+        raise InputError(f"clearance must be a number of mm >= 0, got {clearance!r}")
+    spacing = track_width * (1.0 - overlap)
+    max_link = 3.0 * track_width if max_link is None else float(max_link)
+    angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
+    regions = [layer.polygon.buffer(-perimeters * spacing) if perimeters else layer.polygon for layer in layers]
+    segs, line, owner = scan_segments(regions, spacing, angles)
+    starts = np.searchsorted(owner, np.arange(len(layers) + 1))
+
+    pts: list[np.ndarray] = []
+    kinds: list[np.ndarray] = []
+    layer_ids: list[np.ndarray] = []
+    pos2d = None
+    for i, layer in enumerate(layers):
+        loops = _perimeter_loops(layer.polygon, track_width, spacing, perimeters)
+        s_i = segs[starts[i]:starts[i + 1]]
+        runs_xy = []
+        if len(s_i):
+            a = np.radians(angles[i])
+            along = np.array([np.cos(a), np.sin(a)])
+            xs = s_i @ along  # (M,2) positions along the raster direction
+            start = pos2d if pos2d is not None else s_i[0, 0]
+            for run in _link_runs(s_i, line[starts[i]:starts[i + 1]], start, xs):
+                runs_xy.extend(_split_run(s_i, run, regions[i], max_link))
+        chains = loops + runs_xy
+        if not chains:
+            continue
+        for chain in _order_chains(chains, pos2d):
+            p3 = layer.to_3d(chain)
+            lift = clearance * layer.normal
+            pts.append(np.vstack([p3[:1] + lift, p3]))
+            kinds.append(np.concatenate([[TRAVEL, TRAVEL], np.full(len(p3) - 1, kind)]))
+            layer_ids.append(np.full(len(p3) + 1, layer.index))
+            if clearance > 0:  # leave upwards
+                pts.append(p3[-1:] + lift)
+                kinds.append(np.array([TRAVEL]))
+                layer_ids.append(np.array([layer.index]))
+            pos2d = chain[-1]
+        if progress is not None:
+            progress(i + 1, len(layers))
+    if not pts:
+        raise InputError("zigzag: no layer has any area to fill at this track width")
+    points = np.vstack(pts)
+    kind_arr = np.concatenate(kinds).astype(np.int8)
+    speed = np.where(kind_arr == TRAVEL, travel_speed, deposit_speed).astype(float)
+    normal = layers[0].normal
+    axis = np.broadcast_to(normal, points.shape).copy()
+    meta = {"track_width_mm": track_width, "overlap": overlap, "spacing_mm": spacing,
+            "angles_deg": [float(a) for a in angles_deg], "perimeters": int(perimeters)}
+    return Toolpath(points, axis, kind_arr, np.concatenate(layer_ids), speed, frame="part", meta=meta)
+
+
+def _perimeter_loops(polygon, track_width: float, spacing: float, perimeters: int) -> list[np.ndarray]:
+    loops = []
+    for j in range(perimeters):
+        inset = polygon.buffer(-(track_width / 2.0 + j * spacing))
+        for part in getattr(inset, "geoms", [inset]):
+            if isinstance(part, Polygon) and not part.is_empty:
+                loops.append(np.asarray(part.exterior.coords))
+                loops.extend(np.asarray(r.coords) for r in part.interiors)
+    return loops
+
+
+def _split_run(segs: np.ndarray, run: list[tuple[int, bool]], region, max_link: float) -> list[np.ndarray]:
+    """Points of a run, cut where a link would leave the region or be longer than max_link."""
+    idx = np.array([s for s, _ in run])
+    rev = np.array([r for _, r in run])
+    entry = np.where(rev[:, None], segs[idx, 1], segs[idx, 0])
+    exit_ = np.where(rev[:, None], segs[idx, 0], segs[idx, 1])
+    if len(run) == 1:
+        return [np.vstack([entry, exit_])]
+    links = shapely.linestrings(np.stack([exit_[:-1], entry[1:]], axis=1))
+    ok = shapely.covered_by(links, region.buffer(1e-6)) & (np.linalg.norm(entry[1:] - exit_[:-1], axis=1) <= max_link + 1e-9)
+    cuts = np.flatnonzero(~ok) + 1
+    out = []
+    for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(run)]])):
+        pts = np.empty((2 * (b - a), 2))
+        pts[0::2], pts[1::2] = entry[a:b], exit_[a:b]
+        out.append(pts)
+    return out
+
+
+def _order_chains(chains: list[np.ndarray], pos) -> list[np.ndarray]:
+    """Nearest-neighbour order of chains (each may be reversed) starting from pos."""
+    if pos is None:
+        pos = chains[0][0]
+    left = list(range(len(chains)))
+    heads = np.array([c[0] for c in chains])
+    tails = np.array([c[-1] for c in chains])
+    closed = np.array([len(c) > 2 and np.allclose(c[0], c[-1]) for c in chains])
+    out = []
+    while left:
+        li = np.array(left)
+        dh = np.linalg.norm(heads[li] - pos, axis=1)
+        dt = np.where(closed[li], np.inf, np.linalg.norm(tails[li] - pos, axis=1))
+        j = int(np.argmin(np.minimum(dh, dt)))
+        c = chains[li[j]]
+        if dt[j] < dh[j]:
+            c = c[::-1]
+        out.append(c)
+        pos = c[-1]
+        left.pop(j)
+    return out

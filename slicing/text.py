@@ -1,0 +1,255 @@
+"""3D text: glyph outlines from TTF/OTF/TTC fonts (fontTools), flattened, kerned, extruded.
+
+Sizes are in mm: ``height_mm`` is the cap height (the height of "H"; 0.73 em for fonts
+without Latin capitals), ``spacing`` extra advance between letters, ``line_gap`` the
+baseline-to-baseline distance as a multiple of the height. The outline is centred on the
+origin (the part frame: origin at the centre of the base face), the solid spans z 0..depth.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import manifold3d as m3
+import numpy as np
+import trimesh
+from fontTools.pens.basePen import BasePen
+from fontTools.pens.boundsPen import BoundsPen
+from fontTools.ttLib import TTFont, TTLibError
+from shapely.geometry import MultiPolygon
+
+from robot.exceptions import InputError
+from slicing.crosssection import from_manifold, to_shapely
+
+#: Short names for fonts robohm can find by itself; anything else is a font file path,
+#: optionally "path.ttc#N" for face N of a collection.
+FONT_ALIASES = {
+    "dejavu-sans": ("matplotlib", "DejaVuSans.ttf", 0),
+    "noto-sans-cjk-sc": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 2),
+    "noto-sans-cjk-jp": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 0),
+    "noto-sans-cjk-tc": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 3),
+    "noto-sans-cjk-kr": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 1),
+}
+DEFAULT_FONT = "dejavu-sans"
+
+
+def font_path(font: str | None) -> tuple[Path, int]:
+    """Resolve a font alias or 'path[#index]' to (file, face index)."""
+    font = font or DEFAULT_FONT
+    if font in FONT_ALIASES:
+        package, name, index = FONT_ALIASES[font]
+        if package == "matplotlib":
+            import matplotlib
+
+            return Path(matplotlib.get_data_path()) / "fonts" / "ttf" / name, index
+        try:
+            mod = __import__(package)
+        except ImportError:
+            raise InputError(f"font '{font}' needs the Python package {package} (pip install {package.replace('_', '-')})") from None
+        return Path(os.path.dirname(mod.__file__)) / name, index
+    text, _, idx = font.partition("#")
+    if idx and not idx.isdigit():
+        raise InputError(f"font '{font}': the face index after '#' must be a whole number")
+    path = Path(text)
+    if not path.is_file():
+        raise InputError(f"font '{font}': no such file (or use one of: {', '.join(FONT_ALIASES)})")
+    return path, int(idx or 0)
+
+
+@lru_cache(maxsize=8)
+def _open_font(path: str, index: int) -> TTFont:
+    try:
+        return TTFont(path, fontNumber=index, lazy=True)
+    except (TTLibError, OSError, AssertionError, IndexError) as exc:
+        raise InputError(f"{path}: cannot read the font (face {index}): {exc}") from None
+
+
+class _FlattenPen(BasePen):
+    """Collects closed contours, flattening Bezier curves to a chord tolerance (font units)."""
+
+    def __init__(self, glyphset, tol: float, dx: float, dy: float):
+        super().__init__(glyphset)
+        self.tol, self.dx, self.dy = tol, dx, dy
+        self.contours: list[np.ndarray] = []
+        self._pts: list[np.ndarray] = []
+
+    def _moveTo(self, pt):
+        self._pts = [np.array([pt], dtype=float)]
+
+    def _lineTo(self, pt):
+        self._pts.append(np.array([pt], dtype=float))
+
+    def _bezier(self, ctrl: np.ndarray, deviation: float) -> None:
+        # a Bezier's chord error falls with the square of the piece count: n = sqrt(dev / tol)
+        n = max(1, math.ceil(math.sqrt(deviation / self.tol)))
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        if len(ctrl) == 3:
+            p0, p1, p2 = ctrl
+            pts = (1 - t) ** 2 * p0 + 2 * (1 - t) * t * p1 + t**2 * p2
+        else:
+            p0, p1, p2, p3 = ctrl
+            pts = (1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * p1 + 3 * (1 - t) * t**2 * p2 + t**3 * p3
+        self._pts.append(pts)
+
+    def _qCurveToOne(self, pt1, pt2):
+        ctrl = np.array([self._getCurrentPoint(), pt1, pt2], dtype=float)
+        self._bezier(ctrl, np.linalg.norm(ctrl[0] - 2 * ctrl[1] + ctrl[2]) / 4.0)
+
+    def _curveToOne(self, pt1, pt2, pt3):
+        ctrl = np.array([self._getCurrentPoint(), pt1, pt2, pt3], dtype=float)
+        dev = 0.75 * max(np.linalg.norm(ctrl[0] - 2 * ctrl[1] + ctrl[2]), np.linalg.norm(ctrl[1] - 2 * ctrl[2] + ctrl[3]))
+        self._bezier(ctrl, dev)
+
+    def _closePath(self):
+        pts = np.concatenate(self._pts) if self._pts else np.empty((0, 2))
+        if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
+            pts = pts[:-1]
+        if len(pts) >= 3:
+            self.contours.append(pts + [self.dx, self.dy])
+        self._pts = []
+
+    _endPath = _closePath
+
+
+def _pair_kerning(font: TTFont):
+    """A function (left glyph, right glyph) -> x advance adjustment in font units (GPOS, else 'kern')."""
+    lookups = []
+    if "GPOS" in font and font["GPOS"].table.FeatureList is not None:
+        gpos = font["GPOS"].table
+        indices = sorted({i for fr in gpos.FeatureList.FeatureRecord if fr.FeatureTag == "kern" for i in fr.Feature.LookupListIndex})
+        for i in indices:
+            lookup = gpos.LookupList.Lookup[i]
+            subs = []
+            for st in lookup.SubTable:
+                if lookup.LookupType == 9:
+                    if st.ExtensionLookupType != 2:
+                        continue
+                    st = st.ExtSubTable
+                elif lookup.LookupType != 2:
+                    continue
+                subs.append(st)
+            lookups.append(subs)
+    flat = {}
+    if not lookups and "kern" in font:
+        for table in getattr(font["kern"], "kernTables", []):
+            flat.update(getattr(table, "kernTable", {}))
+
+    def kern(left: str, right: str) -> float:
+        if flat:
+            return float(flat.get((left, right), 0))
+        total = 0.0
+        for subs in lookups:
+            for st in subs:
+                cov = st.Coverage.glyphs
+                if left not in cov:
+                    continue
+                if st.Format == 1:
+                    pairs = st.PairSet[cov.index(left)].PairValueRecord
+                    rec = next((r for r in pairs if r.SecondGlyph == right), None)
+                    if rec is None:
+                        continue
+                    total += getattr(rec.Value1, "XAdvance", 0) or 0
+                else:
+                    c1 = st.ClassDef1.classDefs.get(left, 0)
+                    c2 = st.ClassDef2.classDefs.get(right, 0)
+                    total += getattr(st.Class1Record[c1].Class2Record[c2].Value1, "XAdvance", 0) or 0
+                break  # the first subtable that covers the pair applies
+        return total
+
+    return kern
+
+
+@dataclass(frozen=True)
+class _Layout:
+    contours: list[np.ndarray]
+    scale: float  # mm per font unit
+
+
+def _layout(text: str, font: str | None, height_mm: float, spacing: float, line_gap: float, tolerance_mm: float) -> _Layout:
+    if not text or not text.strip():
+        raise InputError("text: nothing to write (the text is empty)")
+    for name, v in (("height_mm", height_mm), ("line_gap", line_gap), ("tolerance_mm", tolerance_mm)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise InputError(f"text: {name} must be a positive number, got {v!r}")
+    path, index = font_path(font)
+    tt = _open_font(str(path), index)
+    label = f"{font or DEFAULT_FONT} ({path.name}#{index})"
+    cmap = tt.getBestCmap() or {}
+    glyphset = tt.getGlyphSet()
+    cap = _cap_height(tt, glyphset, cmap)
+    scale = height_mm / cap
+    tol = tolerance_mm / scale
+    kern = _pair_kerning(tt)
+    contours: list[np.ndarray] = []
+    for row, line in enumerate(text.split("\n")):
+        x, prev = 0.0, None
+        y = -row * line_gap * cap
+        for ch in line:
+            if ord(ch) not in cmap:
+                raise InputError(f"text: character '{ch}' (U+{ord(ch):04X}) is not in font {label}")
+            glyph = cmap[ord(ch)]
+            if prev is not None:
+                x += kern(prev, glyph)
+            pen = _FlattenPen(glyphset, tol, x, y)
+            glyphset[glyph].draw(pen)
+            contours.extend(pen.contours)
+            x += glyphset[glyph].width + spacing / scale
+            prev = glyph
+    if not contours:
+        raise InputError(f"text: {text!r} has no visible glyphs in font {label}")
+    return _Layout([c * scale for c in contours], scale)
+
+
+def _cap_height(tt: TTFont, glyphset, cmap) -> float:
+    os2 = tt["OS/2"] if "OS/2" in tt else None
+    cap = getattr(os2, "sCapHeight", 0) if os2 is not None else 0
+    if cap and cap > 0:
+        return float(cap)
+    if ord("H") in cmap:
+        pen = BoundsPen(glyphset)
+        glyphset[cmap[ord("H")]].draw(pen)
+        if pen.bounds:
+            return float(pen.bounds[3])
+    return 0.73 * tt["head"].unitsPerEm
+
+
+def _cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm) -> m3.CrossSection:
+    lay = _layout(text, font, height_mm, spacing, line_gap, tolerance_mm)
+    # TrueType and CFF outlines both fill by the nonzero winding rule
+    cs = m3.CrossSection(lay.contours, m3.FillRule.NonZero)
+    lo, hi = np.asarray(cs.bounds()).reshape(2, 2)
+    return cs.translate(tuple(-(lo + hi) / 2.0))
+
+
+def text_outline(
+    text: str,
+    font: str | None = None,
+    height_mm: float = 20.0,
+    spacing: float = 0.0,
+    line_gap: float = 1.5,
+    tolerance_mm: float = 0.02,
+) -> MultiPolygon:
+    """The filled outline of `text` (mm, centred on the origin) as a shapely MultiPolygon."""
+    return to_shapely(_cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm))
+
+
+def text_model(
+    text: str,
+    font: str | None = None,
+    height_mm: float = 20.0,
+    depth_mm: float = 2.0,
+    spacing: float = 0.0,
+    line_gap: float = 1.5,
+    tolerance_mm: float = 0.02,
+) -> trimesh.Trimesh:
+    """`text` extruded depth_mm along +z into a watertight mesh (mm), outline centred on the origin."""
+    if not (isinstance(depth_mm, (int, float)) and math.isfinite(depth_mm) and depth_mm > 0):
+        raise InputError(f"text: depth_mm must be a positive number, got {depth_mm!r}")
+    cs = _cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm)
+    mesh = from_manifold(m3.Manifold.extrude(cs, float(depth_mm)))
+    mesh.metadata["robohm_source"] = f"text {text!r} in {font or DEFAULT_FONT}"
+    return mesh

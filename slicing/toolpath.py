@@ -1,0 +1,227 @@
+"""The Toolpath type: points (mm), tool axes, move kinds, layers and speeds, with CSV/JSON I/O.
+
+Contiguous runs of one kind are segments. Transforms and I/O are vectorised over all points.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from robot.exceptions import InputError
+
+#: Move kinds (Toolpath.kind values) and their names in files.
+TRAVEL, DEPOSIT, MACHINE, INK = 0, 1, 2, 3
+KIND_NAMES = ("travel", "deposit", "machine", "ink")
+_CSV_HEADER = "x_mm,y_mm,z_mm,axis_x,axis_y,axis_z,layer,speed_mm_s,kind"
+
+
+@dataclass(frozen=True)
+class Toolpath:
+    """A tool path: ``points`` (N,3) mm, ``axis`` (N,3) unit tool axis (pointing from the
+    work towards the tool), ``kind`` (N,) of TRAVEL/DEPOSIT/MACHINE/INK, ``layer`` (N,) int,
+    ``speed`` (N,) mm/s for the move that ends at each point, ``frame`` "part" or "base".
+    """
+
+    points: np.ndarray
+    axis: np.ndarray
+    kind: np.ndarray
+    layer: np.ndarray
+    speed: np.ndarray
+    frame: str = "part"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.points)
+        p = np.asarray(self.points, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise InputError(f"toolpath points: expected shape (N, 3), got {p.shape}")
+        shapes = {"axis": (n, 3), "kind": (n,), "layer": (n,), "speed": (n,)}
+        for name, shape in shapes.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise InputError(f"toolpath {name}: expected shape {shape}, got {np.shape(getattr(self, name))}")
+        if self.frame not in ("part", "base"):
+            raise InputError(f"toolpath frame: expected 'part' or 'base', got {self.frame!r}")
+        object.__setattr__(self, "points", p)
+        object.__setattr__(self, "axis", np.asarray(self.axis, dtype=float))
+        object.__setattr__(self, "kind", np.asarray(self.kind, dtype=np.int8))
+        object.__setattr__(self, "layer", np.asarray(self.layer, dtype=np.int32))
+        object.__setattr__(self, "speed", np.asarray(self.speed, dtype=float))
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    @staticmethod
+    def concatenate(paths: list["Toolpath"]) -> "Toolpath":
+        """Join paths (same frame) end to end."""
+        if not paths:
+            raise InputError("no toolpaths to join")
+        frames = {p.frame for p in paths}
+        if len(frames) != 1:
+            raise InputError(f"cannot join toolpaths in different frames: {sorted(frames)}")
+        return Toolpath(
+            np.concatenate([p.points for p in paths]),
+            np.concatenate([p.axis for p in paths]),
+            np.concatenate([p.kind for p in paths]),
+            np.concatenate([p.layer for p in paths]),
+            np.concatenate([p.speed for p in paths]),
+            frame=paths[0].frame,
+            meta=dict(paths[0].meta),
+        )
+
+    def transformed(self, T: np.ndarray, frame: str | None = None) -> "Toolpath":
+        """The path moved by a 4x4 rigid transform T (points and axes), in `frame` if given."""
+        T = np.asarray(T, dtype=float)
+        R, t = T[:3, :3], T[:3, 3]
+        return Toolpath(self.points @ R.T + t, self.axis @ R.T, self.kind, self.layer, self.speed,
+                        frame=frame or self.frame, meta=dict(self.meta))
+
+    def segments(self) -> list[tuple[int, int, int]]:
+        """Runs of one kind as (kind, start, stop) with stop exclusive.
+
+        A run's moves end at points start..stop-1; the move into `start` comes from start-1.
+        """
+        if len(self) == 0:
+            return []
+        change = np.flatnonzero(np.diff(self.kind) != 0) + 1
+        starts = np.concatenate([[0], change])
+        stops = np.concatenate([change, [len(self)]])
+        return [(int(self.kind[s]), int(s), int(e)) for s, e in zip(starts, stops)]
+
+    def length_by_kind(self) -> dict[str, float]:
+        """Total move length (mm) per kind name, a move counted by the kind of its end point."""
+        if len(self) < 2:
+            return {name: 0.0 for name in KIND_NAMES}
+        d = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        k = self.kind[1:]
+        return {name: float(d[k == i].sum()) for i, name in enumerate(KIND_NAMES)}
+
+    def duration_s(self) -> float:
+        """Time (s) to run the path at the programmed speeds (no acceleration)."""
+        if len(self) < 2:
+            return 0.0
+        d = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        return float((d / np.maximum(self.speed[1:], 1e-9)).sum())
+
+    # ---- files -----------------------------------------------------------------------------
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write the path as CSV: a frame comment, the header, one row a point (kind by name)."""
+        numbers = np.column_stack([self.points, self.axis, self.layer, self.speed])
+        buf = io.StringIO()
+        np.savetxt(buf, numbers, fmt=["%.6f"] * 6 + ["%d", "%.3f"], delimiter=",")
+        rows = np.char.add(np.char.add(np.asarray(buf.getvalue().splitlines(), dtype=str), ","),
+                           np.asarray(KIND_NAMES)[self.kind])
+        text = f"# frame={self.frame}\n{_CSV_HEADER}\n" + "\n".join(rows.tolist()) + ("\n" if len(self) else "")
+        Path(path).write_text(text, encoding="ascii")
+
+    @staticmethod
+    def from_csv(path: str | Path) -> "Toolpath":
+        """Read a path written by to_csv; errors name the file and line."""
+        path = Path(path)
+        lines = _read_text(path).splitlines()
+        frame, first = "part", 0
+        if lines and lines[0].startswith("# frame="):
+            frame, first = lines[0].split("=", 1)[1].strip(), 1
+        if len(lines) <= first or lines[first].strip() != _CSV_HEADER:
+            raise InputError(f"{path}, line {first + 1}: expected the header '{_CSV_HEADER}'")
+        body = lines[first + 1:]
+        index = {name: i for i, name in enumerate(KIND_NAMES)}
+        try:  # fast path: numpy parses the whole table
+            numbers = np.loadtxt(body, delimiter=",", usecols=range(8), ndmin=2) if body else np.empty((0, 8))
+            names = np.loadtxt(body, delimiter=",", usecols=8, dtype=str, ndmin=1) if body else np.empty(0, str)
+            order = np.argsort(KIND_NAMES)
+            ordered = np.asarray(KIND_NAMES)[order]
+            pos = np.minimum(np.searchsorted(ordered, names), len(KIND_NAMES) - 1)
+            kinds = order[pos]
+            if np.all(np.isfinite(numbers)) and numbers.shape[1] == 8 and np.all(ordered[pos] == names):
+                return Toolpath(numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame)
+        except ValueError:
+            pass
+        # slow path, only to name the first bad line
+        numbers = np.empty((len(body), 8))
+        kinds = np.empty(len(body), dtype=np.int8)
+        for i, line in enumerate(body):  # parsing text: one pass, errors with their line number
+            fields = line.split(",")
+            where = f"{path}, line {first + 2 + i}"
+            if len(fields) != 9:
+                raise InputError(f"{where}: expected 9 comma-separated fields, got {len(fields)}")
+            if fields[8].strip() not in index:
+                raise InputError(f"{where}: kind must be one of {', '.join(KIND_NAMES)}, got {fields[8]!r}")
+            kinds[i] = index[fields[8].strip()]
+            try:
+                numbers[i] = [float(v) for v in fields[:8]]
+            except ValueError:
+                raise InputError(f"{where}: expected numbers in the first 8 fields, got {line!r}") from None
+            if not np.all(np.isfinite(numbers[i])):
+                raise InputError(f"{where}: numbers must be finite")
+        return Toolpath(numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame)
+
+    def to_json(self, path: str | Path) -> None:
+        """Write the path as JSON with one array a field (compact, exact to 1e-6 mm)."""
+        doc = {
+            "format": "robohm-toolpath/1",
+            "frame": self.frame,
+            "units": {"points": "mm", "speed": "mm/s"},
+            "kinds": list(KIND_NAMES),
+            "points": np.round(self.points, 6).tolist(),
+            "axis": np.round(self.axis, 9).tolist(),
+            "kind": self.kind.tolist(),
+            "layer": self.layer.tolist(),
+            "speed": np.round(self.speed, 6).tolist(),
+            "meta": self.meta,
+        }
+        Path(path).write_text(json.dumps(doc, separators=(",", ":"), sort_keys=True), encoding="utf-8")
+
+    @staticmethod
+    def from_json(path: str | Path) -> "Toolpath":
+        """Read a path written by to_json; errors name the file and field."""
+        path = Path(path)
+        try:
+            doc = json.loads(_read_text(path))
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{path}, line {exc.lineno}: invalid JSON ({exc.msg})") from None
+        if not isinstance(doc, dict) or doc.get("format") != "robohm-toolpath/1":
+            raise InputError(f"{path}: not a robohm toolpath (expected \"format\": \"robohm-toolpath/1\")")
+        try:
+            return Toolpath(
+                np.asarray(doc["points"], dtype=float).reshape(-1, 3),
+                np.asarray(doc["axis"], dtype=float).reshape(-1, 3),
+                np.asarray(doc["kind"], dtype=np.int8),
+                np.asarray(doc["layer"], dtype=np.int32),
+                np.asarray(doc["speed"], dtype=float),
+                frame=doc.get("frame", "part"),
+                meta=doc.get("meta", {}),
+            )
+        except KeyError as exc:
+            raise InputError(f"{path}: missing field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{path}: malformed field ({exc})") from None
+
+
+def load_toolpath(path: str | Path) -> Toolpath:
+    """Read a Toolpath from .json or .csv."""
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        return Toolpath.from_json(path)
+    if path.suffix.lower() == ".csv":
+        return Toolpath.from_csv(path)
+    raise InputError(f"{path}: expected a toolpath .json or .csv file")
+
+
+_MAX_BYTES = 512 * 1024 * 1024
+
+
+def _read_text(path: Path) -> str:
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    if path.stat().st_size > _MAX_BYTES:
+        raise InputError(f"{path}: larger than {_MAX_BYTES // 2**20} MB")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not UTF-8 text") from None
