@@ -16,6 +16,8 @@ run ends there and the tool travels, lifted by a clearance, to the nearest unvis
 from __future__ import annotations
 
 import io
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -28,22 +30,26 @@ from slicing.layers import Layer
 from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
 
 
-def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All ring edges of a batch of (Multi)Polygons: start (E,2), end (E,2), owner index (E,)."""
+def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All ring edges of a batch of (Multi)Polygons, as views of consecutive coordinates.
+
+    Returns start (E,2), end (E,2), owner index (E,) and real (E,): False where the "edge"
+    joins the last point of one ring to the first of the next (rings are closed).
+    """
     geoms = np.asarray(list(polygons), dtype=object)
     parts, owner = shapely.get_parts(geoms, return_index=True)
     rings, ring_part = shapely.get_rings(parts, return_index=True)
     coords, ring_of = shapely.get_coordinates(rings, return_index=True)
-    same = ring_of[:-1] == ring_of[1:]
-    p0, p1 = coords[:-1][same], coords[1:][same]
-    return p0, p1, owner[ring_part[ring_of[:-1][same]]]
+    real = ring_of[:-1] == ring_of[1:]
+    return coords[:-1], coords[1:], owner[ring_part[ring_of[:-1]]], real
 
 
 def scan_segments(
-    polygons: Sequence, spacing: float, angles_deg: Sequence[float] | float = 0.0
+    polygons: Sequence, spacing: float, angles_deg: Sequence[float] | float = 0.0, phase: float = 0.5
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Contour-point segments of many polygons in one vectorised even-odd scanline.
 
+    The planes are y = (k + phase) * spacing in each polygon's frame rotated by its angle.
     Returns segs (M,2,2) end points in each polygon's own 2D frame (ordered along the raster
     direction), line (M,) the integer plane index k, owner (M,) the polygon index. Segments
     are sorted by owner, then k, then position along the line.
@@ -55,23 +61,47 @@ def scan_segments(
     empty = (np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
     if n == 0:
         return empty
-    p0, p1, owner = _polygon_edges(polygons)
-    if len(p0) == 0:
-        return empty
-    # rotate by -angle so that the planes are the lines y = (k + 1/2) * spacing
+    geoms = np.asarray(list(polygons), dtype=object)
+    # groups of whole polygons of about _EDGE_CHUNK vertices: every temporary then stays small
+    # (in cache, reused from the heap) instead of streaming fresh gigabytes through memory
+    sizes = shapely.get_num_coordinates(geoms)
+    group = np.cumsum(sizes) // _EDGE_CHUNK
+    bounds = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [n]])
+
+    def work(ab):
+        a, b = int(ab[0]), int(ab[1])
+        p0, p1, owner, real = _polygon_edges(geoms[a:b])
+        if len(p0) == 0:
+            return empty
+        segs, k, own = _scan_chunk(p0, p1, owner, real, angles[a:b], spacing, phase)
+        return segs, k, own + a
+
+    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:  # ufuncs release the GIL
+        parts = list(pool.map(work, zip(bounds[:-1], bounds[1:])))
+    return (np.concatenate([q[0] for q in parts]), np.concatenate([q[1] for q in parts]),
+            np.concatenate([q[2] for q in parts]))
+
+
+_EDGE_CHUNK = 65536
+
+
+def _scan_chunk(p0: np.ndarray, p1: np.ndarray, owner: np.ndarray, real: np.ndarray, angles: np.ndarray,
+                spacing: float, phase: float):
+    """scan_segments for a run of edges of whole polygons."""
+    # rotate by -angle so that the planes are the lines y = (k + phase) * spacing
     c, s = np.cos(angles[owner]), np.sin(angles[owner])
     x0, y0 = c * p0[:, 0] + s * p0[:, 1], -s * p0[:, 0] + c * p0[:, 1]
     x1, y1 = c * p1[:, 0] + s * p1[:, 1], -s * p1[:, 0] + c * p1[:, 1]
     # half-open rule: an edge crosses line y when min(y0, y1) <= y < max(y0, y1)
-    lo = np.ceil(np.minimum(y0, y1) / spacing - 0.5).astype(np.int64)
-    hi = np.ceil(np.maximum(y0, y1) / spacing - 0.5).astype(np.int64)
-    count = np.maximum(hi - lo, 0)
+    lo = np.ceil(np.minimum(y0, y1) / spacing - phase).astype(np.int64)
+    hi = np.ceil(np.maximum(y0, y1) / spacing - phase).astype(np.int64)
+    count = np.where(real, np.maximum(hi - lo, 0), 0)
     total = int(count.sum())
     if total == 0:
-        return empty
+        return np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
     edge = np.repeat(np.arange(len(count)), count)
     k = lo[edge] + (np.arange(total) - np.repeat(np.cumsum(count) - count, count))
-    y = (k + 0.5) * spacing
+    y = (k + phase) * spacing
     t = (y - y0[edge]) / (y1[edge] - y0[edge])
     x = x0[edge] + t * (x1[edge] - x0[edge])
     own = owner[edge]
@@ -166,8 +196,9 @@ def _link_runs(segs: np.ndarray, line: np.ndarray, start: np.ndarray, xs: np.nda
     """Greedy boustrophedon runs over one layer's segments.
 
     xs: (M,2) positions of each segment's ends along the raster direction. Returns runs as
-    lists of (segment index, reversed?) visits; a run steps one line at a time to the
-    overlapping unvisited segment whose entry is nearest the previous exit.
+    lists of (segment index, reversed?) visits; a run steps one line at a time (in the
+    direction it took at its start) to the overlapping unvisited segment whose entry is
+    nearest the previous exit.
     """
     m = len(segs)
     used = np.zeros(m, dtype=bool)
@@ -187,19 +218,24 @@ def _link_runs(segs: np.ndarray, line: np.ndarray, start: np.ndarray, xs: np.nda
         seg, rev = int(free[j]), bool(d[j, 1] < d[j, 0])
         run = [(seg, rev)]
         used[seg] = True
+        step = 0  # +1 or -1 once the run knows which way it walks across the lines
         while True:
-            k = int(line[seg]) + 1
-            cand = by_line.get(k)
-            if cand is None:
+            nxt = None
+            for direction in ((step,) if step else (1, -1)):
+                cand = by_line.get(int(line[seg]) + direction)
+                if cand is None:
+                    continue
+                lo, hi = xs[seg]
+                cand = cand[~used[cand]]
+                cand = cand[(xs[cand, 1] >= lo) & (xs[cand, 0] <= hi)]
+                if len(cand):
+                    exit_x = lo if rev else hi
+                    # zigzag: the next segment runs the other way, entered at the end nearest our exit
+                    nxt = int(cand[np.argmin(np.abs((xs[cand, 1] if not rev else xs[cand, 0]) - exit_x))])
+                    step = direction
+                    break
+            if nxt is None:
                 break
-            lo, hi = xs[seg]
-            cand = cand[~used[cand]]
-            cand = cand[(xs[cand, 1] >= lo) & (xs[cand, 0] <= hi)]
-            if len(cand) == 0:
-                break
-            exit_x = lo if rev else hi
-            # zigzag: the next segment runs the other way, entered at the end nearest our exit
-            nxt = int(cand[np.argmin(np.abs((xs[cand, 1] if not rev else xs[cand, 0]) - exit_x))])
             rev = not rev
             run.append((nxt, rev))
             used[nxt] = True
@@ -251,48 +287,69 @@ def zigzag_toolpath(
     regions = [layer.polygon.buffer(-perimeters * spacing) if perimeters else layer.polygon for layer in layers]
     segs, line, owner = scan_segments(regions, spacing, angles)
     starts = np.searchsorted(owner, np.arange(len(layers) + 1))
+    # the half-way lines between the planes decide whether a link stays inside (see _split_runs)
+    mid, mid_line, mid_owner = scan_segments(regions, spacing, angles, phase=0.0)
+    mid_starts = np.searchsorted(mid_owner, np.arange(len(layers) + 1))
 
-    pts: list[np.ndarray] = []
-    kinds: list[np.ndarray] = []
-    layer_ids: list[np.ndarray] = []
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (points, kinds, layer ids)
     pos2d = None
     for i, layer in enumerate(layers):
         loops = _perimeter_loops(layer.polygon, track_width, spacing, perimeters)
         s_i = segs[starts[i]:starts[i + 1]]
-        runs_xy = []
+        runs_xy: list[np.ndarray] = []
         if len(s_i):
             a = np.radians(angles[i])
             along = np.array([np.cos(a), np.sin(a)])
             xs = s_i @ along  # (M,2) positions along the raster direction
             start = pos2d if pos2d is not None else s_i[0, 0]
-            for run in _link_runs(s_i, line[starts[i]:starts[i + 1]], start, xs):
-                runs_xy.extend(_split_run(s_i, run, regions[i], max_link))
+            line_i = line[starts[i]:starts[i + 1]]
+            runs = _link_runs(s_i, line_i, start, xs)
+            m = slice(mid_starts[i], mid_starts[i + 1])
+            runs_xy = _split_runs(s_i, line_i, xs, runs, mid[m] @ along, mid_line[m], max_link)
         chains = loops + runs_xy
         if not chains:
             continue
-        for chain in _order_chains(chains, pos2d):
-            p3 = layer.to_3d(chain)
-            lift = clearance * layer.normal
-            pts.append(np.vstack([p3[:1] + lift, p3]))
-            kinds.append(np.concatenate([[TRAVEL, TRAVEL], np.full(len(p3) - 1, kind)]))
-            layer_ids.append(np.full(len(p3) + 1, layer.index))
-            if clearance > 0:  # leave upwards
-                pts.append(p3[-1:] + lift)
-                kinds.append(np.array([TRAVEL]))
-                layer_ids.append(np.array([layer.index]))
-            pos2d = chain[-1]
+        ordered = _order_chains(chains, pos2d)
+        pieces.append(_layer_points(layer, ordered, clearance, kind))
+        pos2d = ordered[-1][-1]
         if progress is not None:
             progress(i + 1, len(layers))
-    if not pts:
+    if not pieces:
         raise InputError("zigzag: no layer has any area to fill at this track width")
-    points = np.vstack(pts)
-    kind_arr = np.concatenate(kinds).astype(np.int8)
+    points = np.vstack([p[0] for p in pieces])
+    kind_arr = np.concatenate([p[1] for p in pieces]).astype(np.int8)
+    layer_ids = np.concatenate([p[2] for p in pieces])
     speed = np.where(kind_arr == TRAVEL, travel_speed, deposit_speed).astype(float)
-    normal = layers[0].normal
-    axis = np.broadcast_to(normal, points.shape).copy()
+    axis = np.broadcast_to(layers[0].normal, points.shape).copy()
     meta = {"track_width_mm": track_width, "overlap": overlap, "spacing_mm": spacing,
             "angles_deg": [float(a) for a in angles_deg], "perimeters": int(perimeters)}
-    return Toolpath(points, axis, kind_arr, np.concatenate(layer_ids), speed, frame="part", meta=meta)
+    return Toolpath(points, axis, kind_arr, layer_ids, speed, frame="part", meta=meta)
+
+
+def _layer_points(layer: Layer, chains: list[np.ndarray], clearance: float, kind: int):
+    """One layer's path: each chain entered from `clearance` above its first point and left
+    upwards from its last; the moves in between are work of `kind`. Returns (points, kinds, layer ids)."""
+    n = np.array([len(c) for c in chains])
+    lifted = clearance > 0
+    per = n + 1 + int(lifted)  # lift above the start, the chain, lift above the end
+    first = np.concatenate([[0], np.cumsum(per)[:-1]])
+    total = int(per.sum())
+    xy = np.empty((total, 2))
+    height = np.full(total, layer.top)
+    kinds = np.full(total, kind, dtype=np.int8)
+    body = np.concatenate([np.arange(f + 1, f + 1 + k) for f, k in zip(first, n)])
+    xy[body] = np.concatenate(chains)
+    xy[first] = xy[first + 1]
+    height[first] += clearance
+    kinds[first] = TRAVEL
+    kinds[first + 1] = TRAVEL  # down onto the first point
+    if lifted:
+        last = first + per - 1
+        xy[last] = xy[last - 1]
+        height[last] += clearance
+        kinds[last] = TRAVEL
+    pts = layer.origin + xy[:, :1] * layer.u + xy[:, 1:2] * layer.v + height[:, None] * layer.normal
+    return pts, kinds, np.full(total, layer.index, dtype=np.int32)
 
 
 def _perimeter_loops(polygon, track_width: float, spacing: float, perimeters: int) -> list[np.ndarray]:
@@ -306,23 +363,53 @@ def _perimeter_loops(polygon, track_width: float, spacing: float, perimeters: in
     return loops
 
 
-def _split_run(segs: np.ndarray, run: list[tuple[int, bool]], region, max_link: float) -> list[np.ndarray]:
-    """Points of a run, cut where a link would leave the region or be longer than max_link."""
-    idx = np.array([s for s, _ in run])
-    rev = np.array([r for _, r in run])
+def _split_runs(segs: np.ndarray, line: np.ndarray, xs: np.ndarray, runs: list[list[tuple[int, bool]]],
+                mid_xs: np.ndarray, mid_line: np.ndarray, max_link: float) -> list[np.ndarray]:
+    """Points of each run, cut where a link would leave the region or be longer than max_link.
+
+    A link joins planes k and k+-1 and crosses the half-way line between them once, at its
+    midpoint; it stays inside the region when that crossing lies on one of the half-way
+    line's own contour segments (mid_xs, mid_line: the scan at phase 0). Vectorised over
+    all links of the layer.
+    """
+    idx = np.array([s for run in runs for s, _ in run])
+    rev = np.array([r for run in runs for _, r in run])
+    run_id = np.repeat(np.arange(len(runs)), [len(run) for run in runs])
     entry = np.where(rev[:, None], segs[idx, 1], segs[idx, 0])
     exit_ = np.where(rev[:, None], segs[idx, 0], segs[idx, 1])
-    if len(run) == 1:
-        return [np.vstack([entry, exit_])]
-    links = shapely.linestrings(np.stack([exit_[:-1], entry[1:]], axis=1))
-    ok = shapely.covered_by(links, region.buffer(1e-6)) & (np.linalg.norm(entry[1:] - exit_[:-1], axis=1) <= max_link + 1e-9)
-    cuts = np.flatnonzero(~ok) + 1
+    ok = np.zeros(len(idx), dtype=bool)  # ok[j]: the link from visit j-1 into visit j is worked
+    inner = np.flatnonzero(run_id[1:] == run_id[:-1]) + 1
+    if inner.size and len(mid_line):
+        short = np.linalg.norm(entry[inner] - exit_[inner - 1], axis=1) <= max_link + 1e-9
+        x_exit = np.where(rev[inner - 1], xs[idx[inner - 1], 0], xs[idx[inner - 1], 1])
+        x_entry = np.where(rev[inner], xs[idx[inner], 1], xs[idx[inner], 0])
+        x_mid = 0.5 * (x_exit + x_entry)
+        m = np.maximum(line[idx[inner]], line[idx[inner - 1]])  # half-way line (k + 1/2 + 1/2) * s
+        ok[inner] = short & _on_segments(mid_line, mid_xs, m, x_mid)
+    cuts = np.flatnonzero(~ok)
     out = []
-    for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(run)]])):
+    for a, b in zip(cuts, np.append(cuts[1:], len(idx))):
         pts = np.empty((2 * (b - a), 2))
         pts[0::2], pts[1::2] = entry[a:b], exit_[a:b]
         out.append(pts)
     return out
+
+
+def _on_segments(line: np.ndarray, xs: np.ndarray, q_line: np.ndarray, q_x: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+    """For queries (line, x): does x fall in one of that line's intervals xs (M,2)? Vectorised."""
+    if len(line) == 0:
+        return np.zeros(len(q_line), dtype=bool)
+    lo = np.minimum(xs[:, 0], xs[:, 1])
+    hi = np.maximum(xs[:, 0], xs[:, 1])
+    order = np.lexsort((lo, line))
+    lo, hi, line = lo[order], hi[order], line[order]
+    # one sorted key per interval, line-major: the candidate is the last interval of the
+    # query's line that starts at or before x (intervals of one line are disjoint)
+    span = 4.0 * (max(np.abs(lo).max(), np.abs(hi).max(), np.abs(q_x).max()) + 1.0)
+    base = line.min()
+    j = np.searchsorted((line - base) * span + lo, (q_line - base) * span + q_x + tol, side="right") - 1
+    jj = np.clip(j, 0, len(lo) - 1)
+    return (j >= 0) & (line[jj] == q_line) & (lo[jj] <= q_x + tol) & (hi[jj] >= q_x - tol)
 
 
 def _order_chains(chains: list[np.ndarray], pos) -> list[np.ndarray]:
@@ -332,7 +419,7 @@ def _order_chains(chains: list[np.ndarray], pos) -> list[np.ndarray]:
     left = list(range(len(chains)))
     heads = np.array([c[0] for c in chains])
     tails = np.array([c[-1] for c in chains])
-    closed = np.array([len(c) > 2 and np.allclose(c[0], c[-1]) for c in chains])
+    closed = np.array([len(c) > 2 for c in chains]) & (np.abs(heads - tails).max(axis=1) < 1e-9)
     out = []
     while left:
         li = np.array(left)

@@ -164,44 +164,69 @@ def _pair_kerning(font: TTFont):
 
 
 @dataclass(frozen=True)
-class _Layout:
-    contours: list[np.ndarray]
-    scale: float  # mm per font unit
+class GlyphPlacement:
+    """A glyph placed by the layout: its character, glyph name and origin in font units."""
+
+    char: str
+    glyph: str
+    x: float
+    y: float
 
 
-def _layout(text: str, font: str | None, height_mm: float, spacing: float, line_gap: float, tolerance_mm: float) -> _Layout:
+@dataclass(frozen=True)
+class _Font:
+    tt: TTFont
+    label: str
+    cmap: dict
+    glyphset: object
+    cap: float
+
+
+def _load(font: str | None) -> _Font:
+    path, index = font_path(font)
+    tt = _open_font(str(path), index)
+    cmap = tt.getBestCmap() or {}
+    glyphset = tt.getGlyphSet()
+    return _Font(tt, f"{font or DEFAULT_FONT} ({path.name}#{index})", cmap, glyphset, _cap_height(tt, glyphset, cmap))
+
+
+def glyph_positions(text: str, font: str | None = None, spacing_units: float = 0.0, line_gap: float = 1.5) -> list[GlyphPlacement]:
+    """Glyph origins (font units) of `text`: advances plus pair kerning, lines line_gap caps apart."""
+    f = _load(font)
+    kern = _pair_kerning(f.tt)
+    placed = []
+    for row, line in enumerate(text.split("\n")):
+        x, prev = 0.0, None
+        y = -row * line_gap * f.cap
+        for ch in line:
+            if ord(ch) not in f.cmap:
+                raise InputError(f"text: character '{ch}' (U+{ord(ch):04X}) is not in font {f.label}")
+            glyph = f.cmap[ord(ch)]
+            if prev is not None:
+                x += kern(prev, glyph)
+            placed.append(GlyphPlacement(ch, glyph, x, y))
+            x += f.glyphset[glyph].width + spacing_units
+            prev = glyph
+    return placed
+
+
+def _layout(text: str, font: str | None, height_mm: float, spacing: float, line_gap: float, tolerance_mm: float) -> list[np.ndarray]:
+    """Flattened glyph contours of `text` in mm."""
     if not text or not text.strip():
         raise InputError("text: nothing to write (the text is empty)")
     for name, v in (("height_mm", height_mm), ("line_gap", line_gap), ("tolerance_mm", tolerance_mm)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise InputError(f"text: {name} must be a positive number, got {v!r}")
-    path, index = font_path(font)
-    tt = _open_font(str(path), index)
-    label = f"{font or DEFAULT_FONT} ({path.name}#{index})"
-    cmap = tt.getBestCmap() or {}
-    glyphset = tt.getGlyphSet()
-    cap = _cap_height(tt, glyphset, cmap)
-    scale = height_mm / cap
-    tol = tolerance_mm / scale
-    kern = _pair_kerning(tt)
+    f = _load(font)
+    scale = height_mm / f.cap  # mm per font unit
     contours: list[np.ndarray] = []
-    for row, line in enumerate(text.split("\n")):
-        x, prev = 0.0, None
-        y = -row * line_gap * cap
-        for ch in line:
-            if ord(ch) not in cmap:
-                raise InputError(f"text: character '{ch}' (U+{ord(ch):04X}) is not in font {label}")
-            glyph = cmap[ord(ch)]
-            if prev is not None:
-                x += kern(prev, glyph)
-            pen = _FlattenPen(glyphset, tol, x, y)
-            glyphset[glyph].draw(pen)
-            contours.extend(pen.contours)
-            x += glyphset[glyph].width + spacing / scale
-            prev = glyph
+    for g in glyph_positions(text, font, spacing / scale, line_gap):
+        pen = _FlattenPen(f.glyphset, tolerance_mm / scale, g.x, g.y)
+        f.glyphset[g.glyph].draw(pen)
+        contours.extend(c * scale for c in pen.contours)
     if not contours:
-        raise InputError(f"text: {text!r} has no visible glyphs in font {label}")
-    return _Layout([c * scale for c in contours], scale)
+        raise InputError(f"text: {text!r} has no visible glyphs in font {f.label}")
+    return contours
 
 
 def _cap_height(tt: TTFont, glyphset, cmap) -> float:
@@ -218,9 +243,9 @@ def _cap_height(tt: TTFont, glyphset, cmap) -> float:
 
 
 def _cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm) -> m3.CrossSection:
-    lay = _layout(text, font, height_mm, spacing, line_gap, tolerance_mm)
+    contours = _layout(text, font, height_mm, spacing, line_gap, tolerance_mm)
     # TrueType and CFF outlines both fill by the nonzero winding rule
-    cs = m3.CrossSection(lay.contours, m3.FillRule.NonZero)
+    cs = m3.CrossSection(contours, m3.FillRule.NonZero)
     lo, hi = np.asarray(cs.bounds()).reshape(2, 2)
     return cs.translate(tuple(-(lo + hi) / 2.0))
 

@@ -1,0 +1,57 @@
+"""`robohm slice` end to end: the files it writes, bad input, and atomic output."""
+
+import subprocess
+import sys
+
+import numpy as np
+
+from slicing.raster import read_contour_points
+from slicing.toolpath import INK, load_toolpath
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
+
+
+def test_slice_text_writes_everything(tmp_path):
+    out = tmp_path / "out"
+    r = run("slice", "BOE\n激光", "--font", "noto-sans-cjk-sc", "--height", "30", "--depth", "0.5", "--layer", "0.5",
+            "--kind", "ink", "--track", "1.5", "--preview", "svg", "-o", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    for name in ("toolpath.json", "toolpath.csv", "contour_points.txt", "layers.json", "overview.png", "model.stl",
+                 "layers/layer_0000.svg"):
+        assert (out / name).is_file(), name
+    path = load_toolpath(out / "toolpath.json")
+    assert (path.kind == INK).any()
+    layers = read_contour_points(out / "contour_points.txt")
+    assert len(layers) == 1 and len(layers[0][3]) > 50
+    # every contour segment is a track of the path: ink moves cover the same length, plus links
+    seg_len = np.linalg.norm(layers[0][3][:, 1] - layers[0][3][:, 0], axis=1).sum()
+    ink = path.length_by_kind()["ink"]
+    assert seg_len <= ink + 1e-3 and ink < 1.5 * seg_len
+
+
+def test_slice_is_byte_identical(tmp_path):
+    outs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        assert run("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet").returncode == 0
+        outs.append(out)
+    for f in ("toolpath.json", "toolpath.csv", "contour_points.txt", "overview.png"):
+        assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
+
+
+def test_missing_model_file_is_one_line_exit_2(tmp_path):
+    r = run("slice", str(tmp_path / "part.stl"), "-o", str(tmp_path / "out"))
+    assert r.returncode == 2 and "part.stl: no such file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_failed_run_keeps_previous_output(tmp_path):
+    out = tmp_path / "out"
+    assert run("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet").returncode == 0
+    before = (out / "toolpath.json").read_bytes()
+    r = run("slice", "Hi", "--layer", "1", "--overlap", "1.5", "-o", str(out), "--quiet")
+    assert r.returncode == 2 and "overlap" in r.stderr
+    assert (out / "toolpath.json").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folders left behind
