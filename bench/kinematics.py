@@ -8,9 +8,15 @@ same poses in the same run (it returns one solution per pose, we return all eigh
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
-import numpy as np
+from pathlib import Path
+
+# bench/slicing.py is named like the package it measures: keep this folder off the import path
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import numpy as np  # noqa: E402
 
 from robot.kinematics import fk, ik, jacobian
 from robot.model import load_robot

@@ -88,6 +88,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", type=_number, default=2.0, metavar="MM", help="text extrusion depth, mm (default 2)")
     p.add_argument("--preview", choices=["none", "svg", "png"], default="none", help="write a picture per layer")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    p = sub.add_parser("post", help="NACHI program (and extruder G-code) from a toolpath, verified before writing")
+    p.add_argument("toolpath", metavar="TOOLPATH", help="toolpath .json or .csv (from robohm slice)")
+    _robot_arg(p)
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    p.add_argument("--at", nargs=6, type=_number, metavar=("X", "Y", "Z", "RZ", "RY", "RX"),
+                   help="where the part frame sits in the robot's frame (mm, deg), for part-frame toolpaths")
+    p.add_argument("--number", type=int, default=1, help="program number 0..9999 (default 1)")
+    p.add_argument("--chunk-steps", type=int, default=2000, help="steps per chunk program (default 2000)")
+    p.add_argument("--callp", choices=["plain", "bracket"], default="plain", help="CALLP operand style (default plain)")
+    p.add_argument("--tool", type=int, default=1, help="tool number H= (default 1)")
+    p.add_argument("--job", default="", help="job name for the header comments")
+
+    p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them (exit 1 when they fail)")
+    p.add_argument("programs", nargs="+", metavar="PROGRAM", help="program files (a main program and its chunks)")
+    _robot_arg(p)
+    p.add_argument("--toolpath", default=None, help="planned toolpath (.json/.csv, robot frame) the TCP must follow")
+
+    p = sub.add_parser("screw", help="G-code to machine the progressive screw, and an example extruder program")
+    p.add_argument("--gcode", required=True, metavar="OUT_DIR", help="output folder (replaced whole on success)")
+    p.add_argument("--mode", choices=["wrap", "helical"], default="wrap",
+                   help="rotary-axis wrap (G1 X A Z) or helical G2 arcs (default wrap)")
+    p.add_argument("--diameter", type=_number, default=50.8, metavar="MM", help="screw diameter, mm (default 50.8 = 2 in)")
+    p.add_argument("--tool-diameter", type=_number, default=6.0, metavar="MM", help="cutter diameter, mm (default 6)")
+    p.add_argument("--depth-per-pass", type=_number, default=2.5, metavar="MM", help="roughing depth of cut, mm (default 2.5)")
     return parser
 
 
@@ -165,6 +190,52 @@ def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
     )
     result = run_slice(args.source, settings, args.output, console=None if args.quiet else console)
     console.print(result.summary())
+    return 0
+
+
+@command("post")
+def _cmd_post(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.postjob import post_toolpath
+    from postproc.nachi import NachiSettings
+    from robot.model import load_robot
+    from slicing.toolpath import load_toolpath
+
+    model = load_robot(args.robot)
+    path = load_toolpath(args.toolpath)
+    settings = NachiSettings(number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp,
+                             tool=args.tool, job=args.job)
+    files, report = post_toolpath(model, path, args.output, settings, at=args.at)
+    console.print(report.summary())
+    for f in files:
+        console.print(f"  wrote {f}")
+    return 0
+
+
+@command("verify")
+def _cmd_verify(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.postjob import verify_files
+    from robot.model import load_robot
+
+    report = verify_files(load_robot(args.robot), args.programs, args.toolpath)
+    console.print(report.summary())
+    return 0 if report.ok else 1
+
+
+@command("screw")
+def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.postjob import screw_outputs
+    from postproc.gcode import ExtruderSettings, MachiningSettings
+    from postproc.screw import Screw
+
+    d = args.diameter
+    screw = Screw(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,
+                  pitch=(0.75 * d, 0.5 * d, 0.3 * d))
+    files = screw_outputs(args.gcode, screw, MachiningSettings(mode=args.mode, tool_diameter=args.tool_diameter,
+                                                               depth_per_pass=args.depth_per_pass), ExtruderSettings())
+    console.print(f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "
+                  f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against 10 MPa")
+    for f in files:
+        console.print(f"  wrote {f}")
     return 0
 
 

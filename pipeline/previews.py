@@ -72,7 +72,7 @@ def layer_figure(layer: Layer, path: Toolpath | None, out: Path, title: str = ""
     ax.set_ylabel("y [mm]")
     ax.set_title(title or f"layer {layer.index}: top {layer.top:.3f} mm, area {layer.area:.1f} mm²", fontsize=9)
     fig.tight_layout()
-    _save(fig, out)
+    save_figure(fig, out)
     return out
 
 
@@ -111,11 +111,11 @@ def overview_figure(layers: Sequence[Layer], path: Toolpath, out: Path, title: s
                 f"travel {lengths['travel']:.0f} mm", fontsize=9)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    _save(fig, out)
+    save_figure(fig, out)
     return out
 
 
-def _save(fig, out: Path) -> None:
+def save_figure(fig, out: Path) -> None:
     out = Path(out)
     # no version or date stamps: the same job gives byte-identical pictures
     meta = {"Software": None} if out.suffix.lower() == ".png" else {"Date": None, "Creator": None}

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -264,21 +264,29 @@ class _IKGeometry:
         self.tool_rot_identity = bool(np.array_equal(model.tool[:3, :3], np.eye(3)))
 
 
-def ik(model: RobotModel, T: np.ndarray, limits: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def ik(model: RobotModel, T: np.ndarray, limits: bool = True, branches: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """All eight closed-form IK branches for world -> TCP poses T (N,4,4) or (4,4).
 
     Returns q (N,8,6) in controller degrees (wrapped into the joint limits where a 360 deg
     equivalent fits; NaN where a branch does not exist) and valid (N,8): the branch exists
     and, with limits=True, lies inside the joint limits. Branch order: BRANCHES.
+    `branches` (indices into BRANCHES) computes only those, in that order: (N,len,6).
     """
+    wanted = list(range(8)) if branches is None else [int(b) for b in branches]
+    if any(not 0 <= b < 8 for b in wanted):
+        raise InputError(f"ik branches must be indices 0..7, got {wanted}")
+    slot = {b: k for k, b in enumerate(wanted)}
+    need_sh = {b // 4 for b in wanted}
+    need_el = {b // 2 for b in wanted}
     geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
     T = np.asarray(T, dtype=float)
     if T.shape[-2:] != (4, 4):
         raise InputError(f"poses: expected shape (N, 4, 4) or (4, 4), got {T.shape}")
     T = T.reshape(-1, 4, 4)
     n = T.shape[0]
-    q_out = np.empty((n, 8, 6))
-    exists = np.empty((n, 8), dtype=bool)
+    nb = len(wanted)
+    q_out = np.empty((n, nb, 6))
+    exists = np.empty((n, nb), dtype=bool)
 
     def work(lo: int, hi: int) -> None:
         F = T[lo:hi]
@@ -299,8 +307,8 @@ def ik(model: RobotModel, T: np.ndarray, limits: bool = True) -> tuple[np.ndarra
         nx, ny, nz = R[0, 0], R[1, 0], R[2, 0]  # flange x
         wx, wy, wz = px - geo.d6 * ax, py - geo.d6 * ay, pz - geo.d6 * az  # wrist centre
         m = hi - lo
-        qs = np.empty((8, 6, m))
-        ok = np.empty((8, m), dtype=bool)
+        qs = np.empty((nb, 6, m))
+        ok = np.empty((nb, m), dtype=bool)
 
         # J1 (eq 25 generalised): r sin(theta1 - phi) = sa1 * s, s the lateral offset.
         r = np.hypot(wx, wy)
@@ -322,6 +330,8 @@ def ik(model: RobotModel, T: np.ndarray, limits: bool = True) -> tuple[np.ndarra
         cpsi, spsi = np.cos(geo.psi), np.sin(geo.psi)
         a2, vn = geo.a2, geo.vnorm
         for sh, (t1, c1, s1) in enumerate(shoulders):
+            if sh not in need_sh:
+                continue
             x1 = c1 * wx + s1 * wy - geo.a1
             rho2 = x1 * x1 + y1 * y1
             # J3 (eq 26 generalised): rho^2 = a2^2 + |v|^2 + 2 a2 |v| cos(theta3 + psi)
@@ -350,6 +360,8 @@ def ik(model: RobotModel, T: np.ndarray, limits: bool = True) -> tuple[np.ndarra
             zB1, zB2 = geo.sa1 * az, -geo.sa1 * zA1
             xB1, xB2 = geo.sa1 * nz, -geo.sa1 * xA1
             for el in range(2):
+                if 2 * sh + el not in need_el:
+                    continue
                 e = -geo.sa1 if el == 0 else geo.sa1  # elbow "up" lies above the shoulder-wrist line
                 t3 = e * tau - geo.psi
                 t2 = gam - e * delta
@@ -378,13 +390,16 @@ def ik(model: RobotModel, T: np.ndarray, limits: bool = True) -> tuple[np.ndarra
                 b = 4 * sh + 2 * el
                 # the flipped wrist (t4 + pi, -t5, t6 + pi) gives the same R36 for alpha4, alpha5 = +-90
                 for w, (v4, v5, v6) in enumerate(((t4, t5, t6), (t4 + np.pi, -t5, t6 + np.pi))):
-                    qs[b + w, 0] = t1
-                    qs[b + w, 1] = t2
-                    qs[b + w, 2] = t3
-                    qs[b + w, 3] = v4
-                    qs[b + w, 4] = v5
-                    qs[b + w, 5] = v6
-                    ok[b + w] = reach
+                    if b + w not in slot:
+                        continue
+                    k = slot[b + w]
+                    qs[k, 0] = t1
+                    qs[k, 1] = t2
+                    qs[k, 2] = t3
+                    qs[k, 3] = v4
+                    qs[k, 4] = v5
+                    qs[k, 5] = v6
+                    ok[k] = reach
 
         # controller degrees: q = (theta - offset) * sign, wrapped into [-180, 180)
         q = qs * geo.scale + geo.shift
@@ -406,24 +421,28 @@ def ik(model: RobotModel, T: np.ndarray, limits: bool = True) -> tuple[np.ndarra
     return q_out, exists
 
 
-def wrist_centre_radius(model: RobotModel, q: np.ndarray) -> np.ndarray:
+def _dh(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    return model.to_dh(_as_joints(q))
+
+
+def wrist_centre_radius(model: RobotModel, q: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
     """Distance (N,) in mm of the wrist centre from the J1 axis, for joint angles q (N,6) deg."""
     geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
-    th = model.to_dh(_as_joints(q))
+    th = _dh(model, q) if theta is None else theta
     x1 = geo.a2 * np.cos(th[:, 1]) + geo.vnorm * np.cos(th[:, 1] + th[:, 2] + geo.psi)
     return np.hypot(geo.a1 + x1, geo.s)
 
 
-def elbow_angle(model: RobotModel, q: np.ndarray) -> np.ndarray:
+def elbow_angle(model: RobotModel, q: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
     """Angle (N,) in degrees between the upper arm and the wrist-centre vector's line; 0 = stretched/folded."""
     geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
-    th = model.to_dh(_as_joints(q))
+    th = _dh(model, q) if theta is None else theta
     return np.degrees(np.abs(np.arcsin(np.sin(th[:, 2] + geo.psi))))
 
 
-def wrist_angle(model: RobotModel, q: np.ndarray) -> np.ndarray:
+def wrist_angle(model: RobotModel, q: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
     """|sin|-distance (N,) in degrees of DH theta5 from 0 or 180 (the wrist singularity)."""
-    th = model.to_dh(_as_joints(q))
+    th = _dh(model, q) if theta is None else theta
     return np.degrees(np.abs(np.arcsin(np.sin(th[:, 4]))))
 
 
@@ -437,10 +456,11 @@ def singularity_flags(
     """Flag bits (N,) (robot.jointpath NEAR_*) for joint angles q (N,6) in degrees."""
     from robot.jointpath import NEAR_ELBOW_SINGULARITY, NEAR_SHOULDER_SINGULARITY, NEAR_WRIST_SINGULARITY
 
-    flags = np.zeros(_as_joints(q).shape[0], dtype=np.uint8)
-    flags[wrist_angle(model, q) < wrist_deg] |= NEAR_WRIST_SINGULARITY
-    flags[wrist_centre_radius(model, q) < shoulder_mm] |= NEAR_SHOULDER_SINGULARITY
-    flags[elbow_angle(model, q) < elbow_deg] |= NEAR_ELBOW_SINGULARITY
+    theta = _dh(model, q)
+    flags = np.zeros(theta.shape[0], dtype=np.uint8)
+    flags[wrist_angle(model, q, theta) < wrist_deg] |= NEAR_WRIST_SINGULARITY
+    flags[wrist_centre_radius(model, q, theta) < shoulder_mm] |= NEAR_SHOULDER_SINGULARITY
+    flags[elbow_angle(model, q, theta) < elbow_deg] |= NEAR_ELBOW_SINGULARITY
     return flags
 
 
@@ -478,6 +498,12 @@ def solve_path(
         raise InputError("solve_path: the path has no points")
     Q, exists = ik(model, T, limits=False)
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    # a point whose value of a joint has no 360-degree equivalent inside that joint's limits
+    # (ik already wrapped it where one fits) rules its branch out for the whole path
+    inside = np.ones(exists.shape, dtype=bool)
+    for j in geo.limited:
+        inside &= (Q[:, :, j] >= lo[j] - 1e-9) & (Q[:, :, j] <= hi[j] + 1e-9)
     any_branch = exists.any(axis=1)
     if not any_branch.all():
         i = int(np.flatnonzero(~any_branch)[0])
@@ -495,18 +521,29 @@ def solve_path(
             i = int(np.flatnonzero(~ex)[0])
             failures.append((i, b, "the branch does not exist there"))
             continue
-        qb = np.unwrap(Q[:, b], period=360.0, axis=0)
-        if max_step_deg is not None and n > 1:
-            step = np.abs(np.diff(qb, axis=0)).max(axis=1)
-            jumps = np.flatnonzero(step > max_step_deg)
-            if jumps.size:
-                i = int(jumps[0]) + 1
-                j = int(np.abs(qb[i] - qb[i - 1]).argmax())
-                failures.append((i, b, f"J{j + 1} jumps {abs(qb[i, j] - qb[i - 1, j]):.1f} deg from the previous point"))
-                continue
+        if not inside[:, b].all():
+            i = int(np.flatnonzero(~inside[:, b])[0])
+            j = next(j for j in geo.limited if not lo[j] - 1e-9 <= Q[i, b, j] <= hi[j] + 1e-9)
+            failures.append((i, b, f"J{j + 1} = {Q[i, b, j]:.2f} deg is outside its limits {lo[j]:g}..{hi[j]:g}"))
+            continue
+        qb = np.ascontiguousarray(Q[:, b])
+        if n > 1:
+            # minimum joint change: each step is taken as the 360-degree equivalent nearest zero
+            d = np.diff(qb, axis=0)
+            d -= 360.0 * np.round(d / 360.0)
+            if max_step_deg is not None:
+                jumps = np.flatnonzero(np.abs(d).max(axis=1) > max_step_deg)
+                if jumps.size:
+                    i = int(jumps[0]) + 1
+                    j = int(np.abs(d[i - 1]).argmax())
+                    failures.append((i, b, f"J{j + 1} jumps {abs(d[i - 1, j]):.1f} deg from the previous point"))
+                    continue
+            np.cumsum(d, axis=0, out=d)
+            qb[1:] = qb[0] + d
         # whole turns k per joint so that lo <= qb + 360k <= hi over the whole path
-        kmin = np.ceil((lo - qb.min(axis=0)) / 360.0 - 1e-12)
-        kmax = np.floor((hi - qb.max(axis=0)) / 360.0 + 1e-12)
+        qmin, qmax = qb.min(axis=0), qb.max(axis=0)
+        kmin = np.ceil((lo - qmin) / 360.0 - 1e-12)
+        kmax = np.floor((hi - qmax) / 360.0 + 1e-12)
         if np.any(kmin > kmax):
             # name the first point where the path, started at its first point's wrapped value, leaves the limits
             j = int(np.flatnonzero(kmin > kmax)[0])
@@ -518,13 +555,13 @@ def solve_path(
         if q_start is not None:
             k = np.clip(np.round((q_start - qb[0]) / 360.0), kmin, kmax)
         else:
-            centre = ((lo + hi) / 2.0 - (qb.min(axis=0) + qb.max(axis=0)) / 2.0) / 360.0
-            k = np.clip(np.round(centre), kmin, kmax)
-        qb = qb + 360.0 * k
-        margin = np.minimum(qb - lo, hi - qb).min(axis=1)
-        score = float(np.abs(qb[0] - q_start).sum()) if q_start is not None else -float(margin.min())
+            k = np.clip(np.round(((lo + hi) / 2.0 - (qmin + qmax) / 2.0) / 360.0), kmin, kmax)
+        shift = 360.0 * k
+        # the path's smallest joint-limit margin follows from each joint's extremes
+        path_margin = float(np.minimum(qmin + shift - lo, hi - qmax - shift).min())
+        score = float(np.abs(qb[0] + shift - q_start).sum()) if q_start is not None else -path_margin
         if best is None or score < best[0] - 1e-12:
-            best = (score, b, qb, margin)
+            best = (score, b, qb, shift)
     if best is None:
         i, b, why = max(failures, key=lambda f: (f[0], -f[1]))
         raise UnreachableError(
@@ -533,6 +570,21 @@ def solve_path(
             i,
             _fmt_pose(T[i:i + 1]),
         )
-    _, b, qb, margin = best
+    _, b, qb, shift = best
+    qb += shift
+    margin = np.minimum(qb - lo, hi - qb).min(axis=1)
     flags = singularity_flags(model, qb, wrist_deg, shoulder_mm, elbow_deg)
     return JointPath(q=qb, branch=b, label=BRANCHES[b], flags=flags, margin=margin)
+
+
+def branch_of(model: RobotModel, q: np.ndarray, tol_deg: float = 1e-6) -> np.ndarray:
+    """IK branch index (N,) of each joint configuration q (N,6) deg; -1 where none matches.
+
+    Where branches coincide (at a singularity) the lowest index is reported.
+    """
+    q = _as_joints(q)
+    Q, exists = ik(model, fk(model, q), limits=False)
+    diff = np.abs(np.remainder(Q - q[:, None, :] + 180.0, 360.0) - 180.0).max(axis=2)
+    diff = np.where(exists, diff, np.inf)
+    best = np.argmin(diff, axis=1)
+    return np.where(diff[np.arange(len(q)), best] <= tol_deg, best, -1)

@@ -22,13 +22,16 @@ ROBOTS_DIR = Path(__file__).parent / "robots"
 _SCHEMA: dict[str, dict[str, tuple[bool, int | None]]] = {
     "": {"name": (True, None), "program_prefix": (False, None)},
     "dh": {"d": (True, 6), "a": (True, 6), "alpha": (True, 6), "theta_offset": (False, 6)},
-    "joints": {"sign": (False, 6), "lower": (True, 6), "upper": (True, 6), "stiffness": (False, 6)},
+    "joints": {"sign": (False, 6), "lower": (True, 6), "upper": (True, 6), "stiffness": (False, 6),
+               "max_speed": (False, 6)},
     "tool": {"xyz": (False, 3), "rzyx": (False, 3)},
     "base": {"xyz": (False, 3), "rzyx": (False, 3)},
 }
 
 #: Order-of-magnitude placeholder joint stiffness for a heavy-payload arm, N*m/rad.
 DEFAULT_STIFFNESS = (2.0e6, 2.0e6, 1.5e6, 0.5e6, 0.5e6, 0.3e6)
+#: Placeholder joint speed limits of a 300 kg class arm, deg/s (used when a model gives none).
+DEFAULT_MAX_SPEED = (85.0, 80.0, 80.0, 110.0, 110.0, 170.0)
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,7 @@ class RobotModel:
     joint_limits: np.ndarray
     joint_sign: np.ndarray = field(default_factory=lambda: np.ones(6))
     joint_stiffness: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_STIFFNESS))
+    joint_max_speed: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_MAX_SPEED))
     tool: np.ndarray = field(default_factory=lambda: np.eye(4))
     base: np.ndarray = field(default_factory=lambda: np.eye(4))
     program_prefix: str = "ROBOT-01"
@@ -184,6 +188,9 @@ def robot_from_mapping(data: dict, where: str = "<memory>") -> RobotModel:
     stiffness = joints.get("stiffness", np.array(DEFAULT_STIFFNESS))
     if np.any(stiffness <= 0):
         raise InputError(f"{where}: joints.stiffness must be positive (N*m/rad), got {stiffness.tolist()}")
+    max_speed = joints.get("max_speed", np.array(DEFAULT_MAX_SPEED))
+    if np.any(max_speed <= 0):
+        raise InputError(f"{where}: joints.max_speed must be positive (deg/s), got {max_speed.tolist()}")
 
     def transform(section: str) -> np.ndarray:
         t = values[section]
@@ -196,6 +203,7 @@ def robot_from_mapping(data: dict, where: str = "<memory>") -> RobotModel:
         joint_limits=np.column_stack([joints["lower"], joints["upper"]]),
         joint_sign=sign,
         joint_stiffness=stiffness,
+        joint_max_speed=max_speed,
         tool=transform("tool"),
         base=transform("base"),
         source=where,

@@ -14,15 +14,22 @@ from robot.exceptions import InputError
 def rotation_zyx(angles_deg: np.ndarray) -> np.ndarray:
     """Rotation matrices (N,3,3) from (N,3) [Rz, Ry, Rx] in degrees, R = Rz*Ry*Rx."""
     a = np.radians(np.asarray(angles_deg, dtype=float).reshape(-1, 3))
-    cz, cy, cx = np.cos(a).T
-    sz, sy, sx = np.sin(a).T
-    R = np.empty((a.shape[0], 3, 3))
+    return _fill_rzyx(np.empty((a.shape[0], 3, 3)), a)
+
+
+def _fill_rzyx(R: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Write Rz*Ry*Rx of angles a (N,3) rad into R[:, :3, :3] (any trailing size >= 3)."""
+    c = np.cos(a.T)
+    s = np.sin(a.T)
+    cz, cy, cx = c
+    sz, sy, sx = s
+    szy, czy = sz * sy, cz * sy
     R[:, 0, 0] = cz * cy
-    R[:, 0, 1] = cz * sy * sx - sz * cx
-    R[:, 0, 2] = cz * sy * cx + sz * sx
+    R[:, 0, 1] = czy * sx - sz * cx
+    R[:, 0, 2] = czy * cx + sz * sx
     R[:, 1, 0] = sz * cy
-    R[:, 1, 1] = sz * sy * sx + cz * cx
-    R[:, 1, 2] = sz * sy * cx - cz * sx
+    R[:, 1, 1] = szy * sx + cz * cx
+    R[:, 1, 2] = szy * cx - cz * sx
     R[:, 2, 0] = -sy
     R[:, 2, 1] = cy * sx
     R[:, 2, 2] = cy * cx
@@ -32,9 +39,10 @@ def rotation_zyx(angles_deg: np.ndarray) -> np.ndarray:
 def pose_matrix(xyzrzyx: np.ndarray) -> np.ndarray:
     """4x4 transforms (N,4,4) from (N,6) NACHI vectors (mm, degrees)."""
     v = np.asarray(xyzrzyx, dtype=float).reshape(-1, 6)
-    T = np.zeros((v.shape[0], 4, 4))
-    T[:, :3, :3] = rotation_zyx(v[:, 3:])
+    T = np.empty((v.shape[0], 4, 4))
+    _fill_rzyx(T, np.radians(v[:, 3:]))
     T[:, :3, 3] = v[:, :3]
+    T[:, 3, :3] = 0.0
     T[:, 3, 3] = 1.0
     return T
 
@@ -85,4 +93,33 @@ def check_rigid(T: np.ndarray, what: str = "pose", tol: float = 1e-6) -> np.ndar
     bad = np.flatnonzero((err > tol) | (det < 0) | (np.abs(T[:, 3] - [0, 0, 0, 1]).max(axis=1) > tol))
     if bad.size:
         raise InputError(f"{what} {int(bad[0])}: not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
+    return T
+
+
+def tool_frames(points: np.ndarray, axis: np.ndarray, x_ref=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """TCP poses (N,4,4) at points (N,3) mm whose tool z points along -axis (N,3).
+
+    ``axis`` points from the work towards the tool (a Toolpath's axis), so the tool's z, which
+    points out of the flange into the work, is its opposite. The tool x is x_ref projected
+    off the tool z (or the base y where x_ref is parallel to it), so the spin about the tool
+    axis stays fixed along a path.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    z = -np.asarray(axis, dtype=float).reshape(-1, 3)
+    z = z / np.linalg.norm(z, axis=1, keepdims=True)
+    ref = np.broadcast_to(np.asarray(x_ref, dtype=float), z.shape)
+    x = ref - np.sum(ref * z, axis=1, keepdims=True) * z
+    bad = np.linalg.norm(x, axis=1) < 1e-9
+    if bad.any():
+        alt = np.array([0.0, 1.0, 0.0]) - z[bad, 1:2] * z[bad]
+        x[bad] = alt
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    T = np.zeros((len(p), 4, 4))
+    T[:, :3, 0] = x
+    T[:, 0, 1] = z[:, 1] * x[:, 2] - z[:, 2] * x[:, 1]  # y = z x x
+    T[:, 1, 1] = z[:, 2] * x[:, 0] - z[:, 0] * x[:, 2]
+    T[:, 2, 1] = z[:, 0] * x[:, 1] - z[:, 1] * x[:, 0]
+    T[:, :3, 2] = z
+    T[:, :3, 3] = p
+    T[:, 3, 3] = 1.0
     return T

@@ -321,7 +321,8 @@ def zigzag_toolpath(
     layer_ids = np.concatenate([p[2] for p in pieces])
     speed = np.where(kind_arr == TRAVEL, travel_speed, deposit_speed).astype(float)
     axis = np.broadcast_to(layers[0].normal, points.shape).copy()
-    meta = {"track_width_mm": track_width, "overlap": overlap, "spacing_mm": spacing,
+    layer_height = 2.0 * (layers[0].top - layers[0].z) if layers else 0.0
+    meta = {"track_width_mm": track_width, "layer_height_mm": round(layer_height, 9), "overlap": overlap, "spacing_mm": spacing,
             "angles_deg": [float(a) for a in angles_deg], "perimeters": int(perimeters)}
     return Toolpath(points, axis, kind_arr, layer_ids, speed, frame="part", meta=meta)
 

@@ -1,0 +1,98 @@
+"""`robohm post`, `robohm verify` and `robohm screw`: file handling around postproc/."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.outputs import atomic_dir
+from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, screw_machining_gcode
+from postproc.nachi import NachiSettings, write_program
+from postproc.screw import Melt, Screw
+from postproc.verify import Report, verify
+from robot.exceptions import InputError
+from robot.model import RobotModel
+from robot.poses import pose_matrix
+from slicing.toolpath import DEPOSIT, Toolpath
+
+
+def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settings: NachiSettings,
+                  at: list[float] | None = None, extruder: ExtruderSettings | None = None,
+                  screw: Screw | None = None) -> tuple[list[Path], Report]:
+    """Place (if `at` is given), write and verify the NACHI program; extruder G-code for deposits."""
+    if path.frame == "part":
+        if at is None:
+            raise InputError("the toolpath is in the part frame: give --at X Y Z RZ RY RX (mm, deg) to place it "
+                             "in the robot's frame")
+        path = path.transformed(pose_matrix(np.asarray(at, dtype=float))[0], frame="base")
+    elif at is not None:
+        raise InputError("the toolpath is already in the robot's frame: drop --at")
+    out_dir = Path(out_dir)
+    with atomic_dir(out_dir) as tmp:
+        files = write_program(model, path, tmp, settings.number, settings)
+        report = verify(files, model, planned=path)
+        names = [f.name for f in files]
+        if (path.kind == DEPOSIT).any():
+            w = float(path.meta.get("track_width_mm", 0.0))
+            h = float(path.meta.get("layer_height_mm", 0.0))
+            if not (w > 0 and h > 0):
+                raise InputError("the toolpath does not say its track width and layer height (meta "
+                                 "track_width_mm / layer_height_mm): cannot size the extruder's flow")
+            (tmp / "extruder.gcode").write_text(extruder_gcode(path, w, h, screw or Screw(), extruder or ExtruderSettings(),
+                                                               job=settings.job), encoding="ascii")
+            names.append("extruder.gcode")
+        (tmp / "verification.txt").write_text(report.summary() + "\n", encoding="utf-8")
+        names.append("verification.txt")
+    return [out_dir / n for n in names], report
+
+
+def verify_files(model: RobotModel, files: list[str], planned: str | None = None) -> Report:
+    """Verify program files (optionally against a planned toolpath file)."""
+    from slicing.toolpath import load_toolpath
+
+    for f in files:
+        if not Path(f).is_file():
+            raise InputError(f"{f}: no such file")
+    plan = load_toolpath(planned) if planned else None
+    return verify([Path(f) for f in files], model, planned=plan)
+
+
+def screw_outputs(out_dir: str | Path, screw: Screw, machining: MachiningSettings, extruder: ExtruderSettings) -> list[Path]:
+    """Machining G-code of the screw, an example extruder program, the flow table and curve."""
+    from slicing.parametric import block_toolpath
+
+    out_dir = Path(out_dir)
+    with atomic_dir(out_dir) as tmp:
+        (tmp / "screw_machining.gcode").write_text(screw_machining_gcode(screw, machining), encoding="ascii")
+        # Paper II's test path: 100 x 100 x 30 mm, 10 mm layers, 20 mm track, 0.3 overlap, at 20 mm/s
+        path = block_toolpath((100, 100, 30), 10.0, 20.0, 0.3, deposit_speed=20.0)
+        (tmp / "example_extruder.gcode").write_text(
+            extruder_gcode(path, 20.0, 10.0, screw, extruder, job="example: 100x100x30 mm block, 20 mm track"),
+            encoding="ascii")
+        rpm = np.arange(10.0, 301.0, 10.0)
+        pressures = (0.0, 5e6, 10e6, 20e6)
+        table = {f"{p / 1e6:g} MPa": np.round(screw.flow(rpm, p), 3).tolist() for p in pressures}
+        (tmp / "screw.json").write_text(json.dumps({"screw": asdict(screw), "melt": asdict(Melt()),
+                                                    "rpm": rpm.tolist(), "flow_mm3_s": table}, indent=1, sort_keys=True),
+                                        encoding="utf-8")
+        _flow_plot(tmp / "screw_flow.png", screw, rpm, pressures)
+        names = sorted(p.name for p in tmp.iterdir())
+    return [out_dir / n for n in names]
+
+
+def _flow_plot(out: Path, screw: Screw, rpm: np.ndarray, pressures) -> None:
+    from pipeline.previews import plt, save_figure
+
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=100)
+    for p in pressures:
+        ax.plot(rpm, screw.flow(rpm, p) / 1000.0, label=f"head pressure {p / 1e6:g} MPa")
+    ax.set_xlabel("screw speed [rpm]")
+    ax.set_ylabel("melt output [cm³/s]")
+    ax.set_title(f"metering-section output, D {screw.diameter:.1f} mm, LDPE (Carreau)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, out)

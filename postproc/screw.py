@@ -1,0 +1,142 @@
+"""The progressive pellet-extruder screw of Paper V §2 and its metering-section throughput.
+
+Geometry (Paper V §2): L/D 10:1; feed, transition and metering sections about 2:3:1 in
+length; pitches 1.5, 1.0 and 0.6 in; feed channel depth 0.2 D (0.4 in for D = 2 in),
+metering depth 0.2 in; the root rises linearly through the transition section.
+
+Throughput: the classic metering-section model of single-screw extrusion, drag flow minus
+pressure flow in the unrolled helical channel,
+
+    Q = 1/2 W H V_b cos(phi) - W H^3 dP / (12 mu L_channel),
+
+with channel width W = (p - e) cos(phi), helix angle tan(phi) = p / (pi D), barrel speed
+V_b = pi D N and the melt viscosity from the Carreau model (Paper V eq 7),
+mu = mu_inf + (mu0 - mu_inf) (1 + (lambda gamma)^2)^((n - 1)/2), at the channel shear rate
+gamma = V_b / H. Defaults are LDPE at about 220 C (Paper V Table 4.1). Units: mm, s, Pa.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from robot.exceptions import InputError, PlanningError
+
+INCH = 25.4
+
+
+@dataclass(frozen=True)
+class Melt:
+    """Carreau melt (Paper V eq 7, Table 4.1 LDPE defaults): Pa*s, s, kg/m^3."""
+
+    mu0: float = 1437.4
+    mu_inf: float = 0.0
+    n: float = 0.39
+    lam: float = 0.015
+    density: float = 743.0
+
+    def viscosity(self, shear_rate) -> np.ndarray:
+        """Viscosity (Pa*s) at shear rate (1/s), Paper V eq 7."""
+        g = np.asarray(shear_rate, dtype=float)
+        return self.mu_inf + (self.mu0 - self.mu_inf) * (1.0 + (self.lam * g) ** 2) ** ((self.n - 1.0) / 2.0)
+
+
+@dataclass(frozen=True)
+class Screw:
+    """Progressive screw: lengths in mm; sections (feed, transition, metering)."""
+
+    diameter: float = 2.0 * INCH
+    ld_ratio: float = 10.0
+    section_ratio: tuple[float, float, float] = (2.0, 3.0, 1.0)
+    pitch: tuple[float, float, float] = (1.5 * INCH, 1.0 * INCH, 0.6 * INCH)
+    feed_depth: float = 0.2 * 2.0 * INCH  # 0.2 D
+    metering_depth: float = 0.2 * INCH
+    flight_width: float = 0.1 * 2.0 * INCH  # e, about 0.1 D
+
+    def __post_init__(self) -> None:
+        checks = {"diameter": self.diameter, "ld_ratio": self.ld_ratio, "feed_depth": self.feed_depth,
+                  "metering_depth": self.metering_depth, "flight_width": self.flight_width}
+        for name, v in checks.items():
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"screw {name} must be a positive number, got {v!r}")
+        if len(self.pitch) != 3 or min(self.pitch) <= self.flight_width:
+            raise InputError("screw pitch: three section pitches, each wider than the flight")
+        if not self.metering_depth <= self.feed_depth < self.diameter / 2:
+            raise InputError("screw depths: metering <= feed < radius")
+
+    @property
+    def length(self) -> float:
+        """Flighted length L = (L/D) * D, mm."""
+        return self.ld_ratio * self.diameter
+
+    @property
+    def section_lengths(self) -> np.ndarray:
+        r = np.asarray(self.section_ratio, dtype=float)
+        return self.length * r / r.sum()
+
+    @property
+    def section_starts(self) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(self.section_lengths)])
+
+    def pitch_at(self, x) -> np.ndarray:
+        """Pitch (mm) at axial position x (mm from the feed end)."""
+        x = np.asarray(x, dtype=float)
+        k = np.clip(np.searchsorted(self.section_starts, x, side="right") - 1, 0, 2)
+        return np.asarray(self.pitch)[k]
+
+    def depth_at(self, x) -> np.ndarray:
+        """Channel depth (mm) at x: feed depth, linear through the transition, metering depth."""
+        x = np.asarray(x, dtype=float)
+        s = self.section_starts
+        t = np.clip((x - s[1]) / (s[2] - s[1]), 0.0, 1.0)
+        return self.feed_depth + t * (self.metering_depth - self.feed_depth)
+
+    def turns_at(self, x) -> np.ndarray:
+        """Flight turns from the feed end to x: the integral of dx / pitch(x)."""
+        x = np.asarray(x, dtype=float)
+        s = self.section_starts
+        p = np.asarray(self.pitch)
+        done = np.concatenate([[0.0], np.cumsum(np.diff(s) / p)])
+        k = np.clip(np.searchsorted(s, x, side="right") - 1, 0, 2)
+        return done[k] + (np.clip(x, 0, self.length) - s[k]) / p[k]
+
+    def helix_angle(self, section: int = 2) -> float:
+        """Flight helix angle (rad) at the barrel of a section: tan(phi) = p / (pi D)."""
+        return float(np.arctan(self.pitch[section] / (np.pi * self.diameter)))
+
+    # ---- metering-section throughput ------------------------------------------------------------
+    def flow(self, rpm, head_pressure: float = 10e6, melt: Melt = Melt()) -> np.ndarray:
+        """Volumetric output (mm^3/s) at screw speed rpm against head pressure (Pa)."""
+        N = np.asarray(rpm, dtype=float) / 60.0
+        phi = self.helix_angle(2)
+        H = self.metering_depth
+        W = (self.pitch[2] - self.flight_width) * np.cos(phi)
+        vb = np.pi * self.diameter * N
+        drag = 0.5 * W * H * vb * np.cos(phi)
+        mu = melt.viscosity(vb / H)  # Pa*s; with dP in Pa the ratio dP/mu is 1/s
+        channel = self.section_lengths[2] / np.sin(phi)
+        pressure = W * H**3 * head_pressure / (12.0 * mu * channel)
+        return drag - pressure
+
+    def displacement(self, rpm, head_pressure: float = 10e6, melt: Melt = Melt()) -> np.ndarray:
+        """Output per screw revolution (mm^3/rev) at rpm and head pressure."""
+        rpm = np.asarray(rpm, dtype=float)
+        return self.flow(rpm, head_pressure, melt) * 60.0 / rpm
+
+    def rpm_for_flow(self, flow_mm3_s: float, head_pressure: float = 10e6, melt: Melt = Melt(),
+                     max_rpm: float = 300.0) -> float:
+        """Screw speed (rpm) that delivers flow_mm3_s against head_pressure (Pa)."""
+        if not (np.isfinite(flow_mm3_s) and flow_mm3_s > 0):
+            raise InputError(f"extrusion flow must be positive (mm^3/s), got {flow_mm3_s!r}")
+        f = lambda r: float(self.flow(r, head_pressure, melt)) - flow_mm3_s
+        if f(max_rpm) < 0:
+            raise PlanningError(f"the screw cannot deliver {flow_mm3_s:.1f} mm^3/s against {head_pressure / 1e6:.1f} MPa "
+                                f"below {max_rpm:g} rpm (it gives {float(self.flow(max_rpm, head_pressure, melt)):.1f})")
+        lo = 1e-3
+        while f(lo) > 0 and lo > 1e-9:
+            lo /= 10.0
+        if f(lo) > 0:
+            return lo
+        return float(brentq(f, lo, max_rpm, xtol=1e-9, rtol=1e-12))

@@ -1,0 +1,142 @@
+"""NACHI writer and parser: round trips, chunking, the real controller files, signals."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from postproc.nachi import NachiPost, NachiSettings, program_name, write_program
+from postproc.nachi_parse import parse_program
+from postproc.verify import verify
+from robot.exceptions import InputError, VerificationError
+from robot.kinematics import fk, solve_path
+from robot.poses import pose_matrix, pose_vector
+from slicing.parametric import block_toolpath
+from slicing.toolpath import DEPOSIT
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "shared" / "reference" / "nachi-examples"
+
+
+def _line_poses(n=20):
+    v = np.zeros((n, 6))
+    v[:, 0] = np.linspace(-300, 300, n)
+    v[:, 1] = -1600
+    v[:, 2] = 900
+    v[:, 3] = np.linspace(-20, 20, n)
+    v[:, 5] = 180
+    return pose_matrix(v)
+
+
+def test_round_trip_every_instruction(nachi, tmp_path):
+    T = _line_poses()
+    q = solve_path(nachi, T).q  # the branch with the most joint-limit margin
+    post = NachiPost(nachi, NachiSettings(number=7, job="round trip"))
+    post.prog_start("rt")
+    post.set_tool(2)
+    post.move_j(T[0], q[0])
+    post.set_do(11, 1)
+    post.wait_di(3, 1)
+    post.wait_di(4, 0)
+    post.pause(0.5)
+    post.comment("linear part")
+    post.set_speed(25.0)
+    post.set_zone(2.0)
+    for k in range(1, 10):
+        post.move_l(T[k], q[k])
+    post.set_zone(-1)
+    post.move_c(T[10], q[10], T[12], q[12])
+    post.set_do(11, 0)
+    post.prog_finish()
+    files = post.save(tmp_path)
+    assert [f.name for f in files] == ["SC300F-01-A.007"]
+    raw = files[0].read_bytes()
+    assert raw.endswith(b"END\r\n") and b"\n" not in raw.replace(b"\r\n", b"") and raw.isascii()
+    prog = parse_program(files[0])
+    kinds = [i.kind for i in prog.instructions]
+    assert kinds.count("move") == 12 and "other" not in kinds
+    moves = prog.moves
+    assert moves[0].target_kind == "joints" and np.allclose(moves[0].values, q[0], atol=5e-4)
+    assert moves[0].tool == 2 and moves[0].speed_unit == "%"
+    lin = [m for m in moves if m.interp == "L"]
+    assert np.allclose([m.values for m in lin], np.round(pose_vector(T[1:10]), 3), atol=5e-4)
+    assert all(m.speed == 25.0 and m.speed_unit == "mm/s" and m.accuracy == 4 for m in lin)
+    assert [m.interp for m in moves[-2:]] == ["C1", "C2"] and moves[-1].exact and moves[-1].accuracy == 1
+    sig = [(i.kind, i.port, i.value) for i in prog.instructions if i.kind in ("set_output", "wait_input")]
+    assert sig == [("set_output", 11, 1), ("wait_input", 3, 1), ("wait_input", 4, 0), ("set_output", 11, 0)]
+    assert [i.seconds for i in prog.instructions if i.kind == "delay"] == [0.5]
+
+
+def test_real_controller_files_parse_completely():
+    for name, moves in (("MZ04-01-A.003", 16), ("MZ07-01-A.100", 2)):
+        path = EXAMPLES / name
+        prog = parse_program(path)
+        lines = path.read_bytes().decode("ascii").splitlines()
+        assert len(prog.instructions) == len(lines)  # nothing dropped
+        assert [i.line for i in prog.instructions] == list(range(1, len(lines) + 1))
+        movex = [i for i, text in zip(prog.instructions, lines) if text.strip().startswith("MOVEX")]
+        assert len(movex) == moves and all(i.kind == "move" for i in movex)
+        for i in prog.instructions:
+            if i.kind == "other":
+                assert i.text == lines[i.line - 1].strip()
+    first = parse_program(EXAMPLES / "MZ04-01-A.003").moves[0]
+    assert first.values == (309.732, 4.361, 494.75, -2.677, 0.987, -178.214)
+    assert first.accuracy == 8 and first.speed == 4000.0 and first.conf == "0000" and first.frame == "M1X"
+    lc = parse_program(EXAMPLES / "MZ04-01-A.003").moves[1]
+    assert lc.extra == {"LC1": "793"}
+    var = parse_program(EXAMPLES / "MZ07-01-A.100").moves
+    assert [m.target_kind for m in var] == ["variable", "variable"] and var[0].frame == "M1W"
+
+
+def test_chunked_program_calls_chunks_in_order(nachi, tmp_path):
+    path = block_toolpath((20, 20, 1), 0.5, 2.0).transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
+    for style, call in (("plain", "CALLP 11"), ("bracket", "CALLP [011]")):
+        out = tmp_path / style
+        files = write_program(nachi, path, out, 10, NachiSettings(number=10, chunk_steps=25, callp_style=style))
+        names = [f.name for f in files]
+        assert names[0] == "SC300F-01-A.010" and len(names) > 3
+        main = parse_program(files[0])
+        calls = [i for i in main.instructions if i.kind == "call"]
+        assert [c.target for c in calls] == list(range(11, 10 + len(names)))
+        assert call in files[0].read_text()
+        for f in files[1:]:
+            prog = parse_program(f)
+            steps = [i for i in prog.instructions if i.kind not in ("comment", "blank", "end")]
+            assert len(steps) <= 26 and prog.instructions[-1].kind == "end"
+        report = verify(files, nachi, planned=path)
+        assert report.ok and report.moves == len(path)
+
+
+def test_write_program_signals_follow_segments(nachi, tmp_path):
+    path = block_toolpath((10, 10, 1), 0.25, 2.0).transformed(pose_matrix([200, -1500, 700, 30, 0, 0])[0], frame="base")
+    files = write_program(nachi, path, tmp_path, 3)
+    prog = parse_program(files[0])
+    on = [i for i in prog.instructions if i.kind == "set_output" and i.value == 1]
+    deposits = [s for s in path.segments() if s[0] == DEPOSIT]
+    assert len(on) == len(deposits) and all(i.port == 11 for i in on)
+    # the TCP of every move (FK of the joint target, the pose of the others) is the planned point
+    moves = prog.moves
+    first = fk(nachi, np.array(moves[0].values))[0, :3, 3]
+    rest = np.array([m.values[:3] for m in moves[1:]])
+    assert np.allclose(np.vstack([first, rest]), path.points, atol=0.05)
+
+
+def test_part_frame_path_is_refused(nachi, tmp_path):
+    with pytest.raises(InputError, match="world frame"):
+        write_program(nachi, block_toolpath(), tmp_path, 1)
+
+
+def test_failing_program_is_never_written(nachi, tmp_path):
+    path = block_toolpath().transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
+    post = NachiPost(nachi)
+    post.prog_start("bad")
+    post.move_j(None, [0, 170, 0, 0, 0, 0])  # J2 beyond its 150 deg limit
+    with pytest.raises(VerificationError, match="J2"):
+        post.save(tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_program_name_and_number_limits():
+    assert program_name("SC300F-01", 5) == "SC300F-01-A.005"
+    assert program_name("SC300F-01", 1234) == "SC300F-01-A.1234"
+    with pytest.raises(InputError, match="0..9999"):
+        NachiSettings(number=10000)

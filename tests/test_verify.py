@@ -1,0 +1,130 @@
+"""Verification catches injected faults at the right step."""
+
+import numpy as np
+import pytest
+
+from postproc.nachi import NachiPost, write_program
+from postproc.nachi_parse import parse_program
+from postproc.verify import verify
+from robot.kinematics import fk, solve_path
+from robot.poses import pose_matrix
+from slicing.parametric import block_toolpath
+
+
+@pytest.fixture
+def good(nachi, tmp_path):
+    path = block_toolpath().transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
+    files = write_program(nachi, path, tmp_path, 1)
+    return files[0], path
+
+
+def _edit(file, step, fn):
+    lines = file.read_bytes().decode("ascii").split("\r\n")
+    prog = parse_program(file)
+    ins = next(i for i in prog.instructions if i.step == step)
+    lines[ins.line - 1] = fn(lines[ins.line - 1])
+    file.write_bytes("\r\n".join(lines).encode("ascii"))
+    return ins.line
+
+
+def _move_steps(file):
+    return [i.step for i in parse_program(file).moves]
+
+
+def test_good_program_passes(nachi, good):
+    report = verify([good[0]], nachi, planned=good[1])
+    assert report.ok, report.summary()
+    assert report.moves == len(good[1]) and report.path_error_mm < 0.05
+
+
+def _set_xyz(line, x):
+    """A MOVEX line with its target's x replaced."""
+    head, rest = line.split(",L,(")
+    nums, tail = rest.split(")", 1)
+    return head + ",L,(" + ",".join([f"{x:.3f}"] + nums.split(",")[1:]) + ")" + tail
+
+
+def test_unreachable_pose_named_by_step(nachi, good):
+    file, _ = good
+    step = _move_steps(file)[40]
+    _edit(file, step, lambda s: _set_xyz(s, 9000.0))
+    report = verify([file], nachi)
+    assert not report.ok
+    assert report.problems[0].step == step and "out of reach" in report.problems[0].reason
+
+
+def test_joint_beyond_limit_named_by_step(nachi, good):
+    file, _ = good
+    step = _move_steps(file)[0]  # the joint move
+    _edit(file, step, lambda s: s.split("(")[0] + "(-90.000,150.200,-30.000,0.000,-40.000,-90.000),R=10.0,H=1,MS")
+    report = verify([file], nachi)
+    assert not report.ok
+    p = next(p for p in report.problems if "J2" in p.reason)
+    assert p.step == step and "150" in p.reason
+
+
+def test_wrist_flip_mid_segment_named_by_step(nachi, tmp_path):
+    # J5 passes through 0 while the TCP moves linearly: the posture of the first point cannot
+    # follow without J4/J6 turning half a turn
+    q = np.array([[-90, 80, -30, 20, d, 10] for d in np.linspace(-12, 12, 25)])
+    T = fk(nachi, q)
+    post = NachiPost(nachi)
+    post.prog_start("flip")
+    post.move_j(T[0], q[0])
+    post.set_speed(20)
+    for k in range(1, len(q)):
+        post.move_l(T[k], q[k])
+    text = "\r\n".join(post._header + post._body + ["END"]) + "\r\n"
+    prog = parse_program(text, name="SC300F-01-A.001")
+    report = verify([prog], nachi)
+    assert not report.ok
+    p = report.problems[0]
+    assert "flip" in p.reason
+    crossing = int(np.argmin(np.abs(q[:, 4])))  # the move where J5 crosses zero
+    assert abs(p.step - prog.moves[crossing].step) <= 1
+
+
+def test_joint_speed_limit(nachi):
+    T0 = pose_matrix([0, -1600, 900, 0, 0, 180])[0]
+    T1 = pose_matrix([1, -1600, 900, 30, 0, 180])[0]  # 1 mm and 30 deg about the tool axis
+    post = NachiPost(nachi)
+    post.prog_start("fast")
+    q = solve_path(nachi, np.stack([T0, T1]), max_step_deg=None).q
+    post.move_j(T0, q[0])
+    post.set_speed(1000)
+    post.move_l(T1, q[1])
+    prog = parse_program("\r\n".join(post._header + post._body + ["END"]), name="SC300F-01-A.001")
+    report = verify([prog], nachi)
+    assert not report.ok
+    p = next(p for p in report.problems if "deg/s" in p.reason)
+    assert p.step == prog.moves[1].step and "J6" in p.reason
+
+
+def test_linear_move_through_the_base_is_caught(nachi):
+    """Both ends reachable, the straight line between them sweeps past the J1 axis."""
+    a = pose_matrix([900, -300, 1200, 0, 0, 180])[0]
+    b = pose_matrix([-900, 300, 1200, 0, 0, 180])[0]
+    qa, qb = solve_path(nachi, a).q[0], solve_path(nachi, b).q[0]  # each end alone is reachable
+    post = NachiPost(nachi)
+    post.prog_start("through")
+    post.move_j(a, qa)
+    post.set_speed(50)
+    post.move_l(b, qb)
+    prog = parse_program("\r\n".join(post._header + post._body + ["END"]), name="SC300F-01-A.001")
+    report = verify([prog], nachi)
+    assert not report.ok
+    assert report.problems[0].step == prog.moves[1].step
+    assert any(w in report.problems[0].reason for w in ("flip", "reach", "limits", "deg/s"))
+
+
+def test_planned_path_mismatch(nachi, good):
+    file, path = good
+    moved = path.transformed(pose_matrix([0.5, 0, 0, 0, 0, 0])[0])
+    report = verify([file], nachi, planned=moved)
+    assert not report.ok and "planned path" in report.problems[0].reason
+
+
+def test_missing_chunk_is_reported(nachi, tmp_path):
+    main = parse_program("' main\r\nCALLP 5\r\nEND\r\n", name="SC300F-01-A.004")
+    report = verify([main], nachi)
+    assert not report.ok and "calls program 5" in report.problems[0].reason
