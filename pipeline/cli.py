@@ -101,6 +101,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tool", type=int, default=1, help="tool number H= (default 1)")
     p.add_argument("--job", default="", help="job name for the header comments")
 
+    p = sub.add_parser("run", help="run job folders: model -> layers -> paths -> place -> programs + report")
+    p.add_argument("jobs", nargs="+", metavar="JOB_DIR", help="job folders (each with a job.toml)")
+    p.add_argument("--jobs", dest="workers", type=int, default=1, metavar="N", help="run N jobs in parallel processes")
+    p.add_argument("--executor", choices=["local", "dask"], default="local", help="where jobs run (dask needs dask.distributed)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+    p.add_argument("--quiet", action="store_true", help="no progress bars, only the result lines")
+    p.add_argument("--verbose", action="store_true", help="also list the stages reused and recomputed")
+
+    p = sub.add_parser("job-reference", help="print the job.toml reference (markdown)")
+
     p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them (exit 1 when they fail)")
     p.add_argument("programs", nargs="+", metavar="PROGRAM", help="program files (a main program and its chunks)")
     _robot_arg(p)
@@ -208,6 +219,28 @@ def _cmd_post(args: argparse.Namespace, console: Console) -> int:
     console.print(report.summary())
     for f in files:
         console.print(f"  wrote {f}")
+    return 0
+
+
+@command("run")
+def _cmd_run(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.batch import run_jobs
+
+    results = run_jobs(args.jobs, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
+                       use_cache=not args.no_cache, console=None if args.quiet else console)
+    for r in results:
+        stream = sys.stdout if r.code == 0 else sys.stderr
+        stream.write(("" if r.code == 0 else f"robohm run: ") + r.message + "\n")
+        if args.verbose and r.code == 0 and not r.up_to_date:
+            stream.write(f"  reused: {', '.join(r.reused) or 'nothing'}; computed: {', '.join(r.computed) or 'nothing'}\n")
+    return max(r.code for r in results)
+
+
+@command("job-reference")
+def _cmd_job_reference(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.job import reference_markdown
+
+    sys.stdout.write(reference_markdown() + "\n")
     return 0
 
 

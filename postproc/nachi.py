@@ -215,25 +215,9 @@ class NachiPost(Post):
 
     def save(self, folder: str | Path, planned=None) -> list[Path]:
         """Verify, then write the program files into folder; VerificationError if verification fails."""
-        from postproc.nachi_parse import scan_moves
-        from postproc.verify import verify
-
         texts = self.texts()
-        # parse the texts back (the files as they will be written) and re-simulate them
-        report = verify([scan_moves(t, n) for n, t in texts.items()], self.model, planned=planned,
-                        settings=self.verify_settings)
-        if not report.ok:
-            raise VerificationError(f"program {self.name} failed verification, nothing written: {report.problems[0]}"
-                                    + (f" (and {len(report.problems) - 1} more)" if len(report.problems) > 1 else ""))
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        paths = []
-        for n, t in texts.items():
-            p = folder / n
-            p.write_bytes(t.encode("ascii"))
-            paths.append(p)
-        self.report = report
-        return paths
+        self.report = verified(texts, self.model, self.name, planned, self.verify_settings)
+        return write_texts(texts, folder)
 
 
 @dataclass(frozen=True)
@@ -248,40 +232,46 @@ class MotionSettings:
     q_start: tuple[float, ...] | None = None  # joints (deg) the robot starts from: picks the IK branch
 
 
-def write_program(
+def program_texts(
     model: RobotModel,
     path,
-    folder: str | Path,
-    number: int = 1,
     settings: NachiSettings | None = None,
     motion: MotionSettings | None = None,
     signals: CellSignals | None = None,
     verify_settings=None,
-) -> list[Path]:
-    """Write a Toolpath (frame "base": world coordinates) as NACHI program files into folder.
+    tool_output: int | None = None,
+):
+    """The verified NACHI program files of a Toolpath (frame "base": world coordinates).
 
-    The first point is reached by a joint move, every other point by a linear move in one
-    IK branch (robot.kinematics.solve_path). Each work segment is bracketed by its tool
-    signal (deposit -> extruder_enable, ink -> ink_enable, machine -> spindle_enable) with
-    prime/retract dwells, and ends in an exact stop. The program is verified against the
-    planned path before it is written.
+    Returns ({file name: text}, verification Report, JointPath). The first point is reached
+    by a joint move, every other point by a linear move in one IK branch
+    (robot.kinematics.solve_path). Each work segment is bracketed by its tool signal
+    (`tool_output`, or by kind: deposit -> extruder_enable, ink -> ink_enable, machine ->
+    spindle_enable) with prime/retract dwells, and ends in an exact stop. Raises
+    VerificationError when the parsed-back program fails re-simulation against the path.
     """
+    from postproc.verify import VerifySettings
+    from robot.jointpath import JointPath
     from robot.kinematics import solve_path
-    from robot.poses import tool_frames
+    from robot.poses import interpolate_poses, tool_frames
     from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL
 
-    settings = settings or NachiSettings(number=number)
-    if settings.number != number:
-        from dataclasses import replace
-
-        settings = replace(settings, number=number)
+    settings = settings or NachiSettings()
     motion = motion or MotionSettings()
     signals = signals or CellSignals()
     if getattr(path, "frame", None) != "base":
-        raise InputError("write_program: the toolpath must be in the robot's world frame (frame 'base'); "
+        raise InputError("the toolpath must be in the robot's world frame (frame 'base'); "
                          "place the part first (a Placement's T_base_part)")
     poses = tool_frames(path.points, path.axis, motion.x_ref)
-    jp = solve_path(model, poses, q_start=None if motion.q_start is None else np.asarray(motion.q_start))
+    # solve the branch on the lines the robot will really follow (long moves sampled like the
+    # verifier samples them), then keep the joints at the path's own points
+    vs = verify_settings or VerifySettings()
+    owner, dense = interpolate_poses(poses, vs.sample_mm, vs.sample_deg)
+    q_start = None if motion.q_start is None else np.asarray(motion.q_start)
+    jp = solve_path(model, dense, q_start=q_start, max_step_deg=vs.max_step_deg)
+    if len(dense) != len(poses):
+        keep = np.concatenate([owner[1:] != owner[:-1], [True]])
+        jp = JointPath(q=jp.q[keep], branch=jp.branch, label=jp.label, flags=jp.flags[keep], margin=jp.margin[keep])
     post = NachiPost(model, settings, verify_settings)
     post.prog_start(settings.job or "toolpath")
     post.comment(f"{len(path)} points, IK branch {jp.label}, tool H={settings.tool}")
@@ -298,7 +288,7 @@ def write_program(
             zone[-1] = -1.0  # arrive exactly where the next segment starts
             post.moves_l(poses[a:b], path.speed[a:b], zone, branch=jp.label)
             continue
-        port = output[kind]
+        port = output[kind] if tool_output is None else tool_output
         if kind == DEPOSIT and signals.extruder_ready is not None:
             post.wait_di(signals.extruder_ready, 1)
         post.comment(f"work segment, points {a}..{b - 1}")
@@ -312,4 +302,50 @@ def write_program(
         if motion.retract_s > 0:
             post.pause(motion.retract_s)
     post.prog_finish()
-    return post.save(folder, planned=path)
+    texts = post.texts()
+    return texts, verified(texts, model, post.name, path, verify_settings), jp
+
+
+def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, verify_settings=None):
+    """Parse program texts back (as they will be written) and re-simulate them; the Report,
+    or VerificationError naming the first failing step."""
+    from postproc.nachi_parse import scan_moves
+    from postproc.verify import verify
+
+    report = verify([scan_moves(t, n) for n, t in texts.items()], model, planned=planned, settings=verify_settings)
+    if not report.ok:
+        more = f" (and {len(report.problems) - 1} more)" if len(report.problems) > 1 else ""
+        raise VerificationError(f"program {name} failed verification, nothing written: {report.problems[0]}{more}")
+    return report
+
+
+def write_program(
+    model: RobotModel,
+    path,
+    folder: str | Path,
+    number: int = 1,
+    settings: NachiSettings | None = None,
+    motion: MotionSettings | None = None,
+    signals: CellSignals | None = None,
+    verify_settings=None,
+) -> list[Path]:
+    """Write a Toolpath (frame "base") as verified NACHI program files into folder (see program_texts)."""
+    settings = settings or NachiSettings(number=number)
+    if settings.number != number:
+        from dataclasses import replace
+
+        settings = replace(settings, number=number)
+    texts, _, _ = program_texts(model, path, settings, motion, signals, verify_settings)
+    return write_texts(texts, folder)
+
+
+def write_texts(texts: dict[str, str], folder: str | Path) -> list[Path]:
+    """Write program texts (ASCII, as given: CRLF) into folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for n, t in texts.items():
+        p = folder / n
+        p.write_bytes(t.encode("ascii"))
+        paths.append(p)
+    return paths

@@ -17,13 +17,12 @@ from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from postproc.nachi_parse import FRAMES, INTERPS, MAX_PROGRAM_BYTES, MoveTable, Program, scan_moves
 from robot.exceptions import InputError
 from robot.kinematics import BRANCHES, branch_of, fk, ik
 from robot.model import RobotModel
-from robot.poses import pose_matrix, pose_vector
+from robot.poses import interpolate_poses, pose_matrix, pose_vector
 
 
 @dataclass(frozen=True)
@@ -257,7 +256,7 @@ def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndar
     seq = T if T_prev is None else np.concatenate([T_prev[None], T])
     # linear[k]: the move into seq[k] is interpolated in Cartesian space
     linear = np.concatenate([[False], (interp if T_prev is not None else interp[1:]) != "P"])
-    owner, poses = _samples(seq, s.sample_mm, s.sample_deg, linear)
+    owner, poses = interpolate_poses(seq, s.sample_mm, s.sample_deg, linear)
     linear_pose = linear[owner]
     if T_prev is not None:
         owner = owner - 1  # -1: the start pose
@@ -311,43 +310,3 @@ def _target_mask(owner: np.ndarray) -> np.ndarray:
 
 def _is_target(owner: np.ndarray, k: int) -> bool:
     return k == len(owner) - 1 or owner[k + 1] != owner[k]
-
-
-def _samples(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray):
-    """Poses along a sequence: for linear moves, interior samples (position lerp, slerp).
-
-    Returns owner (K,) (the target index each pose leads up to; the target itself comes last
-    in its group) and poses (K,4,4).
-    """
-    m = len(T)
-    if m < 2:
-        return np.zeros(m, dtype=np.int64), T
-    d = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
-    # rotation angle between neighbours from the trace of Ra^T Rb (no Rotation objects per move)
-    tr = np.einsum("nij,nij->n", T[:-1, :3, :3], T[1:, :3, :3])
-    ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
-    count = np.where(linear[1:], np.ceil(np.maximum(d / sample_mm, ang / sample_deg)).astype(np.int64) - 1, 0)
-    count = np.maximum(count, 0)
-    if not count.any():
-        return np.arange(m), T
-    per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target
-    owner = np.repeat(np.arange(m), per)
-    total = int(per.sum())
-    poses = np.empty((total, 4, 4))
-    tgt = np.cumsum(per) - 1
-    poses[tgt] = T
-    if count.sum():
-        mv = np.repeat(np.arange(m - 1), count)
-        k = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count) + 1
-        t = k / (count[mv] + 1.0)
-        pos = T[mv, :3, 3] + t[:, None] * (T[mv + 1, :3, 3] - T[mv, :3, 3])
-        need = np.flatnonzero(count)  # slerp only the moves that get samples
-        Ra = Rotation.from_matrix(T[need, :3, :3])
-        rel = (Ra.inv() * Rotation.from_matrix(T[need + 1, :3, :3])).as_rotvec()
-        which = np.searchsorted(need, mv)
-        rot = Ra[which] * Rotation.from_rotvec(rel[which] * t[:, None])
-        idx = np.flatnonzero(~np.isin(np.arange(total), tgt))
-        poses[idx, :3, :3] = rot.as_matrix()
-        poses[idx, :3, 3] = pos
-        poses[idx, 3] = [0, 0, 0, 1]
-    return owner, poses

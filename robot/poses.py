@@ -123,3 +123,49 @@ def tool_frames(points: np.ndarray, axis: np.ndarray, x_ref=(1.0, 0.0, 0.0)) -> 
     T[:, :3, 3] = p
     T[:, 3, 3] = 1.0
     return T
+
+
+def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None):
+    """Poses along a sequence of targets T (N,4,4): for each linear move (linear[k]: the move
+    into T[k]; default all) interior samples at most sample_mm / sample_deg apart (position
+    lerp, orientation slerp).
+
+    Returns owner (K,) (the target index each pose leads up to; the target itself comes last
+    in its group) and poses (K,4,4).
+    """
+    from scipy.spatial.transform import Rotation
+
+    if linear is None:
+        linear = np.ones(len(T), dtype=bool)
+    m = len(T)
+    if m < 2:
+        return np.zeros(m, dtype=np.int64), T
+    d = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+    # rotation angle between neighbours from the trace of Ra^T Rb (no Rotation objects per move)
+    tr = np.einsum("nij,nij->n", T[:-1, :3, :3], T[1:, :3, :3])
+    ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
+    count = np.where(linear[1:], np.ceil(np.maximum(d / sample_mm, ang / sample_deg)).astype(np.int64) - 1, 0)
+    count = np.maximum(count, 0)
+    if not count.any():
+        return np.arange(m), T
+    per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target
+    owner = np.repeat(np.arange(m), per)
+    total = int(per.sum())
+    poses = np.empty((total, 4, 4))
+    tgt = np.cumsum(per) - 1
+    poses[tgt] = T
+    if count.sum():
+        mv = np.repeat(np.arange(m - 1), count)
+        k = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count) + 1
+        t = k / (count[mv] + 1.0)
+        pos = T[mv, :3, 3] + t[:, None] * (T[mv + 1, :3, 3] - T[mv, :3, 3])
+        need = np.flatnonzero(count)  # slerp only the moves that get samples
+        Ra = Rotation.from_matrix(T[need, :3, :3])
+        rel = (Ra.inv() * Rotation.from_matrix(T[need + 1, :3, :3])).as_rotvec()
+        which = np.searchsorted(need, mv)
+        rot = Ra[which] * Rotation.from_rotvec(rel[which] * t[:, None])
+        idx = np.flatnonzero(~np.isin(np.arange(total), tgt))
+        poses[idx, :3, :3] = rot.as_matrix()
+        poses[idx, :3, 3] = pos
+        poses[idx, 3] = [0, 0, 0, 1]
+    return owner, poses

@@ -1,0 +1,169 @@
+"""Content-hash cache of stage results in JOB_DIR/.robohm-cache/.
+
+A stage's key hashes its settings, its input files' bytes, the key of the stage before it
+and the code version (every .py file of robohm), so changing one setting reruns only the
+stages after it. Results are stored as plain arrays (npz without pickles) and JSON: loading a
+cache never runs code from the job folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+import trimesh
+
+from robot.exceptions import InputError
+from slicing.layers import Layer
+from slicing.toolpath import Toolpath
+
+PACKAGES = ("robot", "slicing", "vision", "postproc", "pipeline")
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """Hash of robohm's own source files (so a code change invalidates cached results)."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for pkg in PACKAGES:
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+        for f in sorted((root / pkg).rglob("*.toml")):
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def stage_key(stage: str, upstream: str | None, settings: Any, files: list[Path] = ()) -> str:
+    """The key of a stage: its name, the upstream key, settings (JSON) and input file digests."""
+    doc = {"stage": stage, "code": code_version(), "upstream": upstream,
+           "settings": settings, "files": [file_digest(f) for f in files]}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+class Cache:
+    """Stage results by key; `hits` and `misses` record what a run reused and recomputed."""
+
+    def __init__(self, folder: Path, enabled: bool = True):
+        self.folder = folder
+        self.enabled = enabled
+        self.hits: list[str] = []
+        self.misses: list[str] = []
+
+    def _path(self, stage: str, key: str, ext: str) -> Path:
+        return self.folder / f"{stage}-{key}.{ext}"
+
+    def get(self, stage: str, key: str, kind: str):
+        if not self.enabled:
+            return None
+        p = self._path(stage, key, "json" if kind == "json" else "npz")
+        if not p.is_file():
+            return None
+        try:
+            value = _LOAD[kind](p)
+        except Exception:  # a damaged cache entry is recomputed, never trusted
+            return None
+        self.hits.append(stage)
+        return value
+
+    def put(self, stage: str, key: str, kind: str, value) -> None:
+        self.misses.append(stage)
+        if not self.enabled:
+            return
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            for old in self.folder.glob(f"{stage}-*"):
+                old.unlink()
+            p = self._path(stage, key, "json" if kind == "json" else "npz")
+            tmp = p.with_suffix(p.suffix + ".tmp")
+            _SAVE[kind](tmp, value)
+            tmp.replace(p)
+        except OSError as exc:
+            raise InputError(f"{self.folder}: cannot write the cache ({exc.strerror})") from None
+
+
+def _save_npz(path: Path, **arrays) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    path.write_bytes(buf.getvalue())
+
+
+def _load_npz(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _save_mesh(path: Path, mesh: trimesh.Trimesh) -> None:
+    _save_npz(path, vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces),
+              notes=np.asarray(json.dumps(mesh.metadata.get("robohm_repairs", []))))
+
+
+def _load_mesh(path: Path) -> trimesh.Trimesh:
+    z = _load_npz(path)
+    mesh = trimesh.Trimesh(z["vertices"], z["faces"], process=False)
+    mesh.metadata["robohm_repairs"] = json.loads(str(z["notes"]))
+    return mesh
+
+
+def _save_layers(path: Path, layers: list[Layer]) -> None:
+    wkb = [shapely.to_wkb(l.polygon) for l in layers]
+    sizes = np.array([len(w) for w in wkb], dtype=np.int64)
+    _save_npz(path, wkb=np.frombuffer(b"".join(wkb), dtype=np.uint8), sizes=sizes,
+              index=np.array([l.index for l in layers]), z=np.array([l.z for l in layers]),
+              top=np.array([l.top for l in layers]),
+              frame=np.array([np.concatenate([l.origin, l.u, l.v, l.normal]) for l in layers]).reshape(-1, 12))
+
+
+def _load_layers(path: Path) -> list[Layer]:
+    z = _load_npz(path)
+    raw = z["wkb"].tobytes()
+    ends = np.cumsum(z["sizes"])
+    out = []
+    for k, (a, b) in enumerate(zip(np.concatenate([[0], ends[:-1]]), ends)):
+        f = z["frame"][k]
+        out.append(Layer(int(z["index"][k]), float(z["z"][k]), float(z["top"][k]), shapely.from_wkb(raw[a:b]),
+                         f[0:3], f[3:6], f[6:9], f[9:12]))
+    return out
+
+
+def _save_toolpath(path: Path, tp: Toolpath) -> None:
+    _save_npz(path, points=tp.points, axis=tp.axis, kind=tp.kind, layer=tp.layer, speed=tp.speed,
+              frame=np.asarray(tp.frame), meta=np.asarray(json.dumps(tp.meta, sort_keys=True)))
+
+
+def _load_toolpath(path: Path) -> Toolpath:
+    z = _load_npz(path)
+    return Toolpath(z["points"], z["axis"], z["kind"], z["layer"], z["speed"], frame=str(z["frame"]),
+                    meta=json.loads(str(z["meta"])))
+
+
+def _save_arrays(path: Path, value: dict) -> None:
+    _save_npz(path, **{k: np.asarray(v) for k, v in value.items()})
+
+
+def _save_json(path: Path, value) -> None:
+    path.write_text(json.dumps(value, sort_keys=True), encoding="utf-8")
+
+
+def _load_json(path: Path):
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+_SAVE = {"mesh": _save_mesh, "layers": _save_layers, "toolpath": _save_toolpath, "json": _save_json,
+         "arrays": _save_arrays}
+_LOAD = {"mesh": _load_mesh, "layers": _load_layers, "toolpath": _load_toolpath, "json": _load_json,
+         "arrays": _load_npz}

@@ -1,0 +1,247 @@
+"""job.toml: the schema, its validation and the reference page generated from it.
+
+Every key has a type, a unit, a default and a line of documentation. Unknown keys are
+errors; paths must stay inside the job folder; input files have size limits.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from robot.exceptions import InputError
+
+MAX_INPUT_BYTES = 512 * 1024 * 1024
+MAX_JOB_TOML_BYTES = 1024 * 1024
+
+
+@dataclass(frozen=True)
+class Key:
+    """One job.toml key: kind ("float", "int", "str", "bool", "floats", "path", "choice"),
+    default (None: optional with no default), unit, doc; for "floats" the length (0: any),
+    for "choice" the choices; positive / nonneg / range bounds for numbers."""
+
+    kind: str
+    default: Any
+    unit: str
+    doc: str
+    length: int = 0
+    choices: tuple = ()
+    positive: bool = False
+    nonneg: bool = False
+    lo: float | None = None
+    hi: float | None = None
+
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "job": {
+        "name": Key("str", None, "", "job name used in program headers and the report (default: the folder name)"),
+        "description": Key("str", "", "", "free text shown at the top of the report"),
+    },
+    "model": {
+        "file": Key("path", None, "", "part model in the job folder: STEP/STP, STL, OBJ, PLY, 3MF or GLB"),
+        "units": Key("choice", None, "", "length unit of the model file when it does not say", choices=("mm", "m", "inch")),
+        "text": Key("str", None, "", "text to write instead of a model file (several lines with \\n)"),
+        "font": Key("str", "dejavu-sans", "", "font for text: an alias (dejavu-sans, noto-sans-cjk-sc, ...) or a font file in the job folder"),
+        "height_mm": Key("float", 20.0, "mm", "text cap height", positive=True),
+        "depth_mm": Key("float", 1.0, "mm", "text extrusion depth", positive=True),
+        "line_gap": Key("float", 1.5, "cap heights", "baseline-to-baseline distance of text lines", positive=True),
+        "block_mm": Key("floats", None, "mm", "a parametric block [x, y, z] instead of a model (Papers I/II test parts)", length=3, positive=True),
+    },
+    "process": {
+        "kind": Key("choice", "deposit", "", "what the tool does along the path", choices=("deposit", "ink", "machine")),
+        "tool": Key("choice", "extruder", "", "which tool signal the robot switches around work segments",
+                    choices=("extruder", "laser", "ink", "spindle")),
+        "layer_height_mm": Key("float", 1.0, "mm", "layer height", positive=True),
+        "track_width_mm": Key("float", 2.0, "mm", "track (bead) width", positive=True),
+        "overlap": Key("float", 0.3, "", "overlap between neighbouring tracks, 0..1", lo=0.0, hi=0.95),
+        "angles_deg": Key("floats", [0.0, 90.0], "deg", "raster angle per layer, cycled"),
+        "perimeters": Key("int", 0, "", "inset contour passes before the raster", nonneg=True),
+        "speed_mm_s": Key("float", 10.0, "mm/s", "TCP speed while working", positive=True),
+        "travel_speed_mm_s": Key("float", 50.0, "mm/s", "TCP speed of travel moves", positive=True),
+        "clearance_mm": Key("float", 5.0, "mm", "lift for travel moves between runs", nonneg=True),
+    },
+    "robot": {
+        "model": Key("str", "nachi_sc300f02", "", "built-in robot name, or a robot TOML file in the job folder"),
+    },
+    "placement": {
+        "transform": Key("floats", None, "mm, deg", "where the part frame sits in the robot frame: [x, y, z, Rz, Ry, Rx]", length=6),
+        "x_ref": Key("floats", [1.0, 0.0, 0.0], "", "tool x axis reference (projected off the tool axis)", length=3),
+    },
+    "post": {
+        "program_number": Key("int", 1, "", "NACHI program number 0..9999", lo=0, hi=9999),
+        "chunk_steps": Key("int", 2000, "steps", "steps per chunk program of long jobs", lo=10),
+        "callp_style": Key("choice", "plain", "", "CALLP operand form", choices=("plain", "bracket")),
+        "tool_number": Key("int", 1, "", "NACHI tool number H=", lo=0, hi=999),
+        "joint_speed_pct": Key("float", 10.0, "%", "speed of joint moves, percent of maximum", lo=0.1, hi=100.0),
+        "work_zone_mm": Key("float", 1.0, "mm", "blending zone inside work segments", nonneg=True),
+        "travel_zone_mm": Key("float", 10.0, "mm", "blending zone of travel moves", nonneg=True),
+        "prime_s": Key("float", 0.5, "s", "dwell after switching the tool on", nonneg=True),
+        "retract_s": Key("float", 0.3, "s", "dwell after switching the tool off", nonneg=True),
+        "extruder_output": Key("int", 11, "", "robot output: extruder enable", nonneg=True),
+        "ink_output": Key("int", 12, "", "robot output: ink valve", nonneg=True),
+        "laser_output": Key("int", 13, "", "robot output: laser enable", nonneg=True),
+        "spindle_output": Key("int", 14, "", "robot output: spindle enable", nonneg=True),
+        "extruder_ready_input": Key("int", None, "", "robot input waited for before each deposit segment (optional)", nonneg=True),
+        "extruder_mode": Key("choice", "spindle", "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")),
+        "zone_temps_c": Key("floats", [160.0, 190.0, 215.0, 220.0], "deg C", "barrel zone temperatures (feed .. nozzle)"),
+        "head_pressure_mpa": Key("float", 10.0, "MPa", "head pressure the screw works against", nonneg=True),
+        "extruder_enable_pin": Key("int", 11, "", "extruder controller input wired to the robot's extruder output", nonneg=True),
+        "screw_diameter_mm": Key("float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", positive=True),
+        "screw_machining": Key("bool", False, "", "also write the G-code that machines the screw"),
+        "screw_machining_mode": Key("choice", "wrap", "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")),
+    },
+    "outputs": {
+        "layer_previews": Key("choice", "none", "", "a picture per layer", choices=("none", "svg", "png")),
+        "csv": Key("bool", True, "", "also write the toolpath as CSV"),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    """A validated job: its folder, the toml path and the values of every key (defaults filled)."""
+
+    folder: Path
+    toml: Path
+    values: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __getitem__(self, section: str) -> dict[str, Any]:
+        return self.values[section]
+
+    @property
+    def name(self) -> str:
+        return self["job"]["name"] or self.folder.resolve().name
+
+
+def _check_number(where: str, key: Key, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise InputError(f"{where} = {v!r}: expected a number{f' ({key.unit})' if key.unit else ''}")
+    if key.kind == "int" and not float(v).is_integer():
+        raise InputError(f"{where} = {v!r}: expected a whole number")
+    if key.positive and not v > 0:
+        raise InputError(f"{where} = {v!r}: expected a positive number{f' ({key.unit})' if key.unit else ''}")
+    if key.nonneg and v < 0:
+        raise InputError(f"{where} = {v!r}: expected a number >= 0{f' ({key.unit})' if key.unit else ''}")
+    if key.lo is not None and v < key.lo or key.hi is not None and v > key.hi:
+        raise InputError(f"{where} = {v!r}: expected a value in {key.lo:g}..{key.hi:g}")
+    return int(v) if key.kind == "int" else float(v)
+
+
+def resolve_inside(folder: Path, rel: str, where: str) -> Path:
+    """A path from job.toml, relative to and inside the job folder, that exists and is not too large."""
+    p = Path(rel)
+    if p.is_absolute():
+        raise InputError(f"{where} = {rel!r}: expected a path relative to the job folder, not an absolute path")
+    full = (folder / p).resolve()
+    if not full.is_relative_to(folder.resolve()):
+        raise InputError(f"{where} = {rel!r}: the path leaves the job folder")
+    if not full.is_file():
+        raise InputError(f"{where} = {rel!r}: no such file in {folder}")
+    if full.stat().st_size > MAX_INPUT_BYTES:
+        raise InputError(f"{where} = {rel!r}: larger than {MAX_INPUT_BYTES // 2**20} MB")
+    return full
+
+
+def _value(folder: Path, where: str, key: Key, v: Any) -> Any:
+    if key.kind in ("float", "int"):
+        return _check_number(where, key, v)
+    if key.kind == "bool":
+        if not isinstance(v, bool):
+            raise InputError(f"{where} = {v!r}: expected true or false")
+        return v
+    if key.kind == "str":
+        if not isinstance(v, str):
+            raise InputError(f"{where} = {v!r}: expected a string")
+        return v
+    if key.kind == "choice":
+        if v not in key.choices:
+            raise InputError(f"{where} = {v!r}: expected one of {', '.join(map(repr, key.choices))}")
+        return v
+    if key.kind == "floats":
+        if not isinstance(v, list) or (key.length and len(v) != key.length) or not v:
+            n = f"{key.length} numbers" if key.length else "a non-empty list of numbers"
+            raise InputError(f"{where} = {v!r}: expected {n}{f' ({key.unit})' if key.unit else ''}")
+        item = Key("float", None, key.unit, "", positive=key.positive)
+        return [_check_number(f"{where}[{i}]", item, x) for i, x in enumerate(v)]
+    if key.kind == "path":
+        if not isinstance(v, str) or not v:
+            raise InputError(f"{where} = {v!r}: expected a file name in the job folder")
+        return resolve_inside(folder, v, where)
+    raise AssertionError(key.kind)
+
+
+def load_job(folder: str | Path) -> Job:
+    """Read and validate JOB_DIR/job.toml; InputError names the file, key, value and expectation."""
+    folder = Path(folder)
+    toml = folder / "job.toml"
+    if not folder.is_dir():
+        raise InputError(f"{folder}: not a job folder (no such directory)")
+    if not toml.is_file():
+        raise InputError(f"{toml}: missing (a job folder holds a job.toml)")
+    if toml.stat().st_size > MAX_JOB_TOML_BYTES:
+        raise InputError(f"{toml}: larger than 1 MB")
+    try:
+        data = tomllib.loads(toml.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(f"{toml}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{toml}: invalid TOML: {exc}") from None
+    values: dict[str, dict[str, Any]] = {}
+    for section in data:
+        if section not in SCHEMA:
+            raise InputError(f"{toml}: unknown section [{section}] (expected one of: {', '.join(SCHEMA)})")
+        if not isinstance(data[section], dict):
+            raise InputError(f"{toml}: '{section}' must be a table [{section}]")
+    for section, keys in SCHEMA.items():
+        given = data.get(section, {})
+        for k in given:
+            if k not in keys:
+                close = [c for c in keys if c.split("_")[0] == k.split("_")[0]]
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise InputError(f"{toml}: unknown key [{section}] {k}{hint}")
+        values[section] = {}
+        for k, key in keys.items():
+            where = f"{toml}: [{section}] {k}"
+            values[section][k] = _value(folder, where, key, given[k]) if k in given else key.default
+    _cross_checks(toml, folder, values)
+    return Job(folder, toml, values)
+
+
+def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> None:
+    m = v["model"]
+    sources = [k for k in ("file", "text", "block_mm") if m[k] is not None]
+    if len(sources) != 1:
+        raise InputError(f"{toml}: [model] needs exactly one of file, text or block_mm (got {', '.join(sources) or 'none'})")
+    if m["text"] is not None and not m["text"].strip():
+        raise InputError(f"{toml}: [model] text is empty")
+    if v["placement"]["transform"] is None:
+        raise InputError(f"{toml}: [placement] transform is missing: give [x, y, z, Rz, Ry, Rx] of the part frame "
+                         "in the robot frame (mm, deg)")
+    robot = v["robot"]["model"]
+    if robot.endswith(".toml"):
+        v["robot"]["model"] = str(resolve_inside(folder, robot, f"{toml}: [robot] model"))
+    font = m["font"]
+    if any(font.lower().endswith(ext) or f"{ext}#" in font.lower() for ext in (".ttf", ".otf", ".ttc")):
+        name, _, idx = font.partition("#")
+        m["font"] = str(resolve_inside(folder, name, f"{toml}: [model] font")) + (f"#{idx}" if idx else "")
+
+
+def reference_markdown() -> str:
+    """The job.toml reference page, generated from SCHEMA."""
+    out = ["# job.toml reference", "",
+           "Generated from `pipeline/job.py` (`robohm job-reference`). Unknown sections and keys are errors;",
+           "paths are relative to the job folder and must stay inside it.", ""]
+    for section, keys in SCHEMA.items():
+        out += [f"## [{section}]", "", "| key | type | unit | default | meaning |", "| --- | --- | --- | --- | --- |"]
+        for k, key in keys.items():
+            kind = key.kind if key.kind != "choice" else " / ".join(key.choices)
+            if key.kind == "floats":
+                kind = f"{key.length} numbers" if key.length else "list of numbers"
+            default = "—" if key.default is None else f"`{key.default!r}`".replace("'", '"').replace("True", "true").replace("False", "false")
+            out.append(f"| `{k}` | {kind} | {key.unit or ''} | {default} | {key.doc} |")
+        out.append("")
+    return "\n".join(out)

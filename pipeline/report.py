@@ -1,0 +1,99 @@
+"""out/report.html: one self-contained page a process engineer can decide from.
+
+It opens with what was made and whether it passed verification, then the placement, the
+toolpath and joint pictures, the program summary and every warning. Images are embedded;
+no dates or timings, so the same job gives the same page.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.previews import plt, save_figure
+from robot.model import RobotModel
+from robot.poses import pose_vector
+
+
+def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") -> Path:
+    """Joint angles along the path with each joint's limits (one panel per joint)."""
+    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), dpi=100, sharex=True)
+    idx = np.arange(len(q))
+    stride = max(1, len(q) // 20000)
+    for j, ax in enumerate(axes.ravel()):
+        lo, hi = robot.joint_limits[j]
+        ax.axhspan(lo, hi, color="tab:green", alpha=0.08)
+        ax.axhline(lo, color="tab:red", lw=0.8)
+        ax.axhline(hi, color="tab:red", lw=0.8)
+        ax.plot(idx[::stride], q[::stride, j], lw=0.8, color="tab:blue")
+        ax.set_title(f"J{j + 1} [deg], limits {lo:g}..{hi:g}", fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("path point")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out)
+    return out
+
+
+def _img(path: Path) -> str:
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{data}" style="max-width:100%">'
+
+
+def _table(rows: list[tuple[str, str]]) -> str:
+    body = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows)
+    return f"<table>{body}</table>"
+
+
+def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, files: list[str]) -> Path:
+    """Write report.html next to the other outputs (figures read from out's folder)."""
+    root = out.parent
+    lengths = path.length_by_kind()
+    work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
+    ok = posted["ok"]
+    v = pose_vector(placement.T_base_part)[0]
+    programs = sorted(f for f in files if f.startswith("programs/"))
+    nachi = [f for f in programs if not f.endswith(".gcode")]
+    steps = sum((root / f).read_bytes().count(b"\r\n") for f in nachi)
+    warnings = list(posted.get("warnings", [])) + [f"repair: {r}" for r in mesh.metadata.get("robohm_repairs", [])]
+    flags = {k: n for k, n in posted.get("flags", {}).items() if n}
+    if flags:
+        warnings.append("points near singularities: " + ", ".join(f"{k} {n}" for k, n in flags.items()))
+    status = "PASSED" if ok else "FAILED"
+    summary = [
+        ("job", job.name),
+        ("made", f"{len(layers)} layers, {len(path)} path points, {work:.1f} mm of {job['process']['kind']} work, "
+                 f"{lengths['travel']:.1f} mm of travel"),
+        ("verification", posted["report"].splitlines()[0]),
+        ("cycle time (estimate)", f"{posted['duration_s'] / 60:.1f} min (programmed speeds, no acceleration)"),
+        ("IK branch", posted["branch"]),
+        ("smallest joint-limit margin", f"{posted['margin_deg']:.2f} deg"),
+        ("robot", job["robot"]["model"]),
+    ]
+    place_rows = [("T_base_part (x, y, z, Rz, Ry, Rx)", ", ".join(f"{x:.3f}" for x in v)), ("chosen by", placement.how)]
+    prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", str(steps))]
+    prog_rows += [(Path(f).name, "G-code") for f in programs if f.endswith(".gcode")]
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>robohm report: {html.escape(job.name)}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}}
+table{{border-collapse:collapse;margin:0.5em 0}}th,td{{border:1px solid #ccc;padding:4px 8px;text-align:left;vertical-align:top}}
+th{{background:#f4f4f4}}.ok{{color:#fff;background:#2a7;padding:2px 8px}}.bad{{color:#fff;background:#c33;padding:2px 8px}}
+pre{{background:#f7f7f7;padding:8px;overflow-x:auto}}</style></head><body>
+<h1>{html.escape(job.name)} <span class="{'ok' if ok else 'bad'}">{status}</span></h1>
+<p>{html.escape(job['job']['description'])}</p>
+{_table(summary)}
+<h2>Placement</h2>{_table(place_rows)}
+<h2>Toolpath</h2>{_img(root / 'figures/toolpath.png')}
+<h2>Joints along the path</h2>{_img(root / 'figures/joints.png')}
+<h2>Programs</h2>{_table(prog_rows)}
+<h2>Verification</h2><pre>{html.escape(posted['report'])}</pre>
+<h2>Warnings</h2>{'<ul>' + ''.join(f'<li>{html.escape(w)}</li>' for w in warnings) + '</ul>' if warnings else '<p>none</p>'}
+<h2>Files</h2><ul>{''.join(f'<li>{html.escape(f)}</li>' for f in files)}</ul>
+</body></html>
+"""
+    out.write_text(page, encoding="utf-8")
+    return out

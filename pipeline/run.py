@@ -1,0 +1,173 @@
+"""`robohm run JOB_DIR`: stages in order, cached, written atomically to JOB_DIR/out/.
+
+Exit codes: 0 ok, 2 bad input, 3 planning failure (unreachable, no feasible plan),
+4 verification failure. A failed or interrupted run leaves the previous out/ as it was.
+"""
+
+from __future__ import annotations
+
+import json
+from contextlib import nullcontext
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline import __version__
+from pipeline.cache import Cache, stage_key
+from pipeline.job import Job, load_job
+from pipeline.outputs import atomic_dir
+from pipeline.stages import layers_stage, model_stage, place_stage, placement_stage, post_stage, toolpath_stage
+from robot.exceptions import RobohmError
+from robot.model import load_robot
+
+MANIFEST = "manifest.json"
+
+
+@dataclass
+class RunResult:
+    """What a run did: exit code, message, files written, stages reused/recomputed."""
+
+    job: str
+    code: int
+    message: str
+    files: list[str] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    computed: list[str] = field(default_factory=list)
+    up_to_date: bool = False
+
+
+def _keys(job: Job) -> dict[str, str]:
+    m = job["model"]
+    files = [m["file"]] if m["file"] is not None else []
+    font = m["font"].split("#")[0]
+    if m["text"] is not None and Path(font).is_file():
+        files.append(Path(font))
+    robot = job["robot"]["model"]
+    robot_files = [Path(robot)] if Path(robot).is_file() else []
+    k = {}
+    k["model"] = stage_key("model", None, m, files)
+    k["layers"] = stage_key("layers", k["model"], job["process"]["layer_height_mm"])
+    k["toolpath"] = stage_key("toolpath", k["layers"], job["process"])
+    k["place"] = stage_key("place", k["toolpath"], job["placement"])
+    k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"], "robot": robot,
+                                              "name": job.name}, robot_files)
+    k["outputs"] = stage_key("outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]})
+    return k
+
+
+def run_job(folder: str | Path, console: Console | None = None, use_cache: bool = True, verbose: bool = False) -> RunResult:
+    """Run one job folder; never raises a RobohmError (it becomes the result's code and message)."""
+    folder = Path(folder)
+    try:
+        return _run(folder, console, use_cache, verbose)
+    except RobohmError as exc:
+        return RunResult(str(folder), exc.exit_code, str(exc))
+
+
+def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) -> RunResult:
+    job = load_job(folder)
+    keys = _keys(job)
+    out = folder / "out"
+    manifest = out / MANIFEST
+    if use_cache and manifest.is_file():
+        try:
+            old = json.loads(manifest.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = {}
+        if old.get("key") == keys["outputs"] and all((out / f).is_file() for f in old.get("files", [])):
+            return RunResult(job.name, 0, f"{job.name}: up to date (nothing changed since the last run)",
+                             files=[str(out / f) for f in old["files"]], up_to_date=True)
+    cache = Cache(folder / ".robohm-cache", enabled=use_cache)
+    log: list[str] = [f"robohm {__version__} job {job.name}"]
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                   console=Console(stderr=True), transient=True) if console is not None else None
+
+    def step(stage: str, kind: str, compute):
+        value = cache.get(stage, keys[stage], kind)
+        if value is None:
+            value = compute()
+            cache.put(stage, keys[stage], kind, value)
+            log.append(f"{stage}: computed ({keys[stage]})")
+        else:
+            log.append(f"{stage}: reused from the cache ({keys[stage]})")
+        return value
+
+    def progress(label):
+        if bar is None:
+            return None
+        task = bar.add_task(label, total=None)
+        return lambda k, n: bar.update(task, completed=k, total=n)
+
+    robot = load_robot(job["robot"]["model"])
+    with bar if bar is not None else nullcontext():
+        mesh = step("model", "mesh", lambda: model_stage(job["model"]))
+        layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing")))
+        path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath")))
+        placement = placement_stage(job["placement"])
+        placed = step("place", "toolpath", lambda: place_stage(path, placement))
+
+        def post():
+            files, report, jp = post_stage(placed, robot, job["post"], job["process"], job["placement"], job.name)
+            return {"files": files, "report": report.summary(), "ok": report.ok, "branch": jp.label,
+                    "duration_s": report.duration_s, "margin_deg": report.min_margin_deg,
+                    "speed_ratio": report.max_speed_ratio, "path_error_mm": report.path_error_mm,
+                    "warnings": report.warnings, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist()}
+
+        posted = step("post", "json", post)
+    log += [f"  {line}" for line in posted["report"].splitlines()]
+    with atomic_dir(out) as tmp:
+        names = _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log)
+        (tmp / MANIFEST).write_text(json.dumps({"key": keys["outputs"], "files": names, "robohm": __version__},
+                                               indent=1, sort_keys=True), encoding="utf-8")
+    msg = f"{job.name}: {posted['report'].splitlines()[0]}"
+    return RunResult(job.name, 0, msg, files=[str(out / n) for n in names], reused=cache.hits, computed=cache.misses)
+
+
+def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str]) -> list[str]:
+    from pipeline.previews import layer_figure, overview_figure
+    from pipeline.report import joints_figure, write_report
+    from slicing.raster import scan_segments, write_contour_points
+
+    programs = tmp / "programs"
+    programs.mkdir()
+    names = []
+    for name, text in posted["files"].items():
+        target = programs / name
+        if name.endswith(".gcode"):
+            target.write_text(text, encoding="ascii")
+        else:
+            target.write_bytes(text.encode("ascii"))
+        names.append(f"programs/{name}")
+    path.to_json(tmp / "toolpath_part.json")
+    placed.to_json(tmp / "toolpath_robot.json")
+    names += ["toolpath_part.json", "toolpath_robot.json"]
+    if job["outputs"]["csv"]:
+        placed.to_csv(tmp / "toolpath_robot.csv")
+        names.append("toolpath_robot.csv")
+    p = job["process"]
+    spacing = p["track_width_mm"] * (1 - p["overlap"])
+    angles = [p["angles_deg"][i % len(p["angles_deg"])] for i in range(len(layers))]
+    segs, line, owner = scan_segments([l.polygon for l in layers], spacing, angles)
+    write_contour_points(tmp / "contour_points.txt", layers, segs, line, owner, spacing, p["angles_deg"],
+                         meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}")
+    (tmp / "placement.json").write_text(json.dumps(placement.as_dict(), indent=1), encoding="utf-8")
+    names += ["contour_points.txt", "placement.json"]
+    figures = tmp / "figures"
+    figures.mkdir()
+    overview_figure(layers, path, figures / "toolpath.png", title=job.name)
+    joints_figure(np.asarray(posted["q"]), robot, figures / "joints.png", title=f"{job.name}: joint angles, branch {posted['branch']}")
+    names += ["figures/toolpath.png", "figures/joints.png"]
+    if job["outputs"]["layer_previews"] != "none":
+        (figures / "layers").mkdir()
+        for layer in layers:
+            f = f"figures/layers/layer_{layer.index:04d}.{job['outputs']['layer_previews']}"
+            layer_figure(layer, path, tmp / f)
+            names.append(f)
+    (tmp / "robohm.log").write_text("\n".join(log) + "\n", encoding="utf-8")
+    names.append("robohm.log")
+    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names)
+    names.append("report.html")
+    return sorted(names)

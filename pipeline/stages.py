@@ -1,0 +1,103 @@
+"""The pipeline's stages as plain functions of their inputs (no file I/O; see DESIGN.md).
+
+model -> layers -> toolpath (part frame) -> place (robot frame) -> post (programs + G-code).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, screw_machining_gcode
+from postproc.nachi import CellSignals, MotionSettings, NachiSettings, program_texts
+from postproc.screw import Screw
+from robot.model import RobotModel
+from robot.poses import pose_matrix
+from slicing.layers import Layer, slice_layers
+from slicing.models import centre_on_base, load_model
+from slicing.parametric import block
+from slicing.raster import zigzag_toolpath
+from slicing.text import text_model
+from slicing.toolpath import DEPOSIT, INK, MACHINE, Toolpath
+
+KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
+
+
+def model_stage(model: dict) -> trimesh.Trimesh:
+    """The part mesh in the part frame (base face centred on the origin), mm."""
+    if model["block_mm"] is not None:
+        return block(model["block_mm"])
+    if model["text"] is not None:
+        return text_model(model["text"], font=model["font"], height_mm=model["height_mm"], depth_mm=model["depth_mm"],
+                          line_gap=model["line_gap"])
+    mesh = load_model(model["file"], units=model["units"])
+    out = centre_on_base(mesh)
+    out.metadata["robohm_repairs"] = mesh.metadata.get("robohm_repairs", [])
+    return out
+
+
+def layers_stage(mesh: trimesh.Trimesh, process: dict, progress=None) -> list[Layer]:
+    """Planar layers along +z of the part frame."""
+    return slice_layers(mesh, process["layer_height_mm"], progress=progress)
+
+
+def toolpath_stage(layers: list[Layer], process: dict, progress=None) -> Toolpath:
+    """The zigzag work path in the part frame."""
+    return zigzag_toolpath(layers, process["track_width_mm"], process["overlap"], process["angles_deg"],
+                           process["perimeters"], process["clearance_mm"], process["speed_mm_s"],
+                           process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress)
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the part frame sits in the robot's world frame, and how it was chosen."""
+
+    T_base_part: np.ndarray
+    how: str
+
+    def as_dict(self) -> dict:
+        return {"T_base_part": np.round(self.T_base_part, 9).tolist(), "how": self.how}
+
+
+def placement_stage(placement: dict) -> Placement:
+    """The placement of the part: the job's fixed transform."""
+    T = pose_matrix(np.asarray(placement["transform"], dtype=float))[0]
+    how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
+    return Placement(T, how)
+
+
+def place_stage(path: Toolpath, placement: Placement) -> Toolpath:
+    """The path moved into the robot frame."""
+    return path.transformed(placement.T_base_part, frame="base")
+
+
+def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, placement: dict, job_name: str):
+    """NACHI programs (verified), the synced extruder G-code and, if asked, the screw's machining G-code.
+
+    Returns ({file: text}, verification Report, JointPath).
+    """
+    settings = NachiSettings(number=post["program_number"], chunk_steps=post["chunk_steps"],
+                             callp_style=post["callp_style"], joint_speed_pct=post["joint_speed_pct"],
+                             tool=post["tool_number"], job=job_name)
+    motion = MotionSettings(work_zone_mm=post["work_zone_mm"], travel_zone_mm=post["travel_zone_mm"],
+                            prime_s=post["prime_s"], retract_s=post["retract_s"], x_ref=tuple(placement["x_ref"]))
+    signals = CellSignals(extruder_enable=post["extruder_output"], ink_enable=post["ink_output"],
+                          laser_enable=post["laser_output"], spindle_enable=post["spindle_output"],
+                          extruder_ready=post["extruder_ready_input"])
+    tool_output = {"extruder": signals.extruder_enable, "laser": signals.laser_enable, "ink": signals.ink_enable,
+                   "spindle": signals.spindle_enable}[process["tool"]]
+    texts, report, jp = program_texts(robot, path, settings, motion, signals, tool_output=tool_output)
+    files = dict(texts)
+    d = post["screw_diameter_mm"]
+    screw = Screw(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,
+                  pitch=(0.75 * d, 0.5 * d, 0.3 * d))
+    if process["tool"] == "extruder" and (path.kind == DEPOSIT).any():
+        ext = ExtruderSettings(zone_temps=tuple(post["zone_temps_c"]), mode=post["extruder_mode"],
+                               head_pressure=post["head_pressure_mpa"] * 1e6, enable_pin=post["extruder_enable_pin"])
+        files["extruder.gcode"] = extruder_gcode(path, process["track_width_mm"], process["layer_height_mm"], screw, ext,
+                                                 job=job_name)
+    if post["screw_machining"]:
+        files["screw_machining.gcode"] = screw_machining_gcode(screw, MachiningSettings(mode=post["screw_machining_mode"]))
+    return files, report, jp

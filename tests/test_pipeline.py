@@ -1,0 +1,156 @@
+"""`robohm run` end to end: the samples, the cache, atomic output, malformed jobs, batches."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.job import reference_markdown
+from pipeline.run import run_job
+from postproc.nachi_parse import parse_program
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "samples"
+
+
+def copy_sample(name, tmp_path):
+    dst = tmp_path / name
+    shutil.copytree(SAMPLES / name, dst, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
+    return dst
+
+
+def robohm(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True, **kw)
+
+
+def test_zigzag_laser_sample(tmp_path):
+    job = copy_sample("zigzag-laser", tmp_path)
+    r = run_job(job)
+    assert r.code == 0, r.message
+    out = job / "out"
+    progs = sorted((out / "programs").glob("SC300F-01-A.*"))
+    assert [p.name for p in progs] == ["SC300F-01-A.010"]
+    prog = parse_program(progs[0])
+    on = [i for i in prog.instructions if i.kind == "set_output" and i.value == 1]
+    assert on and all(i.port == 13 for i in on)  # the laser output, not the extruder's
+    assert not (out / "programs" / "extruder.gcode").exists()
+    html = (out / "report.html").read_text()
+    assert "PASSED" in html and "data:image/png;base64," in html
+
+
+def test_fpm_large_sample(tmp_path):
+    job = copy_sample("fpm-large", tmp_path)
+    r = run_job(job)
+    assert r.code == 0, r.message
+    out = job / "out" / "programs"
+    names = sorted(p.name for p in out.iterdir())
+    assert "extruder.gcode" in names and "screw_machining.gcode" in names
+    main = parse_program(out / "SC300F-01-A.100")
+    calls = [i.target for i in main.instructions if i.kind == "call"]
+    assert calls == list(range(101, 101 + len(calls))) and len(calls) >= 2
+    enables = sum(1 for n in names if n.startswith("SC300F") for i in parse_program(out / n).instructions
+                  if i.kind == "set_output" and i.port == 11 and i.value == 1)
+    waits = sum(1 for line in (out / "extruder.gcode").read_text().splitlines() if line.startswith("M226 P11 S1"))
+    assert enables == waits > 0
+
+
+def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
+    job = copy_sample("zigzag-laser", tmp_path)
+    first = run_job(job)
+    assert first.code == 0 and set(first.computed) == {"model", "layers", "toolpath", "place", "post"}
+    report = (job / "out" / "report.html").stat().st_mtime_ns
+    again = run_job(job)
+    assert again.up_to_date and again.computed == []
+    assert (job / "out" / "report.html").stat().st_mtime_ns == report
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("program_number = 10", "program_number = 11"))
+    third = run_job(job)
+    assert third.computed == ["post"] and set(third.reused) == {"model", "layers", "toolpath", "place"}
+    assert (job / "out" / "programs" / "SC300F-01-A.011").is_file()
+    toml.write_text(toml.read_text().replace("speed_mm_s = 5", "speed_mm_s = 6"))
+    fourth = run_job(job)
+    assert fourth.computed == ["toolpath", "place", "post"] and set(fourth.reused) == {"model", "layers"}
+
+
+def test_outputs_are_byte_identical(tmp_path):
+    a, b = copy_sample("zigzag-laser", tmp_path / "a"), copy_sample("zigzag-laser", tmp_path / "b")
+    assert run_job(a).code == 0 and run_job(b, use_cache=False).code == 0
+    files = sorted(p.relative_to(a / "out") for p in (a / "out").rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b / "out") for p in (b / "out").rglob("*") if p.is_file())
+    for f in files:
+        assert (a / "out" / f).read_bytes() == (b / "out" / f).read_bytes(), f
+
+
+def test_killed_run_leaves_previous_output_intact(tmp_path):
+    job = copy_sample("fpm-large", tmp_path)
+    assert run_job(job).code == 0
+    before = {p: p.read_bytes() for p in (job / "out").rglob("*") if p.is_file()}
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("speed_mm_s = 20", "speed_mm_s = 19"))
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline.cli", "run", str(job), "--quiet", "--no-cache"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    time.sleep(1.5)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    after = {p: p.read_bytes() for p in (job / "out").rglob("*") if p.is_file()}
+    assert after == before
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda s: s.replace("[process]", "[process]\nlayer_hieght_mm = 0.1"), "unknown key [process] layer_hieght_mm"),
+        (lambda s: s.replace("track_width_mm = 2.0", 'track_width_mm = "wide"'), "[process] track_width_mm = 'wide': expected a number"),
+        (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "../../etc/passwd.stl"'), "leaves the job folder"),
+        (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "/etc/part.stl"'), "not an absolute path"),
+        (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "missing.stl"'), "missing.stl': no such file"),
+        (lambda s: s.replace("overlap = 0.3", "overlap = 1.5"), "[process] overlap = 1.5: expected a value in 0..0.95"),
+        (lambda s: s + "\n[extras]\nx = 1\n", "unknown section [extras]"),
+        (lambda s: s.replace("transform = [0, -1500, 1000, 0, 0, 0]", "transform = [0, -1500]"), "expected 6 numbers"),
+    ],
+)
+def test_malformed_job_one_line_exit_2(tmp_path, edit, message):
+    job = copy_sample("zigzag-laser", tmp_path)
+    toml = job / "job.toml"
+    toml.write_text(edit(toml.read_text()))
+    r = robohm("run", str(job), "--quiet")
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (job / "out").exists()
+
+
+def test_unreachable_placement_exit_3(tmp_path):
+    job = copy_sample("zigzag-laser", tmp_path)
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("transform = [0, -1500, 1000, 0, 0, 0]", "transform = [0, -5000, 1000, 0, 0, 0]"))
+    r = robohm("run", str(job), "--quiet")
+    assert r.returncode == 3 and "out of the robot's reach" in r.stderr
+
+
+def test_parallel_batch(tmp_path):
+    jobs = [copy_sample("zigzag-laser", tmp_path / "a"), copy_sample("zigzag-laser", tmp_path / "b")]
+    r = robohm("run", *map(str, jobs), "--jobs", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("verification PASSED") == 2
+
+
+def test_dask_executor_without_dask_is_a_clear_error(tmp_path):
+    try:  # dask is an optional extra: either way the command must answer clearly
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        r = robohm("run", str(copy_sample("zigzag-laser", tmp_path)), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1")
+        assert r.returncode == 2 and "dask.distributed" in r.stderr
+    else:
+        r = robohm("run", str(copy_sample("zigzag-laser", tmp_path)), "--executor", "dask")
+        assert r.returncode == 2 and "--scheduler" in r.stderr
+
+
+def test_job_reference_page_is_current():
+    assert (ROOT / "pipeline" / "job_reference.md").read_text() == reference_markdown() + "\n"
