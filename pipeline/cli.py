@@ -110,6 +110,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars, only the result lines")
     p.add_argument("--verbose", action="store_true", help="also list the stages reused and recomputed")
 
+    p = sub.add_parser("map", help="the papers' maps: joint sensitivity, accuracy, stiffness, track width (CSV + PNG)")
+    p.add_argument("kind", choices=["sensitivity", "accuracy", "stiffness", "trackwidth"])
+    _robot_arg(p)
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+
+    p = sub.add_parser("place", help="best position and angle of a path in the robot's envelope")
+    p.add_argument("source", metavar="JOB_OR_PATH_FILE", help="a job folder, or a part-frame toolpath .json/.csv")
+    _robot_arg(p)
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    p.add_argument("--region", type=_number, nargs=6, default=[-500, 500, -1800, -1200, 800, 1400],
+                   metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"), help="search region, mm")
+    p.add_argument("--step", type=_number, default=100.0, metavar="MM", help="grid step, mm (default 100)")
+    p.add_argument("--angles", type=_number, nargs="+", default=list(range(0, 360, 30)), metavar="DEG",
+                   help="rotations about z (default every 30)")
+
     p = sub.add_parser("job-reference", help="print the job.toml reference (markdown)")
 
     p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them (exit 1 when they fail)")
@@ -234,6 +249,61 @@ def _cmd_run(args: argparse.Namespace, console: Console) -> int:
         if args.verbose and r.code == 0 and not r.up_to_date:
             stream.write(f"  reused: {', '.join(r.reused) or 'nothing'}; computed: {', '.join(r.computed) or 'nothing'}\n")
     return max(r.code for r in results)
+
+
+@command("map")
+def _cmd_map(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.maps import write_map
+    from robot.model import load_robot
+
+    model = load_robot(args.robot)
+    with console.status(f"computing the {args.kind} map"):
+        files, summary = write_map(args.kind, model, args.output)
+    console.print(f"{args.kind}: {summary}")
+    for f in files:
+        console.print(f"  wrote {f}")
+    return 0
+
+
+@command("place")
+def _cmd_place(args: argparse.Namespace, console: Console) -> int:
+    from pathlib import Path
+
+    from pipeline.maps import placement_files
+    from pipeline.outputs import atomic_dir
+    from robot.model import load_robot
+    from robot.placement import best_placement
+    from robot.poses import pose_vector
+
+    model = load_robot(args.robot)
+    src = Path(args.source)
+    if src.is_dir():
+        from pipeline.job import load_job
+        from pipeline.stages import layers_stage, model_stage, toolpath_stage
+
+        job = load_job(src)
+        path = toolpath_stage(layers_stage(model_stage(job["model"]), job["process"]), job["process"])
+    else:
+        from slicing.toolpath import load_toolpath
+
+        path = load_toolpath(src)
+        if path.frame != "part":
+            from robot.exceptions import InputError
+
+            raise InputError(f"{src}: the toolpath is already in the robot frame; give a part-frame toolpath")
+    r = args.region
+    with console.status("searching placements"):
+        pl = best_placement(model, path.points, path.axis, region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
+                            step_mm=args.step, angles_deg=args.angles)
+    with atomic_dir(args.output) as tmp:
+        names = placement_files(pl, tmp)
+    v = pose_vector(pl.T_base_part)[0]
+    console.print(pl.how)
+    console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")")
+    console.print(", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min")))
+    for n in names:
+        console.print(f"  wrote {Path(args.output) / n}")
+    return 0
 
 
 @command("job-reference")

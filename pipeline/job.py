@@ -68,7 +68,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "model": Key("str", "nachi_sc300f02", "", "built-in robot name, or a robot TOML file in the job folder"),
     },
     "placement": {
-        "transform": Key("floats", None, "mm, deg", "where the part frame sits in the robot frame: [x, y, z, Rz, Ry, Rx]", length=6),
+        "transform": Key("floats", None, "mm, deg", "fixed placement of the part frame in the robot frame [x, y, z, Rz, Ry, Rx]; "
+                         "without it the placement is searched", length=6),
+        "region": Key("floats", [-500.0, 500.0, -1800.0, -1200.0, 800.0, 1400.0], "mm",
+                      "search region [xmin, xmax, ymin, ymax, zmin, zmax] of the part frame's origin", length=6),
+        "step_mm": Key("float", 100.0, "mm", "search grid step (then two local refinements)", positive=True),
+        "angles_deg": Key("floats", [0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0, 210.0, 240.0, 270.0, 300.0, 330.0], "deg",
+                          "rotations about z tried"),
+        "weight_accuracy": Key("float", 1.0, "", "objective weight of the accuracy value (Paper I)", nonneg=True),
+        "weight_stiffness": Key("float", 1.0, "", "objective weight of the largest TCP deflection (Paper II)", nonneg=True),
+        "weight_margin": Key("float", 0.25, "", "objective weight of the joint-limit margin", nonneg=True),
+        "weight_singularity": Key("float", 0.25, "", "objective weight of the singularity margin", nonneg=True),
+        "load_n": Key("float", 2224.0, "N", "downward load at the TCP for the deflection term (500 lb extruder)", nonneg=True),
         "x_ref": Key("floats", [1.0, 0.0, 0.0], "", "tool x axis reference (projected off the tool axis)", length=3),
     },
     "post": {
@@ -218,9 +229,9 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
         raise InputError(f"{toml}: [model] needs exactly one of file, text or block_mm (got {', '.join(sources) or 'none'})")
     if m["text"] is not None and not m["text"].strip():
         raise InputError(f"{toml}: [model] text is empty")
-    if v["placement"]["transform"] is None:
-        raise InputError(f"{toml}: [placement] transform is missing: give [x, y, z, Rz, Ry, Rx] of the part frame "
-                         "in the robot frame (mm, deg)")
+    r = v["placement"]["region"]
+    if not (r[0] <= r[1] and r[2] <= r[3] and r[4] <= r[5]):
+        raise InputError(f"{toml}: [placement] region = {r}: expected [xmin, xmax, ymin, ymax, zmin, zmax] with min <= max")
     robot = v["robot"]["model"]
     if robot.endswith(".toml"):
         v["robot"]["model"] = str(resolve_inside(folder, robot, f"{toml}: [robot] model"))

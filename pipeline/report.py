@@ -75,6 +75,10 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
         ("robot", job["robot"]["model"]),
     ]
     place_rows = [("T_base_part (x, y, z, Rz, Ry, Rx)", ", ".join(f"{x:.3f}" for x in v)), ("chosen by", placement.how)]
+    for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min"):
+        if k in placement.scores:
+            place_rows.append((k.replace("_", " "), f"{placement.scores[k]:.4g}"))
+    place_img = _img(root / "figures/placement_map.png") if (root / "figures/placement_map.png").exists() else ""
     prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", str(steps))]
     prog_rows += [(Path(f).name, "G-code") for f in programs if f.endswith(".gcode")]
     page = f"""<!DOCTYPE html>
@@ -86,7 +90,7 @@ pre{{background:#f7f7f7;padding:8px;overflow-x:auto}}</style></head><body>
 <h1>{html.escape(job.name)} <span class="{'ok' if ok else 'bad'}">{status}</span></h1>
 <p>{html.escape(job['job']['description'])}</p>
 {_table(summary)}
-<h2>Placement</h2>{_table(place_rows)}
+<h2>Placement</h2>{_table(place_rows)}{place_img}
 <h2>Toolpath</h2>{_img(root / 'figures/toolpath.png')}
 <h2>Joints along the path</h2>{_img(root / 'figures/joints.png')}
 <h2>Programs</h2>{_table(prog_rows)}

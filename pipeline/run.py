@@ -19,7 +19,8 @@ from pipeline import __version__
 from pipeline.cache import Cache, stage_key
 from pipeline.job import Job, load_job
 from pipeline.outputs import atomic_dir
-from pipeline.stages import layers_stage, model_stage, place_stage, placement_stage, post_stage, toolpath_stage
+from pipeline.stages import (layers_stage, model_stage, place_stage, placement_from_dict, placement_stage, placement_to_dict,
+                             post_stage, toolpath_stage)
 from robot.exceptions import RobohmError
 from robot.model import load_robot
 
@@ -51,7 +52,8 @@ def _keys(job: Job) -> dict[str, str]:
     k["model"] = stage_key("model", None, m, files)
     k["layers"] = stage_key("layers", k["model"], job["process"]["layer_height_mm"])
     k["toolpath"] = stage_key("toolpath", k["layers"], job["process"])
-    k["place"] = stage_key("place", k["toolpath"], job["placement"])
+    k["placement"] = stage_key("placement", k["toolpath"], {"placement": job["placement"], "robot": robot}, robot_files)
+    k["place"] = stage_key("place", k["placement"], None)
     k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"], "robot": robot,
                                               "name": job.name}, robot_files)
     k["outputs"] = stage_key("outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]})
@@ -106,7 +108,8 @@ def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) 
         mesh = step("model", "mesh", lambda: model_stage(job["model"]))
         layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing")))
         path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath")))
-        placement = placement_stage(job["placement"])
+        placement = placement_from_dict(step("placement", "json",
+                                             lambda: placement_to_dict(placement_stage(path, robot, job["placement"]))))
         placed = step("place", "toolpath", lambda: place_stage(path, placement))
 
         def post():
@@ -127,6 +130,7 @@ def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) 
 
 
 def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str]) -> list[str]:
+    from pipeline.maps import placement_files
     from pipeline.previews import layer_figure, overview_figure
     from pipeline.report import joints_figure, write_report
     from slicing.raster import scan_segments, write_contour_points
@@ -153,10 +157,10 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
     segs, line, owner = scan_segments([l.polygon for l in layers], spacing, angles)
     write_contour_points(tmp / "contour_points.txt", layers, segs, line, owner, spacing, p["angles_deg"],
                          meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}")
-    (tmp / "placement.json").write_text(json.dumps(placement.as_dict(), indent=1), encoding="utf-8")
-    names += ["contour_points.txt", "placement.json"]
+    names.append("contour_points.txt")
     figures = tmp / "figures"
     figures.mkdir()
+    names += placement_files(placement, tmp, figures="figures")
     overview_figure(layers, path, figures / "toolpath.png", title=job.name)
     joints_figure(np.asarray(posted["q"]), robot, figures / "joints.png", title=f"{job.name}: joint angles, branch {posted['branch']}")
     names += ["figures/toolpath.png", "figures/joints.png"]

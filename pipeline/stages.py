@@ -5,8 +5,6 @@ model -> layers -> toolpath (part frame) -> place (robot frame) -> post (program
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import trimesh
 
@@ -14,6 +12,7 @@ from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, 
 from postproc.nachi import CellSignals, MotionSettings, NachiSettings, program_texts
 from postproc.screw import Screw
 from robot.model import RobotModel
+from robot.placement import Placement, best_placement
 from robot.poses import pose_matrix
 from slicing.layers import Layer, slice_layers
 from slicing.models import centre_on_base, load_model
@@ -50,22 +49,29 @@ def toolpath_stage(layers: list[Layer], process: dict, progress=None) -> Toolpat
                            process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress)
 
 
-@dataclass(frozen=True)
-class Placement:
-    """Where the part frame sits in the robot's world frame, and how it was chosen."""
+def placement_stage(path: Toolpath, robot: RobotModel, placement: dict) -> Placement:
+    """The part's placement: the job's fixed transform, or the best of a search (robot.placement)."""
+    if placement["transform"] is not None:
+        T = pose_matrix(np.asarray(placement["transform"], dtype=float))[0]
+        how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
+        return Placement(T, {}, [], {}, how)
+    r = placement["region"]
+    weights = {"accuracy": placement["weight_accuracy"], "stiffness": placement["weight_stiffness"],
+               "margin": placement["weight_margin"], "singularity": placement["weight_singularity"]}
+    return best_placement(robot, path.points, path.axis, region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
+                          step_mm=placement["step_mm"], angles_deg=placement["angles_deg"], weights=weights,
+                          load=np.array([0.0, 0.0, -placement["load_n"], 0.0, 0.0, 0.0]), x_ref=tuple(placement["x_ref"]))
 
-    T_base_part: np.ndarray
-    how: str
 
-    def as_dict(self) -> dict:
-        return {"T_base_part": np.round(self.T_base_part, 9).tolist(), "how": self.how}
+def placement_to_dict(p: Placement) -> dict:
+    """A Placement as JSON-ready data (for the cache and placement.json)."""
+    maps = {k: np.asarray(v).tolist() for k, v in p.maps.items()}
+    return {"T_base_part": np.asarray(p.T_base_part).tolist(), "scores": p.scores, "table": p.table, "maps": maps, "how": p.how}
 
 
-def placement_stage(placement: dict) -> Placement:
-    """The placement of the part: the job's fixed transform."""
-    T = pose_matrix(np.asarray(placement["transform"], dtype=float))[0]
-    how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
-    return Placement(T, how)
+def placement_from_dict(d: dict) -> Placement:
+    maps = {k: np.asarray(v, dtype=bool if k == "feasible" else float) for k, v in d["maps"].items()}
+    return Placement(np.asarray(d["T_base_part"], dtype=float), d["scores"], d["table"], maps, d["how"])
 
 
 def place_stage(path: Toolpath, placement: Placement) -> Toolpath:

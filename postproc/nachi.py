@@ -251,9 +251,8 @@ def program_texts(
     VerificationError when the parsed-back program fails re-simulation against the path.
     """
     from postproc.verify import VerifySettings
-    from robot.jointpath import JointPath
     from robot.kinematics import solve_path
-    from robot.poses import interpolate_poses, tool_frames
+    from robot.poses import tool_frames
     from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL
 
     settings = settings or NachiSettings()
@@ -263,15 +262,10 @@ def program_texts(
         raise InputError("the toolpath must be in the robot's world frame (frame 'base'); "
                          "place the part first (a Placement's T_base_part)")
     poses = tool_frames(path.points, path.axis, motion.x_ref)
-    # solve the branch on the lines the robot will really follow (long moves sampled like the
-    # verifier samples them), then keep the joints at the path's own points
+    # solve the branch on the lines the robot will really follow (long moves sampled like the verifier samples them)
     vs = verify_settings or VerifySettings()
-    owner, dense = interpolate_poses(poses, vs.sample_mm, vs.sample_deg)
-    q_start = None if motion.q_start is None else np.asarray(motion.q_start)
-    jp = solve_path(model, dense, q_start=q_start, max_step_deg=vs.max_step_deg)
-    if len(dense) != len(poses):
-        keep = np.concatenate([owner[1:] != owner[:-1], [True]])
-        jp = JointPath(q=jp.q[keep], branch=jp.branch, label=jp.label, flags=jp.flags[keep], margin=jp.margin[keep])
+    jp = solve_path(model, poses, q_start=None if motion.q_start is None else np.asarray(motion.q_start),
+                    max_step_deg=vs.max_step_deg, sample_mm=vs.sample_mm, sample_deg=vs.sample_deg)
     post = NachiPost(model, settings, verify_settings)
     post.prog_start(settings.job or "toolpath")
     post.comment(f"{len(path)} points, IK branch {jp.label}, tool H={settings.tool}")

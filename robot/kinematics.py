@@ -479,6 +479,8 @@ def solve_path(
     wrist_deg: float = 5.0,
     shoulder_mm: float = 50.0,
     elbow_deg: float = 5.0,
+    sample_mm: float | None = None,
+    sample_deg: float = 5.0,
 ):
     """Joint angles for a whole path of world -> TCP poses T (N,4,4) in one IK branch.
 
@@ -486,8 +488,10 @@ def solve_path(
     point (the paper's minimum-joint-change rule, Paper I §4.2); the whole path is then
     shifted by whole turns to fit the joint limits. The branch is the one whose first point
     is nearest q_start (degrees) if given, else the one with the most joint-limit margin.
-    A step where any joint moves more than max_step_deg counts as a branch break.
-    Raises UnreachableError naming the first failing point index and its pose.
+    A step where any joint moves more than max_step_deg counts as a branch break. With
+    sample_mm, straight moves between the points are solved too, at most sample_mm /
+    sample_deg apart (as the robot will interpolate them), and the joints at the path's own
+    points are returned. Raises UnreachableError naming the first failing point index and its pose.
     """
     from robot.exceptions import UnreachableError
     from robot.jointpath import JointPath
@@ -496,6 +500,19 @@ def solve_path(
     n = T.shape[0]
     if n == 0:
         raise InputError("solve_path: the path has no points")
+    if sample_mm is not None and n > 1:
+        from robot.poses import interpolate_poses
+
+        owner, dense = interpolate_poses(T, sample_mm, sample_deg)
+        if len(dense) > n:
+            try:
+                jp = solve_path(model, dense, q_start, max_step_deg=max_step_deg, wrist_deg=wrist_deg,
+                                shoulder_mm=shoulder_mm, elbow_deg=elbow_deg)
+            except UnreachableError as exc:  # name the path's own point the failing line leads to
+                i = int(owner[exc.index]) if exc.index is not None else None
+                raise UnreachableError(f"{exc} (on the straight move into path point {i})", i, exc.pose) from None
+            keep = np.concatenate([owner[1:] != owner[:-1], [True]])
+            return JointPath(q=jp.q[keep], branch=jp.branch, label=jp.label, flags=jp.flags[keep], margin=jp.margin[keep])
     Q, exists = ik(model, T, limits=False)
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
     geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)

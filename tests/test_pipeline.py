@@ -25,6 +25,14 @@ def copy_sample(name, tmp_path):
     return dst
 
 
+def fixed_copy(name, tmp_path, transform="[0, -1600, 1000, 0, 0, 0]"):
+    """A sample with a fixed placement instead of the search (for tests about other stages)."""
+    job = copy_sample(name, tmp_path)
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("[placement]\n", f"[placement]\ntransform = {transform}\n"))
+    return job
+
+
 def robohm(*args, **kw):
     return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True, **kw)
 
@@ -36,6 +44,9 @@ def test_zigzag_laser_sample(tmp_path):
     out = job / "out"
     progs = sorted((out / "programs").glob("SC300F-01-A.*"))
     assert [p.name for p in progs] == ["SC300F-01-A.010"]
+    placement = __import__("json").loads((out / "placement.json").read_text())
+    assert "search" in placement["how"] and placement["scores"]["margin_deg"] > 0
+    assert (out / "figures" / "placement_map.png").is_file() and (out / "placement_candidates.csv").is_file()
     prog = parse_program(progs[0])
     on = [i for i in prog.instructions if i.kind == "set_output" and i.value == 1]
     assert on and all(i.port == 13 for i in on)  # the laser output, not the extruder's
@@ -61,9 +72,9 @@ def test_fpm_large_sample(tmp_path):
 
 
 def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
-    job = copy_sample("zigzag-laser", tmp_path)
+    job = fixed_copy("zigzag-laser", tmp_path)
     first = run_job(job)
-    assert first.code == 0 and set(first.computed) == {"model", "layers", "toolpath", "place", "post"}
+    assert first.code == 0 and set(first.computed) == {"model", "layers", "toolpath", "placement", "place", "post"}
     report = (job / "out" / "report.html").stat().st_mtime_ns
     again = run_job(job)
     assert again.up_to_date and again.computed == []
@@ -71,15 +82,18 @@ def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("program_number = 10", "program_number = 11"))
     third = run_job(job)
-    assert third.computed == ["post"] and set(third.reused) == {"model", "layers", "toolpath", "place"}
+    assert third.computed == ["post"] and set(third.reused) == {"model", "layers", "toolpath", "placement", "place"}
     assert (job / "out" / "programs" / "SC300F-01-A.011").is_file()
     toml.write_text(toml.read_text().replace("speed_mm_s = 5", "speed_mm_s = 6"))
     fourth = run_job(job)
-    assert fourth.computed == ["toolpath", "place", "post"] and set(fourth.reused) == {"model", "layers"}
+    assert fourth.computed == ["toolpath", "placement", "place", "post"] and set(fourth.reused) == {"model", "layers"}
+    toml.write_text(toml.read_text().replace("transform = [0, -1600, 1000, 0, 0, 0]", "transform = [0, -1500, 1000, 0, 0, 0]"))
+    fifth = run_job(job)
+    assert fifth.computed == ["placement", "place", "post"]
 
 
 def test_outputs_are_byte_identical(tmp_path):
-    a, b = copy_sample("zigzag-laser", tmp_path / "a"), copy_sample("zigzag-laser", tmp_path / "b")
+    a, b = copy_sample("zigzag-laser", tmp_path / "a"), copy_sample("zigzag-laser", tmp_path / "b")  # with the search
     assert run_job(a).code == 0 and run_job(b, use_cache=False).code == 0
     files = sorted(p.relative_to(a / "out") for p in (a / "out").rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(b / "out") for p in (b / "out").rglob("*") if p.is_file())
@@ -113,11 +127,13 @@ def test_killed_run_leaves_previous_output_intact(tmp_path):
         (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "missing.stl"'), "missing.stl': no such file"),
         (lambda s: s.replace("overlap = 0.3", "overlap = 1.5"), "[process] overlap = 1.5: expected a value in 0..0.95"),
         (lambda s: s + "\n[extras]\nx = 1\n", "unknown section [extras]"),
-        (lambda s: s.replace("transform = [0, -1500, 1000, 0, 0, 0]", "transform = [0, -1500]"), "expected 6 numbers"),
+        (lambda s: s.replace("region = [-500, 500, -1800, -1200, 800, 1400]", "region = [0, 1]"), "expected 6 numbers"),
+        (lambda s: s.replace("region = [-500, 500, -1800, -1200, 800, 1400]", "region = [500, -500, -1800, -1200, 800, 1400]"),
+         "with min <= max"),
     ],
 )
 def test_malformed_job_one_line_exit_2(tmp_path, edit, message):
-    job = copy_sample("zigzag-laser", tmp_path)
+    job = copy_sample("zigzag-laser", tmp_path)  # bad input is refused before any stage runs
     toml = job / "job.toml"
     toml.write_text(edit(toml.read_text()))
     r = robohm("run", str(job), "--quiet")
@@ -127,15 +143,18 @@ def test_malformed_job_one_line_exit_2(tmp_path, edit, message):
 
 
 def test_unreachable_placement_exit_3(tmp_path):
-    job = copy_sample("zigzag-laser", tmp_path)
-    toml = job / "job.toml"
-    toml.write_text(toml.read_text().replace("transform = [0, -1500, 1000, 0, 0, 0]", "transform = [0, -5000, 1000, 0, 0, 0]"))
+    job = fixed_copy("zigzag-laser", tmp_path, transform="[0, -5000, 1000, 0, 0, 0]")
     r = robohm("run", str(job), "--quiet")
     assert r.returncode == 3 and "out of the robot's reach" in r.stderr
+    job = copy_sample("zigzag-laser", tmp_path / "search")
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("region = [-500, 500, -1800, -1200, 800, 1400]", "region = [0, 0, -4000, -4000, 900, 900]"))
+    r = robohm("run", str(job), "--quiet")
+    assert r.returncode == 3 and "no placement in the region" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_parallel_batch(tmp_path):
-    jobs = [copy_sample("zigzag-laser", tmp_path / "a"), copy_sample("zigzag-laser", tmp_path / "b")]
+    jobs = [fixed_copy("zigzag-laser", tmp_path / "a"), fixed_copy("zigzag-laser", tmp_path / "b")]
     r = robohm("run", *map(str, jobs), "--jobs", "2", "--quiet")
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("verification PASSED") == 2
@@ -145,10 +164,10 @@ def test_dask_executor_without_dask_is_a_clear_error(tmp_path):
     try:  # dask is an optional extra: either way the command must answer clearly
         import dask.distributed  # noqa: F401
     except ImportError:
-        r = robohm("run", str(copy_sample("zigzag-laser", tmp_path)), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1")
+        r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path)), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1")
         assert r.returncode == 2 and "dask.distributed" in r.stderr
     else:
-        r = robohm("run", str(copy_sample("zigzag-laser", tmp_path)), "--executor", "dask")
+        r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path)), "--executor", "dask")
         assert r.returncode == 2 and "--scheduler" in r.stderr
 
 

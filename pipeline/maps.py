@@ -1,0 +1,222 @@
+"""`robohm map ...` and `robohm place`: the paper's maps as CSV + PNG, and placement reports."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.outputs import atomic_dir
+from pipeline.previews import plt, save_figure
+from robot.errors import joint_sensitivity
+from robot.evaluate import (PAPER_ERROR_GROUPS, ZIGZAG_ANGLES, cube_centres, direction_fan, line_map, placements,
+                            solve_batch, track_width_monte_carlo, track_widths, zigzag, zigzag_accuracy_study)
+from robot.model import RobotModel
+from robot.poses import pose_matrix, tool_frames
+from robot.stiffness import EXTRUDER_LOAD, cartesian_stiffness, deflection, stiffness_index
+
+
+def _csv(path: Path, header: list[str], rows) -> None:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for r in rows:
+        w.writerow([f"{v:.6g}" if isinstance(v, (float, np.floating)) else v for v in r])
+    path.write_text(buf.getvalue(), encoding="ascii")
+
+
+def sensitivity_map(model: RobotModel, out: Path) -> tuple[list[str], str]:
+    """Paper I Fig 5.4 and Table 5.1."""
+    s = joint_sensitivity(model)
+    _csv(out / "sensitivity.csv", ["joint", "average_error_mm", "rank"],
+         [(f"J{j + 1}", float(s.average[j]), int(s.rank[j])) for j in range(6)])
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), dpi=100)
+    for k, (ax, (angles, err)) in enumerate(zip(axes.ravel(), s.curves)):
+        for e in range(6):
+            ax.plot(angles, err[:, e], lw=1, label=f"error on J{e + 1}")
+        ax.set_title(f"J{k + 1} swept, {s.error_deg:g} deg error on each joint", fontsize=9)
+        ax.set_xlabel(f"J{k + 1} [deg]")
+        ax.set_ylabel("TCP error [mm]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("joint-error sensitivity (Paper I Fig 5.4); averages " +
+                 ", ".join(f"J{j + 1} {v:.3f}" for j, v in enumerate(s.average)) + " mm", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out / "sensitivity.png")
+    return ["sensitivity.csv", "sensitivity.png"], "averages " + ", ".join(f"J{j + 1} {v:.3f} mm" for j, v in enumerate(s.average))
+
+
+def accuracy_maps(model: RobotModel, out: Path) -> tuple[list[str], str]:
+    """Paper I Table 7.1 (zigzag study), Fig 6.2 (line map) and Fig 6.6 (direction fan)."""
+    c = cube_centres()
+    E = zigzag_accuracy_study(model)
+    _csv(out / "zigzag_accuracy.csv", ["position", "x", "y", "z", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
+         [(i + 1, *c[i], *E[i]) for i in range(len(c))])
+    i, j = np.unravel_index(np.nanargmin(E), E.shape)
+    fig, axes = plt.subplots(3, 4, figsize=(13, 9), dpi=100, subplot_kw={"projection": "3d"})
+    norm = (E - np.nanmin(E)) / max(np.nanmax(E) - np.nanmin(E), 1e-12)
+    for k, ax in enumerate(axes.ravel()):
+        sc = ax.scatter(c[:, 0], c[:, 1], c[:, 2], c=norm[:, k], cmap="RdYlGn_r", vmin=0, vmax=1, s=60, depthshade=False)
+        ax.set_title(f"rotation {ZIGZAG_ANGLES[k]:g} deg", fontsize=9)
+        ax.tick_params(labelsize=6)
+    fig.colorbar(sc, ax=axes, shrink=0.6, label="normalised accuracy value (0 best)")
+    fig.suptitle(f"zigzag accuracy map (Paper I Table 7.1): best position {tuple(c[i])} mm at {ZIGZAG_ANGLES[j]:g} deg", fontsize=10)
+    save_figure(fig, out / "zigzag_accuracy.png")
+    centres, El = line_map(model)
+    _csv(out / "line_accuracy.csv", ["x", "y", "z", "accuracy"], [(*p, e) for p, e in zip(centres, El)])
+    zs = np.unique(centres[:, 2])
+    fig, axes = plt.subplots(1, len(zs), figsize=(4.2 * len(zs), 4), dpi=100)
+    for ax, z in zip(np.atleast_1d(axes), zs):
+        m = centres[:, 2] == z
+        xs, ys = np.unique(centres[m, 0]), np.unique(centres[m, 1])
+        grid = El[m].reshape(len(ys), len(xs))
+        im = ax.imshow(grid, origin="lower", extent=(xs[0] - 25, xs[-1] + 25, ys[0] - 25, ys[-1] + 25), cmap="RdYlGn_r")
+        b = np.nanargmin(El[m])
+        ax.add_patch(plt.Rectangle((centres[m][b, 0] - 25, centres[m][b, 1] - 25), 50, 50, fill=False, lw=2, ec="blue"))
+        ax.set_title(f"z = {z:g} mm", fontsize=9)
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.suptitle("50 mm line along +y: accuracy value per 50 mm patch (Paper I Fig 6.2; blue: best)", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out / "line_accuracy.png")
+    fan = direction_fan(model)
+    _csv(out / "direction_fan.csv", ["angle_deg", "accuracy"], list(zip(ZIGZAG_ANGLES, fan)))
+    fig, ax = plt.subplots(figsize=(5.5, 5.5), dpi=100)
+    cmap = plt.cm.RdYlGn_r
+    nf = (fan - fan.min()) / max(np.ptp(fan), 1e-12)
+    for a, v, n in zip(ZIGZAG_ANGLES, fan, nf):
+        r = np.radians(a)
+        ax.arrow(0, 0, 50 * np.cos(r), 50 * np.sin(r), width=2.5 if v == fan.min() else 0.8, color=cmap(n),
+                 length_includes_head=True)
+    ax.set_xlim(-60, 60)
+    ax.set_ylim(-60, 60)
+    ax.set_aspect("equal")
+    ax.set_title(f"50 mm lines from (200, -1500, 1200): best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg", fontsize=9)
+    save_figure(fig, out / "direction_fan.png")
+    summary = (f"zigzag study best at {tuple(float(v) for v in c[i])} mm, {ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f}); "
+               f"line map best at {tuple(float(v) for v in centres[np.nanargmin(El)])}; "
+               f"fan best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg")
+    return ["zigzag_accuracy.csv", "zigzag_accuracy.png", "line_accuracy.csv", "line_accuracy.png",
+            "direction_fan.csv", "direction_fan.png"], summary
+
+
+def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[list[str], str]:
+    """Paper II: the 45-cube map of the 100x100x30 mm path at 6 angles, and the large path's angles."""
+    angles = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0)
+
+    def study(path, centres):
+        T = placements(centres, angles)
+        world = np.einsum("cij,pjk->cpik", T, tool_frames(path.points, path.axis))
+        sol = solve_batch(model, world, max_step_deg=None)
+        C, P = sol.q.shape[:2]
+        E = np.full(C, np.nan)
+        D = np.full(C, np.nan)
+        ok = np.flatnonzero(sol.feasible)
+        if ok.size:
+            q = sol.q[ok].reshape(-1, 6)
+            E[ok] = stiffness_index(cartesian_stiffness(model, q)).reshape(len(ok), P).sum(axis=1)
+            D[ok] = np.linalg.norm(deflection(model, q, load)[:, :3], axis=1).reshape(len(ok), P).max(axis=1)
+        return E.reshape(len(centres), len(angles)), D.reshape(len(centres), len(angles))
+
+    small = zigzag((100.0, 100.0, 30.0), 10.0, 20.0, 0.3)
+    c = cube_centres()
+    E, D = study(small, c)
+    _csv(out / "stiffness_cubes.csv", ["position", "x", "y", "z", *[f"E_{a:g}" for a in angles], *[f"deflection_mm_{a:g}" for a in angles]],
+         [(i + 1, *c[i], *E[i], *D[i]) for i in range(len(c))])
+    large = zigzag((800.0, 800.0, 500.0), 10.0, 20.0, 0.3)
+    El, Dl = study(large, np.array([[0.0, -1600.0, 800.0]]))
+    _csv(out / "stiffness_large.csv", ["angle_deg", "E", "max_deflection_mm"], list(zip(angles, El[0], Dl[0])))
+    spread = (np.nanmax(El) - np.nanmin(El)) / np.nanmax(El) if np.isfinite(El).any() else float("nan")
+    fig = plt.figure(figsize=(12, 5), dpi=100)
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    n = (E[:, 0] - np.nanmin(E[:, 0])) / max(np.nanmax(E[:, 0]) - np.nanmin(E[:, 0]), 1e-12)
+    sc = ax.scatter(c[:, 0], c[:, 1], c[:, 2], c=n, cmap="RdYlGn", s=80, depthshade=False)
+    fig.colorbar(sc, ax=ax, shrink=0.6, label="normalised stiffness index (1 stiffest)")
+    ax.set_title("100x100x30 mm path, angle 0 (Paper II Fig 7.4)", fontsize=9)
+    b = fig.add_subplot(1, 2, 2)
+    b.bar([f"{a:g}" for a in angles], Dl[0], color="tab:orange")
+    b.set_xlabel("rotation about z [deg]")
+    b.set_ylabel(f"largest TCP deflection under {abs(load[2]):.0f} N [mm]")
+    b.set_title(f"800x800x500 mm at (0, -1600, 800): index spread {100 * spread:.1f}%", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, out / "stiffness.png")
+    i = int(np.nanargmax(E[:, 0]))
+    summary = (f"stiffest cube {tuple(float(v) for v in c[i])} mm; large path index spread over angles {100 * spread:.1f}%, "
+               f"largest deflection {np.nanmax(Dl):.2f} mm under {abs(load[2]):.0f} N")
+    return ["stiffness_cubes.csv", "stiffness_large.csv", "stiffness.png"], summary
+
+
+def trackwidth_map(model: RobotModel, out: Path, at=(100.0, -1600.0, 1000.0, 0.0, 0.0, 0.0), sigma_deg=(0.02,) * 6,
+                   runs: int = 50, seed: int = 0) -> tuple[list[str], str]:
+    """Paper I Fig 7.7: track spacing with the three joint-error groups, and a Monte-Carlo run."""
+    T = pose_matrix(np.asarray(at, dtype=float))[0]
+    widths = [track_widths(model, T, g) for g in PAPER_ERROR_GROUPS]
+    frac = track_width_monte_carlo(model, T, sigma_deg, runs=runs, seed=seed)
+    _csv(out / "trackwidth.csv", ["segment", *[f"group_{k + 1}_mm" for k in range(3)]],
+         [(i + 1, *[w[i] for w in widths]) for i in range(len(widths[0]))])
+    _csv(out / "trackwidth_montecarlo.csv", ["run", "fraction_in_tolerance"], list(enumerate(frac, start=1)))
+    fig, ax = plt.subplots(figsize=(9, 4.5), dpi=100)
+    for k, w in enumerate(widths):
+        ax.plot(np.arange(1, len(w) + 1), w, marker=".", lw=0.8, label=f"joint error group {k + 1}")
+    ax.axhline(1.4, color="red")
+    for t in (1.26, 1.54):
+        ax.axhline(t, color="red", ls="--")
+    ax.set_xlabel("track gap")
+    ax.set_ylabel("track spacing [mm]")
+    ax.set_title(f"track spacing vs 1.4 mm +-10% (Paper I Fig 7.7); Monte-Carlo sigma {sigma_deg[0]:g} deg: "
+                 f"{100 * frac.mean():.1f}% of gaps in tolerance", fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, out / "trackwidth.png")
+    summary = ", ".join(f"group {k + 1}: {w.min():.4f}..{w.max():.4f} mm" for k, w in enumerate(widths))
+    return ["trackwidth.csv", "trackwidth_montecarlo.csv", "trackwidth.png"], summary + f"; Monte-Carlo {100 * frac.mean():.1f}% in tolerance"
+
+
+MAPS = {"sensitivity": sensitivity_map, "accuracy": accuracy_maps, "stiffness": stiffness_maps, "trackwidth": trackwidth_map}
+
+
+def write_map(kind: str, model: RobotModel, out_dir: str | Path) -> tuple[list[Path], str]:
+    """Compute map `kind` and write its CSV and PNG files into out_dir (atomically)."""
+    out_dir = Path(out_dir)
+    with atomic_dir(out_dir) as tmp:
+        names, summary = MAPS[kind](model, tmp)
+    return [out_dir / n for n in names], summary
+
+
+def placement_files(placement, out: Path, figures: str = "") -> list[str]:
+    """placement.json, placement_candidates.csv and (under out/figures) placement_map.png for a
+    robot.placement.Placement; returns the names relative to out."""
+    (out / "placement.json").write_text(json.dumps({"T_base_part": np.round(placement.T_base_part, 9).tolist(),
+                                                    "scores": placement.scores, "how": placement.how}, indent=1, sort_keys=True),
+                                        encoding="utf-8")
+    names = ["placement.json"]
+    if placement.table:
+        keys = list(placement.table[0])
+        _csv(out / "placement_candidates.csv", keys, [[r[k] for k in keys] for r in placement.table])
+        names.append("placement_candidates.csv")
+    m = placement.maps
+    if m:
+        pos, score = m["positions"], m["score"]
+        best = np.where(np.isfinite(score), score, np.inf).min(axis=1)
+        fig = plt.figure(figsize=(7, 5.5), dpi=100)
+        ax = fig.add_subplot(projection="3d")
+        ok = np.isfinite(best)
+        sc = ax.scatter(pos[ok, 0], pos[ok, 1], pos[ok, 2], c=best[ok], cmap="RdYlGn_r", s=25, depthshade=False)
+        ax.scatter(pos[~ok, 0], pos[~ok, 1], pos[~ok, 2], c="lightgray", s=8, depthshade=False, label="unreachable")
+        p = placement.scores["position"]
+        ax.scatter([p[0]], [p[1]], [p[2]], marker="*", s=250, c="blue", label="chosen")
+        fig.colorbar(sc, ax=ax, shrink=0.6, label="score at the best angle (lower is better)")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.legend(fontsize=7)
+        ax.set_title(placement.how, fontsize=8)
+        picture = f"{figures}/placement_map.png" if figures else "placement_map.png"
+        save_figure(fig, out / picture)
+        names.append(picture)
+    return names

@@ -1,0 +1,280 @@
+"""Trajectory accuracy evaluation and maps (Paper I §6-7), batched over placements.
+
+E = sum_i w_i * dtheta_i (Paper I eq 37 of §6): dtheta_i is joint i's total travel along
+the path (deg) and w_i its weight, by default the sensitivity of Table 5.1 per degree
+(mm of TCP error per degree of joint error, robot.errors.joint_sensitivity). Lower is better.
+
+Every evaluation solves each candidate placement in one IK branch for the whole path (as
+robot.kinematics.solve_path does, vectorised over candidates): a candidate is feasible when
+some branch reaches every point inside the joint limits without a joint jumping more than
+max_step_deg between neighbouring points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from robot.errors import joint_sensitivity
+from robot.kinematics import _cache, _IKGeometry, ik
+from robot.model import RobotModel
+from robot.poses import pose_matrix, tool_frames
+
+#: Paper I §7 joint-error groups for the track-width check (deg).
+PAPER_ERROR_GROUPS = ((0.011, -0.26, 0.05, -0.01, -0.04, -0.01),
+                      (0.023, 0.05, -0.29, 0.38, -0.03, 0.01),
+                      (-0.013, 0.17, -0.09, 0.15, 0.04, 0.01))
+
+
+def sensitivity_weights(model: RobotModel) -> np.ndarray:
+    """Default accuracy weights (6,) in mm per degree: Table 5.1's averages over the unified error."""
+    return _cache(model, "weights", lambda m: (lambda s: s.average / s.error_deg)(joint_sensitivity(m)))
+
+
+@dataclass(frozen=True)
+class BatchSolution:
+    """One branch per candidate: q (C,P,6) deg (NaN rows where infeasible), feasible (C,),
+    branch (C,), margin (C,) the smallest joint-limit margin over the path (deg)."""
+
+    q: np.ndarray
+    feasible: np.ndarray
+    branch: np.ndarray
+    margin: np.ndarray
+
+
+def solve_batch(model: RobotModel, poses: np.ndarray, max_step_deg: float | None = 45.0,
+                max_poses: int = 262144) -> BatchSolution:
+    """Joint paths for C candidate placements of one path at once: poses (C,P,4,4).
+
+    Per candidate the branch with the most joint-limit margin among those that serve the
+    whole path (see the module doc). Works in chunks of about max_poses poses.
+    """
+    poses = np.asarray(poses, dtype=float)
+    C, P = poses.shape[:2]
+    step = max(1, max_poses // max(P, 1))
+    parts = [_solve_chunk(model, poses[a:a + step], max_step_deg) for a in range(0, C, step)]
+    return BatchSolution(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
+
+
+def _solve_chunk(model: RobotModel, poses: np.ndarray, max_step_deg):
+    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    C, P = poses.shape[:2]
+    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+    Q, exists = ik(model, poses.reshape(-1, 4, 4), limits=False)
+    Q = Q.reshape(C, P, 8, 6)
+    exists = exists.reshape(C, P, 8)
+    best_q = np.full((C, P, 6), np.nan)
+    best_margin = np.full(C, -np.inf)
+    best_b = np.full(C, -1)
+    for b in range(8):
+        qb = Q[:, :, b]
+        ok = exists[:, :, b].all(axis=1)
+        for j in geo.limited:  # no 360-degree equivalent inside the limits: ruled out (exact)
+            ok &= ((qb[:, :, j] >= lo[j] - 1e-9) & (qb[:, :, j] <= hi[j] + 1e-9)).all(axis=1)
+        if not ok.any():
+            continue
+        qb = np.where(ok[:, None, None], qb, 0.0)
+        d = np.diff(qb, axis=1)
+        d -= 360.0 * np.round(d / 360.0)  # minimum joint change between neighbouring points
+        if max_step_deg is not None and P > 1:
+            ok &= np.abs(d).max(axis=(1, 2)) <= max_step_deg
+        qu = np.concatenate([qb[:, :1], qb[:, :1] + np.cumsum(d, axis=1)], axis=1)
+        qmin, qmax = qu.min(axis=1), qu.max(axis=1)
+        kmin = np.ceil((lo - qmin) / 360.0 - 1e-12)
+        kmax = np.floor((hi - qmax) / 360.0 + 1e-12)
+        ok &= (kmin <= kmax).all(axis=1)
+        k = np.clip(np.round(((lo + hi) / 2.0 - (qmin + qmax) / 2.0) / 360.0), kmin, kmax)
+        shift = 360.0 * k
+        margin = np.minimum(qmin + shift - lo, hi - qmax - shift).min(axis=1)
+        better = ok & (margin > best_margin + 1e-12)
+        best_margin = np.where(better, margin, best_margin)
+        best_b = np.where(better, b, best_b)
+        best_q = np.where(better[:, None, None], qu + shift[:, None, :], best_q)
+    feasible = best_b >= 0
+    return best_q, feasible, best_b, np.where(feasible, best_margin, np.nan)
+
+
+def accuracy_value(q: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """E = sum_i w_i * (total |dtheta_i| along the path) for joint paths q (..., P, 6) deg."""
+    return (np.abs(np.diff(q, axis=-2)).sum(axis=-2) * weights).sum(axis=-1)
+
+
+def placements(positions: np.ndarray, angles_deg) -> np.ndarray:
+    """Transforms (len(positions) * len(angles), 4, 4): translate to each position (mm), turn
+    about z by each angle (deg); position-major order."""
+    pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+    ang = np.asarray(angles_deg, dtype=float).reshape(-1)
+    v = np.zeros((len(pos), len(ang), 6))
+    v[:, :, :3] = pos[:, None, :]
+    v[:, :, 3] = ang[None, :]
+    return pose_matrix(v.reshape(-1, 6))
+
+
+def evaluate_placements(model: RobotModel, points: np.ndarray, axis: np.ndarray, T: np.ndarray,
+                        weights: np.ndarray | None = None, x_ref=(1.0, 0.0, 0.0), max_step_deg: float | None = 45.0):
+    """Accuracy E (C,) and the batch solution of a part-frame path (points, axis (P,3)) placed by T (C,4,4).
+
+    E is NaN where the placement is infeasible.
+    """
+    w = sensitivity_weights(model) if weights is None else np.asarray(weights, dtype=float)
+    local = tool_frames(points, axis, x_ref)  # (P,4,4) in the part frame
+    T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
+    # the tool's x reference turns with the part, so the spin about the tool axis follows it
+    world = np.einsum("cij,pjk->cpik", T, local)
+    sol = solve_batch(model, world, max_step_deg)
+    E = np.where(sol.feasible, accuracy_value(np.nan_to_num(sol.q), w), np.nan)
+    return E, sol
+
+
+def straight_line(length_mm: float = 50.0, spacing_mm: float = 1.0, angle_deg: float = 0.0):
+    """The 50 mm test line of Paper I §6 in the part frame: points (P,3) from the origin,
+    angle_deg measured from +y counterclockwise (0 = along +y), tool axis up (P,3)."""
+    n = int(round(length_mm / spacing_mm)) + 1
+    t = np.linspace(0.0, length_mm, n)
+    a = np.radians(angle_deg)
+    pts = np.column_stack([-np.sin(a) * t, np.cos(a) * t, np.zeros(n)])
+    return pts, np.tile([0.0, 0.0, 1.0], (n, 1))
+
+
+@dataclass(frozen=True)
+class Zigzag:
+    """A block's zigzag path in the part frame: points (P,3), axis (P,3), and each track as
+    the indices (start, end) of its points with its layer."""
+
+    points: np.ndarray
+    axis: np.ndarray
+    tracks: np.ndarray
+    track_layer: np.ndarray
+
+
+@lru_cache(maxsize=8)
+def zigzag(size=(10.0, 10.0, 1.0), layer=0.1, track=2.0, overlap=0.3, angles=(0.0, 90.0)) -> Zigzag:
+    """Paper I §7 zigzag over a block centred on the origin (base at z = 0): tracks on the
+    lines (k + 1/2) * spacing, spacing = track * (1 - overlap), layer tops at (i + 1) * layer,
+    angle 0 along x and 90 along y, alternating; direct links, no lifts. The same tracks
+    as slicing.raster's contour points of the block (a test checks it)."""
+    sx, sy, sz = size
+    s = track * (1.0 - overlap)
+    n_layers = int(np.ceil(sz / layer - 1e-9))
+    pts, tracks, tl = [], [], []
+    for i in range(n_layers):
+        a = angles[i % len(angles)] % 180.0
+        if a not in (0.0, 90.0):
+            raise ValueError("the block zigzag supports 0 and 90 degree rasters")
+        half_along, half_across = (sx / 2, sy / 2) if a == 0.0 else (sy / 2, sx / 2)
+        k = np.arange(np.ceil(-half_across / s - 0.5), np.floor(half_across / s - 0.5 + 1e-9) + 1)
+        c = (k + 0.5) * s
+        c = c[np.abs(c) < half_across]
+        if a == 90.0:
+            c = -c[::-1]  # the slicer's 90 degree frame: planes at x = -(k + 1/2) s
+        z = (i + 1) * layer
+        for t, ct in enumerate(c):
+            ends = (-half_along, half_along) if t % 2 == 0 else (half_along, -half_along)
+            for e in ends:
+                pts.append((e, ct, z) if a == 0.0 else (-ct, e, z))
+            tracks.append((len(pts) - 2, len(pts) - 1))
+            tl.append(i)
+    p = np.asarray(pts, dtype=float)
+    return Zigzag(p, np.tile([0.0, 0.0, 1.0], (len(p), 1)), np.asarray(tracks), np.asarray(tl))
+
+
+def cube_centres(x=(-500.0, 500.0), y=(-1800.0, -1200.0), z=(800.0, 1400.0), counts=(5, 3, 3)) -> np.ndarray:
+    """Centres (n,3) of the Paper I §7 / Paper II §7 test cubes: x fastest, then y, then z."""
+    def centres(r, n):
+        edges = np.linspace(r[0], r[1], n + 1)
+        return 0.5 * (edges[1:] + edges[:-1])
+
+    zz, yy, xx = np.meshgrid(centres(z, counts[2]), centres(y, counts[1]), centres(x, counts[0]), indexing="ij")
+    return np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+
+
+ZIGZAG_ANGLES = tuple(float(a) for a in range(0, 360, 30))
+
+
+def zigzag_accuracy_study(model: RobotModel, angles=ZIGZAG_ANGLES, centres: np.ndarray | None = None) -> np.ndarray:
+    """Paper I Table 7.1: E of the 10x10x1 mm zigzag at the 45 cube centres x 12 angles, (45, 12)."""
+    c = cube_centres() if centres is None else centres
+    z = zigzag()
+    E, _ = evaluate_placements(model, z.points, z.axis, placements(c, angles))
+    return E.reshape(len(c), len(angles))
+
+
+def line_map(model: RobotModel, z_levels=(800.0, 1200.0, 1600.0, 2000.0), x=(-700.0, 700.0), y=(-2000.0, -1200.0),
+             patch_mm: float = 50.0, length_mm: float = 50.0):
+    """Paper I Fig 6.2: E of a 50 mm line along +y centred in each patch; returns (centres (n,3), E (n,))."""
+    xs = np.arange(x[0] + patch_mm / 2, x[1], patch_mm)
+    ys = np.arange(y[0] + patch_mm / 2, y[1], patch_mm)
+    zz, yy, xx = np.meshgrid(np.asarray(z_levels, float), ys, xs, indexing="ij")
+    centres = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+    pts, axis = straight_line(length_mm)
+    pts = pts - [0.0, length_mm / 2.0, 0.0]
+    E, _ = evaluate_placements(model, pts, axis, placements(centres, [0.0]))
+    return centres, E
+
+
+def direction_fan(model: RobotModel, start=(200.0, -1500.0, 1200.0), angles=ZIGZAG_ANGLES, length_mm: float = 50.0):
+    """Paper I Fig 6.6: E of a 50 mm line from `start` towards each direction (angle from +x, ccw)."""
+    E = []
+    for a in angles:  # twelve small batches
+        pts, axis = straight_line(length_mm, angle_deg=a - 90.0)
+        e, _ = evaluate_placements(model, pts, axis, placements(np.asarray(start)[None], [0.0]))
+        E.append(e[0])
+    return np.asarray(E)
+
+
+def track_widths(model: RobotModel, T_base_part: np.ndarray, joint_error_deg, path: Zigzag | None = None,
+                 x_ref=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """Actual spacing (mm) between neighbouring tracks of a layer when the robot, commanded with
+    the nominal model, has joint offsets joint_error_deg: (6,) constant or (P,6) per point
+    (Paper I §7, Fig 7.7). The spacing is the distance between neighbouring tracks' midpoints,
+    across the track direction."""
+    from robot.kinematics import fk, solve_path
+
+    z = zigzag() if path is None else path
+    world = np.asarray(T_base_part) @ tool_frames(z.points, z.axis, x_ref)
+    q = solve_path(model, world).q
+    actual = fk(model, q + np.asarray(joint_error_deg, dtype=float))[:, :3, 3]
+    a, b = z.tracks[:, 0], z.tracks[:, 1]
+    mid = 0.5 * (actual[a] + actual[b])
+    u = actual[b] - actual[a]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    same = z.track_layer[1:] == z.track_layer[:-1]
+    gap = mid[1:] - mid[:-1]
+    across = gap - np.sum(gap * u[:-1], axis=1, keepdims=True) * u[:-1]
+    return np.linalg.norm(across, axis=1)[same]
+
+
+def track_width_monte_carlo(model: RobotModel, T_base_part: np.ndarray, sigma_deg, runs: int = 100, seed: int = 0,
+                            nominal: float = 1.4, tolerance: float = 0.1, path: Zigzag | None = None) -> np.ndarray:
+    """Fraction (runs,) of track spacings within nominal*(1 +- tolerance) when every point gets
+    its own joint errors drawn from N(0, sigma_deg (6,)) (seeded)."""
+    z = zigzag() if path is None else path
+    rng = np.random.default_rng(seed)
+    sig = np.asarray(sigma_deg, dtype=float)
+    out = np.empty(runs)
+    for r in range(runs):  # each run is one vectorised FK over the whole path
+        w = track_widths(model, T_base_part, rng.normal(0.0, 1.0, (len(z.points), 6)) * sig, z)
+        out[r] = np.mean(np.abs(w - nominal) <= tolerance * nominal)
+    return out
+
+
+def _evaluate_chunk(args):
+    model, points, axis, T, weights, x_ref = args
+    E, sol = evaluate_placements(model, points, axis, T, weights, x_ref)
+    return E, sol.margin, sol.feasible
+
+
+def evaluate_placements_chunked(model: RobotModel, points: np.ndarray, axis: np.ndarray, T: np.ndarray,
+                                executor=None, chunks: int = 8, weights=None, x_ref=(1.0, 0.0, 0.0)):
+    """evaluate_placements over independent chunks of candidates, on `executor` (anything with a
+    concurrent.futures-style map: a ProcessPoolExecutor made with the "spawn" start method, as
+    this module's callers hold thread pools, or a Dask client wrapper); serial without one.
+    Returns (E, margin, feasible), each (C,), in candidate order."""
+    T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
+    w = sensitivity_weights(model) if weights is None else np.asarray(weights, dtype=float)
+    parts = np.array_split(np.arange(len(T)), max(1, min(chunks, len(T))))
+    jobs = [(model, points, axis, T[p], w, x_ref) for p in parts]
+    results = list(executor.map(_evaluate_chunk, jobs)) if executor is not None else [_evaluate_chunk(j) for j in jobs]
+    return tuple(np.concatenate([r[k] for r in results]) for k in range(3))

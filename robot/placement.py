@@ -1,0 +1,164 @@
+"""Where, and at what angle about z, a path should run in the robot's envelope.
+
+Candidates are positions on a grid over a region times rotations about z, then a local
+refinement around the best. A candidate must be reachable in one IK branch over the whole
+path (hard). Among the feasible ones the score (lower is better) is
+
+    score = w_acc * E / E_best + w_stiff * D / D_best + w_margin * M_best / M + w_sing * S_best / S
+
+with E the accuracy value (Paper I eq 37, robot.evaluate), D the largest TCP deflection
+under the load (mm, Paper II, robot.stiffness), M the smallest joint-limit margin (deg)
+and S the smallest Jacobian singular value along the path (lengths on a 1 m scale); each
+term is 1 for the candidate that is best at it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robot.evaluate import evaluate_placements, placements
+from robot.exceptions import PlanningError
+from robot.kinematics import jacobian, solve_path
+from robot.model import RobotModel
+from robot.poses import tool_frames
+from robot.stiffness import EXTRUDER_LOAD, deflection
+
+DEFAULT_WEIGHTS = {"accuracy": 1.0, "stiffness": 1.0, "margin": 0.25, "singularity": 0.25}
+
+
+@dataclass(frozen=True)
+class Placement:
+    """The chosen T_base_part (4x4), its scores, the runner-up table and the maps behind it."""
+
+    T_base_part: np.ndarray
+    scores: dict
+    table: list = field(default_factory=list)
+    maps: dict = field(default_factory=dict)
+    how: str = "search"
+
+
+def _criteria(model: RobotModel, points, axis, T, weights_acc, load, x_ref):
+    # no neighbouring-point jump test here: the search runs on a subsample of the path (long
+    # straight moves in between); the chosen placement is solved on the sampled full path
+    E, sol = evaluate_placements(model, points, axis, T, weights_acc, x_ref, max_step_deg=None)
+    C, P = sol.q.shape[:2]
+    D = np.full(C, np.nan)
+    S = np.full(C, np.nan)
+    ok = np.flatnonzero(sol.feasible)
+    if ok.size:
+        q = sol.q[ok].reshape(-1, 6)
+        d = np.linalg.norm(deflection(model, q, load)[:, :3], axis=1).reshape(len(ok), P)
+        D[ok] = d.max(axis=1)
+        # singularity margin on at most 32 points a candidate (the final choice is re-solved in full)
+        sub = np.unique(np.linspace(0, P - 1, min(P, 32)).astype(int))
+        J = jacobian(model, sol.q[ok][:, sub].reshape(-1, 6))
+        J[:, :3] /= 1000.0
+        s = np.sqrt(np.clip(np.linalg.eigvalsh(np.einsum("nji,njk->nik", J, J))[:, 0], 0.0, None))
+        S[ok] = s.reshape(len(ok), len(sub)).min(axis=1)
+    return E, D, sol.margin, S, sol.feasible
+
+
+def _scores(E, D, M, S, feasible, w) -> np.ndarray:
+    score = np.full(len(E), np.inf)
+    f = feasible & np.isfinite(E) & np.isfinite(D)
+    if not f.any():
+        return score
+    eps = 1e-12
+    score[f] = (w["accuracy"] * E[f] / max(E[f].min(), eps)
+                + w["stiffness"] * D[f] / max(D[f].min(), eps)
+                + w["margin"] * M[f].max() / np.maximum(M[f], eps)
+                + w["singularity"] * S[f].max() / np.maximum(S[f], eps))
+    return score
+
+
+def best_placement(
+    model: RobotModel,
+    points: np.ndarray,
+    axis: np.ndarray | None = None,
+    region=((-500.0, 500.0), (-1800.0, -1200.0), (800.0, 1400.0)),
+    step_mm: float = 100.0,
+    angles_deg=tuple(float(a) for a in range(0, 360, 30)),
+    weights: dict | None = None,
+    load=EXTRUDER_LOAD,
+    refine: int = 2,
+    accuracy_weights=None,
+    x_ref=(1.0, 0.0, 0.0),
+    top: int = 10,
+    max_points: int = 400,
+) -> Placement:
+    """Search positions (mm) x rotations about z (deg) for the part-frame path points (P,3)
+    with tool axes (P,3) (default: up); see the module doc for the objective. Paths longer
+    than max_points are searched on that many evenly spaced points."""
+    w = dict(DEFAULT_WEIGHTS, **(weights or {}))
+    full_pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    full_ax = np.tile([0.0, 0.0, 1.0], (len(full_pts), 1)) if axis is None else np.asarray(axis, dtype=float).reshape(-1, 3)
+    # long paths are searched on evenly spaced points (ends kept); the choice is solved in full
+    keep = np.unique(np.linspace(0, len(full_pts) - 1, min(len(full_pts), max_points)).astype(int))
+    pts, ax = full_pts[keep], full_ax[keep]
+    grids = [np.arange(lo, hi + 1e-9, step_mm) if hi > lo else np.array([lo]) for lo, hi in region]
+    zz, yy, xx = np.meshgrid(grids[2], grids[1], grids[0], indexing="ij")
+    pos = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+    angles = np.asarray(angles_deg, dtype=float)
+    T = placements(pos, angles)
+    E, D, M, S, feas = _criteria(model, pts, ax, T, accuracy_weights, load, x_ref)
+    score = _scores(E, D, M, S, feas, w)
+    maps = {"positions": pos, "angles_deg": angles, "accuracy": E.reshape(len(pos), len(angles)),
+            "deflection_mm": D.reshape(len(pos), len(angles)), "margin_deg": M.reshape(len(pos), len(angles)),
+            "feasible": feas.reshape(len(pos), len(angles)), "score": score.reshape(len(pos), len(angles))}
+    if not np.isfinite(score).any():
+        where = ", ".join(f"{lo:g}..{hi:g}" for lo, hi in region)
+        raise PlanningError(f"no placement in the region (x, y, z) {where} mm at angles "
+                            f"{', '.join(f'{a:g}' for a in angles)} deg reaches the whole path in one IK branch "
+                            "inside the joint limits")
+    # candidates as rows: position, angle and criteria
+    rows = [(score[i], pos[i // len(angles)], angles[i % len(angles)], E[i], D[i], M[i], S[i]) for i in range(len(score))]
+    best = min(range(len(rows)), key=lambda i: (rows[i][0], i))
+    cur_pos, cur_ang, step, astep = pos[best // len(angles)], angles[best % len(angles)], step_mm, (
+        float(np.diff(angles).min()) if len(angles) > 1 else 0.0)
+    for _ in range(refine):  # local refinement around the best: half steps in x, y, z and angle
+        step /= 2.0
+        astep /= 2.0
+        offs = np.array([-step, 0.0, step])
+        ox, oy, oz = np.meshgrid(offs, offs, offs, indexing="ij")
+        lp = cur_pos + np.column_stack([ox.ravel(), oy.ravel(), oz.ravel()])
+        inside = np.all([(lp[:, k] >= lo - 1e-9) & (lp[:, k] <= hi + 1e-9) for k, (lo, hi) in enumerate(region)], axis=0)
+        lp = np.unique(lp[inside], axis=0)
+        la = np.unique(cur_ang + np.array([-astep, 0.0, astep])) if astep > 0 else np.array([cur_ang])
+        Tl = placements(lp, la)
+        e, d, m, s_, f = _criteria(model, pts, ax, Tl, accuracy_weights, load, x_ref)
+        # score the refined candidates against the same bests as the grid (keeps one scale)
+        allE, allD, allM, allS = (np.concatenate([a, b]) for a, b in ((E, e), (D, d), (M, m), (S, s_)))
+        sc = _scores(allE, allD, allM, allS, np.concatenate([feas, f]), w)[len(E):]
+        for i in range(len(sc)):
+            rows.append((sc[i], lp[i // len(la)], la[i % len(la)], e[i], d[i], m[i], s_[i]))
+        k = min(range(len(rows)), key=lambda i: (rows[i][0], i))
+        cur_pos, cur_ang = rows[k][1], rows[k][2]
+    # one row per distinct candidate (refinement re-scores the current best)
+    seen, unique = set(), []
+    for i in sorted(range(len(rows)), key=lambda i: (rows[i][0], i)):
+        key = (*np.round(rows[i][1], 6), round(float(rows[i][2]), 6))
+        if key not in seen:
+            seen.add(key)
+            unique.append(i)
+    order = unique
+    for i in order:  # the chosen pose set must pass the real path solver
+        sc, p, a, e, d, m, s_ = rows[i]
+        if not np.isfinite(sc):
+            break
+        Tb = placements(p[None], [a])[0]
+        try:
+            solve_path(model, Tb @ tool_frames(full_pts, full_ax, x_ref), sample_mm=10.0)
+        except PlanningError:
+            continue
+        table = [{"x": float(r[1][0]), "y": float(r[1][1]), "z": float(r[1][2]), "angle_deg": float(r[2]),
+                  "score": float(r[0]), "accuracy": float(r[3]), "deflection_mm": float(r[4]),
+                  "margin_deg": float(r[5]), "sigma_min": float(r[6])}
+                 for r in (rows[j] for j in order[:top]) if np.isfinite(r[0])]
+        scores = {"score": float(sc), "accuracy": float(e), "deflection_mm": float(d), "margin_deg": float(m),
+                  "sigma_min": float(s_), "position": [float(v) for v in p], "angle_deg": float(a), "weights": w}
+        how = (f"search over {len(pos)} positions x {len(angles)} angles (step {step_mm:g} mm) "
+               f"+ {refine} refinements: best at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm, {a:g} deg")
+        return Placement(Tb, scores, table, maps, how)
+    raise PlanningError("no candidate placement passes the path solver")

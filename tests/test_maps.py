@@ -1,0 +1,139 @@
+"""Error model, sensitivity, accuracy evaluation, stiffness and placement (Papers I and II)."""
+
+import numpy as np
+import pytest
+
+from robot.errors import joint_sensitivity, perturbed, position_error
+from robot.evaluate import (PAPER_ERROR_GROUPS, accuracy_value, cube_centres, evaluate_placements, placements,
+                            sensitivity_weights, track_width_monte_carlo, track_widths, zigzag, zigzag_accuracy_study)
+from robot.exceptions import PlanningError
+from robot.kinematics import fk, solve_path
+from robot.placement import best_placement
+from robot.poses import pose_matrix, tool_frames
+from robot.stiffness import EXTRUDER_LOAD, cartesian_stiffness, compliance, deflection, stiffness_index
+
+from test_kinematics import dh_product
+
+
+def test_position_error_against_an_independent_dh_product(nachi, rng):
+    q = rng.uniform(nachi.joint_limits[:, 0], nachi.joint_limits[:, 1], (50, 6))
+    dp = rng.normal(0, 1, (6, 4)) * [0.05, 0.2, 0.2, 0.05]
+    err = position_error(nachi, q, dp, tool_dl=0.3)
+    # the reference: edit the DH table by hand and multiply the matrices
+    ref_model = perturbed(nachi, dp, 0.3)
+    ref = np.linalg.norm(dh_product(ref_model, q)[:, :3, 3] - dh_product(nachi, q)[:, :3, 3], axis=1)
+    assert np.allclose(err, ref, atol=1e-9)
+    assert np.all(position_error(nachi, q, np.zeros((6, 4))) == 0)
+
+
+def test_sensitivity_matches_paper_table_5_1(nachi):
+    s = joint_sensitivity(nachi)
+    # the issue's independent check of Paper I Table 5.1 (0.301, 0.257, 0.252, 0.030, 0.041, 0.000 in the paper)
+    assert np.allclose(s.average, [0.303, 0.258, 0.253, 0.031, 0.041, 0.000], atol=6e-4)
+    assert list(s.rank) == [6, 5, 4, 2, 3, 1]
+    # J1's error is constant while J1 sweeps (Paper I: "these values don't change")
+    angles, err = s.curves[0]
+    assert np.ptp(err[:, 0]) < 1e-9 and len(angles) == 361
+
+
+def test_accuracy_value_is_invariant_under_reversing_the_path(nachi):
+    z = zigzag()
+    T = placements(np.array([[0.0, -1500.0, 1000.0]]), [30.0])
+    E, sol = evaluate_placements(nachi, z.points, z.axis, T)
+    E_rev, _ = evaluate_placements(nachi, z.points[::-1], z.axis[::-1], T)
+    assert np.isfinite(E[0]) and abs(E[0] - E_rev[0]) < 1e-6 * E[0]
+    # and it is the weighted joint travel of the solved path
+    q = solve_path(nachi, T[0] @ tool_frames(z.points, z.axis)).q
+    assert abs(accuracy_value(q, sensitivity_weights(nachi)) - E[0]) < 1e-6 * E[0]
+
+
+def test_zigzag_matches_the_slicer():
+    """robot.evaluate's block zigzag has the same tracks as slicing's contour points."""
+    from slicing.parametric import block_toolpath
+    from slicing.toolpath import DEPOSIT
+
+    z = zigzag()
+    tp = block_toolpath(clearance=0.0)
+    work = np.flatnonzero(tp.kind == DEPOSIT)
+    ours = {tuple(np.round(np.sort(z.points[list(t)], axis=0).ravel(), 6)) for t in z.tracks}
+    d = np.linalg.norm(np.diff(tp.points, axis=0), axis=1)
+    theirs = {tuple(np.round(np.sort(tp.points[[i - 1, i]], axis=0).ravel(), 6)) for i in work if d[i - 1] > 5}
+    assert ours == theirs
+
+
+def test_zigzag_study_shape_and_determinism(nachi):
+    a = zigzag_accuracy_study(nachi)
+    b = zigzag_accuracy_study(nachi)
+    assert a.shape == (45, 12) and np.array_equal(a, b) and np.isfinite(a).all()
+    # a rotation by 180 deg runs the same tracks backwards: the same value (Table 7.1's pattern)
+    assert np.allclose(a[:, :6], a[:, 6:], rtol=2e-3)
+    assert len(cube_centres()) == 45
+
+
+def test_track_widths_and_monte_carlo(nachi):
+    T = pose_matrix([100, -1600, 1000, 0, 0, 0])[0]
+    w0 = track_widths(nachi, T, np.zeros(6))
+    assert np.allclose(w0, 1.4, atol=1e-9)  # no joint error: exactly the plane spacing
+    for g in PAPER_ERROR_GROUPS:
+        w = track_widths(nachi, T, g)
+        assert len(w) == len(w0) and np.all(np.abs(w - 1.4) < 0.14)
+    frac = track_width_monte_carlo(nachi, T, (0.02,) * 6, runs=5, seed=1)
+    again = track_width_monte_carlo(nachi, T, (0.02,) * 6, runs=5, seed=1)
+    assert np.array_equal(frac, again) and np.all((0 <= frac) & (frac <= 1)) and frac.mean() < 1.0
+
+
+@pytest.fixture
+def regular_q(nachi, rng):
+    q = rng.uniform([-150, 20, -100, -150, -100, -150], [150, 130, 40, 150, -20, 150], (40, 6))
+    return q
+
+
+def test_stiffness_symmetric_positive_definite(nachi, regular_q):
+    K = cartesian_stiffness(nachi, regular_q)
+    assert np.allclose(K, np.swapaxes(K, 1, 2), rtol=1e-7, atol=1e-9 * np.abs(K).max())
+    assert np.all(np.linalg.eigvalsh(K) > 0)
+    C = compliance(nachi, regular_q)
+    assert np.allclose(np.einsum("nij,njk->nik", K, C), np.eye(6), atol=1e-6)
+    assert np.all(stiffness_index(K) > 0)
+
+
+def test_deflection_equals_the_joint_spring_model(nachi, regular_q):
+    """dX = C F against the joint-spring model solved through FK: tau = J^T F, dq = tau / k, and
+    dX the central difference (FK(q + e dq) - FK(q - e dq)) / 2e (the deflection's linear part)."""
+    from robot.kinematics import jacobian
+
+    F = np.array([30.0, -50.0, -2224.0, 5.0, -8.0, 12.0])  # N and N*m
+    d = deflection(nachi, regular_q, F)
+    J = jacobian(nachi, regular_q)
+    Fmm = F * [1, 1, 1, 1000, 1000, 1000]
+    tau = np.einsum("nji,j->ni", J, Fmm)  # N*mm
+    dq = np.degrees(tau / (nachi.joint_stiffness * 1000.0))
+    e = 1e-3
+    fd = (fk(nachi, regular_q + e * dq)[:, :3, 3] - fk(nachi, regular_q - e * dq)[:, :3, 3]) / (2 * e)
+    assert np.allclose(d[:, :3], fd, rtol=1e-5, atol=1e-7)
+    assert np.abs(d[:, :3]).max() > 1.0  # a 500 lb load deflects a heavy arm by millimetres
+
+
+def test_singular_pose_gives_finite_stiffness(nachi):
+    K = cartesian_stiffness(nachi, np.array([[20, 60, -10, 30, 0, 40]]))  # theta5 = 0
+    assert np.isfinite(K).all()
+
+
+def test_placement_is_feasible_and_deterministic(nachi):
+    z = zigzag()
+    a = best_placement(nachi, z.points, z.axis, region=((-300, 300), (-1700, -1300), (900, 1100)), step_mm=200,
+                       angles_deg=(0, 90, 180, 270), refine=1)
+    b = best_placement(nachi, z.points, z.axis, region=((-300, 300), (-1700, -1300), (900, 1100)), step_mm=200,
+                       angles_deg=(0, 90, 180, 270), refine=1)
+    assert np.array_equal(a.T_base_part, b.T_base_part) and a.scores == b.scores
+    solve_path(nachi, a.T_base_part @ tool_frames(z.points, z.axis))  # must not raise
+    lo = np.array([-300, -1700, 900]) - 1e-9
+    assert np.all(a.T_base_part[:3, 3] >= lo) and np.all(a.T_base_part[:3, 3] <= np.array([300, -1300, 1100]) + 1e-9)
+    # nothing in the table scores better than the choice
+    assert all(r["score"] >= a.scores["score"] - 1e-12 for r in a.table)
+
+
+def test_placement_outside_reach_is_a_planning_error(nachi):
+    z = zigzag()
+    with pytest.raises(PlanningError, match="no placement in the region"):
+        best_placement(nachi, z.points, z.axis, region=((0, 0), (-5000, -5000), (900, 900)), angles_deg=(0,))
