@@ -125,6 +125,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--angles", type=_number, nargs="+", default=list(range(0, 360, 30)), metavar="DEG",
                    help="rotations about z (default every 30)")
 
+    p = sub.add_parser("surface", help="B-spline surface of a probe grid or scan (fit + plot)")
+    p.add_argument("points", metavar="PROBE_OR_SCAN", help="x, y, z rows (.csv/.xyz) or a .ply/.pcd scan, mm")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+
+    p = sub.add_parser("compensate", help="bend a robot-frame toolpath onto a measured surface")
+    p.add_argument("toolpath", metavar="PATH", help="toolpath .json/.csv in the robot frame")
+    p.add_argument("surface", metavar="SURFACE", help="probe grid or scan the surface is fitted to")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    p.add_argument("--tilt", action="store_true", help="also turn the tool axis to the surface normal")
+    p.add_argument("--margin", type=_number, default=0.0, metavar="MM", help="allowed distance beyond the measured area")
+
+    p = sub.add_parser("locate", help="where the part is, from a stereo pair of marker images")
+    p.add_argument("images", nargs=2, metavar=("LEFT", "RIGHT"), help="the two images")
+    p.add_argument("calibration", metavar="CALIB", help="stereo calibration JSON")
+    p.add_argument("layout", metavar="LAYOUT", help="marker layout CSV: id, x, y, z (part frame, mm)")
+    p.add_argument("--dictionary", default="DICT_4X4_50", help="ArUco dictionary (default DICT_4X4_50)")
+
     p = sub.add_parser("job-reference", help="print the job.toml reference (markdown)")
 
     p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them (exit 1 when they fail)")
@@ -303,6 +320,43 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
     console.print(", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min")))
     for n in names:
         console.print(f"  wrote {Path(args.output) / n}")
+    return 0
+
+
+@command("surface")
+def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.visionjob import surface_outputs
+
+    files, lines = surface_outputs(args.points, args.output)
+    for line in lines:
+        console.print(line)
+    for f in files:
+        console.print(f"  wrote {f}")
+    return 0
+
+
+@command("compensate")
+def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.visionjob import compensate_outputs
+
+    files, line = compensate_outputs(args.toolpath, args.surface, args.output, args.tilt, args.margin)
+    console.print(line)
+    for f in files:
+        console.print(f"  wrote {f}")
+    return 0
+
+
+@command("locate")
+def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.stages import read_marker_layout
+    from robot.poses import pose_vector
+    from vision.stereo import StereoCalibration, locate_part
+
+    calib = StereoCalibration.from_json(args.calibration)
+    T, res = locate_part(tuple(args.images), calib, read_marker_layout(args.layout), args.dictionary)
+    v = pose_vector(T)[0]
+    console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")  [mm, deg]")
+    console.print("marker residuals: " + ", ".join(f"{r:.3f}" for r in res) + f" mm (max {res.max():.3f})")
     return 0
 
 

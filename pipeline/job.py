@@ -82,6 +82,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "load_n": Key("float", 2224.0, "N", "downward load at the TCP for the deflection term (500 lb extruder)", nonneg=True),
         "x_ref": Key("floats", [1.0, 0.0, 0.0], "", "tool x axis reference (projected off the tool axis)", length=3),
     },
+    "measurement": {
+        "probe_csv": Key("path", None, "", "probe grid (x, y, z rows, mm, robot frame) of the surface to work on"),
+        "scan": Key("path", None, "", "scan of the surface (.xyz/.csv/.ply/.pcd, mm, robot frame), fitted by a smoothing spline"),
+        "surface_margin_mm": Key("float", 0.0, "mm", "how far the path may run beyond the measured surface", nonneg=True),
+        "tilt_to_normal": Key("bool", False, "", "also turn the tool axis to the surface normal"),
+        "stereo_left": Key("path", None, "", "left image of the stereo pair that locates the part"),
+        "stereo_right": Key("path", None, "", "right image of the stereo pair"),
+        "stereo_calibration": Key("path", None, "", "stereo calibration JSON (vision.stereo.StereoCalibration)"),
+        "marker_layout": Key("path", None, "", "marker positions in the part frame: CSV rows id, x, y, z (mm)"),
+        "marker_dictionary": Key("str", "DICT_4X4_50", "", "ArUco dictionary of the markers"),
+    },
     "post": {
         "program_number": Key("int", 1, "", "NACHI program number 0..9999", lo=0, hi=9999),
         "chunk_steps": Key("int", 2000, "steps", "steps per chunk program of long jobs", lo=10),
@@ -229,6 +240,13 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
         raise InputError(f"{toml}: [model] needs exactly one of file, text or block_mm (got {', '.join(sources) or 'none'})")
     if m["text"] is not None and not m["text"].strip():
         raise InputError(f"{toml}: [model] text is empty")
+    meas = v["measurement"]
+    if meas["probe_csv"] is not None and meas["scan"] is not None:
+        raise InputError(f"{toml}: [measurement] give probe_csv or scan, not both")
+    stereo = [meas[k] is not None for k in ("stereo_left", "stereo_right", "stereo_calibration", "marker_layout")]
+    if any(stereo) and not all(stereo):
+        raise InputError(f"{toml}: [measurement] stereo location needs stereo_left, stereo_right, stereo_calibration "
+                         "and marker_layout together")
     r = v["placement"]["region"]
     if not (r[0] <= r[1] and r[2] <= r[3] and r[4] <= r[5]):
         raise InputError(f"{toml}: [placement] region = {r}: expected [xmin, xmax, ymin, ymax, zmin, zmax] with min <= max")

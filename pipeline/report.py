@@ -39,6 +39,24 @@ def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") 
     return out
 
 
+def compensation_figure(before, after, out: Path, title: str = "") -> Path:
+    """Heat map of the compensation offset cv = z' - z over the path (Paper III), work points only."""
+    from slicing.toolpath import TRAVEL
+
+    work = after.kind != TRAVEL
+    cv = after.points[:, 2] - before.points[:, 2]
+    fig, ax = plt.subplots(figsize=(8, 5), dpi=100)
+    sc = ax.scatter(after.points[work, 0], after.points[work, 1], c=cv[work], s=4, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="offset cv [mm]")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title(f"{title}: cv {cv[work].min():.2f} .. {cv[work].max():.2f} mm, mean {cv[work].mean():.2f} mm", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, out)
+    return out
+
+
 def _img(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
     return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{data}" style="max-width:100%">'
@@ -93,6 +111,7 @@ pre{{background:#f7f7f7;padding:8px;overflow-x:auto}}</style></head><body>
 <h2>Placement</h2>{_table(place_rows)}{place_img}
 <h2>Toolpath</h2>{_img(root / 'figures/toolpath.png')}
 <h2>Joints along the path</h2>{_img(root / 'figures/joints.png')}
+{('<h2>Surface compensation</h2>' + _img(root / 'figures/compensation.png')) if (root / 'figures/compensation.png').exists() else ''}
 <h2>Programs</h2>{_table(prog_rows)}
 <h2>Verification</h2><pre>{html.escape(posted['report'])}</pre>
 <h2>Warnings</h2>{'<ul>' + ''.join(f'<li>{html.escape(w)}</li>' for w in warnings) + '</ul>' if warnings else '<p>none</p>'}

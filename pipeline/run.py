@@ -19,7 +19,7 @@ from pipeline import __version__
 from pipeline.cache import Cache, stage_key
 from pipeline.job import Job, load_job
 from pipeline.outputs import atomic_dir
-from pipeline.stages import (layers_stage, model_stage, place_stage, placement_from_dict, placement_stage, placement_to_dict,
+from pipeline.stages import (compensate_stage, layers_stage, model_stage, place_stage, placement_from_dict, placement_stage, placement_to_dict,
                              post_stage, toolpath_stage)
 from robot.exceptions import RobohmError
 from robot.model import load_robot
@@ -52,8 +52,13 @@ def _keys(job: Job) -> dict[str, str]:
     k["model"] = stage_key("model", None, m, files)
     k["layers"] = stage_key("layers", k["model"], job["process"]["layer_height_mm"])
     k["toolpath"] = stage_key("toolpath", k["layers"], job["process"])
-    k["placement"] = stage_key("placement", k["toolpath"], {"placement": job["placement"], "robot": robot}, robot_files)
-    k["place"] = stage_key("place", k["placement"], None)
+    meas = job["measurement"]
+    meas_files = [meas[f] for f in ("stereo_left", "stereo_right", "stereo_calibration", "marker_layout") if meas[f] is not None]
+    k["placement"] = stage_key("placement", k["toolpath"], {"placement": job["placement"], "robot": robot,
+                                                            "stereo": meas["marker_dictionary"]}, robot_files + meas_files)
+    surface_files = [meas[f] for f in ("probe_csv", "scan") if meas[f] is not None]
+    k["place"] = stage_key("place", k["placement"], {k_: meas[k_] for k_ in ("surface_margin_mm", "tilt_to_normal")},
+                           surface_files)
     k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"], "robot": robot,
                                               "name": job.name}, robot_files)
     k["outputs"] = stage_key("outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]})
@@ -108,9 +113,9 @@ def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) 
         mesh = step("model", "mesh", lambda: model_stage(job["model"]))
         layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing")))
         path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath")))
-        placement = placement_from_dict(step("placement", "json",
-                                             lambda: placement_to_dict(placement_stage(path, robot, job["placement"]))))
-        placed = step("place", "toolpath", lambda: place_stage(path, placement))
+        placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(
+            placement_stage(path, robot, job["placement"], job["measurement"]))))
+        placed = step("place", "toolpath", lambda: compensate_stage(place_stage(path, placement), job["measurement"])[0])
 
         def post():
             files, report, jp = post_stage(placed, robot, job["post"], job["process"], job["placement"], job.name)
@@ -164,6 +169,12 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
     overview_figure(layers, path, figures / "toolpath.png", title=job.name)
     joints_figure(np.asarray(posted["q"]), robot, figures / "joints.png", title=f"{job.name}: joint angles, branch {posted['branch']}")
     names += ["figures/toolpath.png", "figures/joints.png"]
+    if "compensation" in placed.meta:
+        from pipeline.report import compensation_figure
+
+        flat = place_stage(path, placement)
+        compensation_figure(flat, placed, figures / "compensation.png", title=f"{job.name}: surface compensation")
+        names.append("figures/compensation.png")
     if job["outputs"]["layer_previews"] != "none":
         (figures / "layers").mkdir()
         for layer in layers:

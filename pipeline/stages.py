@@ -49,8 +49,19 @@ def toolpath_stage(layers: list[Layer], process: dict, progress=None) -> Toolpat
                            process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress)
 
 
-def placement_stage(path: Toolpath, robot: RobotModel, placement: dict) -> Placement:
-    """The part's placement: the job's fixed transform, or the best of a search (robot.placement)."""
+def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurement: dict | None = None) -> Placement:
+    """The part's placement: where stereo markers say it is, else the job's fixed transform, else
+    the best of a search (robot.placement)."""
+    m = measurement or {}
+    if m.get("stereo_left") is not None:
+        from vision.stereo import StereoCalibration, locate_part
+
+        calib = StereoCalibration.from_json(m["stereo_calibration"])
+        layout = read_marker_layout(m["marker_layout"])
+        T, res = locate_part((m["stereo_left"], m["stereo_right"]), calib, layout, m["marker_dictionary"])
+        how = (f"located by {len(res)} stereo markers: residuals {', '.join(f'{r:.3f}' for r in res)} mm "
+               f"(max {res.max():.3f})")
+        return Placement(T, {"marker_residuals_mm": res.tolist()}, [], {}, how)
     if placement["transform"] is not None:
         T = pose_matrix(np.asarray(placement["transform"], dtype=float))[0]
         how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
@@ -107,3 +118,44 @@ def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, pla
     if post["screw_machining"]:
         files["screw_machining.gcode"] = screw_machining_gcode(screw, MachiningSettings(mode=post["screw_machining_mode"]))
     return files, report, jp
+
+
+def read_marker_layout(path) -> dict[int, np.ndarray]:
+    """Marker id -> part-frame position (3,) mm, from CSV rows "id, x, y, z" (a header line allowed)."""
+    from pathlib import Path
+
+    from robot.exceptions import InputError
+
+    layout: dict[int, np.ndarray] = {}
+    for no, line in enumerate(Path(path).read_text(encoding="utf-8").splitlines(), start=1):
+        parts = [p.strip() for p in line.replace(";", ",").split(",") if p.strip()]
+        if not parts or parts[0].startswith("#"):
+            continue
+        try:
+            mid, xyz = int(parts[0]), [float(v) for v in parts[1:]]
+        except ValueError:
+            if no == 1:
+                continue
+            raise InputError(f"{path}, line {no}: expected 'id, x, y, z', got {line!r}") from None
+        if len(xyz) != 3 or mid in layout:
+            raise InputError(f"{path}, line {no}: expected 'id, x, y, z' with a new id, got {line!r}")
+        layout[mid] = np.asarray(xyz)
+    if len(layout) < 3:
+        raise InputError(f"{path}: {len(layout)} markers; locating the part needs at least 3")
+    return layout
+
+
+def compensate_stage(path: Toolpath, measurement: dict):
+    """The placed path bent onto the measured surface (probe grid or scan); (path, surface) or (path, None)."""
+    from vision.compensate import compensate
+    from vision.surface import fit_probe_surface, fit_scan_surface, read_points
+
+    if measurement["probe_csv"] is not None:
+        surface = fit_probe_surface(read_points(measurement["probe_csv"]))
+    elif measurement["scan"] is not None:
+        from vision.clouds import read_cloud
+
+        surface = fit_scan_surface(read_cloud(measurement["scan"]))
+    else:
+        return path, None
+    return compensate(path, surface, tilt=measurement["tilt_to_normal"], margin_mm=measurement["surface_margin_mm"]), surface

@@ -173,3 +173,46 @@ def test_dask_executor_without_dask_is_a_clear_error(tmp_path):
 
 def test_job_reference_page_is_current():
     assert (ROOT / "pipeline" / "job_reference.md").read_text() == reference_markdown() + "\n"
+
+
+def test_boeing_board_sample(tmp_path):
+    job = copy_sample("boeing-board", tmp_path)
+    r = run_job(job)
+    assert r.code == 0, r.message
+    out = job / "out"
+    placed = __import__("slicing.toolpath", fromlist=["load_toolpath"]).load_toolpath(out / "toolpath_robot.json")
+    c = placed.meta["compensation"]
+    assert 10.0 < c["min_mm"] < c["max_mm"] < 25.0  # the board rises 737.5 .. 758.7 mm under the text
+    # the pen follows the probed surface: every ink point sits on it (plus the text's depth offset of 0)
+    from vision.surface import fit_probe_surface, read_points
+
+    s = fit_probe_surface(read_points(job / "probe.csv"))
+    ink = placed.kind == 3
+    assert np.allclose(placed.points[ink, 2], s.height(placed.points[ink, 0], placed.points[ink, 1]), atol=1e-6)
+    assert (out / "figures" / "compensation.png").is_file()
+    assert "Surface compensation" in (out / "report.html").read_text()
+
+
+def test_job_located_by_stereo_markers(tmp_path):
+    import cv2
+
+    from robot.poses import pose_matrix
+    from vision.synthetic import marker_patches, render, stereo_rig
+
+    job = copy_sample("zigzag-laser", tmp_path)
+    layout = {1: (-150.0, -100.0, 0.0), 2: (150.0, -100.0, 0.0), 3: (150.0, 100.0, 60.0), 4: (-150.0, 100.0, 30.0)}
+    T_true = pose_matrix([20, -1480, 900, 15, 0, 0])[0]
+    calib, T1, T2 = stereo_rig(centre=(0.0, -1500.0, 900.0))
+    patches = marker_patches({k: np.asarray(v) for k, v in layout.items()}, T_true)
+    cv2.imwrite(str(job / "left.png"), render(calib.K1, T1, calib.image_size, patches, seed=1))
+    cv2.imwrite(str(job / "right.png"), render(calib.K2, T2, calib.image_size, patches, seed=2))
+    calib.to_json(job / "stereo.json")
+    (job / "markers.csv").write_text("id,x,y,z\n" + "".join(f"{k},{x},{y},{z}\n" for k, (x, y, z) in layout.items()))
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text() + '\n[measurement]\nstereo_left = "left.png"\nstereo_right = "right.png"\n'
+                    'stereo_calibration = "stereo.json"\nmarker_layout = "markers.csv"\n')
+    r = run_job(job)
+    assert r.code == 0, r.message
+    placement = __import__("json").loads((job / "out" / "placement.json").read_text())
+    assert "stereo markers" in placement["how"]
+    assert np.abs(np.asarray(placement["T_base_part"]) - T_true).max() < 0.5

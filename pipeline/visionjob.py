@@ -1,0 +1,74 @@
+"""`robohm surface` and `robohm compensate`: file handling and pictures around vision/."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.outputs import atomic_dir
+from pipeline.previews import plt, save_figure
+from slicing.toolpath import load_toolpath
+from vision.compensate import compensate
+from vision.surface import GraphSurface, fit_scan_surface, load_surface
+
+
+def _surface(path: str | Path) -> tuple[GraphSurface, list[str]]:
+    p = Path(path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if p.suffix.lower() in (".ply", ".pcd"):
+            from vision.clouds import read_cloud
+
+            s = fit_scan_surface(read_cloud(p))
+        else:
+            s = load_surface(p)
+    return s, [str(w.message) for w in caught]
+
+
+def surface_outputs(points: str, out_dir: str) -> tuple[list[Path], list[str]]:
+    """Fit, then write surface.png (surface + measured points) and surface_grid.csv (a 1 mm-ish grid)."""
+    s, notes = _surface(points)
+    x0, x1, y0, y1 = s.domain
+    gx, gy = np.linspace(x0, x1, 81), np.linspace(y0, y1, 81)
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    Z = s.height(X, Y)
+    out = Path(out_dir)
+    with atomic_dir(out) as tmp:
+        fig = plt.figure(figsize=(8, 6), dpi=100)
+        ax = fig.add_subplot(projection="3d")
+        ax.plot_surface(X, Y, Z, cmap="viridis", alpha=0.8, linewidth=0)
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.set_title(f"{s.kind} surface: z {Z.min():.2f} .. {Z.max():.2f} mm, residual max {np.abs(s.residuals).max():.2e} mm",
+                     fontsize=9)
+        save_figure(fig, tmp / "surface.png")
+        rows = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+        np.savetxt(tmp / "surface_grid.csv", rows, fmt="%.4f", delimiter=",", header="x_mm,y_mm,z_mm", comments="")
+    c = ((x0 + x1) / 2, (y0 + y1) / 2)
+    lines = [f"{s.kind} surface over x {x0:g}..{x1:g}, y {y0:g}..{y1:g} mm: z {Z.min():.2f} .. {Z.max():.2f} mm, "
+             f"z at the centre {float(s.height(*c)):.2f} mm, largest residual {np.abs(s.residuals).max():.3g} mm"]
+    lines += [f"warning: {n}" for n in notes]
+    return [out / "surface.png", out / "surface_grid.csv"], lines
+
+
+def compensate_outputs(toolpath: str, surface: str, out_dir: str, tilt: bool, margin: float) -> tuple[list[Path], str]:
+    """The compensated toolpath (JSON + CSV), its offsets and their heat map."""
+    from pipeline.report import compensation_figure
+
+    path = load_toolpath(toolpath)
+    s, _ = _surface(surface)
+    new = compensate(path, s, tilt=tilt, margin_mm=margin)
+    out = Path(out_dir)
+    with atomic_dir(out) as tmp:
+        new.to_json(tmp / "toolpath_compensated.json")
+        new.to_csv(tmp / "toolpath_compensated.csv")
+        cv = new.points[:, 2] - path.points[:, 2]
+        np.savetxt(tmp / "offsets.csv", np.column_stack([np.arange(len(cv)), cv]), fmt=["%d", "%.4f"], delimiter=",",
+                   header="point,cv_mm", comments="")
+        compensation_figure(path, new, tmp / "compensation.png", title="compensation")
+    c = new.meta["compensation"]
+    return ([out / n for n in ("toolpath_compensated.json", "toolpath_compensated.csv", "offsets.csv", "compensation.png")],
+            f"{len(path)} points compensated: cv {c['min_mm']:.3f} .. {c['max_mm']:.3f} mm, mean {c['mean_mm']:.3f} mm")

@@ -1,0 +1,183 @@
+"""Stereo vision with OpenCV: calibration, ArUco markers, triangulation, locating the part.
+
+Camera frames follow OpenCV (x right, y down, z forward). The calibration holds both cameras'
+intrinsics, the pose of camera 2 in camera 1 (x2 = R x1 + t, mm) and T_base_cam1 (camera 1 in
+the robot base frame). locate_part matches markers seen in both images by id, triangulates
+their centres and fits the part frame to the marker layout (vision.frames.fit_rigid).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from robot.exceptions import InputError
+from vision.frames import fit_rigid
+
+DICTIONARIES = {name: getattr(cv2.aruco, name) for name in dir(cv2.aruco) if name.startswith("DICT_")}
+
+
+@dataclass
+class StereoCalibration:
+    """Intrinsics K (3x3), distortion d (5,), stereo extrinsics R, t (mm), camera 1 in the base frame."""
+
+    K1: np.ndarray
+    d1: np.ndarray
+    K2: np.ndarray
+    d2: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    image_size: tuple[int, int]
+    T_base_cam1: np.ndarray = field(default_factory=lambda: np.eye(4))
+    rms: float = float("nan")
+
+    def projections(self) -> tuple[np.ndarray, np.ndarray]:
+        P1 = self.K1 @ np.hstack([np.eye(3), np.zeros((3, 1))])
+        P2 = self.K2 @ np.hstack([self.R, self.t.reshape(3, 1)])
+        return P1, P2
+
+    def to_json(self, path: str | Path) -> None:
+        doc = {k: np.asarray(getattr(self, k)).tolist() for k in ("K1", "d1", "K2", "d2", "R", "t", "T_base_cam1")}
+        doc.update(image_size=list(self.image_size), rms=self.rms, units="mm, px")
+        Path(path).write_text(json.dumps(doc, indent=1), encoding="utf-8")
+
+    @staticmethod
+    def from_json(path: str | Path) -> "StereoCalibration":
+        path = Path(path)
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            shapes = {"K1": (3, 3), "d1": (-1,), "K2": (3, 3), "d2": (-1,), "R": (3, 3), "t": (3,), "T_base_cam1": (4, 4)}
+            vals = {k: np.asarray(doc[k], dtype=float).reshape(s) for k, s in shapes.items()}
+            size = tuple(int(v) for v in doc["image_size"])
+        except FileNotFoundError:
+            raise InputError(f"{path}: no such file") from None
+        except (KeyError, ValueError, TypeError) as exc:
+            raise InputError(f"{path}: not a stereo calibration ({type(exc).__name__}: {exc})") from None
+        return StereoCalibration(**vals, image_size=size, rms=float(doc.get("rms", float("nan"))))
+
+
+def _gray(image) -> np.ndarray:
+    img = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE) if isinstance(image, (str, Path)) else np.asarray(image)
+    if img is None:
+        raise InputError(f"{image}: cannot read the image")
+    return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+
+
+def chessboard_points(pattern: tuple[int, int], square_mm: float) -> np.ndarray:
+    """Inner-corner positions (cols*rows, 3) of a chessboard in its own frame (mm, z = 0)."""
+    cols, rows = pattern
+    g = np.zeros((rows * cols, 3), np.float32)
+    g[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square_mm
+    return g
+
+
+def _corners(images, pattern):
+    """Chessboard inner corners per image (None where not found) and the image size."""
+    found = []
+    for im in images:
+        g = _gray(im)
+        ok, c = cv2.findChessboardCornersSB(g, pattern, flags=cv2.CALIB_CB_ACCURACY)
+        found.append(c.astype(np.float32) if ok else None)
+    return found, _gray(images[0]).shape[::-1]
+
+
+def _intrinsics(found, size, pattern, square_mm, what):
+    img = [c for c in found if c is not None]
+    if len(img) < 3:
+        raise InputError(f"{what}: the chessboard {pattern} was found in {len(img)} of {len(found)} images; need 3")
+    obj = [chessboard_points(pattern, square_mm)] * len(img)
+    rms, K, d, _, _ = cv2.calibrateCamera(obj, img, size, None, None)
+    return K, d.ravel(), float(rms)
+
+
+def calibrate_camera(images, pattern: tuple[int, int], square_mm: float):
+    """(K, dist, rms px) of one camera from chessboard views (cv2.calibrateCamera)."""
+    found, size = _corners(images, pattern)
+    return _intrinsics(found, size, pattern, square_mm, "camera calibration")
+
+
+def calibrate_stereo(left, right, pattern: tuple[int, int], square_mm: float,
+                     T_base_cam1: np.ndarray | None = None) -> StereoCalibration:
+    """Both cameras and their relative pose from chessboard views seen by both (cv2.stereoCalibrate)."""
+    fl, size = _corners(left, pattern)
+    fr, _ = _corners(right, pattern)
+    pairs = [(a, b) for a, b in zip(fl, fr) if a is not None and b is not None]
+    if len(pairs) < 3:
+        raise InputError(f"stereo calibration: the chessboard was found in both images of {len(pairs)} pairs; need 3")
+    K1, d1, _ = _intrinsics(fl, size, pattern, square_mm, "stereo calibration (camera 1)")
+    K2, d2, _ = _intrinsics(fr, size, pattern, square_mm, "stereo calibration (camera 2)")
+    obj = [chessboard_points(pattern, square_mm)] * len(pairs)
+    rms, K1, d1, K2, d2, R, t, _, _ = cv2.stereoCalibrate(
+        obj, [a for a, _ in pairs], [b for _, b in pairs], K1, d1, K2, d2, size,
+        flags=cv2.CALIB_FIX_INTRINSIC, criteria=(cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-6))
+    return StereoCalibration(K1, d1.ravel(), K2, d2.ravel(), R, t.ravel(), tuple(size),
+                             np.eye(4) if T_base_cam1 is None else np.asarray(T_base_cam1, dtype=float), float(rms))
+
+
+def detect_markers(image, dictionary: str = "DICT_4X4_50") -> dict[int, np.ndarray]:
+    """ArUco markers in an image: id -> corners (4,2) px (cv2.aruco.ArucoDetector)."""
+    if dictionary not in DICTIONARIES:
+        raise InputError(f"unknown ArUco dictionary {dictionary!r} (e.g. DICT_4X4_50, DICT_6X6_250)")
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(DICTIONARIES[dictionary]), params)
+    corners, ids, _ = det.detectMarkers(_gray(image))
+    if ids is None:
+        return {}
+    out: dict[int, np.ndarray] = {}
+    for c, i in zip(corners, ids.ravel()):
+        if int(i) in out:
+            raise InputError(f"marker {int(i)} appears twice in one image")
+        out[int(i)] = np.asarray(c, dtype=float).reshape(4, 2)
+    return out
+
+
+def triangulate(calib: StereoCalibration, left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
+    """3D points (N,3) mm in camera 1's frame from matching pixels (N,2) of both images."""
+    l = cv2.undistortPoints(np.asarray(left_px, dtype=float).reshape(-1, 1, 2), calib.K1, calib.d1).reshape(-1, 2)
+    r = cv2.undistortPoints(np.asarray(right_px, dtype=float).reshape(-1, 1, 2), calib.K2, calib.d2).reshape(-1, 2)
+    P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
+    P2 = np.hstack([calib.R, calib.t.reshape(3, 1)])
+    X = cv2.triangulatePoints(P1, P2, l.T, r.T)
+    return (X[:3] / X[3]).T
+
+
+def locate_markers(left, right, calib: StereoCalibration, dictionary: str = "DICT_4X4_50") -> dict[int, np.ndarray]:
+    """Marker centres in the robot base frame: id -> (3,) mm, for markers seen in both images."""
+    a, b = detect_markers(left, dictionary), detect_markers(right, dictionary)
+    common = sorted(set(a) & set(b))
+    if not common:
+        return {}
+    corners = triangulate(calib, np.concatenate([a[i] for i in common]), np.concatenate([b[i] for i in common]))
+    centres = corners.reshape(len(common), 4, 3).mean(axis=1)
+    world = centres @ calib.T_base_cam1[:3, :3].T + calib.T_base_cam1[:3, 3]
+    return {i: world[k] for k, i in enumerate(common)}
+
+
+def locate_part(images, calibration: StereoCalibration, marker_layout: dict[int, np.ndarray],
+                dictionary: str = "DICT_4X4_50") -> tuple[np.ndarray, np.ndarray]:
+    """T_base_part (4x4) and per-marker residuals (mm) from a stereo pair and the markers'
+    part-frame positions (id -> (3,) mm)."""
+    left, right = images
+    seen = locate_markers(left, right, calibration, dictionary)
+    ids = [i for i in sorted(marker_layout) if i in seen]
+    if len(ids) < 3:
+        raise InputError(f"locate: markers {sorted(seen)} seen in both images, layout has {sorted(marker_layout)}; "
+                         "need at least 3 of the layout's markers in both images")
+    src = np.array([marker_layout[i] for i in ids], dtype=float)
+    dst = np.array([seen[i] for i in ids])
+    return fit_rigid(src, dst)
+
+
+def hand_eye(R_gripper2base, t_gripper2base, R_target2cam, t_target2cam) -> np.ndarray:
+    """T_gripper_cam (4x4, mm) for a camera on the flange (cv2.calibrateHandEye, Tsai)."""
+    R, t = cv2.calibrateHandEye(list(R_gripper2base), list(t_gripper2base), list(R_target2cam), list(t_target2cam),
+                                method=cv2.CALIB_HAND_EYE_TSAI)
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.ravel(t)
+    return T
