@@ -134,19 +134,26 @@ def _parse_move(ins: Instruction, body: str) -> bool:
     return ins.frame is not None and ins.interp is not None and ins.target_kind is not None
 
 
+def read_program_text(path: str | Path) -> str:
+    """A program file's text; InputError for a missing, oversized or non-ASCII file (naming the line)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    if path.stat().st_size > MAX_PROGRAM_BYTES:
+        raise InputError(f"{path}: larger than {MAX_PROGRAM_BYTES // 2**20} MB")
+    raw = path.read_bytes()
+    try:
+        return raw.decode("ascii")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise InputError(f"{path}, line {line}: not ASCII (NACHI programs are plain ASCII)") from None
+
+
 def parse_program(source: str | Path, name: str | None = None) -> Program:
     """Parse a NACHI program from a file path or from its text."""
     if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source and Path(source).is_file()):
-        path = Path(source)
-        if path.stat().st_size > MAX_PROGRAM_BYTES:
-            raise InputError(f"{path}: larger than {MAX_PROGRAM_BYTES // 2**20} MB")
-        raw = path.read_bytes()
-        try:
-            text = raw.decode("ascii")
-        except UnicodeDecodeError as exc:
-            line = raw[: exc.start].count(b"\n") + 1
-            raise InputError(f"{path}, line {line}: not ASCII (NACHI programs are plain ASCII)") from None
-        name = name or path.name
+        text = read_program_text(source)
+        name = name or Path(source).name
     else:
         text = str(source)
         name = name or "<text>"

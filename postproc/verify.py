@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from postproc.nachi_parse import FRAMES, INTERPS, MAX_PROGRAM_BYTES, MoveTable, Program, scan_moves
+from postproc.nachi_parse import FRAMES, INTERPS, MoveTable, Program, read_program_text, scan_moves
 from robot.exceptions import InputError
 from robot.kinematics import BRANCHES, branch_of, fk, ik
 from robot.model import RobotModel
@@ -87,18 +87,7 @@ def _table(p) -> MoveTable:
         return p
     if isinstance(p, Program):
         return scan_moves(p.text, p.name)
-    path = Path(p)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    if path.stat().st_size > MAX_PROGRAM_BYTES:
-        raise InputError(f"{path}: larger than {MAX_PROGRAM_BYTES // 2**20} MB")
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("ascii")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise InputError(f"{path}, line {line}: not ASCII (NACHI programs are plain ASCII)") from None
-    return scan_moves(text, path.name)
+    return scan_moves(read_program_text(p), Path(p).name)
 
 
 def _number(name: str) -> int | None:
