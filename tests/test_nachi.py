@@ -14,7 +14,8 @@ from robot.poses import pose_matrix, pose_vector
 from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "shared" / "reference" / "nachi-examples"
+# programs saved by real NACHI controllers (copied from shared/reference/nachi-examples, see SOURCES.md)
+EXAMPLES = Path(__file__).resolve().parent / "data" / "nachi-examples"
 
 
 def _line_poses(n=20):
