@@ -11,6 +11,45 @@ from pipeline.run import RunResult, run_job
 from robot.exceptions import InputError
 
 
+class DaskExecutor:
+    """concurrent.futures-style map on a Dask cluster (dask.distributed, an optional extra)."""
+
+    def __init__(self, scheduler: str):
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise InputError("--executor dask needs dask.distributed (pip install 'robohm[dask]')") from None
+        if not scheduler:
+            raise InputError("--executor dask needs --scheduler ADDR (the Dask scheduler's address)")
+        try:
+            self.client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+
+    def map(self, fn, *iterables, **kwargs):
+        return self.client.gather(self.client.map(fn, *iterables, pure=False, **kwargs))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.client.close()
+        return False
+
+
+def executor_for(kind: str, scheduler: str | None = None, workers: int = 2):
+    """An executor by name: "serial" (None), "process" (a spawn ProcessPoolExecutor) or "dask"."""
+    if kind == "serial":
+        if scheduler:
+            raise InputError("--scheduler goes with --executor dask")
+        return None
+    if kind == "process":
+        if scheduler:
+            raise InputError("--scheduler goes with --executor dask")
+        return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    return DaskExecutor(scheduler)
+
+
 def _quiet_run(folder: str, use_cache: bool) -> RunResult:
     return run_job(folder, console=None, use_cache=use_cache)
 
@@ -23,15 +62,8 @@ def run_jobs(folders: list[str], workers: int = 1, executor: str = "local", sche
     if workers < 1:
         raise InputError(f"--jobs must be at least 1, got {workers}")
     if executor == "dask":
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise InputError("--executor dask needs dask.distributed (pip install 'robohm[dask]')") from None
-        if not scheduler:
-            raise InputError("--executor dask needs --scheduler ADDR (the Dask scheduler's address)")
-        with Client(scheduler) as client:
-            futures = client.map(_quiet_run, folders, use_cache=use_cache, pure=False)
-            return client.gather(futures)
+        with DaskExecutor(scheduler) as ex:
+            return ex.map(_quiet_run, folders, use_cache=use_cache)
     if scheduler:
         raise InputError("--scheduler goes with --executor dask")
     if workers == 1 or len(folders) == 1:

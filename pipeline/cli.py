@@ -114,6 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("kind", choices=["sensitivity", "accuracy", "stiffness", "trackwidth"])
     _robot_arg(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    p.add_argument("--force", type=_number, nargs=6, default=None, metavar=("FX", "FY", "FZ", "MX", "MY", "MZ"),
+                   help="stiffness: the TCP wrench in N and N*m (default the 2224 N extruder weight; add a cutting force)")
+    p.add_argument("--executor", choices=["serial", "process", "dask"], default="serial",
+                   help="accuracy: run the study's chunks serially, in 2 processes or on Dask")
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address")
 
     p = sub.add_parser("place", help="best position and angle of a path in the robot's envelope")
     p.add_argument("source", metavar="JOB_OR_PATH_FILE", help="a job folder, or a part-frame toolpath .json/.csv")
@@ -273,9 +278,14 @@ def _cmd_map(args: argparse.Namespace, console: Console) -> int:
     from pipeline.maps import write_map
     from robot.model import load_robot
 
+    from contextlib import nullcontext
+
+    from pipeline.batch import executor_for
+
     model = load_robot(args.robot)
-    with console.status(f"computing the {args.kind} map"):
-        files, summary = write_map(args.kind, model, args.output)
+    executor = executor_for(args.executor, args.scheduler)
+    with (executor if executor is not None else nullcontext()), console.status(f"computing the {args.kind} map"):
+        files, summary = write_map(args.kind, model, args.output, executor=executor, load=args.force)
     console.print(f"{args.kind}: {summary}")
     for f in files:
         console.print(f"  wrote {f}")

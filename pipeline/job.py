@@ -115,6 +115,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "screw_diameter_mm": Key("float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", positive=True),
         "screw_machining": Key("bool", False, "", "also write the G-code that machines the screw"),
         "screw_machining_mode": Key("choice", "wrap", "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")),
+        "screw_tool_number": Key("int", 3, "", "machining the screw: tool number", nonneg=True),
+        "screw_tool_diameter_mm": Key("float", 6.0, "mm", "machining the screw: cutter diameter", positive=True),
+        "screw_spindle_rpm": Key("float", 3000.0, "rpm", "machining the screw: spindle speed", positive=True),
+        "screw_feed_mm_min": Key("float", 300.0, "mm/min", "machining the screw: roughing feed", positive=True),
+        "screw_depth_per_pass_mm": Key("float", 2.5, "mm", "machining the screw: roughing depth of cut", positive=True),
+        "extruder_retract_s": Key("float", 0.3, "s", "screw reversed this long after each deposit segment (suck-back)", nonneg=True),
+        "cnc_spindle_rpm": Key("float", 8000.0, "rpm", "machine jobs: spindle speed of the CNC G-code", positive=True),
     },
     "outputs": {
         "layer_previews": Key("choice", "none", "", "a picture per layer", choices=("none", "svg", "png")),

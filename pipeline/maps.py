@@ -12,7 +12,7 @@ import numpy as np
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
 from robot.errors import joint_sensitivity
-from robot.evaluate import (PAPER_ERROR_GROUPS, ZIGZAG_ANGLES, cube_centres, direction_fan, line_map, placements,
+from robot.evaluate import (PAPER_ERROR_GROUPS, ZIGZAG_ANGLES, cube_centres, direction_fan, fan_map, line_map, placements,
                             solve_batch, track_width_monte_carlo, track_widths, zigzag, zigzag_accuracy_study)
 from robot.model import RobotModel
 from robot.poses import pose_matrix, tool_frames
@@ -49,10 +49,10 @@ def sensitivity_map(model: RobotModel, out: Path) -> tuple[list[str], str]:
     return ["sensitivity.csv", "sensitivity.png"], "averages " + ", ".join(f"J{j + 1} {v:.3f} mm" for j, v in enumerate(s.average))
 
 
-def accuracy_maps(model: RobotModel, out: Path) -> tuple[list[str], str]:
-    """Paper I Table 7.1 (zigzag study), Fig 6.2 (line map) and Fig 6.6 (direction fan)."""
+def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str], str]:
+    """Paper I Table 7.1 (zigzag study), Fig 6.2 (line map), Fig 6.6 (direction fan), Fig 6.7 (fans per patch)."""
     c = cube_centres()
-    E = zigzag_accuracy_study(model)
+    E = zigzag_accuracy_study(model, executor=executor)
     _csv(out / "zigzag_accuracy.csv", ["position", "x", "y", "z", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
          [(i + 1, *c[i], *E[i]) for i in range(len(c))])
     i, j = np.unravel_index(np.nanargmin(E), E.shape)
@@ -97,11 +97,28 @@ def accuracy_maps(model: RobotModel, out: Path) -> tuple[list[str], str]:
     ax.set_aspect("equal")
     ax.set_title(f"50 mm lines from (200, -1500, 1200): best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg", fontsize=9)
     save_figure(fig, out / "direction_fan.png")
+    pc, Ef = fan_map(model)
+    best_angle = np.asarray(ZIGZAG_ANGLES)[np.nanargmin(np.where(np.isfinite(Ef), Ef, np.inf), axis=1)]
+    _csv(out / "patch_fans.csv", ["x", "y", "z", "best_angle_deg", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
+         [(*p, float(b), *e) for p, b, e in zip(pc, best_angle, Ef)])
+    zs = np.unique(pc[:, 2])
+    fig, axes = plt.subplots(1, len(zs), figsize=(4.2 * len(zs), 3.8), dpi=100)
+    for ax, z in zip(np.atleast_1d(axes), zs):
+        m = pc[:, 2] == z
+        r = np.radians(best_angle[m])
+        ax.quiver(pc[m, 0], pc[m, 1], np.cos(r), np.sin(r), color="tab:green", scale=18)
+        ax.set_title(f"z = {z:g} mm", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+    fig.suptitle("best direction of a 50 mm line in each 120 mm patch (Paper I Fig 6.7)", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out / "patch_fans.png")
     summary = (f"zigzag study best at {tuple(float(v) for v in c[i])} mm, {ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f}); "
                f"line map best at {tuple(float(v) for v in centres[np.nanargmin(El)])}; "
                f"fan best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg")
     return ["zigzag_accuracy.csv", "zigzag_accuracy.png", "line_accuracy.csv", "line_accuracy.png",
-            "direction_fan.csv", "direction_fan.png"], summary
+            "direction_fan.csv", "direction_fan.png", "patch_fans.csv", "patch_fans.png"], summary
 
 
 def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[list[str], str]:
@@ -140,13 +157,13 @@ def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[li
     b = fig.add_subplot(1, 2, 2)
     b.bar([f"{a:g}" for a in angles], Dl[0], color="tab:orange")
     b.set_xlabel("rotation about z [deg]")
-    b.set_ylabel(f"largest TCP deflection under {abs(load[2]):.0f} N [mm]")
+    b.set_ylabel(f"largest TCP deflection under {np.linalg.norm(load[:3]):.0f} N [mm]")
     b.set_title(f"800x800x500 mm at (0, -1600, 800): index spread {100 * spread:.1f}%", fontsize=9)
     fig.tight_layout()
     save_figure(fig, out / "stiffness.png")
     i = int(np.nanargmax(E[:, 0]))
     summary = (f"stiffest cube {tuple(float(v) for v in c[i])} mm; large path index spread over angles {100 * spread:.1f}%, "
-               f"largest deflection {np.nanmax(Dl):.2f} mm under {abs(load[2]):.0f} N")
+               f"largest deflection {np.nanmax(Dl):.2f} mm under {np.linalg.norm(load[:3]):.0f} N")
     return ["stiffness_cubes.csv", "stiffness_large.csv", "stiffness.png"], summary
 
 
@@ -180,11 +197,15 @@ def trackwidth_map(model: RobotModel, out: Path, at=(100.0, -1600.0, 1000.0, 0.0
 MAPS = {"sensitivity": sensitivity_map, "accuracy": accuracy_maps, "stiffness": stiffness_maps, "trackwidth": trackwidth_map}
 
 
-def write_map(kind: str, model: RobotModel, out_dir: str | Path) -> tuple[list[Path], str]:
-    """Compute map `kind` and write its CSV and PNG files into out_dir (atomically)."""
+def write_map(kind: str, model: RobotModel, out_dir: str | Path, executor=None, load=None) -> tuple[list[Path], str]:
+    """Compute map `kind` and write its CSV and PNG files into out_dir (atomically).
+
+    executor: chunks of the accuracy study run on it; load: the stiffness map's TCP wrench (N, N*m)."""
     out_dir = Path(out_dir)
+    kwargs = {"executor": executor} if kind == "accuracy" else ({"load": np.asarray(load, float)} if kind == "stiffness"
+                                                                 and load is not None else {})
     with atomic_dir(out_dir) as tmp:
-        names, summary = MAPS[kind](model, tmp)
+        names, summary = MAPS[kind](model, tmp, **kwargs)
     return [out_dir / n for n in names], summary
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, screw_machining_gcode
+from postproc.gcode import ExtruderSettings, MachiningSettings, cnc_gcode, extruder_gcode, screw_machining_gcode
 from postproc.nachi import CellSignals, MotionSettings, NachiSettings, program_texts
 from postproc.screw import Screw
 from robot.model import RobotModel
@@ -112,11 +112,18 @@ def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, pla
                   pitch=(0.75 * d, 0.5 * d, 0.3 * d))
     if process["tool"] == "extruder" and (path.kind == DEPOSIT).any():
         ext = ExtruderSettings(zone_temps=tuple(post["zone_temps_c"]), mode=post["extruder_mode"],
-                               head_pressure=post["head_pressure_mpa"] * 1e6, enable_pin=post["extruder_enable_pin"])
+                               head_pressure=post["head_pressure_mpa"] * 1e6, enable_pin=post["extruder_enable_pin"],
+                               retract_s=post["extruder_retract_s"])
         files["extruder.gcode"] = extruder_gcode(path, process["track_width_mm"], process["layer_height_mm"], screw, ext,
                                                  job=job_name)
     if post["screw_machining"]:
-        files["screw_machining.gcode"] = screw_machining_gcode(screw, MachiningSettings(mode=post["screw_machining_mode"]))
+        ms = MachiningSettings(mode=post["screw_machining_mode"], tool=post["screw_tool_number"],
+                               tool_diameter=post["screw_tool_diameter_mm"], spindle_rpm=post["screw_spindle_rpm"],
+                               feed=post["screw_feed_mm_min"], depth_per_pass=post["screw_depth_per_pass_mm"])
+        files["screw_machining.gcode"] = screw_machining_gcode(screw, ms)
+    if (path.kind == MACHINE).any():
+        # the hybrid cell's CNC side: the same machining path as plain G-code in the robot frame
+        files["machining.gcode"] = cnc_gcode(path, spindle_rpm=post["cnc_spindle_rpm"], tool=post["tool_number"])
     return files, report, jp
 
 

@@ -72,3 +72,11 @@ def compensate_outputs(toolpath: str, surface: str, out_dir: str, tilt: bool, ma
     c = new.meta["compensation"]
     return ([out / n for n in ("toolpath_compensated.json", "toolpath_compensated.csv", "offsets.csv", "compensation.png")],
             f"{len(path)} points compensated: cv {c['min_mm']:.3f} .. {c['max_mm']:.3f} mm, mean {c['mean_mm']:.3f} mm")
+
+
+def scan_from_profiles(model, joints, profiles, T_tcp_sensor):
+    """Laser profiles (K, M, 2|3) taken at robot joints (K, 6) deg -> base-frame points, through FK."""
+    from robot.kinematics import fk
+    from vision.clouds import profiles_to_base
+
+    return profiles_to_base(profiles, fk(model, joints), T_tcp_sensor)

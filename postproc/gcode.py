@@ -31,6 +31,8 @@ class ExtruderSettings:
     enable_pin: int = 11  # controller input wired to the robot's extruder enable output
     wait_for: str = "M226 P{pin} S{state}"
     max_rpm: float = 300.0
+    prime_s: float = 0.0  # dwell after starting the screw (the robot program dwells too)
+    retract_s: float = 0.3  # suck-back: the screw reversed this long after each segment (0: none)
 
     def __post_init__(self) -> None:
         if self.mode not in ("spindle", "volumetric"):
@@ -111,8 +113,14 @@ def extruder_gcode(path: Toolpath, track_width: float, layer_height: float, scre
         lines.append(f"{wait(1)} ; wait for the robot")
         if s.mode == "spindle":
             lines.append(f"M3 S{g.rpm:.3f}")
+            if s.prime_s > 0:
+                lines.append(f"G4 P{s.prime_s * 1000:.0f} ; prime")
             lines.append(f"{wait(0)} ; until the robot ends the segment")
             lines.append("M5")
+            if s.retract_s > 0:
+                lines.append(f"M4 S{g.rpm:.3f} ; suck-back")
+                lines.append(f"G4 P{s.retract_s * 1000:.0f}")
+                lines.append("M5")
         else:
             lines.append(f"G1 E{g.volume_mm3:.3f} F{g.flow_mm3_s * 60.0:.3f} ; melt volume at the bead rate")
             lines.append(f"{wait(0)}")

@@ -193,11 +193,17 @@ def cube_centres(x=(-500.0, 500.0), y=(-1800.0, -1200.0), z=(800.0, 1400.0), cou
 ZIGZAG_ANGLES = tuple(float(a) for a in range(0, 360, 30))
 
 
-def zigzag_accuracy_study(model: RobotModel, angles=ZIGZAG_ANGLES, centres: np.ndarray | None = None) -> np.ndarray:
-    """Paper I Table 7.1: E of the 10x10x1 mm zigzag at the 45 cube centres x 12 angles, (45, 12)."""
+def zigzag_accuracy_study(model: RobotModel, angles=ZIGZAG_ANGLES, centres: np.ndarray | None = None,
+                          executor=None) -> np.ndarray:
+    """Paper I Table 7.1: E of the 10x10x1 mm zigzag at the 45 cube centres x 12 angles, (45, 12).
+
+    With an executor (see evaluate_placements_chunked) the candidates are evaluated in chunks on it."""
     c = cube_centres() if centres is None else centres
     z = zigzag()
-    E, _ = evaluate_placements(model, z.points, z.axis, placements(c, angles))
+    if executor is not None:
+        E, _, _ = evaluate_placements_chunked(model, z.points, z.axis, placements(c, angles), executor=executor)
+    else:
+        E, _ = evaluate_placements(model, z.points, z.axis, placements(c, angles))
     return E.reshape(len(c), len(angles))
 
 
@@ -222,6 +228,22 @@ def direction_fan(model: RobotModel, start=(200.0, -1500.0, 1200.0), angles=ZIGZ
         e, _ = evaluate_placements(model, pts, axis, placements(np.asarray(start)[None], [0.0]))
         E.append(e[0])
     return np.asarray(E)
+
+
+def fan_map(model: RobotModel, z_levels=(800.0, 1200.0, 1600.0, 2000.0), x=(-600.0, 600.0), y=(-1800.0, -1200.0),
+            patch_mm: float = 120.0, angles=ZIGZAG_ANGLES, length_mm: float = 50.0):
+    """Paper I Fig 6.7: the direction fan at the centre of every 120 mm patch.
+
+    Returns (centres (n,3), E (n, len(angles))); the best direction of a patch is its argmin."""
+    xs = np.arange(x[0] + patch_mm / 2, x[1], patch_mm)
+    ys = np.arange(y[0] + patch_mm / 2, y[1], patch_mm)
+    zz, yy, xx = np.meshgrid(np.asarray(z_levels, float), ys, xs, indexing="ij")
+    centres = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+    E = np.empty((len(centres), len(angles)))
+    for k, a in enumerate(angles):  # one batch per direction, over all patches
+        pts, axis = straight_line(length_mm, angle_deg=a - 90.0)
+        E[:, k], _ = evaluate_placements(model, pts, axis, placements(centres, [0.0]))
+    return centres, E
 
 
 def track_widths(model: RobotModel, T_base_part: np.ndarray, joint_error_deg, path: Zigzag | None = None,

@@ -137,3 +137,24 @@ def test_placement_outside_reach_is_a_planning_error(nachi):
     z = zigzag()
     with pytest.raises(PlanningError, match="no placement in the region"):
         best_placement(nachi, z.points, z.axis, region=((0, 0), (-5000, -5000), (900, 900)), angles_deg=(0,))
+
+
+def test_fan_map_matches_single_fans(nachi):
+    from robot.evaluate import direction_fan, fan_map
+
+    c, E = fan_map(nachi, z_levels=(1200.0,), x=(-120.0, 120.0), y=(-1560.0, -1440.0))
+    assert E.shape == (len(c), 12)
+    assert np.allclose(E[0], direction_fan(nachi, start=tuple(c[0])), rtol=1e-9, equal_nan=True)
+
+
+def test_accuracy_study_on_a_dask_cluster(nachi):
+    from dask.distributed import LocalCluster
+
+    from pipeline.batch import DaskExecutor
+
+    serial = zigzag_accuracy_study(nachi)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        with DaskExecutor(cluster.scheduler_address) as ex:
+            distributed = zigzag_accuracy_study(nachi, executor=ex)
+    assert np.array_equal(serial, distributed)

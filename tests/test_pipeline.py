@@ -160,15 +160,26 @@ def test_parallel_batch(tmp_path):
     assert r.stdout.count("verification PASSED") == 2
 
 
-def test_dask_executor_without_dask_is_a_clear_error(tmp_path):
-    try:  # dask is an optional extra: either way the command must answer clearly
-        import dask.distributed  # noqa: F401
-    except ImportError:
-        r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path)), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1")
-        assert r.returncode == 2 and "dask.distributed" in r.stderr
-    else:
-        r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path)), "--executor", "dask")
-        assert r.returncode == 2 and "--scheduler" in r.stderr
+def test_dask_executor_runs_jobs_and_refuses_without_a_scheduler(tmp_path):
+    from dask.distributed import LocalCluster
+
+    r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path / "x")), "--executor", "dask")
+    assert r.returncode == 2 and "--scheduler" in r.stderr
+    jobs = [fixed_copy("zigzag-laser", tmp_path / "a"), fixed_copy("zigzag-laser", tmp_path / "b")]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        r = robohm("run", *map(str, jobs), "--executor", "dask", "--scheduler", cluster.scheduler_address, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("verification PASSED") == 2 and all((j / "out" / "report.html").is_file() for j in jobs)
+
+
+def test_machine_job_writes_cnc_gcode(tmp_path):
+    job = fixed_copy("zigzag-laser", tmp_path)
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace('kind = "deposit"', 'kind = "machine"').replace('tool = "laser"', 'tool = "spindle"'))
+    assert run_job(job).code == 0
+    g = (job / "out" / "programs" / "machining.gcode").read_text()
+    assert "M3" in g and g.count("G1 ") > 100
 
 
 def test_job_reference_page_is_current():

@@ -277,3 +277,37 @@ def test_machining_passes_remove_the_excess_only():
     assert cut.any() and path.points[cut, 2].min() >= 10.2 - 1e-9
     assert abs(path.points[cut, 2].min() - 10.2) < 1e-9  # the last pass reaches target + stock
     assert path.points[~cut, 2].max() > scan.max()  # travel clears the part
+
+
+def test_rectified_pairs_share_rows():
+    from vision.stereo import detect_markers, rectify
+    from vision.synthetic import marker_patches, render, stereo_rig
+
+    calib, T1, T2 = stereo_rig()
+    layout = {k: np.asarray(v) for k, v in LAYOUT.items()}
+    patches = marker_patches(layout, pose_matrix([0, -1500, 800, 10, 0, 0])[0])
+    left = render(calib.K1, T1, calib.image_size, patches, seed=3)
+    right = render(calib.K2, T2, calib.image_size, patches, seed=4)
+    r = rectify(calib)
+    a, b = detect_markers(left), detect_markers(right)
+    common = sorted(set(a) & set(b))
+    assert len(common) == len(layout)
+    to_rect = lambda px, K, d, R, P: cv2.undistortPoints(px.reshape(-1, 1, 2), K, d, R=R, P=P).reshape(-1, 2)
+    ya = np.array([to_rect(a[i], calib.K1, calib.d1, r["R1"], r["P1"])[:, 1].mean() for i in common])
+    yb = np.array([to_rect(b[i], calib.K2, calib.d2, r["R2"], r["P2"])[:, 1].mean() for i in common])
+    raw = np.array([a[i][:, 1].mean() - b[i][:, 1].mean() for i in common])
+    assert np.abs(ya - yb).max() < 0.6  # px (marker centres): epipolar lines are image rows
+    assert np.abs(raw).max() > 3.0  # px: the converging cameras' rows differ by several pixels before
+    assert r["map1"][0].shape == (calib.image_size[1], calib.image_size[0])
+
+
+def test_profiles_through_fk(nachi):
+    from pipeline.visionjob import scan_from_profiles
+    from robot.kinematics import fk
+
+    q = np.array([[-90, 80, -30, 0, -40, 0], [-85, 80, -30, 0, -40, 0]], dtype=float)
+    prof = np.stack([np.zeros(5), np.linspace(90, 110, 5)], axis=1)[None].repeat(2, axis=0)
+    pts = scan_from_profiles(nachi, q, prof, np.eye(4))
+    T = fk(nachi, q)
+    expect = T[:, None, :3, 3] + prof[..., 1:2] * T[:, None, :3, 2]  # along the tool z
+    assert np.allclose(pts, expect.reshape(-1, 3))

@@ -118,6 +118,19 @@ def calibrate_stereo(left, right, pattern: tuple[int, int], square_mm: float,
                              np.eye(4) if T_base_cam1 is None else np.asarray(T_base_cam1, dtype=float), float(rms))
 
 
+def rectify(calib: StereoCalibration, alpha: float = 0.0) -> dict:
+    """Rectification (cv2.stereoRectify): matching points share an image row afterwards.
+
+    Returns R1, R2, P1, P2, Q and the remap tables map1 = (x, y), map2 = (x, y) for
+    cv2.remap(image, *map, cv2.INTER_LINEAR).
+    """
+    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(calib.K1, calib.d1, calib.K2, calib.d2, calib.image_size,
+                                                calib.R, calib.t.reshape(3, 1), alpha=alpha)
+    map1 = cv2.initUndistortRectifyMap(calib.K1, calib.d1, R1, P1, calib.image_size, cv2.CV_32FC1)
+    map2 = cv2.initUndistortRectifyMap(calib.K2, calib.d2, R2, P2, calib.image_size, cv2.CV_32FC1)
+    return {"R1": R1, "R2": R2, "P1": P1, "P2": P2, "Q": Q, "map1": map1, "map2": map2}
+
+
 def detect_markers(image, dictionary: str = "DICT_4X4_50") -> dict[int, np.ndarray]:
     """ArUco markers in an image: id -> corners (4,2) px (cv2.aruco.ArucoDetector)."""
     if dictionary not in DICTIONARIES:
