@@ -105,16 +105,25 @@ def test_killed_run_leaves_previous_output_intact(tmp_path):
     job = copy_sample("fpm-large", tmp_path)
     assert run_job(job).code == 0
     before = {p: p.read_bytes() for p in (job / "out").rglob("*") if p.is_file()}
+    old_paths = set((job / ".robohm-cache").glob("toolpath-*"))
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("speed_mm_s = 20", "speed_mm_s = 19"))
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline.cli", "run", str(job), "--quiet", "--no-cache"],
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline.cli", "run", str(job), "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    time.sleep(1.5)
-    assert proc.poll() is None, "the run finished before it could be killed"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # mid-way: the new toolpath is cached, placement and post still to come
+        if set((job / ".robohm-cache").glob("toolpath-*.npz")) - old_paths:
+            break
+        assert proc.poll() is None, "the run ended before it could be killed"
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run ended before it could be killed"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     after = {p: p.read_bytes() for p in (job / "out").rglob("*") if p.is_file()}
     assert after == before
+    # and the next run completes, reusing the stages the killed run had finished
+    r = run_job(job)
+    assert r.code == 0 and "toolpath" in r.reused
 
 
 @pytest.mark.parametrize(
