@@ -147,6 +147,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("layout", metavar="LAYOUT", help="marker layout CSV: id, x, y, z (part frame, mm)")
     p.add_argument("--dictionary", default="DICT_4X4_50", help="ArUco dictionary (default DICT_4X4_50)")
 
+    p = sub.add_parser("plan", help="multi-axis build plan: subparts, build directions, precedence, fewest switches")
+    p.add_argument("model", metavar="MODEL", help="part model (STEP/STL/...)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    p.add_argument("--layer", type=_number, default=2.0, metavar="MM", help="layer height of the subpart paths (default 2)")
+    p.add_argument("--track", type=_number, default=4.0, metavar="MM", help="track width (default 4)")
+    p.add_argument("--overlap", type=_number, default=0.3, help="track overlap (default 0.3)")
+    p.add_argument("--units", default=None, help="length unit of the model file if it does not say")
+
     p = sub.add_parser("job-reference", help="print the job.toml reference (markdown)")
 
     p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them (exit 1 when they fail)")
@@ -367,6 +375,20 @@ def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
     v = pose_vector(T)[0]
     console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")  [mm, deg]")
     console.print("marker residuals: " + ", ".join(f"{r:.3f}" for r in res) + f" mm (max {res.max():.3f})")
+    return 0
+
+
+@command("plan")
+def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.planjob import plan_outputs
+
+    plan, files = plan_outputs(args.model, args.output, args.layer, args.track, args.overlap, args.units)
+    console.print(f"{len(plan.subparts)} subparts, {plan.switches} deposit/machine switches, order: "
+                  + " ".join(f"{op[0].upper()}{i}" for op, i in plan.order))
+    for s in plan.subparts:
+        console.print(f"  subpart {s.index} ({s.name}): direction {np.round(s.direction, 3).tolist()}, {s.volume:.0f} mm3")
+    for f in files:
+        console.print(f"  wrote {f}")
     return 0
 
 

@@ -50,6 +50,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "depth_mm": Key("float", 1.0, "mm", "text extrusion depth", positive=True),
         "line_gap": Key("float", 1.5, "cap heights", "baseline-to-baseline distance of text lines", positive=True),
         "block_mm": Key("floats", None, "mm", "a parametric block [x, y, z] instead of a model (Papers I/II test parts)", length=3, positive=True),
+        "multi_axis": Key("bool", False, "", "split the part into support-free subparts with their own build directions "
+                          "and machine each (Paper IV); the part frame is then the plan's (base face on z = 0)"),
     },
     "process": {
         "kind": Key("choice", "deposit", "", "what the tool does along the path", choices=("deposit", "ink", "machine")),
@@ -126,6 +128,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "outputs": {
         "layer_previews": Key("choice", "none", "", "a picture per layer", choices=("none", "svg", "png")),
         "csv": Key("bool", True, "", "also write the toolpath as CSV"),
+        "track_width_check": Key("bool", False, "", "block jobs: track spacing with Paper I's three joint-error groups at the placement (Fig 7.7)"),
     },
 }
 

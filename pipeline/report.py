@@ -78,6 +78,7 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
     nachi = [f for f in programs if not f.endswith(".gcode")]
     steps = sum((root / f).read_bytes().count(b"\r\n") for f in nachi)
     warnings = list(posted.get("warnings", [])) + [f"repair: {r}" for r in mesh.metadata.get("robohm_repairs", [])]
+    warnings += [f"placement: {w}" for w in placement.scores.get("warnings", [])]
     flags = {k: n for k, n in posted.get("flags", {}).items() if n}
     if flags:
         warnings.append("points near singularities: " + ", ".join(f"{k} {n}" for k, n in flags.items()))
@@ -109,7 +110,9 @@ pre{{background:#f7f7f7;padding:8px;overflow-x:auto}}</style></head><body>
 <p>{html.escape(job['job']['description'])}</p>
 {_table(summary)}
 <h2>Placement</h2>{_table(place_rows)}{place_img}
+{('<h2>Build plan</h2>' + _img(root / 'figures/plan.png')) if (root / 'figures/plan.png').exists() else ''}
 <h2>Toolpath</h2>{_img(root / 'figures/toolpath.png')}
+{('<h2>Track width check</h2>' + _img(root / 'figures/track_widths.png')) if (root / 'figures/track_widths.png').exists() else ''}
 <h2>Joints along the path</h2>{_img(root / 'figures/joints.png')}
 {('<h2>Surface compensation</h2>' + _img(root / 'figures/compensation.png')) if (root / 'figures/compensation.png').exists() else ''}
 <h2>Programs</h2>{_table(prog_rows)}

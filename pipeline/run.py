@@ -19,7 +19,7 @@ from pipeline import __version__
 from pipeline.cache import Cache, stage_key
 from pipeline.job import Job, load_job
 from pipeline.outputs import atomic_dir
-from pipeline.stages import (compensate_stage, layers_stage, model_stage, place_stage, placement_from_dict, placement_stage, placement_to_dict,
+from pipeline.stages import (compensate_stage, layers_stage, model_stage, multiaxis_toolpath_stage, plan_stage, place_stage, placement_from_dict, placement_stage, placement_to_dict,
                              post_stage, toolpath_stage)
 from robot.exceptions import RobohmError
 from robot.model import load_robot
@@ -111,8 +111,14 @@ def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) 
     robot = load_robot(job["robot"]["model"])
     with bar if bar is not None else nullcontext():
         mesh = step("model", "mesh", lambda: model_stage(job["model"]))
-        layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing")))
-        path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath")))
+        plan = None
+        if job["model"]["multi_axis"]:
+            plan, mesh = plan_stage(mesh)  # quick on the parts it serves; not cached (plain arrays only)
+            path = step("toolpath", "toolpath", lambda: multiaxis_toolpath_stage(plan, job["process"]))
+            layers = layers_stage(mesh, job["process"])  # the report's previews of the whole part
+        else:
+            layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing")))
+            path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath")))
         placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(
             placement_stage(path, robot, job["placement"], job["measurement"]))))
         placed = step("place", "toolpath", lambda: compensate_stage(place_stage(path, placement), job["measurement"])[0])
@@ -127,14 +133,15 @@ def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) 
         posted = step("post", "json", post)
     log += [f"  {line}" for line in posted["report"].splitlines()]
     with atomic_dir(out) as tmp:
-        names = _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log)
+        names = _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log, plan)
         (tmp / MANIFEST).write_text(json.dumps({"key": keys["outputs"], "files": names, "robohm": __version__},
                                                indent=1, sort_keys=True), encoding="utf-8")
     msg = f"{job.name}: {posted['report'].splitlines()[0]}"
     return RunResult(job.name, 0, msg, files=[str(out / n) for n in names], reused=cache.hits, computed=cache.misses)
 
 
-def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str]) -> list[str]:
+def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str],
+                   plan=None) -> list[str]:
     from pipeline.maps import placement_files
     from pipeline.previews import layer_figure, overview_figure
     from pipeline.report import joints_figure, write_report
@@ -181,8 +188,46 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
             f = f"figures/layers/layer_{layer.index:04d}.{job['outputs']['layer_previews']}"
             layer_figure(layer, path, tmp / f)
             names.append(f)
+    if job["outputs"]["track_width_check"] and job["model"]["block_mm"] is not None:
+        names += _track_width_check(tmp, job, placement, robot)
+    if plan is not None:
+        from pipeline.planjob import plan_figure
+
+        (tmp / "plan.json").write_text(plan.to_json(), encoding="utf-8")
+        (tmp / "plan.dot").write_text(plan.to_dot(), encoding="ascii")
+        plan_figure(plan, figures / "plan.png", title=job.name)
+        names += ["plan.json", "plan.dot", "figures/plan.png"]
     (tmp / "robohm.log").write_text("\n".join(log) + "\n", encoding="utf-8")
     names.append("robohm.log")
     write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names)
     names.append("report.html")
     return sorted(names)
+
+
+def _track_width_check(tmp: Path, job: Job, placement, robot) -> list[str]:
+    """Paper I Fig 7.7 for the job's own block path at its placement: CSV, picture, summary line."""
+    from pipeline.previews import plt, save_figure
+    from robot.evaluate import PAPER_ERROR_GROUPS, track_widths, zigzag
+
+    p = job["process"]
+    z = zigzag(tuple(job["model"]["block_mm"]), p["layer_height_mm"], p["track_width_mm"], p["overlap"],
+               tuple(p["angles_deg"]))
+    nominal = p["track_width_mm"] * (1 - p["overlap"])
+    widths = [track_widths(robot, placement.T_base_part, g, z) for g in PAPER_ERROR_GROUPS]
+    rows = ["gap," + ",".join(f"group_{k + 1}_mm" for k in range(3))]
+    rows += [f"{i + 1}," + ",".join(f"{w[i]:.6f}" for w in widths) for i in range(len(widths[0]))]
+    (tmp / "track_widths.csv").write_text("\n".join(rows) + "\n", encoding="ascii")
+    fig, ax = plt.subplots(figsize=(9, 4), dpi=100)
+    for k, w in enumerate(widths):
+        ax.plot(np.arange(1, len(w) + 1), w, marker=".", lw=0.8, label=f"joint error group {k + 1}")
+    for t, style in ((nominal, "-"), (0.9 * nominal, "--"), (1.1 * nominal, "--")):
+        ax.axhline(t, color="red", ls=style)
+    inside = [float(np.mean(np.abs(w - nominal) <= 0.1 * nominal)) for w in widths]
+    ax.set_title("track spacing with Paper I's joint-error groups: " + ", ".join(f"{100 * f:.0f}%" for f in inside)
+                 + f" within {nominal:g} mm +-10%", fontsize=9)
+    ax.set_xlabel("track gap")
+    ax.set_ylabel("spacing [mm]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, tmp / "figures" / "track_widths.png")
+    return ["track_widths.csv", "figures/track_widths.png"]

@@ -42,6 +42,25 @@ def layers_stage(mesh: trimesh.Trimesh, process: dict, progress=None) -> list[La
     return slice_layers(mesh, process["layer_height_mm"], progress=progress)
 
 
+def plan_stage(mesh: trimesh.Trimesh):
+    """The multi-axis build plan (slicing.sequence) and the mesh in the plan's part frame."""
+    from slicing.sequence import build_plan
+
+    plan = build_plan(mesh)
+    framed = mesh.copy()
+    framed.apply_transform(plan.T_part_mesh)
+    return plan, framed
+
+
+def multiaxis_toolpath_stage(plan, process: dict) -> Toolpath:
+    """Deposit and machine operations of a plan, each subpart along its own direction (part frame)."""
+    from slicing.multiaxis import plan_toolpath
+
+    return plan_toolpath(plan, process["layer_height_mm"], process["track_width_mm"], process["overlap"],
+                         process["angles_deg"], process["clearance_mm"], process["speed_mm_s"],
+                         process["travel_speed_mm_s"])
+
+
 def toolpath_stage(layers: list[Layer], process: dict, progress=None) -> Toolpath:
     """The zigzag work path in the part frame."""
     return zigzag_toolpath(layers, process["track_width_mm"], process["overlap"], process["angles_deg"],
@@ -56,12 +75,17 @@ def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurem
     if m.get("stereo_left") is not None:
         from vision.stereo import StereoCalibration, locate_part
 
+        import warnings
+
         calib = StereoCalibration.from_json(m["stereo_calibration"])
         layout = read_marker_layout(m["marker_layout"])
-        T, res = locate_part((m["stereo_left"], m["stereo_right"]), calib, layout, m["marker_dictionary"])
+        with warnings.catch_warnings(record=True) as caught:  # into the report, not onto the console
+            warnings.simplefilter("always")
+            T, res = locate_part((m["stereo_left"], m["stereo_right"]), calib, layout, m["marker_dictionary"])
         how = (f"located by {len(res)} stereo markers: residuals {', '.join(f'{r:.3f}' for r in res)} mm "
                f"(max {res.max():.3f})")
-        return Placement(T, {"marker_residuals_mm": res.tolist()}, [], {}, how)
+        return Placement(T, {"marker_residuals_mm": res.tolist(), "warnings": [str(w.message) for w in caught]},
+                         [], {}, how)
     if placement["transform"] is not None:
         T = pose_matrix(np.asarray(placement["transform"], dtype=float))[0]
         how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
@@ -105,7 +129,8 @@ def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, pla
                           extruder_ready=post["extruder_ready_input"])
     tool_output = {"extruder": signals.extruder_enable, "laser": signals.laser_enable, "ink": signals.ink_enable,
                    "spindle": signals.spindle_enable}[process["tool"]]
-    texts, report, jp = program_texts(robot, path, settings, motion, signals, tool_output=tool_output)
+    texts, report, jp = program_texts(robot, path, settings, motion, signals, tool_output=tool_output,
+                                      tool_kind=KINDS[process["kind"]])
     files = dict(texts)
     d = post["screw_diameter_mm"]
     screw = Screw(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,

@@ -229,6 +229,7 @@ class MotionSettings:
     prime_s: float = 0.5  # dwell after switching the tool on, before the first work move
     retract_s: float = 0.3  # dwell after switching it off
     x_ref: tuple[float, float, float] = (1.0, 0.0, 0.0)  # tool x is this, projected off the tool axis
+    reorient_deg: float = 10.0  # travel moves turning the tool axis more than this are joint moves
     q_start: tuple[float, ...] | None = None  # joints (deg) the robot starts from: picks the IK branch
 
 
@@ -240,14 +241,15 @@ def program_texts(
     signals: CellSignals | None = None,
     verify_settings=None,
     tool_output: int | None = None,
+    tool_kind: int | None = None,
 ):
     """The verified NACHI program files of a Toolpath (frame "base": world coordinates).
 
     Returns ({file name: text}, verification Report, JointPath). The first point is reached
     by a joint move, every other point by a linear move in one IK branch
     (robot.kinematics.solve_path). Each work segment is bracketed by its tool signal
-    (`tool_output`, or by kind: deposit -> extruder_enable, ink -> ink_enable, machine ->
-    spindle_enable) with prime/retract dwells, and ends in an exact stop. Raises
+    (by kind: deposit -> extruder_enable, ink -> ink_enable, machine -> spindle_enable; or
+    `tool_output` for the segments of `tool_kind`, e.g. a laser for deposition) with prime/retract dwells, and ends in an exact stop. Raises
     VerificationError when the parsed-back program fails re-simulation against the path.
     """
     from postproc.verify import VerifySettings
@@ -262,10 +264,17 @@ def program_texts(
         raise InputError("the toolpath must be in the robot's world frame (frame 'base'); "
                          "place the part first (a Placement's T_base_part)")
     poses = tool_frames(path.points, path.axis, motion.x_ref)
+    # travel moves that turn the tool axis are joint moves (a straight move could sweep the wrist
+    # through a singularity); everything else moves straight
+    turn = np.zeros(len(path), dtype=bool)
+    if len(path) > 1:
+        cosang = np.clip(np.einsum("ij,ij->i", path.axis[1:], path.axis[:-1]), -1.0, 1.0)
+        turn[1:] = (np.degrees(np.arccos(cosang)) > motion.reorient_deg) & (path.kind[1:] == TRAVEL)
     # solve the branch on the lines the robot will really follow (long moves sampled like the verifier samples them)
     vs = verify_settings or VerifySettings()
     jp = solve_path(model, poses, q_start=None if motion.q_start is None else np.asarray(motion.q_start),
-                    max_step_deg=vs.max_step_deg, sample_mm=vs.sample_mm, sample_deg=vs.sample_deg)
+                    max_step_deg=vs.max_step_deg, sample_mm=vs.sample_mm, sample_deg=vs.sample_deg, joint_moves=turn,
+                    min_margin_deg=vs.margin_deg)
     post = NachiPost(model, settings, verify_settings)
     post.prog_start(settings.job or "toolpath")
     post.comment(f"{len(path)} points, IK branch {jp.label}, tool H={settings.tool}")
@@ -280,9 +289,16 @@ def program_texts(
         if kind == TRAVEL:
             zone = np.full(b - a, motion.travel_zone_mm)
             zone[-1] = -1.0  # arrive exactly where the next segment starts
-            post.moves_l(poses[a:b], path.speed[a:b], zone, branch=jp.label)
+            # runs of straight and of joint (re-orienting) moves, in order
+            t = turn[a:b]
+            cuts = np.flatnonzero(np.diff(t.astype(int))) + 1
+            for u, w in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [b - a]])):
+                if t[u]:
+                    post.moves_j(jp.q[a + u:a + w], zone=zone[u:w])
+                else:
+                    post.moves_l(poses[a + u:a + w], path.speed[a + u:a + w], zone[u:w], branch=jp.label)
             continue
-        port = output[kind] if tool_output is None else tool_output
+        port = tool_output if tool_output is not None and kind == (tool_kind if tool_kind is not None else kind) else output[kind]
         if kind == DEPOSIT and signals.extruder_ready is not None:
             post.wait_di(signals.extruder_ready, 1)
         post.comment(f"work segment, points {a}..{b - 1}")

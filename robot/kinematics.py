@@ -481,6 +481,8 @@ def solve_path(
     elbow_deg: float = 5.0,
     sample_mm: float | None = None,
     sample_deg: float = 5.0,
+    joint_moves: np.ndarray | None = None,
+    min_margin_deg: float = 0.0,
 ):
     """Joint angles for a whole path of world -> TCP poses T (N,4,4) in one IK branch.
 
@@ -491,7 +493,9 @@ def solve_path(
     A step where any joint moves more than max_step_deg counts as a branch break. With
     sample_mm, straight moves between the points are solved too, at most sample_mm /
     sample_deg apart (as the robot will interpolate them), and the joints at the path's own
-    points are returned. Raises UnreachableError naming the first failing point index and its pose.
+    points are returned. joint_moves (N,) marks points reached by a joint-interpolated move:
+    those moves are neither sampled nor held to max_step_deg. Raises UnreachableError naming
+    the first failing point index and its pose.
     """
     from robot.exceptions import UnreachableError
     from robot.jointpath import JointPath
@@ -503,11 +507,17 @@ def solve_path(
     if sample_mm is not None and n > 1:
         from robot.poses import interpolate_poses
 
-        owner, dense = interpolate_poses(T, sample_mm, sample_deg)
+        linear = None if joint_moves is None else ~np.asarray(joint_moves, dtype=bool)
+        owner, dense = interpolate_poses(T, sample_mm, sample_deg, linear)
         if len(dense) > n:
+            dense_joint = None
+            if joint_moves is not None:  # a target reached by a joint move keeps that in the dense path
+                first = np.concatenate([[True], owner[1:] != owner[:-1]])
+                dense_joint = np.asarray(joint_moves, dtype=bool)[owner] & first
             try:
                 jp = solve_path(model, dense, q_start, max_step_deg=max_step_deg, wrist_deg=wrist_deg,
-                                shoulder_mm=shoulder_mm, elbow_deg=elbow_deg)
+                                shoulder_mm=shoulder_mm, elbow_deg=elbow_deg, joint_moves=dense_joint,
+                                min_margin_deg=min_margin_deg)
             except UnreachableError as exc:  # name the path's own point the failing line leads to
                 i = int(owner[exc.index]) if exc.index is not None else None
                 raise UnreachableError(f"{exc} (on the straight move into path point {i})", i, exc.pose) from None
@@ -549,7 +559,10 @@ def solve_path(
             d = np.diff(qb, axis=0)
             d -= 360.0 * np.round(d / 360.0)
             if max_step_deg is not None:
-                jumps = np.flatnonzero(np.abs(d).max(axis=1) > max_step_deg)
+                big = np.abs(d).max(axis=1) > max_step_deg
+                if joint_moves is not None:
+                    big &= ~np.asarray(joint_moves, dtype=bool)[1:]
+                jumps = np.flatnonzero(big)
                 if jumps.size:
                     i = int(jumps[0]) + 1
                     j = int(np.abs(d[i - 1]).argmax())
@@ -575,7 +588,14 @@ def solve_path(
             k = np.clip(np.round(((lo + hi) / 2.0 - (qmin + qmax) / 2.0) / 360.0), kmin, kmax)
         shift = 360.0 * k
         # the path's smallest joint-limit margin follows from each joint's extremes
-        path_margin = float(np.minimum(qmin + shift - lo, hi - qmax - shift).min())
+        margins = np.minimum(qmin + shift - lo, hi - qmax - shift)
+        path_margin = float(margins.min())
+        if path_margin < min_margin_deg:
+            j = int(np.argmin(margins))
+            i = int(np.argmin(np.minimum(qb[:, j] + shift[j] - lo[j], hi[j] - qb[:, j] - shift[j])))
+            failures.append((i, b, f"J{j + 1} comes within {max(path_margin, 0):.2f} deg of its limits "
+                                   f"{lo[j]:g}..{hi[j]:g} (at least {min_margin_deg:g} wanted)"))
+            continue
         score = float(np.abs(qb[0] + shift - q_start).sum()) if q_start is not None else -path_margin
         if best is None or score < best[0] - 1e-12:
             best = (score, b, qb, shift)

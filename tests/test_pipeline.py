@@ -47,6 +47,8 @@ def test_zigzag_laser_sample(tmp_path):
     placement = __import__("json").loads((out / "placement.json").read_text())
     assert "search" in placement["how"] and placement["scores"]["margin_deg"] > 0
     assert (out / "figures" / "placement_map.png").is_file() and (out / "placement_candidates.csv").is_file()
+    widths = np.loadtxt(out / "track_widths.csv", delimiter=",", skiprows=1)[:, 1:]
+    assert widths.shape[1] == 3 and np.all(np.abs(widths - 1.4) < 0.14)  # Paper I Fig 7.7: within +-10%
     prog = parse_program(progs[0])
     on = [i for i in prog.instructions if i.kind == "set_output" and i.value == 1]
     assert on and all(i.port == 13 for i in on)  # the laser output, not the extruder's
@@ -236,3 +238,27 @@ def test_job_located_by_stereo_markers(tmp_path):
     placement = __import__("json").loads((job / "out" / "placement.json").read_text())
     assert "stereo markers" in placement["how"]
     assert np.abs(np.asarray(placement["T_base_part"]) - T_true).max() < 0.5
+
+
+def test_bearing_seat_sample(tmp_path):
+    job = copy_sample("bearing-seat", tmp_path)
+    subprocess.run([sys.executable, str(job / "make_inputs.py")], check=True, capture_output=True)
+    for f in ("bearing_seat.step", "left.png", "right.png"):  # the committed inputs are what the script makes
+        if f.endswith(".step"):
+            assert (job / f).read_bytes() == (SAMPLES / "bearing-seat" / f).read_bytes()
+    r = run_job(job)
+    assert r.code == 0, r.message
+    out = job / "out"
+    plan = __import__("json").loads((out / "plan.json").read_text())
+    assert len(plan["subparts"]) == 3 and plan["switches"] == 3
+    assert any(abs(s["direction"][2]) < 0.5 for s in plan["subparts"])  # the boss grows sideways
+    placement = __import__("json").loads((out / "placement.json").read_text())
+    assert "stereo markers" in placement["how"]
+    from robot.poses import pose_matrix
+
+    true = pose_matrix([30.0, -1450.0, 700.0, 90.0, 0.0, 0.0])[0]
+    assert np.abs(np.asarray(placement["T_base_part"])[:3, 3] - true[:3, 3]).max() < 1.0
+    prog = [parse_program(p) for p in sorted((out / "programs").glob("SC300F-01-A.*"))]
+    ports = {i.port for p in prog for i in p.instructions if i.kind == "set_output" and i.value == 1}
+    assert ports == {13, 14}  # the laser for deposition, the spindle for machining
+    assert "Build plan" in (out / "report.html").read_text()

@@ -1,0 +1,61 @@
+"""`robohm plan MODEL -o OUT`: the build plan's JSON, DOT, picture, subpart meshes and toolpaths."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from pipeline.outputs import atomic_dir
+from pipeline.previews import plt, save_figure
+from slicing.multiaxis import plan_toolpath
+from slicing.sequence import BuildPlan
+
+
+def plan_figure(plan: BuildPlan, out: Path, title: str = "") -> Path:
+    """The precedence graph, nodes coloured by build direction, labelled with their operation steps."""
+    g = plan.graph
+    step = {}
+    for k, (op, i) in enumerate(plan.order):
+        step.setdefault(i, []).append(f"{op[0].upper()}{k + 1}")
+    pos = {}
+    for level, nodes in enumerate(nx.topological_generations(g)):
+        for k, n in enumerate(sorted(nodes)):
+            pos[n] = (k - (len(nodes) - 1) / 2.0, level)
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=100)
+    colors = ["tab:blue" if abs(plan.subparts[n].direction[2]) > 0.99 else "tab:orange" for n in g.nodes]
+    nx.draw_networkx(g, pos, ax=ax, node_color=colors, node_size=1400, font_size=8, arrows=True,
+                     labels={n: f"{n}\n{' '.join(step.get(n, []))}" for n in g.nodes})
+    ax.set_title(f"{title} build plan: {plan.switches} deposit/machine switches (blue: built along z, orange: sideways)",
+                 fontsize=9)
+    ax.axis("off")
+    fig.tight_layout()
+    save_figure(fig, out)
+    return out
+
+
+def plan_files(plan: BuildPlan, tmp: Path, layer: float, track: float, overlap: float) -> list[str]:
+    """Write a plan's files into tmp; returns their names."""
+    names = ["plan.json", "plan.dot", "plan.png"]
+    (tmp / "plan.json").write_text(plan.to_json(), encoding="utf-8")
+    (tmp / "plan.dot").write_text(plan.to_dot(), encoding="ascii")
+    plan_figure(plan, tmp / "plan.png")
+    for s in plan.subparts:
+        s.mesh.export(tmp / f"subpart_{s.index}.stl")
+        names.append(f"subpart_{s.index}.stl")
+    path = plan_toolpath(plan, layer, track, overlap)
+    path.to_json(tmp / "toolpath_plan.json")
+    names.append("toolpath_plan.json")
+    return names
+
+
+def plan_outputs(model_path: str, out_dir: str, layer: float, track: float, overlap: float, units=None):
+    from slicing.models import load_model
+    from slicing.sequence import build_plan
+
+    plan = build_plan(load_model(model_path, units=units))
+    out = Path(out_dir)
+    with atomic_dir(out) as tmp:
+        names = plan_files(plan, tmp, layer, track, overlap)
+    return plan, [out / n for n in names]

@@ -1,0 +1,18 @@
+# Run this job: `make` (uses robohm from PATH, or ROBOHM=path/to/robohm). The inputs (STEP part,
+# stereo images, calibration, marker layout) are made by make_inputs.py when missing.
+ROBOHM ?= robohm
+PYTHON ?= $(dir $(ROBOHM))python
+INPUTS := bearing_seat.step left.png right.png stereo.json markers.csv
+
+.PHONY: all clean inputs
+all: $(INPUTS)
+	$(ROBOHM) run .
+
+$(INPUTS): make_inputs.py
+	$(PYTHON) make_inputs.py
+
+inputs:
+	$(PYTHON) make_inputs.py
+
+clean:
+	rm -rf out .robohm-cache
