@@ -1,7 +1,7 @@
 # Run this job: `make` (uses robohm from PATH, or ROBOHM=path/to/robohm). The inputs (STEP part,
 # stereo images, calibration, marker layout) are made by make_inputs.py when missing.
 ROBOHM ?= robohm
-PYTHON ?= $(dir $(ROBOHM))python
+PYTHON ?= $(if $(findstring /,$(ROBOHM)),$(dir $(ROBOHM))python,python3)
 INPUTS := bearing_seat.step left.png right.png stereo.json markers.csv
 
 .PHONY: all clean inputs
