@@ -40,6 +40,19 @@ class RunResult:
     up_to_date: bool = False
 
 
+def _relative(job: Job, section: dict) -> dict:
+    """A section's values with paths made relative to the job folder (contents are hashed apart)."""
+    root = job.folder.resolve()
+    out = {}
+    for k, v in section.items():
+        if isinstance(v, Path) or (isinstance(v, str) and Path(v).is_absolute() and Path(v).exists()):
+            p = Path(v).resolve()
+            out[k] = p.relative_to(root).as_posix() if p.is_relative_to(root) else p.name
+        else:
+            out[k] = v
+    return out
+
+
 def _keys(job: Job) -> dict[str, str]:
     m = job["model"]
     files = [m["file"]] if m["file"] is not None else []
@@ -49,18 +62,19 @@ def _keys(job: Job) -> dict[str, str]:
     robot = job["robot"]["model"]
     robot_files = [Path(robot)] if Path(robot).is_file() else []
     k = {}
-    k["model"] = stage_key("model", None, m, files)
+    k["model"] = stage_key("model", None, _relative(job, m), files)
     k["layers"] = stage_key("layers", k["model"], job["process"]["layer_height_mm"])
     k["toolpath"] = stage_key("toolpath", k["layers"], job["process"])
     meas = job["measurement"]
     meas_files = [meas[f] for f in ("stereo_left", "stereo_right", "stereo_calibration", "marker_layout") if meas[f] is not None]
-    k["placement"] = stage_key("placement", k["toolpath"], {"placement": job["placement"], "robot": robot,
+    k["placement"] = stage_key("placement", k["toolpath"], {"placement": job["placement"],
+                                                            "robot": _relative(job, {"r": robot})["r"],
                                                             "stereo": meas["marker_dictionary"]}, robot_files + meas_files)
     surface_files = [meas[f] for f in ("probe_csv", "scan") if meas[f] is not None]
     k["place"] = stage_key("place", k["placement"], {k_: meas[k_] for k_ in ("surface_margin_mm", "tilt_to_normal")},
                            surface_files)
-    k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"], "robot": robot,
-                                              "name": job.name}, robot_files)
+    k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"],
+                                              "robot": _relative(job, {"r": robot})["r"], "name": job.name}, robot_files)
     k["outputs"] = stage_key("outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]})
     return k
 

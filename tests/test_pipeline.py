@@ -94,8 +94,10 @@ def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
     assert fifth.computed == ["placement", "place", "post"]
 
 
-def test_outputs_are_byte_identical(tmp_path):
-    a, b = copy_sample("zigzag-laser", tmp_path / "a"), copy_sample("zigzag-laser", tmp_path / "b")  # with the search
+@pytest.mark.parametrize("name", ["zigzag-laser", "bearing-seat"])
+def test_outputs_are_byte_identical(tmp_path, name):
+    """The same job, in two folders, one run reusing nothing: the same bytes (keys and logs included)."""
+    a, b = copy_sample(name, tmp_path / "a"), copy_sample(name, tmp_path / "b")
     assert run_job(a).code == 0 and run_job(b, use_cache=False).code == 0
     files = sorted(p.relative_to(a / "out") for p in (a / "out").rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(b / "out") for p in (b / "out").rglob("*") if p.is_file())
