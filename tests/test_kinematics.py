@@ -36,6 +36,17 @@ def random_joints(model, rng, n):
     return rng.uniform(lo, hi, size=(n, 6))
 
 
+def assert_round_trip(model, q):
+    """Every valid IK branch of fk(q) reproduces the pose; q itself is among them (modulo 360)."""
+    T = fk(model, q)
+    Q, valid = ik(model, T)
+    for b in range(8):
+        rows = np.flatnonzero(valid[:, b])
+        assert np.allclose(fk(model, Q[rows, b]), T[rows], atol=1e-7)
+    diff = np.abs(np.remainder(Q - q[:, None, :] + 180.0, 360.0) - 180.0).max(axis=2)
+    assert np.all(np.where(valid, diff, np.inf).min(axis=1) < 1e-6)
+
+
 def rot_err(Ra, Rb):
     """Rotation angle (rad) between batches of rotation matrices."""
     c = (np.einsum("nij,nij->n", Ra, Rb) - 1.0) / 2.0
@@ -90,14 +101,7 @@ def test_ik_round_trip_all_branches(any_robot, rng):
 
 def test_ik_with_base_and_rotated_tool(nachi, rng):
     model = nachi.with_base(pose_matrix([500, 200, -30, 90, 0, 0])[0]).with_tool(pose_matrix([30, 0, 250, 0, -30, 0])[0])
-    q = random_joints(model, rng, 2000)
-    T = fk(model, q)
-    Q, valid = ik(model, T)
-    for b in range(8):
-        rows = np.flatnonzero(valid[:, b])
-        assert np.allclose(fk(model, Q[rows, b]), T[rows], atol=1e-7)
-    diff = np.abs(np.remainder(Q - q[:, None, :] + 180.0, 360.0) - 180.0).max(axis=2)
-    assert np.all(np.where(valid, diff, np.inf).min(axis=1) < 1e-6)
+    assert_round_trip(model, random_joints(model, rng, 2000))
 
 
 def test_branches_are_distinct_and_labelled(nachi):
@@ -119,14 +123,7 @@ def test_ik_out_of_reach_is_invalid_not_nan_garbage(nachi):
 def test_lateral_offset_robot(rng):
     """A shoulder with a lateral offset (d2 + d3 != 0) takes the arcsin J1 branches."""
     model = robot_from_dh("offset arm", [400, 120, -30, 500, 0, 90], [150, 600, 100, 0, 0, 0], ALPHA)
-    q = random_joints(model, rng, 3000)
-    T = fk(model, q)
-    Q, valid = ik(model, T)
-    for b in range(8):
-        rows = np.flatnonzero(valid[:, b])
-        assert np.allclose(fk(model, Q[rows, b]), T[rows], atol=1e-7)
-    diff = np.abs(np.remainder(Q - q[:, None, :] + 180.0, 360.0) - 180.0).max(axis=2)
-    assert np.all(np.where(valid, diff, np.inf).min(axis=1) < 1e-6)
+    assert_round_trip(model, random_joints(model, rng, 3000))
 
 
 def test_unsupported_geometry_is_a_clear_error():
