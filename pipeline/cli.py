@@ -172,6 +172,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _wrote(console: Console, files) -> None:
+    """List the files a command wrote."""
+    for f in files:
+        console.print(f"  wrote {f}")
+
+
 def command(name: str):
     """Register a subcommand handler."""
 
@@ -262,8 +268,7 @@ def _cmd_post(args: argparse.Namespace, console: Console) -> int:
                              tool=args.tool, job=args.job)
     files, report = post_toolpath(model, path, args.output, settings, at=args.at)
     console.print(report.summary())
-    for f in files:
-        console.print(f"  wrote {f}")
+    _wrote(console, files)
     return 0
 
 
@@ -295,8 +300,7 @@ def _cmd_map(args: argparse.Namespace, console: Console) -> int:
     with (executor if executor is not None else nullcontext()), console.status(f"computing the {args.kind} map"):
         files, summary = write_map(args.kind, model, args.output, executor=executor, load=args.force)
     console.print(f"{args.kind}: {summary}")
-    for f in files:
-        console.print(f"  wrote {f}")
+    _wrote(console, files)
     return 0
 
 
@@ -336,8 +340,7 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
     console.print(pl.how)
     console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")")
     console.print(", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min")))
-    for n in names:
-        console.print(f"  wrote {Path(args.output) / n}")
+    _wrote(console, [Path(args.output) / n for n in names])
     return 0
 
 
@@ -348,8 +351,7 @@ def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
     files, lines = surface_outputs(args.points, args.output)
     for line in lines:
         console.print(line)
-    for f in files:
-        console.print(f"  wrote {f}")
+    _wrote(console, files)
     return 0
 
 
@@ -359,8 +361,7 @@ def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
 
     files, line = compensate_outputs(args.toolpath, args.surface, args.output, args.tilt, args.margin)
     console.print(line)
-    for f in files:
-        console.print(f"  wrote {f}")
+    _wrote(console, files)
     return 0
 
 
@@ -387,8 +388,7 @@ def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
                   + " ".join(f"{op[0].upper()}{i}" for op, i in plan.order))
     for s in plan.subparts:
         console.print(f"  subpart {s.index} ({s.name}): direction {np.round(s.direction, 3).tolist()}, {s.volume:.0f} mm3")
-    for f in files:
-        console.print(f"  wrote {f}")
+    _wrote(console, files)
     return 0
 
 
@@ -423,8 +423,7 @@ def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
                                                                depth_per_pass=args.depth_per_pass), ExtruderSettings())
     console.print(f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "
                   f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against 10 MPa")
-    for f in files:
-        console.print(f"  wrote {f}")
+    _wrote(console, files)
     return 0
 
 
