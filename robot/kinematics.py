@@ -523,37 +523,73 @@ def solve_path(
                 raise UnreachableError(f"{exc} (on the straight move into path point {i})", i, exc.pose) from None
             keep = np.concatenate([owner[1:] != owner[:-1], [True]])
             return JointPath(q=jp.q[keep], branch=jp.branch, label=jp.label, flags=jp.flags[keep], margin=jp.margin[keep])
-    Q, exists = ik(model, T, limits=False)
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
-    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
-    # a point whose value of a joint has no 360-degree equivalent inside that joint's limits
-    # (ik already wrapped it where one fits) rules its branch out for the whole path
-    inside = np.ones(exists.shape, dtype=bool)
-    for j in geo.limited:
-        inside &= (Q[:, :, j] >= lo[j] - 1e-9) & (Q[:, :, j] <= hi[j] + 1e-9)
-    any_branch = exists.any(axis=1)
-    if not any_branch.all():
-        i = int(np.flatnonzero(~any_branch)[0])
-        raise UnreachableError(
-            f"point {i} {_fmt_pose(T[i:i + 1])} is out of the robot's reach in every IK branch", i, _fmt_pose(T[i:i + 1])
-        )
     if q_start is not None:
         q_start = np.asarray(q_start, dtype=float).reshape(6)
+    args = (q_start, max_step_deg, joint_moves, min_margin_deg)
+    best = None
+    if n > 4096:
+        # narrow the branches on evenly spaced probe points: a branch that does not exist or has
+        # no 360-degree equivalent inside the limits at a probe point cannot serve the path
+        probe = np.unique(np.linspace(0, n - 1, 2048).astype(int))
+        Qp, exp = ik(model, T[probe], limits=False)
+        ok = exp & _inside(model, Qp)
+        cand = [k for k in range(8) if ok[:, k].all()]
+        if 0 < len(cand) < 8:
+            Qc, exc = ik(model, T, limits=False, branches=cand)
+            best, _ = _branch_search(model, Qc, exc, cand, *args)
+    if best is None:  # the full computation, which also finds the precise reason of a failure
+        Q, exists = ik(model, T, limits=False)
+        any_branch = exists.any(axis=1)
+        if not any_branch.all():
+            i = int(np.flatnonzero(~any_branch)[0])
+            raise UnreachableError(f"point {i} {_fmt_pose(T[i:i + 1])} is out of the robot's reach in every IK branch",
+                                   i, _fmt_pose(T[i:i + 1]))
+        best, failures = _branch_search(model, Q, exists, list(range(8)), *args)
+        if best is None:
+            i, b_, why = max(failures, key=lambda f: (f[0], -f[1]))
+            raise UnreachableError(
+                f"no single IK branch serves the whole path: the furthest-reaching branch ({BRANCHES[b_]}) "
+                f"fails at point {i} {_fmt_pose(T[i:i + 1])}: {why}", i, _fmt_pose(T[i:i + 1]))
+    _, b, qb, shift = best
+    qb += shift
+    margin = np.minimum(qb - lo, hi - qb).min(axis=1)
+    flags = singularity_flags(model, qb, wrist_deg, shoulder_mm, elbow_deg)
+    return JointPath(q=qb, branch=b, label=BRANCHES[b], flags=flags, margin=margin)
 
-    best = None  # (score, branch, q)
-    failures = []  # (first failing index, branch, reason)
-    for b in range(8):
-        ex = exists[:, b]
+
+def _inside(model: RobotModel, Q: np.ndarray) -> np.ndarray:
+    """(N, B): every joint value of Q (N, B, 6) has, as ik wrapped it, a place inside the limits."""
+    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+    inside = np.ones(Q.shape[:2], dtype=bool)
+    for j in geo.limited:  # the others always fit after wrapping
+        inside &= (Q[:, :, j] >= lo[j] - 1e-9) & (Q[:, :, j] <= hi[j] + 1e-9)
+    return inside
+
+
+def _branch_search(model: RobotModel, Q: np.ndarray, exists: np.ndarray, ids: list[int], q_start, max_step_deg,
+                   joint_moves, min_margin_deg):
+    """solve_path's choice among the branches `ids` (columns of Q (N, len(ids), 6)).
+
+    Returns (best as (score, branch, q unwrapped, whole-turn shift) or None, failures as
+    (first failing index, branch, reason))."""
+    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+    n = Q.shape[0]
+    inside = _inside(model, Q)
+    best, failures = None, []
+    for col, b in enumerate(ids):
+        ex = exists[:, col]
         if not ex.all():
             i = int(np.flatnonzero(~ex)[0])
             failures.append((i, b, "the branch does not exist there"))
             continue
-        if not inside[:, b].all():
-            i = int(np.flatnonzero(~inside[:, b])[0])
-            j = next(j for j in geo.limited if not lo[j] - 1e-9 <= Q[i, b, j] <= hi[j] + 1e-9)
-            failures.append((i, b, f"J{j + 1} = {Q[i, b, j]:.2f} deg is outside its limits {lo[j]:g}..{hi[j]:g}"))
+        if not inside[:, col].all():
+            i = int(np.flatnonzero(~inside[:, col])[0])
+            j = int(np.flatnonzero((Q[i, col] < lo - 1e-9) | (Q[i, col] > hi + 1e-9))[0])
+            failures.append((i, b, f"J{j + 1} = {Q[i, col, j]:.2f} deg is outside its limits {lo[j]:g}..{hi[j]:g}"))
             continue
-        qb = np.ascontiguousarray(Q[:, b])
+        qb = np.ascontiguousarray(Q[:, col])
         if n > 1:
             # minimum joint change: each step is taken as the 360-degree equivalent nearest zero
             d = np.diff(qb, axis=0)
@@ -577,7 +613,7 @@ def solve_path(
         if np.any(kmin > kmax):
             # name the first point where the path, started at its first point's wrapped value, leaves the limits
             j = int(np.flatnonzero(kmin > kmax)[0])
-            qj = qb[:, j] + 360.0 * np.round((Q[0, b, j] - qb[0, j]) / 360.0)
+            qj = qb[:, j] + 360.0 * np.round((Q[0, col, j] - qb[0, j]) / 360.0)
             rows = np.flatnonzero((qj < lo[j] - 1e-9) | (qj > hi[j] + 1e-9))
             i = int(rows[0]) if rows.size else 0
             failures.append((i, b, f"J{j + 1} would leave its limits {lo[j]:g}..{hi[j]:g} deg"))
@@ -599,19 +635,7 @@ def solve_path(
         score = float(np.abs(qb[0] + shift - q_start).sum()) if q_start is not None else -path_margin
         if best is None or score < best[0] - 1e-12:
             best = (score, b, qb, shift)
-    if best is None:
-        i, b, why = max(failures, key=lambda f: (f[0], -f[1]))
-        raise UnreachableError(
-            f"no single IK branch serves the whole path: the furthest-reaching branch ({BRANCHES[b]}) "
-            f"fails at point {i} {_fmt_pose(T[i:i + 1])}: {why}",
-            i,
-            _fmt_pose(T[i:i + 1]),
-        )
-    _, b, qb, shift = best
-    qb += shift
-    margin = np.minimum(qb - lo, hi - qb).min(axis=1)
-    flags = singularity_flags(model, qb, wrist_deg, shoulder_mm, elbow_deg)
-    return JointPath(q=qb, branch=b, label=BRANCHES[b], flags=flags, margin=margin)
+    return best, failures
 
 
 def branch_of(model: RobotModel, q: np.ndarray, tol_deg: float = 1e-6) -> np.ndarray:

@@ -267,3 +267,18 @@ def test_solve_path_flags_wrist_singularity(nachi):
     jp = solve_path(nachi, fk(nachi, q), q_start=q[0])
     flagged = jp.flagged(NEAR_WRIST_SINGULARITY)
     assert flagged.size and flagged.min() > 30 and jp.describe_flags()["wrist"] == flagged.size
+
+
+def test_long_paths_narrow_branches_on_probes_with_the_same_result(nachi):
+    """Over 4096 points solve_path narrows the branches on probe points first: same answer, same errors."""
+    long = _line(n=6001, x0=-500, x1=500)
+    short = _line(n=61, x0=-500, x1=500)
+    jl, js = solve_path(nachi, long), solve_path(nachi, short)
+    assert jl.branch == js.branch
+    assert np.allclose(fk(nachi, jl.q), long, atol=1e-7)
+    assert np.allclose(jl.q[::100], js.q, atol=1e-9)
+    bad = long.copy()
+    bad[4321, 0, 3] = 9000.0  # between probe points
+    with pytest.raises(UnreachableError, match="point 4321") as info:
+        solve_path(nachi, bad)
+    assert "every IK branch" in str(info.value)
