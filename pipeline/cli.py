@@ -280,7 +280,7 @@ def _cmd_run(args: argparse.Namespace, console: Console) -> int:
                        use_cache=not args.no_cache, console=None if args.quiet else console)
     for r in results:
         stream = sys.stdout if r.code == 0 else sys.stderr
-        stream.write(("" if r.code == 0 else f"robohm run: ") + r.message + "\n")
+        stream.write(("" if r.code == 0 else "robohm run: ") + r.message + "\n")
         if args.verbose and r.code == 0 and not r.up_to_date:
             stream.write(f"  reused: {', '.join(r.reused) or 'nothing'}; computed: {', '.join(r.computed) or 'nothing'}\n")
     return max(r.code for r in results)

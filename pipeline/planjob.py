@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import networkx as nx
-import numpy as np
 
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure

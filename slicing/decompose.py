@@ -19,9 +19,8 @@ import networkx as nx
 import numpy as np
 import shapely
 import trimesh
-from shapely.geometry import MultiPolygon
 
-from robot.exceptions import InputError, PlanningError
+from robot.exceptions import InputError
 from slicing.crosssection import from_manifold, from_shapely, to_manifold, to_shapely
 from slicing.layers import layer_frame
 

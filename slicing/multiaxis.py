@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from slicing.layers import slice_layers
 from slicing.raster import zigzag_toolpath
 from slicing.sequence import BuildPlan

@@ -10,7 +10,7 @@ from robot.exceptions import PlanningError
 from robot.kinematics import fk, solve_path
 from robot.placement import best_placement
 from robot.poses import pose_matrix, tool_frames
-from robot.stiffness import EXTRUDER_LOAD, cartesian_stiffness, compliance, deflection, stiffness_index
+from robot.stiffness import cartesian_stiffness, compliance, deflection, stiffness_index
 
 from test_kinematics import dh_product
 

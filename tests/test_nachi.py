@@ -127,7 +127,6 @@ def test_part_frame_path_is_refused(nachi, tmp_path):
 
 
 def test_failing_program_is_never_written(nachi, tmp_path):
-    path = block_toolpath().transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
     post = NachiPost(nachi)
     post.prog_start("bad")
     post.move_j(None, [0, 170, 0, 0, 0, 0])  # J2 beyond its 150 deg limit

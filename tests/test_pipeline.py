@@ -1,6 +1,5 @@
 """`robohm run` end to end: the samples, the cache, atomic output, malformed jobs, batches."""
 
-import os
 import shutil
 import signal
 import subprocess
