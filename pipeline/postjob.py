@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.outputs import atomic_dir
 from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, screw_machining_gcode
-from postproc.nachi import NachiSettings, write_program
+from postproc.nachi import NachiSettings, program_texts, write_texts
 from postproc.screw import Melt, Screw
 from postproc.verify import Report, verify
 from robot.exceptions import InputError
@@ -32,8 +32,9 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
         raise InputError("the toolpath is already in the robot's frame: drop --at")
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
-        files = write_program(model, path, tmp, settings.number, settings)
-        report = verify(files, model, planned=path)
+        # program_texts parses the texts back and re-simulates them: the report of what is written
+        texts, report, _ = program_texts(model, path, settings)
+        files = write_texts(texts, tmp)
         names = [f.name for f in files]
         if (path.kind == DEPOSIT).any():
             w = float(path.meta.get("track_width_mm", 0.0))
