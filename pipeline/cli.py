@@ -416,9 +416,7 @@ def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
     from postproc.gcode import ExtruderSettings, MachiningSettings
     from postproc.screw import Screw
 
-    d = args.diameter
-    screw = Screw(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,
-                  pitch=(0.75 * d, 0.5 * d, 0.3 * d))
+    screw = Screw.scaled(args.diameter)
     files = screw_outputs(args.gcode, screw, MachiningSettings(mode=args.mode, tool_diameter=args.tool_diameter,
                                                                depth_per_pass=args.depth_per_pass), ExtruderSettings())
     console.print(f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "

@@ -132,9 +132,7 @@ def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, pla
     texts, report, jp = program_texts(robot, path, settings, motion, signals, tool_output=tool_output,
                                       tool_kind=KINDS[process["kind"]])
     files = dict(texts)
-    d = post["screw_diameter_mm"]
-    screw = Screw(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,
-                  pitch=(0.75 * d, 0.5 * d, 0.3 * d))
+    screw = Screw.scaled(post["screw_diameter_mm"])
     if process["tool"] == "extruder" and (path.kind == DEPOSIT).any():
         ext = ExtruderSettings(zone_temps=tuple(post["zone_temps_c"]), mode=post["extruder_mode"],
                                head_pressure=post["head_pressure_mpa"] * 1e6, enable_pin=post["extruder_enable_pin"],

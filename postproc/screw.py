@@ -66,6 +66,14 @@ class Screw:
         if not self.metering_depth <= self.feed_depth < self.diameter / 2:
             raise InputError("screw depths: metering <= feed < radius")
 
+    @classmethod
+    def scaled(cls, diameter: float) -> "Screw":
+        """A screw of `diameter` (mm) with the default's proportions to D: feed depth 0.2 D, metering
+        depth 0.1 D, flight 0.1 D, section pitches 0.75 / 0.5 / 0.3 D."""
+        d = diameter
+        return cls(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,
+                   pitch=(0.75 * d, 0.5 * d, 0.3 * d))
+
     @property
     def length(self) -> float:
         """Flighted length L = (L/D) * D, mm."""

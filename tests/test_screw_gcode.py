@@ -31,6 +31,14 @@ def test_paper_v_geometry():
     assert abs(s.depth_at(mid) - 0.3 * INCH) < 1e-9  # the root rises linearly through the transition
 
 
+def test_scaled_screw_keeps_paper_v_proportions():
+    # at D = 2 in the scaled screw is Paper V's screw; at any D the ratios to D are unchanged
+    assert Screw.scaled(2 * INCH) == Screw()
+    s, d = Screw.scaled(30.0), 30.0
+    assert np.allclose([s.feed_depth, s.metering_depth, s.flight_width], [0.2 * d, 0.1 * d, 0.1 * d])
+    assert np.allclose(s.pitch, np.array([1.5, 1.0, 0.6]) * INCH * d / (2 * INCH))
+
+
 def test_carreau_limits():
     m = Melt()
     assert abs(m.viscosity(0.0) - m.mu0) < 1e-12
