@@ -159,7 +159,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
     from pipeline.maps import placement_files
     from pipeline.previews import layer_figure, overview_figure
     from pipeline.report import joints_figure, write_report
-    from slicing.raster import scan_segments, write_contour_points
+    from slicing.raster import write_contour_points
 
     programs = tmp / "programs"
     programs.mkdir()
@@ -179,9 +179,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
         names.append("toolpath_robot.csv")
     p = job["process"]
     spacing = p["track_width_mm"] * (1 - p["overlap"])
-    angles = [p["angles_deg"][i % len(p["angles_deg"])] for i in range(len(layers))]
-    segs, line, owner = scan_segments([l.polygon for l in layers], spacing, angles)
-    write_contour_points(tmp / "contour_points.txt", layers, segs, line, owner, spacing, p["angles_deg"],
+    write_contour_points(tmp / "contour_points.txt", layers, spacing, p["angles_deg"],
                          meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}")
     names.append("contour_points.txt")
     figures = tmp / "figures"

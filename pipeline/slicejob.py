@@ -16,7 +16,7 @@ from pipeline.outputs import atomic_dir
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
 from slicing.models import FORMATS, centre_on_base, load_model
-from slicing.raster import scan_segments, write_contour_points, zigzag_toolpath
+from slicing.raster import write_contour_points, zigzag_toolpath
 from slicing.text import text_model
 from slicing.toolpath import DEPOSIT, INK, MACHINE, Toolpath
 
@@ -99,12 +99,10 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
                                progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None)
     result = SliceResult(source, layers, path, repairs=repairs)
     spacing = settings.track * (1.0 - settings.overlap)
-    angles = [settings.angles[i % len(settings.angles)] for i in range(len(layers))]
-    segs, line, owner = scan_segments([l.polygon for l in layers], spacing, angles)
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         mesh.export(tmp / "model.stl")
-        write_contour_points(tmp / "contour_points.txt", layers, segs, line, owner, spacing, settings.angles,
+        write_contour_points(tmp / "contour_points.txt", layers, spacing, settings.angles,
                              meta=f"track {settings.track:g} mm; overlap {settings.overlap:g}")
         path.to_json(tmp / "toolpath.json")
         path.to_csv(tmp / "toolpath.csv")

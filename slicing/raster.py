@@ -146,9 +146,10 @@ def spacing_for_void_density(a: float, b: float, target: float, flatten: float =
     return np.pi * a * b / ((1.0 - target) * (2 * b - flatten))
 
 
-def write_contour_points(path: str | Path, layers: Sequence[Layer], segs: np.ndarray, line: np.ndarray,
-                         owner: np.ndarray, spacing: float, angles_deg: Sequence[float], meta: str = "") -> None:
-    """Write contour points in robohm's plain text format (like the paper's BOEING.txt).
+def write_contour_points(path: str | Path, layers: Sequence[Layer], spacing: float, angles_deg: Sequence[float],
+                         meta: str = "") -> None:
+    """Scan the layers' polygons at `spacing` mm (layer i at angles_deg[i % len], deg) and write the
+    contour points in robohm's plain text format (like the paper's BOEING.txt).
 
     Format: '#' comment lines, then per layer a line 'LAYER <index> <top mm> <angle deg>'
     followed by one line per plane cut: 'x_entry y_entry x_exit y_exit' in mm in the
@@ -160,9 +161,11 @@ def write_contour_points(path: str | Path, layers: Sequence[Layer], segs: np.nda
         f"# plane spacing {spacing:.4f} mm; {meta}".rstrip("; "),
         "# LAYER <index> <top_mm> <raster_angle_deg>, then: x_entry y_entry x_exit y_exit",
     ]
+    angles = [angles_deg[i % len(angles_deg)] for i in range(len(layers))]
+    segs, _, owner = scan_segments([l.polygon for l in layers], spacing, angles)
     starts = np.searchsorted(owner, np.arange(len(layers) + 1))
     for i, layer in enumerate(layers):
-        out.append(f"LAYER {layer.index} {layer.top:.4f} {float(angles_deg[i % len(angles_deg)]):g}")
+        out.append(f"LAYER {layer.index} {layer.top:.4f} {float(angles[i]):g}")
         block = segs[starts[i]:starts[i + 1]].reshape(-1, 4)
         if len(block):
             buf = io.StringIO()

@@ -120,7 +120,7 @@ def test_contour_point_file_round_trip(tmp_path):
     layers = slice_layers(block((12, 8, 1)), 0.5)
     segs, line, owner = scan_segments([l.polygon for l in layers], 1.4, [0, 90])
     p = tmp_path / "contour_points.txt"
-    write_contour_points(p, layers, segs, line, owner, 1.4, [0, 90])
+    write_contour_points(p, layers, 1.4, [0, 90])
     back = read_contour_points(p)
     assert [b[0] for b in back] == [0, 1] and [b[2] for b in back] == [0.0, 90.0]
     assert np.allclose(np.concatenate([b[3] for b in back]), segs, atol=5e-5)
