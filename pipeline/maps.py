@@ -167,6 +167,23 @@ def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[li
     return ["stiffness_cubes.csv", "stiffness_large.csv", "stiffness.png"], summary
 
 
+def trackwidth_figure(widths, nominal: float, path: Path, title: str) -> None:
+    """Paper I Fig 7.7's picture: spacing (mm) per track gap for each joint-error group, against
+    the nominal spacing and its +-10% band."""
+    fig, ax = plt.subplots(figsize=(9, 4.5), dpi=100)
+    for k, w in enumerate(widths):
+        ax.plot(np.arange(1, len(w) + 1), w, marker=".", lw=0.8, label=f"joint error group {k + 1}")
+    for t, style in ((nominal, "-"), (0.9 * nominal, "--"), (1.1 * nominal, "--")):
+        ax.axhline(t, color="red", ls=style)
+    ax.set_xlabel("track gap")
+    ax.set_ylabel("track spacing [mm]")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def trackwidth_map(model: RobotModel, out: Path, at=(100.0, -1600.0, 1000.0, 0.0, 0.0, 0.0), sigma_deg=(0.02,) * 6,
                    runs: int = 50, seed: int = 0) -> tuple[list[str], str]:
     """Paper I Fig 7.7: track spacing with the three joint-error groups, and a Monte-Carlo run."""
@@ -176,20 +193,9 @@ def trackwidth_map(model: RobotModel, out: Path, at=(100.0, -1600.0, 1000.0, 0.0
     _csv(out / "trackwidth.csv", ["segment", *[f"group_{k + 1}_mm" for k in range(3)]],
          [(i + 1, *[w[i] for w in widths]) for i in range(len(widths[0]))])
     _csv(out / "trackwidth_montecarlo.csv", ["run", "fraction_in_tolerance"], list(enumerate(frac, start=1)))
-    fig, ax = plt.subplots(figsize=(9, 4.5), dpi=100)
-    for k, w in enumerate(widths):
-        ax.plot(np.arange(1, len(w) + 1), w, marker=".", lw=0.8, label=f"joint error group {k + 1}")
-    ax.axhline(1.4, color="red")
-    for t in (1.26, 1.54):
-        ax.axhline(t, color="red", ls="--")
-    ax.set_xlabel("track gap")
-    ax.set_ylabel("track spacing [mm]")
-    ax.set_title(f"track spacing vs 1.4 mm +-10% (Paper I Fig 7.7); Monte-Carlo sigma {sigma_deg[0]:g} deg: "
-                 f"{100 * frac.mean():.1f}% of gaps in tolerance", fontsize=9)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    save_figure(fig, out / "trackwidth.png")
+    trackwidth_figure(widths, 1.4, out / "trackwidth.png",
+                      f"track spacing vs 1.4 mm +-10% (Paper I Fig 7.7); Monte-Carlo sigma {sigma_deg[0]:g} deg: "
+                      f"{100 * frac.mean():.1f}% of gaps in tolerance")
     summary = ", ".join(f"group {k + 1}: {w.min():.4f}..{w.max():.4f} mm" for k, w in enumerate(widths))
     return ["trackwidth.csv", "trackwidth_montecarlo.csv", "trackwidth.png"], summary + f"; Monte-Carlo {100 * frac.mean():.1f}% in tolerance"
 

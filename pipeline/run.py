@@ -218,7 +218,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
 
 def _track_width_check(tmp: Path, job: Job, placement, robot) -> list[str]:
     """Paper I Fig 7.7 for the job's own block path at its placement: CSV, picture, summary line."""
-    from pipeline.previews import plt, save_figure
+    from pipeline.maps import trackwidth_figure
     from robot.evaluate import PAPER_ERROR_GROUPS, track_widths, zigzag
 
     p = job["process"]
@@ -229,17 +229,8 @@ def _track_width_check(tmp: Path, job: Job, placement, robot) -> list[str]:
     rows = ["gap," + ",".join(f"group_{k + 1}_mm" for k in range(3))]
     rows += [f"{i + 1}," + ",".join(f"{w[i]:.6f}" for w in widths) for i in range(len(widths[0]))]
     (tmp / "track_widths.csv").write_text("\n".join(rows) + "\n", encoding="ascii")
-    fig, ax = plt.subplots(figsize=(9, 4), dpi=100)
-    for k, w in enumerate(widths):
-        ax.plot(np.arange(1, len(w) + 1), w, marker=".", lw=0.8, label=f"joint error group {k + 1}")
-    for t, style in ((nominal, "-"), (0.9 * nominal, "--"), (1.1 * nominal, "--")):
-        ax.axhline(t, color="red", ls=style)
     inside = [float(np.mean(np.abs(w - nominal) <= 0.1 * nominal)) for w in widths]
-    ax.set_title("track spacing with Paper I's joint-error groups: " + ", ".join(f"{100 * f:.0f}%" for f in inside)
-                 + f" within {nominal:g} mm +-10%", fontsize=9)
-    ax.set_xlabel("track gap")
-    ax.set_ylabel("spacing [mm]")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, tmp / "figures" / "track_widths.png")
+    trackwidth_figure(widths, nominal, tmp / "figures" / "track_widths.png",
+                      "track spacing with Paper I's joint-error groups: " + ", ".join(f"{100 * f:.0f}%" for f in inside)
+                      + f" within {nominal:g} mm +-10%")
     return ["track_widths.csv", "figures/track_widths.png"]
