@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import re
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -55,14 +56,26 @@ def stage_key(stage: str, upstream: str | None, settings: Any, files: list[Path]
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:24]
 
 
+_ENTRY = re.compile(r"(?P<stage>[a-z]+)-[0-9a-f]{24}\.(npz|json)(\.sha256)?(\.tmp)?")
+
+
 class Cache:
-    """Stage results by key; `hits` and `misses` record what a run reused and recomputed."""
+    """Stage results by key; `hits` and `misses` record what a run reused and recomputed.
+
+    Each entry `STAGE-KEY.npz|json` has a `.sha256` beside it, the digest of its bytes: an
+    entry whose bytes no longer match (a damaged or edited file) is recomputed, never used.
+    Only files of this naming are ever deleted, and a symbolic-link cache folder is refused.
+    """
 
     def __init__(self, folder: Path, enabled: bool = True):
         self.folder = folder
         self.enabled = enabled
         self.hits: list[str] = []
         self.misses: list[str] = []
+        self.damaged: list[str] = []
+        if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
+            raise InputError(f"{folder}: is not a plain folder (a link or a file); robohm keeps its cache only in "
+                             "a real folder (remove it)")
 
     def _path(self, stage: str, key: str, ext: str) -> Path:
         return self.folder / f"{stage}-{key}.{ext}"
@@ -71,11 +84,16 @@ class Cache:
         if not self.enabled:
             return None
         p = self._path(stage, key, "json" if kind == "json" else "npz")
-        if not p.is_file():
+        digest = p.with_name(p.name + ".sha256")
+        if not p.is_file() or p.is_symlink():
             return None
         try:
+            if digest.is_symlink() or digest.read_text(encoding="ascii").strip() != file_digest(p):
+                self.damaged.append(stage)
+                return None
             value = _LOAD[kind](p)
         except Exception:  # a damaged cache entry is recomputed, never trusted
+            self.damaged.append(stage)
             return None
         self.hits.append(stage)
         return value
@@ -86,12 +104,18 @@ class Cache:
             return
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            for old in self.folder.glob(f"{stage}-*"):
-                old.unlink()
+            for old in self.folder.iterdir():
+                m = _ENTRY.fullmatch(old.name)
+                if m and m.group("stage") == stage and not old.is_dir():
+                    old.unlink()
             p = self._path(stage, key, "json" if kind == "json" else "npz")
             tmp = p.with_suffix(p.suffix + ".tmp")
             _SAVE[kind](tmp, value)
+            digest = file_digest(tmp)
             tmp.replace(p)
+            sidecar = p.with_name(p.name + ".sha256.tmp")
+            sidecar.write_text(digest + "\n", encoding="ascii")
+            sidecar.replace(p.with_name(p.name + ".sha256"))
         except OSError as exc:
             raise InputError(f"{self.folder}: cannot write the cache ({exc.strerror})") from None
 

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline import __version__
-from robot.exceptions import RobohmError
+from robot.exceptions import INTERRUPTED, RobohmError
 
 _COMMANDS: dict[str, Callable[[argparse.Namespace, Console], int]] = {}
 
@@ -157,10 +157,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("job-reference", help="print the job.toml reference (markdown)")
 
-    p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them (exit 1 when they fail)")
+    p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them "
+                                      "(exit 0 PASSED, 4 FAILED, 5 NOT VERIFIED)")
     p.add_argument("programs", nargs="+", metavar="PROGRAM", help="program files (a main program and its chunks)")
     _robot_arg(p)
     p.add_argument("--toolpath", default=None, help="planned toolpath (.json/.csv, robot frame) the TCP must follow")
+    p.add_argument("--tool", type=int, action="append", default=None, metavar="H",
+                   help="a tool number H= of the cell (repeat for several; default 1)")
+    p.add_argument("--allow-singularities", action="store_true",
+                   help="report points near a wrist, shoulder or elbow singularity as warnings, not failures")
 
     p = sub.add_parser("screw", help="G-code to machine the progressive screw, and an example extruder program")
     p.add_argument("--gcode", required=True, metavar="OUT_DIR", help="output folder (replaced whole on success)")
@@ -405,9 +410,12 @@ def _cmd_verify(args: argparse.Namespace, console: Console) -> int:
     from pipeline.postjob import verify_files
     from robot.model import load_robot
 
-    report = verify_files(load_robot(args.robot), args.programs, args.toolpath)
+    from postproc.verify import VerifySettings
+
+    settings = VerifySettings(tools=tuple(args.tool or (1,)), allow_singularities=args.allow_singularities)
+    report = verify_files(load_robot(args.robot), args.programs, args.toolpath, settings)
     console.print(report.summary())
-    return 0 if report.ok else 1
+    return report.exit_code
 
 
 @command("screw")
@@ -433,14 +441,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     console = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
+    return guarded(args.command, lambda: _COMMANDS[args.command](args, console))
+
+
+def guarded(command: str, work: Callable[[], int]) -> int:
+    """Run a command: every failure becomes one line on stderr and its exit code (see
+    robot.exceptions); an unexpected exception is reported as an internal error (exit 1)."""
     try:
-        return _COMMANDS[args.command](args, console)
+        return work()
     except RobohmError as exc:
-        sys.stderr.write(f"robohm {args.command}: {exc}\n")
+        sys.stderr.write(f"robohm {command}: {exc}\n")
         return exc.exit_code
     except KeyboardInterrupt:
-        sys.stderr.write(f"robohm {args.command}: interrupted\n")
-        return 130
+        sys.stderr.write(f"robohm {command}: interrupted\n")
+        return INTERRUPTED
+    except RecursionError:
+        sys.stderr.write(f"robohm {command}: an input is nested too deeply to read\n")
+        return 2
+    except MemoryError:
+        sys.stderr.write(f"robohm {command}: the job needs more memory than this machine has; lower a size, "
+                         "count or resolution setting\n")
+        return 2
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        sys.stderr.write(f"robohm {command}: {where}{exc.strerror or exc}\n")
+        return 2
+    except Exception as exc:  # a bug: one line, not a traceback, and never a known failure's code
+        sys.stderr.write(f"robohm {command}: internal error ({type(exc).__name__}: {exc}); please report it "
+                         "with the input that caused it\n")
+        return 1
 
 
 if __name__ == "__main__":

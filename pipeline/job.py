@@ -7,15 +7,20 @@ errors; paths must stay inside the job folder; input files have size limits.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from robot.exceptions import InputError
+from robot.model import builtin_robots
+from postproc.nachi_parse import MAX_IO
+from slicing.text import FONT_ALIASES
 
 MAX_INPUT_BYTES = 512 * 1024 * 1024
 MAX_JOB_TOML_BYTES = 1024 * 1024
+JOB_NAME = re.compile(r"[^\x00-\x1f\x7f]{1,64}")
 
 
 @dataclass(frozen=True)
@@ -46,10 +51,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "units": Key("choice", None, "", "length unit of the model file when it does not say", choices=("mm", "m", "inch")),
         "text": Key("str", None, "", "text to write instead of a model file (several lines with \\n)"),
         "font": Key("str", "dejavu-sans", "", "font for text: an alias (dejavu-sans, noto-sans-cjk-sc, ...) or a font file in the job folder"),
-        "height_mm": Key("float", 20.0, "mm", "text cap height", positive=True),
-        "depth_mm": Key("float", 1.0, "mm", "text extrusion depth", positive=True),
-        "line_gap": Key("float", 1.5, "cap heights", "baseline-to-baseline distance of text lines", positive=True),
-        "block_mm": Key("floats", None, "mm", "a parametric block [x, y, z] instead of a model (Papers I/II test parts)", length=3, positive=True),
+        "height_mm": Key("float", 20.0, "mm", "text cap height", lo=0.1, hi=5000.0),
+        "depth_mm": Key("float", 1.0, "mm", "text extrusion depth", lo=0.01, hi=1000.0),
+        "line_gap": Key("float", 1.5, "cap heights", "baseline-to-baseline distance of text lines", lo=0.5, hi=20.0),
+        "block_mm": Key("floats", None, "mm", "a parametric block [x, y, z] instead of a model (Papers I/II test parts)", length=3, lo=0.01, hi=10000.0),
         "multi_axis": Key("bool", False, "", "split the part into support-free subparts with their own build directions "
                           "and machine each (Paper IV); the part frame is then the plan's (base face on z = 0)"),
     },
@@ -57,37 +62,38 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kind": Key("choice", "deposit", "", "what the tool does along the path", choices=("deposit", "ink", "machine")),
         "tool": Key("choice", "extruder", "", "which tool signal the robot switches around work segments",
                     choices=("extruder", "laser", "ink", "spindle")),
-        "layer_height_mm": Key("float", 1.0, "mm", "layer height", positive=True),
-        "track_width_mm": Key("float", 2.0, "mm", "track (bead) width", positive=True),
+        "layer_height_mm": Key("float", 1.0, "mm", "layer height", lo=0.01, hi=100.0),
+        "track_width_mm": Key("float", 2.0, "mm", "track (bead) width", lo=0.05, hi=200.0),
         "overlap": Key("float", 0.3, "", "overlap between neighbouring tracks, 0..1", lo=0.0, hi=0.95),
-        "angles_deg": Key("floats", [0.0, 90.0], "deg", "raster angle per layer, cycled"),
-        "perimeters": Key("int", 0, "", "inset contour passes before the raster", nonneg=True),
-        "speed_mm_s": Key("float", 10.0, "mm/s", "TCP speed while working", positive=True),
-        "travel_speed_mm_s": Key("float", 50.0, "mm/s", "TCP speed of travel moves", positive=True),
-        "clearance_mm": Key("float", 5.0, "mm", "lift for travel moves between runs", nonneg=True),
+        "angles_deg": Key("floats", [0.0, 90.0], "deg", "raster angle per layer, cycled", lo=-360.0, hi=360.0),
+        "perimeters": Key("int", 0, "", "inset contour passes before the raster", lo=0, hi=100),
+        "speed_mm_s": Key("float", 10.0, "mm/s", "TCP speed while working", lo=0.01, hi=2000.0),
+        "travel_speed_mm_s": Key("float", 50.0, "mm/s", "TCP speed of travel moves", lo=0.01, hi=2000.0),
+        "clearance_mm": Key("float", 5.0, "mm", "lift for travel moves between runs", lo=0.0, hi=1000.0),
     },
     "robot": {
         "model": Key("str", "nachi_sc300f02", "", "built-in robot name, or a robot TOML file in the job folder"),
     },
     "placement": {
         "transform": Key("floats", None, "mm, deg", "fixed placement of the part frame in the robot frame [x, y, z, Rz, Ry, Rx]; "
-                         "without it the placement is searched", length=6),
+                         "without it the placement is searched", length=6, lo=-10000.0, hi=10000.0),
         "region": Key("floats", [-500.0, 500.0, -1800.0, -1200.0, 800.0, 1400.0], "mm",
-                      "search region [xmin, xmax, ymin, ymax, zmin, zmax] of the part frame's origin", length=6),
-        "step_mm": Key("float", 100.0, "mm", "search grid step (then two local refinements)", positive=True),
+                      "search region [xmin, xmax, ymin, ymax, zmin, zmax] of the part frame's origin", length=6,
+                      lo=-10000.0, hi=10000.0),
+        "step_mm": Key("float", 100.0, "mm", "search grid step (then two local refinements)", lo=1.0, hi=5000.0),
         "angles_deg": Key("floats", [0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0, 210.0, 240.0, 270.0, 300.0, 330.0], "deg",
-                          "rotations about z tried"),
-        "weight_accuracy": Key("float", 1.0, "", "objective weight of the accuracy value (Paper I)", nonneg=True),
-        "weight_stiffness": Key("float", 1.0, "", "objective weight of the largest TCP deflection (Paper II)", nonneg=True),
-        "weight_margin": Key("float", 0.25, "", "objective weight of the joint-limit margin", nonneg=True),
-        "weight_singularity": Key("float", 0.25, "", "objective weight of the singularity margin", nonneg=True),
-        "load_n": Key("float", 2224.0, "N", "downward load at the TCP for the deflection term (500 lb extruder)", nonneg=True),
-        "x_ref": Key("floats", [1.0, 0.0, 0.0], "", "tool x axis reference (projected off the tool axis)", length=3),
+                          "rotations about z tried", lo=-360.0, hi=360.0),
+        "weight_accuracy": Key("float", 1.0, "", "objective weight of the accuracy value (Paper I)", lo=0.0, hi=1000.0),
+        "weight_stiffness": Key("float", 1.0, "", "objective weight of the largest TCP deflection (Paper II)", lo=0.0, hi=1000.0),
+        "weight_margin": Key("float", 0.25, "", "objective weight of the joint-limit margin", lo=0.0, hi=1000.0),
+        "weight_singularity": Key("float", 0.25, "", "objective weight of the singularity margin", lo=0.0, hi=1000.0),
+        "load_n": Key("float", 2224.0, "N", "downward load at the TCP for the deflection term (500 lb extruder)", lo=0.0, hi=100000.0),
+        "x_ref": Key("floats", [1.0, 0.0, 0.0], "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0),
     },
     "measurement": {
         "probe_csv": Key("path", None, "", "probe grid (x, y, z rows, mm, robot frame) of the surface to work on"),
         "scan": Key("path", None, "", "scan of the surface (.xyz/.csv/.ply/.pcd, mm, robot frame), fitted by a smoothing spline"),
-        "surface_margin_mm": Key("float", 0.0, "mm", "how far the path may run beyond the measured surface", nonneg=True),
+        "surface_margin_mm": Key("float", 0.0, "mm", "how far the path may run beyond the measured surface", lo=0.0, hi=1000.0),
         "tilt_to_normal": Key("bool", False, "", "also turn the tool axis to the surface normal"),
         "stereo_left": Key("path", None, "", "left image of the stereo pair that locates the part"),
         "stereo_right": Key("path", None, "", "right image of the stereo pair"),
@@ -97,33 +103,50 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "post": {
         "program_number": Key("int", 1, "", "NACHI program number 0..9999", lo=0, hi=9999),
-        "chunk_steps": Key("int", 2000, "steps", "steps per chunk program of long jobs", lo=10),
+        "chunk_steps": Key("int", 2000, "steps", "steps per chunk program of long jobs", lo=10, hi=100000),
         "callp_style": Key("choice", "plain", "", "CALLP operand form", choices=("plain", "bracket")),
-        "tool_number": Key("int", 1, "", "NACHI tool number H=", lo=0, hi=999),
+        "tool_number": Key("int", 1, "", "NACHI tool number H=", lo=1, hi=999),
         "joint_speed_pct": Key("float", 10.0, "%", "speed of joint moves, percent of maximum", lo=0.1, hi=100.0),
-        "work_zone_mm": Key("float", 1.0, "mm", "blending zone inside work segments", nonneg=True),
-        "travel_zone_mm": Key("float", 10.0, "mm", "blending zone of travel moves", nonneg=True),
-        "prime_s": Key("float", 0.5, "s", "dwell after switching the tool on", nonneg=True),
-        "retract_s": Key("float", 0.3, "s", "dwell after switching the tool off", nonneg=True),
-        "extruder_output": Key("int", 11, "", "robot output: extruder enable", nonneg=True),
-        "ink_output": Key("int", 12, "", "robot output: ink valve", nonneg=True),
-        "laser_output": Key("int", 13, "", "robot output: laser enable", nonneg=True),
-        "spindle_output": Key("int", 14, "", "robot output: spindle enable", nonneg=True),
-        "extruder_ready_input": Key("int", None, "", "robot input waited for before each deposit segment (optional)", nonneg=True),
+        "work_zone_mm": Key("float", 1.0, "mm", "blending zone inside work segments", lo=0.0, hi=100.0),
+        "travel_zone_mm": Key("float", 10.0, "mm", "blending zone of travel moves", lo=0.0, hi=500.0),
+        "prime_s": Key("float", 0.5, "s", "dwell after switching the tool on", lo=0.0, hi=60.0),
+        "retract_s": Key("float", 0.3, "s", "dwell after switching the tool off", lo=0.0, hi=60.0),
+        "extruder_output": Key("int", 11, "", "robot output: extruder enable", lo=1, hi=MAX_IO),
+        "ink_output": Key("int", 12, "", "robot output: ink valve", lo=1, hi=MAX_IO),
+        "laser_output": Key("int", 13, "", "robot output: laser enable", lo=1, hi=MAX_IO),
+        "spindle_output": Key("int", 14, "", "robot output: spindle enable", lo=1, hi=MAX_IO),
+        "extruder_ready_input": Key("int", None, "", "robot input waited for before each deposit segment (optional)",
+                                    lo=1, hi=MAX_IO),
         "extruder_mode": Key("choice", "spindle", "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")),
-        "zone_temps_c": Key("floats", [160.0, 190.0, 215.0, 220.0], "deg C", "barrel zone temperatures (feed .. nozzle)"),
-        "head_pressure_mpa": Key("float", 10.0, "MPa", "head pressure the screw works against", nonneg=True),
-        "extruder_enable_pin": Key("int", 11, "", "extruder controller input wired to the robot's extruder output", nonneg=True),
-        "screw_diameter_mm": Key("float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", positive=True),
+        "zone_temps_c": Key("floats", [160.0, 190.0, 215.0, 220.0], "deg C", "barrel zone temperatures (feed .. nozzle)",
+                            lo=1.0, hi=449.0),
+        "head_pressure_mpa": Key("float", 10.0, "MPa", "head pressure the screw works against", lo=0.0, hi=100.0),
+        "extruder_enable_pin": Key("int", 11, "", "extruder controller input wired to the robot's extruder output", lo=0, hi=255),
+        "screw_diameter_mm": Key("float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", lo=10.0, hi=500.0),
         "screw_machining": Key("bool", False, "", "also write the G-code that machines the screw"),
         "screw_machining_mode": Key("choice", "wrap", "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")),
-        "screw_tool_number": Key("int", 3, "", "machining the screw: tool number", nonneg=True),
-        "screw_tool_diameter_mm": Key("float", 6.0, "mm", "machining the screw: cutter diameter", positive=True),
-        "screw_spindle_rpm": Key("float", 3000.0, "rpm", "machining the screw: spindle speed", positive=True),
-        "screw_feed_mm_min": Key("float", 300.0, "mm/min", "machining the screw: roughing feed", positive=True),
-        "screw_depth_per_pass_mm": Key("float", 2.5, "mm", "machining the screw: roughing depth of cut", positive=True),
-        "extruder_retract_s": Key("float", 0.3, "s", "screw reversed this long after each deposit segment (suck-back)", nonneg=True),
-        "cnc_spindle_rpm": Key("float", 8000.0, "rpm", "machine jobs: spindle speed of the CNC G-code", positive=True),
+        "screw_tool_number": Key("int", 3, "", "machining the screw: tool number", lo=0, hi=999),
+        "screw_tool_diameter_mm": Key("float", 6.0, "mm", "machining the screw: cutter diameter", lo=0.5, hi=100.0),
+        "screw_spindle_rpm": Key("float", 3000.0, "rpm", "machining the screw: spindle speed", lo=1.0, hi=60000.0),
+        "screw_feed_mm_min": Key("float", 300.0, "mm/min", "machining the screw: roughing feed", lo=1.0, hi=20000.0),
+        "screw_depth_per_pass_mm": Key("float", 2.5, "mm", "machining the screw: roughing depth of cut", lo=0.05, hi=50.0),
+        "extruder_retract_s": Key("float", 0.3, "s", "screw reversed this long after each deposit segment (suck-back)", lo=0.0, hi=60.0),
+        "cnc_spindle_rpm": Key("float", 8000.0, "rpm", "machine jobs: spindle speed of the CNC G-code", lo=1.0, hi=60000.0),
+    },
+    "verify": {
+        "joint_limit_margin_deg": Key("float", 0.5, "deg", "every joint keeps this far inside its limits", lo=0.0, hi=30.0),
+        "max_tcp_speed_mm_s": Key("float", 2000.0, "mm/s", "highest S= the robot may be commanded", lo=1.0, hi=10000.0),
+        "min_wrist_deg": Key("float", 5.0, "deg", "closest J5 may come to the wrist singularity (0/180 deg)", lo=0.0, hi=45.0),
+        "min_shoulder_mm": Key("float", 50.0, "mm", "closest the wrist centre may come to the J1 axis (shoulder singularity)",
+                               lo=0.0, hi=1000.0),
+        "min_elbow_deg": Key("float", 5.0, "deg", "closest the elbow may come to stretched or folded", lo=0.0, hi=45.0),
+        "allow_singularities": Key("bool", False, "", "points within the singularity margins are warnings, not failures"),
+    },
+    "limits": {
+        "max_layers": Key("int", 20000, "", "refuse a part that needs more layers", lo=1, hi=1000000),
+        "max_path_points": Key("int", 20000000, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000),
+        "max_placement_evaluations": Key("int", 200000000, "", "refuse a placement search of more pose evaluations "
+                                         "(candidates x path points)", lo=1, hi=10000000000),
     },
     "outputs": {
         "layer_previews": Key("choice", "none", "", "a picture per layer", choices=("none", "svg", "png")),
@@ -159,7 +182,9 @@ def _check_number(where: str, key: Key, v: Any) -> float:
     if key.nonneg and v < 0:
         raise InputError(f"{where} = {v!r}: expected a number >= 0{f' ({key.unit})' if key.unit else ''}")
     if key.lo is not None and v < key.lo or key.hi is not None and v > key.hi:
-        raise InputError(f"{where} = {v!r}: expected a value in {key.lo:g}..{key.hi:g}")
+        lo = "" if key.lo is None else f"{key.lo:g}"
+        hi = "" if key.hi is None else f"{key.hi:g}"
+        raise InputError(f"{where} = {v!r}: expected a value in {lo}..{hi}{f' {key.unit}' if key.unit else ''}")
     return int(v) if key.kind == "int" else float(v)
 
 
@@ -197,7 +222,7 @@ def _value(folder: Path, where: str, key: Key, v: Any) -> Any:
         if not isinstance(v, list) or (key.length and len(v) != key.length) or not v:
             n = f"{key.length} numbers" if key.length else "a non-empty list of numbers"
             raise InputError(f"{where} = {v!r}: expected {n}{f' ({key.unit})' if key.unit else ''}")
-        item = Key("float", None, key.unit, "", positive=key.positive)
+        item = Key("float", None, key.unit, "", positive=key.positive, lo=key.lo, hi=key.hi)
         return [_check_number(f"{where}[{i}]", item, x) for i, x in enumerate(v)]
     if key.kind == "path":
         if not isinstance(v, str) or not v:
@@ -222,6 +247,8 @@ def load_job(folder: str | Path) -> Job:
         raise InputError(f"{toml}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{toml}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{toml}: nested too deeply to be a job file") from None
     values: dict[str, dict[str, Any]] = {}
     for section in data:
         if section not in SCHEMA:
@@ -260,13 +287,22 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
     r = v["placement"]["region"]
     if not (r[0] <= r[1] and r[2] <= r[3] and r[4] <= r[5]):
         raise InputError(f"{toml}: [placement] region = {r}: expected [xmin, xmax, ymin, ymax, zmin, zmax] with min <= max")
+    name = v["job"]["name"]
+    if name is not None and not JOB_NAME.fullmatch(name):
+        raise InputError(f"{toml}: [job] name = {name!r}: expected 1 to 64 printable characters (no newline or "
+                         "control character)")
+    # every path resolves inside the job folder, whatever its suffix; only built-in names are not paths
     robot = v["robot"]["model"]
-    if robot.endswith(".toml"):
-        v["robot"]["model"] = str(resolve_inside(folder, robot, f"{toml}: [robot] model"))
+    if robot not in builtin_robots():
+        v["robot"]["model"] = str(resolve_inside(folder, robot, f"{toml}: [robot] model (a built-in name: "
+                                                                f"{', '.join(builtin_robots())}, or a file)"))
     font = m["font"]
-    if any(font.lower().endswith(ext) or f"{ext}#" in font.lower() for ext in (".ttf", ".otf", ".ttc")):
-        name, _, idx = font.partition("#")
-        m["font"] = str(resolve_inside(folder, name, f"{toml}: [model] font")) + (f"#{idx}" if idx else "")
+    if font not in FONT_ALIASES:
+        file, _, idx = font.partition("#")
+        if idx and not idx.isdigit():
+            raise InputError(f"{toml}: [model] font = {font!r}: expected FILE or FILE#N with N a face number")
+        m["font"] = str(resolve_inside(folder, file, f"{toml}: [model] font (an alias: {', '.join(FONT_ALIASES)}, "
+                                                     "or a font file)")) + (f"#{idx}" if idx else "")
 
 
 def reference_markdown() -> str:

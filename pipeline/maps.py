@@ -15,6 +15,7 @@ from robot.errors import joint_sensitivity
 from robot.evaluate import (PAPER_ERROR_GROUPS, ZIGZAG_ANGLES, cube_centres, direction_fan, fan_map, line_map, placements,
                             solve_batch, track_width_monte_carlo, track_widths, zigzag, zigzag_accuracy_study)
 from robot.model import RobotModel
+from robot.placement import TABLE_COLUMNS
 from robot.poses import pose_matrix, tool_frames
 from robot.stiffness import EXTRUDER_LOAD, cartesian_stiffness, deflection, stiffness_index
 
@@ -223,7 +224,7 @@ def placement_files(placement, out: Path, figures: str = "") -> list[str]:
                                         encoding="utf-8")
     names = ["placement.json"]
     if placement.table:
-        keys = list(placement.table[0])
+        keys = list(TABLE_COLUMNS)  # a fixed order: the cache's JSON sorts the rows' keys
         _csv(out / "placement_candidates.csv", keys, [[r[k] for k in keys] for r in placement.table])
         names.append("placement_candidates.csv")
     m = placement.maps

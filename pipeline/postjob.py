@@ -12,7 +12,7 @@ from pipeline.outputs import atomic_dir
 from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, screw_machining_gcode
 from postproc.nachi import NachiSettings, program_texts, write_texts
 from postproc.screw import Melt, Screw
-from postproc.verify import Report, verify
+from postproc.verify import Report, VerifySettings, verify
 from robot.exceptions import InputError
 from robot.model import RobotModel
 from robot.poses import pose_matrix
@@ -50,7 +50,8 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
     return [out_dir / n for n in names], report
 
 
-def verify_files(model: RobotModel, files: list[str], planned: str | None = None) -> Report:
+def verify_files(model: RobotModel, files: list[str], planned: str | None = None,
+                 settings: VerifySettings | None = None) -> Report:
     """Verify program files (optionally against a planned toolpath file)."""
     from slicing.toolpath import load_toolpath
 
@@ -58,7 +59,7 @@ def verify_files(model: RobotModel, files: list[str], planned: str | None = None
         if not Path(f).is_file():
             raise InputError(f"{f}: no such file")
     plan = load_toolpath(planned) if planned else None
-    return verify([Path(f) for f in files], model, planned=plan)
+    return verify([Path(f) for f in files], model, planned=plan, settings=settings)
 
 
 def screw_outputs(out_dir: str | Path, screw: Screw, machining: MachiningSettings, extruder: ExtruderSettings) -> list[Path]:

@@ -7,6 +7,7 @@ Exit codes: 0 ok, 2 bad input, 3 planning failure (unreachable, no feasible plan
 from __future__ import annotations
 
 import json
+import re
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,15 +17,21 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from pipeline import __version__
-from pipeline.cache import Cache, stage_key
+from pipeline.cache import Cache, file_digest, stage_key
 from pipeline.job import Job, load_job
-from pipeline.outputs import atomic_dir
-from pipeline.stages import (compensate_stage, layers_stage, model_stage, multiaxis_toolpath_stage, plan_stage, place_stage, placement_from_dict, placement_stage, placement_to_dict,
-                             post_stage, toolpath_stage)
-from robot.exceptions import RobohmError
+from pipeline.outputs import atomic_dir, folder_lock
+from pipeline.stages import (compensate_stage, layers_stage, model_stage, multiaxis_toolpath_stage, place_stage,
+                             placement_from_dict, placement_stage, placement_to_dict, plan_stage, post_stage,
+                             toolpath_stage, verify_settings)
+from postproc.nachi import raise_unless_passed
+from postproc.verify import verify
+from robot.exceptions import InputError, RobohmError
 from robot.model import load_robot
 
 MANIFEST = "manifest.json"
+CACHE_DIR = ".robohm-cache"
+#: File names the post stage may write under out/programs (NACHI programs and G-code).
+PROGRAM_FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,23}-A\.\d{3,4}|[a-z_]+\.gcode")
 
 
 @dataclass
@@ -83,25 +90,40 @@ def run_job(folder: str | Path, console: Console | None = None, use_cache: bool 
     """Run one job folder; never raises a RobohmError (it becomes the result's code and message)."""
     folder = Path(folder)
     try:
-        return _run(folder, console, use_cache, verbose)
+        job = load_job(folder)
+        for sub in (CACHE_DIR, "out"):
+            if (folder / sub).is_symlink():
+                raise InputError(f"{folder / sub}: is a symbolic link; robohm does not write through links (remove it)")
+        with folder_lock(folder):  # one run of a folder at a time: its cache and out/ are shared
+            return _run(job, console, use_cache, verbose)
     except RobohmError as exc:
         return RunResult(str(folder), exc.exit_code, str(exc))
+    except OSError as exc:
+        return RunResult(str(folder), 2, f"{exc.filename or folder}: {exc.strerror or exc}")
 
 
-def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) -> RunResult:
-    job = load_job(folder)
+def _up_to_date(out: Path, key: str) -> list[str] | None:
+    """The files of out/ if its manifest has this key and every file still has the digest it lists."""
+    try:
+        old = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        files = old["files"]
+        if old.get("key") != key or not isinstance(files, dict):
+            return None
+        if all((out / f).is_file() and not (out / f).is_symlink() and file_digest(out / f) == h for f, h in files.items()):
+            return sorted(files)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return None
+
+
+def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> RunResult:
+    folder = job.folder
     keys = _keys(job)
     out = folder / "out"
-    manifest = out / MANIFEST
-    if use_cache and manifest.is_file():
-        try:
-            old = json.loads(manifest.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            old = {}
-        if old.get("key") == keys["outputs"] and all((out / f).is_file() for f in old.get("files", [])):
-            return RunResult(job.name, 0, f"{job.name}: up to date (nothing changed since the last run)",
-                             files=[str(out / f) for f in old["files"]], up_to_date=True)
-    cache = Cache(folder / ".robohm-cache", enabled=use_cache)
+    if use_cache and (same := _up_to_date(out, keys["outputs"])) is not None:
+        return RunResult(job.name, 0, f"{job.name}: up to date (nothing changed since the last run)",
+                         files=[str(out / f) for f in same], up_to_date=True)
+    cache = Cache(folder / CACHE_DIR, enabled=use_cache)
     log: list[str] = [f"robohm {__version__} job {job.name}"]
     bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                    console=Console(stderr=True), transient=True) if console is not None else None
@@ -111,7 +133,8 @@ def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) 
         if value is None:
             value = compute()
             cache.put(stage, keys[stage], kind, value)
-            log.append(f"{stage}: computed ({keys[stage]})")
+            damaged = " (its cache entry did not match its digest)" if stage in cache.damaged else ""
+            log.append(f"{stage}: computed ({keys[stage]}){damaged}")
         else:
             log.append(f"{stage}: reused from the cache ({keys[stage]})")
         return value
@@ -137,18 +160,30 @@ def _run(folder: Path, console: Console | None, use_cache: bool, verbose: bool) 
             placement_stage(path, robot, job["placement"], job["measurement"]))))
         placed = step("place", "toolpath", lambda: compensate_stage(place_stage(path, placement), job["measurement"])[0])
 
+        vs = verify_settings(job["verify"], job["post"])
+
         def post():
-            files, report, jp = post_stage(placed, robot, job["post"], job["process"], job["placement"], job.name)
+            files, report, jp = post_stage(placed, robot, job["post"], job["process"], job["placement"], job.name, vs)
             return {"files": files, "report": report.summary(), "ok": report.ok, "branch": jp.label,
                     "duration_s": report.duration_s, "margin_deg": report.min_margin_deg,
                     "speed_ratio": report.max_speed_ratio, "path_error_mm": report.path_error_mm,
                     "warnings": report.warnings, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist()}
 
         posted = step("post", "json", post)
-    log += [f"  {line}" for line in posted["report"].splitlines()]
-    with atomic_dir(out) as tmp:
-        names = _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log, plan)
-        (tmp / MANIFEST).write_text(json.dumps({"key": keys["outputs"], "files": names, "robohm": __version__},
+    with atomic_dir(out, lock=False) as tmp:
+        names = _write_programs(tmp, posted)
+        # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
+        nachi = [tmp / n for n in names if not n.endswith(".gcode")]
+        report = verify(nachi, robot, planned=placed, settings=vs)
+        raise_unless_passed(report, f"{job.name}: the programs written for out/")
+        posted = {**posted, "report": report.summary(), "ok": report.ok, "duration_s": report.duration_s,
+                  "margin_deg": report.min_margin_deg, "speed_ratio": report.max_speed_ratio,
+                  "path_error_mm": report.path_error_mm, "warnings": report.warnings}
+        log += [f"  {line}" for line in posted["report"].splitlines()]
+        names += _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log, plan)
+        names = sorted(names)
+        digests = {n: file_digest(tmp / n) for n in names}
+        (tmp / MANIFEST).write_text(json.dumps({"key": keys["outputs"], "files": digests, "robohm": __version__},
                                                indent=1, sort_keys=True), encoding="utf-8")
     msg = f"{job.name}: {posted['report'].splitlines()[0]}"
     return RunResult(job.name, 0, msg, files=[str(out / n) for n in names], reused=cache.hits, computed=cache.misses)
@@ -161,16 +196,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
     from pipeline.report import joints_figure, write_report
     from slicing.raster import write_contour_points
 
-    programs = tmp / "programs"
-    programs.mkdir()
     names = []
-    for name, text in posted["files"].items():
-        target = programs / name
-        if name.endswith(".gcode"):
-            target.write_text(text, encoding="ascii")
-        else:
-            target.write_bytes(text.encode("ascii"))
-        names.append(f"programs/{name}")
     path.to_json(tmp / "toolpath_part.json")
     placed.to_json(tmp / "toolpath_robot.json")
     names += ["toolpath_part.json", "toolpath_robot.json"]
@@ -211,9 +237,22 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
         names += ["plan.json", "plan.dot", "figures/plan.png"]
     (tmp / "robohm.log").write_text("\n".join(log) + "\n", encoding="utf-8")
     names.append("robohm.log")
-    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names)
+    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, sorted(names + ["report.html"]))
     names.append("report.html")
-    return sorted(names)
+    return names
+
+
+def _write_programs(tmp: Path, posted: dict) -> list[str]:
+    """The post stage's files under tmp/programs (ASCII, bytes as generated); their names relative to tmp."""
+    programs = tmp / "programs"
+    programs.mkdir()
+    names = []
+    for name, text in posted["files"].items():
+        if not PROGRAM_FILE.fullmatch(name):
+            raise InputError(f"refusing to write a program file named {name!r}")
+        (programs / name).write_bytes(text.encode("ascii"))
+        names.append(f"programs/{name}")
+    return names
 
 
 def _track_width_check(tmp: Path, job: Job, placement, robot) -> list[str]:

@@ -11,6 +11,7 @@ import trimesh
 from postproc.gcode import ExtruderSettings, MachiningSettings, cnc_gcode, extruder_gcode, screw_machining_gcode
 from postproc.nachi import CellSignals, MotionSettings, NachiSettings, program_texts
 from postproc.screw import Screw
+from postproc.verify import VerifySettings
 from robot.model import RobotModel
 from robot.placement import Placement, best_placement
 from robot.poses import pose_matrix
@@ -114,7 +115,16 @@ def place_stage(path: Toolpath, placement: Placement) -> Toolpath:
     return path.transformed(placement.T_base_part, frame="base")
 
 
-def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, placement: dict, job_name: str):
+def verify_settings(verify: dict, post: dict) -> VerifySettings:
+    """The verifier's limits from a job's [verify] and [post] sections (the cell's tool: H = tool_number)."""
+    return VerifySettings(margin_deg=verify["joint_limit_margin_deg"], max_tcp_speed_mm_s=verify["max_tcp_speed_mm_s"],
+                          tools=(post["tool_number"],), min_wrist_deg=verify["min_wrist_deg"],
+                          min_shoulder_mm=verify["min_shoulder_mm"], min_elbow_deg=verify["min_elbow_deg"],
+                          allow_singularities=verify["allow_singularities"])
+
+
+def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, placement: dict, job_name: str,
+               verify: VerifySettings | None = None):
     """NACHI programs (verified), the synced extruder G-code and, if asked, the screw's machining G-code.
 
     Returns ({file: text}, verification Report, JointPath).
@@ -129,8 +139,8 @@ def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, pla
                           extruder_ready=post["extruder_ready_input"])
     tool_output = {"extruder": signals.extruder_enable, "laser": signals.laser_enable, "ink": signals.ink_enable,
                    "spindle": signals.spindle_enable}[process["tool"]]
-    texts, report, jp = program_texts(robot, path, settings, motion, signals, tool_output=tool_output,
-                                      tool_kind=KINDS[process["kind"]])
+    texts, report, jp = program_texts(robot, path, settings, motion, signals, verify_settings=verify,
+                                      tool_output=tool_output, tool_kind=KINDS[process["kind"]])
     files = dict(texts)
     screw = Screw.scaled(post["screw_diameter_mm"])
     if process["tool"] == "extruder" and (path.kind == DEPOSIT).any():

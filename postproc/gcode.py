@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from postproc.post import comment_text
 from postproc.screw import Melt, Screw
 from robot.exceptions import InputError
 from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
@@ -93,7 +94,7 @@ def extruder_gcode(path: Toolpath, track_width: float, layer_height: float, scre
     s = settings
     wait = lambda state: s.wait_for.format(pin=s.enable_pin, state=state)
     lines = [
-        f"; robohm screw-extruder program{(' for ' + job) if job else ''}",
+        f"; robohm screw-extruder program{(' for ' + comment_text(job)) if job else ''}",
         f"; screw D {screw.diameter:.2f} mm, L/D {screw.ld_ratio:g}, metering depth {screw.metering_depth:.2f} mm, "
         f"head pressure {s.head_pressure / 1e6:.1f} MPa",
         f"; handshake: each segment waits for input {s.enable_pin} ON ({wait(1)}), set by the robot's",

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.post import Post
-from robot.exceptions import InputError, VerificationError
+from postproc.post import Post, comment_text
+from postproc.verify import VerifySettings
+from robot.exceptions import InputError, NotVerifiedError, VerificationError
 from robot.model import RobotModel
 from robot.poses import invert, pose_vector
 
@@ -67,11 +68,6 @@ def program_name(prefix: str, number: int) -> str:
     return f"{prefix}-A.{number:03d}"
 
 
-def _ascii(text: str) -> str:
-    clean = text.encode("ascii", "replace").decode("ascii").replace("\r", " ").replace("\n", " ")
-    return clean[:120]
-
-
 class NachiPost(Post):
     """NACHI writer implementing the Post interface, with batch moves for long paths."""
 
@@ -85,6 +81,7 @@ class NachiPost(Post):
         self._speed = 50.0
         self._zone = 1.0
         self._tool = self.settings.tool
+        self._tools = {self.settings.tool}  # every H= the program uses (the cell's tools, until a cell model says)
         self._base_inv = invert(model.base)
         self._finished = False
 
@@ -92,11 +89,11 @@ class NachiPost(Post):
     def prog_start(self, name: str) -> None:
         self.name = name
         s = self.settings
-        self._header = [f"' robohm program {_ascii(name)}", f"' robot {_ascii(self.model.name)}"]
+        self._header = [f"' robohm program {comment_text(name)}", f"' robot {comment_text(self.model.name)}"]
         if s.job:
-            self._header.append(f"' job {_ascii(s.job)}")
+            self._header.append(f"' job {comment_text(s.job)}")
         if s.date:
-            self._header.append(f"' written {_ascii(s.date)}")
+            self._header.append(f"' written {comment_text(s.date)}")
 
     def prog_finish(self) -> None:
         self._finished = True
@@ -111,6 +108,7 @@ class NachiPost(Post):
 
     def set_tool(self, n: int) -> None:
         self._tool = int(n)
+        self._tools.add(self._tool)
 
     def set_do(self, n: int, value: int) -> None:
         self._body.append(f"SETM O{int(n)},{1 if value else 0}")
@@ -122,7 +120,7 @@ class NachiPost(Post):
         self._body.append(f"DELAY {float(s):.2f}")
 
     def comment(self, text: str) -> None:
-        self._body.append(f"' {_ascii(text)}")
+        self._body.append(f"' {comment_text(text)}")
 
     # -- motion -----------------------------------------------------------------------------
     def _level(self, zone: np.ndarray) -> np.ndarray:
@@ -208,7 +206,7 @@ class NachiPost(Post):
         for k, chunk in enumerate(chunks, start=1):
             number = s.number + k
             calls.append(f"CALLP {number}" if s.callp_style == "plain" else f"CALLP [{number:03d}]")
-            head = [f"' robohm program {_ascii(self.name)}: chunk {k} of {len(chunks)}"]
+            head = [f"' robohm program {comment_text(self.name)}: chunk {k} of {len(chunks)}"]
             out[program_name(prefix, number)] = CRLF.join(head + chunk + ["END"]) + CRLF
         main = self._header + [f"' main program: calls {len(chunks)} chunks in order"] + calls + ["END"]
         return {program_name(prefix, s.number): CRLF.join(main) + CRLF, **out}
@@ -216,7 +214,8 @@ class NachiPost(Post):
     def save(self, folder: str | Path, planned=None) -> list[Path]:
         """Verify, then write the program files into folder; VerificationError if verification fails."""
         texts = self.texts()
-        self.report = verified(texts, self.model, self.name, planned, self.verify_settings)
+        vs = self.verify_settings or VerifySettings(tools=tuple(sorted(self._tools)))
+        self.report = verified(texts, self.model, self.name, planned, vs)
         return write_texts(texts, folder)
 
 
@@ -252,7 +251,6 @@ def program_texts(
     `tool_output` for the segments of `tool_kind`, e.g. a laser for deposition) with prime/retract dwells, and ends in an exact stop. Raises
     VerificationError when the parsed-back program fails re-simulation against the path.
     """
-    from postproc.verify import VerifySettings
     from robot.kinematics import solve_path
     from robot.poses import tool_frames
     from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL
@@ -271,7 +269,7 @@ def program_texts(
         cosang = np.clip(np.einsum("ij,ij->i", path.axis[1:], path.axis[:-1]), -1.0, 1.0)
         turn[1:] = (np.degrees(np.arccos(cosang)) > motion.reorient_deg) & (path.kind[1:] == TRAVEL)
     # solve the branch on the lines the robot will really follow (long moves sampled like the verifier samples them)
-    vs = verify_settings or VerifySettings()
+    vs = verify_settings or VerifySettings(tools=(settings.tool,))
     jp = solve_path(model, poses, q_start=None if motion.q_start is None else np.asarray(motion.q_start),
                     max_step_deg=vs.max_step_deg, sample_mm=vs.sample_mm, sample_deg=vs.sample_deg, joint_moves=turn,
                     min_margin_deg=vs.margin_deg)
@@ -313,7 +311,7 @@ def program_texts(
             post.pause(motion.retract_s)
     post.prog_finish()
     texts = post.texts()
-    return texts, verified(texts, model, post.name, path, verify_settings), jp
+    return texts, verified(texts, model, post.name, path, vs), jp
 
 
 def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, verify_settings=None):
@@ -323,10 +321,19 @@ def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, 
     from postproc.verify import verify
 
     report = verify([scan_moves(t, n) for n, t in texts.items()], model, planned=planned, settings=verify_settings)
-    if not report.ok:
-        more = f" (and {len(report.problems) - 1} more)" if len(report.problems) > 1 else ""
-        raise VerificationError(f"program {name} failed verification, nothing written: {report.problems[0]}{more}")
+    raise_unless_passed(report, f"program {name}")
     return report
+
+
+def raise_unless_passed(report, what: str) -> None:
+    """VerificationError (a problem) or NotVerifiedError (lines not simulated) unless the report PASSED."""
+    if report.problems:
+        more = f" (and {len(report.problems) - 1} more)" if len(report.problems) > 1 else ""
+        raise VerificationError(f"{what} failed verification, nothing written: {report.problems[0]}{more}")
+    if not report.ok:
+        first = report.unverified[0] if report.unverified else "nothing was checked"
+        more = f" (and {len(report.unverified) - 1} more)" if len(report.unverified) > 1 else ""
+        raise NotVerifiedError(f"{what} could not be verified, nothing written: {first}{more}")
 
 
 def write_program(

@@ -7,8 +7,8 @@ kept as kind "other" with its text, so nothing is dropped.
 
 from __future__ import annotations
 
+import math
 import re
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -210,25 +210,53 @@ def _strip_trailing_comment(line: str) -> tuple[str, str, str]:
     return line, "", ""
 
 
-# ---- fast move table for verification -------------------------------------------------------
+# ---- the verifier's reading: every line understood and checked, or reported -----------------
+#
+# Controller facts the checks use (UNCERTAIN where nachi-format.md says so; kept as constants in
+# one place): general-purpose I/O numbers 1..MAX_IO, DELAY up to MAX_DELAY_S, program numbers
+# 0..9999, accuracy A=1..8, acceleration AC=0..3, smoothing SM=0..3.
 
-_FAST_MOVE = re.compile(
-    r"^[ \t]*MOVEX[ \t]+A=\d+P?,AC=\d+,SM=\d+,(?:[A-Za-z0-9]+=[^,\r\n]*,)*(M1[XWJ]),(P|L|C1|C2),"
-    r"\(([^)\r\n]*)\),([SR])=([0-9.]+),H=\d+,MS(?:,[ \t]*CONF=\d+)?[ \t]*(?:'[^\r\n]*)?\r?$",
-    re.M,
-)
-_ANY_MOVE = re.compile(r"^[ \t]*MOVEX\b[^\r\n]*", re.M | re.I)
-_ANY_CALL = re.compile(r"^[ \t]*CALLP[ \t]+\[?[ \t]*(\d+)[ \t]*\]?[ \t]*\r?$", re.M | re.I)
+MAX_IO = 2048
+MAX_DELAY_S = 600.0
 FRAMES = ("M1X", "M1W", "M1J")
 INTERPS = ("P", "L", "C1", "C2")
+
+_NUM = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # plain decimals only: no exponent, nan or inf
+_TAIL = r"[ \t]*(?:'[^\r\n]*)?\r?$"
+_STRICT_MOVE = re.compile(
+    r"^[ \t]*MOVEX[ \t]+A=([1-8])P?,AC=[0-3],SM=[0-3],(M1[XJ]),(P|L|C1|C2),"
+    rf"\(({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM})\),([SR])=({_NUM}),H=(\d{{1,4}}),MS"
+    r"(?:,[ \t]*CONF=\d{4})?" + _TAIL, re.M)
+_SETM_LINE = re.compile(r"^[ \t]*SETM[ \t]+O(\d{1,6})[ \t]*,[ \t]*(\d{1,6})" + _TAIL, re.M)
+_SET_LINE = re.compile(r"^[ \t]*(SET|RESET)[ \t]+O(\d{1,6})" + _TAIL, re.M)
+_WAIT_LINE = re.compile(r"^[ \t]*(WAITI|WAITJ)[ \t]+I(\d{1,6})" + _TAIL, re.M)
+_DELAY_LINE = re.compile(rf"^[ \t]*DELAY[ \t]+({_NUM})" + _TAIL, re.M)
+_CALL_LINE = re.compile(r"^[ \t]*CALLP[ \t]+(?:(\d{1,5})|\[[ \t]*(\d{1,5})[ \t]*\])" + _TAIL, re.M)
+_END_LINE = re.compile(r"^[ \t]*END" + _TAIL, re.M)
+_NOTE_LINE = re.compile(r"^[ \t]*(?:'[^\r\n]*|REM(?:[ \t][^\r\n]*)?)?\r?$", re.M)  # blank, ' comment, REM
+_ANY_MOVEX = re.compile(r"^[ \t]*MOVEX\b", re.I)
+#: Controller syntax that is valid NACHI but that robohm does not model: such a line makes the
+#: verdict "not verified" (program flow, variables, shifts, conveyor and force functions).
+UNMODELLED = frozenset({
+    "IF", "ELSEIF", "ELSE", "ENDIF", "SWITCH", "CASE", "DEFAULT", "BREAK", "ENDS", "GOTO", "GOSUB", "RET",
+    "RETURN", "FOR", "NEXT", "WHILE", "ENDW", "STOP", "PAUSE", "HALT", "LETVI", "LETVR", "LETVF", "LETVS",
+    "LETR", "LETP", "SHIFTR", "SHIFTA", "CNVSFTSYNC", "CNVI", "CNVSYNCI", "GETFORCE", "INH", "CALLJ", "WAIT",
+    "ONCALL", "TIMER", "MOVEJ", "MOVEL",
+})
+_ASSIGN = re.compile(r"^[ \t]*[A-Z]\w*[!%$]?[ \t]*=")
+_LABEL = re.compile(r"^[ \t]*\*\w+")
 
 
 @dataclass
 class MoveTable:
-    """A program's moves as arrays, in text order: values (M,6) (NaN for variable targets),
-    frame and interp codes (indices into FRAMES / INTERPS), speed (M,) with pct (M,) True for
-    R= percent, variable (M,), and the program's CALLP targets with the number of moves
-    before each call."""
+    """A program's moves as arrays, in text order, and what its other lines say.
+
+    values (M,6) (NaN where a target is not simulated), frame and interp codes (indices into
+    FRAMES / INTERPS), speed (M,) with pct (M,) True for R= percent, tool (M,) the H= numbers,
+    variable (M,) True for targets that are not simulated; the CALLP targets with the number
+    of moves before each call; problems and unverified: (line, step, reason) of lines that are
+    wrong, and of lines that are valid controller syntax robohm does not simulate.
+    """
 
     name: str
     text: str
@@ -237,99 +265,226 @@ class MoveTable:
     interp: np.ndarray
     speed: np.ndarray
     pct: np.ndarray
+    tool: np.ndarray
     variable: np.ndarray
     call_before: np.ndarray
     call_target: np.ndarray
+    problems: list[tuple[int, int, str]] = field(default_factory=list)
+    unverified: list[tuple[int, int, str]] = field(default_factory=list)
 
-    def _offset(self, move: int) -> int:
-        for k, m in enumerate(_ANY_MOVE.finditer(self.text)):
-            if k == move:
-                return m.start()
-        return len(self.text)
+    def _line_of_offset(self, offset: int) -> tuple[int, int]:
+        """(1-based line, program step) of the line holding character `offset`."""
+        end = self.text.find("\n", offset)
+        head = self.text[: end if end >= 0 else len(self.text)]
+        lines = head.split("\n")
+        steps = sum(1 for ln in lines if not _NOTE_LINE.match(ln))
+        return len(lines), steps
 
     def line_step(self, move: int) -> tuple[int, int]:
         """(1-based line, program step) of move number `move` (computed on demand, for reports)."""
-        end = self.text.find("\n", self._offset(move))
-        prog = parse_program(self.text[: end if end >= 0 else len(self.text)], name=self.name)
-        last = prog.instructions[-1] if prog.instructions else None
-        return (last.line, last.step) if last else (0, 0)
+        for k, m in enumerate(re.finditer(r"^[ \t]*MOVEX\b", self.text, re.M | re.I)):
+            if k == move:
+                return self._line_of_offset(m.start())
+        return 0, 0
 
     def call_line_step(self, call: int) -> tuple[int, int]:
-        m = list(_ANY_CALL.finditer(self.text))[call]
-        end = self.text.find("\n", m.start())
-        prog = parse_program(self.text[: end if end >= 0 else len(self.text)], name=self.name)
-        last = prog.instructions[-1]
-        return last.line, last.step
+        m = list(_CALL_LINE.finditer(self.text))[call]
+        return self._line_of_offset(m.start())
+
+
+def _line_count(text: str) -> int:
+    return text.count("\n") + (1 if text and not text.endswith("\n") else 0)
 
 
 def scan_moves(text: str, name: str = "<text>") -> MoveTable:
-    """The move table of a program text: one regex pass, numbers converted in bulk.
+    """The verifier's reading of a program text: every line is a checked instruction, a
+    comment, or an entry in `problems` / `unverified` (see MoveTable).
 
-    MOVEX lines the fast pattern does not cover go through parse_program's general move
-    parser, so the table always holds every MOVEX line, in order.
+    A clean program of the shapes robohm writes is read by whole-text regex passes with the
+    values converted and range-checked in bulk; anything else goes through the line-by-line
+    reading (_scan_lines), which names each line. Both give the same table.
     """
-    fast = _FAST_MOVE.findall(text)
-    total = len(_ANY_MOVE.findall(text)) if len(fast) != text.count("MOVEX") else len(fast)
-    if len(fast) == total:
-        cols = list(zip(*fast)) if fast else [()] * 5
-        rows = cols[2]
-        frame_code = {f: k for k, f in enumerate(FRAMES)}
-        interp_code = {f: k for k, f in enumerate(INTERPS)}
-        frames = [frame_code[f] for f in cols[0]]
-        interps = [interp_code[f] for f in cols[1]]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            speeds = np.fromstring(",".join(cols[4]), sep=",") if fast else np.empty(0)
-        pct = np.array(cols[3], dtype="<U1") == "R"
-    else:  # some MOVEX lines in other shapes (variables without parentheses, odd spacing)
-        rows, frames, interps, speeds, pct = [], [], [], [], []
-        for m in _ANY_MOVE.finditer(text):
-            line = m.group(0).strip()
-            f = _FAST_MOVE.match(line)
-            if f:
-                rows.append(f.group(3))
-                frames.append(FRAMES.index(f.group(1)))
-                interps.append(INTERPS.index(f.group(2)))
-                speeds.append(f.group(5))
-                pct.append(f.group(4) == "R")
-                continue
-            ins = Instruction(0, "other", line)
-            if not _parse_move(ins, line[6:]):
-                rows.append("x,x,x,x,x,x")  # not understood: kept as an unverifiable (variable) target
-                frames.append(0)
-                interps.append(0)
-                speeds.append("nan")
-                pct.append(False)
-                continue
-            rows.append(",".join(str(v) for v in ins.values) if ins.target_kind != "variable" else "x,x,x,x,x,x")
-            frames.append(FRAMES.index(ins.frame))
-            interps.append(INTERPS.index(ins.interp))
-            speeds.append(str(ins.speed if ins.speed is not None else "nan"))
-            pct.append(ins.speed_unit == "%")
-    m = len(rows)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)  # fromstring warns when text stops parsing early
-        flat = np.fromstring(",".join(rows), sep=",") if m else np.empty(0)
-    if flat.size == 6 * m:
-        values = flat.reshape(m, 6)
-        variable = np.zeros(m, dtype=bool)
-    else:  # some targets are variables: convert row by row
-        values = np.full((m, 6), np.nan)
-        variable = np.zeros(m, dtype=bool)
-        for k, r in enumerate(rows):
-            parts = r.split(",")
-            if len(parts) == 6 and all(_NUMBER.match(p.strip()) for p in parts):
-                values[k] = [float(p) for p in parts]
-            else:
-                variable[k] = True
-    calls = list(_ANY_CALL.finditer(text))
-    frame_arr = np.asarray(frames, dtype=np.int8)
+    fast = _scan_fast(text, name)
+    return fast if fast is not None else _scan_lines(text, name)
+
+
+def _scan_fast(text: str, name: str) -> MoveTable | None:
+    """The table of a program whose every line has a strict known shape and in-range values;
+    None when any line needs the line-by-line reading."""
+    if text.count("\r") != text.count("\r\n"):
+        return None
+    moves = _STRICT_MOVE.findall(text)
+    setm = _SETM_LINE.findall(text)
+    sets = _SET_LINE.findall(text)
+    waits = _WAIT_LINE.findall(text)
+    delays = _DELAY_LINE.findall(text)
+    calls = list(_CALL_LINE.finditer(text))
+    ends = len(_END_LINE.findall(text))
+    notes = len(_NOTE_LINE.findall(text))
+    if text.endswith("\n"):
+        notes -= 1  # the empty match after the last newline is not a line
+    known = len(moves) + len(setm) + len(sets) + len(waits) + len(delays) + len(calls) + ends + notes
+    if known != _line_count(text) or ends != 1 or text.rstrip().rsplit("\n", 1)[-1].strip() != "END":
+        return None
+    ports = [int(p) for p, _ in setm] + [int(p) for _, p in sets] + [int(p) for _, p in waits]
+    if any(not 1 <= p <= MAX_IO for p in ports) or any(int(v) not in (0, 1) for _, v in setm):
+        return None
+    if any(not 0.0 <= float(d) <= MAX_DELAY_S for d in delays):
+        return None
+    targets = [int(c.group(1) or c.group(2)) for c in calls]
+    if any(t > 9999 for t in targets):
+        return None
+    m = len(moves)
+    cols = np.array(moves, dtype=object).reshape(m, 12) if m else np.empty((0, 12), dtype=object)
+    speed = cols[:, 10].astype(float) if m else np.empty(0)
+    pct = cols[:, 9] == "R"
+    if np.any(speed <= 0) or np.any(pct & (speed > 100.0)):
+        return None
+    frame = np.array([FRAMES.index(f) for f in cols[:, 1]], dtype=np.int8)
+    interp = np.array([INTERPS.index(i) for i in cols[:, 2]], dtype=np.int8)
+    move_starts = [mm.start() for mm in _STRICT_MOVE.finditer(text)] if calls else []
     return MoveTable(
-        name=name, text=text, values=values, frame=frame_arr,
-        interp=np.asarray(interps, dtype=np.int8),
-        speed=np.asarray(speeds, dtype=float).reshape(m) if m else np.empty(0),
-        pct=np.asarray(pct, dtype=bool),
-        variable=variable | (frame_arr == 1),  # M1W: the work frame is not known here
-        call_before=np.array([len(_ANY_MOVE.findall(text, 0, c.start())) for c in calls], dtype=np.int64),
-        call_target=np.array([int(c.group(1)) for c in calls], dtype=np.int64),
+        name=name, text=text, values=cols[:, 3:9].astype(float).reshape(m, 6), frame=frame, interp=interp,
+        speed=speed, pct=np.asarray(pct, dtype=bool), tool=cols[:, 11].astype(np.int64) if m else np.empty(0, np.int64),
+        variable=np.zeros(m, dtype=bool),
+        call_before=np.array([np.searchsorted(move_starts, c.start()) for c in calls], dtype=np.int64),
+        call_target=np.array(targets, dtype=np.int64),
+    )
+
+
+def _first_word(code: str) -> str:
+    m = re.match(r"[ \t]*([A-Za-z]+)", code)
+    return m.group(1) if m else ""
+
+
+def _diagnose_move(code: str) -> tuple[str, str]:
+    """Why a MOVEX line is not of the strict form: ("problem" | "unverified", reason)."""
+    if not code.lstrip().startswith("MOVEX"):
+        return "problem", f"'{_first_word(code)}' is not upper case (NACHI keywords are: MOVEX)"
+    ins = Instruction(0, "other", code)
+    try:
+        understood = _parse_move(ins, code.lstrip()[6:])
+    except ValueError:
+        understood = False
+    if ins.frame == "M1W":
+        return "unverified", "target in a work frame (M1W): the frame's data lives in the controller"
+    target = re.search(r",\(([^()]*)\)", code)
+    if target:
+        parts = [p.strip() for p in target.group(1).split(",")]
+        if all(re.fullmatch(r"[A-Z]+\d+[!%]?", p) for p in parts):
+            return "unverified", f"target is a variable ({', '.join(parts)}): its value lives in the controller"
+        if len(parts) != 6:
+            return "problem", f"the target has {len(parts)} values; a pose or joint target has 6"
+        if not all(re.fullmatch(_NUM, p) for p in parts):
+            return "problem", f"target ({target.group(1)[:60]}) must be six plain decimal numbers"
+    elif ins.target_kind == "variable" and ins.values and re.fullmatch(r"P\d+", str(ins.values[0])):
+        return "unverified", f"target is a pose variable ({ins.values[0]}): its value lives in the controller"
+    if not understood:
+        return "problem", "not a MOVEX of the form MOVEX A=..,AC=..,SM=..,M1X|M1J,P|L|C1|C2,(6 values),S=|R=..,H=..,MS"
+    if ins.accuracy is None or not 1 <= ins.accuracy <= 8:
+        return "problem", f"accuracy A={ins.accuracy} outside 1..8"
+    if ins.accel is None or not 0 <= ins.accel <= 3:
+        return "problem", f"acceleration AC={ins.accel} outside 0..3"
+    if ins.smoothing is None or not 0 <= ins.smoothing <= 3:
+        return "problem", f"smoothing SM={ins.smoothing} outside 0..3"
+    if ins.speed is None:
+        return "problem", "no speed (S= mm/s or R= %)"
+    if not math.isfinite(ins.speed) or ins.speed <= 0:
+        return "problem", f"speed {'S' if ins.speed_unit == 'mm/s' else 'R'}={ins.speed:g} must be above 0"
+    if ins.tool is None or ins.tool < 0:
+        return "problem", f"tool number H={ins.tool} is not a tool"
+    if ins.extra:
+        return "unverified", f"MOVEX options robohm does not model: {', '.join(f'{k}={v}' for k, v in ins.extra.items())}"
+    return "problem", "not a MOVEX of the form robohm checks (A, AC, SM, frame, interpolation, target, S=/R=, H=, MS in order)"
+
+
+def _scan_lines(text: str, name: str) -> MoveTable:
+    """The line-by-line reading behind scan_moves: each line checked, each problem named."""
+    problems: list[tuple[int, int, str]] = []
+    unverified: list[tuple[int, int, str]] = []
+    rows, frames, interps, speeds, pct, tools, variable = [], [], [], [], [], [], []
+    call_before, call_target = [], []
+    step = 0
+    ended = False
+    lines = text.split("\n")
+    if text.endswith("\n"):
+        lines = lines[:-1]
+    for no, raw in enumerate(lines, start=1):
+        line = raw[:-1] if raw.endswith("\r") else raw
+        if _NOTE_LINE.match(line):
+            continue
+        step += 1
+        if "\r" in line:
+            problems.append((no, step, "a bare CR inside the line (NACHI files end lines with CRLF)"))
+            continue
+        if ended:
+            problems.append((no, step, "instruction after END"))
+            continue
+        if m := _STRICT_MOVE.match(line):
+            g = m.groups()
+            vals = [float(v) for v in g[3:9]]
+            sp = float(g[10])
+            rows.append(vals)
+            frames.append(FRAMES.index(g[1]))
+            interps.append(INTERPS.index(g[2]))
+            speeds.append(sp)
+            pct.append(g[9] == "R")
+            tools.append(int(g[11]))
+            variable.append(False)
+            if sp <= 0 or (g[9] == "R" and sp > 100.0):
+                problems.append((no, step, f"speed {g[9]}={g[10]} must be {'in 0..100 %' if g[9] == 'R' else 'above 0 mm/s'}"))
+            continue
+        if _ANY_MOVEX.match(line):
+            kind, reason = _diagnose_move(line)
+            (problems if kind == "problem" else unverified).append((no, step, reason))
+            rows.append([np.nan] * 6)
+            frames.append(0)
+            interps.append(0)
+            speeds.append(np.nan)
+            pct.append(False)
+            tools.append(-1)
+            variable.append(True)
+            continue
+        if m := _SETM_LINE.match(line):
+            port, value = int(m.group(1)), int(m.group(2))
+            if not 1 <= port <= MAX_IO:
+                problems.append((no, step, f"output O{port} outside the controller's O1..O{MAX_IO}"))
+            if value not in (0, 1):
+                problems.append((no, step, f"SETM O{port},{value}: the value of a digital output is 0 or 1"))
+            continue
+        if m := _SET_LINE.match(line) or _WAIT_LINE.match(line):
+            port = int(m.group(2))
+            if not 1 <= port <= MAX_IO:
+                kind = "output O" if m.group(1).endswith("SET") else "input I"
+                problems.append((no, step, f"{kind}{port} outside the controller's 1..{MAX_IO}"))
+            continue
+        if m := _DELAY_LINE.match(line):
+            if not 0.0 <= float(m.group(1)) <= MAX_DELAY_S:
+                problems.append((no, step, f"DELAY {m.group(1)} s outside 0..{MAX_DELAY_S:g} s"))
+            continue
+        if m := _CALL_LINE.match(line):
+            target = int(m.group(1) or m.group(2))
+            if target > 9999:
+                problems.append((no, step, f"CALLP {target}: program numbers are 0..9999"))
+            call_before.append(len(rows))
+            call_target.append(target)
+            continue
+        if _END_LINE.match(line):
+            ended = True
+            continue
+        word = _first_word(line)
+        if word.upper() in UNMODELLED or _ASSIGN.match(line) or _LABEL.match(line):
+            unverified.append((no, step, f"'{line.strip()[:60]}' (program flow, variables or controller "
+                                         "functions) is not simulated by robohm"))
+            continue
+        problems.append((no, step, f"'{line.strip()[:60]}' is not a NACHI instruction robohm knows"))
+    if not ended:
+        problems.append((len(lines), step, "no END line (a NACHI program ends with END)"))
+    m = len(rows)
+    return MoveTable(
+        name=name, text=text, values=np.array(rows, dtype=float).reshape(m, 6), frame=np.array(frames, dtype=np.int8),
+        interp=np.array(interps, dtype=np.int8), speed=np.array(speeds, dtype=float), pct=np.array(pct, dtype=bool),
+        tool=np.array(tools, dtype=np.int64), variable=np.array(variable, dtype=bool),
+        call_before=np.array(call_before, dtype=np.int64), call_target=np.array(call_target, dtype=np.int64),
+        problems=problems, unverified=unverified,
     )

@@ -6,10 +6,19 @@ controller is one new subclass.
 
 from __future__ import annotations
 
+import re
 from abc import ABC, abstractmethod
 from pathlib import Path
 
 import numpy as np
+
+_UNPRINTABLE = re.compile(r"[^\x20-\x7e]")
+
+
+def comment_text(text: str, limit: int = 120) -> str:
+    """Text made safe for a one-line comment of a controller file: printable ASCII only (newlines,
+    control and non-ASCII characters become '?'), at most `limit` characters."""
+    return _UNPRINTABLE.sub("?", str(text))[:limit]
 
 
 class Post(ABC):

@@ -1,12 +1,19 @@
 """Verification of NACHI programs by parsing them back and re-simulating every motion.
 
+It fails closed: every line of every program is either understood and checked, or reported.
+A line that is wrong (unknown syntax, a value out of range, a missing END, a CALLP cycle)
+is a problem and the verdict is FAILED; a line of valid controller syntax that robohm does
+not simulate (program flow, variables, work frames) makes the verdict NOT VERIFIED. Only a
+program set with neither, and with motion to check, is PASSED.
+
 Moves are followed in execution order (a main program's CALLP chunks expanded). Joint
 targets go through FK, Cartesian targets through IK in the posture the program implies: a
 run of linear moves keeps the posture (IK branch) the robot had when the run began, as the
 controller does. Checked: reachable; inside the joint limits by a margin; no branch flip
 inside a run (a joint turning more than max_step_deg between neighbouring samples); linear
-moves sampled every sample_mm / sample_deg stay reachable; joint speeds for the commanded
-TCP speed within the model's limits; and, if given, the TCP targets match the planned path.
+moves sampled every sample_mm / sample_deg stay reachable and keep clear of the wrist,
+shoulder and elbow singularities; speeds positive and within the robot's TCP and joint
+speed limits; H= a tool of the cell; and, if given, the TCP targets match the planned path.
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ from scipy.spatial import cKDTree
 
 from postproc.nachi_parse import FRAMES, INTERPS, MoveTable, Program, read_program_text, scan_moves
 from robot.exceptions import InputError
-from robot.kinematics import BRANCHES, branch_of, fk, ik
+from robot.kinematics import BRANCHES, branch_of, elbow_angle, fk, ik, wrist_angle, wrist_centre_radius
 from robot.model import RobotModel
 from robot.poses import interpolate_poses, pose_matrix, pose_vector
 
@@ -37,6 +44,25 @@ class VerifySettings:
     # by up to ~0.04 mm; Cartesian targets are printed to 0.001 mm
     path_tolerance_mm: float = 0.05
     speed_fraction: float = 1.0
+    max_tcp_speed_mm_s: float = 2000.0  # S= above this is refused (a placeholder for the arm's rated TCP speed)
+    tools: tuple[int, ...] = (1,)  # the H= tool numbers the cell has
+    # singularity margins, on every target and interpolated sample: DH theta5 from 0/180 deg,
+    # wrist centre from the J1 axis, elbow from stretched/folded
+    min_wrist_deg: float = 5.0
+    min_shoulder_mm: float = 50.0
+    min_elbow_deg: float = 5.0
+    allow_singularities: bool = False  # True: singular points are warnings, not problems
+
+    def __post_init__(self) -> None:
+        for name in ("margin_deg", "max_step_deg", "sample_mm", "sample_deg", "path_tolerance_mm", "speed_fraction",
+                     "max_tcp_speed_mm_s", "min_wrist_deg", "min_shoulder_mm", "min_elbow_deg"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise InputError(f"verification setting {name} = {v!r}: expected a finite number >= 0")
+        if self.sample_mm <= 0 or self.sample_deg <= 0 or self.max_step_deg <= 0:
+            raise InputError("verification settings sample_mm, sample_deg and max_step_deg must be above 0")
+        if not self.tools or not all(isinstance(h, int) and h >= 0 for h in self.tools):
+            raise InputError(f"verification setting tools = {self.tools!r}: expected tool numbers >= 0")
 
 
 @dataclass(frozen=True)
@@ -52,12 +78,17 @@ class Problem:
         return f"{self.program} step {self.step} (line {self.line}): {self.reason}"
 
 
+PASSED, FAILED, NOT_VERIFIED = "PASSED", "FAILED", "NOT VERIFIED"
+
+
 @dataclass
 class Report:
-    """Verification result: ok, problems (first failures per kind), warnings and figures."""
+    """Verification result: problems (lines that fail), unverified (lines robohm cannot
+    simulate), warnings and figures. ok is True only for the verdict PASSED."""
 
     ok: bool
     problems: list[Problem] = field(default_factory=list)
+    unverified: list[Problem] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     moves: int = 0
     duration_s: float = 0.0
@@ -65,9 +96,28 @@ class Report:
     max_speed_ratio: float = 0.0
     path_error_mm: float | None = None
     branches: list[str] = field(default_factory=list)
+    min_singularity: dict = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> str:
+        """PASSED, FAILED (a problem) or NOT VERIFIED (no problem, but lines robohm cannot simulate)."""
+        if self.problems:
+            return FAILED
+        return NOT_VERIFIED if self.unverified or not self.ok else PASSED
+
+    @property
+    def exit_code(self) -> int:
+        """The CLI's exit code for this verdict: 0 PASSED, 4 FAILED, 5 NOT VERIFIED."""
+        return {PASSED: 0, FAILED: 4, NOT_VERIFIED: 5}[self.verdict]
 
     def summary(self) -> str:
-        head = "PASSED" if self.ok else f"FAILED ({len(self.problems)} problem{'s' * (len(self.problems) != 1)})"
+        v = self.verdict
+        if v == FAILED:
+            head = f"FAILED ({len(self.problems)} problem{'s' * (len(self.problems) != 1)})"
+        elif v == NOT_VERIFIED:
+            head = f"NOT VERIFIED ({len(self.unverified)} line{'s' * (len(self.unverified) != 1)} not simulated)"
+        else:
+            head = "PASSED"
         lines = [f"verification {head}: {self.moves} moves, about {self.duration_s / 60:.1f} min, "
                  f"smallest joint-limit margin {self.min_margin_deg:.2f} deg, "
                  f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit"
@@ -75,6 +125,9 @@ class Report:
         lines += [f"  problem: {p}" for p in self.problems[:20]]
         if len(self.problems) > 20:
             lines.append(f"  ... and {len(self.problems) - 20} more")
+        lines += [f"  not verified: {p}" for p in self.unverified[:20]]
+        if len(self.unverified) > 20:
+            lines.append(f"  ... and {len(self.unverified) - 20} more not verified")
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -97,30 +150,45 @@ def _number(name: str) -> int | None:
 
 def _sequence(tables: list[MoveTable], problems: list[Problem]) -> list[tuple[int, np.ndarray]]:
     """(table index, move indices) runs in execution order: from each program nobody calls,
-    its CALLP targets expanded in place (depth-limited)."""
-    by_number = {_number(t.name): k for k, t in enumerate(tables) if _number(t.name) is not None}
+    its CALLP targets expanded in place. A call cycle, a call deeper than 8, a missing target
+    and a program no main program reaches are problems."""
+    by_number: dict[int, int] = {}
+    for k, t in enumerate(tables):
+        num = _number(t.name)
+        if num is not None:
+            if num in by_number:
+                problems.append(Problem(t.name, 0, 0, f"program number {num} given twice"))
+            by_number[num] = k
     called = {int(c) for t in tables for c in t.call_target}
     roots = [k for k, t in enumerate(tables) if _number(t.name) not in called]
     out: list[tuple[int, np.ndarray]] = []
+    reached: set[int] = set()
 
-    def walk(k: int, depth: int) -> None:
+    def walk(k: int, stack: tuple[int, ...]) -> None:
         t = tables[k]
-        if depth > 8:
-            problems.append(Problem(t.name, 0, 0, "CALLP nesting deeper than 8: a call cycle?"))
-            return
+        reached.add(k)
         start = 0
         for c, (cut, target) in enumerate(zip(t.call_before.tolist(), t.call_target.tolist())):
             out.append((k, np.arange(start, cut)))
             start = cut
-            if target in by_number:
-                walk(by_number[target], depth + 1)
-            else:
-                line, step = t.call_line_step(c)
+            line, step = t.call_line_step(c)
+            if target not in by_number:
                 problems.append(Problem(t.name, line, step, f"calls program {target}, which was not given"))
+            elif by_number[target] in stack + (k,):
+                chain = " -> ".join(tables[i].name for i in stack + (k, by_number[target]))
+                problems.append(Problem(t.name, line, step, f"CALLP cycle: {chain}"))
+            elif len(stack) >= 8:
+                problems.append(Problem(t.name, line, step, "CALLP nesting deeper than 8"))
+            else:
+                walk(by_number[target], stack + (k,))
         out.append((k, np.arange(start, len(t.values))))
 
     for k in roots:
-        walk(k, 0)
+        walk(k, ())
+    for k, t in enumerate(tables):
+        if k not in reached:
+            problems.append(Problem(t.name, 0, 0, "no main program reaches this program (it only calls itself "
+                                                  "or sits in a CALLP cycle)"))
     return out
 
 
@@ -131,7 +199,11 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     if not tables:
         raise InputError("verify: no programs given")
     problems: list[Problem] = []
+    unverified: list[Problem] = []
     warnings: list[str] = []
+    for t in tables:
+        problems += [Problem(t.name, line, step, reason) for line, step, reason in t.problems]
+        unverified += [Problem(t.name, line, step, reason) for line, step, reason in t.unverified]
     # ---- moves in execution order ----------------------------------------------------------
     runs = [(k, idx) for k, idx in _sequence(tables, problems) if len(idx)]
     owner = np.concatenate([np.full(len(idx), k) for k, idx in runs]) if runs else np.empty(0, int)
@@ -141,10 +213,9 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
         return np.concatenate([getattr(tables[k], attr)[idx] for k, idx in runs])
 
     report = Report(ok=False, moves=int(len(owner)))
+    report.problems, report.unverified, report.warnings = problems, unverified, warnings
     if not runs:
-        report.problems = problems
-        report.warnings = ["no moves in the program"]
-        report.ok = not problems
+        unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
         return report
     values = gather("values")
     is_joint = gather("frame") == FRAMES.index("M1J")
@@ -152,17 +223,27 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     interp = np.asarray(INTERPS, dtype=object)[gather("interp")]
     speed = gather("speed")
     pct = gather("pct")
+    tool = gather("tool")
     n = len(values)
     if is_var.any():
-        warnings.append(f"{int(is_var.sum())} moves target variables or a work frame: not simulated")
+        warnings.append(f"{int(is_var.sum())} moves are not simulated (see the lines not verified)")
 
     def problem(i: int, reason: str) -> None:
         t = tables[int(owner[i])]
         line, step = t.line_step(int(where_move[i]))
         problems.append(Problem(t.name, line, step, reason))
 
+    # ---- tools and commanded speeds ---------------------------------------------------------
+    bad_tool = np.flatnonzero(~is_var & ~np.isin(tool, np.asarray(s.tools, dtype=np.int64)))
+    for i in bad_tool[:5]:
+        problem(int(i), f"tool H={int(tool[i])} is not a tool of the cell (tools: {', '.join(map(str, s.tools))})")
+    too_fast = np.flatnonzero(~is_var & ~pct & (speed > s.max_tcp_speed_mm_s))
+    for i in too_fast[:5]:
+        problem(int(i), f"S={speed[i]:g} mm/s is above the robot's TCP speed limit {s.max_tcp_speed_mm_s:g} mm/s")
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
     q = np.full((n, 6), np.nan)
+    # smallest singularity measures (wrist deg, shoulder mm, elbow deg) on the way into each move
+    sing = np.full((n, 3), np.inf)
     tcp = np.empty((n, 4, 4))
     tcp[is_var] = np.nan
     jidx = np.flatnonzero(is_joint & ~is_var)
@@ -187,11 +268,16 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
             problem(a + i, reason)
             continue
         q[a:b] = qrun[0]
+        sing[a:b] = qrun[2]
         branches_used.add(qrun[1])
     report.branches = sorted(branches_used)
+    ok_q = np.isfinite(q).all(axis=1)
+    at_joint = np.flatnonzero(ok_q & is_joint)
+    if at_joint.size:  # joint moves: the targets themselves
+        sing[at_joint] = _singularity_measures(model, q[at_joint])
+    _check_singularities(sing, s, problem, warnings, report)
 
     # ---- limits with margin ------------------------------------------------------------------
-    ok_q = np.isfinite(q).all(axis=1)
     margin = np.minimum(q - lo, hi - q)
     if ok_q.any():
         report.min_margin_deg = float(np.nanmin(margin[ok_q]))
@@ -230,10 +316,37 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
         if report.path_error_mm > s.path_tolerance_mm:
             i = int(np.argmax(err[: len(pts)])) if len(pts) == len(plan) else 0
             problem(i, f"TCP target is {report.path_error_mm:.4f} mm from the planned path (tolerance {s.path_tolerance_mm:g} mm)")
-    report.problems = problems
-    report.warnings = warnings
-    report.ok = not problems
+    report.ok = not problems and not unverified
     return report
+
+
+def _singularity_measures(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(N,3): wrist angle (deg), wrist-centre radius from the J1 axis (mm), elbow angle (deg)."""
+    return np.column_stack([wrist_angle(model, q), wrist_centre_radius(model, q), elbow_angle(model, q)])
+
+
+_SINGULARITIES = (("wrist", "deg", "J5 from 0/180 deg", "min_wrist_deg"),
+                  ("shoulder", "mm", "wrist centre from the J1 axis", "min_shoulder_mm"),
+                  ("elbow", "deg", "elbow from stretched/folded", "min_elbow_deg"))
+
+
+def _check_singularities(sing: np.ndarray, s: VerifySettings, problem, warnings: list[str], report: Report) -> None:
+    """Moves that come within the singularity margins: problems (warnings if allowed)."""
+    finite = np.isfinite(sing)
+    for c, (name, unit, what, key) in enumerate(_SINGULARITIES):
+        if finite[:, c].any():
+            report.min_singularity[name] = float(sing[finite[:, c], c].min())
+        limit = getattr(s, key)
+        near = np.flatnonzero(finite[:, c] & (sing[:, c] < limit))
+        if not near.size:
+            continue
+        if s.allow_singularities:
+            warnings.append(f"{near.size} moves pass within {limit:g} {unit} of the {name} singularity "
+                            f"(smallest {what}: {sing[near, c].min():.2f} {unit}); allowed by the settings")
+            continue
+        for i in near[:3]:
+            problem(int(i), f"passes {sing[i, c]:.2f} {unit} from the {name} singularity ({what}; "
+                            f"the margin is {limit:g} {unit})")
 
 
 def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndarray, s: VerifySettings):
@@ -286,11 +399,17 @@ def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndar
         np.cumsum(d, axis=0, out=d)
         qb[1:] = qb[0] + d
     qb += 360.0 * np.round((ref - qb[0]) / 360.0)
-    targets = np.flatnonzero(_target_mask(owner))
+    mask = _target_mask(owner)
+    targets = np.flatnonzero(mask)
     q_targets = qb[targets]
+    # the smallest singularity measure over each target's incoming samples (the target included)
+    meas = _singularity_measures(model, qb)
+    group = np.concatenate([[0], np.cumsum(mask[:-1])])
+    sing = np.full((len(targets), 3), np.inf)
+    np.minimum.at(sing, group, meas)
     if T_prev is not None:
-        q_targets = q_targets[1:]
-    return (q_targets, BRANCHES[b]), None
+        q_targets, sing = q_targets[1:], sing[1:]
+    return (q_targets, BRANCHES[b], sing), None
 
 
 def _target_mask(owner: np.ndarray) -> np.ndarray:

@@ -1,16 +1,20 @@
 """robohm's exception hierarchy: one root, one subclass per kind of failure.
 
-Every package raises these (they are plain types, importable from anywhere), and the CLI
-maps each to one clear message and an exit code.
+This module is the ground floor: every package (robot, slicing, vision, postproc, pipeline)
+may import it, and it imports nothing of robohm. The CLI maps each type to one clear message
+and its exit code:
+
+    0 ok, 2 bad input, 3 planning failure, 4 verification failed, 5 not verified,
+    130 interrupted; 1 only for an internal error (a bug).
 """
 
 from __future__ import annotations
 
 
 class RobohmError(Exception):
-    """Root of every error robohm raises on purpose."""
+    """Root of every error robohm raises on purpose (bad input unless a subclass says otherwise)."""
 
-    exit_code = 1
+    exit_code = 2
 
 
 class InputError(RobohmError):
@@ -45,7 +49,22 @@ class UnreachableError(PlanningError):
         self.pose = pose
 
 
+class LocationError(PlanningError):
+    """Measuring where the part is failed: marker residuals too large, degenerate stereo geometry."""
+
+
 class VerificationError(RobohmError):
     """An emitted program failed its parse-back and re-simulation."""
 
     exit_code = 4
+
+
+class NotVerifiedError(RobohmError):
+    """A program holds lines robohm cannot simulate (variables, branches, work frames): the
+    verdict is "not verified", never PASSED."""
+
+    exit_code = 5
+
+
+#: Exit code of a command stopped by Ctrl-C (128 + SIGINT).
+INTERRUPTED = 130

@@ -6,6 +6,7 @@ convention is ``theta_dh = sign * q + theta_offset`` with q the controller (pend
 
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -136,6 +137,10 @@ def load_robot(path_or_name: str | Path) -> RobotModel:
         raise InputError(f"{path}: not UTF-8 text ({exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{path}: nested too deeply to be a robot file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
     return robot_from_mapping(data, str(path))
 
 
@@ -212,7 +217,14 @@ def robot_from_mapping(data: dict, where: str = "<memory>") -> RobotModel:
     return model
 
 
+#: NACHI program file names: <prefix>-A.<NNN>; the prefix is the controller's robot name.
+PROGRAM_PREFIX = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,23}")
+
+
 def _check_model(model: RobotModel, where: str) -> None:
+    if not PROGRAM_PREFIX.fullmatch(model.program_prefix):
+        raise InputError(f"{where}: program_prefix = {model.program_prefix!r}: expected 1 to 24 letters, digits, "
+                         "'-' or '_' (the controller's robot name, e.g. SC300F-01), starting with a letter or digit")
     lo, hi = model.joint_limits.T
     for j in range(6):
         if lo[j] >= hi[j]:

@@ -28,6 +28,10 @@ from robot.stiffness import EXTRUDER_LOAD, deflection
 DEFAULT_WEIGHTS = {"accuracy": 1.0, "stiffness": 1.0, "margin": 0.25, "singularity": 0.25}
 
 
+#: Columns of Placement.table, in the order placement_candidates.csv writes them.
+TABLE_COLUMNS = ("x", "y", "z", "angle_deg", "score", "accuracy", "deflection_mm", "margin_deg", "sigma_min")
+
+
 @dataclass(frozen=True)
 class Placement:
     """The chosen T_base_part (4x4), its scores, the runner-up table and the maps behind it."""
@@ -152,9 +156,8 @@ def best_placement(
             solve_path(model, Tb @ tool_frames(full_pts, full_ax, x_ref), sample_mm=10.0)
         except PlanningError:
             continue
-        table = [{"x": float(r[1][0]), "y": float(r[1][1]), "z": float(r[1][2]), "angle_deg": float(r[2]),
-                  "score": float(r[0]), "accuracy": float(r[3]), "deflection_mm": float(r[4]),
-                  "margin_deg": float(r[5]), "sigma_min": float(r[6])}
+        table = [dict(zip(TABLE_COLUMNS, (float(r[1][0]), float(r[1][1]), float(r[1][2]), float(r[2]), float(r[0]),
+                                          float(r[3]), float(r[4]), float(r[5]), float(r[6]))))
                  for r in (rows[j] for j in order[:top]) if np.isfinite(r[0])]
         scores = {"score": float(sc), "accuracy": float(e), "deflection_mm": float(d), "margin_deg": float(m),
                   "sigma_min": float(s_), "position": [float(v) for v in p], "angle_deg": float(a), "weights": w}

@@ -125,6 +125,10 @@ def tool_frames(points: np.ndarray, axis: np.ndarray, x_ref=(1.0, 0.0, 0.0)) -> 
     return T
 
 
+#: Most interpolation samples one call may create (each is a 4x4 pose: 128 bytes).
+MAX_SAMPLES = 20_000_000
+
+
 def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None):
     """Poses along a sequence of targets T (N,4,4): for each linear move (linear[k]: the move
     into T[k]; default all) interior samples at most sample_mm / sample_deg apart (position
@@ -140,12 +144,19 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     m = len(T)
     if m < 2:
         return np.zeros(m, dtype=np.int64), T
+    if not np.all(np.isfinite(T)):
+        raise InputError("interpolate_poses: the poses hold non-finite values (NaN or inf)")
     d = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
     # rotation angle between neighbours from the trace of Ra^T Rb (no Rotation objects per move)
     tr = np.einsum("nij,nij->n", T[:-1, :3, :3], T[1:, :3, :3])
     ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
     count = np.where(linear[1:], np.ceil(np.maximum(d / sample_mm, ang / sample_deg)).astype(np.int64) - 1, 0)
     count = np.maximum(count, 0)
+    total_samples = int(count.sum())
+    if total_samples > MAX_SAMPLES:
+        k = int(np.argmax(count))
+        raise InputError(f"the straight moves would need {total_samples:,} interpolation samples (limit {MAX_SAMPLES:,}): "
+                         f"move {k + 1} alone is {d[k]:.4g} mm long; check the path's sizes and clearances")
     if not count.any():
         return np.arange(m), T
     per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target

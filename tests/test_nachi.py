@@ -129,7 +129,7 @@ def test_part_frame_path_is_refused(nachi, tmp_path):
 def test_failing_program_is_never_written(nachi, tmp_path):
     post = NachiPost(nachi)
     post.prog_start("bad")
-    post.move_j(None, [0, 170, 0, 0, 0, 0])  # J2 beyond its 150 deg limit
+    post.move_j(None, [0, 170, 0, 0, 30, 0])  # J2 beyond its 150 deg limit
     with pytest.raises(VerificationError, match="J2"):
         post.save(tmp_path / "out")
     assert not (tmp_path / "out").exists()
