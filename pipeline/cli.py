@@ -142,10 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--margin", type=_number, default=0.0, metavar="MM", help="allowed distance beyond the measured area")
 
     p = sub.add_parser("locate", help="where the part is, from a stereo pair of marker images")
-    p.add_argument("images", nargs=2, metavar=("LEFT", "RIGHT"), help="the two images")
+    p.add_argument("left", metavar="LEFT", help="the left image")
+    p.add_argument("right", metavar="RIGHT", help="the right image")
     p.add_argument("calibration", metavar="CALIB", help="stereo calibration JSON")
     p.add_argument("layout", metavar="LAYOUT", help="marker layout CSV: id, x, y, z (part frame, mm)")
     p.add_argument("--dictionary", default="DICT_4X4_50", help="ArUco dictionary (default DICT_4X4_50)")
+    p.add_argument("--max-residual", type=_number, default=1.0, metavar="MM",
+                   help="fail when any marker is further than this from the fitted frame (default 1 mm)")
 
     p = sub.add_parser("plan", help="multi-axis build plan: subparts, build directions, precedence, fewest switches")
     p.add_argument("model", metavar="MODEL", help="part model (STEP/STL/...)")
@@ -372,12 +375,12 @@ def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
 
 @command("locate")
 def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
-    from pipeline.stages import read_marker_layout
     from robot.poses import pose_vector
-    from vision.stereo import StereoCalibration, locate_part
+    from vision.stereo import StereoCalibration, locate_part, read_marker_layout
 
     calib = StereoCalibration.from_json(args.calibration)
-    T, res = locate_part(tuple(args.images), calib, read_marker_layout(args.layout), args.dictionary)
+    T, res = locate_part((args.left, args.right), calib, read_marker_layout(args.layout), args.dictionary,
+                         max_residual_mm=args.max_residual)
     v = pose_vector(T)[0]
     console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")  [mm, deg]")
     console.print("marker residuals: " + ", ".join(f"{r:.3f}" for r in res) + f" mm (max {res.max():.3f})")

@@ -93,6 +93,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "measurement": {
         "probe_csv": Key("path", None, "", "probe grid (x, y, z rows, mm, robot frame) of the surface to work on"),
         "scan": Key("path", None, "", "scan of the surface (.xyz/.csv/.ply/.pcd, mm, robot frame), fitted by a smoothing spline"),
+        "max_probe_deviation_mm": Key("float", 5.0, "mm", "a probe point further than this from the surface its 8 "
+                                      "nearest neighbours give is refused (a mistyped or cut value)", lo=0.01, hi=1000.0),
+        "probe_outliers": Key("choice", "error", "", "what a probe point beyond max_probe_deviation_mm does",
+                              choices=("error", "warn")),
+        "max_scan_outlier_fraction": Key("float", 0.05, "", "refuse a scan when more of its points than this lie off the "
+                                         "fitted surface", lo=0.0, hi=0.5),
+        "max_marker_residual_mm": Key("float", 1.0, "mm", "stereo location fails when any marker is further than this "
+                                      "from where the fitted part frame puts it", lo=0.01, hi=100.0),
         "surface_margin_mm": Key("float", 0.0, "mm", "how far the path may run beyond the measured surface", lo=0.0, hi=1000.0),
         "tilt_to_normal": Key("bool", False, "", "also turn the tool axis to the surface normal"),
         "stereo_left": Key("path", None, "", "left image of the stereo pair that locates the part"),

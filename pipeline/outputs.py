@@ -1,15 +1,15 @@
 """Output folders that never lose a file: written aside, switched in whole, locked, owned.
 
-Everything is written to a temporary sibling (`.NAME.tmp-*`) and switched into place only when
+Everything is written to a temporary sibling (`.NAME.robohm-tmp-*`) and switched into place only when
 the whole command succeeded, so a failed or interrupted run leaves the previous outputs as
 they were. Where the file system allows it the switch is one atomic exchange of the two
 folders (Linux renameat2 RENAME_EXCHANGE): there is no moment without a complete folder.
 
 robohm deletes only what it wrote: each folder it makes holds a marker (`.robohm-output`)
 listing its files. An existing target must be empty, or hold robohm's marker and nothing
-else; a symbolic link, or a folder with files robohm did not write, is refused. A lock file
-(`.NAME.lock` beside the target) serialises commands writing the same folder, and leftovers
-of killed runs are removed by the next one.
+else; a symbolic link, or a folder with files robohm did not write, is refused. A lock on the
+parent folder (flock, no lock file) serialises the writing of outputs there, and leftovers of
+killed runs are removed by the next one.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from typing import Iterator
 from robot.exceptions import InputError
 
 MARKER = ".robohm-output"  # JSON {"files": [relative paths]} of a folder robohm wrote
-PARTIAL = ".robohm-partial"  # in a temporary folder while it is being written
 LEGACY_MANIFEST = "manifest.json"  # out/ folders of robohm 0.x listed their files here
 
 
@@ -107,28 +106,27 @@ def _exchange(a: Path, b: Path) -> bool:
 
 def _leftovers(parent: Path, name: str) -> None:
     """Remove temporary folders that killed runs left beside the target (only robohm's own)."""
-    for p in list(parent.glob(f".{name}.tmp-*")) + list(parent.glob(f".{name}.old-*")):
-        if p.is_dir() and not p.is_symlink() and ((p / PARTIAL).is_file() or (p / MARKER).is_file()):
+    for p in list(parent.glob(f".{name}.robohm-tmp-*")) + list(parent.glob(f".{name}.robohm-old-*")):
+        if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p, ignore_errors=True)
 
 
 @contextlib.contextmanager
-def folder_lock(lock_file: Path) -> Iterator[None]:
-    """Hold an exclusive lock on lock_file (created if needed; a folder is locked itself) or raise
-    InputError if another command holds it."""
+def folder_lock(folder: Path, wait: bool = False) -> Iterator[None]:
+    """Hold an exclusive lock on a folder (flock on the folder itself: no lock file is left).
+
+    wait=False: InputError at once if another robohm command holds it; wait=True: wait for it
+    (used around the short write-and-switch of an output folder).
+    """
     try:
-        if lock_file.is_dir() and not lock_file.is_symlink():
-            fd = os.open(lock_file, os.O_RDONLY | os.O_DIRECTORY)
-        else:
-            fd = os.open(lock_file, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
     except OSError as exc:
-        raise InputError(f"{lock_file.parent}: cannot write here ({exc.strerror})") from None
+        raise InputError(f"{folder}: cannot open the folder ({exc.strerror})") from None
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError:
-            where = lock_file if lock_file.is_dir() else lock_file.parent
-            raise InputError(f"{where}: another robohm command is working here; wait for it to finish") from None
+            raise InputError(f"{folder}: another robohm command is working here; wait for it to finish") from None
         yield
     finally:
         os.close(fd)
@@ -152,18 +150,16 @@ def atomic_dir(target: str | Path, lock: bool = True) -> Iterator[Path]:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{parent}: cannot create the output folder ({exc.strerror})") from None
-    with folder_lock(parent / f".{target.name}.lock") if lock else contextlib.nullcontext():
+    with folder_lock(parent, wait=True) if lock else contextlib.nullcontext():
         _leftovers(parent, target.name)
         check_replaceable(target)
         try:
-            tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
-            (tmp / PARTIAL).touch()
+            tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.robohm-tmp-", dir=parent))
         except OSError as exc:
             raise InputError(f"{parent}: cannot write here ({exc.strerror})") from None
         try:
             yield tmp
             tmp.chmod(_umask_mode())
-            (tmp / PARTIAL).unlink()
             files = sorted(_present(tmp))
             (tmp / MARKER).write_text(json.dumps({"files": files}, indent=0) + "\n", encoding="utf-8")
         except BaseException:
@@ -180,8 +176,11 @@ def _switch(new: Path, target: Path) -> None:
     if _exchange(new, target):
         old = new  # after the exchange the old outputs sit at the temporary name
     else:  # two renames: a short moment without target
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.robohm-old-", dir=target.parent))
         os.rmdir(old)
         os.replace(target, old)
         os.replace(new, target)
-    remove_written(old)
+    if not remove_written(old):  # files appeared that robohm did not write: keep them, in plain sight
+        kept = Path(tempfile.mkdtemp(prefix=f"{target.name}.kept-", dir=target.parent))
+        os.rmdir(kept)
+        os.replace(old, kept)

@@ -70,17 +70,19 @@ def _keys(job: Job) -> dict[str, str]:
     robot_files = [Path(robot)] if Path(robot).is_file() else []
     k = {}
     k["model"] = stage_key("model", None, _relative(job, m), files)
-    k["layers"] = stage_key("layers", k["model"], job["process"]["layer_height_mm"])
-    k["toolpath"] = stage_key("toolpath", k["layers"], job["process"])
+    k["layers"] = stage_key("layers", k["model"], [job["process"]["layer_height_mm"], job["limits"]])
+    k["toolpath"] = stage_key("toolpath", k["layers"], [job["process"], job["limits"]])
     meas = job["measurement"]
     meas_files = [meas[f] for f in ("stereo_left", "stereo_right", "stereo_calibration", "marker_layout") if meas[f] is not None]
     k["placement"] = stage_key("placement", k["toolpath"], {"placement": job["placement"],
                                                             "robot": _relative(job, {"r": robot})["r"],
-                                                            "stereo": meas["marker_dictionary"]}, robot_files + meas_files)
+                                                            "stereo": [meas["marker_dictionary"], meas["max_marker_residual_mm"]],
+                                                            "limits": job["limits"]}, robot_files + meas_files)
     surface_files = [meas[f] for f in ("probe_csv", "scan") if meas[f] is not None]
-    k["place"] = stage_key("place", k["placement"], {k_: meas[k_] for k_ in ("surface_margin_mm", "tilt_to_normal")},
-                           surface_files)
-    k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"],
+    k["place"] = stage_key("place", k["placement"], {k_: meas[k_] for k_ in (
+        "surface_margin_mm", "tilt_to_normal", "max_probe_deviation_mm", "probe_outliers", "max_scan_outlier_fraction")},
+        surface_files)
+    k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"], "verify": job["verify"],
                                               "robot": _relative(job, {"r": robot})["r"], "name": job.name}, robot_files)
     k["outputs"] = stage_key("outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]})
     return k
@@ -154,10 +156,11 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
             path = step("toolpath", "toolpath", lambda: multiaxis_toolpath_stage(plan, job["process"]))
             layers = layers_stage(mesh, job["process"])  # the report's previews of the whole part
         else:
-            layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing")))
-            path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath")))
+            layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing"), job["limits"]))
+            path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath"),
+                                                                       job["limits"]))
         placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(
-            placement_stage(path, robot, job["placement"], job["measurement"]))))
+            placement_stage(path, robot, job["placement"], job["measurement"], job["limits"]))))
         placed = step("place", "toolpath", lambda: compensate_stage(place_stage(path, placement), job["measurement"])[0])
 
         vs = verify_settings(job["verify"], job["post"])

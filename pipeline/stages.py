@@ -38,9 +38,10 @@ def model_stage(model: dict) -> trimesh.Trimesh:
     return out
 
 
-def layers_stage(mesh: trimesh.Trimesh, process: dict, progress=None) -> list[Layer]:
-    """Planar layers along +z of the part frame."""
-    return slice_layers(mesh, process["layer_height_mm"], progress=progress)
+def layers_stage(mesh: trimesh.Trimesh, process: dict, progress=None, limits: dict | None = None) -> list[Layer]:
+    """Planar layers along +z of the part frame (at most limits["max_layers"])."""
+    return slice_layers(mesh, process["layer_height_mm"], progress=progress,
+                        max_layers=(limits or {}).get("max_layers", 20000))
 
 
 def plan_stage(mesh: trimesh.Trimesh):
@@ -62,19 +63,21 @@ def multiaxis_toolpath_stage(plan, process: dict) -> Toolpath:
                          process["travel_speed_mm_s"])
 
 
-def toolpath_stage(layers: list[Layer], process: dict, progress=None) -> Toolpath:
-    """The zigzag work path in the part frame."""
+def toolpath_stage(layers: list[Layer], process: dict, progress=None, limits: dict | None = None) -> Toolpath:
+    """The zigzag work path in the part frame (at most limits["max_path_points"] points)."""
     return zigzag_toolpath(layers, process["track_width_mm"], process["overlap"], process["angles_deg"],
                            process["perimeters"], process["clearance_mm"], process["speed_mm_s"],
-                           process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress)
+                           process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress,
+                           max_points=(limits or {}).get("max_path_points", 20_000_000))
 
 
-def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurement: dict | None = None) -> Placement:
+def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurement: dict | None = None,
+                    limits: dict | None = None) -> Placement:
     """The part's placement: where stereo markers say it is, else the job's fixed transform, else
     the best of a search (robot.placement)."""
     m = measurement or {}
     if m.get("stereo_left") is not None:
-        from vision.stereo import StereoCalibration, locate_part
+        from vision.stereo import StereoCalibration, locate_part, read_marker_layout
 
         import warnings
 
@@ -82,7 +85,8 @@ def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurem
         layout = read_marker_layout(m["marker_layout"])
         with warnings.catch_warnings(record=True) as caught:  # into the report, not onto the console
             warnings.simplefilter("always")
-            T, res = locate_part((m["stereo_left"], m["stereo_right"]), calib, layout, m["marker_dictionary"])
+            T, res = locate_part((m["stereo_left"], m["stereo_right"]), calib, layout, m["marker_dictionary"],
+                                 max_residual_mm=m["max_marker_residual_mm"])
         how = (f"located by {len(res)} stereo markers: residuals {', '.join(f'{r:.3f}' for r in res)} mm "
                f"(max {res.max():.3f})")
         return Placement(T, {"marker_residuals_mm": res.tolist(), "warnings": [str(w.message) for w in caught]},
@@ -96,7 +100,8 @@ def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurem
                "margin": placement["weight_margin"], "singularity": placement["weight_singularity"]}
     return best_placement(robot, path.points, path.axis, region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
                           step_mm=placement["step_mm"], angles_deg=placement["angles_deg"], weights=weights,
-                          load=np.array([0.0, 0.0, -placement["load_n"], 0.0, 0.0, 0.0]), x_ref=tuple(placement["x_ref"]))
+                          load=np.array([0.0, 0.0, -placement["load_n"], 0.0, 0.0, 0.0]), x_ref=tuple(placement["x_ref"]),
+                          max_evaluations=(limits or {}).get("max_placement_evaluations", 200_000_000))
 
 
 def placement_to_dict(p: Placement) -> dict:
@@ -160,42 +165,19 @@ def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, pla
     return files, report, jp
 
 
-def read_marker_layout(path) -> dict[int, np.ndarray]:
-    """Marker id -> part-frame position (3,) mm, from CSV rows "id, x, y, z" (a header line allowed)."""
-    from pathlib import Path
-
-    from robot.exceptions import InputError
-
-    layout: dict[int, np.ndarray] = {}
-    for no, line in enumerate(Path(path).read_text(encoding="utf-8").splitlines(), start=1):
-        parts = [p.strip() for p in line.replace(";", ",").split(",") if p.strip()]
-        if not parts or parts[0].startswith("#"):
-            continue
-        try:
-            mid, xyz = int(parts[0]), [float(v) for v in parts[1:]]
-        except ValueError:
-            if no == 1:
-                continue
-            raise InputError(f"{path}, line {no}: expected 'id, x, y, z', got {line!r}") from None
-        if len(xyz) != 3 or mid in layout:
-            raise InputError(f"{path}, line {no}: expected 'id, x, y, z' with a new id, got {line!r}")
-        layout[mid] = np.asarray(xyz)
-    if len(layout) < 3:
-        raise InputError(f"{path}: {len(layout)} markers; locating the part needs at least 3")
-    return layout
-
-
 def compensate_stage(path: Toolpath, measurement: dict):
     """The placed path bent onto the measured surface (probe grid or scan); (path, surface) or (path, None)."""
     from vision.compensate import compensate
     from vision.surface import fit_probe_surface, fit_scan_surface, read_points
 
     if measurement["probe_csv"] is not None:
-        surface = fit_probe_surface(read_points(measurement["probe_csv"]))
+        surface = fit_probe_surface(read_points(measurement["probe_csv"]), measurement["max_probe_deviation_mm"],
+                                    str(measurement["probe_csv"]), measurement["probe_outliers"] == "warn")
     elif measurement["scan"] is not None:
         from vision.clouds import read_cloud
 
-        surface = fit_scan_surface(read_cloud(measurement["scan"]))
+        surface = fit_scan_surface(read_cloud(measurement["scan"]),
+                                   max_outlier_fraction=measurement["max_scan_outlier_fraction"])
     else:
         return path, None
     return compensate(path, surface, tilt=measurement["tilt_to_normal"], margin_mm=measurement["surface_margin_mm"]), surface

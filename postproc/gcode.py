@@ -149,9 +149,13 @@ class MachiningSettings:
     def __post_init__(self) -> None:
         if self.mode not in ("wrap", "helical"):
             raise InputError(f"machining mode must be 'wrap' or 'helical', got {self.mode!r}")
-        for name in ("tool_diameter", "spindle_rpm", "feed", "finish_feed", "depth_per_pass", "step_deg"):
-            if not getattr(self, name) > 0:
-                raise InputError(f"machining {name} must be positive, got {getattr(self, name)!r}")
+        ranges = {"tool_diameter": (0.5, 100.0), "spindle_rpm": (1.0, 60000.0), "feed": (1.0, 20000.0),
+                  "finish_feed": (1.0, 20000.0), "depth_per_pass": (0.05, 50.0), "step_deg": (0.1, 90.0),
+                  "safe_clearance": (0.0, 500.0)}
+        for name, (lo, hi) in ranges.items():
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and lo <= v <= hi):
+                raise InputError(f"machining {name} = {v!r}: expected a number in {lo:g}..{hi:g}")
         if not 0 <= self.finish_stock < self.depth_per_pass:
             raise InputError("finish_stock must be >= 0 and below depth_per_pass")
 

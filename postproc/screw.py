@@ -27,6 +27,10 @@ from robot.exceptions import InputError, PlanningError
 INCH = 25.4
 
 
+#: Screw diameters robohm designs and machines, mm (Paper V's is 50.8).
+MIN_DIAMETER_MM, MAX_DIAMETER_MM = 10.0, 500.0
+
+
 @dataclass(frozen=True)
 class Melt:
     """Carreau melt (Paper V eq 7, Table 4.1 LDPE defaults): Pa*s, s, kg/m^3."""
@@ -70,6 +74,8 @@ class Screw:
     def scaled(cls, diameter: float) -> "Screw":
         """A screw of `diameter` (mm) with the default's proportions to D: feed depth 0.2 D, metering
         depth 0.1 D, flight 0.1 D, section pitches 0.75 / 0.5 / 0.3 D."""
+        if not (isinstance(diameter, (int, float)) and MIN_DIAMETER_MM <= diameter <= MAX_DIAMETER_MM):
+            raise InputError(f"screw diameter {diameter!r} mm: expected {MIN_DIAMETER_MM:g}..{MAX_DIAMETER_MM:g} mm")
         d = diameter
         return cls(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,
                    pitch=(0.75 * d, 0.5 * d, 0.3 * d))

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robot.evaluate import evaluate_placements, placements
-from robot.exceptions import PlanningError
+from robot.exceptions import InputError, PlanningError
 from robot.kinematics import jacobian, solve_path
 from robot.model import RobotModel
 from robot.poses import tool_frames
@@ -91,11 +91,27 @@ def best_placement(
     x_ref=(1.0, 0.0, 0.0),
     top: int = 10,
     max_points: int = 400,
+    max_evaluations: int = 200_000_000,
 ) -> Placement:
     """Search positions (mm) x rotations about z (deg) for the part-frame path points (P,3)
     with tool axes (P,3) (default: up); see the module doc for the objective. Paths longer
-    than max_points are searched on that many evenly spaced points."""
+    than max_points are searched on that many evenly spaced points. A search of more than
+    max_evaluations pose evaluations (candidates x points) is refused before it starts."""
     w = dict(DEFAULT_WEIGHTS, **(weights or {}))
+    if not (np.isfinite(step_mm) and step_mm > 0):
+        raise InputError(f"placement search: the grid step must be a positive number of mm, got {step_mm!r}")
+    if len(angles_deg) == 0 or not np.all(np.isfinite(np.asarray(angles_deg, dtype=float))):
+        raise InputError("placement search: give at least one finite rotation angle (deg)")
+    cells = 1
+    for lo, hi in region:
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise InputError(f"placement search: region bounds {lo!r}..{hi!r} must be finite with min <= max")
+        cells *= int((hi - lo) // step_mm) + 1
+    work = cells * len(angles_deg) * min(len(points), max_points)
+    if work > max_evaluations:
+        raise InputError(f"placement search: {cells:,} positions x {len(angles_deg)} angles x "
+                         f"{min(len(points), max_points)} path points = {work:,} pose evaluations (limit "
+                         f"{max_evaluations:,}); use a larger step or a smaller region")
     full_pts = np.asarray(points, dtype=float).reshape(-1, 3)
     full_ax = np.tile([0.0, 0.0, 1.0], (len(full_pts), 1)) if axis is None else np.asarray(axis, dtype=float).reshape(-1, 3)
     # long paths are searched on evenly spaced points (ends kept); the choice is solved in full

@@ -64,12 +64,14 @@ def slice_layers(
     direction=(0.0, 0.0, 1.0),
     first_layer: float | None = None,
     progress: Callable[[int, int], None] | None = None,
+    max_layers: int = 20000,
 ) -> list[Layer]:
     """Slice a closed solid into planar layers of `layer_height` mm along `direction`.
 
     The first cut is `first_layer` mm above the lowest point (default: half a layer, i.e.
     mid-layer cuts); layer k deposits up to top = first_layer + (k + 1/2) * layer_height.
     Empty cross-sections (e.g. above a gap) are kept as empty layers so indices stay heights.
+    More than max_layers layers is refused before any is cut.
     """
     if not (np.isfinite(layer_height) and layer_height > 0):
         raise InputError(f"layer height must be a positive number of mm, got {layer_height!r}")
@@ -87,6 +89,9 @@ def slice_layers(
     if zmin + first >= zmax:
         raise InputError(f"the part is only {zmax - zmin:.4g} mm thick along the slicing direction, "
                          f"thinner than the first cut at {first:g} mm")
+    if count > max_layers:
+        raise InputError(f"the part is {zmax - zmin:.4g} mm along the slicing direction: {count:,} layers of "
+                         f"{layer_height:g} mm (limit {max_layers:,}); check the layer height and the model's units")
     heights = zmin + first + layer_height * np.arange(count)
     origin = zmin * F[2]  # so that layer heights count from the part's lowest point
     layers = []

@@ -15,6 +15,7 @@ from robot.exceptions import InputError
 from slicing.crosssection import to_manifold
 
 MAX_MODEL_BYTES = 1024 * 1024 * 1024  # 1 GiB
+MAX_EXTENT_MM = 50_000.0  # no robot cell is larger: a part beyond this has the wrong units
 FORMATS = {".step": "step", ".stp": "step", ".stl": "stl", ".obj": "obj", ".ply": "ply", ".3mf": "3mf", ".glb": "glb"}
 # units assumed when the file does not say: STEP and glTF are metres by their standards
 _DEFAULT_UNITS = {"step": "meters", "glb": "meters"}
@@ -37,19 +38,53 @@ def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
         raise InputError(f"{path}: the file is empty")
     if size > MAX_MODEL_BYTES:
         raise InputError(f"{path}: larger than {MAX_MODEL_BYTES // 2**20} MB")
+    if kind == "obj":
+        _check_obj_faces(path)
     try:
-        loaded = trimesh.load(str(path), file_type=kind, force=None)
+        # process=False: the raw vertices and faces, so that a NaN vertex or a bad index is an error
+        # (trimesh's processing would drop such faces silently, cutting a corner off the part)
+        loaded = trimesh.load(str(path), file_type=kind, force=None, process=False)
     except Exception as exc:  # the readers raise many types on malformed files
         raise InputError(f"{path}: cannot read the {kind.upper()} file ({type(exc).__name__}: {exc})") from None
     mesh = _as_single_mesh(loaded, path)
+    bad = ~np.isfinite(mesh.vertices).all(axis=1)
+    if bad.any():
+        raise InputError(f"{path}: vertex {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf; {int(bad.sum())} "
+                         "such vertices): the file is damaged")
+    if len(mesh.faces) and (mesh.faces.min() < 0 or mesh.faces.max() >= len(mesh.vertices)):
+        raise InputError(f"{path}: a face refers to a vertex that does not exist")
     repairs: list[str] = []
     scale = _unit_scale(loaded, kind, units, path, repairs)
     if scale != 1.0:
         mesh.apply_scale(scale)
+    extent = float(np.ptp(mesh.vertices, axis=0).max())
+    if not extent <= MAX_EXTENT_MM:
+        raise InputError(f"{path}: the part is {extent:.4g} mm across, larger than any cell (limit {MAX_EXTENT_MM:g} mm): "
+                         "are its units right? (set [model] units)")
     mesh = repair(mesh, str(path), repairs)
     mesh.metadata["robohm_repairs"] = repairs
     mesh.metadata["robohm_source"] = str(path)
     return mesh
+
+
+def _check_obj_faces(path: Path) -> None:
+    """OBJ face indices are 1-based (negative: relative); 0, or one beyond the vertices so far, is an error."""
+    vertices = 0
+    with open(path, "rb") as fh:
+        for no, raw in enumerate(fh, start=1):
+            if raw.startswith(b"v "):
+                vertices += 1
+            elif raw.startswith(b"f "):
+                for tok in raw.split()[1:]:
+                    head = tok.split(b"/")[0]
+                    try:
+                        i = int(head)
+                    except ValueError:
+                        raise InputError(f"{path}, line {no}: face index {head.decode('ascii', 'replace')!r} is not "
+                                         "a whole number") from None
+                    if i == 0 or i > vertices or -i > vertices:
+                        raise InputError(f"{path}, line {no}: face index {i} refers to no vertex (OBJ indices run "
+                                         f"from 1 to the {vertices} vertices defined so far, or -1 backwards)")
 
 
 def _as_single_mesh(loaded, path: Path) -> trimesh.Trimesh:

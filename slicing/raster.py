@@ -83,6 +83,8 @@ def scan_segments(
 
 
 _EDGE_CHUNK = 65536
+#: Most scanline/edge crossings one group of polygons may produce (about 100 bytes each while scanning).
+MAX_CROSSINGS = 20_000_000
 
 
 def _scan_chunk(p0: np.ndarray, p1: np.ndarray, owner: np.ndarray, real: np.ndarray, angles: np.ndarray,
@@ -97,6 +99,9 @@ def _scan_chunk(p0: np.ndarray, p1: np.ndarray, owner: np.ndarray, real: np.ndar
     hi = np.ceil(np.maximum(y0, y1) / spacing - phase).astype(np.int64)
     count = np.where(real, np.maximum(hi - lo, 0), 0)
     total = int(count.sum())
+    if total > MAX_CROSSINGS:
+        raise InputError(f"the raster would cut {total:,} edge crossings at a {spacing:g} mm plane spacing (limit "
+                         f"{MAX_CROSSINGS:,}): the part is too large for this track width, or its units are wrong")
     if total == 0:
         return np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
     edge = np.repeat(np.arange(len(count)), count)
@@ -261,6 +266,7 @@ def zigzag_toolpath(
     kind: int = DEPOSIT,
     max_link: float | None = None,
     progress: Callable[[int, int], None] | None = None,
+    max_points: int = 20_000_000,
 ) -> Toolpath:
     """Deposition path over `layers`: optional perimeters, then the zigzag raster (part frame).
 
@@ -269,7 +275,7 @@ def zigzag_toolpath(
     inset by perimeters*spacing. Moves between runs lift by `clearance` mm along the layer
     normal. A link between neighbouring tracks is worked (not travelled) when it stays inside
     the layer and is at most max_link mm long (default 3 track widths). Speeds in mm/s. The
-    tool axis is the layer normal.
+    tool axis is the layer normal. A path estimated beyond max_points points is refused.
     """
     if not (np.isfinite(track_width) and track_width > 0):
         raise InputError(f"track width must be a positive number of mm, got {track_width!r}")
@@ -289,6 +295,9 @@ def zigzag_toolpath(
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
     regions = [layer.polygon.buffer(-perimeters * spacing) if perimeters else layer.polygon for layer in layers]
     segs, line, owner = scan_segments(regions, spacing, angles)
+    if 2 * len(segs) > max_points:
+        raise InputError(f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
+                         "tracks or thicker layers, or raise [limits] max_path_points")
     starts = np.searchsorted(owner, np.arange(len(layers) + 1))
     # the half-way lines between the planes decide whether a link stays inside (see _split_runs)
     mid, mid_line, mid_owner = scan_segments(regions, spacing, angles, phase=0.0)

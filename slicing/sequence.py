@@ -130,15 +130,30 @@ def switches(order) -> int:
     return sum(1 for a, b in zip(order, order[1:]) if a[0] != b[0])
 
 
-def plan_orders(subparts: list[Subpart], graph: nx.DiGraph, checker: _Checker, cap: int):
-    """Depth-first over operation orders: (feasible orders, the first failure reasons), fewest switches first."""
+#: Most subparts a plan is searched for (the order search grows fast with their number).
+MAX_SUBPARTS = 40
+#: Most search states plan_orders expands before it gives up (bounded time on any part).
+MAX_PLAN_STATES = 50_000
+
+
+def plan_orders(subparts: list[Subpart], graph: nx.DiGraph, checker: _Checker, cap: int,
+                max_states: int = MAX_PLAN_STATES):
+    """Depth-first over operation orders: (feasible orders, the first failure reasons), fewest switches first.
+
+    More than max_states expansions is a PlanningError (bounded time on any part).
+    """
     n = len(subparts)
     feasible, failures = [], []
     best = [np.inf]
+    expanded = [0]
 
     def walk(order, deposited: frozenset, machined: frozenset, sw: int):
         if sw > best[0] or len(feasible) >= cap:
             return
+        expanded[0] += 1
+        if expanded[0] > max_states:
+            raise PlanningError(f"the build-order search of {n} subparts passed {max_states:,} states without "
+                                "finishing: the part splits into too many subparts to plan (simplify the model)")
         if len(order) == 2 * n:
             feasible.append(list(order))
             best[0] = min(best[0], sw)
@@ -175,6 +190,10 @@ def build_plan(mesh: trimesh.Trimesh, settings: PlanSettings | None = None) -> B
     s = settings or PlanSettings()
     part, T = to_part_frame(mesh)
     subs, sk = decompose(part, s.limit_deg, s.step)
+    if len(subs) > MAX_SUBPARTS:
+        raise PlanningError(f"the part splits into {len(subs)} subparts (limit {MAX_SUBPARTS}): too many to order and "
+                            "check; is the model one solid? (touching bodies, a non-manifold edge or thin slivers "
+                            "split it apart)")
     bad = check_support_free(subs, s.limit_deg)
     if bad:
         raise PlanningError("the part cannot be made support-free with the allowed directions: " + "; ".join(bad))

@@ -242,7 +242,18 @@ def _cap_height(tt: TTFont, glyphset, cmap) -> float:
     return 0.73 * tt["head"].unitsPerEm
 
 
+#: Text limits: cap height (mm) and characters; beyond them no cell can work the result.
+MAX_TEXT_HEIGHT_MM = 10_000.0
+MAX_TEXT_CHARS = 10_000
+
+
 def _cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm) -> m3.CrossSection:
+    for name, v, lo, hi in (("height_mm", height_mm, 0.0, MAX_TEXT_HEIGHT_MM), ("line_gap", line_gap, 0.0, 100.0),
+                            ("tolerance_mm", tolerance_mm, 1e-4, 10.0), ("spacing", spacing, -1000.0, 1000.0)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi and (v > 0 or name == "spacing")):
+            raise InputError(f"text: {name} = {v!r}: expected a number in {lo:g}..{hi:g}")
+    if len(text) > MAX_TEXT_CHARS:
+        raise InputError(f"text: {len(text):,} characters (limit {MAX_TEXT_CHARS:,})")
     contours = _layout(text, font, height_mm, spacing, line_gap, tolerance_mm)
     # TrueType and CFF outlines both fill by the nonzero winding rule
     cs = m3.CrossSection(contours, m3.FillRule.NonZero)

@@ -12,6 +12,8 @@ import numpy as np
 import open3d as o3d
 
 from robot.exceptions import InputError
+from vision.cloud_files import check_pcd, check_ply
+from vision.surface import read_points
 
 MAX_CLOUD_BYTES = 1024 * 1024 * 1024
 
@@ -35,14 +37,18 @@ def read_cloud(path: str | Path) -> np.ndarray:
         raise InputError(f"{path}: larger than {MAX_CLOUD_BYTES // 2**20} MB")
     ext = path.suffix.lower()
     if ext in (".ply", ".pcd"):
+        # the file must hold every point its header declares: a cut-off copy is refused, not padded
+        declared = (check_ply if ext == ".ply" else check_pcd)(path, path.read_bytes())
         pc = o3d.io.read_point_cloud(str(path))
         pts = np.asarray(pc.points)
-        if len(pts) == 0:
-            raise InputError(f"{path}: no points (or not a {ext[1:].upper()} point cloud)")
+        if len(pts) != declared:
+            raise InputError(f"{path}: Open3D read {len(pts):,} points where the header declares {declared:,}")
+        bad = ~np.isfinite(pts).all(axis=1)
+        if bad.any():
+            raise InputError(f"{path}: point {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf), "
+                             f"{int(bad.sum())} such points")
         return pts.copy()
     if ext in (".xyz", ".csv", ".txt"):
-        from vision.surface import read_points
-
         return read_points(path)
     raise InputError(f"{path}: unsupported point-cloud format '{path.suffix}' (expected .xyz, .csv, .txt, .ply, .pcd)")
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from robot.exceptions import InputError
+from robot.exceptions import InputError, LocationError
 from vision.frames import fit_rigid
 
 DICTIONARIES = {name: getattr(cv2.aruco, name) for name in dir(cv2.aruco) if name.startswith("DICT_")}
@@ -53,11 +53,19 @@ class StereoCalibration:
             shapes = {"K1": (3, 3), "d1": (-1,), "K2": (3, 3), "d2": (-1,), "R": (3, 3), "t": (3,), "T_base_cam1": (4, 4)}
             vals = {k: np.asarray(doc[k], dtype=float).reshape(s) for k, s in shapes.items()}
             size = tuple(int(v) for v in doc["image_size"])
+            rms = doc.get("rms")
+            rms = float("nan") if rms is None else float(rms)
+            if not all(np.all(np.isfinite(v)) for v in vals.values()) or len(size) != 2 or min(size) <= 0:
+                raise ValueError("non-finite values or a bad image_size")
         except FileNotFoundError:
             raise InputError(f"{path}: no such file") from None
-        except (KeyError, ValueError, TypeError) as exc:
+        except (KeyError, ValueError, TypeError, AttributeError) as exc:
             raise InputError(f"{path}: not a stereo calibration ({type(exc).__name__}: {exc})") from None
-        return StereoCalibration(**vals, image_size=size, rms=float(doc.get("rms", float("nan"))))
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"{path}: cannot read a stereo calibration ({exc})") from None
+        except RecursionError:
+            raise InputError(f"{path}: nested too deeply to be a stereo calibration") from None
+        return StereoCalibration(**vals, image_size=size, rms=rms)
 
 
 def _gray(image) -> np.ndarray:
@@ -161,29 +169,121 @@ def triangulate(calib: StereoCalibration, left_px: np.ndarray, right_px: np.ndar
 
 def locate_markers(left, right, calib: StereoCalibration, dictionary: str = "DICT_4X4_50") -> dict[int, np.ndarray]:
     """Marker centres in the robot base frame: id -> (3,) mm, for markers seen in both images."""
+    return _located(_gray(left), _gray(right), calib, dictionary)[0]
+
+
+def _located(left: np.ndarray, right: np.ndarray, calib: StereoCalibration, dictionary: str):
+    """(id -> base-frame centre (3,) mm, id -> triangulation quality) for markers seen in both images.
+
+    Quality per marker: the smaller depth in front of the two cameras (mm), the angle between the
+    two viewing rays (deg; near 0 when the pair has no usable disparity) and the worst reprojection
+    error of its corners (px; large when the images do not belong together).
+    """
     a, b = detect_markers(left, dictionary), detect_markers(right, dictionary)
     common = sorted(set(a) & set(b))
     if not common:
-        return {}
-    corners = triangulate(calib, np.concatenate([a[i] for i in common]), np.concatenate([b[i] for i in common]))
+        return {}, {}
+    lp = np.concatenate([a[i] for i in common])
+    rp = np.concatenate([b[i] for i in common])
+    corners = triangulate(calib, lp, rp)
+    # depth in front of each camera, ray angle, reprojection (camera 2 at -R^T t in camera 1's frame)
+    cam2 = corners @ calib.R.T + calib.t
+    depth = np.minimum(corners[:, 2], cam2[:, 2])
+    c2 = -calib.R.T @ calib.t
+    u, v = corners, corners - c2
+    cosang = np.einsum("ij,ij->i", u, v) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1), 1e-12)
+    ray_deg = np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0)))
+    rvec1, rvec2 = np.zeros(3), cv2.Rodrigues(np.asarray(calib.R, dtype=float))[0]
+    pl = cv2.projectPoints(corners, rvec1, np.zeros(3), calib.K1, calib.d1)[0].reshape(-1, 2)
+    pr = cv2.projectPoints(corners, rvec2, np.asarray(calib.t, dtype=float), calib.K2, calib.d2)[0].reshape(-1, 2)
+    reproj = np.maximum(np.linalg.norm(pl - lp, axis=1), np.linalg.norm(pr - rp, axis=1))
     centres = corners.reshape(len(common), 4, 3).mean(axis=1)
     world = centres @ calib.T_base_cam1[:3, :3].T + calib.T_base_cam1[:3, 3]
-    return {i: world[k] for k, i in enumerate(common)}
+    quality = {i: {"depth_mm": float(depth[4 * k:4 * k + 4].min()), "ray_angle_deg": float(ray_deg[4 * k:4 * k + 4].min()),
+                   "reprojection_px": float(reproj[4 * k:4 * k + 4].max())} for k, i in enumerate(common)}
+    return {i: world[k] for k, i in enumerate(common)}, quality
+
+
+#: Stereo geometry below these is degenerate: baseline (mm), angle between the viewing rays (deg);
+#: corners that reproject further than this (px) do not belong to one 3D point.
+MIN_BASELINE_MM = 1.0
+MIN_RAY_ANGLE_DEG = 0.5
+MAX_REPROJECTION_PX = 3.0
 
 
 def locate_part(images, calibration: StereoCalibration, marker_layout: dict[int, np.ndarray],
-                dictionary: str = "DICT_4X4_50") -> tuple[np.ndarray, np.ndarray]:
+                dictionary: str = "DICT_4X4_50", max_residual_mm: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """T_base_part (4x4) and per-marker residuals (mm) from a stereo pair and the markers'
-    part-frame positions (id -> (3,) mm)."""
-    left, right = images
-    seen = locate_markers(left, right, calibration, dictionary)
+    part-frame positions (id -> (3,) mm).
+
+    Fails (LocationError, exit 3) rather than guess: images of another size than the
+    calibration's, a degenerate pair (baseline, ray angle, a marker behind a camera, corners that
+    do not reproject), or any marker further than max_residual_mm from the fitted frame.
+    """
+    left, right = (_gray(im) for im in images)
+    want = tuple(int(v) for v in calibration.image_size)
+    for side, img in (("left", left), ("right", right)):
+        if (img.shape[1], img.shape[0]) != want:
+            raise LocationError(f"locate: the {side} image is {img.shape[1]} x {img.shape[0]} px but the calibration is "
+                                f"for {want[0]} x {want[1]} px: use the images the calibration was made for")
+    baseline = float(np.linalg.norm(calibration.t))
+    if not baseline >= MIN_BASELINE_MM:
+        raise LocationError(f"locate: the calibration's baseline is {baseline:.3g} mm; two cameras at one place "
+                            "cannot triangulate (recalibrate the pair)")
+    seen, quality = _located(left, right, calibration, dictionary)
     ids = [i for i in sorted(marker_layout) if i in seen]
     if len(ids) < 3:
         raise InputError(f"locate: markers {sorted(seen)} seen in both images, layout has {sorted(marker_layout)}; "
                          "need at least 3 of the layout's markers in both images")
+    for i in ids:
+        q = quality[i]
+        if not q["depth_mm"] > 0:
+            raise LocationError(f"locate: marker {i} triangulates behind a camera (depth {q['depth_mm']:.1f} mm): are "
+                                "the left and right images swapped?")
+        if not q["ray_angle_deg"] >= MIN_RAY_ANGLE_DEG:
+            raise LocationError(f"locate: marker {i} is seen along nearly parallel rays ({q['ray_angle_deg']:.3f} deg): "
+                                "the pair has no usable disparity (the same image twice?)")
+        if not q["reprojection_px"] <= MAX_REPROJECTION_PX:
+            raise LocationError(f"locate: marker {i}'s corners reproject {q['reprojection_px']:.1f} px from where they were "
+                                f"seen (limit {MAX_REPROJECTION_PX:g} px): the images do not match the calibration "
+                                "(swapped, resized or from another rig?)")
     src = np.array([marker_layout[i] for i in ids], dtype=float)
     dst = np.array([seen[i] for i in ids])
-    return fit_rigid(src, dst)
+    T, res = fit_rigid(src, dst)
+    worst = int(np.argmax(res))
+    if not res[worst] <= max_residual_mm:
+        raise LocationError(f"locate: marker {ids[worst]} is {res[worst]:.2f} mm from where the fitted part frame puts it "
+                            f"(limit {max_residual_mm:g} mm; residuals {', '.join(f'{r:.2f}' for r in res)} mm): the layout "
+                            "does not match the markers (mirrored, moved, or a wrong id?)")
+    return T, res
+
+
+def read_marker_layout(path) -> dict[int, np.ndarray]:
+    """Marker id -> part-frame position (3,) mm, from CSV rows "id, x, y, z" (a header line allowed)."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
+    layout: dict[int, np.ndarray] = {}
+    for no, line in enumerate(text.splitlines(), start=1):
+        parts = [p.strip() for p in line.replace(";", ",").split(",") if p.strip()]
+        if not parts or parts[0].startswith("#"):
+            continue
+        try:
+            mid, xyz = int(parts[0]), [float(v) for v in parts[1:]]
+        except ValueError:
+            if no == 1:
+                continue
+            raise InputError(f"{path}, line {no}: expected 'id, x, y, z', got {line[:80]!r}") from None
+        if len(xyz) != 3 or mid in layout or not np.all(np.isfinite(xyz)):
+            raise InputError(f"{path}, line {no}: expected 'id, x, y, z' (finite mm) with a new id, got {line[:80]!r}")
+        layout[mid] = np.asarray(xyz)
+    if len(layout) < 3:
+        raise InputError(f"{path}: {len(layout)} markers; locating the part needs at least 3")
+    return layout
 
 
 def hand_eye(R_gripper2base, t_gripper2base, R_target2cam, t_target2cam) -> np.ndarray:

@@ -4,7 +4,9 @@ GraphSurface is z(x, y): the exact bicubic interpolant of a probe grid (it passe
 probe point) or a least-squares smoothing spline of scattered scan points. ParametricSurface
 is p(u, v) = (x, y, z)(u, v) through a grid of 3D points (Paper III eqs 1-6); its height at
 (x0, y0) is found by Newton-Raphson on (u, v) (eq 7). Both refuse to extrapolate: points
-outside the measured domain (plus an allowed margin) raise OutsideSurfaceError. mm throughout.
+outside the measured domain (GraphSurface: plus an allowed margin; ParametricSurface: outside
+[0, 1]^2) raise OutsideSurfaceError. Measured points are checked before use: a probe point far
+from its neighbours' surface, or a scan with many points off its fit, is an error. mm throughout.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import LSQBivariateSpline, RectBivariateSpline
+from scipy.spatial import cKDTree
 
 from robot.exceptions import InputError
 
@@ -93,13 +96,56 @@ def read_points(path: str | Path) -> np.ndarray:
     return np.asarray(rows)
 
 
-def fit_probe_surface(points: np.ndarray) -> GraphSurface:
+class ProbeOutlierError(InputError):
+    """A probe point lies far from the surface its neighbours describe (a mistyped or cut value)."""
+
+
+def probe_deviations(points: np.ndarray, neighbours: int = 8) -> np.ndarray:
+    """|z - z_fit| (N,) mm of each point against the quadratic z(x, y) that its `neighbours`
+    nearest neighbours in (x, y) give, the point itself left out (a leave-one-out check)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    k = min(neighbours, len(p) - 1)
+    _, idx = cKDTree(p[:, :2]).query(p[:, :2], k=k + 1)
+    nb = idx[:, 1:]
+    d = p[nb, :2] - p[:, None, :2]  # neighbours relative to the point, scaled for conditioning
+    d = d / np.maximum(np.abs(d).max(axis=(1, 2), keepdims=True), 1e-12)
+    x, y = d[..., 0], d[..., 1]
+    A = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
+    coef = np.linalg.pinv(A) @ p[nb, 2][..., None]
+    return np.abs(p[:, 2] - coef[:, 0, 0])
+
+
+def check_probe_points(points: np.ndarray, max_deviation_mm: float, source: str = "probe grid",
+                       warn_only: bool = False) -> np.ndarray:
+    """Each probe point against its neighbours (probe_deviations): ProbeOutlierError (or a
+    SurfaceWarning with warn_only) naming the worst point beyond max_deviation_mm; the deviations."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(p) < 9:
+        return np.zeros(len(p))
+    dev = probe_deviations(p)
+    bad = np.flatnonzero(dev > max_deviation_mm)
+    if bad.size:
+        i = int(bad[np.argmax(dev[bad])])
+        msg = (f"{source}: point {i + 1} at (x {p[i, 0]:g}, y {p[i, 1]:g}) has z = {p[i, 2]:g} mm, {dev[i]:.1f} mm from "
+               f"the surface its neighbours give (limit {max_deviation_mm:g} mm; {bad.size} point"
+               f"{'s' * (bad.size != 1)} beyond it): a mistyped or cut-off value?")
+        if not warn_only:
+            raise ProbeOutlierError(msg + " Fix the value, or raise [measurement] max_probe_deviation_mm")
+        warnings.warn(msg, SurfaceWarning, stacklevel=2)
+    return dev
+
+
+def fit_probe_surface(points: np.ndarray, max_deviation_mm: float | None = 5.0, source: str = "probe grid",
+                      warn_only: bool = False) -> GraphSurface:
     """The exact bicubic interpolant z(x, y) of a complete probe grid (Paper III Table 3.1 style).
 
     Every (x, y) of the grid must be probed once; a missing or repeated point is an error
-    naming it. Fewer than 4 distinct x or y values cannot carry a bicubic surface.
+    naming it. Fewer than 4 distinct x or y values cannot carry a bicubic surface. Each point is
+    first checked against its neighbours (check_probe_points; max_deviation_mm None skips it).
     """
     p = np.asarray(points, dtype=float).reshape(-1, 3)
+    if max_deviation_mm is not None:
+        check_probe_points(p, max_deviation_mm, source, warn_only)
     xs, ys = np.unique(np.round(p[:, 0], 6)), np.unique(np.round(p[:, 1], 6))
     if len(xs) < 4 or len(ys) < 4:
         raise InputError(f"probe grid: {len(xs)} x {len(ys)} distinct positions; a bicubic surface needs at least 4 x 4")
@@ -123,7 +169,7 @@ def fit_probe_surface(points: np.ndarray) -> GraphSurface:
 
 
 def fit_scan_surface(points: np.ndarray, knot_spacing: float | None = None, reject_sigma: float = 4.0,
-                     iterations: int = 3) -> GraphSurface:
+                     iterations: int = 3, max_outlier_fraction: float = 0.05) -> GraphSurface:
     """Least-squares smoothing bicubic spline z(x, y) of scattered scan points, with outlier rejection.
 
     Interior knots are spaced `knot_spacing` mm (default: about 6 points per knot cell from the
@@ -158,6 +204,10 @@ def fit_scan_surface(points: np.ndarray, knot_spacing: float | None = None, reje
             break
         keep = new
     outliers = int((~keep).sum())
+    if outliers > max_outlier_fraction * len(p):
+        raise InputError(f"scan surface: {outliers} of {len(p)} points ({100 * outliers / len(p):.1f} %) lie off the "
+                         f"fitted surface (limit {100 * max_outlier_fraction:g} %): the scan is not one smooth surface "
+                         "(crop it to the work area, or check the file)")
     if outliers:
         warnings.warn(f"scan surface: {outliers} of {len(p)} points rejected as outliers", SurfaceWarning, stacklevel=2)
     return GraphSurface(spline, (x0, x1, y0, y1), res[keep], outliers, "scan")
@@ -232,7 +282,9 @@ def load_surface(path: str | Path) -> GraphSurface:
     """A surface from a probe-grid file (a complete grid) or, failing that, a scan fit of its points."""
     pts = read_points(path)
     try:
-        return fit_probe_surface(pts)
+        return fit_probe_surface(pts, source=str(path))
+    except ProbeOutlierError:
+        raise
     except InputError as exc:
         if "grid" not in str(exc):
             raise
