@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
+from pathlib import Path
 
 from rich.console import Console
 
@@ -57,8 +58,10 @@ def _quiet_run(folder: str, use_cache: bool) -> RunResult:
 def run_jobs(folders: list[str], workers: int = 1, executor: str = "local", scheduler: str | None = None,
              use_cache: bool = True, console: Console | None = None) -> list[RunResult]:
     """Run job folders; results in the order given. Duplicate folders are an error."""
-    if len(set(folders)) != len(folders):
-        raise InputError("the same job folder is given twice")
+    resolved = [Path(f).resolve() for f in folders]
+    if len(set(resolved)) != len(resolved):
+        twice = next(f for f, r in zip(folders, resolved) if resolved.count(r) > 1)
+        raise InputError(f"{twice}: the same job folder is given twice")
     if workers < 1:
         raise InputError(f"--jobs must be at least 1, got {workers}")
     if executor == "dask":

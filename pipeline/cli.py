@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 from typing import Callable, Sequence
 
 import numpy as np
@@ -389,8 +390,11 @@ def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
 
 @command("plan")
 def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
+    from pipeline.job import SCHEMA, check_number
     from pipeline.planjob import plan_outputs
 
+    for flag, key in (("--layer", "layer_height_mm"), ("--track", "track_width_mm"), ("--overlap", "overlap")):
+        check_number(flag, SCHEMA["process"][key], getattr(args, flag[2:]))
     plan, files = plan_outputs(args.model, args.output, args.layer, args.track, args.overlap, args.units)
     console.print(f"{len(plan.subparts)} subparts, {plan.switches} deposit/machine switches, order: "
                   + " ".join(f"{op[0].upper()}{i}" for op, i in plan.order))
@@ -449,7 +453,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def guarded(command: str, work: Callable[[], int]) -> int:
     """Run a command: every failure becomes one line on stderr and its exit code (see
-    robot.exceptions); an unexpected exception is reported as an internal error (exit 1)."""
+    robot.exceptions); an unexpected exception is reported as an internal error (exit 1).
+    Python warnings become "warning:" lines on stderr."""
+    warnings.showwarning = lambda message, category, *rest, **kw: sys.stderr.write(
+        f"robohm {command}: warning: {message}\n")
     try:
         return work()
     except RobohmError as exc:

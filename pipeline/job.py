@@ -180,7 +180,8 @@ class Job:
         return self["job"]["name"] or self.folder.resolve().name
 
 
-def _check_number(where: str, key: Key, v: Any) -> float:
+def check_number(where: str, key: Key, v: Any) -> float:
+    """v as the key's number (int or float), or InputError naming `where`, the value and the range."""
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise InputError(f"{where} = {v!r}: expected a number{f' ({key.unit})' if key.unit else ''}")
     if key.kind == "int" and not float(v).is_integer():
@@ -213,7 +214,7 @@ def resolve_inside(folder: Path, rel: str, where: str) -> Path:
 
 def _value(folder: Path, where: str, key: Key, v: Any) -> Any:
     if key.kind in ("float", "int"):
-        return _check_number(where, key, v)
+        return check_number(where, key, v)
     if key.kind == "bool":
         if not isinstance(v, bool):
             raise InputError(f"{where} = {v!r}: expected true or false")
@@ -231,7 +232,7 @@ def _value(folder: Path, where: str, key: Key, v: Any) -> Any:
             n = f"{key.length} numbers" if key.length else "a non-empty list of numbers"
             raise InputError(f"{where} = {v!r}: expected {n}{f' ({key.unit})' if key.unit else ''}")
         item = Key("float", None, key.unit, "", positive=key.positive, lo=key.lo, hi=key.hi)
-        return [_check_number(f"{where}[{i}]", item, x) for i, x in enumerate(v)]
+        return [check_number(f"{where}[{i}]", item, x) for i, x in enumerate(v)]
     if key.kind == "path":
         if not isinstance(v, str) or not v:
             raise InputError(f"{where} = {v!r}: expected a file name in the job folder")

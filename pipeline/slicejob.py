@@ -9,9 +9,11 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from pipeline.job import SCHEMA, check_number
 from pipeline.outputs import atomic_dir
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
@@ -42,6 +44,24 @@ class SliceSettings:
     height: float = 20.0
     depth: float = 2.0
     preview: str = "none"
+
+    def __post_init__(self) -> None:
+        # the same ranges as the job.toml keys they stand for (one set of bounds)
+        for attr, (section, key) in _RANGES.items():
+            value = getattr(self, attr)
+            for k, v in enumerate(value if isinstance(value, tuple) else (value,)):
+                check_number(f"--{attr.replace('_', '-')}" + (f"[{k}]" if isinstance(value, tuple) else ""),
+                             SCHEMA[section][key], v)
+        d = np.asarray(self.direction, dtype=float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
+            raise InputError(f"--direction {list(self.direction)}: expected three finite numbers, not all 0")
+
+
+_RANGES = {"layer": ("process", "layer_height_mm"), "track": ("process", "track_width_mm"),
+           "overlap": ("process", "overlap"), "angles": ("process", "angles_deg"),
+           "perimeters": ("process", "perimeters"), "clearance": ("process", "clearance_mm"),
+           "speed": ("process", "speed_mm_s"), "travel_speed": ("process", "travel_speed_mm_s"),
+           "height": ("model", "height_mm"), "depth": ("model", "depth_mm")}
 
 
 @dataclass

@@ -118,10 +118,13 @@ class Report:
             head = f"NOT VERIFIED ({len(self.unverified)} line{'s' * (len(self.unverified) != 1)} not simulated)"
         else:
             head = "PASSED"
-        lines = [f"verification {head}: {self.moves} moves, about {self.duration_s / 60:.1f} min, "
-                 f"smallest joint-limit margin {self.min_margin_deg:.2f} deg, "
-                 f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit"
-                 + (f", TCP within {self.path_error_mm:.4f} mm of the plan" if self.path_error_mm is not None else "")]
+        figures = [f"{self.moves} moves"]
+        if np.isfinite(self.min_margin_deg):
+            figures += [f"about {self.duration_s / 60:.1f} min", f"smallest joint-limit margin {self.min_margin_deg:.2f} deg",
+                        f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit"]
+        if self.path_error_mm is not None:
+            figures.append(f"TCP within {self.path_error_mm:.4f} mm of the plan")
+        lines = [f"verification {head}: " + ", ".join(figures)]
         lines += [f"  problem: {p}" for p in self.problems[:20]]
         if len(self.problems) > 20:
             lines.append(f"  ... and {len(self.problems) - 20} more")

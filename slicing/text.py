@@ -22,7 +22,7 @@ from fontTools.pens.boundsPen import BoundsPen
 from fontTools.ttLib import TTFont, TTLibError
 from shapely.geometry import MultiPolygon
 
-from robot.exceptions import InputError
+from robot.exceptions import InputError, RobohmError
 from slicing.crosssection import from_manifold, to_shapely
 
 #: Short names for fonts robohm can find by itself; anything else is a font file path,
@@ -254,7 +254,12 @@ def _cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm) -> m3
             raise InputError(f"text: {name} = {v!r}: expected a number in {lo:g}..{hi:g}")
     if len(text) > MAX_TEXT_CHARS:
         raise InputError(f"text: {len(text):,} characters (limit {MAX_TEXT_CHARS:,})")
-    contours = _layout(text, font, height_mm, spacing, line_gap, tolerance_mm)
+    try:
+        contours = _layout(text, font, height_mm, spacing, line_gap, tolerance_mm)
+    except RobohmError:
+        raise
+    except Exception as exc:  # fontTools reads tables lazily: a damaged font fails here, in many ways
+        raise InputError(f"font {font or DEFAULT_FONT}: cannot read the font ({type(exc).__name__}: {exc})") from None
     # TrueType and CFF outlines both fill by the nonzero winding rule
     cs = m3.CrossSection(contours, m3.FillRule.NonZero)
     lo, hi = np.asarray(cs.bounds()).reshape(2, 2)

@@ -46,6 +46,15 @@ class Toolpath:
                 raise InputError(f"toolpath {name}: expected shape {shape}, got {np.shape(getattr(self, name))}")
         if self.frame not in ("part", "base"):
             raise InputError(f"toolpath frame: expected 'part' or 'base', got {self.frame!r}")
+        for name in ("points", "axis", "speed"):
+            bad = ~np.isfinite(np.asarray(getattr(self, name), dtype=float).reshape(n, -1)).all(axis=1)
+            if bad.any():
+                raise InputError(f"toolpath {name}: point {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf)")
+        if np.any(np.asarray(self.speed, dtype=float) < 0):
+            raise InputError(f"toolpath speed: point {int(np.flatnonzero(np.asarray(self.speed) < 0)[0])} has a "
+                             "negative speed")
+        if n and not np.isin(np.asarray(self.kind), list(range(len(KIND_NAMES)))).all():
+            raise InputError(f"toolpath kind: codes must be 0..{len(KIND_NAMES) - 1} ({', '.join(KIND_NAMES)})")
         object.__setattr__(self, "points", p)
         object.__setattr__(self, "axis", np.asarray(self.axis, dtype=float))
         object.__setattr__(self, "kind", np.asarray(self.kind, dtype=np.int8))
@@ -185,6 +194,8 @@ class Toolpath:
             doc = json.loads(_read_text(path))
         except json.JSONDecodeError as exc:
             raise InputError(f"{path}, line {exc.lineno}: invalid JSON ({exc.msg})") from None
+        except RecursionError:
+            raise InputError(f"{path}: nested too deeply to be a toolpath") from None
         if not isinstance(doc, dict) or doc.get("format") != "robohm-toolpath/1":
             raise InputError(f"{path}: not a robohm toolpath (expected \"format\": \"robohm-toolpath/1\")")
         try:

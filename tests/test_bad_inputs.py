@@ -1,0 +1,394 @@
+"""Issue 13's case classes, each with its own small input under tests/data/bad/: a clear one-line
+refusal with the right exit code, no traceback, no false PASS, no file lost or written outside."""
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from pipeline.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+BAD = ROOT / "tests" / "data" / "bad"
+SAMPLES = ROOT / "samples"
+
+TINY = """[job]
+name = "tiny"
+[model]
+block_mm = [10, 10, 1]
+[process]
+layer_height_mm = 0.5
+track_width_mm = 2.0
+tool = "laser"
+[placement]
+transform = [0, -1600, 1000, 0, 0, 0]
+"""
+
+
+def cli(capsys, *args) -> tuple[int, str, str]:
+    """Run robohm in-process: (exit code, stdout, stderr)."""
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def refused(capsys, code: int, text: str, *args) -> str:
+    """Assert one clear line on stderr (warnings aside) with `text`, exit `code`, no internal error; returns stderr."""
+    got, _, err = cli(capsys, *args)
+    assert got == code, err
+    assert text.lower() in err.lower(), err
+    lines = [ln for ln in err.strip().splitlines() if ": warning: " not in ln]
+    assert len(lines) == 1 and "internal error" not in err and "Traceback" not in err
+    return err
+
+
+def tiny_job(tmp_path: Path, extra: str = "", name: str = "tiny") -> Path:
+    job = tmp_path / name
+    job.mkdir()
+    (job / "job.toml").write_text(TINY + extra, encoding="utf-8")
+    return job
+
+
+def snapshot(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+# ---- the verifier fails closed ------------------------------------------------------------------
+
+PROGRAMS = {
+    "ok": (0, "PASSED"),
+    "lowercase-movex": (4, "upper case"),
+    "five-values": (4, "has 5 values"),
+    "work-frame": (5, "work frame"),
+    "cr-only": (4, "bare CR"),
+    "empty": (4, "no END"),
+    "garbage": (4, "not a NACHI instruction"),
+    "end-only": (5, "no motion"),
+    "speed-zero": (4, "S=0 must be above 0"),
+    "speed-negative": (4, "S=-10.0 must be above 0"),
+    "accuracy-9": (4, "A=9 outside 1..8"),
+    "tool-9999": (4, "H=9999 is not a tool of the cell"),
+    "unknown-instruction": (4, "'SPLASH O11' is not a NACHI instruction"),
+    "flow-control": (5, "not simulated"),
+    "missing-end": (4, "no END"),
+    "self-callp": (4, "no main program reaches"),
+    "nan": (4, "plain decimal numbers"),
+    "inf": (4, "plain decimal numbers"),
+    "huge-exponent": (4, "plain decimal numbers"),
+    "truncated-line": (4, "not a MOVEX of the form"),
+    "output-99999": (4, "O99999 outside"),
+    "delay-1e12": (4, "DELAY 1e12"),
+    "unreachable": (4, "out of reach"),
+    "missing-chunk": (4, "calls program 2, which was not given"),
+    "wrist-singular": (4, "wrist singularity"),
+    "shoulder-singular": (4, "shoulder singularity"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(PROGRAMS))
+def test_verify_fails_closed(case, capsys):
+    code, text = PROGRAMS[case]
+    files = sorted((BAD / "programs" / case).iterdir())
+    got, out, err = cli(capsys, "verify", *files)
+    assert got == code, out + err
+    assert text in out, out
+    assert "Traceback" not in err and "internal error" not in err
+    if code:
+        assert "PASSED" not in out
+
+
+def test_singularities_can_be_allowed_as_warnings(capsys):
+    files = sorted((BAD / "programs" / "wrist-singular").iterdir())
+    got, out, _ = cli(capsys, "verify", "--allow-singularities", *files)
+    assert got == 0 and "wrist singularity" in out and "warning" in out
+
+
+def test_verify_through_the_installed_entry_point_exit_codes():
+    run = lambda case: subprocess.run([sys.executable, "-m", "pipeline.entry", "verify",
+                                       *sorted((BAD / "programs" / case).iterdir())], capture_output=True, text=True)
+    assert [run(c).returncode for c in ("ok", "nan", "work-frame")] == [0, 4, 5]
+
+
+# ---- measured inputs are checked before use -----------------------------------------------------
+
+@pytest.mark.parametrize("name, text", [
+    ("scan-truncated.ply", "truncated"),
+    ("scan-truncated.pcd", "truncated"),
+    ("probe-last-value-cut.csv", "from the surface its neighbours give"),
+    ("probe-short-row.csv", "expected three"),
+])
+def test_measurement_files_refused(name, text, capsys, tmp_path):
+    refused(capsys, 2, text, "surface", BAD / name, "-o", tmp_path / "s")
+    assert not (tmp_path / "s").exists()
+
+
+def test_probe_cut_in_a_job_is_refused_and_leaves_out_alone(capsys, tmp_path):
+    job = tmp_path / "boeing-board"
+    shutil.copytree(SAMPLES / "boeing-board", job, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
+    shutil.copy(BAD / "probe-last-value-cut.csv", job / "probe.csv")
+    err = refused(capsys, 2, "point 36", "run", job)
+    assert "mistyped or cut" in err and not (job / "out").exists()
+
+
+def test_scan_truncated_in_a_job_is_refused(capsys, tmp_path):
+    job = tiny_job(tmp_path, '[measurement]\nscan = "scan.ply"\n')
+    shutil.copy(BAD / "scan-truncated.ply", job / "scan.ply")
+    refused(capsys, 2, "truncated", "run", job)
+
+
+@pytest.fixture(scope="module")
+def stereo_pair():
+    seat = SAMPLES / "bearing-seat"
+    return (cv2.imread(str(seat / "left.png"), cv2.IMREAD_GRAYSCALE), cv2.imread(str(seat / "right.png"), cv2.IMREAD_GRAYSCALE),
+            seat / "stereo.json", seat / "markers.csv")
+
+
+def test_stereo_location_accepts_the_sample(stereo_pair, capsys):
+    left, right, calib, layout = stereo_pair
+    code, out, err = cli(capsys, "locate", SAMPLES / "bearing-seat" / "left.png", SAMPLES / "bearing-seat" / "right.png",
+                         calib, layout)
+    assert code == 0, err
+
+
+@pytest.mark.parametrize("fault, text", [
+    ("half-size right", "the calibration is for"),
+    ("same image twice", "locate"),
+    ("swapped", "locate"),
+    ("zero baseline", "baseline"),
+    ("mirrored layout", "from where the fitted part frame puts it"),
+])
+def test_stereo_location_fails_closed(fault, text, stereo_pair, capsys, tmp_path):
+    left, right, calib, layout = stereo_pair
+    lf, rf = tmp_path / "l.png", tmp_path / "r.png"
+    if fault == "half-size right":
+        right = cv2.resize(right, (right.shape[1] // 2, right.shape[0] // 2))
+    elif fault == "same image twice":
+        right = left
+    elif fault == "swapped":
+        left, right = right, left
+    elif fault == "zero baseline":
+        calib = BAD / "stereo-zero-baseline.json"
+    elif fault == "mirrored layout":
+        layout = BAD / "markers-mirrored.csv"
+    cv2.imwrite(str(lf), left)
+    cv2.imwrite(str(rf), right)
+    err = refused(capsys, 3, text, "locate", lf, rf, calib, layout)
+    assert "T_base_part" not in err
+
+
+def test_stereo_files_that_used_to_crash(stereo_pair, capsys):
+    _, _, calib, layout = stereo_pair
+    seat = SAMPLES / "bearing-seat"
+    refused(capsys, 2, "not a text file", "locate", seat / "left.png", seat / "right.png", calib, BAD / "markers-binary.csv")
+    code, _, err = cli(capsys, "locate", seat / "left.png", seat / "right.png", BAD / "stereo-null-rms.json", layout)
+    assert code == 0, err
+
+
+# ---- models, fonts, tomls and toolpaths ---------------------------------------------------------
+
+@pytest.mark.parametrize("name, text", [
+    ("nan-vertex.stl", "not finite"),
+    ("face-index-zero.obj", "face index 0"),
+    ("huge-1e9mm.stl", "larger than any cell"),
+])
+def test_damaged_models_refused(name, text, capsys, tmp_path):
+    refused(capsys, 2, text, "slice", BAD / name, "-o", tmp_path / "s")
+    refused(capsys, 2, text, "plan", BAD / name, "-o", tmp_path / "p")
+
+
+def test_plan_of_touching_boxes_ends_in_bounded_time(capsys, tmp_path):
+    refused(capsys, 3, "subparts", "plan", BAD / "two-boxes-sharing-an-edge.stl", "-o", tmp_path / "p")
+
+
+@pytest.mark.parametrize("extra, text", [
+    ('[post]\nchunk_steps = 5\n', "chunk_steps = 5: expected a value in 10..100000"),
+    ('[post]\nprime_s = 1e12\n', "prime_s"),
+    ('[post]\nextruder_output = 99999\n', "extruder_output"),
+    ('[post]\ntool_number = -1\n', "tool_number"),
+    ('[process2]\n', "unknown section"),
+    ('[limits]\nmax_layers = 1\n', "limit 1"),
+    ('[robot]\nmodel = "../../etc/passwd"\n', "leaves the job folder"),
+    ('[robot]\nmodel = "nachi"\n', "no such file"),
+])
+def test_job_values_refused(extra, text, capsys, tmp_path):
+    job = tiny_job(tmp_path, extra)
+    refused(capsys, 2, text, "run", job)
+    assert not (job / "out").exists() and not [p for p in job.iterdir() if "robohm-tmp" in p.name]
+
+
+@pytest.mark.parametrize("edit, text", [
+    (("layer_height_mm = 0.5", "layer_height_mm = 1e-6"), "layer_height_mm"),
+    (("[placement]\ntransform = [0, -1600, 1000, 0, 0, 0]", "[placement]\nstep_mm = 0.01"), "step_mm"),
+    (("layer_height_mm = 0.5", "layer_height_mm = 0.5\nclearance_mm = 1e9"), "clearance_mm"),
+    (('name = "tiny"', 'name = "a\\nM104 S999 T0"'), "no newline or control character"),
+    (("[model]\nblock_mm = [10, 10, 1]", '[model]\ntext = "Hi"\nfont = "../font.ttf"'), "leaves the job folder"),
+    (("[model]\nblock_mm = [10, 10, 1]", '[model]\ntext = "Hi"\nheight_mm = 1e6'), "height_mm"),
+])
+def test_job_edits_refused(edit, text, capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace(*edit))
+    assert edit[1] in toml.read_text()
+    refused(capsys, 2, text, "run", job)
+
+
+def test_files_refused_in_a_job(capsys, tmp_path):
+    job = tiny_job(tmp_path, '[robot]\nmodel = "robot.toml"\n')
+    for name, text in (("robot-prefix-traversal.toml", "program_prefix"), ("robot-prefix-long.toml", "program_prefix"),
+                       ("deep.toml", "nested too deeply")):
+        shutil.copy(BAD / name, job / "robot.toml")
+        refused(capsys, 2, text, "run", job)
+    shutil.copy(BAD / "deep.toml", job / "job.toml")
+    refused(capsys, 2, "nested too deeply", "run", job)
+    assert not (tmp_path / "x").exists() and not (job / "out").exists()
+
+
+def test_truncated_font_and_nan_toolpath(capsys, tmp_path):
+    refused(capsys, 2, "cannot read the font", "slice", "Hi", "--font", BAD / "truncated.ttf", "-o", tmp_path / "s")
+    job = tiny_job(tmp_path)
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("block_mm = [10, 10, 1]", 'text = "Hi"\nfont = "truncated.ttf"'))
+    shutil.copy(BAD / "truncated.ttf", job)
+    refused(capsys, 2, "cannot read the font", "run", job)
+    refused(capsys, 2, "not finite", "post", BAD / "toolpath-nan.json", "-o", tmp_path / "p")
+
+
+@pytest.mark.parametrize("args, text", [
+    (["slice", "Hi", "--layer", "1e-5"], "--layer = 1e-05: expected a value in 0.01..100 mm"),
+    (["slice", "Hi", "--track", "1e-9"], "track"),
+    (["slice", "Hi", "--clearance", "1e9"], "clearance"),
+    (["slice", "Hi", "--perimeters", "100000"], "perimeters"),
+    (["screw", "--diameter", "1e9"], "diameter"),
+    (["post", BAD / "toolpath-nan.json", "--chunk-steps", "5"], "not finite"),
+])
+def test_cli_values_refused(args, text, capsys, tmp_path):
+    flag = "--gcode" if args[0] == "screw" else "-o"
+    refused(capsys, 2, text, *args, flag, tmp_path / "o")
+    assert not (tmp_path / "o").exists()
+
+
+def test_place_step_zero(capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    refused(capsys, 2, "grid step", "place", job, "--step", "0", "-o", tmp_path / "o")
+
+
+# ---- never lose a file, never write outside ------------------------------------------------------
+
+def test_output_folder_holding_foreign_files_is_refused(capsys, tmp_path):
+    out = tmp_path / "probe"
+    out.mkdir()
+    shutil.copy(SAMPLES / "boeing-board" / "probe.csv", out / "probe.csv")
+    refused(capsys, 2, "not written by robohm", "surface", out / "probe.csv", "-o", out)
+    assert (out / "probe.csv").is_file()
+    # a folder robohm wrote is replaced; a file added to it since is never deleted
+    assert cli(capsys, "surface", out / "probe.csv", "-o", tmp_path / "s")[0] == 0
+    (tmp_path / "s" / "notes.txt").write_text("mine")
+    refused(capsys, 2, "notes.txt", "surface", out / "probe.csv", "-o", tmp_path / "s")
+    assert (tmp_path / "s" / "notes.txt").read_text() == "mine"
+
+
+def test_symlinked_cache_and_out_are_refused(capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / "model-keep.npz").write_text("not robohm's")
+    (job / ".robohm-cache").symlink_to(other)
+    refused(capsys, 2, "symbolic link", "run", job)
+    assert snapshot(other) == {"model-keep.npz": b"not robohm's"}
+    (job / ".robohm-cache").unlink()
+    (job / "out").symlink_to(other)
+    refused(capsys, 2, "symbolic link", "run", job)
+    assert snapshot(other) == {"model-keep.npz": b"not robohm's"}
+
+
+def test_same_folder_twice_and_readonly_place(capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    refused(capsys, 2, "given twice", "run", job, f"{job}/")
+    refused(capsys, 2, "/proc", "slice", "Hi", "-o", "/proc/robohm-out")
+
+
+def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    assert cli(capsys, "run", job)[0] == 0
+    out, cache = job / "out", job / ".robohm-cache"
+    # a truncated program in out/: the run is not "up to date", it rewrites out/
+    prog = next((out / "programs").glob("SC300F-01-A.*"))
+    good = prog.read_bytes()
+    prog.write_bytes(good[: len(good) // 2])
+    code, text, _ = cli(capsys, "run", job)
+    assert code == 0 and "up to date" not in text and prog.read_bytes() == good
+    # an edited cache entry (digest no longer matching) is recomputed, not shipped
+    post = next(cache.glob("post-*.json"))
+    doc = json.loads(post.read_text())
+    name = next(n for n in doc["files"] if n.startswith("SC300F"))
+    doc["files"][name] = doc["files"][name].replace("-1600.", "-9600.", 1)
+    post.write_text(json.dumps(doc, sort_keys=True))
+    (out / "report.html").unlink()
+    assert cli(capsys, "run", job)[0] == 0
+    assert prog.read_bytes() == good and "post: computed" in (out / "robohm.log").read_text()
+    # an edit that also forges the digest still never reaches out/: the shipped bytes are verified
+    post = next(cache.glob("post-*.json"))
+    doc = json.loads(post.read_text())
+    doc["files"][name] = doc["files"][name].replace("-1600.", "-9600.", 1)
+    post.write_text(json.dumps(doc, sort_keys=True))
+    from pipeline.cache import file_digest
+
+    Path(str(post) + ".sha256").write_text(file_digest(post) + "\n")
+    (out / "report.html").unlink()
+    before = snapshot(out)
+    refused(capsys, 4, "failed verification", "run", job)
+    assert snapshot(out) == before
+
+
+def test_leftovers_of_killed_runs_are_removed_and_columns_keep_their_order(capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("transform = [0, -1600, 1000, 0, 0, 0]",
+                                             "region = [-100, 100, -1700, -1500, 900, 1100]\nstep_mm = 100\n"
+                                             "angles_deg = [0, 90]"))
+    stale = job / ".out.robohm-tmp-killed"
+    stale.mkdir()
+    (stale / "half.txt").write_text("x")
+    assert cli(capsys, "run", job)[0] == 0
+    assert not stale.exists()
+    header = (job / "out" / "placement_candidates.csv").read_text().splitlines()[0]
+    (job / "out" / "report.html").unlink()
+    assert cli(capsys, "run", job)[0] == 0  # the placement now comes from the cache
+    assert (job / "out" / "placement_candidates.csv").read_text().splitlines()[0] == header
+    assert header.startswith("x,y,z,angle_deg,score")
+
+
+def test_a_second_run_of_one_folder_is_refused_while_the_first_works(tmp_path):
+    job = tiny_job(tmp_path)
+    from pipeline.outputs import folder_lock
+    from pipeline.run import run_job
+
+    with folder_lock(job):
+        r = run_job(job)
+    assert r.code == 2 and "another robohm command" in r.message
+
+
+def test_ctrl_c_mid_run_is_interrupted_exit_130_and_out_unchanged(tmp_path):
+    job = tmp_path / "fpm-large"
+    shutil.copytree(SAMPLES / "fpm-large", job, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("[placement]\n", "[placement]\ntransform = [0, -1600, 1000, 0, 0, 0]\n"))
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline.entry", "run", str(job), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list((job / ".robohm-cache").glob("toolpath-*.npz")):
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not (job / "out").exists()
+    assert not [p for p in job.iterdir() if "robohm-tmp" in p.name]
