@@ -183,7 +183,7 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
                   "margin_deg": report.min_margin_deg, "speed_ratio": report.max_speed_ratio,
                   "path_error_mm": report.path_error_mm, "warnings": report.warnings}
         log += [f"  {line}" for line in posted["report"].splitlines()]
-        names += _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log, plan)
+        names = _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log, plan, names)
         names = sorted(names)
         digests = {n: file_digest(tmp / n) for n in names}
         (tmp / MANIFEST).write_text(json.dumps({"key": keys["outputs"], "files": digests, "robohm": __version__},
@@ -193,13 +193,14 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
 
 
 def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str],
-                   plan=None) -> list[str]:
+                   plan, programs: list[str]) -> list[str]:
+    """Everything of out/ but the programs (already written: their names in `programs`); all names."""
     from pipeline.maps import placement_files
     from pipeline.previews import layer_figure, overview_figure
     from pipeline.report import joints_figure, write_report
     from slicing.raster import write_contour_points
 
-    names = []
+    names = list(programs)
     path.to_json(tmp / "toolpath_part.json")
     placed.to_json(tmp / "toolpath_robot.json")
     names += ["toolpath_part.json", "toolpath_robot.json"]
@@ -240,7 +241,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
         names += ["plan.json", "plan.dot", "figures/plan.png"]
     (tmp / "robohm.log").write_text("\n".join(log) + "\n", encoding="utf-8")
     names.append("robohm.log")
-    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, sorted(names + ["report.html"]))
+    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names)
     names.append("report.html")
     return names
 

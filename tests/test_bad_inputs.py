@@ -318,6 +318,7 @@ def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
     job = tiny_job(tmp_path)
     assert cli(capsys, "run", job)[0] == 0
     out, cache = job / "out", job / ".robohm-cache"
+    assert "<td>SC300F-01-A.001</td>" in (out / "report.html").read_text()  # the report names what it ships
     # a truncated program in out/: the run is not "up to date", it rewrites out/
     prog = next((out / "programs").glob("SC300F-01-A.*"))
     good = prog.read_bytes()
