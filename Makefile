@@ -10,7 +10,7 @@ STAMP := $(VENV)/.robohm-installed
 SYSTEM_PACKAGES := libegl1 libgl1 libx11-6 libusb-1.0-0
 SAMPLES := $(sort $(dir $(wildcard samples/*/Makefile)))
 
-.PHONY: demo test bench venv system-deps clean
+.PHONY: demo test fuzz bench venv system-deps clean
 
 demo: $(STAMP)
 	@set -e; for s in $(SAMPLES); do \
@@ -19,6 +19,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# the fuzz suite with twenty times the cases of make test, drawn afresh each run
+fuzz: $(STAMP)
+	ROBOHM_FUZZ_SCALE=20 $(BIN)/python -m pytest -q tests/test_fuzz.py -W ignore::UserWarning
 
 bench: $(STAMP)
 	@set -e; for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b; done

@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.outputs import atomic_dir
 from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, screw_machining_gcode
-from postproc.nachi import NachiSettings, program_texts, write_texts
+from postproc.nachi import NachiSettings, program_texts, raise_unless_passed, write_texts
 from postproc.screw import Melt, Screw
 from postproc.verify import Report, VerifySettings, verify
 from robot.exceptions import InputError
@@ -32,9 +32,10 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
         raise InputError("the toolpath is already in the robot's frame: drop --at")
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
-        # program_texts parses the texts back and re-simulates them: the report of what is written
-        texts, report, _ = program_texts(model, path, settings)
+        texts, _, _ = program_texts(model, path, settings)
         files = write_texts(texts, tmp)
+        # what ships is what was verified: the files as written, read back from disk
+        report = verify_shipped(files, model, path, VerifySettings(tools=(settings.tool,)), "the written programs")
         names = [f.name for f in files]
         if (path.kind == DEPOSIT).any():
             w = float(path.meta.get("track_width_mm", 0.0))
@@ -48,6 +49,14 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
         (tmp / "verification.txt").write_text(report.summary() + "\n", encoding="utf-8")
         names.append("verification.txt")
     return [out_dir / n for n in names], report
+
+
+def verify_shipped(files: list[Path], model: RobotModel, planned, settings: VerifySettings, what: str) -> Report:
+    """Verify program files as they are on disk (the bytes that will ship); the Report, or
+    VerificationError / NotVerifiedError unless it PASSED."""
+    report = verify(list(files), model, planned=planned, settings=settings)
+    raise_unless_passed(report, what)
+    return report
 
 
 def verify_files(model: RobotModel, files: list[str], planned: str | None = None,

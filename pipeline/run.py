@@ -20,11 +20,10 @@ from pipeline import __version__
 from pipeline.cache import Cache, file_digest, stage_key
 from pipeline.job import Job, load_job
 from pipeline.outputs import atomic_dir, folder_lock
+from pipeline.postjob import verify_shipped
 from pipeline.stages import (compensate_stage, layers_stage, model_stage, multiaxis_toolpath_stage, place_stage,
                              placement_from_dict, placement_stage, placement_to_dict, plan_stage, post_stage,
                              toolpath_stage, verify_settings)
-from postproc.nachi import raise_unless_passed
-from postproc.verify import verify
 from robot.exceptions import InputError, RobohmError
 from robot.model import load_robot
 
@@ -177,8 +176,7 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
         names = _write_programs(tmp, posted)
         # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
         nachi = [tmp / n for n in names if not n.endswith(".gcode")]
-        report = verify(nachi, robot, planned=placed, settings=vs)
-        raise_unless_passed(report, f"{job.name}: the programs written for out/")
+        report = verify_shipped(nachi, robot, placed, vs, f"{job.name}: the programs written for out/")
         posted = {**posted, "report": report.summary(), "ok": report.ok, "duration_s": report.duration_s,
                   "margin_deg": report.min_margin_deg, "speed_ratio": report.max_speed_ratio,
                   "path_error_mm": report.path_error_mm, "warnings": report.warnings}

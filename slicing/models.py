@@ -138,6 +138,10 @@ def repair(mesh: trimesh.Trimesh, what: str = "mesh", notes: list[str] | None = 
             notes.append(f"filled holes ({before - after} open edges closed)")
         if after:
             raise InputError(f"{what}: not a closed volume ({after} open edges remain after filling small holes)")
+        if not mesh.is_watertight:
+            _, counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
+            raise InputError(f"{what}: not a closed 2-manifold ({int(np.count_nonzero(counts > 2))} edges are shared by "
+                             "more than two faces: touching bodies or stray faces)")
     if not mesh.is_winding_consistent:
         trimesh.repair.fix_winding(mesh)
         notes.append("made face winding consistent")

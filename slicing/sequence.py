@@ -137,12 +137,13 @@ MAX_PLAN_STATES = 50_000
 
 
 def plan_orders(subparts: list[Subpart], graph: nx.DiGraph, checker: _Checker, cap: int,
-                max_states: int = MAX_PLAN_STATES):
+                max_states: int | None = None):
     """Depth-first over operation orders: (feasible orders, the first failure reasons), fewest switches first.
 
     More than max_states expansions is a PlanningError (bounded time on any part).
     """
     n = len(subparts)
+    max_states = MAX_PLAN_STATES if max_states is None else max_states
     feasible, failures = [], []
     best = [np.inf]
     expanded = [0]

@@ -1,4 +1,7 @@
-"""Shared fixtures: the robots of the kinematics tests, given as DH rows."""
+"""Shared fixtures: the robots of the kinematics tests, given as DH rows; the fuzz counts in the summary."""
+
+import sys
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -31,3 +34,23 @@ def any_robot(request):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The fuzz suite's counts (tests/test_fuzz.py), when it ran."""
+    fuzz = sys.modules.get("test_fuzz")
+    if fuzz is None or not fuzz.STATS:
+        return
+    terminalreporter.section("fuzz cases")
+    total = Counter()
+    for kind, c in sorted(fuzz.STATS.items()):
+        total.update(c)
+        terminalreporter.write_line(f"{kind}: {_counts(c)}")
+    terminalreporter.write_line(f"all: {_counts(total)}")
+    terminalreporter.write_line("verdicts of the fuzzed NACHI programs: "
+                                + ", ".join(f"{v} {n}" for v, n in sorted(fuzz.VERDICTS.items())))
+
+
+def _counts(c) -> str:
+    return (f"{c['cases']} cases, {c['ok']} accepted, {c['clear errors']} clear errors, {c['tracebacks']} tracebacks, "
+            f"{c['hangs']} hangs, {c['false PASS']} false PASS")

@@ -203,8 +203,24 @@ def test_damaged_models_refused(name, text, capsys, tmp_path):
     refused(capsys, 2, text, "plan", BAD / name, "-o", tmp_path / "p")
 
 
-def test_plan_of_touching_boxes_ends_in_bounded_time(capsys, tmp_path):
-    refused(capsys, 3, "subparts", "plan", BAD / "two-boxes-sharing-an-edge.stl", "-o", tmp_path / "p")
+def test_plan_of_touching_boxes_is_refused_at_once(capsys, tmp_path):
+    # it used to run for hours: 160 slab subparts, an exponential order search
+    refused(capsys, 2, "not a closed 2-manifold", "plan", BAD / "two-boxes-sharing-an-edge.stl", "-o", tmp_path / "p")
+
+
+def test_plan_search_is_bounded(monkeypatch):
+    from robot.exceptions import PlanningError
+    from slicing import sequence
+    from slicing.models import load_model
+
+    seat = load_model(SAMPLES / "bearing-seat" / "bearing_seat.step")
+    monkeypatch.setattr(sequence, "MAX_SUBPARTS", 2)
+    with pytest.raises(PlanningError, match="subparts \\(limit 2\\)"):
+        sequence.build_plan(seat)
+    monkeypatch.setattr(sequence, "MAX_SUBPARTS", 40)
+    monkeypatch.setattr(sequence, "MAX_PLAN_STATES", 3)
+    with pytest.raises(PlanningError, match="passed 3 states"):
+        sequence.build_plan(seat)
 
 
 @pytest.mark.parametrize("extra, text", [
