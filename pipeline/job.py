@@ -152,7 +152,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "limits": {
         "max_layers": Key("int", 20000, "", "refuse a part that needs more layers", lo=1, hi=1000000),
-        "max_path_points": Key("int", 20000000, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000),
+        "max_path_points": Key("int", 5000000, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000),
         "max_placement_evaluations": Key("int", 200000000, "", "refuse a placement search of more pose evaluations "
                                          "(candidates x path points)", lo=1, hi=10000000000),
     },

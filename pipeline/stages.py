@@ -68,7 +68,7 @@ def toolpath_stage(layers: list[Layer], process: dict, progress=None, limits: di
     return zigzag_toolpath(layers, process["track_width_mm"], process["overlap"], process["angles_deg"],
                            process["perimeters"], process["clearance_mm"], process["speed_mm_s"],
                            process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress,
-                           max_points=(limits or {}).get("max_path_points", 20_000_000))
+                           max_points=(limits or {}).get("max_path_points", 5_000_000))
 
 
 def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurement: dict | None = None,

@@ -222,7 +222,7 @@ FRAMES = ("M1X", "M1W", "M1J")
 INTERPS = ("P", "L", "C1", "C2")
 
 _NUM = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # plain decimals only: no exponent, nan or inf
-_TAIL = r"[ \t]*(?:'[^\r\n]*)?\r?$"
+_TAIL = r"(?:[ \t]+'[^\r\n]*)?[ \t]*\r?$"  # a trailing comment needs a blank before its quote
 _STRICT_MOVE = re.compile(
     r"^[ \t]*MOVEX[ \t]+A=([1-8])P?,AC=[0-3],SM=[0-3],(M1[XJ]),(P|L|C1|C2),"
     rf"\(({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM})\),([SR])=({_NUM}),H=(\d{{1,4}}),MS"

@@ -266,7 +266,7 @@ def zigzag_toolpath(
     kind: int = DEPOSIT,
     max_link: float | None = None,
     progress: Callable[[int, int], None] | None = None,
-    max_points: int = 20_000_000,
+    max_points: int = 5_000_000,
 ) -> Toolpath:
     """Deposition path over `layers`: optional perimeters, then the zigzag raster (part frame).
 

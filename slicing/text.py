@@ -60,6 +60,11 @@ def font_path(font: str | None) -> tuple[Path, int]:
     return path, int(idx or 0)
 
 
+def _font_key(font: str | None) -> tuple[str, int]:
+    path, index = font_path(font)
+    return str(path), index
+
+
 @lru_cache(maxsize=8)
 def _open_font(path: str, index: int) -> TTFont:
     try:
@@ -259,6 +264,8 @@ def _cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm) -> m3
     except RobohmError:
         raise
     except Exception as exc:  # fontTools reads tables lazily: a damaged font fails here, in many ways
+        _open_font(*_font_key(font)).close()  # do not keep the damaged file open or cached
+        _open_font.cache_clear()
         raise InputError(f"font {font or DEFAULT_FONT}: cannot read the font ({type(exc).__name__}: {exc})") from None
     # TrueType and CFF outlines both fill by the nonzero winding rule
     cs = m3.CrossSection(contours, m3.FillRule.NonZero)

@@ -87,6 +87,7 @@ PROGRAMS = {
     "delay-1e12": (4, "DELAY 1e12"),
     "unreachable": (4, "out of reach"),
     "missing-chunk": (4, "calls program 2, which was not given"),
+    "comment-glued-to-end": (4, "no END"),
     "wrist-singular": (4, "wrist singularity"),
     "shoulder-singular": (4, "shoulder singularity"),
 }
@@ -127,6 +128,15 @@ def test_verify_through_the_installed_entry_point_exit_codes():
 def test_measurement_files_refused(name, text, capsys, tmp_path):
     refused(capsys, 2, text, "surface", BAD / name, "-o", tmp_path / "s")
     assert not (tmp_path / "s").exists()
+
+
+def test_scan_whose_points_leave_too_few_on_one_surface(capsys, tmp_path):
+    # found by the fuzz suite: the spline fit raised a ValueError once outlier rejection left < 16 points
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(0, 100, (20, 2))
+    z = np.where(np.arange(20) < 10, 0.0, 500.0) + rng.normal(0, 0.01, 20)
+    np.savetxt(tmp_path / "scan.xyz", np.column_stack([xy, z]))
+    refused(capsys, 2, "scan surface", "surface", tmp_path / "scan.xyz", "-o", tmp_path / "s")
 
 
 def test_probe_cut_in_a_job_is_refused_and_leaves_out_alone(capsys, tmp_path):

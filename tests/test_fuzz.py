@@ -159,8 +159,8 @@ def oracle_problem(text: str) -> str | None:
     lines = [ln.rstrip("\r") for ln in text.split("\n")]
     if lines and lines[-1] == "":
         lines.pop()
-    code = [ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("'") and
-            not re.fullmatch(r"REM(\s.*)?", ln.strip())]
+    code = [re.sub(r"[ \t]+'.*$", "", ln).strip() for ln in lines]  # trailing comments: after a blank
+    code = [ln for ln in code if ln and not ln.startswith("'") and not re.fullmatch(r"REM(\s.*)?", ln)]
     if not code or code[-1] != "END" or code.count("END") != 1:
         return "END"
     moves = 0
@@ -317,8 +317,10 @@ def test_fuzz_meshes(tmp_path_factory, case):
 
 TINY = {"job": {"name": "tiny"}, "model": {"block_mm": [10, 10, 1]},
         "process": {"layer_height_mm": 0.5, "track_width_mm": 2.0, "tool": "laser"},
-        "placement": {"transform": [0, -1600, 1000, 0, 0, 0]}}
-KEYS = [(s, k) for s, keys in SCHEMA.items() for k in keys]
+        "placement": {"transform": [0, -1600, 1000, 0, 0, 0]},
+        "limits": {"max_layers": 400, "max_path_points": 100000, "max_placement_evaluations": 2000000}}
+# [limits] stays at the tiny job's values: raising them lets a case legitimately run for minutes
+KEYS = [(s, k) for s, keys in SCHEMA.items() if s != "limits" for k in keys]
 
 
 def toml_value(v) -> str:

@@ -144,8 +144,6 @@ def fit_probe_surface(points: np.ndarray, max_deviation_mm: float | None = 5.0, 
     first checked against its neighbours (check_probe_points; max_deviation_mm None skips it).
     """
     p = np.asarray(points, dtype=float).reshape(-1, 3)
-    if max_deviation_mm is not None:
-        check_probe_points(p, max_deviation_mm, source, warn_only)
     xs, ys = np.unique(np.round(p[:, 0], 6)), np.unique(np.round(p[:, 1], 6))
     if len(xs) < 4 or len(ys) < 4:
         raise InputError(f"probe grid: {len(xs)} x {len(ys)} distinct positions; a bicubic surface needs at least 4 x 4")
@@ -157,6 +155,8 @@ def fit_probe_surface(points: np.ndarray, max_deviation_mm: float | None = 5.0, 
             raise InputError(f"probe grid: {len(missing)} of {len(xs) * len(ys)} grid points missing, e.g. "
                              f"(x={a:g}, y={b:g}); probe the full {len(xs)} x {len(ys)} grid (or use a scan fit)")
         raise InputError(f"probe grid: {len(p) - len(xs) * len(ys)} points probed twice")
+    if max_deviation_mm is not None:  # a complete grid: now each point against its neighbours
+        check_probe_points(p, max_deviation_mm, source, warn_only)
     Z = np.full((len(xs), len(ys)), np.nan)
     ix = np.searchsorted(xs, np.round(p[:, 0], 6))
     iy = np.searchsorted(ys, np.round(p[:, 1], 6))
@@ -193,10 +193,16 @@ def fit_scan_surface(points: np.ndarray, knot_spacing: float | None = None, reje
     keep = np.ones(len(p), dtype=bool)
     spline = None
     for _ in range(iterations):
+        if keep.sum() < 16:
+            raise InputError(f"scan surface: {int(keep.sum())} of {len(p)} points lie on one smooth surface; a fit "
+                             "needs at least 16")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            spline = LSQBivariateSpline(p[keep, 0], p[keep, 1], p[keep, 2], tx, ty, kx=3, ky=3,
-                                        bbox=[x0, x1, y0, y1])
+            try:
+                spline = LSQBivariateSpline(p[keep, 0], p[keep, 1], p[keep, 2], tx, ty, kx=3, ky=3,
+                                            bbox=[x0, x1, y0, y1])
+            except ValueError as exc:  # too few points for the knots, or all on a line
+                raise InputError(f"scan surface: the points cannot carry a bicubic fit ({exc})") from None
         res = spline.ev(p[:, 0], p[:, 1]) - p[:, 2]
         mad = 1.4826 * np.median(np.abs(res[keep] - np.median(res[keep])))
         new = np.abs(res) <= reject_sigma * max(mad, 1e-9)

@@ -79,6 +79,7 @@ def programs() -> None:
     case("delay-1e12", edit(m, "DELAY 1e12"))
     case("unreachable", edit(m, target(line, "9000.000,-1600.000,1000.000,0.000,0.000,180.000")))
     case("missing-chunk", ["' main", "CALLP 2", "END"])
+    case("comment-glued-to-end", lines[:-1] + ["END'"])  # found by the fuzz suite: PASSED before
     # J5 = 0: the wrist singularity; J1..J6 of a pose whose wrist centre is 31 mm from the J1 axis
     joint = "MOVEX A=1P,AC=0,SM=0,M1J,P,({}),R=10.0,H=1,MS"
     case("wrist-singular", [joint.format("-90.000,80.000,-30.000,0.000,0.000,0.000"), "END"])
