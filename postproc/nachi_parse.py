@@ -223,10 +223,9 @@ INTERPS = ("P", "L", "C1", "C2")
 
 _NUM = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # plain decimals only: no exponent, nan or inf
 _TAIL = r"(?:[ \t]+'[^\r\n]*)?[ \t]*\r?$"  # a trailing comment needs a blank before its quote
-_STRICT_MOVE = re.compile(
+_STRICT_MOVE = re.compile(  # values as one group (fast); each is then converted and checked: plain decimals only
     r"^[ \t]*MOVEX[ \t]+A=([1-8])P?,AC=[0-3],SM=[0-3],(M1[XJ]),(P|L|C1|C2),"
-    rf"\(({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM})\),([SR])=({_NUM}),H=(\d{{1,4}}),MS"
-    r"(?:,[ \t]*CONF=\d{4})?" + _TAIL, re.M)
+    r"\((-?[0-9.]+(?:,-?[0-9.]+){5})\),([SR])=(-?[0-9.]+),H=(\d{1,4}),MS(?:,[ \t]*CONF=\d{4})?" + _TAIL, re.M)
 _SETM_LINE = re.compile(r"^[ \t]*SETM[ \t]+O(\d{1,6})[ \t]*,[ \t]*(\d{1,6})" + _TAIL, re.M)
 _SET_LINE = re.compile(r"^[ \t]*(SET|RESET)[ \t]+O(\d{1,6})" + _TAIL, re.M)
 _WAIT_LINE = re.compile(r"^[ \t]*(WAITI|WAITJ)[ \t]+I(\d{1,6})" + _TAIL, re.M)
@@ -308,46 +307,66 @@ def scan_moves(text: str, name: str = "<text>") -> MoveTable:
     return fast if fast is not None else _scan_lines(text, name)
 
 
+_OTHER_LINE = re.compile(r"^(?![ \t]*MOVEX[ \t])[^\r\n]*", re.M)  # every line that is not a MOVEX
+
+
 def _scan_fast(text: str, name: str) -> MoveTable | None:
     """The table of a program whose every line has a strict known shape and in-range values;
-    None when any line needs the line-by-line reading."""
+    None when any line needs the line-by-line reading.
+
+    Two regex passes over the text: the strict MOVEX lines (values captured), and every other
+    line, each of which (signals, dwells, calls, comments: few) is then checked on its own.
+    """
     if text.count("\r") != text.count("\r\n"):
         return None
     moves = _STRICT_MOVE.findall(text)
-    setm = _SETM_LINE.findall(text)
-    sets = _SET_LINE.findall(text)
-    waits = _WAIT_LINE.findall(text)
-    delays = _DELAY_LINE.findall(text)
-    calls = list(_CALL_LINE.finditer(text))
-    ends = len(_END_LINE.findall(text))
-    notes = len(_NOTE_LINE.findall(text))
-    if text.endswith("\n"):
-        notes -= 1  # the empty match after the last newline is not a line
-    known = len(moves) + len(setm) + len(sets) + len(waits) + len(delays) + len(calls) + ends + notes
-    if known != _line_count(text) or ends != 1 or text.rstrip().rsplit("\n", 1)[-1].strip() != "END":
-        return None
-    ports = [int(p) for p, _ in setm] + [int(p) for _, p in sets] + [int(p) for _, p in waits]
-    if any(not 1 <= p <= MAX_IO for p in ports) or any(int(v) not in (0, 1) for _, v in setm):
-        return None
-    if any(not 0.0 <= float(d) <= MAX_DELAY_S for d in delays):
-        return None
-    targets = [int(c.group(1) or c.group(2)) for c in calls]
-    if any(t > 9999 for t in targets):
+    others = list(_OTHER_LINE.finditer(text))
+    if text.endswith("\n") and others and others[-1].start() == len(text):
+        others.pop()  # the empty match after the last newline is not a line
+    if len(moves) + len(others) != _line_count(text):
+        return None  # a MOVEX line of another shape
+    calls, targets, ends = [], [], 0
+    for o in others:
+        line = o.group(0)
+        if _NOTE_LINE.match(line):
+            continue
+        if m := _SETM_LINE.match(line):
+            if not (1 <= int(m.group(1)) <= MAX_IO and m.group(2) in ("0", "1")):
+                return None
+        elif m := _SET_LINE.match(line) or _WAIT_LINE.match(line):
+            if not 1 <= int(m.group(2)) <= MAX_IO:
+                return None
+        elif m := _DELAY_LINE.match(line):
+            if not 0.0 <= float(m.group(1)) <= MAX_DELAY_S:
+                return None
+        elif m := _CALL_LINE.match(line):
+            targets.append(int(m.group(1) or m.group(2)))
+            calls.append(o.start())
+            if targets[-1] > 9999:
+                return None
+        elif _END_LINE.match(line):
+            ends += 1
+        else:
+            return None
+    if ends != 1 or text.rstrip().rsplit("\n", 1)[-1].strip() != "END":
         return None
     m = len(moves)
-    cols = np.array(moves, dtype=object).reshape(m, 12) if m else np.empty((0, 12), dtype=object)
-    speed = cols[:, 10].astype(float) if m else np.empty(0)
-    pct = cols[:, 9] == "R"
+    cols = list(zip(*moves)) if m else [()] * 7
+    try:  # "1.2.3" or "." match the pattern but are not numbers: such a program takes the line-by-line reading
+        values = np.array(",".join(cols[3]).split(","), dtype=float).reshape(m, 6) if m else np.empty((0, 6))
+        speed = np.array(cols[5], dtype=float)
+    except ValueError:
+        return None
+    pct = np.array(cols[4], dtype="<U1") == "R"
     if np.any(speed <= 0) or np.any(pct & (speed > 100.0)):
         return None
-    frame = np.array([FRAMES.index(f) for f in cols[:, 1]], dtype=np.int8)
-    interp = np.array([INTERPS.index(i) for i in cols[:, 2]], dtype=np.int8)
     move_starts = [mm.start() for mm in _STRICT_MOVE.finditer(text)] if calls else []
+    interp = np.array(cols[2], dtype="<U2")
     return MoveTable(
-        name=name, text=text, values=cols[:, 3:9].astype(float).reshape(m, 6), frame=frame, interp=interp,
-        speed=speed, pct=np.asarray(pct, dtype=bool), tool=cols[:, 11].astype(np.int64) if m else np.empty(0, np.int64),
-        variable=np.zeros(m, dtype=bool),
-        call_before=np.array([np.searchsorted(move_starts, c.start()) for c in calls], dtype=np.int64),
+        name=name, text=text, values=values, frame=np.where(np.array(cols[1], dtype="<U3") == "M1J", 2, 0).astype(np.int8),
+        interp=np.select([interp == i for i in INTERPS], range(len(INTERPS)), 0).astype(np.int8),
+        speed=speed, pct=pct, tool=np.array(cols[6], dtype=np.int64), variable=np.zeros(m, dtype=bool),
+        call_before=np.searchsorted(np.asarray(move_starts, dtype=np.int64), np.asarray(calls, dtype=np.int64)),
         call_target=np.array(targets, dtype=np.int64),
     )
 
@@ -420,19 +439,18 @@ def _scan_lines(text: str, name: str) -> MoveTable:
         if ended:
             problems.append((no, step, "instruction after END"))
             continue
-        if m := _STRICT_MOVE.match(line):
+        if (m := _STRICT_MOVE.match(line)) and all(re.fullmatch(_NUM, v) for v in (*m.group(4).split(","), m.group(6))):
             g = m.groups()
-            vals = [float(v) for v in g[3:9]]
-            sp = float(g[10])
-            rows.append(vals)
+            sp = float(g[5])
+            rows.append([float(v) for v in g[3].split(",")])
             frames.append(FRAMES.index(g[1]))
             interps.append(INTERPS.index(g[2]))
             speeds.append(sp)
-            pct.append(g[9] == "R")
-            tools.append(int(g[11]))
+            pct.append(g[4] == "R")
+            tools.append(int(g[6]))
             variable.append(False)
-            if sp <= 0 or (g[9] == "R" and sp > 100.0):
-                problems.append((no, step, f"speed {g[9]}={g[10]} must be {'in 0..100 %' if g[9] == 'R' else 'above 0 mm/s'}"))
+            if sp <= 0 or (g[4] == "R" and sp > 100.0):
+                problems.append((no, step, f"speed {g[4]}={g[5]} must be {'in 0..100 %' if g[4] == 'R' else 'above 0 mm/s'}"))
             continue
         if _ANY_MOVEX.match(line):
             kind, reason = _diagnose_move(line)

@@ -325,7 +325,9 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
 
 def _singularity_measures(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """(N,3): wrist angle (deg), wrist-centre radius from the J1 axis (mm), elbow angle (deg)."""
-    return np.column_stack([wrist_angle(model, q), wrist_centre_radius(model, q), elbow_angle(model, q)])
+    theta = model.to_dh(q)
+    return np.column_stack([wrist_angle(model, q, theta), wrist_centre_radius(model, q, theta),
+                            elbow_angle(model, q, theta)])
 
 
 _SINGULARITIES = (("wrist", "deg", "J5 from 0/180 deg", "min_wrist_deg"),

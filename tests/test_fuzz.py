@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 from pipeline.cache import file_digest
 from pipeline.job import SCHEMA
 from pipeline.run import MANIFEST, run_job
-from postproc.nachi_parse import scan_moves
+from postproc.nachi_parse import _scan_fast, _scan_lines, scan_moves
 from postproc.verify import PASSED, verify
 from robot.exceptions import RobohmError
 from robot.kinematics import fk, ik
@@ -204,9 +204,18 @@ def oracle_problem(text: str) -> str | None:
     return None if moves else "no motion"
 
 
+FIELDS = ("values", "frame", "interp", "speed", "pct", "tool", "variable", "call_before", "call_target")
+
+
 @examples(300)
 @given(mutated_programs())
 def test_fuzz_nachi_programs(text):
+    # the whole-text fast reading, where it answers, gives the line-by-line reading's table
+    fast, slow = _scan_fast(text, "p"), _scan_lines(text, "p")
+    if fast is not None:
+        assert not slow.problems and not slow.unverified, slow.problems + slow.unverified
+        for f in FIELDS:
+            assert np.array_equal(getattr(fast, f), getattr(slow, f), equal_nan=True), f
     outcome, report = record("NACHI programs", lambda: verify([scan_moves(text, "SC300F-01-A.001")], NACHI))
     if outcome == "ok":
         assert report.exit_code in CODES
