@@ -1,27 +1,46 @@
 """The `robohm` console script: a Ctrl-C during start-up waits until the imports are done.
 
-Interrupting the import of a native extension half-way can leave it broken (or crash the
-interpreter), so SIGINT is only recorded while pipeline.cli and its libraries load; the command
-then ends with "interrupted" and exit code 130. From then on pipeline.cli handles Ctrl-C.
+Two things go wrong when SIGINT lands in the middle of an import: some libraries import their
+optional parts inside `except BaseException` (trimesh does), which swallows the KeyboardInterrupt
+so that the command runs on as if nothing happened; and interrupting the initialisation of a
+native extension can crash the interpreter. So while robohm and the libraries of the command
+load, SIGINT is only recorded; the command then ends with "interrupted" and exit code 130.
+From then on pipeline.cli turns Ctrl-C into the same. A caller that ignores SIGINT is respected.
 """
 
 from __future__ import annotations
 
+import importlib
 import signal
 import sys
 
-from robot.exceptions import INTERRUPTED
+# as early as the entry module loads: only the interpreter's own start-up (~40 ms) comes before this
+_PENDING: list[int] = []
+_DEFERRING = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+if _DEFERRING:
+    signal.signal(signal.SIGINT, lambda signum, frame: _PENDING.append(signum))
+
+from robot.exceptions import INTERRUPTED  # noqa: E402
+
+#: Commands that need only the kinematics (numpy); every other one loads the heavy libraries up front.
+LIGHT = {"fk", "ik", "job-reference", "-h", "--help", "--version"}
+#: robohm modules whose imports bring in trimesh, shapely, manifold3d, OpenCV, Open3D and matplotlib.
+HEAVY = ("pipeline.run", "pipeline.postjob", "pipeline.visionjob", "pipeline.previews", "vision.clouds", "vision.stereo",
+         "slicing.sequence")
 
 
 def main() -> int:
     """Entry point of the console script; returns the exit code."""
-    pending: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
     try:
         from pipeline import cli
+
+        if len(sys.argv) > 1 and sys.argv[1] not in LIGHT:
+            for name in HEAVY:
+                importlib.import_module(name)
     finally:
-        signal.signal(signal.SIGINT, previous)
-    if pending:
+        if _DEFERRING:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    if _PENDING:
         sys.stderr.write("robohm: interrupted\n")
         return INTERRUPTED
     return cli.main()

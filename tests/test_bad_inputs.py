@@ -419,3 +419,18 @@ def test_ctrl_c_mid_run_is_interrupted_exit_130_and_out_unchanged(tmp_path):
     assert "interrupted" in err and "Traceback" not in err
     assert not (job / "out").exists()
     assert not [p for p in job.iterdir() if "robohm-tmp" in p.name]
+
+
+@pytest.mark.parametrize("after_s", [0.3, 0.8])
+def test_ctrl_c_while_the_libraries_load_is_not_lost(tmp_path, after_s):
+    # trimesh imports its optional parts inside `except BaseException`: a Ctrl-C there used to be
+    # swallowed and the run went on to write its programs
+    job = tiny_job(tmp_path)
+    exe = Path(sys.executable).with_name("robohm")
+    proc = subprocess.Popen([str(exe), "run", str(job), "--quiet", "--no-cache"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(after_s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err and not (job / "out").exists()
