@@ -79,6 +79,8 @@ class Problem:
 
 
 PASSED, FAILED, NOT_VERIFIED = "PASSED", "FAILED", "NOT VERIFIED"
+#: Configurations checked along each joint move (joint interpolation) for the singularity margins.
+JOINT_MOVE_SAMPLES = 17
 
 
 @dataclass
@@ -276,8 +278,12 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     report.branches = sorted(branches_used)
     ok_q = np.isfinite(q).all(axis=1)
     at_joint = np.flatnonzero(ok_q & is_joint)
-    if at_joint.size:  # joint moves: the targets themselves
-        sing[at_joint] = _singularity_measures(model, q[at_joint])
+    if at_joint.size:  # joint moves: the joints interpolated from the configuration before, target included
+        prev = np.where((at_joint > 0)[:, None] & ok_q[np.maximum(at_joint - 1, 0)][:, None],
+                        q[np.maximum(at_joint - 1, 0)], q[at_joint])
+        t = np.linspace(0.0, 1.0, JOINT_MOVE_SAMPLES)[None, :, None]
+        along = prev[:, None, :] + t * (q[at_joint] - prev)[:, None, :]
+        sing[at_joint] = _singularity_measures(model, along.reshape(-1, 6)).reshape(len(at_joint), -1, 3).min(axis=1)
     _check_singularities(sing, s, problem, warnings, report)
 
     # ---- limits with margin ------------------------------------------------------------------

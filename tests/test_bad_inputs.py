@@ -90,6 +90,7 @@ PROGRAMS = {
     "comment-glued-to-end": (4, "no END"),
     "wrist-singular": (4, "wrist singularity"),
     "shoulder-singular": (4, "shoulder singularity"),
+    "wrist-crossed-by-joint-move": (4, "wrist singularity"),
 }
 
 

@@ -84,6 +84,9 @@ def programs() -> None:
     joint = "MOVEX A=1P,AC=0,SM=0,M1J,P,({}),R=10.0,H=1,MS"
     case("wrist-singular", [joint.format("-90.000,80.000,-30.000,0.000,0.000,0.000"), "END"])
     case("shoulder-singular", [joint.format("130.828,117.615,48.699,95.069,109.150,-111.164"), "END"])
+    # both targets clear of the wrist singularity, the joint move between them through J5 = 0
+    case("wrist-crossed-by-joint-move", [joint.format("-90.000,80.000,-30.000,0.000,-30.000,0.000"),
+                                         joint.format("-90.000,80.000,-30.000,0.000,30.000,0.000"), "END"])
 
 
 def meshes() -> None:
