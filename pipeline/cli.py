@@ -330,7 +330,8 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
         from pipeline.stages import layers_stage, model_stage, toolpath_stage
 
         job = load_job(src)
-        path = toolpath_stage(layers_stage(model_stage(job["model"]), job["process"]), job["process"])
+        path = toolpath_stage(layers_stage(model_stage(job["model"]), job["process"], job["limits"]), job["process"],
+                              job["limits"])
     else:
         from slicing.toolpath import load_toolpath
 

@@ -15,7 +15,10 @@ from typing import Any
 
 from robot.exceptions import InputError
 from robot.model import builtin_robots
+from robot.placement import MAX_EVALUATIONS
 from postproc.nachi_parse import MAX_IO
+from slicing.layers import MAX_LAYERS
+from slicing.raster import MAX_PATH_POINTS
 from slicing.text import FONT_ALIASES
 
 MAX_INPUT_BYTES = 512 * 1024 * 1024
@@ -151,9 +154,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "allow_singularities": Key("bool", False, "", "points within the singularity margins are warnings, not failures"),
     },
     "limits": {
-        "max_layers": Key("int", 20000, "", "refuse a part that needs more layers", lo=1, hi=1000000),
-        "max_path_points": Key("int", 5000000, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000),
-        "max_placement_evaluations": Key("int", 200000000, "", "refuse a placement search of more pose evaluations "
+        "max_layers": Key("int", MAX_LAYERS, "", "refuse a part that needs more layers", lo=1, hi=1000000),
+        "max_path_points": Key("int", MAX_PATH_POINTS, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000),
+        "max_placement_evaluations": Key("int", MAX_EVALUATIONS, "", "refuse a placement search of more pose evaluations "
                                          "(candidates x path points)", lo=1, hi=10000000000),
     },
     "outputs": {

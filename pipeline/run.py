@@ -153,11 +153,11 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
         if job["model"]["multi_axis"]:
             plan, mesh = plan_stage(mesh)  # quick on the parts it serves; not cached (plain arrays only)
             path = step("toolpath", "toolpath", lambda: multiaxis_toolpath_stage(plan, job["process"]))
-            layers = layers_stage(mesh, job["process"])  # the report's previews of the whole part
+            layers = layers_stage(mesh, job["process"], job["limits"])  # the report's previews of the whole part
         else:
-            layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], progress("slicing"), job["limits"]))
-            path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], progress("toolpath"),
-                                                                       job["limits"]))
+            layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], job["limits"], progress("slicing")))
+            path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], job["limits"],
+                                                                       progress("toolpath")))
         placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(
             placement_stage(path, robot, job["placement"], job["measurement"], job["limits"]))))
         placed = step("place", "toolpath", lambda: compensate_stage(place_stage(path, placement), job["measurement"])[0])

@@ -38,10 +38,9 @@ def model_stage(model: dict) -> trimesh.Trimesh:
     return out
 
 
-def layers_stage(mesh: trimesh.Trimesh, process: dict, progress=None, limits: dict | None = None) -> list[Layer]:
+def layers_stage(mesh: trimesh.Trimesh, process: dict, limits: dict, progress=None) -> list[Layer]:
     """Planar layers along +z of the part frame (at most limits["max_layers"])."""
-    return slice_layers(mesh, process["layer_height_mm"], progress=progress,
-                        max_layers=(limits or {}).get("max_layers", 20000))
+    return slice_layers(mesh, process["layer_height_mm"], progress=progress, max_layers=limits["max_layers"])
 
 
 def plan_stage(mesh: trimesh.Trimesh):
@@ -63,20 +62,19 @@ def multiaxis_toolpath_stage(plan, process: dict) -> Toolpath:
                          process["travel_speed_mm_s"])
 
 
-def toolpath_stage(layers: list[Layer], process: dict, progress=None, limits: dict | None = None) -> Toolpath:
+def toolpath_stage(layers: list[Layer], process: dict, limits: dict, progress=None) -> Toolpath:
     """The zigzag work path in the part frame (at most limits["max_path_points"] points)."""
     return zigzag_toolpath(layers, process["track_width_mm"], process["overlap"], process["angles_deg"],
                            process["perimeters"], process["clearance_mm"], process["speed_mm_s"],
                            process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress,
-                           max_points=(limits or {}).get("max_path_points", 5_000_000))
+                           max_points=limits["max_path_points"])
 
 
-def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurement: dict | None = None,
-                    limits: dict | None = None) -> Placement:
+def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurement: dict, limits: dict) -> Placement:
     """The part's placement: where stereo markers say it is, else the job's fixed transform, else
     the best of a search (robot.placement)."""
-    m = measurement or {}
-    if m.get("stereo_left") is not None:
+    m = measurement
+    if m["stereo_left"] is not None:
         from vision.stereo import StereoCalibration, locate_part, read_marker_layout
 
         import warnings
@@ -101,7 +99,7 @@ def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurem
     return best_placement(robot, path.points, path.axis, region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
                           step_mm=placement["step_mm"], angles_deg=placement["angles_deg"], weights=weights,
                           load=np.array([0.0, 0.0, -placement["load_n"], 0.0, 0.0, 0.0]), x_ref=tuple(placement["x_ref"]),
-                          max_evaluations=(limits or {}).get("max_placement_evaluations", 200_000_000))
+                          max_evaluations=limits["max_placement_evaluations"])
 
 
 def placement_to_dict(p: Placement) -> dict:

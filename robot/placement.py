@@ -28,6 +28,8 @@ from robot.stiffness import EXTRUDER_LOAD, deflection
 DEFAULT_WEIGHTS = {"accuracy": 1.0, "stiffness": 1.0, "margin": 0.25, "singularity": 0.25}
 
 
+#: Default limit on the pose evaluations of one placement search (job.toml [limits]).
+MAX_EVALUATIONS = 200_000_000
 #: Columns of Placement.table, in the order placement_candidates.csv writes them.
 TABLE_COLUMNS = ("x", "y", "z", "angle_deg", "score", "accuracy", "deflection_mm", "margin_deg", "sigma_min")
 
@@ -91,7 +93,7 @@ def best_placement(
     x_ref=(1.0, 0.0, 0.0),
     top: int = 10,
     max_points: int = 400,
-    max_evaluations: int = 200_000_000,
+    max_evaluations: int = MAX_EVALUATIONS,
 ) -> Placement:
     """Search positions (mm) x rotations about z (deg) for the part-frame path points (P,3)
     with tool axes (P,3) (default: up); see the module doc for the objective. Paths longer

@@ -19,6 +19,10 @@ from robot.exceptions import InputError
 from slicing.crosssection import to_manifold, to_shapely
 
 
+#: Default limit on the layers of one slicing (job.toml [limits] max_layers).
+MAX_LAYERS = 20_000
+
+
 @dataclass(frozen=True)
 class Layer:
     """One planar layer: index, mid-plane height z and deposit height top (mm along normal)."""
@@ -64,7 +68,7 @@ def slice_layers(
     direction=(0.0, 0.0, 1.0),
     first_layer: float | None = None,
     progress: Callable[[int, int], None] | None = None,
-    max_layers: int = 20000,
+    max_layers: int = MAX_LAYERS,
 ) -> list[Layer]:
     """Slice a closed solid into planar layers of `layer_height` mm along `direction`.
 

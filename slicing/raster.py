@@ -85,6 +85,8 @@ def scan_segments(
 _EDGE_CHUNK = 65536
 #: Most scanline/edge crossings one group of polygons may produce (about 100 bytes each while scanning).
 MAX_CROSSINGS = 20_000_000
+#: Default limit on the points of one zigzag path (job.toml [limits] max_path_points).
+MAX_PATH_POINTS = 5_000_000
 
 
 def _scan_chunk(p0: np.ndarray, p1: np.ndarray, owner: np.ndarray, real: np.ndarray, angles: np.ndarray,
@@ -266,7 +268,7 @@ def zigzag_toolpath(
     kind: int = DEPOSIT,
     max_link: float | None = None,
     progress: Callable[[int, int], None] | None = None,
-    max_points: int = 5_000_000,
+    max_points: int = MAX_PATH_POINTS,
 ) -> Toolpath:
     """Deposition path over `layers`: optional perimeters, then the zigzag raster (part frame).
 
