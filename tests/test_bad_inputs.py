@@ -435,3 +435,12 @@ def test_ctrl_c_while_the_libraries_load_is_not_lost(tmp_path, after_s):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err and not (job / "out").exists()
+
+
+def test_fail_closed_sample_refuses_what_it_shows(tmp_path):
+    sample = tmp_path / "fail-closed"
+    shutil.copytree(SAMPLES / "fail-closed", sample)
+    exe = Path(sys.executable).with_name("robohm")
+    r = subprocess.run(["make", "-C", str(sample), f"ROBOHM={exe}"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.count("as expected") == 3

@@ -1,0 +1,17 @@
+# Fail closed: what robohm refuses, and with which exit code (see the README's exit codes).
+# - programs/through-the-wrist: two joint targets clear of the wrist singularity, the joint move
+#   between them through J5 = 0: verification FAILED, exit 4.
+# - programs/with-branches: a robohm program with IF/GOTO lines added: robohm cannot simulate
+#   them, so the verdict is NOT VERIFIED, exit 5 (never PASSED).
+# - cut-probe: a job whose probe grid has one value cut short: refused before any motion, exit 2.
+SHELL := /bin/bash
+ROBOHM ?= robohm
+
+.PHONY: all clean
+all:
+	@$(ROBOHM) verify programs/through-the-wrist/SC300F-01-A.001; test $$? -eq 4 && echo "== unsafe program refused as expected (exit 4)"
+	@$(ROBOHM) verify programs/with-branches/SC300F-01-A.001 | head -3; test $${PIPESTATUS[0]} -eq 5 && echo "== unsimulated program not verified as expected (exit 5)"
+	@$(ROBOHM) run cut-probe; test $$? -eq 2 && test ! -e cut-probe/out && echo "== damaged probe file refused as expected (exit 2), nothing written"
+
+clean:
+	rm -rf cut-probe/out cut-probe/.robohm-cache
