@@ -31,7 +31,7 @@ from pipeline.run import MANIFEST, run_job
 from postproc.nachi_parse import _scan_fast, _scan_lines, scan_moves
 from postproc.verify import PASSED, verify
 from robot.exceptions import RobohmError
-from robot.kinematics import fk, ik
+from robot.kinematics import ik
 from robot.model import load_robot
 from robot.poses import pose_matrix
 from slicing.models import load_model

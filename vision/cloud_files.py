@@ -3,7 +3,8 @@
 A scan copied half-way (an interrupted transfer) still opens in most readers, which pad the
 missing points with zeros or stop early without a word. These checks read the header, work
 out how many bytes (binary) or rows (ASCII) it promises, and compare with what the file holds.
-Each problem is an InputError naming the file and the byte offset or line.
+Each problem is an InputError naming the file and the byte offset or line. `raw` is the file's
+bytes or a read-only mmap of them (a large binary scan is then never copied into memory).
 """
 
 from __future__ import annotations
@@ -45,9 +46,9 @@ def _count(value: str, path: Path, line: str) -> int:
     return n
 
 
-def check_ply(path: Path, raw: bytes) -> int:
+def check_ply(path: Path, raw) -> int:
     """The vertex count of a complete PLY file; InputError if the file holds less (or other) than its header says."""
-    if not raw.startswith(b"ply"):
+    if raw[:3] != b"ply":
         raise InputError(f"{path}: not a PLY file (it does not start with 'ply')")
     lines, start = _header(raw, path, b"end_header")
     fmt = None
@@ -132,7 +133,7 @@ def _check_ascii_rows(path: Path, body: bytes, elements: list, header: list[str]
                              f"{row.decode('ascii', 'replace')[:60]!r}")
 
 
-def check_pcd(path: Path, raw: bytes) -> int:
+def check_pcd(path: Path, raw) -> int:
     """The point count of a complete PCD file; InputError if the file holds less than its header says."""
     lines, start = _header(raw, path, b"\nDATA")
     head = {ln.split()[0].upper(): ln.split()[1:] for ln in lines if ln and not ln.startswith("#")}

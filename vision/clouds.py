@@ -5,6 +5,7 @@ Clouds are (N,3) float arrays in mm at the interfaces; Open3D objects only insid
 
 from __future__ import annotations
 
+import mmap
 import warnings
 from pathlib import Path
 
@@ -38,7 +39,10 @@ def read_cloud(path: str | Path) -> np.ndarray:
     ext = path.suffix.lower()
     if ext in (".ply", ".pcd"):
         # the file must hold every point its header declares: a cut-off copy is refused, not padded
-        declared = (check_ply if ext == ".ply" else check_pcd)(path, path.read_bytes())
+        if path.stat().st_size == 0:
+            raise InputError(f"{path}: the file is empty")
+        with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as raw:
+            declared = (check_ply if ext == ".ply" else check_pcd)(path, raw)
         pc = o3d.io.read_point_cloud(str(path))
         pts = np.asarray(pc.points)
         if len(pts) != declared:
