@@ -18,9 +18,10 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from robot.evaluate import (evaluate_placements, evaluate_placements_chunked, placements, sensitivity_weights,  # noqa: E402
-                            zigzag, zigzag_accuracy_study)
+from robot.evaluate import (candidate_transforms, evaluate_placements, evaluate_placements_chunked,  # noqa: E402
+                            sensitivity_weights, zigzag_accuracy_study)
 from robot.model import load_robot  # noqa: E402
+from slicing.parametric import paper_zigzag  # noqa: E402
 
 
 def main() -> None:
@@ -29,19 +30,19 @@ def main() -> None:
     args = ap.parse_args()
     model = load_robot("nachi_sc300f02")
     sensitivity_weights(model)  # the Table 5.1 weights, computed once
-    zigzag_accuracy_study(model)  # warm-up
+    z = paper_zigzag()
+    zigzag_accuracy_study(model, z.points, z.axis)  # warm-up
     t = time.perf_counter()
-    E = zigzag_accuracy_study(model)
+    E = zigzag_accuracy_study(model, z.points, z.axis)
     t_study = time.perf_counter() - t
     print(f"zigzag accuracy study, 45 positions x 12 angles x 160 points: {t_study:.3f} s (target < 1 s); "
           f"best E {np.nanmin(E):.1f}")
-    z = zigzag()
     n_cand = int(np.ceil(args.evaluations / len(z.points)))
     side = int(np.ceil((n_cand / 12) ** (1 / 3)))
     g = np.linspace(-1, 1, side)
     zz, yy, xx = np.meshgrid(900 + 200 * g, -1500 + 250 * g, 400 * g, indexing="ij")
     pos = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
-    T = placements(pos, np.arange(0, 360, 30))
+    T = candidate_transforms(pos, np.arange(0, 360, 30))
     n = len(T) * len(z.points)
     t = time.perf_counter()
     E, sol = evaluate_placements(model, z.points, z.axis, T)

@@ -12,12 +12,14 @@ import numpy as np
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
 from robot.errors import joint_sensitivity
-from robot.evaluate import (PAPER_ERROR_GROUPS, ZIGZAG_ANGLES, cube_centres, direction_fan, fan_map, line_map, placements,
-                            solve_batch, track_width_monte_carlo, track_widths, zigzag, zigzag_accuracy_study)
+from robot.evaluate import (PAPER_ERROR_GROUPS, ZIGZAG_ANGLES, candidate_transforms, cube_centres, direction_fan, fan_map,
+                            line_map, solve_batch, track_width_monte_carlo, track_widths, zigzag_accuracy_study)
 from robot.model import RobotModel
 from robot.placement import TABLE_COLUMNS
 from robot.poses import pose_matrix, tool_frames
 from robot.stiffness import EXTRUDER_LOAD, cartesian_stiffness, deflection, stiffness_index
+from slicing.parametric import paper_zigzag
+from slicing.raster import raster_tracks
 
 
 def _csv(path: Path, header: list[str], rows) -> None:
@@ -53,7 +55,8 @@ def sensitivity_map(model: RobotModel, out: Path) -> tuple[list[str], str]:
 def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str], str]:
     """Paper I Table 7.1 (zigzag study), Fig 6.2 (line map), Fig 6.6 (direction fan), Fig 6.7 (fans per patch)."""
     c = cube_centres()
-    E = zigzag_accuracy_study(model, executor=executor)
+    z = paper_zigzag()
+    E = zigzag_accuracy_study(model, z.points, z.axis, executor=executor)
     _csv(out / "zigzag_accuracy.csv", ["position", "x", "y", "z", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
          [(i + 1, *c[i], *E[i]) for i in range(len(c))])
     i, j = np.unravel_index(np.nanargmin(E), E.shape)
@@ -127,7 +130,7 @@ def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[li
     angles = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0)
 
     def study(path, centres):
-        T = placements(centres, angles)
+        T = candidate_transforms(centres, angles)
         world = np.einsum("cij,pjk->cpik", T, tool_frames(path.points, path.axis))
         sol = solve_batch(model, world, max_step_deg=None)
         C, P = sol.q.shape[:2]
@@ -140,12 +143,12 @@ def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[li
             D[ok] = np.linalg.norm(deflection(model, q, load)[:, :3], axis=1).reshape(len(ok), P).max(axis=1)
         return E.reshape(len(centres), len(angles)), D.reshape(len(centres), len(angles))
 
-    small = zigzag((100.0, 100.0, 30.0), 10.0, 20.0, 0.3)
+    small = paper_zigzag((100.0, 100.0, 30.0), 10.0, 20.0, 0.3)
     c = cube_centres()
     E, D = study(small, c)
     _csv(out / "stiffness_cubes.csv", ["position", "x", "y", "z", *[f"E_{a:g}" for a in angles], *[f"deflection_mm_{a:g}" for a in angles]],
          [(i + 1, *c[i], *E[i], *D[i]) for i in range(len(c))])
-    large = zigzag((800.0, 800.0, 500.0), 10.0, 20.0, 0.3)
+    large = paper_zigzag((800.0, 800.0, 500.0), 10.0, 20.0, 0.3)
     El, Dl = study(large, np.array([[0.0, -1600.0, 800.0]]))
     _csv(out / "stiffness_large.csv", ["angle_deg", "E", "max_deflection_mm"], list(zip(angles, El[0], Dl[0])))
     spread = (np.nanmax(El) - np.nanmin(El)) / np.nanmax(El) if np.isfinite(El).any() else float("nan")
@@ -189,8 +192,10 @@ def trackwidth_map(model: RobotModel, out: Path, at=(100.0, -1600.0, 1000.0, 0.0
                    runs: int = 50, seed: int = 0) -> tuple[list[str], str]:
     """Paper I Fig 7.7: track spacing with the three joint-error groups, and a Monte-Carlo run."""
     T = pose_matrix(np.asarray(at, dtype=float))[0]
-    widths = [track_widths(model, T, g) for g in PAPER_ERROR_GROUPS]
-    frac = track_width_monte_carlo(model, T, sigma_deg, runs=runs, seed=seed)
+    z = paper_zigzag()
+    tracks = raster_tracks(z)
+    widths = [track_widths(model, T, g, z, tracks) for g in PAPER_ERROR_GROUPS]
+    frac = track_width_monte_carlo(model, T, sigma_deg, z, tracks, runs=runs, seed=seed)
     _csv(out / "trackwidth.csv", ["segment", *[f"group_{k + 1}_mm" for k in range(3)]],
          [(i + 1, *[w[i] for w in widths]) for i in range(len(widths[0]))])
     _csv(out / "trackwidth_montecarlo.csv", ["run", "fraction_in_tolerance"], list(enumerate(frac, start=1)))

@@ -26,6 +26,7 @@ from pipeline.stages import (compensate_stage, layers_stage, model_stage, multia
                              toolpath_stage, verify_settings)
 from robot.exceptions import InputError, RobohmError
 from robot.model import load_robot
+from slicing.raster import raster_tracks, track_spacing
 
 MANIFEST = "manifest.json"
 CACHE_DIR = ".robohm-cache"
@@ -206,7 +207,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
         placed.to_csv(tmp / "toolpath_robot.csv")
         names.append("toolpath_robot.csv")
     p = job["process"]
-    spacing = p["track_width_mm"] * (1 - p["overlap"])
+    spacing = track_spacing(p["track_width_mm"], p["overlap"])
     write_contour_points(tmp / "contour_points.txt", layers, spacing, p["angles_deg"],
                          meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}")
     names.append("contour_points.txt")
@@ -229,7 +230,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
             layer_figure(layer, path, tmp / f)
             names.append(f)
     if job["outputs"]["track_width_check"] and job["model"]["block_mm"] is not None:
-        names += _track_width_check(tmp, job, placement, robot)
+        names += _track_width_check(tmp, job, path, placement, robot)
     if plan is not None:
         from pipeline.planjob import plan_figure
 
@@ -257,16 +258,15 @@ def _write_programs(tmp: Path, posted: dict) -> list[str]:
     return names
 
 
-def _track_width_check(tmp: Path, job: Job, placement, robot) -> list[str]:
+def _track_width_check(tmp: Path, job: Job, path, placement, robot) -> list[str]:
     """Paper I Fig 7.7 for the job's own block path at its placement: CSV, picture, summary line."""
     from pipeline.maps import trackwidth_figure
-    from robot.evaluate import PAPER_ERROR_GROUPS, track_widths, zigzag
+    from robot.evaluate import PAPER_ERROR_GROUPS, track_widths
 
     p = job["process"]
-    z = zigzag(tuple(job["model"]["block_mm"]), p["layer_height_mm"], p["track_width_mm"], p["overlap"],
-               tuple(p["angles_deg"]))
-    nominal = p["track_width_mm"] * (1 - p["overlap"])
-    widths = [track_widths(robot, placement.T_base_part, g, z) for g in PAPER_ERROR_GROUPS]
+    nominal = track_spacing(p["track_width_mm"], p["overlap"])
+    tracks = raster_tracks(path)
+    widths = [track_widths(robot, placement.T_base_part, g, path, tracks) for g in PAPER_ERROR_GROUPS]
     rows = ["gap," + ",".join(f"group_{k + 1}_mm" for k in range(3))]
     rows += [f"{i + 1}," + ",".join(f"{w[i]:.6f}" for w in widths) for i in range(len(widths[0]))]
     (tmp / "track_widths.csv").write_text("\n".join(rows) + "\n", encoding="ascii")

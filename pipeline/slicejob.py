@@ -18,12 +18,9 @@ from pipeline.outputs import atomic_dir
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
 from slicing.models import FORMATS, centre_on_base, load_model
-from slicing.raster import write_contour_points, zigzag_toolpath
+from slicing.raster import track_spacing, write_contour_points, zigzag_toolpath
 from slicing.text import text_model
-from slicing.toolpath import DEPOSIT, INK, MACHINE, Toolpath
-
-KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
-
+from slicing.toolpath import WORK_KINDS, Toolpath
 
 @dataclass(frozen=True)
 class SliceSettings:
@@ -105,8 +102,8 @@ def _progress(console: Console | None):
 
 def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console: Console | None = None) -> SliceResult:
     """Slice `source` with `settings` and write everything into out_dir (atomically)."""
-    if settings.kind not in KINDS:
-        raise InputError(f"kind must be one of {', '.join(KINDS)}, got {settings.kind!r}")
+    if settings.kind not in WORK_KINDS:
+        raise InputError(f"kind must be one of {', '.join(WORK_KINDS)}, got {settings.kind!r}")
     mesh, repairs = model_from_source(source, settings)
     bar = _progress(console)
     with (bar if bar is not None else _Null()):
@@ -115,10 +112,10 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
                               progress=(lambda k, n: bar.update(task, completed=k, total=n)) if bar else None)
         task2 = bar.add_task("toolpath", total=len(layers)) if bar else None
         path = zigzag_toolpath(layers, settings.track, settings.overlap, settings.angles, settings.perimeters,
-                               settings.clearance, settings.speed, settings.travel_speed, KINDS[settings.kind],
+                               settings.clearance, settings.speed, settings.travel_speed, WORK_KINDS[settings.kind],
                                progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None)
     result = SliceResult(source, layers, path, repairs=repairs)
-    spacing = settings.track * (1.0 - settings.overlap)
+    spacing = track_spacing(settings.track, settings.overlap)
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         mesh.export(tmp / "model.stl")

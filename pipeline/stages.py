@@ -20,10 +20,7 @@ from slicing.models import centre_on_base, load_model
 from slicing.parametric import block
 from slicing.raster import zigzag_toolpath
 from slicing.text import text_model
-from slicing.toolpath import DEPOSIT, INK, MACHINE, Toolpath
-
-KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
-
+from slicing.toolpath import DEPOSIT, MACHINE, WORK_KINDS, Toolpath
 
 def model_stage(model: dict) -> trimesh.Trimesh:
     """The part mesh in the part frame (base face centred on the origin), mm."""
@@ -66,7 +63,7 @@ def toolpath_stage(layers: list[Layer], process: dict, limits: dict, progress=No
     """The zigzag work path in the part frame (at most limits["max_path_points"] points)."""
     return zigzag_toolpath(layers, process["track_width_mm"], process["overlap"], process["angles_deg"],
                            process["perimeters"], process["clearance_mm"], process["speed_mm_s"],
-                           process["travel_speed_mm_s"], KINDS[process["kind"]], progress=progress,
+                           process["travel_speed_mm_s"], WORK_KINDS[process["kind"]], progress=progress,
                            max_points=limits["max_path_points"])
 
 
@@ -143,7 +140,7 @@ def post_stage(path: Toolpath, robot: RobotModel, post: dict, process: dict, pla
     tool_output = {"extruder": signals.extruder_enable, "laser": signals.laser_enable, "ink": signals.ink_enable,
                    "spindle": signals.spindle_enable}[process["tool"]]
     texts, report, jp = program_texts(robot, path, settings, motion, signals, verify_settings=verify,
-                                      tool_output=tool_output, tool_kind=KINDS[process["kind"]])
+                                      tool_output=tool_output, tool_kind=WORK_KINDS[process["kind"]])
     files = dict(texts)
     screw = Screw.scaled(post["screw_diameter_mm"])
     if process["tool"] == "extruder" and (path.kind == DEPOSIT).any():

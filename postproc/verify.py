@@ -27,7 +27,8 @@ from scipy.spatial import cKDTree
 
 from postproc.nachi_parse import FRAMES, INTERPS, MoveTable, Program, read_program_text, scan_moves
 from robot.exceptions import InputError
-from robot.kinematics import BRANCHES, branch_of, elbow_angle, fk, ik, wrist_angle, wrist_centre_radius
+from robot.kinematics import (BRANCHES, branch_of, elbow_angle, fk, ik, unwrap_in_limits, wrist_angle,
+                              wrist_centre_radius)
 from robot.model import RobotModel
 from robot.poses import interpolate_poses, pose_matrix, pose_vector
 
@@ -394,22 +395,17 @@ def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndar
             return None, (i, f"{what} {tuple(np.round(pose_vector(poses[k])[0], 3))} is out of reach")
         return None, (i, f"branch flip: the posture {BRANCHES[b]} the run started in cannot reach "
                          "this pose (another branch would be needed inside a continuous segment)")
-    ref = q_prev if q_prev is not None else qb[0]
-    if len(qb) > 1:
-        # the controller turns each joint the short way between neighbouring points
-        d = np.diff(qb, axis=0)
-        d -= 360.0 * np.round(d / 360.0)
-        step = np.abs(d).max(axis=1)
-        jump = np.flatnonzero((step > s.max_step_deg) & linear_pose[1:])
-        if jump.size:
-            k = int(jump[0]) + 1
-            j = int(np.argmax(np.abs(d[k - 1])))
-            kind = "wrist" if j >= 3 else "arm"
-            return None, (max(int(owner[k]), 0), f"branch flip ({kind}): J{j + 1} turns {abs(d[k - 1, j]):.1f} deg "
-                          f"between neighbouring points of a linear segment")
-        np.cumsum(d, axis=0, out=d)
-        qb[1:] = qb[0] + d
-    qb += 360.0 * np.round((ref - qb[0]) / 360.0)
+    # the controller turns each joint the short way between neighbouring points, from where it is
+    u = unwrap_in_limits(qb, model.joint_limits[:, 0], model.joint_limits[:, 1], s.max_step_deg,
+                         free_steps=~linear_pose, ref=q_prev if q_prev is not None else qb[0], clamp=False)
+    if u.first_jump >= 0:
+        k = int(u.first_jump)
+        step = u.q[k] - u.q[k - 1]
+        j = int(np.argmax(np.abs(step)))
+        kind = "wrist" if j >= 3 else "arm"
+        return None, (max(int(owner[k]), 0), f"branch flip ({kind}): J{j + 1} turns {abs(step[j]):.1f} deg "
+                      f"between neighbouring points of a linear segment")
+    qb = u.q
     mask = _target_mask(owner)
     targets = np.flatnonzero(mask)
     q_targets = qb[targets]

@@ -13,12 +13,11 @@ max_step_deg between neighbouring points.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
 from robot.errors import joint_sensitivity
-from robot.kinematics import _cache, _IKGeometry, ik
+from robot.kinematics import fk, ik, inside_limits, solve_path, unwrap_in_limits
 from robot.model import RobotModel
 from robot.poses import pose_matrix, tool_frames
 
@@ -30,7 +29,7 @@ PAPER_ERROR_GROUPS = ((0.011, -0.26, 0.05, -0.01, -0.04, -0.01),
 
 def sensitivity_weights(model: RobotModel) -> np.ndarray:
     """Default accuracy weights (6,) in mm per degree: Table 5.1's averages over the unified error."""
-    return _cache(model, "weights", lambda m: (lambda s: s.average / s.error_deg)(joint_sensitivity(m)))
+    return model.derived("evaluate.weights", lambda m: (lambda s: s.average / s.error_deg)(joint_sensitivity(m)))
 
 
 @dataclass(frozen=True)
@@ -59,39 +58,25 @@ def solve_batch(model: RobotModel, poses: np.ndarray, max_step_deg: float | None
 
 
 def _solve_chunk(model: RobotModel, poses: np.ndarray, max_step_deg):
-    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
     C, P = poses.shape[:2]
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
     Q, exists = ik(model, poses.reshape(-1, 4, 4), limits=False)
     Q = Q.reshape(C, P, 8, 6)
-    exists = exists.reshape(C, P, 8)
+    # a branch that does not exist, or has no 360-degree equivalent inside the limits, at some point is out (exact)
+    usable = (exists.reshape(C, P, 8) & inside_limits(model, Q)).all(axis=1)
     best_q = np.full((C, P, 6), np.nan)
     best_margin = np.full(C, -np.inf)
     best_b = np.full(C, -1)
     for b in range(8):
-        qb = Q[:, :, b]
-        ok = exists[:, :, b].all(axis=1)
-        for j in geo.limited:  # no 360-degree equivalent inside the limits: ruled out (exact)
-            ok &= ((qb[:, :, j] >= lo[j] - 1e-9) & (qb[:, :, j] <= hi[j] + 1e-9)).all(axis=1)
+        ok = usable[:, b]
         if not ok.any():
             continue
-        qb = np.where(ok[:, None, None], qb, 0.0)
-        d = np.diff(qb, axis=1)
-        d -= 360.0 * np.round(d / 360.0)  # minimum joint change between neighbouring points
-        if max_step_deg is not None and P > 1:
-            ok &= np.abs(d).max(axis=(1, 2)) <= max_step_deg
-        qu = np.concatenate([qb[:, :1], qb[:, :1] + np.cumsum(d, axis=1)], axis=1)
-        qmin, qmax = qu.min(axis=1), qu.max(axis=1)
-        kmin = np.ceil((lo - qmin) / 360.0 - 1e-12)
-        kmax = np.floor((hi - qmax) / 360.0 + 1e-12)
-        ok &= (kmin <= kmax).all(axis=1)
-        k = np.clip(np.round(((lo + hi) / 2.0 - (qmin + qmax) / 2.0) / 360.0), kmin, kmax)
-        shift = 360.0 * k
-        margin = np.minimum(qmin + shift - lo, hi - qmax - shift).min(axis=1)
-        better = ok & (margin > best_margin + 1e-12)
-        best_margin = np.where(better, margin, best_margin)
+        u = unwrap_in_limits(np.where(ok[:, None, None], Q[:, :, b], 0.0), lo, hi, max_step_deg if P > 1 else None)
+        ok &= u.fits & (u.first_jump < 0)
+        better = ok & (u.margin > best_margin + 1e-12)
+        best_margin = np.where(better, u.margin, best_margin)
         best_b = np.where(better, b, best_b)
-        best_q = np.where(better[:, None, None], qu + shift[:, None, :], best_q)
+        best_q = np.where(better[:, None, None], u.q, best_q)
     feasible = best_b >= 0
     return best_q, feasible, best_b, np.where(feasible, best_margin, np.nan)
 
@@ -101,7 +86,7 @@ def accuracy_value(q: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return (np.abs(np.diff(q, axis=-2)).sum(axis=-2) * weights).sum(axis=-1)
 
 
-def placements(positions: np.ndarray, angles_deg) -> np.ndarray:
+def candidate_transforms(positions: np.ndarray, angles_deg) -> np.ndarray:
     """Transforms (len(positions) * len(angles), 4, 4): translate to each position (mm), turn
     about z by each angle (deg); position-major order."""
     pos = np.asarray(positions, dtype=float).reshape(-1, 3)
@@ -138,48 +123,6 @@ def straight_line(length_mm: float = 50.0, spacing_mm: float = 1.0, angle_deg: f
     return pts, np.tile([0.0, 0.0, 1.0], (n, 1))
 
 
-@dataclass(frozen=True)
-class Zigzag:
-    """A block's zigzag path in the part frame: points (P,3), axis (P,3), and each track as
-    the indices (start, end) of its points with its layer."""
-
-    points: np.ndarray
-    axis: np.ndarray
-    tracks: np.ndarray
-    track_layer: np.ndarray
-
-
-@lru_cache(maxsize=8)
-def zigzag(size=(10.0, 10.0, 1.0), layer=0.1, track=2.0, overlap=0.3, angles=(0.0, 90.0)) -> Zigzag:
-    """Paper I §7 zigzag over a block centred on the origin (base at z = 0): tracks on the
-    lines (k + 1/2) * spacing, spacing = track * (1 - overlap), layer tops at (i + 1) * layer,
-    angle 0 along x and 90 along y, alternating; direct links, no lifts. The same tracks
-    as slicing.raster's contour points of the block (a test checks it)."""
-    sx, sy, sz = size
-    s = track * (1.0 - overlap)
-    n_layers = int(np.ceil(sz / layer - 1e-9))
-    pts, tracks, tl = [], [], []
-    for i in range(n_layers):
-        a = angles[i % len(angles)] % 180.0
-        if a not in (0.0, 90.0):
-            raise ValueError("the block zigzag supports 0 and 90 degree rasters")
-        half_along, half_across = (sx / 2, sy / 2) if a == 0.0 else (sy / 2, sx / 2)
-        k = np.arange(np.ceil(-half_across / s - 0.5), np.floor(half_across / s - 0.5 + 1e-9) + 1)
-        c = (k + 0.5) * s
-        c = c[np.abs(c) < half_across]
-        if a == 90.0:
-            c = -c[::-1]  # the slicer's 90 degree frame: planes at x = -(k + 1/2) s
-        z = (i + 1) * layer
-        for t, ct in enumerate(c):
-            ends = (-half_along, half_along) if t % 2 == 0 else (half_along, -half_along)
-            for e in ends:
-                pts.append((e, ct, z) if a == 0.0 else (-ct, e, z))
-            tracks.append((len(pts) - 2, len(pts) - 1))
-            tl.append(i)
-    p = np.asarray(pts, dtype=float)
-    return Zigzag(p, np.tile([0.0, 0.0, 1.0], (len(p), 1)), np.asarray(tracks), np.asarray(tl))
-
-
 def cube_centres(x=(-500.0, 500.0), y=(-1800.0, -1200.0), z=(800.0, 1400.0), counts=(5, 3, 3)) -> np.ndarray:
     """Centres (n,3) of the Paper I §7 / Paper II §7 test cubes: x fastest, then y, then z."""
     def centres(r, n):
@@ -193,17 +136,18 @@ def cube_centres(x=(-500.0, 500.0), y=(-1800.0, -1200.0), z=(800.0, 1400.0), cou
 ZIGZAG_ANGLES = tuple(float(a) for a in range(0, 360, 30))
 
 
-def zigzag_accuracy_study(model: RobotModel, angles=ZIGZAG_ANGLES, centres: np.ndarray | None = None,
-                          executor=None) -> np.ndarray:
-    """Paper I Table 7.1: E of the 10x10x1 mm zigzag at the 45 cube centres x 12 angles, (45, 12).
+def zigzag_accuracy_study(model: RobotModel, points: np.ndarray, axis: np.ndarray, angles=ZIGZAG_ANGLES,
+                          centres: np.ndarray | None = None, executor=None) -> np.ndarray:
+    """Paper I Table 7.1: E of a part-frame path (points, axis (P,3); the paper's 10x10x1 mm
+    zigzag) at the 45 cube centres x 12 angles, (45, 12).
 
     With an executor (see evaluate_placements_chunked) the candidates are evaluated in chunks on it."""
     c = cube_centres() if centres is None else centres
-    z = zigzag()
+    T = candidate_transforms(c, angles)
     if executor is not None:
-        E, _, _ = evaluate_placements_chunked(model, z.points, z.axis, placements(c, angles), executor=executor)
+        E, _, _ = evaluate_placements_chunked(model, points, axis, T, executor=executor)
     else:
-        E, _ = evaluate_placements(model, z.points, z.axis, placements(c, angles))
+        E, _ = evaluate_placements(model, points, axis, T)
     return E.reshape(len(c), len(angles))
 
 
@@ -216,7 +160,7 @@ def line_map(model: RobotModel, z_levels=(800.0, 1200.0, 1600.0, 2000.0), x=(-70
     centres = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
     pts, axis = straight_line(length_mm)
     pts = pts - [0.0, length_mm / 2.0, 0.0]
-    E, _ = evaluate_placements(model, pts, axis, placements(centres, [0.0]))
+    E, _ = evaluate_placements(model, pts, axis, candidate_transforms(centres, [0.0]))
     return centres, E
 
 
@@ -225,7 +169,7 @@ def direction_fan(model: RobotModel, start=(200.0, -1500.0, 1200.0), angles=ZIGZ
     E = []
     for a in angles:  # twelve small batches
         pts, axis = straight_line(length_mm, angle_deg=a - 90.0)
-        e, _ = evaluate_placements(model, pts, axis, placements(np.asarray(start)[None], [0.0]))
+        e, _ = evaluate_placements(model, pts, axis, candidate_transforms(np.asarray(start)[None], [0.0]))
         E.append(e[0])
     return np.asarray(E)
 
@@ -242,42 +186,58 @@ def fan_map(model: RobotModel, z_levels=(800.0, 1200.0, 1600.0, 2000.0), x=(-600
     E = np.empty((len(centres), len(angles)))
     for k, a in enumerate(angles):  # one batch per direction, over all patches
         pts, axis = straight_line(length_mm, angle_deg=a - 90.0)
-        E[:, k], _ = evaluate_placements(model, pts, axis, placements(centres, [0.0]))
+        E[:, k], _ = evaluate_placements(model, pts, axis, candidate_transforms(centres, [0.0]))
     return centres, E
 
 
-def track_widths(model: RobotModel, T_base_part: np.ndarray, joint_error_deg, path: Zigzag | None = None,
+def track_widths(model: RobotModel, T_base_part: np.ndarray, joint_error_deg, path, tracks,
                  x_ref=(1.0, 0.0, 0.0)) -> np.ndarray:
     """Actual spacing (mm) between neighbouring tracks of a layer when the robot, commanded with
     the nominal model, has joint offsets joint_error_deg: (6,) constant or (P,6) per point
-    (Paper I §7, Fig 7.7). The spacing is the distance between neighbouring tracks' midpoints,
-    across the track direction."""
-    from robot.kinematics import fk, solve_path
-
-    z = zigzag() if path is None else path
-    world = np.asarray(T_base_part) @ tool_frames(z.points, z.axis, x_ref)
+    (Paper I §7, Fig 7.7). path: part-frame points and axis (P,3) (a slicing Toolpath);
+    tracks: ((K,2) point indices of each track's ends, (K,) its layer), in path order, as
+    slicing.raster.raster_tracks gives them. The spacing is the distance between neighbouring
+    tracks' midpoints, across the track direction."""
+    ends, track_layer = (np.asarray(t) for t in tracks)
+    pairs = _neighbour_tracks(np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float), ends, track_layer)
+    world = np.asarray(T_base_part) @ tool_frames(path.points, path.axis, x_ref)
     q = solve_path(model, world).q
     actual = fk(model, q + np.asarray(joint_error_deg, dtype=float))[:, :3, 3]
-    a, b = z.tracks[:, 0], z.tracks[:, 1]
+    a, b = ends[:, 0], ends[:, 1]
     mid = 0.5 * (actual[a] + actual[b])
     u = actual[b] - actual[a]
     u /= np.linalg.norm(u, axis=1, keepdims=True)
-    same = z.track_layer[1:] == z.track_layer[:-1]
-    gap = mid[1:] - mid[:-1]
-    across = gap - np.sum(gap * u[:-1], axis=1, keepdims=True) * u[:-1]
-    return np.linalg.norm(across, axis=1)[same]
+    first, second = pairs.T
+    gap = mid[second] - mid[first]
+    across = gap - np.sum(gap * u[first], axis=1, keepdims=True) * u[first]
+    return np.linalg.norm(across, axis=1)
 
 
-def track_width_monte_carlo(model: RobotModel, T_base_part: np.ndarray, sigma_deg, runs: int = 100, seed: int = 0,
-                            nominal: float = 1.4, tolerance: float = 0.1, path: Zigzag | None = None) -> np.ndarray:
-    """Fraction (runs,) of track spacings within nominal*(1 +- tolerance) when every point gets
-    its own joint errors drawn from N(0, sigma_deg (6,)) (seeded)."""
-    z = zigzag() if path is None else path
+def _neighbour_tracks(points: np.ndarray, axis: np.ndarray, ends: np.ndarray, layer: np.ndarray) -> np.ndarray:
+    """(G,2) indices into ends of tracks on neighbouring raster lines of the same layer, in the
+    order of the lines across the layer (tracks on one line, split by a hole, are not neighbours)."""
+    if len(ends) < 2:
+        return np.empty((0, 2), dtype=int)
+    p, q = points[ends[:, 0]], points[ends[:, 1]]
+    u = (q - p) / np.linalg.norm(q - p, axis=1, keepdims=True)
+    first_of_layer = np.unique(layer, return_index=True)[1][np.searchsorted(np.unique(layer), layer)]
+    u *= np.sign(np.sum(u * u[first_of_layer], axis=1, keepdims=True))  # zigzag tracks alternate: one sense per layer
+    across = np.sum(0.5 * (p + q) * np.cross(axis[ends[:, 0]], u), axis=1)
+    order = np.lexsort((across, layer))
+    i, j = order[:-1], order[1:]
+    keep = (layer[i] == layer[j]) & (np.abs(across[j] - across[i]) > 1e-6)
+    return np.column_stack([i[keep], j[keep]])
+
+
+def track_width_monte_carlo(model: RobotModel, T_base_part: np.ndarray, sigma_deg, path, tracks, runs: int = 100,
+                            seed: int = 0, nominal: float = 1.4, tolerance: float = 0.1) -> np.ndarray:
+    """Fraction (runs,) of track spacings within nominal*(1 +- tolerance) mm when every point of
+    `path` gets its own joint errors drawn from N(0, sigma_deg (6,) deg) (seeded); see track_widths."""
     rng = np.random.default_rng(seed)
     sig = np.asarray(sigma_deg, dtype=float)
     out = np.empty(runs)
     for r in range(runs):  # each run is one vectorised FK over the whole path
-        w = track_widths(model, T_base_part, rng.normal(0.0, 1.0, (len(z.points), 6)) * sig, z)
+        w = track_widths(model, T_base_part, rng.normal(0.0, 1.0, (len(path.points), 6)) * sig, path, tracks)
         out[r] = np.mean(np.abs(w - nominal) <= tolerance * nominal)
     return out
 

@@ -22,12 +22,16 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 
-from robot.exceptions import InputError, UnsupportedRobotError
+from robot.exceptions import InputError, UnreachableError, UnsupportedRobotError
+from robot.jointpath import (NEAR_ELBOW_SINGULARITY, NEAR_SHOULDER_SINGULARITY, NEAR_WRIST_SINGULARITY,
+                             JointPath)
 from robot.model import RobotModel
+from robot.poses import interpolate_poses, pose_vector
 
 BRANCHES: tuple[str, ...] = tuple(
     f"{s}/{e}/{w}" for s in ("front", "back") for e in ("up", "down") for w in ("noflip", "flip")
@@ -64,11 +68,6 @@ def _comb(terms):
     return 0.0 if out is None else out
 
 
-def _rot_cols(R: np.ndarray):
-    """Columns of a constant 3x3 as tuples of floats (for _comb)."""
-    return [tuple(float(x) for x in R[:, k]) for k in range(3)]
-
-
 def _as_joints(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (6,):
@@ -97,13 +96,6 @@ class _Chain:
         self.base_p = model.base[:3, 3].copy()
         self.tool_R = model.tool[:3, :3].copy()
         self.tool_p = model.tool[:3, 3].copy()
-
-
-def _cache(model: RobotModel, key: str, build):
-    cache = model.__dict__.setdefault("_kin_cache", {})
-    if key not in cache:
-        cache[key] = build(model)
-    return cache[key]
 
 
 def _frames(chain: _Chain, c: np.ndarray, s: np.ndarray, keep: bool):
@@ -139,7 +131,7 @@ def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """World -> TCP poses (N,4,4), mm, for controller joint angles q (N,6) or (6,) in degrees."""
     q = _as_joints(q)
     n = q.shape[0]
-    chain = _cache(model, "chain", _Chain)
+    chain = model.derived("kinematics.chain", _Chain)
     theta = model.to_dh(q)
     out = np.zeros((n, 4, 4))
     out[:, 3, 3] = 1.0
@@ -168,7 +160,7 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
         raise InputError(f"jacobian frame: expected 'world', 'base' or 'tool', got {frame!r}")
     q = _as_joints(q)
     n = q.shape[0]
-    chain = _cache(model, "chain", _Chain)
+    chain = model.derived("kinematics.chain", _Chain)
     theta = model.to_dh(q)
     sign = model.joint_sign
     out = np.empty((n, 6, 6))
@@ -264,6 +256,10 @@ class _IKGeometry:
         self.tool_rot_identity = bool(np.array_equal(model.tool[:3, :3], np.eye(3)))
 
 
+def _ik_geometry(model: RobotModel) -> _IKGeometry:
+    return model.derived("kinematics.ik", _IKGeometry)
+
+
 def ik(model: RobotModel, T: np.ndarray, limits: bool = True, branches: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """All eight closed-form IK branches for world -> TCP poses T (N,4,4) or (4,4).
 
@@ -275,150 +271,164 @@ def ik(model: RobotModel, T: np.ndarray, limits: bool = True, branches: Sequence
     wanted = list(range(8)) if branches is None else [int(b) for b in branches]
     if any(not 0 <= b < 8 for b in wanted):
         raise InputError(f"ik branches must be indices 0..7, got {wanted}")
-    slot = {b: k for k, b in enumerate(wanted)}
-    need_sh = {b // 4 for b in wanted}
-    need_el = {b // 2 for b in wanted}
-    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    geo = _ik_geometry(model)
     T = np.asarray(T, dtype=float)
     if T.shape[-2:] != (4, 4):
         raise InputError(f"poses: expected shape (N, 4, 4) or (4, 4), got {T.shape}")
     T = T.reshape(-1, 4, 4)
     n = T.shape[0]
-    nb = len(wanted)
-    q_out = np.empty((n, nb, 6))
-    exists = np.empty((n, nb), dtype=bool)
+    q_out = np.empty((n, len(wanted), 6))
+    exists = np.empty((n, len(wanted)), dtype=bool)
 
     def work(lo: int, hi: int) -> None:
-        F = T[lo:hi]
-        if not geo.base_identity:
-            F = geo.base_inv @ F
-        if not geo.tool_rot_identity:
-            F = F @ geo.tool_inv
-        # one transposing copy, so that every element below is a contiguous (m,) row
-        C = F[:, :3, :].reshape(-1, 12).T.copy()
-        R = C[:12].reshape(3, 4, -1)
-        px, py, pz = C[3], C[7], C[11]
-        if geo.tool_rot_identity:
-            tp = -geo.tool_inv[:3, 3]  # the tool's translation (inverse of a pure translation)
-            px = px - _comb(((tp[0], R[0, 0]), (tp[1], R[0, 1]), (tp[2], R[0, 2])))
-            py = py - _comb(((tp[0], R[1, 0]), (tp[1], R[1, 1]), (tp[2], R[1, 2])))
-            pz = pz - _comb(((tp[0], R[2, 0]), (tp[1], R[2, 1]), (tp[2], R[2, 2])))
-        ax, ay, az = R[0, 2], R[1, 2], R[2, 2]  # flange z = z5
-        nx, ny, nz = R[0, 0], R[1, 0], R[2, 0]  # flange x
-        wx, wy, wz = px - geo.d6 * ax, py - geo.d6 * ay, pz - geo.d6 * az  # wrist centre
-        m = hi - lo
-        qs = np.empty((nb, 6, m))
-        ok = np.empty((nb, m), dtype=bool)
-
-        # J1 (eq 25 generalised): r sin(theta1 - phi) = sa1 * s, s the lateral offset.
-        r = np.hypot(wx, wy)
-        phi = np.arctan2(wy, wx)
-        if geo.s != 0.0:
-            ratio = geo.sa1 * geo.s / np.maximum(r, 1e-300)
-            lat_ok = np.abs(ratio) <= 1.0
-            beta = np.arcsin(np.clip(ratio, -1.0, 1.0))
-            shoulders = []
-            for t1 in (phi + beta, phi + np.pi - beta):
-                shoulders.append((t1, np.cos(t1), np.sin(t1)))
-        else:
-            lat_ok = None
-            rs = np.where(r > 0, r, 1.0)
-            c1 = np.where(r > 0, wx / rs, 1.0)
-            s1 = wy / rs
-            shoulders = [(phi, c1, s1), (phi + np.pi, -c1, -s1)]
-        y1 = geo.sa1 * (wz - geo.d1)
-        cpsi, spsi = np.cos(geo.psi), np.sin(geo.psi)
-        a2, vn = geo.a2, geo.vnorm
-        for sh, (t1, c1, s1) in enumerate(shoulders):
-            if sh not in need_sh:
-                continue
-            x1 = c1 * wx + s1 * wy - geo.a1
-            rho2 = x1 * x1 + y1 * y1
-            # J3 (eq 26 generalised): rho^2 = a2^2 + |v|^2 + 2 a2 |v| cos(theta3 + psi)
-            kappa = (rho2 - (a2 * a2 + vn * vn)) * (1.0 / (2.0 * a2 * vn))
-            reach = np.abs(kappa) <= 1.0 + 1e-10
-            if lat_ok is not None:
-                reach &= lat_ok
-            kappa = np.clip(kappa, -1.0, 1.0)
-            sk = np.sqrt(1.0 - kappa * kappa)
-            gx = a2 + vn * kappa
-            tau = np.arctan2(sk, kappa)  # theta3 + psi for the e = +1 elbow; negated for e = -1
-            delta = np.arctan2(vn * sk, gx)  # angle of (upper arm + forearm) in frame 2, likewise
-            gam = np.arctan2(y1, x1)  # angle of the wrist centre in frame 1
-            # unit complex numbers: e^{i t23} = (x1 + i y1)/rho * (A + i e B) * e^{-i psi}, with
-            # A = (a2 kappa + |v|)/|g|, B = a2 sk/|g|, |g| = |(gx, e |v| sk)|  (eq 27 composed)
-            rho = np.sqrt(rho2)
-            rho = np.where(rho > 0, rho, 1.0)
-            hx = (x1 * cpsi + y1 * spsi) / rho
-            hy = (y1 * cpsi - x1 * spsi) / rho
-            ginv = 1.0 / np.maximum(np.hypot(gx, vn * sk), 1e-300)
-            A = (a2 * kappa + vn) * ginv
-            B = (a2 * sk) * ginv
-            # R03^T on the flange x and z columns, first Rz(-t1) then Rx(-a1)
-            zA0, zA1 = c1 * ax + s1 * ay, c1 * ay - s1 * ax
-            xA0, xA1 = c1 * nx + s1 * ny, c1 * ny - s1 * nx
-            zB1, zB2 = geo.sa1 * az, -geo.sa1 * zA1
-            xB1, xB2 = geo.sa1 * nz, -geo.sa1 * xA1
-            for el in range(2):
-                if 2 * sh + el not in need_el:
-                    continue
-                e = -geo.sa1 if el == 0 else geo.sa1  # elbow "up" lies above the shoulder-wrist line
-                t3 = e * tau - geo.psi
-                t2 = gam - e * delta
-                c23 = hx * A - e * hy * B
-                s23 = hy * A + e * hx * B
-                # then Rz(-t23) and Rx(-a3): columns z and x of R36
-                z0 = c23 * zA0 + s23 * zB1
-                z1 = geo.sa3 * zB2
-                z2 = -geo.sa3 * (c23 * zB1 - s23 * zA0)
-                x0 = c23 * xA0 + s23 * xB1
-                x1_ = geo.sa3 * xB2
-                x2 = -geo.sa3 * (c23 * xB1 - s23 * xA0)
-                # wrist (eqs 28-30 generalised): z36 = (sa5 s5 c4, sa5 s5 s4, -sa4 sa5 c5)
-                c5 = (-geo.sa4 * geo.sa5) * z2
-                h = np.hypot(z0, z1)
-                t5 = np.arctan2(h, c5)
-                regular = h > 1e-12
-                hs = np.where(regular, h, 1.0)
-                c4 = np.where(regular, (geo.sa5 * z0) / hs, 1.0)
-                s4 = np.where(regular, (geo.sa5 * z1) / hs, 0.0)
-                t4 = np.arctan2(s4, c4)
-                # theta6: Rx(-a5) Rz(-t5) Rx(-a4) Rz(-t4) x36 = (c6, s6, 0)
-                u0 = c4 * x0 + s4 * x1_
-                u1 = c4 * x1_ - s4 * x0
-                t6 = np.arctan2((-geo.sa4 * geo.sa5) * u1, c5 * u0 + (geo.sa4 * h) * x2)
-                b = 4 * sh + 2 * el
-                # the flipped wrist (t4 + pi, -t5, t6 + pi) gives the same R36 for alpha4, alpha5 = +-90
-                for w, (v4, v5, v6) in enumerate(((t4, t5, t6), (t4 + np.pi, -t5, t6 + np.pi))):
-                    if b + w not in slot:
-                        continue
-                    k = slot[b + w]
-                    qs[k, 0] = t1
-                    qs[k, 1] = t2
-                    qs[k, 2] = t3
-                    qs[k, 3] = v4
-                    qs[k, 4] = v5
-                    qs[k, 5] = v6
-                    ok[k] = reach
-
-        # controller degrees: q = (theta - offset) * sign, wrapped into [-180, 180)
-        q = qs * geo.scale + geo.shift
-        q = np.remainder(q + 180.0, 360.0)
-        q -= 180.0
-        for j in geo.wrap_up:  # whole-turn shifts only on joints whose limits can take them
-            q[:, j] = np.where((q[:, j] < geo.lower[j] - 1e-9) & (q[:, j] + 360.0 <= geo.upper[j] + 1e-9), q[:, j] + 360.0, q[:, j])
-        for j in geo.wrap_down:
-            q[:, j] = np.where((q[:, j] > geo.upper[j] + 1e-9) & (q[:, j] - 360.0 >= geo.lower[j] - 1e-9), q[:, j] - 360.0, q[:, j])
-        good = ok
-        if limits:
-            for j in geo.limited:
-                good = good & (q[:, j] >= geo.lower[j] - 1e-9) & (q[:, j] <= geo.upper[j] + 1e-9)
-        q = np.where(ok[:, None, :], q, np.nan)
+        flange = _flange_frames(geo, T[lo:hi])
+        qs, ok = _dh_solutions(geo, flange, wanted)
+        q, good = _controller_angles(geo, qs, ok, limits)
         q_out[lo:hi] = q.transpose(2, 0, 1)
         exists[lo:hi] = good.T
 
     _chunked(n, work)
     return q_out, exists
+
+
+def _flange_frames(geo: _IKGeometry, T: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Base-frame flange axes and wrist centre of TCP poses T (m,4,4): (ax, ay, az, nx, ny, nz, wx, wy, wz), each (m,)."""
+    F = T if geo.base_identity else geo.base_inv @ T
+    if not geo.tool_rot_identity:
+        F = F @ geo.tool_inv
+    # one transposing copy, so that every element below is a contiguous (m,) row
+    C = F[:, :3, :].reshape(-1, 12).T.copy()
+    R = C[:12].reshape(3, 4, -1)
+    px, py, pz = C[3], C[7], C[11]
+    if geo.tool_rot_identity:
+        tp = -geo.tool_inv[:3, 3]  # the tool's translation (inverse of a pure translation)
+        px = px - _comb(((tp[0], R[0, 0]), (tp[1], R[0, 1]), (tp[2], R[0, 2])))
+        py = py - _comb(((tp[0], R[1, 0]), (tp[1], R[1, 1]), (tp[2], R[1, 2])))
+        pz = pz - _comb(((tp[0], R[2, 0]), (tp[1], R[2, 1]), (tp[2], R[2, 2])))
+    ax, ay, az = R[0, 2], R[1, 2], R[2, 2]  # flange z = z5
+    nx, ny, nz = R[0, 0], R[1, 0], R[2, 0]  # flange x
+    return ax, ay, az, nx, ny, nz, px - geo.d6 * ax, py - geo.d6 * ay, pz - geo.d6 * az
+
+
+def _shoulder_angles(geo: _IKGeometry, wx: np.ndarray, wy: np.ndarray):
+    """J1 of both shoulders as [(theta1, cos, sin)] and where the lateral offset can be met (None: always).
+
+    Eq 25 generalised: r sin(theta1 - phi) = sa1 * s, s the lateral offset."""
+    r = np.hypot(wx, wy)
+    phi = np.arctan2(wy, wx)
+    if geo.s != 0.0:
+        ratio = geo.sa1 * geo.s / np.maximum(r, 1e-300)
+        beta = np.arcsin(np.clip(ratio, -1.0, 1.0))
+        return [(t1, np.cos(t1), np.sin(t1)) for t1 in (phi + beta, phi + np.pi - beta)], np.abs(ratio) <= 1.0
+    rs = np.where(r > 0, r, 1.0)
+    c1 = np.where(r > 0, wx / rs, 1.0)
+    s1 = wy / rs
+    return [(phi, c1, s1), (phi + np.pi, -c1, -s1)], None
+
+
+def _arm_terms(geo: _IKGeometry, c1, s1, wx, wy, wz):
+    """The planar J2/J3 problem of one shoulder: (reach, tau, delta, gam, hx, hy, A, B), each (m,)."""
+    x1 = c1 * wx + s1 * wy - geo.a1
+    y1 = geo.sa1 * (wz - geo.d1)
+    a2, vn = geo.a2, geo.vnorm
+    rho2 = x1 * x1 + y1 * y1
+    # J3 (eq 26 generalised): rho^2 = a2^2 + |v|^2 + 2 a2 |v| cos(theta3 + psi)
+    kappa = (rho2 - (a2 * a2 + vn * vn)) * (1.0 / (2.0 * a2 * vn))
+    reach = np.abs(kappa) <= 1.0 + 1e-10
+    kappa = np.clip(kappa, -1.0, 1.0)
+    sk = np.sqrt(1.0 - kappa * kappa)
+    gx = a2 + vn * kappa
+    tau = np.arctan2(sk, kappa)  # theta3 + psi for the e = +1 elbow; negated for e = -1
+    delta = np.arctan2(vn * sk, gx)  # angle of (upper arm + forearm) in frame 2, likewise
+    gam = np.arctan2(y1, x1)  # angle of the wrist centre in frame 1
+    # unit complex numbers: e^{i t23} = (x1 + i y1)/rho * (A + i e B) * e^{-i psi}, with
+    # A = (a2 kappa + |v|)/|g|, B = a2 sk/|g|, |g| = |(gx, e |v| sk)|  (eq 27 composed)
+    rho = np.sqrt(rho2)
+    rho = np.where(rho > 0, rho, 1.0)
+    cpsi, spsi = np.cos(geo.psi), np.sin(geo.psi)
+    hx = (x1 * cpsi + y1 * spsi) / rho
+    hy = (y1 * cpsi - x1 * spsi) / rho
+    ginv = 1.0 / np.maximum(np.hypot(gx, vn * sk), 1e-300)
+    return reach, tau, delta, gam, hx, hy, (a2 * kappa + vn) * ginv, (a2 * sk) * ginv
+
+
+def _wrist_angles(geo: _IKGeometry, c23, s23, zA0, zB1, zB2, xA0, xB1, xB2):
+    """DH theta4..6 (noflip) of one arm solution from R36 = R03^T R06 (eqs 28-30 generalised)."""
+    # Rz(-t23) and Rx(-a3): columns z and x of R36
+    z0 = c23 * zA0 + s23 * zB1
+    z1 = geo.sa3 * zB2
+    z2 = -geo.sa3 * (c23 * zB1 - s23 * zA0)
+    x0 = c23 * xA0 + s23 * xB1
+    x1_ = geo.sa3 * xB2
+    x2 = -geo.sa3 * (c23 * xB1 - s23 * xA0)
+    # z36 = (sa5 s5 c4, sa5 s5 s4, -sa4 sa5 c5)
+    c5 = (-geo.sa4 * geo.sa5) * z2
+    h = np.hypot(z0, z1)
+    t5 = np.arctan2(h, c5)
+    regular = h > 1e-12
+    hs = np.where(regular, h, 1.0)
+    c4 = np.where(regular, (geo.sa5 * z0) / hs, 1.0)
+    s4 = np.where(regular, (geo.sa5 * z1) / hs, 0.0)
+    t4 = np.arctan2(s4, c4)
+    # theta6: Rx(-a5) Rz(-t5) Rx(-a4) Rz(-t4) x36 = (c6, s6, 0)
+    u0 = c4 * x0 + s4 * x1_
+    u1 = c4 * x1_ - s4 * x0
+    t6 = np.arctan2((-geo.sa4 * geo.sa5) * u1, c5 * u0 + (geo.sa4 * h) * x2)
+    return t4, t5, t6
+
+
+def _dh_solutions(geo: _IKGeometry, flange, wanted: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """DH angles (B,6,m) rad of the branches `wanted` and whether each exists (B,m)."""
+    ax, ay, az, nx, ny, nz, wx, wy, wz = flange
+    slot = {b: k for k, b in enumerate(wanted)}
+    qs = np.empty((len(wanted), 6, len(wx)))
+    ok = np.empty((len(wanted), len(wx)), dtype=bool)
+    shoulders, lat_ok = _shoulder_angles(geo, wx, wy)
+    for sh, (t1, c1, s1) in enumerate(shoulders):
+        if not any(b // 4 == sh for b in wanted):
+            continue
+        reach, tau, delta, gam, hx, hy, A, B = _arm_terms(geo, c1, s1, wx, wy, wz)
+        if lat_ok is not None:
+            reach &= lat_ok
+        # R03^T on the flange x and z columns, first Rz(-t1) then Rx(-a1)
+        zA0, zA1 = c1 * ax + s1 * ay, c1 * ay - s1 * ax
+        xA0, xA1 = c1 * nx + s1 * ny, c1 * ny - s1 * nx
+        zB1, zB2 = geo.sa1 * az, -geo.sa1 * zA1
+        xB1, xB2 = geo.sa1 * nz, -geo.sa1 * xA1
+        for el in range(2):
+            b = 4 * sh + 2 * el
+            if b not in slot and b + 1 not in slot:
+                continue
+            e = -geo.sa1 if el == 0 else geo.sa1  # elbow "up" lies above the shoulder-wrist line
+            c23 = hx * A - e * hy * B
+            s23 = hy * A + e * hx * B
+            t4, t5, t6 = _wrist_angles(geo, c23, s23, zA0, zB1, zB2, xA0, xB1, xB2)
+            arm = (t1, gam - e * delta, e * tau - geo.psi)
+            # the flipped wrist (t4 + pi, -t5, t6 + pi) gives the same R36 for alpha4, alpha5 = +-90
+            for w, wrist in enumerate(((t4, t5, t6), (t4 + np.pi, -t5, t6 + np.pi))):
+                if b + w in slot:
+                    k = slot[b + w]
+                    for j, v in enumerate(arm + wrist):
+                        qs[k, j] = v
+                    ok[k] = reach
+    return qs, ok
+
+
+def _controller_angles(geo: _IKGeometry, qs: np.ndarray, ok: np.ndarray, limits: bool) -> tuple[np.ndarray, np.ndarray]:
+    """DH radians (B,6,m) -> controller degrees wrapped into [-180, 180) (or by a turn into the
+    limits), NaN where no solution; and valid (B,m): exists and, with limits, inside them."""
+    q = qs * geo.scale + geo.shift  # q = (theta - offset) * sign
+    q = np.remainder(q + 180.0, 360.0)
+    q -= 180.0
+    for j in geo.wrap_up:  # whole-turn shifts only on joints whose limits can take them
+        q[:, j] = np.where((q[:, j] < geo.lower[j] - 1e-9) & (q[:, j] + 360.0 <= geo.upper[j] + 1e-9), q[:, j] + 360.0, q[:, j])
+    for j in geo.wrap_down:
+        q[:, j] = np.where((q[:, j] > geo.upper[j] + 1e-9) & (q[:, j] - 360.0 >= geo.lower[j] - 1e-9), q[:, j] - 360.0, q[:, j])
+    good = ok
+    if limits:
+        for j in geo.limited:
+            good = good & (q[:, j] >= geo.lower[j] - 1e-9) & (q[:, j] <= geo.upper[j] + 1e-9)
+    return np.where(ok[:, None, :], q, np.nan), good
 
 
 def _dh(model: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -427,7 +437,7 @@ def _dh(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def wrist_centre_radius(model: RobotModel, q: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
     """Distance (N,) in mm of the wrist centre from the J1 axis, for joint angles q (N,6) deg."""
-    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    geo = _ik_geometry(model)
     th = _dh(model, q) if theta is None else theta
     x1 = geo.a2 * np.cos(th[:, 1]) + geo.vnorm * np.cos(th[:, 1] + th[:, 2] + geo.psi)
     return np.hypot(geo.a1 + x1, geo.s)
@@ -435,7 +445,7 @@ def wrist_centre_radius(model: RobotModel, q: np.ndarray, theta: np.ndarray | No
 
 def elbow_angle(model: RobotModel, q: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
     """Angle (N,) in degrees between the upper arm and the wrist-centre vector's line; 0 = stretched/folded."""
-    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
+    geo = _ik_geometry(model)
     th = _dh(model, q) if theta is None else theta
     return np.degrees(np.abs(np.arcsin(np.sin(th[:, 2] + geo.psi))))
 
@@ -454,8 +464,6 @@ def singularity_flags(
     elbow_deg: float = 5.0,
 ) -> np.ndarray:
     """Flag bits (N,) (robot.jointpath NEAR_*) for joint angles q (N,6) in degrees."""
-    from robot.jointpath import NEAR_ELBOW_SINGULARITY, NEAR_SHOULDER_SINGULARITY, NEAR_WRIST_SINGULARITY
-
     theta = _dh(model, q)
     flags = np.zeros(theta.shape[0], dtype=np.uint8)
     flags[wrist_angle(model, q, theta) < wrist_deg] |= NEAR_WRIST_SINGULARITY
@@ -465,9 +473,70 @@ def singularity_flags(
 
 
 def _fmt_pose(T: np.ndarray) -> tuple[float, ...]:
-    from robot.poses import pose_vector
-
     return tuple(round(float(v), 3) for v in pose_vector(T)[0])
+
+
+@dataclass(frozen=True)
+class Unwrapped:
+    """One IK branch's joint path made continuous and shifted by whole turns (see unwrap_in_limits).
+
+    q (..., P, 6) deg; shift (..., 6) the whole turns added (deg); margin (...) the smallest
+    joint-limit margin over the path (deg, negative outside); fits (...) some whole-turn shift
+    puts every joint inside its limits; first_jump (...) the first point whose step from the
+    previous one exceeds max_step_deg on some joint (-1: none).
+    """
+
+    q: np.ndarray
+    shift: np.ndarray
+    margin: np.ndarray
+    fits: np.ndarray
+    first_jump: np.ndarray
+
+
+def unwrap_in_limits(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_step_deg: float | None = None, *,
+                     free_steps: np.ndarray | None = None, ref: np.ndarray | None = None,
+                     clamp: bool = True) -> Unwrapped:
+    """Branch-consistent joints from one branch's per-point IK solutions Q (..., P, 6) in degrees.
+
+    Each step takes the 360-degree equivalent nearest zero (the minimum joint change of Paper I
+    §4.2, as the controller turns a joint the short way). Then each joint is shifted by whole
+    turns: towards ref (..., 6) deg if given, else so that its range sits in the middle of its
+    limits (lower, upper (6,) deg); with clamp, only by shifts that keep the path inside the
+    limits when one does. free_steps (..., P) marks points whose incoming step is not held
+    to max_step_deg (joint-interpolated moves).
+    """
+    Q = np.asarray(Q, dtype=float)
+    d = np.diff(Q, axis=-2)
+    d -= 360.0 * np.round(d / 360.0)
+    lead = Q.shape[:-2]
+    first_jump = np.full(lead, -1)
+    if max_step_deg is not None and d.shape[-2]:
+        big = np.abs(d).max(axis=-1) > max_step_deg
+        if free_steps is not None:
+            big &= ~np.asarray(free_steps, dtype=bool)[..., 1:]
+        first_jump = np.where(big.any(axis=-1), big.argmax(axis=-1) + 1, -1)
+    np.cumsum(d, axis=-2, out=d)
+    q = np.concatenate([Q[..., :1, :], Q[..., :1, :] + d], axis=-2)
+    qmin, qmax = q.min(axis=-2), q.max(axis=-2)
+    kmin = np.ceil((lower - qmin) / 360.0 - 1e-12)
+    kmax = np.floor((upper - qmax) / 360.0 + 1e-12)
+    toward = (np.asarray(ref, dtype=float) - Q[..., 0, :]) if ref is not None else (lower + upper - qmin - qmax) / 2.0
+    k = np.round(toward / 360.0)
+    if clamp:
+        k = np.clip(k, kmin, kmax)
+    shift = 360.0 * k
+    margin = np.minimum(qmin + shift - lower, upper - qmax - shift).min(axis=-1)
+    q += shift[..., None, :]
+    return Unwrapped(q, shift, margin, (kmin <= kmax).all(axis=-1), first_jump)
+
+
+def inside_limits(model: RobotModel, Q: np.ndarray) -> np.ndarray:
+    """Q (..., 6) as ik wrapped it: has every joint a place inside the limits? (...) bool."""
+    geo = _ik_geometry(model)
+    inside = np.ones(Q.shape[:-1], dtype=bool)
+    for j in geo.limited:  # the others always fit after wrapping
+        inside &= (Q[..., j] >= geo.lower[j] - 1e-9) & (Q[..., j] <= geo.upper[j] + 1e-9)
+    return inside
 
 
 def solve_path(
@@ -483,7 +552,7 @@ def solve_path(
     sample_deg: float = 5.0,
     joint_moves: np.ndarray | None = None,
     min_margin_deg: float = 0.0,
-):
+) -> JointPath:
     """Joint angles for a whole path of world -> TCP poses T (N,4,4) in one IK branch.
 
     Within the branch each point takes the 360-degree equivalent nearest the previous
@@ -497,44 +566,22 @@ def solve_path(
     those moves are neither sampled nor held to max_step_deg. Raises UnreachableError naming
     the first failing point index and its pose.
     """
-    from robot.exceptions import UnreachableError
-    from robot.jointpath import JointPath
-
     T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
     n = T.shape[0]
     if n == 0:
         raise InputError("solve_path: the path has no points")
+    singular = (wrist_deg, shoulder_mm, elbow_deg)
     if sample_mm is not None and n > 1:
-        from robot.poses import interpolate_poses
-
         linear = None if joint_moves is None else ~np.asarray(joint_moves, dtype=bool)
         owner, dense = interpolate_poses(T, sample_mm, sample_deg, linear)
         if len(dense) > n:
-            dense_joint = None
-            if joint_moves is not None:  # a target reached by a joint move keeps that in the dense path
-                first = np.concatenate([[True], owner[1:] != owner[:-1]])
-                dense_joint = np.asarray(joint_moves, dtype=bool)[owner] & first
-            try:
-                jp = solve_path(model, dense, q_start, max_step_deg=max_step_deg, wrist_deg=wrist_deg,
-                                shoulder_mm=shoulder_mm, elbow_deg=elbow_deg, joint_moves=dense_joint,
-                                min_margin_deg=min_margin_deg)
-            except UnreachableError as exc:  # name the path's own point the failing line leads to
-                i = int(owner[exc.index]) if exc.index is not None else None
-                raise UnreachableError(f"{exc} (on the straight move into path point {i})", i, exc.pose) from None
-            keep = np.concatenate([owner[1:] != owner[:-1], [True]])
-            return JointPath(q=jp.q[keep], branch=jp.branch, label=jp.label, flags=jp.flags[keep], margin=jp.margin[keep])
-    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+            return _solve_sampled(model, T, owner, dense, q_start, max_step_deg, singular, joint_moves, min_margin_deg)
     if q_start is not None:
         q_start = np.asarray(q_start, dtype=float).reshape(6)
     args = (q_start, max_step_deg, joint_moves, min_margin_deg)
     best = None
     if n > 4096:
-        # narrow the branches on evenly spaced probe points: a branch that does not exist or has
-        # no 360-degree equivalent inside the limits at a probe point cannot serve the path
-        probe = np.unique(np.linspace(0, n - 1, 2048).astype(int))
-        Qp, exp = ik(model, T[probe], limits=False)
-        ok = exp & _inside(model, Qp)
-        cand = [k for k in range(8) if ok[:, k].all()]
+        cand = _probe_branches(model, T)
         if 0 < len(cand) < 8:
             Qc, exc = ik(model, T, limits=False, branches=cand)
             best, _ = _branch_search(model, Qc, exc, cand, *args)
@@ -551,91 +598,89 @@ def solve_path(
             raise UnreachableError(
                 f"no single IK branch serves the whole path: the furthest-reaching branch ({BRANCHES[b_]}) "
                 f"fails at point {i} {_fmt_pose(T[i:i + 1])}: {why}", i, _fmt_pose(T[i:i + 1]))
-    _, b, qb, shift = best
-    qb += shift
-    margin = np.minimum(qb - lo, hi - qb).min(axis=1)
-    flags = singularity_flags(model, qb, wrist_deg, shoulder_mm, elbow_deg)
-    return JointPath(q=qb, branch=b, label=BRANCHES[b], flags=flags, margin=margin)
+    b, u = best
+    flags = singularity_flags(model, u.q, *singular)
+    margin = np.minimum(u.q - model.joint_limits[:, 0], model.joint_limits[:, 1] - u.q).min(axis=1)
+    return JointPath(q=u.q, branch=b, label=BRANCHES[b], flags=flags, margin=margin)
 
 
-def _inside(model: RobotModel, Q: np.ndarray) -> np.ndarray:
-    """(N, B): every joint value of Q (N, B, 6) has, as ik wrapped it, a place inside the limits."""
-    geo: _IKGeometry = _cache(model, "ikgeo", _IKGeometry)
-    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
-    inside = np.ones(Q.shape[:2], dtype=bool)
-    for j in geo.limited:  # the others always fit after wrapping
-        inside &= (Q[:, :, j] >= lo[j] - 1e-9) & (Q[:, :, j] <= hi[j] + 1e-9)
-    return inside
+def _solve_sampled(model: RobotModel, T, owner, dense, q_start, max_step_deg, singular, joint_moves,
+                   min_margin_deg) -> JointPath:
+    """solve_path on the densely sampled path `dense` (owner: the path point each sample leads to),
+    reported at the path's own points."""
+    dense_joint = None
+    if joint_moves is not None:  # a target reached by a joint move keeps that in the dense path
+        first = np.concatenate([[True], owner[1:] != owner[:-1]])
+        dense_joint = np.asarray(joint_moves, dtype=bool)[owner] & first
+    wrist_deg, shoulder_mm, elbow_deg = singular
+    try:
+        jp = solve_path(model, dense, q_start, max_step_deg=max_step_deg, wrist_deg=wrist_deg, shoulder_mm=shoulder_mm,
+                        elbow_deg=elbow_deg, joint_moves=dense_joint, min_margin_deg=min_margin_deg)
+    except UnreachableError as exc:  # name the path's own point the failing line leads to
+        i = int(owner[exc.index]) if exc.index is not None else None
+        raise UnreachableError(f"{exc} (on the straight move into path point {i})", i, exc.pose) from None
+    keep = np.concatenate([owner[1:] != owner[:-1], [True]])
+    return JointPath(q=jp.q[keep], branch=jp.branch, label=jp.label, flags=jp.flags[keep], margin=jp.margin[keep])
+
+
+def _probe_branches(model: RobotModel, T: np.ndarray) -> list[int]:
+    """The branches that exist, with a 360-degree equivalent inside the limits, at 2048 evenly
+    spaced points of a long path (the others cannot serve it)."""
+    probe = np.unique(np.linspace(0, len(T) - 1, 2048).astype(int))
+    Qp, exp = ik(model, T[probe], limits=False)
+    ok = exp & inside_limits(model, Qp)
+    return [k for k in range(8) if ok[:, k].all()]
 
 
 def _branch_search(model: RobotModel, Q: np.ndarray, exists: np.ndarray, ids: list[int], q_start, max_step_deg,
                    joint_moves, min_margin_deg):
     """solve_path's choice among the branches `ids` (columns of Q (N, len(ids), 6)).
 
-    Returns (best as (score, branch, q unwrapped, whole-turn shift) or None, failures as
-    (first failing index, branch, reason))."""
+    Returns (best as (branch, Unwrapped) or None, failures as (first failing index, branch, reason))."""
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
-    n = Q.shape[0]
-    inside = _inside(model, Q)
-    best, failures = None, []
+    inside = inside_limits(model, Q)
+    best, best_score, failures = None, np.inf, []
     for col, b in enumerate(ids):
         ex = exists[:, col]
         if not ex.all():
-            i = int(np.flatnonzero(~ex)[0])
-            failures.append((i, b, "the branch does not exist there"))
+            failures.append((int(np.flatnonzero(~ex)[0]), b, "the branch does not exist there"))
             continue
         if not inside[:, col].all():
             i = int(np.flatnonzero(~inside[:, col])[0])
             j = int(np.flatnonzero((Q[i, col] < lo - 1e-9) | (Q[i, col] > hi + 1e-9))[0])
             failures.append((i, b, f"J{j + 1} = {Q[i, col, j]:.2f} deg is outside its limits {lo[j]:g}..{hi[j]:g}"))
             continue
-        qb = np.ascontiguousarray(Q[:, col])
-        if n > 1:
-            # minimum joint change: each step is taken as the 360-degree equivalent nearest zero
-            d = np.diff(qb, axis=0)
-            d -= 360.0 * np.round(d / 360.0)
-            if max_step_deg is not None:
-                big = np.abs(d).max(axis=1) > max_step_deg
-                if joint_moves is not None:
-                    big &= ~np.asarray(joint_moves, dtype=bool)[1:]
-                jumps = np.flatnonzero(big)
-                if jumps.size:
-                    i = int(jumps[0]) + 1
-                    j = int(np.abs(d[i - 1]).argmax())
-                    failures.append((i, b, f"J{j + 1} jumps {abs(d[i - 1, j]):.1f} deg from the previous point"))
-                    continue
-            np.cumsum(d, axis=0, out=d)
-            qb[1:] = qb[0] + d
-        # whole turns k per joint so that lo <= qb + 360k <= hi over the whole path
-        qmin, qmax = qb.min(axis=0), qb.max(axis=0)
-        kmin = np.ceil((lo - qmin) / 360.0 - 1e-12)
-        kmax = np.floor((hi - qmax) / 360.0 + 1e-12)
-        if np.any(kmin > kmax):
-            # name the first point where the path, started at its first point's wrapped value, leaves the limits
-            j = int(np.flatnonzero(kmin > kmax)[0])
-            qj = qb[:, j] + 360.0 * np.round((Q[0, col, j] - qb[0, j]) / 360.0)
-            rows = np.flatnonzero((qj < lo[j] - 1e-9) | (qj > hi[j] + 1e-9))
-            i = int(rows[0]) if rows.size else 0
-            failures.append((i, b, f"J{j + 1} would leave its limits {lo[j]:g}..{hi[j]:g} deg"))
+        u = unwrap_in_limits(Q[:, col], lo, hi, max_step_deg, free_steps=joint_moves, ref=q_start)
+        why = _branch_failure(Q[:, col], u, lo, hi, min_margin_deg)
+        if why is not None:
+            failures.append((why[0], b, why[1]))
             continue
-        if q_start is not None:
-            k = np.clip(np.round((q_start - qb[0]) / 360.0), kmin, kmax)
-        else:
-            k = np.clip(np.round(((lo + hi) / 2.0 - (qmin + qmax) / 2.0) / 360.0), kmin, kmax)
-        shift = 360.0 * k
-        # the path's smallest joint-limit margin follows from each joint's extremes
-        margins = np.minimum(qmin + shift - lo, hi - qmax - shift)
-        path_margin = float(margins.min())
-        if path_margin < min_margin_deg:
-            j = int(np.argmin(margins))
-            i = int(np.argmin(np.minimum(qb[:, j] + shift[j] - lo[j], hi[j] - qb[:, j] - shift[j])))
-            failures.append((i, b, f"J{j + 1} comes within {max(path_margin, 0):.2f} deg of its limits "
-                                   f"{lo[j]:g}..{hi[j]:g} (at least {min_margin_deg:g} wanted)"))
-            continue
-        score = float(np.abs(qb[0] + shift - q_start).sum()) if q_start is not None else -path_margin
-        if best is None or score < best[0] - 1e-12:
-            best = (score, b, qb, shift)
+        score = float(np.abs(u.q[0] - q_start).sum()) if q_start is not None else -float(u.margin)
+        if score < best_score - 1e-12:
+            best, best_score = (b, u), score
     return best, failures
+
+
+def _branch_failure(Qb: np.ndarray, u: Unwrapped, lo, hi, min_margin_deg: float) -> tuple[int, str] | None:
+    """Why an unwrapped branch cannot serve the path, as (first failing point, reason), or None."""
+    if u.first_jump >= 0:
+        i = int(u.first_jump)
+        step = u.q[i] - u.q[i - 1]
+        j = int(np.abs(step).argmax())
+        return i, f"J{j + 1} jumps {abs(step[j]):.1f} deg from the previous point"
+    if not u.fits:
+        # name the first point where the path, started at its first point's wrapped value, leaves the limits
+        kmin = np.ceil((lo - u.q.min(axis=0)) / 360.0 - 1e-12)
+        j = int(np.flatnonzero(kmin > np.floor((hi - u.q.max(axis=0)) / 360.0 + 1e-12))[0])
+        qj = u.q[:, j] + 360.0 * np.round((Qb[0, j] - u.q[0, j]) / 360.0)
+        rows = np.flatnonzero((qj < lo[j] - 1e-9) | (qj > hi[j] + 1e-9))
+        return (int(rows[0]) if rows.size else 0), f"J{j + 1} would leave its limits {lo[j]:g}..{hi[j]:g} deg"
+    if u.margin < min_margin_deg:
+        margins = np.minimum(u.q - lo, hi - u.q)
+        i, j = np.unravel_index(int(np.argmin(margins)), margins.shape)
+        return int(i), (f"J{j + 1} comes within {max(float(u.margin), 0):.2f} deg of its limits "
+                        f"{lo[j]:g}..{hi[j]:g} (at least {min_margin_deg:g} wanted)")
+    return None
 
 
 def branch_of(model: RobotModel, q: np.ndarray, tol_deg: float = 1e-6) -> np.ndarray:

@@ -11,6 +11,7 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -69,6 +70,13 @@ class RobotModel:
     def from_dh(self, theta_rad: np.ndarray) -> np.ndarray:
         """Controller angles in degrees from DH joint angles in radians (not wrapped)."""
         return np.degrees((theta_rad - self.dh_rad[:, 3]) * self.joint_sign)
+
+    def derived(self, key: str, build: Callable[["RobotModel"], Any]) -> Any:
+        """build(self), computed once per model and kept with it (IK constants, weights, ...)."""
+        cache = self.__dict__.setdefault("_derived", {})
+        if key not in cache:
+            cache[key] = build(self)
+        return cache[key]
 
     def with_tool(self, tool: np.ndarray) -> "RobotModel":
         """A copy with another flange -> TCP transform (4x4, mm)."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robot.evaluate import evaluate_placements, placements
+from robot.evaluate import candidate_transforms, evaluate_placements
 from robot.exceptions import InputError, PlanningError
 from robot.kinematics import jacobian, solve_path
 from robot.model import RobotModel
@@ -123,7 +123,7 @@ def best_placement(
     zz, yy, xx = np.meshgrid(grids[2], grids[1], grids[0], indexing="ij")
     pos = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
     angles = np.asarray(angles_deg, dtype=float)
-    T = placements(pos, angles)
+    T = candidate_transforms(pos, angles)
     E, D, M, S, feas = _criteria(model, pts, ax, T, accuracy_weights, load, x_ref)
     score = _scores(E, D, M, S, feas, w)
     maps = {"positions": pos, "angles_deg": angles, "accuracy": E.reshape(len(pos), len(angles)),
@@ -148,7 +148,7 @@ def best_placement(
         inside = np.all([(lp[:, k] >= lo - 1e-9) & (lp[:, k] <= hi + 1e-9) for k, (lo, hi) in enumerate(region)], axis=0)
         lp = np.unique(lp[inside], axis=0)
         la = np.unique(cur_ang + np.array([-astep, 0.0, astep])) if astep > 0 else np.array([cur_ang])
-        Tl = placements(lp, la)
+        Tl = candidate_transforms(lp, la)
         e, d, m, s_, f = _criteria(model, pts, ax, Tl, accuracy_weights, load, x_ref)
         # score the refined candidates against the same bests as the grid (keeps one scale)
         allE, allD, allM, allS = (np.concatenate([a, b]) for a, b in ((E, e), (D, d), (M, m), (S, s_)))
@@ -169,7 +169,7 @@ def best_placement(
         sc, p, a, e, d, m, s_ = rows[i]
         if not np.isfinite(sc):
             break
-        Tb = placements(p[None], [a])[0]
+        Tb = candidate_transforms(p[None], [a])[0]
         try:
             solve_path(model, Tb @ tool_frames(full_pts, full_ax, x_ref), sample_mm=10.0)
         except PlanningError:

@@ -30,6 +30,11 @@ from slicing.layers import Layer
 from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
 
 
+def track_spacing(track_width: float, overlap: float) -> float:
+    """Distance between neighbouring raster lines, mm: track_width * (1 - overlap) (Paper I §7)."""
+    return track_width * (1.0 - overlap)
+
+
 def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All ring edges of a batch of (Multi)Polygons, as views of consecutive coordinates.
 
@@ -292,7 +297,7 @@ def zigzag_toolpath(
             raise InputError(f"{name} must be a positive number of mm/s, got {v!r}")
     if not (np.isfinite(clearance) and clearance >= 0):
         raise InputError(f"clearance must be a number of mm >= 0, got {clearance!r}")
-    spacing = track_width * (1.0 - overlap)
+    spacing = track_spacing(track_width, overlap)
     max_link = 3.0 * track_width if max_link is None else float(max_link)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
     regions = [layer.polygon.buffer(-perimeters * spacing) if perimeters else layer.polygon for layer in layers]
@@ -339,6 +344,26 @@ def zigzag_toolpath(
     meta = {"track_width_mm": track_width, "layer_height_mm": round(layer_height, 9), "overlap": overlap, "spacing_mm": spacing,
             "angles_deg": [float(a) for a in angles_deg], "perimeters": int(perimeters)}
     return Toolpath(points, axis, kind_arr, layer_ids, speed, frame="part", meta=meta)
+
+
+def raster_tracks(path: Toolpath, tol_deg: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The raster tracks of a planar zigzag path (z up, as zigzag_toolpath makes it): work moves
+    that run along their layer's raster direction (path.meta["angles_deg"], layer i at angle
+    i % len). Returns (K,2) point indices (start, end) in path order and (K,) their layers.
+    A straight perimeter edge parallel to the raster counts as a track too."""
+    angles = path.meta.get("angles_deg")
+    if not angles:
+        raise InputError("raster tracks: the path has no raster angles (meta angles_deg); is it a zigzag path?")
+    if len(path) < 2:
+        return np.empty((0, 2), dtype=int), np.empty(0, dtype=np.int32)
+    d = np.diff(path.points, axis=0)
+    a = np.radians(np.asarray(angles, dtype=float)[path.layer[1:] % len(angles)])
+    length = np.linalg.norm(d[:, :2], axis=1)
+    along = np.abs(d[:, 0] * np.cos(a) + d[:, 1] * np.sin(a))
+    work = (path.kind[1:] != TRAVEL) & (path.layer[1:] == path.layer[:-1])
+    end = np.flatnonzero(work & (length > 1e-9) & (np.abs(d[:, 2]) < 1e-9)
+                         & (along >= np.cos(np.radians(tol_deg)) * length)) + 1
+    return np.column_stack([end - 1, end]), path.layer[end]
 
 
 def _layer_points(layer: Layer, chains: list[np.ndarray], clearance: float, kind: int):

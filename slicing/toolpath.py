@@ -17,6 +17,8 @@ from robot.exceptions import InputError
 #: Move kinds (Toolpath.kind values) and their names in files.
 TRAVEL, DEPOSIT, MACHINE, INK = 0, 1, 2, 3
 KIND_NAMES = ("travel", "deposit", "machine", "ink")
+#: The kinds a work path can have, by their job.toml / CLI names.
+WORK_KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
 _CSV_HEADER = "x_mm,y_mm,z_mm,axis_x,axis_y,axis_z,layer,speed_mm_s,kind"
 
 

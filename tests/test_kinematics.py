@@ -2,10 +2,13 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from robot.exceptions import UnreachableError, UnsupportedRobotError
 from robot.jointpath import NEAR_ELBOW_SINGULARITY, NEAR_SHOULDER_SINGULARITY, NEAR_WRIST_SINGULARITY
-from robot.kinematics import BRANCHES, fk, ik, jacobian, manipulability, min_singular_value, singularity_flags, solve_path
+from robot.kinematics import (BRANCHES, fk, ik, jacobian, manipulability, min_singular_value, singularity_flags, solve_path,
+                              unwrap_in_limits)
 from robot.model import robot_from_dh
 from robot.poses import pose_matrix
 
@@ -282,3 +285,38 @@ def test_long_paths_narrow_branches_on_probes_with_the_same_result(nachi):
     with pytest.raises(UnreachableError, match="point 4321") as info:
         solve_path(nachi, bad)
     assert "every IK branch" in str(info.value)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(2, 60))
+@settings(max_examples=40, deadline=None, derandomize=True, database=None)
+def test_unwrap_in_limits_recovers_a_continuous_path(seed, n):
+    """A smooth joint path with whole turns in it, wrapped into [-180, 180): unwrapping gives the
+    path back up to whole turns per joint; the chosen shift centres it in wide limits, keeps it
+    inside tight ones when they allow, and the first over-long step is named."""
+    rng = np.random.default_rng(seed)
+    truth = np.cumsum(rng.uniform(-20, 20, (n, 6)), axis=0) + rng.uniform(-720, 720, 6)
+    wrapped = np.remainder(truth + 180.0, 360.0) - 180.0
+    lo, hi = np.full(6, -1000.0), np.full(6, 1000.0)
+    u = unwrap_in_limits(wrapped, lo, hi, max_step_deg=25.0)
+    turns = (u.q - truth) / 360.0
+    assert np.allclose(turns, np.round(turns), atol=1e-9) and np.allclose(np.ptp(turns, axis=0), 0, atol=1e-9)
+    assert u.first_jump == -1 and u.fits
+    centre = (u.q.min(axis=0) + u.q.max(axis=0)) / 2
+    assert np.all(np.abs(centre) <= 180.0 + 1e-9)  # no other whole-turn shift is nearer the middle
+    assert np.isclose(u.margin, np.minimum(u.q - lo, hi - u.q).min())
+    # tight limits around the true path: the clamped shift lands inside them
+    lo2, hi2 = truth.min(axis=0) - 1.0, truth.max(axis=0) + 1.0
+    u2 = unwrap_in_limits(wrapped, lo2, hi2)
+    assert u2.fits and np.allclose(u2.q, truth, atol=1e-9) and np.isclose(u2.margin, 1.0)
+    # a step of 40..80 deg at point k is the first jump; marked free, it is not
+    k = int(rng.integers(1, n))
+    jumped = truth.copy()
+    jumped[k:, 2] += 60.0
+    wj = np.remainder(jumped + 180.0, 360.0) - 180.0
+    assert unwrap_in_limits(wj, lo, hi, 25.0).first_jump == k
+    free = np.zeros(n, dtype=bool)
+    free[k] = True
+    assert unwrap_in_limits(wj, lo, hi, 25.0, free_steps=free).first_jump == -1
+    # batched over candidates: each row as on its own
+    both = unwrap_in_limits(np.stack([wrapped, wj]), lo, hi, 25.0)
+    assert np.array_equal(both.first_jump, [-1, k]) and np.allclose(both.q[0], u.q)

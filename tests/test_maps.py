@@ -4,13 +4,15 @@ import numpy as np
 import pytest
 
 from robot.errors import joint_sensitivity, perturbed, position_error
-from robot.evaluate import (PAPER_ERROR_GROUPS, accuracy_value, cube_centres, evaluate_placements, placements,
-                            sensitivity_weights, track_width_monte_carlo, track_widths, zigzag, zigzag_accuracy_study)
+from robot.evaluate import (PAPER_ERROR_GROUPS, accuracy_value, candidate_transforms, cube_centres, evaluate_placements,
+                            sensitivity_weights, track_width_monte_carlo, track_widths, zigzag_accuracy_study)
 from robot.exceptions import PlanningError
 from robot.kinematics import fk, solve_path
 from robot.placement import best_placement
 from robot.poses import pose_matrix, tool_frames
 from robot.stiffness import cartesian_stiffness, compliance, deflection, stiffness_index
+from slicing.parametric import paper_zigzag
+from slicing.raster import raster_tracks
 
 from test_kinematics import dh_product
 
@@ -37,8 +39,8 @@ def test_sensitivity_matches_paper_table_5_1(nachi):
 
 
 def test_accuracy_value_is_invariant_under_reversing_the_path(nachi):
-    z = zigzag()
-    T = placements(np.array([[0.0, -1500.0, 1000.0]]), [30.0])
+    z = paper_zigzag()
+    T = candidate_transforms(np.array([[0.0, -1500.0, 1000.0]]), [30.0])
     E, sol = evaluate_placements(nachi, z.points, z.axis, T)
     E_rev, _ = evaluate_placements(nachi, z.points[::-1], z.axis[::-1], T)
     assert np.isfinite(E[0]) and abs(E[0] - E_rev[0]) < 1e-6 * E[0]
@@ -47,23 +49,31 @@ def test_accuracy_value_is_invariant_under_reversing_the_path(nachi):
     assert abs(accuracy_value(q, sensitivity_weights(nachi)) - E[0]) < 1e-6 * E[0]
 
 
-def test_zigzag_matches_the_slicer():
-    """robot.evaluate's block zigzag has the same tracks as slicing's contour points."""
-    from slicing.parametric import block_toolpath
-    from slicing.toolpath import DEPOSIT
+def test_raster_tracks_of_the_paper_zigzag():
+    """Paper I §7's block: 10 layers of 8 tracks 10 mm long on the lines (k + 1/2) * 1.4 mm, 0/90 deg."""
+    z = paper_zigzag()
+    ends, layer = raster_tracks(z)
+    assert np.array_equal(np.bincount(layer), [8] * 10)
+    a, b = z.points[ends[:, 0]], z.points[ends[:, 1]]
+    assert np.allclose(np.linalg.norm(b - a, axis=1), 10.0)
+    across = np.where((layer % 2 == 0)[:, None], a[:, 1:2], a[:, 0:1]).ravel()  # y on 0 deg layers, x on 90 deg
+    lines = np.sort(np.abs(across.reshape(10, 8)), axis=1)
+    assert np.allclose(lines, [0.7, 0.7, 2.1, 2.1, 3.5, 3.5, 4.9, 4.9])
 
-    z = zigzag()
-    tp = block_toolpath(clearance=0.0)
-    work = np.flatnonzero(tp.kind == DEPOSIT)
-    ours = {tuple(np.round(np.sort(z.points[list(t)], axis=0).ravel(), 6)) for t in z.tracks}
-    d = np.linalg.norm(np.diff(tp.points, axis=0), axis=1)
-    theirs = {tuple(np.round(np.sort(tp.points[[i - 1, i]], axis=0).ravel(), 6)) for i in work if d[i - 1] > 5}
-    assert ours == theirs
+
+def test_track_widths_of_a_45_degree_raster(nachi):
+    """The job path with angles [0, 45] (once a traceback): with no joint error every gap is the plane spacing."""
+    from slicing.parametric import block_toolpath
+
+    path = block_toolpath(angles_deg=(0.0, 45.0))
+    w = track_widths(nachi, pose_matrix([100, -1600, 1000, 0, 0, 0])[0], np.zeros(6), path, raster_tracks(path))
+    assert len(w) > 0 and np.allclose(w, 1.4, atol=1e-6)
 
 
 def test_zigzag_study_shape_and_determinism(nachi):
-    a = zigzag_accuracy_study(nachi)
-    b = zigzag_accuracy_study(nachi)
+    z = paper_zigzag()
+    a = zigzag_accuracy_study(nachi, z.points, z.axis)
+    b = zigzag_accuracy_study(nachi, z.points, z.axis)
     assert a.shape == (45, 12) and np.array_equal(a, b) and np.isfinite(a).all()
     # a rotation by 180 deg runs the same tracks backwards: the same value (Table 7.1's pattern)
     assert np.allclose(a[:, :6], a[:, 6:], rtol=2e-3)
@@ -72,13 +82,15 @@ def test_zigzag_study_shape_and_determinism(nachi):
 
 def test_track_widths_and_monte_carlo(nachi):
     T = pose_matrix([100, -1600, 1000, 0, 0, 0])[0]
-    w0 = track_widths(nachi, T, np.zeros(6))
+    z = paper_zigzag()
+    tracks = raster_tracks(z)
+    w0 = track_widths(nachi, T, np.zeros(6), z, tracks)
     assert np.allclose(w0, 1.4, atol=1e-9)  # no joint error: exactly the plane spacing
     for g in PAPER_ERROR_GROUPS:
-        w = track_widths(nachi, T, g)
+        w = track_widths(nachi, T, g, z, tracks)
         assert len(w) == len(w0) and np.all(np.abs(w - 1.4) < 0.14)
-    frac = track_width_monte_carlo(nachi, T, (0.02,) * 6, runs=5, seed=1)
-    again = track_width_monte_carlo(nachi, T, (0.02,) * 6, runs=5, seed=1)
+    frac = track_width_monte_carlo(nachi, T, (0.02,) * 6, z, tracks, runs=5, seed=1)
+    again = track_width_monte_carlo(nachi, T, (0.02,) * 6, z, tracks, runs=5, seed=1)
     assert np.array_equal(frac, again) and np.all((0 <= frac) & (frac <= 1)) and frac.mean() < 1.0
 
 
@@ -120,7 +132,7 @@ def test_singular_pose_gives_finite_stiffness(nachi):
 
 
 def test_placement_is_feasible_and_deterministic(nachi):
-    z = zigzag()
+    z = paper_zigzag()
     a = best_placement(nachi, z.points, z.axis, region=((-300, 300), (-1700, -1300), (900, 1100)), step_mm=200,
                        angles_deg=(0, 90, 180, 270), refine=1)
     b = best_placement(nachi, z.points, z.axis, region=((-300, 300), (-1700, -1300), (900, 1100)), step_mm=200,
@@ -134,7 +146,7 @@ def test_placement_is_feasible_and_deterministic(nachi):
 
 
 def test_placement_outside_reach_is_a_planning_error(nachi):
-    z = zigzag()
+    z = paper_zigzag()
     with pytest.raises(PlanningError, match="no placement in the region"):
         best_placement(nachi, z.points, z.axis, region=((0, 0), (-5000, -5000), (900, 900)), angles_deg=(0,))
 
@@ -152,9 +164,10 @@ def test_accuracy_study_on_a_dask_cluster(nachi):
 
     from pipeline.batch import DaskExecutor
 
-    serial = zigzag_accuracy_study(nachi)
+    z = paper_zigzag()
+    serial = zigzag_accuracy_study(nachi, z.points, z.axis)
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1",
                       dashboard_address=None) as cluster:
         with DaskExecutor(cluster.scheduler_address) as ex:
-            distributed = zigzag_accuracy_study(nachi, executor=ex)
+            distributed = zigzag_accuracy_study(nachi, z.points, z.axis, executor=ex)
     assert np.array_equal(serial, distributed)
