@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-
 from pathlib import Path
 
 # bench/slicing.py is named like the package it measures: keep this folder off the import path
@@ -34,8 +33,8 @@ def best_of(fn, repeat: int) -> float:
 
 def opw_ik_seconds(q: np.ndarray, T: np.ndarray, repeat: int) -> float | None:
     try:
-        from py_opw_kinematics import KinematicModel, Robot
-        from scipy.spatial.transform import RigidTransform
+        from py_opw_kinematics import KinematicModel, Robot  # noqa: PLC0415 (the optional peer)
+        from scipy.spatial.transform import RigidTransform  # noqa: PLC0415 (scipy >= 1.16, the peer's input)
     except ImportError:
         return None
     # the NACHI SC300F-02 in OPW parameters (c4 includes the 235 mm tool)

@@ -18,8 +18,13 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from robot.evaluate import (candidate_transforms, evaluate_placements, evaluate_placements_chunked,  # noqa: E402
-                            sensitivity_weights, zigzag_accuracy_study)
+from robot.evaluate import (  # noqa: E402
+    candidate_transforms,
+    evaluate_placements,
+    evaluate_placements_chunked,
+    sensitivity_weights,
+    zigzag_accuracy_study,
+)
 from robot.model import load_robot  # noqa: E402
 from slicing.parametric import paper_zigzag  # noqa: E402
 

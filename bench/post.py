@@ -14,7 +14,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 # bench/slicing.py is named like the package it measures: keep this folder off the import path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 

@@ -17,7 +17,7 @@ class DaskExecutor:
 
     def __init__(self, scheduler: str):
         try:
-            from dask.distributed import Client
+            from dask.distributed import Client  # noqa: PLC0415 (an optional extra)
         except ImportError:
             raise InputError("--executor dask needs dask.distributed (pip install 'robohm[dask]')") from None
         if not scheduler:

@@ -22,21 +22,19 @@ if _DEFERRING:
 
 from robot.exceptions import INTERRUPTED  # noqa: E402
 
-#: Commands that need only the kinematics (numpy); every other one loads the heavy libraries up front.
-LIGHT = {"fk", "ik", "job-reference", "-h", "--help", "--version"}
-#: robohm modules whose imports bring in trimesh, shapely, manifold3d, OpenCV, Open3D and matplotlib.
-HEAVY = ("pipeline.run", "pipeline.postjob", "pipeline.visionjob", "pipeline.previews", "vision.clouds", "vision.stereo",
-         "slicing.sequence")
+#: Arguments that need only the kinematics (numpy); every other command loads the heavy libraries up front.
+LIGHT = {"fk", "ik", "-h", "--help", "--version"}
+#: The module of the other commands: its imports bring in trimesh, shapely, manifold3d, OpenCV, Open3D, matplotlib.
+HEAVY = "pipeline.commands"
 
 
 def main() -> int:
     """Entry point of the console script; returns the exit code."""
     try:
-        from pipeline import cli
+        from pipeline import cli  # noqa: PLC0415 (after SIGINT is deferred, and before it is restored)
 
         if len(sys.argv) > 1 and sys.argv[1] not in LIGHT:
-            for name in HEAVY:
-                importlib.import_module(name)
+            importlib.import_module(HEAVY)
     finally:
         if _DEFERRING:
             signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -9,18 +9,21 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from pipeline.settings import BINDINGS, job_default
+from postproc.nachi_parse import MAX_IO
 from robot.exceptions import InputError
 from robot.model import builtin_robots
 from robot.placement import MAX_EVALUATIONS
-from postproc.nachi_parse import MAX_IO
 from slicing.layers import MAX_LAYERS
 from slicing.raster import MAX_PATH_POINTS
 from slicing.text import FONT_ALIASES
 
+#: The default of a key bound to a postproc settings field (pipeline.settings.BINDINGS): that field's default.
+BOUND = ...
 MAX_INPUT_BYTES = 512 * 1024 * 1024
 MAX_JOB_TOML_BYTES = 1024 * 1024
 JOB_NAME = re.compile(r"[^\x00-\x1f\x7f]{1,64}")
@@ -91,7 +94,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "weight_margin": Key("float", 0.25, "", "objective weight of the joint-limit margin", lo=0.0, hi=1000.0),
         "weight_singularity": Key("float", 0.25, "", "objective weight of the singularity margin", lo=0.0, hi=1000.0),
         "load_n": Key("float", 2224.0, "N", "downward load at the TCP for the deflection term (500 lb extruder)", lo=0.0, hi=100000.0),
-        "x_ref": Key("floats", [1.0, 0.0, 0.0], "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0),
+        "x_ref": Key("floats", BOUND, "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0),
     },
     "measurement": {
         "probe_csv": Key("path", None, "", "probe grid (x, y, z rows, mm, robot frame) of the surface to work on"),
@@ -113,45 +116,45 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "marker_dictionary": Key("str", "DICT_4X4_50", "", "ArUco dictionary of the markers"),
     },
     "post": {
-        "program_number": Key("int", 1, "", "NACHI program number 0..9999", lo=0, hi=9999),
-        "chunk_steps": Key("int", 2000, "steps", "steps per chunk program of long jobs", lo=10, hi=100000),
-        "callp_style": Key("choice", "plain", "", "CALLP operand form", choices=("plain", "bracket")),
-        "tool_number": Key("int", 1, "", "NACHI tool number H=", lo=1, hi=999),
-        "joint_speed_pct": Key("float", 10.0, "%", "speed of joint moves, percent of maximum", lo=0.1, hi=100.0),
-        "work_zone_mm": Key("float", 1.0, "mm", "blending zone inside work segments", lo=0.0, hi=100.0),
-        "travel_zone_mm": Key("float", 10.0, "mm", "blending zone of travel moves", lo=0.0, hi=500.0),
-        "prime_s": Key("float", 0.5, "s", "dwell after switching the tool on", lo=0.0, hi=60.0),
-        "retract_s": Key("float", 0.3, "s", "dwell after switching the tool off", lo=0.0, hi=60.0),
-        "extruder_output": Key("int", 11, "", "robot output: extruder enable", lo=1, hi=MAX_IO),
-        "ink_output": Key("int", 12, "", "robot output: ink valve", lo=1, hi=MAX_IO),
-        "laser_output": Key("int", 13, "", "robot output: laser enable", lo=1, hi=MAX_IO),
-        "spindle_output": Key("int", 14, "", "robot output: spindle enable", lo=1, hi=MAX_IO),
-        "extruder_ready_input": Key("int", None, "", "robot input waited for before each deposit segment (optional)",
+        "program_number": Key("int", BOUND, "", "NACHI program number 0..9999", lo=0, hi=9999),
+        "chunk_steps": Key("int", BOUND, "steps", "steps per chunk program of long jobs", lo=10, hi=100000),
+        "callp_style": Key("choice", BOUND, "", "CALLP operand form", choices=("plain", "bracket")),
+        "tool_number": Key("int", BOUND, "", "NACHI tool number H=", lo=1, hi=999),
+        "joint_speed_pct": Key("float", BOUND, "%", "speed of joint moves, percent of maximum", lo=0.1, hi=100.0),
+        "work_zone_mm": Key("float", BOUND, "mm", "blending zone inside work segments", lo=0.0, hi=100.0),
+        "travel_zone_mm": Key("float", BOUND, "mm", "blending zone of travel moves", lo=0.0, hi=500.0),
+        "prime_s": Key("float", BOUND, "s", "dwell after switching the tool on", lo=0.0, hi=60.0),
+        "retract_s": Key("float", BOUND, "s", "dwell after switching the tool off", lo=0.0, hi=60.0),
+        "extruder_output": Key("int", BOUND, "", "robot output: extruder enable", lo=1, hi=MAX_IO),
+        "ink_output": Key("int", BOUND, "", "robot output: ink valve", lo=1, hi=MAX_IO),
+        "laser_output": Key("int", BOUND, "", "robot output: laser enable", lo=1, hi=MAX_IO),
+        "spindle_output": Key("int", BOUND, "", "robot output: spindle enable", lo=1, hi=MAX_IO),
+        "extruder_ready_input": Key("int", BOUND, "", "robot input waited for before each deposit segment (optional)",
                                     lo=1, hi=MAX_IO),
-        "extruder_mode": Key("choice", "spindle", "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")),
-        "zone_temps_c": Key("floats", [160.0, 190.0, 215.0, 220.0], "deg C", "barrel zone temperatures (feed .. nozzle)",
+        "extruder_mode": Key("choice", BOUND, "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")),
+        "zone_temps_c": Key("floats", BOUND, "deg C", "barrel zone temperatures (feed .. nozzle)",
                             lo=1.0, hi=449.0),
-        "head_pressure_mpa": Key("float", 10.0, "MPa", "head pressure the screw works against", lo=0.0, hi=100.0),
-        "extruder_enable_pin": Key("int", 11, "", "extruder controller input wired to the robot's extruder output", lo=0, hi=255),
+        "head_pressure_mpa": Key("float", BOUND, "MPa", "head pressure the screw works against", lo=0.0, hi=100.0),
+        "extruder_enable_pin": Key("int", BOUND, "", "extruder controller input wired to the robot's extruder output", lo=0, hi=255),
         "screw_diameter_mm": Key("float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", lo=10.0, hi=500.0),
         "screw_machining": Key("bool", False, "", "also write the G-code that machines the screw"),
-        "screw_machining_mode": Key("choice", "wrap", "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")),
-        "screw_tool_number": Key("int", 3, "", "machining the screw: tool number", lo=0, hi=999),
-        "screw_tool_diameter_mm": Key("float", 6.0, "mm", "machining the screw: cutter diameter", lo=0.5, hi=100.0),
-        "screw_spindle_rpm": Key("float", 3000.0, "rpm", "machining the screw: spindle speed", lo=1.0, hi=60000.0),
-        "screw_feed_mm_min": Key("float", 300.0, "mm/min", "machining the screw: roughing feed", lo=1.0, hi=20000.0),
-        "screw_depth_per_pass_mm": Key("float", 2.5, "mm", "machining the screw: roughing depth of cut", lo=0.05, hi=50.0),
-        "extruder_retract_s": Key("float", 0.3, "s", "screw reversed this long after each deposit segment (suck-back)", lo=0.0, hi=60.0),
+        "screw_machining_mode": Key("choice", BOUND, "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")),
+        "screw_tool_number": Key("int", BOUND, "", "machining the screw: tool number", lo=0, hi=999),
+        "screw_tool_diameter_mm": Key("float", BOUND, "mm", "machining the screw: cutter diameter", lo=0.5, hi=100.0),
+        "screw_spindle_rpm": Key("float", BOUND, "rpm", "machining the screw: spindle speed", lo=1.0, hi=60000.0),
+        "screw_feed_mm_min": Key("float", BOUND, "mm/min", "machining the screw: roughing feed", lo=1.0, hi=20000.0),
+        "screw_depth_per_pass_mm": Key("float", BOUND, "mm", "machining the screw: roughing depth of cut", lo=0.05, hi=50.0),
+        "extruder_retract_s": Key("float", BOUND, "s", "screw reversed this long after each deposit segment (suck-back)", lo=0.0, hi=60.0),
         "cnc_spindle_rpm": Key("float", 8000.0, "rpm", "machine jobs: spindle speed of the CNC G-code", lo=1.0, hi=60000.0),
     },
     "verify": {
-        "joint_limit_margin_deg": Key("float", 0.5, "deg", "every joint keeps this far inside its limits", lo=0.0, hi=30.0),
-        "max_tcp_speed_mm_s": Key("float", 2000.0, "mm/s", "highest S= the robot may be commanded", lo=1.0, hi=10000.0),
-        "min_wrist_deg": Key("float", 5.0, "deg", "closest J5 may come to the wrist singularity (0/180 deg)", lo=0.0, hi=45.0),
-        "min_shoulder_mm": Key("float", 50.0, "mm", "closest the wrist centre may come to the J1 axis (shoulder singularity)",
+        "joint_limit_margin_deg": Key("float", BOUND, "deg", "every joint keeps this far inside its limits", lo=0.0, hi=30.0),
+        "max_tcp_speed_mm_s": Key("float", BOUND, "mm/s", "highest S= the robot may be commanded", lo=1.0, hi=10000.0),
+        "min_wrist_deg": Key("float", BOUND, "deg", "closest J5 may come to the wrist singularity (0/180 deg)", lo=0.0, hi=45.0),
+        "min_shoulder_mm": Key("float", BOUND, "mm", "closest the wrist centre may come to the J1 axis (shoulder singularity)",
                                lo=0.0, hi=1000.0),
-        "min_elbow_deg": Key("float", 5.0, "deg", "closest the elbow may come to stretched or folded", lo=0.0, hi=45.0),
-        "allow_singularities": Key("bool", False, "", "points within the singularity margins are warnings, not failures"),
+        "min_elbow_deg": Key("float", BOUND, "deg", "closest the elbow may come to stretched or folded", lo=0.0, hi=45.0),
+        "allow_singularities": Key("bool", BOUND, "", "points within the singularity margins are warnings, not failures"),
     },
     "limits": {
         "max_layers": Key("int", MAX_LAYERS, "", "refuse a part that needs more layers", lo=1, hi=1000000),
@@ -165,6 +168,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "track_width_check": Key("bool", False, "", "block jobs: track spacing with Paper I's three joint-error groups at the placement (Fig 7.7)"),
     },
 }
+
+
+for _section, _key in BINDINGS:  # the bound keys' defaults are their settings fields' defaults
+    SCHEMA[_section][_key] = replace(SCHEMA[_section][_key], default=job_default(_section, _key))
+if any(k.default is BOUND for sec in SCHEMA.values() for k in sec.values()):
+    raise RuntimeError("pipeline.job: a key marked BOUND has no binding in pipeline.settings.BINDINGS")
 
 
 @dataclass(frozen=True)

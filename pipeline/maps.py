@@ -11,13 +11,29 @@ import numpy as np
 
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
-from robot.errors import joint_sensitivity
-from robot.evaluate import (PAPER_ERROR_GROUPS, ZIGZAG_ANGLES, candidate_transforms, cube_centres, direction_fan, fan_map,
-                            line_map, solve_batch, track_width_monte_carlo, track_widths, zigzag_accuracy_study)
+from robot.error_model import joint_sensitivity
+from robot.evaluate import (
+    PAPER_ERROR_GROUPS,
+    ZIGZAG_ANGLES,
+    candidate_transforms,
+    cube_centres,
+    direction_fan,
+    fan_map,
+    line_map,
+    solve_batch,
+    track_width_monte_carlo,
+    track_widths,
+    zigzag_accuracy_study,
+)
 from robot.model import RobotModel
 from robot.placement import TABLE_COLUMNS
 from robot.poses import pose_matrix, tool_frames
-from robot.stiffness import EXTRUDER_LOAD, cartesian_stiffness, deflection, stiffness_index
+from robot.stiffness import (
+    EXTRUDER_LOAD,
+    cartesian_stiffness,
+    deflection,
+    stiffness_index,
+)
 from slicing.parametric import paper_zigzag
 from slicing.raster import raster_tracks
 

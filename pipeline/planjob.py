@@ -9,7 +9,8 @@ import networkx as nx
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
 from slicing.multiaxis import plan_toolpath
-from slicing.sequence import BuildPlan
+from slicing.parts import load_model
+from slicing.sequence import BuildPlan, build_plan
 
 
 def plan_figure(plan: BuildPlan, out: Path, title: str = "") -> Path:
@@ -34,12 +35,17 @@ def plan_figure(plan: BuildPlan, out: Path, title: str = "") -> Path:
     return out
 
 
-def plan_files(plan: BuildPlan, tmp: Path, layer: float, track: float, overlap: float) -> list[str]:
-    """Write a plan's files into tmp; returns their names."""
-    names = ["plan.json", "plan.dot", "plan.png"]
+def write_plan_graph(plan: BuildPlan, tmp: Path, figure: str = "plan.png", title: str = "") -> list[str]:
+    """plan.json, plan.dot and the picture (`figure`, relative to tmp) of a plan; their names."""
     (tmp / "plan.json").write_text(plan.to_json(), encoding="utf-8")
     (tmp / "plan.dot").write_text(plan.to_dot(), encoding="ascii")
-    plan_figure(plan, tmp / "plan.png")
+    plan_figure(plan, tmp / figure, title=title)
+    return ["plan.json", "plan.dot", figure]
+
+
+def plan_files(plan: BuildPlan, tmp: Path, layer: float, track: float, overlap: float) -> list[str]:
+    """Write a plan's files into tmp: the graph, the subpart meshes and their toolpaths; their names."""
+    names = write_plan_graph(plan, tmp)
     for s in plan.subparts:
         s.mesh.export(tmp / f"subpart_{s.index}.stl")
         names.append(f"subpart_{s.index}.stl")
@@ -50,9 +56,7 @@ def plan_files(plan: BuildPlan, tmp: Path, layer: float, track: float, overlap: 
 
 
 def plan_outputs(model_path: str, out_dir: str, layer: float, track: float, overlap: float, units=None):
-    from slicing.models import load_model
-    from slicing.sequence import build_plan
-
+    """`robohm plan`: build the plan of a model file and write its files into out_dir; (plan, paths)."""
     plan = build_plan(load_model(model_path, units=units))
     out = Path(out_dir)
     with atomic_dir(out) as tmp:

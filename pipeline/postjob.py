@@ -9,14 +9,26 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.outputs import atomic_dir
-from postproc.gcode import ExtruderSettings, MachiningSettings, extruder_gcode, screw_machining_gcode
-from postproc.nachi import NachiSettings, program_texts, raise_unless_passed, write_texts
+from pipeline.previews import plt, save_figure
+from postproc.gcode import (
+    ExtruderSettings,
+    MachiningSettings,
+    extruder_gcode,
+    screw_machining_gcode,
+)
+from postproc.nachi import (
+    NachiSettings,
+    program_texts,
+    raise_unless_passed,
+    write_texts,
+)
 from postproc.screw import Melt, Screw
 from postproc.verify import Report, VerifySettings, verify
 from robot.exceptions import InputError
 from robot.model import RobotModel
 from robot.poses import pose_matrix
-from slicing.toolpath import DEPOSIT, Toolpath
+from slicing.parametric import block_toolpath
+from slicing.toolpath import DEPOSIT, Toolpath, load_toolpath
 
 
 def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settings: NachiSettings,
@@ -62,8 +74,6 @@ def verify_shipped(files: list[Path], model: RobotModel, planned, settings: Veri
 def verify_files(model: RobotModel, files: list[str], planned: str | None = None,
                  settings: VerifySettings | None = None) -> Report:
     """Verify program files (optionally against a planned toolpath file)."""
-    from slicing.toolpath import load_toolpath
-
     for f in files:
         if not Path(f).is_file():
             raise InputError(f"{f}: no such file")
@@ -73,8 +83,6 @@ def verify_files(model: RobotModel, files: list[str], planned: str | None = None
 
 def screw_outputs(out_dir: str | Path, screw: Screw, machining: MachiningSettings, extruder: ExtruderSettings) -> list[Path]:
     """Machining G-code of the screw, an example extruder program, the flow table and curve."""
-    from slicing.parametric import block_toolpath
-
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         (tmp / "screw_machining.gcode").write_text(screw_machining_gcode(screw, machining), encoding="ascii")
@@ -95,8 +103,6 @@ def screw_outputs(out_dir: str | Path, screw: Screw, machining: MachiningSetting
 
 
 def _flow_plot(out: Path, screw: Screw, rpm: np.ndarray, pressures) -> None:
-    from pipeline.previews import plt, save_figure
-
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=100)
     for p in pressures:
         ax.plot(rpm, screw.flow(rpm, p) / 1000.0, label=f"head pressure {p / 1e6:g} MPa")

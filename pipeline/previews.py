@@ -9,20 +9,20 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import font_manager
+from matplotlib.collections import LineCollection  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Line3DCollection
 from shapely.geometry import MultiPolygon  # noqa: E402
 
 from slicing.layers import Layer  # noqa: E402
+from slicing.text import font_path
 from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL, Toolpath  # noqa: E402
+
 
 def _register_cjk_fallback() -> None:
     """Let titles show CJK text: add Noto Sans CJK (when installed) as a fallback font."""
     try:
-        from matplotlib import font_manager
-
-        from slicing.text import font_path
-
         path, _ = font_path("noto-sans-cjk-sc")
         font_manager.fontManager.addfont(str(path))
         names = {f.name for f in font_manager.fontManager.ttflist if f.fname == str(path)}
@@ -94,7 +94,6 @@ def overview_figure(layers: Sequence[Layer], path: Toolpath, out: Path, title: s
     stride = max(1, len(work) // 40000)  # keep the picture light on huge paths
     work = work[::stride]
     lines = np.stack([path.points[work - 1], path.points[work]], axis=1)
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     colors = plt.cm.viridis((path.layer[work] - path.layer.min()) / max(1, np.ptp(path.layer)))
     b.add_collection3d(Line3DCollection(lines, colors=colors, linewidths=0.5))

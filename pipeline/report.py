@@ -16,6 +16,7 @@ import numpy as np
 from pipeline.previews import plt, save_figure
 from robot.model import RobotModel
 from robot.poses import pose_vector
+from slicing.toolpath import TRAVEL
 
 
 def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") -> Path:
@@ -41,8 +42,6 @@ def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") 
 
 def compensation_figure(before, after, out: Path, title: str = "") -> Path:
     """Heat map of the compensation offset cv = z' - z over the path (Paper III), work points only."""
-    from slicing.toolpath import TRAVEL
-
     work = after.kind != TRAVEL
     cv = after.points[:, 2] - before.points[:, 2]
     fig, ax = plt.subplots(figsize=(8, 5), dpi=100)

@@ -14,19 +14,42 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+)
 
 from pipeline import __version__
 from pipeline.cache import Cache, file_digest, stage_key
+from pipeline.inputs import read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
+from pipeline.maps import placement_files, trackwidth_figure
 from pipeline.outputs import atomic_dir, folder_lock
+from pipeline.planjob import write_plan_graph
 from pipeline.postjob import verify_shipped
-from pipeline.stages import (compensate_stage, layers_stage, model_stage, multiaxis_toolpath_stage, place_stage,
-                             placement_from_dict, placement_stage, placement_to_dict, plan_stage, post_stage,
-                             toolpath_stage, verify_settings)
+from pipeline.previews import layer_figure, overview_figure
+from pipeline.report import compensation_figure, joints_figure, write_report
+from pipeline.settings import verify_settings
+from pipeline.stages import (
+    compensate_stage,
+    layers_stage,
+    model_stage,
+    multiaxis_toolpath_stage,
+    placement_from_dict,
+    placement_stage,
+    placement_to_dict,
+    plan_stage,
+    post_stage,
+    robot_frame_stage,
+    toolpath_stage,
+)
+from robot.evaluate import PAPER_ERROR_GROUPS, track_widths
 from robot.exceptions import InputError, RobohmError
 from robot.model import load_robot
-from slicing.raster import raster_tracks, track_spacing
+from slicing.raster import raster_tracks, track_spacing, write_contour_points
 
 MANIFEST = "manifest.json"
 CACHE_DIR = ".robohm-cache"
@@ -149,7 +172,7 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
 
     robot = load_robot(job["robot"]["model"])
     with bar if bar is not None else nullcontext():
-        mesh = step("model", "mesh", lambda: model_stage(job["model"]))
+        mesh = step("model", "mesh", lambda: model_stage(job["model"], read_part(job["model"])))
         plan = None
         if job["model"]["multi_axis"]:
             plan, mesh = plan_stage(mesh)  # quick on the parts it serves; not cached (plain arrays only)
@@ -160,13 +183,14 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
             path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], job["limits"],
                                                                        progress("toolpath")))
         placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(
-            placement_stage(path, robot, job["placement"], job["measurement"], job["limits"]))))
-        placed = step("place", "toolpath", lambda: compensate_stage(place_stage(path, placement), job["measurement"])[0])
-
-        vs = verify_settings(job["verify"], job["post"])
+            placement_stage(path, robot, job["placement"], job["measurement"], job["limits"],
+                            read_stereo(job["measurement"])))))
+        placed = step("place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement),
+                                                                    read_surface(job["measurement"]), job["measurement"]))
+        vs = verify_settings(job.values)
 
         def post():
-            files, report, jp = post_stage(placed, robot, job["post"], job["process"], job["placement"], job.name, vs)
+            files, report, jp = post_stage(placed, robot, job.values, job.name, vs)
             return {"files": files, "report": report.summary(), "ok": report.ok, "branch": jp.label,
                     "duration_s": report.duration_s, "margin_deg": report.min_margin_deg,
                     "speed_ratio": report.max_speed_ratio, "path_error_mm": report.path_error_mm,
@@ -194,10 +218,6 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
 def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str],
                    plan, programs: list[str]) -> list[str]:
     """Everything of out/ but the programs (already written: their names in `programs`); all names."""
-    from pipeline.maps import placement_files
-    from pipeline.previews import layer_figure, overview_figure
-    from pipeline.report import joints_figure, write_report
-    from slicing.raster import write_contour_points
 
     names = list(programs)
     path.to_json(tmp / "toolpath_part.json")
@@ -218,9 +238,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
     joints_figure(np.asarray(posted["q"]), robot, figures / "joints.png", title=f"{job.name}: joint angles, branch {posted['branch']}")
     names += ["figures/toolpath.png", "figures/joints.png"]
     if "compensation" in placed.meta:
-        from pipeline.report import compensation_figure
-
-        flat = place_stage(path, placement)
+        flat = robot_frame_stage(path, placement)
         compensation_figure(flat, placed, figures / "compensation.png", title=f"{job.name}: surface compensation")
         names.append("figures/compensation.png")
     if job["outputs"]["layer_previews"] != "none":
@@ -232,12 +250,7 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
     if job["outputs"]["track_width_check"] and job["model"]["block_mm"] is not None:
         names += _track_width_check(tmp, job, path, placement, robot)
     if plan is not None:
-        from pipeline.planjob import plan_figure
-
-        (tmp / "plan.json").write_text(plan.to_json(), encoding="utf-8")
-        (tmp / "plan.dot").write_text(plan.to_dot(), encoding="ascii")
-        plan_figure(plan, figures / "plan.png", title=job.name)
-        names += ["plan.json", "plan.dot", "figures/plan.png"]
+        names += write_plan_graph(plan, tmp, "figures/plan.png", title=job.name)
     (tmp / "robohm.log").write_text("\n".join(log) + "\n", encoding="utf-8")
     names.append("robohm.log")
     write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names)
@@ -260,8 +273,6 @@ def _write_programs(tmp: Path, posted: dict) -> list[str]:
 
 def _track_width_check(tmp: Path, job: Job, path, placement, robot) -> list[str]:
     """Paper I Fig 7.7 for the job's own block path at its placement: CSV, picture, summary line."""
-    from pipeline.maps import trackwidth_figure
-    from robot.evaluate import PAPER_ERROR_GROUPS, track_widths
 
     p = job["process"]
     nominal = track_spacing(p["track_width_mm"], p["overlap"])

@@ -11,16 +11,24 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+)
 
 from pipeline.job import SCHEMA, check_number
 from pipeline.outputs import atomic_dir
+from pipeline.previews import layer_figure, overview_figure
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
-from slicing.models import FORMATS, centre_on_base, load_model
+from slicing.parts import FORMATS, centre_on_base, load_model
 from slicing.raster import track_spacing, write_contour_points, zigzag_toolpath
 from slicing.text import text_model
 from slicing.toolpath import WORK_KINDS, Toolpath
+
 
 @dataclass(frozen=True)
 class SliceSettings:
@@ -128,7 +136,6 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
             "layers": [{"index": l.index, "z_mm": round(l.z, 6), "top_mm": round(l.top, 6),
                         "area_mm2": round(l.area, 6)} for l in layers],
         }, indent=1, sort_keys=True), encoding="utf-8")
-        from pipeline.previews import layer_figure, overview_figure
 
         overview_figure(layers, path, tmp / "overview.png", title=f"{source}")
         if settings.preview != "none":

@@ -9,21 +9,19 @@ import numpy as np
 
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
+from pipeline.report import compensation_figure
+from robot.kinematics import fk
 from slicing.toolpath import load_toolpath
+from vision.clouds import profiles_to_base
 from vision.compensate import compensate
-from vision.surface import GraphSurface, fit_scan_surface, load_surface
+from vision.surface import GraphSurface
+from vision.surface_files import load_surface
 
 
 def _surface(path: str | Path) -> tuple[GraphSurface, list[str]]:
-    p = Path(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        if p.suffix.lower() in (".ply", ".pcd"):
-            from vision.clouds import read_cloud
-
-            s = fit_scan_surface(read_cloud(p))
-        else:
-            s = load_surface(p)
+        s = load_surface(path)
     return s, [str(w.message) for w in caught]
 
 
@@ -56,8 +54,6 @@ def surface_outputs(points: str, out_dir: str) -> tuple[list[Path], list[str]]:
 
 def compensate_outputs(toolpath: str, surface: str, out_dir: str, tilt: bool, margin: float) -> tuple[list[Path], str]:
     """The compensated toolpath (JSON + CSV), its offsets and their heat map."""
-    from pipeline.report import compensation_figure
-
     path = load_toolpath(toolpath)
     s, _ = _surface(surface)
     new = compensate(path, s, tilt=tilt, margin_mm=margin)
@@ -76,7 +72,5 @@ def compensate_outputs(toolpath: str, surface: str, out_dir: str, tilt: bool, ma
 
 def scan_from_profiles(model, joints, profiles, T_tcp_sensor):
     """Laser profiles (K, M, 2|3) taken at robot joints (K, 6) deg -> base-frame points, through FK."""
-    from robot.kinematics import fk
-    from vision.clouds import profiles_to_base
 
     return profiles_to_base(profiles, fk(model, joints), T_tcp_sensor)

@@ -9,16 +9,19 @@ re-simulated (postproc.verify) before anything is written: one that fails is nev
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text
-from postproc.verify import VerifySettings
+from postproc.verify import VerifySettings, verify
 from robot.exceptions import InputError, NotVerifiedError, VerificationError
+from robot.kinematics import BRANCHES, branch_of, solve_path
 from robot.model import RobotModel
-from robot.poses import invert, pose_vector
+from robot.poses import invert, pose_vector, tool_frames
+from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL
 
 CRLF = "\r\n"
 
@@ -176,7 +179,6 @@ class NachiPost(Post):
     def _branch(self, joints) -> str | None:
         if not self.settings.conf_codes:
             return None
-        from robot.kinematics import BRANCHES, branch_of
 
         b = int(branch_of(self.model, np.asarray(joints, dtype=float).reshape(1, 6))[0])
         return BRANCHES[b] if b >= 0 else None
@@ -251,9 +253,6 @@ def program_texts(
     `tool_output` for the segments of `tool_kind`, e.g. a laser for deposition) with prime/retract dwells, and ends in an exact stop. Raises
     VerificationError when the parsed-back program fails re-simulation against the path.
     """
-    from robot.kinematics import solve_path
-    from robot.poses import tool_frames
-    from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL
 
     settings = settings or NachiSettings()
     motion = motion or MotionSettings()
@@ -317,8 +316,6 @@ def program_texts(
 def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, verify_settings=None):
     """Parse program texts back (as they will be written) and re-simulate them; the Report,
     or VerificationError naming the first failing step."""
-    from postproc.nachi_parse import scan_moves
-    from postproc.verify import verify
 
     report = verify([scan_moves(t, n) for n, t in texts.items()], model, planned=planned, settings=verify_settings)
     raise_unless_passed(report, f"program {name}")
@@ -349,8 +346,6 @@ def write_program(
     """Write a Toolpath (frame "base") as verified NACHI program files into folder (see program_texts)."""
     settings = settings or NachiSettings(number=number)
     if settings.number != number:
-        from dataclasses import replace
-
         settings = replace(settings, number=number)
     texts, _, _ = program_texts(model, path, settings, motion, signals, verify_settings)
     return write_texts(texts, folder)

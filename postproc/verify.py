@@ -25,10 +25,25 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from postproc.nachi_parse import FRAMES, INTERPS, MoveTable, Program, read_program_text, scan_moves
+from postproc.nachi_parse import (
+    FRAMES,
+    INTERPS,
+    MoveTable,
+    Program,
+    read_program_text,
+    scan_moves,
+)
 from robot.exceptions import InputError
-from robot.kinematics import (BRANCHES, branch_of, elbow_angle, fk, ik, unwrap_in_limits, wrist_angle,
-                              wrist_centre_radius)
+from robot.kinematics import (
+    BRANCHES,
+    branch_of,
+    elbow_angle,
+    fk,
+    ik,
+    unwrap_in_limits,
+    wrist_angle,
+    wrist_centre_radius,
+)
 from robot.model import RobotModel
 from robot.poses import interpolate_poses, pose_matrix, pose_vector
 

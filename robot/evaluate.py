@@ -2,7 +2,7 @@
 
 E = sum_i w_i * dtheta_i (Paper I eq 37 of §6): dtheta_i is joint i's total travel along
 the path (deg) and w_i its weight, by default the sensitivity of Table 5.1 per degree
-(mm of TCP error per degree of joint error, robot.errors.joint_sensitivity). Lower is better.
+(mm of TCP error per degree of joint error, robot.error_model.joint_sensitivity). Lower is better.
 
 Every evaluation solves each candidate placement in one IK branch for the whole path (as
 robot.kinematics.solve_path does, vectorised over candidates): a candidate is feasible when
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot.errors import joint_sensitivity
+from robot.error_model import joint_sensitivity
 from robot.kinematics import fk, ik, inside_limits, solve_path, unwrap_in_limits
 from robot.model import RobotModel
 from robot.poses import pose_matrix, tool_frames

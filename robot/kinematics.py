@@ -28,8 +28,12 @@ from typing import Callable, Sequence
 import numpy as np
 
 from robot.exceptions import InputError, UnreachableError, UnsupportedRobotError
-from robot.jointpath import (NEAR_ELBOW_SINGULARITY, NEAR_SHOULDER_SINGULARITY, NEAR_WRIST_SINGULARITY,
-                             JointPath)
+from robot.jointpath import (
+    NEAR_ELBOW_SINGULARITY,
+    NEAR_SHOULDER_SINGULARITY,
+    NEAR_WRIST_SINGULARITY,
+    JointPath,
+)
 from robot.model import RobotModel
 from robot.poses import interpolate_poses, pose_vector
 

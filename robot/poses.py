@@ -7,6 +7,7 @@ angles in degrees. All functions take a single item or a batch (leading axis).
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from robot.exceptions import InputError
 
@@ -137,8 +138,6 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     Returns owner (K,) (the target index each pose leads up to; the target itself comes last
     in its group) and poses (K,4,4).
     """
-    from scipy.spatial.transform import Rotation
-
     if linear is None:
         linear = np.ones(len(T), dtype=bool)
     m = len(T)

@@ -18,7 +18,6 @@ from shapely.geometry import MultiPolygon
 from robot.exceptions import InputError
 from slicing.crosssection import to_manifold, to_shapely
 
-
 #: Default limit on the layers of one slicing (job.toml [limits] max_layers).
 MAX_LAYERS = 20_000
 

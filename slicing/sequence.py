@@ -21,7 +21,14 @@ import trimesh
 
 from robot.exceptions import PlanningError
 from slicing.crosssection import to_manifold
-from slicing.decompose import Subpart, adjacency, check_support_free, decompose, precedence, to_part_frame
+from slicing.decompose import (
+    Subpart,
+    adjacency,
+    check_support_free,
+    decompose,
+    precedence,
+    to_part_frame,
+)
 from slicing.layers import layer_frame
 
 

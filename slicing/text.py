@@ -15,6 +15,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import manifold3d as m3
+import matplotlib
 import numpy as np
 import trimesh
 from fontTools.pens.basePen import BasePen
@@ -43,8 +44,6 @@ def font_path(font: str | None) -> tuple[Path, int]:
     if font in FONT_ALIASES:
         package, name, index = FONT_ALIASES[font]
         if package == "matplotlib":
-            import matplotlib
-
             return Path(matplotlib.get_data_path()) / "fonts" / "ttf" / name, index
         try:
             mod = __import__(package)

@@ -13,7 +13,13 @@ import cv2
 import numpy as np
 import pytest
 
+from pipeline.cache import file_digest
 from pipeline.cli import main
+from pipeline.outputs import folder_lock
+from pipeline.run import run_job
+from robot.exceptions import PlanningError
+from slicing import sequence
+from slicing.parts import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "data" / "bad"
@@ -220,9 +226,6 @@ def test_plan_of_touching_boxes_is_refused_at_once(capsys, tmp_path):
 
 
 def test_plan_search_is_bounded(monkeypatch):
-    from robot.exceptions import PlanningError
-    from slicing import sequence
-    from slicing.models import load_model
 
     seat = load_model(SAMPLES / "bearing-seat" / "bearing_seat.step")
     monkeypatch.setattr(sequence, "MAX_SUBPARTS", 2)
@@ -366,7 +369,6 @@ def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
     doc = json.loads(post.read_text())
     doc["files"][name] = doc["files"][name].replace("-1600.", "-9600.", 1)
     post.write_text(json.dumps(doc, sort_keys=True))
-    from pipeline.cache import file_digest
 
     Path(str(post) + ".sha256").write_text(file_digest(post) + "\n")
     (out / "report.html").unlink()
@@ -395,8 +397,6 @@ def test_leftovers_of_killed_runs_are_removed_and_columns_keep_their_order(capsy
 
 def test_a_second_run_of_one_folder_is_refused_while_the_first_works(tmp_path):
     job = tiny_job(tmp_path)
-    from pipeline.outputs import folder_lock
-    from pipeline.run import run_job
 
     with folder_lock(job):
         r = run_job(job)

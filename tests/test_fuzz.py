@@ -34,8 +34,8 @@ from robot.exceptions import RobohmError
 from robot.kinematics import ik
 from robot.model import load_robot
 from robot.poses import pose_matrix
-from slicing.models import load_model
-from vision.surface import load_surface
+from slicing.parts import load_model
+from vision.surface_files import load_surface
 
 ROOT = Path(__file__).resolve().parents[1]
 OK_PROGRAM = ROOT / "tests" / "data" / "bad" / "programs" / "ok" / "SC300F-01-A.001"

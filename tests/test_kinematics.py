@@ -2,17 +2,30 @@
 
 import numpy as np
 import pytest
+from conftest import ALPHA
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import brentq
 
 from robot.exceptions import UnreachableError, UnsupportedRobotError
-from robot.jointpath import NEAR_ELBOW_SINGULARITY, NEAR_SHOULDER_SINGULARITY, NEAR_WRIST_SINGULARITY
-from robot.kinematics import (BRANCHES, fk, ik, jacobian, manipulability, min_singular_value, singularity_flags, solve_path,
-                              unwrap_in_limits)
+from robot.jointpath import (
+    NEAR_ELBOW_SINGULARITY,
+    NEAR_SHOULDER_SINGULARITY,
+    NEAR_WRIST_SINGULARITY,
+)
+from robot.kinematics import (
+    BRANCHES,
+    fk,
+    ik,
+    jacobian,
+    manipulability,
+    min_singular_value,
+    singularity_flags,
+    solve_path,
+    unwrap_in_limits,
+)
 from robot.model import robot_from_dh
 from robot.poses import pose_matrix
-
-from conftest import ALPHA
 
 
 def dh_product(model, q_deg):
@@ -168,8 +181,6 @@ PSI = np.degrees(np.arctan2(-1300.0, 200.0))  # forearm vector angle in frame 2 
 
 def _shoulder_singular_j3():
     """theta3 that puts the wrist centre on the J1 axis at J2 = 90 (a1 + x1 = 0)."""
-    from scipy.optimize import brentq
-
     x1 = lambda t3: 340.0 + np.hypot(200, 1300) * np.cos(np.radians(90 + t3 + PSI))
     return brentq(x1, -120, 60, xtol=1e-14)
 

@@ -2,19 +2,31 @@
 
 import numpy as np
 import pytest
+from dask.distributed import LocalCluster
+from test_kinematics import dh_product
 
-from robot.errors import joint_sensitivity, perturbed, position_error
-from robot.evaluate import (PAPER_ERROR_GROUPS, accuracy_value, candidate_transforms, cube_centres, evaluate_placements,
-                            sensitivity_weights, track_width_monte_carlo, track_widths, zigzag_accuracy_study)
+from pipeline.batch import DaskExecutor
+from robot.error_model import joint_sensitivity, perturbed, position_error
+from robot.evaluate import (
+    PAPER_ERROR_GROUPS,
+    accuracy_value,
+    candidate_transforms,
+    cube_centres,
+    direction_fan,
+    evaluate_placements,
+    fan_map,
+    sensitivity_weights,
+    track_width_monte_carlo,
+    track_widths,
+    zigzag_accuracy_study,
+)
 from robot.exceptions import PlanningError
-from robot.kinematics import fk, solve_path
+from robot.kinematics import fk, jacobian, solve_path
 from robot.placement import best_placement
 from robot.poses import pose_matrix, tool_frames
 from robot.stiffness import cartesian_stiffness, compliance, deflection, stiffness_index
-from slicing.parametric import paper_zigzag
+from slicing.parametric import block_toolpath, paper_zigzag
 from slicing.raster import raster_tracks
-
-from test_kinematics import dh_product
 
 
 def test_position_error_against_an_independent_dh_product(nachi, rng):
@@ -63,8 +75,6 @@ def test_raster_tracks_of_the_paper_zigzag():
 
 def test_track_widths_of_a_45_degree_raster(nachi):
     """The job path with angles [0, 45] (once a traceback): with no joint error every gap is the plane spacing."""
-    from slicing.parametric import block_toolpath
-
     path = block_toolpath(angles_deg=(0.0, 45.0))
     w = track_widths(nachi, pose_matrix([100, -1600, 1000, 0, 0, 0])[0], np.zeros(6), path, raster_tracks(path))
     assert len(w) > 0 and np.allclose(w, 1.4, atol=1e-6)
@@ -112,8 +122,6 @@ def test_stiffness_symmetric_positive_definite(nachi, regular_q):
 def test_deflection_equals_the_joint_spring_model(nachi, regular_q):
     """dX = C F against the joint-spring model solved through FK: tau = J^T F, dq = tau / k, and
     dX the central difference (FK(q + e dq) - FK(q - e dq)) / 2e (the deflection's linear part)."""
-    from robot.kinematics import jacobian
-
     F = np.array([30.0, -50.0, -2224.0, 5.0, -8.0, 12.0])  # N and N*m
     d = deflection(nachi, regular_q, F)
     J = jacobian(nachi, regular_q)
@@ -152,18 +160,12 @@ def test_placement_outside_reach_is_a_planning_error(nachi):
 
 
 def test_fan_map_matches_single_fans(nachi):
-    from robot.evaluate import direction_fan, fan_map
-
     c, E = fan_map(nachi, z_levels=(1200.0,), x=(-120.0, 120.0), y=(-1560.0, -1440.0))
     assert E.shape == (len(c), 12)
     assert np.allclose(E[0], direction_fan(nachi, start=tuple(c[0])), rtol=1e-9, equal_nan=True)
 
 
 def test_accuracy_study_on_a_dask_cluster(nachi):
-    from dask.distributed import LocalCluster
-
-    from pipeline.batch import DaskExecutor
-
     z = paper_zigzag()
     serial = zigzag_accuracy_study(nachi, z.points, z.axis)
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1",

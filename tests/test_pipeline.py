@@ -7,12 +7,17 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
+from dask.distributed import LocalCluster
 
 from pipeline.job import reference_markdown
 from pipeline.run import run_job
 from postproc.nachi_parse import parse_program
+from robot.poses import pose_matrix
+from vision.surface import fit_probe_surface, read_points
+from vision.synthetic import marker_patches, render, stereo_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"
@@ -173,8 +178,6 @@ def test_parallel_batch(tmp_path):
 
 
 def test_dask_executor_runs_jobs_and_refuses_without_a_scheduler(tmp_path):
-    from dask.distributed import LocalCluster
-
     r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path / "x")), "--executor", "dask")
     assert r.returncode == 2 and "--scheduler" in r.stderr
     jobs = [fixed_copy("zigzag-laser", tmp_path / "a"), fixed_copy("zigzag-laser", tmp_path / "b")]
@@ -207,7 +210,6 @@ def test_boeing_board_sample(tmp_path):
     c = placed.meta["compensation"]
     assert 10.0 < c["min_mm"] < c["max_mm"] < 25.0  # the board rises 737.5 .. 758.7 mm under the text
     # the pen follows the probed surface: every ink point sits on it (plus the text's depth offset of 0)
-    from vision.surface import fit_probe_surface, read_points
 
     s = fit_probe_surface(read_points(job / "probe.csv"))
     ink = placed.kind == 3
@@ -217,10 +219,6 @@ def test_boeing_board_sample(tmp_path):
 
 
 def test_job_located_by_stereo_markers(tmp_path):
-    import cv2
-
-    from robot.poses import pose_matrix
-    from vision.synthetic import marker_patches, render, stereo_rig
 
     job = copy_sample("zigzag-laser", tmp_path)
     layout = {1: (-150.0, -100.0, 0.0), 2: (150.0, -100.0, 0.0), 3: (150.0, 100.0, 60.0), 4: (-150.0, 100.0, 30.0)}
@@ -255,7 +253,6 @@ def test_bearing_seat_sample(tmp_path):
     assert any(abs(s["direction"][2]) < 0.5 for s in plan["subparts"])  # the boss grows sideways
     placement = __import__("json").loads((out / "placement.json").read_text())
     assert "stereo markers" in placement["how"]
-    from robot.poses import pose_matrix
 
     true = pose_matrix([30.0, -1450.0, 700.0, 90.0, 0.0, 0.0])[0]
     assert np.abs(np.asarray(placement["T_base_part"])[:3, 3] - true[:3, 3]).max() < 1.0

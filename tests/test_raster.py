@@ -1,15 +1,24 @@
 """Contour points and zigzag paths: inside the polygon, covering it, exactly spaced, checked with shapely."""
 
+import manifold3d as m3
 import numpy as np
 import pytest
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
 from robot.exceptions import InputError
+from slicing.crosssection import from_manifold, from_shapely
 from slicing.layers import slice_layers
 from slicing.parametric import block, block_toolpath
-from slicing.raster import (contour_points, read_contour_points, scan_segments, spacing_for_void_density, void_density,
-                            write_contour_points, zigzag_toolpath)
+from slicing.raster import (
+    contour_points,
+    read_contour_points,
+    scan_segments,
+    spacing_for_void_density,
+    void_density,
+    write_contour_points,
+    zigzag_toolpath,
+)
 from slicing.text import text_outline
 from slicing.toolpath import DEPOSIT, INK, TRAVEL
 
@@ -94,8 +103,6 @@ def test_zigzag_block_paper_i():
 
 def test_zigzag_deposits_stay_inside_each_layer():
     poly = plate_with_holes()
-    from slicing.crosssection import from_manifold, from_shapely
-    import manifold3d as m3
 
     solid = from_manifold(m3.Manifold.extrude(from_shapely(poly), 3.0))
     layers = slice_layers(solid, 1.0)

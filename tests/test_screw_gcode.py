@@ -6,12 +6,18 @@ import numpy as np
 import pytest
 from gcodeparser import parse_gcode_lines
 
-from postproc.gcode import (ExtruderSettings, MachiningSettings, cnc_gcode, deposit_segments, extruder_gcode,
-                            screw_machining_gcode)
+from postproc.gcode import (
+    ExtruderSettings,
+    MachiningSettings,
+    cnc_gcode,
+    deposit_segments,
+    extruder_gcode,
+    screw_machining_gcode,
+)
 from postproc.nachi import write_program
 from postproc.nachi_parse import parse_program
 from postproc.screw import INCH, Melt, Screw
-from robot.exceptions import InputError
+from robot.exceptions import InputError, PlanningError
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT, MACHINE
@@ -62,8 +68,6 @@ def test_flow_model():
 
 
 def test_unreachable_flow_is_a_clear_error():
-    from robot.exceptions import PlanningError
-
     with pytest.raises(PlanningError, match="cannot deliver"):
         Screw().rpm_for_flow(1e7)
 

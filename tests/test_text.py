@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 import shapely
+import uharfbuzz as hb  # the test extra installs it: an independent shaper
 
 from robot.exceptions import InputError
-from slicing.text import font_path, glyph_positions, text_model, text_outline
+from slicing.text import _load, font_path, glyph_positions, text_model, text_outline
 
 
 def test_text_solid_is_watertight_with_volume_area_times_depth():
@@ -25,8 +26,6 @@ def test_cap_height_is_the_height_of_H():
 
 @pytest.mark.parametrize("text", ["AVATAR", "To Wa", "BOEING"])
 def test_kerning_matches_harfbuzz(text):
-    import uharfbuzz as hb  # the test extra installs it: an independent shaper
-
     path, _ = font_path(None)
     font = hb.Font(hb.Face(hb.Blob.from_file_path(str(path))))
     buf = hb.Buffer()
@@ -40,8 +39,6 @@ def test_kerning_matches_harfbuzz(text):
 
 def test_kerning_changes_advances():
     """A-V and T-o are kerned in DejaVu Sans: the kerned origins differ from plain advances."""
-    from slicing.text import _load
-
     f = _load(None)
     for text in ("AV", "To"):
         g = glyph_positions(text)

@@ -4,14 +4,33 @@ import warnings
 
 import cv2
 import numpy as np
+import open3d as o3d
 import pytest
 
+from pipeline.visionjob import scan_from_profiles
 from robot.exceptions import InputError
+from robot.kinematics import fk
 from robot.poses import pose_matrix
 from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
+from vision.clouds import CloudWarning, clean, icp, profiles_to_base, read_cloud
 from vision.compensate import compensate
 from vision.frames import FrameWarning, fit_rigid, four_point_transform
-from vision.surface import OutsideSurfaceError, ParametricSurface, fit_probe_surface, fit_scan_surface, read_points
+from vision.scanpath import height_map, machining_passes
+from vision.stereo import (
+    calibrate_stereo,
+    detect_markers,
+    hand_eye,
+    locate_part,
+    rectify,
+)
+from vision.surface import (
+    OutsideSurfaceError,
+    ParametricSurface,
+    fit_probe_surface,
+    fit_scan_surface,
+    read_points,
+)
+from vision.synthetic import chessboard_patch, marker_patches, render, stereo_rig
 
 TABLE_3_1 = "samples/boeing-board/probe.csv"
 
@@ -176,8 +195,6 @@ LAYOUT = {1: [-150.0, -100.0, 0.0], 2: [150.0, -100.0, 0.0], 3: [150.0, 100.0, 6
 
 
 def test_locate_part_from_synthetic_stereo_images():
-    from vision.stereo import detect_markers, locate_part
-    from vision.synthetic import marker_patches, render, stereo_rig
 
     calib, T1, T2 = stereo_rig()
     layout = {k: np.asarray(v) for k, v in LAYOUT.items()}
@@ -193,8 +210,6 @@ def test_locate_part_from_synthetic_stereo_images():
 
 
 def test_stereo_calibration_recovers_the_rig():
-    from vision.stereo import calibrate_stereo
-    from vision.synthetic import chessboard_patch, render, stereo_rig
 
     calib, T1, T2 = stereo_rig()
     rng = np.random.default_rng(5)
@@ -212,8 +227,6 @@ def test_stereo_calibration_recovers_the_rig():
 
 
 def test_hand_eye_recovers_the_mount(rng):
-    from vision.stereo import hand_eye
-
     X = pose_matrix([30, -10, 80, 5, 80, 10])[0]  # camera on the flange
     target = pose_matrix([0, -1500, 0, 0, 0, 0])[0]  # the fixed target in the base frame
     Rg, tg, Rt, tt = [], [], [], []
@@ -227,10 +240,6 @@ def test_hand_eye_recovers_the_mount(rng):
 # ---- clouds and scan paths --------------------------------------------------------------------
 
 def test_cloud_io_profiles_and_cleaning(tmp_path, rng):
-    import open3d as o3d
-
-    from vision.clouds import clean, profiles_to_base, read_cloud
-
     pts = rng.uniform(-50, 50, (500, 3))
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     for ext in ("ply", "pcd"):
@@ -250,8 +259,6 @@ def test_cloud_io_profiles_and_cleaning(tmp_path, rng):
 
 
 def test_icp_recovers_a_shift_and_warns_on_a_flat_sheet(rng):
-    from vision.clouds import CloudWarning, icp
-
     x, y = np.meshgrid(np.linspace(0, 200, 120), np.linspace(0, 200, 120))
     bumpy = np.column_stack([x.ravel(), y.ravel(), (10 * np.sin(x / 25) * np.cos(y / 30)).ravel()])
     T = pose_matrix([3.0, -2.0, 1.0, 2.0, 0.0, 0.0])[0]
@@ -264,8 +271,6 @@ def test_icp_recovers_a_shift_and_warns_on_a_flat_sheet(rng):
 
 
 def test_machining_passes_remove_the_excess_only():
-    from vision.scanpath import height_map, machining_passes
-
     xe, ye = np.linspace(0, 100, 51), np.linspace(0, 60, 31)
     xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
     X, Y = np.meshgrid(xc, yc, indexing="ij")
@@ -280,8 +285,6 @@ def test_machining_passes_remove_the_excess_only():
 
 
 def test_rectified_pairs_share_rows():
-    from vision.stereo import detect_markers, rectify
-    from vision.synthetic import marker_patches, render, stereo_rig
 
     calib, T1, T2 = stereo_rig()
     layout = {k: np.asarray(v) for k, v in LAYOUT.items()}
@@ -302,8 +305,6 @@ def test_rectified_pairs_share_rows():
 
 
 def test_profiles_through_fk(nachi):
-    from pipeline.visionjob import scan_from_profiles
-    from robot.kinematics import fk
 
     q = np.array([[-90, 80, -30, 0, -40, 0], [-85, 80, -30, 0, -40, 0]], dtype=float)
     prof = np.stack([np.zeros(5), np.linspace(90, 110, 5)], axis=1)[None].repeat(2, axis=0)

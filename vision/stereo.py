@@ -68,10 +68,18 @@ class StereoCalibration:
         return StereoCalibration(**vals, image_size=size, rms=rms)
 
 
-def _gray(image) -> np.ndarray:
-    img = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE) if isinstance(image, (str, Path)) else np.asarray(image)
+def read_gray_image(path: str | Path) -> np.ndarray:
+    """An image file as a grey (H, W) uint8 array."""
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if img is None:
-        raise InputError(f"{image}: cannot read the image")
+        raise InputError(f"{path}: cannot read the image")
+    return img
+
+
+def _gray(image) -> np.ndarray:
+    if isinstance(image, (str, Path)):
+        return read_gray_image(image)
+    img = np.asarray(image)
     return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
 
 

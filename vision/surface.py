@@ -282,18 +282,3 @@ class ParametricSurface:
         n = np.cross(pu, pv)
         n *= np.sign(n[:, 2:3] + 1e-300)
         return (n / np.linalg.norm(n, axis=1, keepdims=True)).reshape(*shape, 3)
-
-
-def load_surface(path: str | Path) -> GraphSurface:
-    """A surface from a probe-grid file (a complete grid) or, failing that, a scan fit of its points."""
-    pts = read_points(path)
-    try:
-        return fit_probe_surface(pts, source=str(path))
-    except ProbeOutlierError:
-        raise
-    except InputError as exc:
-        if "grid" not in str(exc):
-            raise
-        warnings.warn(f"{path}: not a complete probe grid ({exc}); fitting a smoothing surface instead",
-                      SurfaceWarning, stacklevel=2)
-        return fit_scan_surface(pts)

@@ -1,14 +1,14 @@
 """Model loading: every format, unit conversion, repairs, and the named errors."""
 
+import gmsh
+import manifold3d as m3
 import numpy as np
 import pytest
 import trimesh
 
 from robot.exceptions import InputError
 from slicing.crosssection import from_manifold, to_manifold
-from slicing.models import centre_on_base, load_model
-
-import manifold3d as m3
+from slicing.parts import centre_on_base, load_model
 
 
 def bracket():
@@ -21,8 +21,6 @@ def bracket():
 
 def write_step(path, box=(10.0, 20.0, 30.0), hole_r=3.0):
     """A box with a through hole written by gmsh's OpenCASCADE kernel (mm)."""
-    import gmsh
-
     gmsh.initialize(["-noenv"])
     try:
         gmsh.option.setNumber("General.Terminal", 0)

@@ -1,0 +1,176 @@
+"""The robohm subcommands beyond the kinematics: each a thin layer over the pipeline's modules.
+
+Imported by pipeline.cli only for these commands (it brings in the heavy libraries).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from contextlib import nullcontext
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+
+from pipeline.batch import executor_for, run_jobs
+from pipeline.cli import command, wrote
+from pipeline.inputs import read_part
+from pipeline.job import SCHEMA, check_number, load_job, reference_markdown
+from pipeline.maps import placement_files, write_map
+from pipeline.outputs import atomic_dir
+from pipeline.planjob import plan_outputs
+from pipeline.postjob import post_toolpath, screw_outputs, verify_files
+from pipeline.slicejob import SliceSettings, run_slice
+from pipeline.stages import layers_stage, model_stage, toolpath_stage
+from pipeline.visionjob import compensate_outputs, surface_outputs
+from postproc.gcode import ExtruderSettings, MachiningSettings
+from postproc.nachi import NachiSettings
+from postproc.screw import Screw
+from postproc.verify import VerifySettings
+from robot.exceptions import InputError
+from robot.model import load_robot
+from robot.placement import best_placement
+from robot.poses import pose_vector
+from slicing.toolpath import load_toolpath
+from vision.stereo import StereoCalibration, locate_part, read_marker_layout
+
+
+@command("slice")
+def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
+    settings = SliceSettings(
+        layer=args.layer, track=args.track, overlap=args.overlap, angles=tuple(args.angles),
+        perimeters=args.perimeters, direction=tuple(args.direction), clearance=args.clearance,
+        speed=args.speed, travel_speed=args.travel_speed, kind=args.kind, units=args.units,
+        font=args.font, height=args.height, depth=args.depth, preview=args.preview,
+    )
+    result = run_slice(args.source, settings, args.output, console=None if args.quiet else console)
+    console.print(result.summary())
+    return 0
+
+
+@command("post")
+def _cmd_post(args: argparse.Namespace, console: Console) -> int:
+    model = load_robot(args.robot)
+    path = load_toolpath(args.toolpath)
+    settings = NachiSettings(number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp,
+                             tool=args.tool, job=args.job)
+    files, report = post_toolpath(model, path, args.output, settings, at=args.at)
+    console.print(report.summary())
+    wrote(console, files)
+    return 0
+
+
+@command("run")
+def _cmd_run(args: argparse.Namespace, console: Console) -> int:
+    results = run_jobs(args.jobs, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
+                       use_cache=not args.no_cache, console=None if args.quiet else console)
+    for r in results:
+        stream = sys.stdout if r.code == 0 else sys.stderr
+        stream.write(("" if r.code == 0 else "robohm run: ") + r.message + "\n")
+        if args.verbose and r.code == 0 and not r.up_to_date:
+            stream.write(f"  reused: {', '.join(r.reused) or 'nothing'}; computed: {', '.join(r.computed) or 'nothing'}\n")
+    return max(r.code for r in results)
+
+
+@command("map")
+def _cmd_map(args: argparse.Namespace, console: Console) -> int:
+    model = load_robot(args.robot)
+    executor = executor_for(args.executor, args.scheduler)
+    with (executor if executor is not None else nullcontext()), console.status(f"computing the {args.kind} map"):
+        files, summary = write_map(args.kind, model, args.output, executor=executor, load=args.force)
+    console.print(f"{args.kind}: {summary}")
+    wrote(console, files)
+    return 0
+
+
+@command("place")
+def _cmd_place(args: argparse.Namespace, console: Console) -> int:
+    model = load_robot(args.robot)
+    src = Path(args.source)
+    if src.is_dir():
+        job = load_job(src)
+        mesh = model_stage(job["model"], read_part(job["model"]))
+        path = toolpath_stage(layers_stage(mesh, job["process"], job["limits"]), job["process"], job["limits"])
+    else:
+        path = load_toolpath(src)
+        if path.frame != "part":
+            raise InputError(f"{src}: the toolpath is already in the robot frame; give a part-frame toolpath")
+    r = args.region
+    with console.status("searching placements"):
+        pl = best_placement(model, path.points, path.axis, region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
+                            step_mm=args.step, angles_deg=args.angles)
+    with atomic_dir(args.output) as tmp:
+        names = placement_files(pl, tmp)
+    v = pose_vector(pl.T_base_part)[0]
+    console.print(pl.how)
+    console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")")
+    console.print(", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min")))
+    wrote(console, [Path(args.output) / n for n in names])
+    return 0
+
+
+@command("surface")
+def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
+    files, lines = surface_outputs(args.points, args.output)
+    for line in lines:
+        console.print(line)
+    wrote(console, files)
+    return 0
+
+
+@command("compensate")
+def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
+    files, line = compensate_outputs(args.toolpath, args.surface, args.output, args.tilt, args.margin)
+    console.print(line)
+    wrote(console, files)
+    return 0
+
+
+@command("locate")
+def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
+    calib = StereoCalibration.from_json(args.calibration)
+    T, res = locate_part((args.left, args.right), calib, read_marker_layout(args.layout), args.dictionary,
+                         max_residual_mm=args.max_residual)
+    v = pose_vector(T)[0]
+    console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")  [mm, deg]")
+    console.print("marker residuals: " + ", ".join(f"{r:.3f}" for r in res) + f" mm (max {res.max():.3f})")
+    return 0
+
+
+@command("plan")
+def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
+    for flag, key in (("--layer", "layer_height_mm"), ("--track", "track_width_mm"), ("--overlap", "overlap")):
+        check_number(flag, SCHEMA["process"][key], getattr(args, flag[2:]))
+    plan, files = plan_outputs(args.model, args.output, args.layer, args.track, args.overlap, args.units)
+    console.print(f"{len(plan.subparts)} subparts, {plan.switches} deposit/machine switches, order: "
+                  + " ".join(f"{op[0].upper()}{i}" for op, i in plan.order))
+    for s in plan.subparts:
+        console.print(f"  subpart {s.index} ({s.name}): direction {np.round(s.direction, 3).tolist()}, {s.volume:.0f} mm3")
+    wrote(console, files)
+    return 0
+
+
+@command("job-reference")
+def _cmd_job_reference(args: argparse.Namespace, console: Console) -> int:
+    sys.stdout.write(reference_markdown() + "\n")
+    return 0
+
+
+@command("verify")
+def _cmd_verify(args: argparse.Namespace, console: Console) -> int:
+    settings = VerifySettings(tools=tuple(args.tool or (1,)), allow_singularities=args.allow_singularities)
+    report = verify_files(load_robot(args.robot), args.programs, args.toolpath, settings)
+    console.print(report.summary())
+    return report.exit_code
+
+
+@command("screw")
+def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
+    screw = Screw.scaled(args.diameter)
+    files = screw_outputs(args.gcode, screw, MachiningSettings(mode=args.mode, tool_diameter=args.tool_diameter,
+                                                               depth_per_pass=args.depth_per_pass), ExtruderSettings())
+    console.print(f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "
+                  f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against 10 MPa")
+    wrote(console, files)
+    return 0
