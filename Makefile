@@ -54,4 +54,4 @@ system-deps:
 	fi
 
 clean:
-	rm -rf $(VENV) samples/*/out samples/*/.robohm-cache samples/*/*/out samples/*/*/.robohm-cache
+	rm -rf $(VENV) samples/*/out samples/*/.robohm-cache samples/*/motion-list samples/*/*/out samples/*/*/.robohm-cache

@@ -99,7 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preview", choices=["none", "svg", "png"], default="none", help="write a picture per layer")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
-    p = sub.add_parser("post", help="NACHI program (and extruder G-code) from a toolpath, verified before writing")
+    p = sub.add_parser("post", help="robot program (NACHI, or a motion list) and extruder G-code from a toolpath, "
+                       "verified before writing")
     p.add_argument("toolpath", metavar="TOOLPATH", help="toolpath .json or .csv (from robohm slice)")
     _robot_arg(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
@@ -110,6 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--callp", choices=["plain", "bracket"], default="plain", help="CALLP operand style (default plain)")
     p.add_argument("--tool", type=int, default=1, help="tool number H= (default 1)")
     p.add_argument("--job", default="", help="job name for the header comments")
+    p.add_argument("--controller", choices=["nachi", "csv"], default="nachi",
+                   help="program format: NACHI AX/FD (default) or a controller-neutral motion list (motion.csv)")
 
     p = sub.add_parser("run", help="run job folders: model -> layers -> paths -> place -> programs + report")
     p.add_argument("jobs", nargs="+", metavar="JOB_DIR", help="job folders (each with a job.toml)")

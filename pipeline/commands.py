@@ -55,7 +55,7 @@ def _cmd_post(args: argparse.Namespace, console: Console) -> int:
     path = load_toolpath(args.toolpath)
     settings = NachiSettings(number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp,
                              tool=args.tool, job=args.job)
-    files, report = post_toolpath(model, path, args.output, settings, at=args.at)
+    files, report = post_toolpath(model, path, args.output, settings, at=args.at, controller=args.controller)
     console.print(report.summary())
     wrote(console, files)
     return 0

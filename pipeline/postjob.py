@@ -16,14 +16,11 @@ from postproc.gcode import (
     extruder_gcode,
     screw_machining_gcode,
 )
-from postproc.nachi import (
-    NachiSettings,
-    program_texts,
-    raise_unless_passed,
-    write_texts,
-)
+from postproc.motion_csv import motion_csv_texts, read_motion_csv
+from postproc.nachi import NachiSettings, program_texts, raise_unless_passed
+from postproc.post import write_texts
 from postproc.screw import Melt, Screw
-from postproc.verify import Report, VerifySettings, verify
+from postproc.verify import VerifyReport, VerifySettings, verify
 from robot.exceptions import InputError
 from robot.model import RobotModel
 from robot.poses import pose_matrix
@@ -31,10 +28,17 @@ from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT, Toolpath, load_toolpath
 
 
+#: Controller formats `robohm post` writes.
+CONTROLLERS = ("nachi", "csv")
+
+
 def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settings: NachiSettings,
                   at: list[float] | None = None, extruder: ExtruderSettings | None = None,
-                  screw: Screw | None = None) -> tuple[list[Path], Report]:
-    """Place (if `at` is given), write and verify the NACHI program; extruder G-code for deposits."""
+                  screw: Screw | None = None, controller: str = "nachi") -> tuple[list[Path], VerifyReport]:
+    """Place (if `at` is given), write and verify the robot program (NACHI, or a motion list with
+    controller "csv"); extruder G-code for deposits."""
+    if controller not in CONTROLLERS:
+        raise InputError(f"controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     if path.frame == "part":
         if at is None:
             raise InputError("the toolpath is in the part frame: give --at X Y Z RZ RY RX (mm, deg) to place it "
@@ -43,11 +47,18 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
     elif at is not None:
         raise InputError("the toolpath is already in the robot's frame: drop --at")
     out_dir = Path(out_dir)
+    vs = VerifySettings(tools=(settings.tool,))
     with atomic_dir(out_dir) as tmp:
-        texts, _, _ = program_texts(model, path, settings)
+        if controller == "nachi":
+            texts, _, _ = program_texts(model, path, settings)
+        else:
+            texts, report, _ = motion_csv_texts(model, path, verify_settings=vs, tool=settings.tool,
+                                                joint_speed_pct=settings.joint_speed_pct, name=settings.job or "toolpath")
+            raise_unless_passed(report, "the motion list")
         files = write_texts(texts, tmp)
         # what ships is what was verified: the files as written, read back from disk
-        report = verify_shipped(files, model, path, VerifySettings(tools=(settings.tool,)), "the written programs")
+        shipped = files if controller == "nachi" else [read_motion_csv(f) for f in files]
+        report = verify_shipped(shipped, model, path, vs, "the written programs")
         names = [f.name for f in files]
         if (path.kind == DEPOSIT).any():
             w = float(path.meta.get("track_width_mm", 0.0))
@@ -63,8 +74,9 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
     return [out_dir / n for n in names], report
 
 
-def verify_shipped(files: list[Path], model: RobotModel, planned, settings: VerifySettings, what: str) -> Report:
-    """Verify program files as they are on disk (the bytes that will ship); the Report, or
+def verify_shipped(files: list, model: RobotModel, planned, settings: VerifySettings, what: str) -> VerifyReport:
+    """Verify program files as they are on disk (the bytes that will ship: paths of NACHI programs,
+    or MoveTables read from the files); the VerifyReport, or
     VerificationError / NotVerifiedError unless it PASSED."""
     report = verify(list(files), model, planned=planned, settings=settings)
     raise_unless_passed(report, what)
@@ -72,13 +84,14 @@ def verify_shipped(files: list[Path], model: RobotModel, planned, settings: Veri
 
 
 def verify_files(model: RobotModel, files: list[str], planned: str | None = None,
-                 settings: VerifySettings | None = None) -> Report:
-    """Verify program files (optionally against a planned toolpath file)."""
+                 settings: VerifySettings | None = None) -> VerifyReport:
+    """Verify program files: NACHI programs, or motion lists (.csv), optionally against a planned toolpath file."""
     for f in files:
         if not Path(f).is_file():
             raise InputError(f"{f}: no such file")
     plan = load_toolpath(planned) if planned else None
-    return verify([Path(f) for f in files], model, planned=plan, settings=settings)
+    programs = [read_motion_csv(Path(f)) if Path(f).suffix.lower() == ".csv" else Path(f) for f in files]
+    return verify(programs, model, planned=plan, settings=settings)
 
 
 def screw_outputs(out_dir: str | Path, screw: Screw, machining: MachiningSettings, extruder: ExtruderSettings) -> list[Path]:

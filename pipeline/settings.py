@@ -11,7 +11,8 @@ from dataclasses import MISSING, fields
 from typing import Any, Mapping
 
 from postproc.gcode import ExtruderSettings, MachiningSettings
-from postproc.nachi import CellSignals, MotionSettings, NachiSettings
+from postproc.motion import CellSignals, MotionSettings
+from postproc.nachi import NachiSettings
 from postproc.verify import VerifySettings
 
 #: (job.toml section, key) -> (settings class, field, field value per job value).

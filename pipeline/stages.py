@@ -20,7 +20,8 @@ from postproc.gcode import (
     extruder_gcode,
     screw_machining_gcode,
 )
-from postproc.nachi import CellSignals, MotionSettings, NachiSettings, program_texts
+from postproc.motion import CellSignals, MotionSettings
+from postproc.nachi import NachiSettings, program_texts
 from postproc.screw import Screw
 from postproc.verify import VerifySettings
 from robot.exceptions import InputError
@@ -140,7 +141,7 @@ def post_stage(path: Toolpath, robot: RobotModel, values: dict, job_name: str, v
     """NACHI programs (verified), the synced extruder G-code and, if asked, the screw's machining G-code.
 
     values: the job's sections (pipeline.settings builds the postproc settings from them).
-    Returns ({file: text}, verification Report, JointPath).
+    Returns ({file: text}, VerifyReport, JointPath).
     """
     post, process = values["post"], values["process"]
     signals = build(CellSignals, values)

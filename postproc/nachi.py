@@ -14,27 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
+from postproc.motion import CellSignals, MotionSettings, emit_toolpath, plan_motion
 from postproc.nachi_parse import scan_moves
-from postproc.post import Post, comment_text
+from postproc.post import Post, comment_text, target_values, write_texts
 from postproc.verify import VerifySettings, verify
 from robot.exceptions import InputError, NotVerifiedError, VerificationError
-from robot.kinematics import BRANCHES, branch_of, solve_path
 from robot.model import RobotModel
-from robot.poses import invert, pose_vector, tool_frames
-from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL
+from robot.poses import invert
 
 CRLF = "\r\n"
-
-
-@dataclass(frozen=True)
-class CellSignals:
-    """Which controller I/O means what in this cell (per-cell settings, not hard-coded)."""
-
-    extruder_enable: int = 11  # output: screw extruder runs while ON
-    ink_enable: int = 12  # output: ink valve
-    laser_enable: int = 13  # output: laser / spindle of the deposition head
-    spindle_enable: int = 14  # output: machining spindle
-    extruder_ready: int | None = None  # input the robot waits for before a deposit segment (None: no wait)
 
 
 @dataclass(frozen=True)
@@ -75,16 +63,13 @@ class NachiPost(Post):
     """NACHI writer implementing the Post interface, with batch moves for long paths."""
 
     def __init__(self, model: RobotModel, settings: NachiSettings | None = None, verify_settings=None):
-        self.model = model
         self.settings = settings or NachiSettings()
+        super().__init__(self.settings.tool)
+        self.model = model
         self.verify_settings = verify_settings
         self.name = "robohm"
         self._header: list[str] = []
         self._body: list[str] = []
-        self._speed = 50.0
-        self._zone = 1.0
-        self._tool = self.settings.tool
-        self._tools = {self.settings.tool}  # every H= the program uses (the cell's tools, until a cell model says)
         self._base_inv = invert(model.base)
         self._finished = False
 
@@ -101,17 +86,8 @@ class NachiPost(Post):
     def prog_finish(self) -> None:
         self._finished = True
 
-    def set_speed(self, mm_s: float) -> None:
-        if not (np.isfinite(mm_s) and mm_s > 0):
-            raise InputError(f"speed must be a positive number of mm/s, got {mm_s!r}")
-        self._speed = float(mm_s)
-
-    def set_zone(self, mm: float) -> None:
-        self._zone = float(mm)
-
-    def set_tool(self, n: int) -> None:
-        self._tool = int(n)
-        self._tools.add(self._tool)
+    def tool_name(self, n: int) -> str:
+        return f"tool H={n}"
 
     def set_do(self, n: int, value: int) -> None:
         self._body.append(f"SETM O{int(n)},{1 if value else 0}")
@@ -136,28 +112,18 @@ class NachiPost(Post):
         sm = 0 if level == 0 else (level - 1) // 2
         return f"MOVEX A={a},AC={self.settings.accel},SM={sm},{frame},{interp},("
 
-    def _pose_values(self, poses: np.ndarray) -> np.ndarray:
-        base_poses = self._base_inv @ np.asarray(poses, dtype=float).reshape(-1, 4, 4)
-        return np.round(pose_vector(base_poses), 3) + 0.0  # + 0.0 turns -0.0 into 0.0
-
-    def move_j(self, pose: np.ndarray, joints: np.ndarray) -> None:
-        self.moves_j(np.asarray(joints, dtype=float).reshape(1, 6), zone=np.array([self._zone]))
-
     def moves_j(self, joints: np.ndarray, zone: np.ndarray | None = None) -> None:
-        """Batch of joint moves (N,6) deg at the joint speed percentage."""
+        """Batch of joint moves (N,6) deg at the joint speed percentage R=."""
         q = np.round(np.asarray(joints, dtype=float).reshape(-1, 6), 3) + 0.0
-        lv = self._level(np.full(len(q), self._zone) if zone is None else zone)
-        tail = f"),R={self.settings.joint_speed_pct:.1f},H={self._tool},MS"
+        lv = self._level(np.full(len(q), self.zone) if zone is None else zone)
+        tail = f"),R={self.settings.joint_speed_pct:.1f},H={self.tool},MS"
         pre = {int(v): self._prefix(int(v), "M1J", "P") for v in np.unique(lv)}
         self._body.extend(pre[v] + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(r) + tail for v, r in zip(lv.tolist(), q.tolist()))
 
-    def move_l(self, pose: np.ndarray, joints: np.ndarray) -> None:
-        self.moves_l(np.asarray(pose).reshape(1, 4, 4), np.array([self._speed]), np.array([self._zone]),
-                     branch=self._branch(joints))
-
     def moves_l(self, poses: np.ndarray, speed: np.ndarray, zone: np.ndarray, branch: str | None = None) -> None:
-        """Batch of linear moves: poses (N,4,4) world frame, speed (N,) mm/s, zone (N,) mm."""
-        v = self._pose_values(poses)
+        """Batch of linear moves: poses (N,4,4) world frame, speed (N,) mm/s, zone (N,) mm; the branch's
+        CONF= code when settings.conf_codes has one."""
+        v = target_values(self._base_inv, poses)
         lv = self._level(np.asarray(zone, dtype=float))
         conf = self.settings.conf_codes.get(branch) if branch else None
         suffix = f", CONF={conf}" if conf else ""
@@ -166,22 +132,15 @@ class NachiPost(Post):
         # runs of one accuracy level are formatted by one %-operation over the whole run
         cuts = np.flatnonzero(np.diff(lv)) + 1
         for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(lv)]])):
-            line = self._prefix(int(lv[a]), "M1X", "L") + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f),S=%.1f" + f",H={self._tool},MS{suffix}"
+            line = self._prefix(int(lv[a]), "M1X", "L") + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f),S=%.1f" + f",H={self.tool},MS{suffix}"
             self._body.extend(("\n".join([line] * (b - a)) % tuple(rows[a:b].ravel().tolist())).split("\n"))
 
     def move_c(self, pose1, joints1, pose2, joints2) -> None:
-        v = self._pose_values(np.stack([np.asarray(pose1), np.asarray(pose2)]))
-        lv = int(self._level(np.array([self._zone]))[0])
+        v = target_values(self._base_inv, np.stack([np.asarray(pose1), np.asarray(pose2)]))
+        lv = int(self._level(np.array([self.zone]))[0])
         for interp, row in (("C1", v[0]), ("C2", v[1])):
             self._body.append(self._prefix(lv, "M1X", interp) + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(row)
-                              + f"),S={self._speed:.1f},H={self._tool},MS")
-
-    def _branch(self, joints) -> str | None:
-        if not self.settings.conf_codes:
-            return None
-
-        b = int(branch_of(self.model, np.asarray(joints, dtype=float).reshape(1, 6))[0])
-        return BRANCHES[b] if b >= 0 else None
+                              + f"),S={self.speed:.1f},H={self.tool},MS")
 
     # -- files ------------------------------------------------------------------------------
     def texts(self) -> dict[str, str]:
@@ -216,22 +175,9 @@ class NachiPost(Post):
     def save(self, folder: str | Path, planned=None) -> list[Path]:
         """Verify, then write the program files into folder; VerificationError if verification fails."""
         texts = self.texts()
-        vs = self.verify_settings or VerifySettings(tools=tuple(sorted(self._tools)))
+        vs = self.verify_settings or VerifySettings(tools=tuple(sorted(self.tools)))
         self.report = verified(texts, self.model, self.name, planned, vs)
         return write_texts(texts, folder)
-
-
-@dataclass(frozen=True)
-class MotionSettings:
-    """How a Toolpath becomes motion: zones (mm), dwell times (s) and the tool's spin reference."""
-
-    work_zone_mm: float = 1.0  # blending inside work segments
-    travel_zone_mm: float = 10.0  # blending of travel moves
-    prime_s: float = 0.5  # dwell after switching the tool on, before the first work move
-    retract_s: float = 0.3  # dwell after switching it off
-    x_ref: tuple[float, float, float] = (1.0, 0.0, 0.0)  # tool x is this, projected off the tool axis
-    reorient_deg: float = 10.0  # travel moves turning the tool axis more than this are joint moves
-    q_start: tuple[float, ...] | None = None  # joints (deg) the robot starts from: picks the IK branch
 
 
 def program_texts(
@@ -240,81 +186,27 @@ def program_texts(
     settings: NachiSettings | None = None,
     motion: MotionSettings | None = None,
     signals: CellSignals | None = None,
-    verify_settings=None,
+    verify_settings: VerifySettings | None = None,
     tool_output: int | None = None,
     tool_kind: int | None = None,
 ):
     """The verified NACHI program files of a Toolpath (frame "base": world coordinates).
 
-    Returns ({file name: text}, verification Report, JointPath). The first point is reached
-    by a joint move, every other point by a linear move in one IK branch
-    (robot.kinematics.solve_path). Each work segment is bracketed by its tool signal
-    (by kind: deposit -> extruder_enable, ink -> ink_enable, machine -> spindle_enable; or
-    `tool_output` for the segments of `tool_kind`, e.g. a laser for deposition) with prime/retract dwells, and ends in an exact stop. Raises
-    VerificationError when the parsed-back program fails re-simulation against the path.
+    The motion is planned (postproc.motion.plan_motion), emitted (emit_toolpath) and the texts
+    parsed back and re-simulated (verified). Returns ({file name: text}, VerifyReport,
+    JointPath); raises VerificationError when the parsed-back program fails re-simulation.
     """
-
     settings = settings or NachiSettings()
-    motion = motion or MotionSettings()
-    signals = signals or CellSignals()
-    if getattr(path, "frame", None) != "base":
-        raise InputError("the toolpath must be in the robot's world frame (frame 'base'); "
-                         "place the part first (a Placement's T_base_part)")
-    poses = tool_frames(path.points, path.axis, motion.x_ref)
-    # travel moves that turn the tool axis are joint moves (a straight move could sweep the wrist
-    # through a singularity); everything else moves straight
-    turn = np.zeros(len(path), dtype=bool)
-    if len(path) > 1:
-        cosang = np.clip(np.einsum("ij,ij->i", path.axis[1:], path.axis[:-1]), -1.0, 1.0)
-        turn[1:] = (np.degrees(np.arccos(cosang)) > motion.reorient_deg) & (path.kind[1:] == TRAVEL)
-    # solve the branch on the lines the robot will really follow (long moves sampled like the verifier samples them)
     vs = verify_settings or VerifySettings(tools=(settings.tool,))
-    jp = solve_path(model, poses, q_start=None if motion.q_start is None else np.asarray(motion.q_start),
-                    max_step_deg=vs.max_step_deg, sample_mm=vs.sample_mm, sample_deg=vs.sample_deg, joint_moves=turn,
-                    min_margin_deg=vs.margin_deg)
+    plan = plan_motion(model, path, motion, vs)
     post = NachiPost(model, settings, verify_settings)
-    post.prog_start(settings.job or "toolpath")
-    post.comment(f"{len(path)} points, IK branch {jp.label}, tool H={settings.tool}")
-    post.set_tool(settings.tool)
-    post.set_zone(motion.travel_zone_mm)
-    post.moves_j(jp.q[:1], zone=np.array([-1.0]))
-    output = {DEPOSIT: signals.extruder_enable, INK: signals.ink_enable, MACHINE: signals.spindle_enable}
-    for kind, a, b in path.segments():
-        a = max(a, 1)  # point 0 was the joint move
-        if a >= b:
-            continue
-        if kind == TRAVEL:
-            zone = np.full(b - a, motion.travel_zone_mm)
-            zone[-1] = -1.0  # arrive exactly where the next segment starts
-            # runs of straight and of joint (re-orienting) moves, in order
-            t = turn[a:b]
-            cuts = np.flatnonzero(np.diff(t.astype(int))) + 1
-            for u, w in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [b - a]])):
-                if t[u]:
-                    post.moves_j(jp.q[a + u:a + w], zone=zone[u:w])
-                else:
-                    post.moves_l(poses[a + u:a + w], path.speed[a + u:a + w], zone[u:w], branch=jp.label)
-            continue
-        port = tool_output if tool_output is not None and kind == (tool_kind if tool_kind is not None else kind) else output[kind]
-        if kind == DEPOSIT and signals.extruder_ready is not None:
-            post.wait_di(signals.extruder_ready, 1)
-        post.comment(f"work segment, points {a}..{b - 1}")
-        post.set_do(port, 1)
-        if motion.prime_s > 0:
-            post.pause(motion.prime_s)
-        zone = np.full(b - a, motion.work_zone_mm)
-        zone[-1] = -1.0
-        post.moves_l(poses[a:b], path.speed[a:b], zone, branch=jp.label)
-        post.set_do(port, 0)
-        if motion.retract_s > 0:
-            post.pause(motion.retract_s)
-    post.prog_finish()
+    emit_toolpath(post, path, plan, settings.job or "toolpath", motion, signals, tool_output, tool_kind)
     texts = post.texts()
-    return texts, verified(texts, model, post.name, path, vs), jp
+    return texts, verified(texts, model, post.name, path, vs), plan.joints
 
 
 def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, verify_settings=None):
-    """Parse program texts back (as they will be written) and re-simulate them; the Report,
+    """Parse program texts back (as they will be written) and re-simulate them; the VerifyReport,
     or VerificationError naming the first failing step."""
 
     report = verify([scan_moves(t, n) for n, t in texts.items()], model, planned=planned, settings=verify_settings)
@@ -349,15 +241,3 @@ def write_program(
         settings = replace(settings, number=number)
     texts, _, _ = program_texts(model, path, settings, motion, signals, verify_settings)
     return write_texts(texts, folder)
-
-
-def write_texts(texts: dict[str, str], folder: str | Path) -> list[Path]:
-    """Write program texts (ASCII, as given: CRLF) into folder."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for n, t in texts.items():
-        p = folder / n
-        p.write_bytes(t.encode("ascii"))
-        paths.append(p)
-    return paths

@@ -270,6 +270,8 @@ class MoveTable:
     call_target: np.ndarray
     problems: list[tuple[int, int, str]] = field(default_factory=list)
     unverified: list[tuple[int, int, str]] = field(default_factory=list)
+    #: 1-based line of each move, for programs of other formats (NACHI programs: found on demand)
+    move_lines: np.ndarray | None = None
 
     def _line_of_offset(self, offset: int) -> tuple[int, int]:
         """(1-based line, program step) of the line holding character `offset`."""
@@ -281,6 +283,9 @@ class MoveTable:
 
     def line_step(self, move: int) -> tuple[int, int]:
         """(1-based line, program step) of move number `move` (computed on demand, for reports)."""
+        if self.move_lines is not None:
+            line = int(self.move_lines[move])
+            return line, line
         for k, m in enumerate(re.finditer(r"^[ \t]*MOVEX\b", self.text, re.M | re.I)):
             if k == move:
                 return self._line_of_offset(m.start())

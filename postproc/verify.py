@@ -100,7 +100,7 @@ JOINT_MOVE_SAMPLES = 17
 
 
 @dataclass
-class Report:
+class VerifyReport:
     """Verification result: problems (lines that fail), unverified (lines robohm cannot
     simulate), warnings and figures. ok is True only for the verdict PASSED."""
 
@@ -213,7 +213,7 @@ def _sequence(tables: list[MoveTable], problems: list[Problem]) -> list[tuple[in
     return out
 
 
-def verify(programs, model: RobotModel, planned=None, settings: VerifySettings | None = None) -> Report:
+def verify(programs, model: RobotModel, planned=None, settings: VerifySettings | None = None) -> VerifyReport:
     """Re-simulate NACHI programs (paths, parsed Programs or MoveTables) on `model`; see the module doc."""
     s = settings or VerifySettings()
     tables = [_table(p) for p in programs]
@@ -233,7 +233,7 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     def gather(attr: str) -> np.ndarray:
         return np.concatenate([getattr(tables[k], attr)[idx] for k, idx in runs])
 
-    report = Report(ok=False, moves=int(len(owner)))
+    report = VerifyReport(ok=False, moves=int(len(owner)))
     report.problems, report.unverified, report.warnings = problems, unverified, warnings
     if not runs:
         unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
@@ -357,7 +357,7 @@ _SINGULARITIES = (("wrist", "deg", "J5 from 0/180 deg", "min_wrist_deg"),
                   ("elbow", "deg", "elbow from stretched/folded", "min_elbow_deg"))
 
 
-def _check_singularities(sing: np.ndarray, s: VerifySettings, problem, warnings: list[str], report: Report) -> None:
+def _check_singularities(sing: np.ndarray, s: VerifySettings, problem, warnings: list[str], report: VerifyReport) -> None:
     """Moves that come within the singularity margins: problems (warnings if allowed)."""
     finite = np.isfinite(sing)
     for c, (name, unit, what, key) in enumerate(_SINGULARITIES):

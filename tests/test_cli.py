@@ -9,6 +9,7 @@ import pytest
 from pipeline.cli import main
 from robot.kinematics import fk
 from robot.poses import pose_vector
+from slicing.parametric import block_toolpath
 
 
 def run(*args):
@@ -62,3 +63,20 @@ def test_bad_input_one_line_exit_2(args, text):
 def test_unreachable_pose_exit_3():
     r = run("ik", "--pose", "9000", "0", "0", "0", "0", "0")
     assert r.returncode == 3 and "out of reach" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_post_and_verify_a_motion_list(tmp_path):
+    """robohm post --controller csv writes a verified motion list; robohm verify reads it back (PASSED,
+    exit 0) and refuses a copy cut short (FAILED, exit 4)."""
+    path = block_toolpath()
+    path.to_json(tmp_path / "block.json")
+    r = run("post", str(tmp_path / "block.json"), "--at", "0", "-1500", "1000", "0", "0", "0", "-o", str(tmp_path / "out"),
+            "--controller", "csv")
+    assert r.returncode == 0, r.stderr
+    assert {"extruder.gcode", "motion.csv", "verification.txt"} <= {p.name for p in (tmp_path / "out").iterdir()}
+    r = run("verify", str(tmp_path / "out" / "motion.csv"))
+    assert r.returncode == 0 and "PASSED" in r.stdout, r.stdout + r.stderr
+    text = (tmp_path / "out" / "motion.csv").read_text()
+    (tmp_path / "cut.csv").write_text(text[: len(text) // 2])
+    r = run("verify", str(tmp_path / "cut.csv"))
+    assert r.returncode == 4 and "FAILED" in r.stdout, r.stdout + r.stderr

@@ -34,7 +34,7 @@ def test_round_trip_every_instruction(nachi, tmp_path):
     post = NachiPost(nachi, NachiSettings(number=7, job="round trip"))
     post.prog_start("rt")
     post.set_tool(2)
-    post.move_j(T[0], q[0])
+    post.move_j(q[0])
     post.set_do(11, 1)
     post.wait_di(3, 1)
     post.wait_di(4, 0)
@@ -43,7 +43,7 @@ def test_round_trip_every_instruction(nachi, tmp_path):
     post.set_speed(25.0)
     post.set_zone(2.0)
     for k in range(1, 10):
-        post.move_l(T[k], q[k])
+        post.move_l(T[k])
     post.set_zone(-1)
     post.move_c(T[10], q[10], T[12], q[12])
     post.set_do(11, 0)
@@ -129,7 +129,7 @@ def test_part_frame_path_is_refused(nachi, tmp_path):
 def test_failing_program_is_never_written(nachi, tmp_path):
     post = NachiPost(nachi)
     post.prog_start("bad")
-    post.move_j(None, [0, 170, 0, 0, 30, 0])  # J2 beyond its 150 deg limit
+    post.move_j([0, 170, 0, 0, 30, 0])  # J2 beyond its 150 deg limit
     with pytest.raises(VerificationError, match="J2"):
         post.save(tmp_path / "out")
     assert not (tmp_path / "out").exists()

@@ -70,10 +70,10 @@ def test_wrist_flip_mid_segment_named_by_step(nachi, tmp_path):
     T = fk(nachi, q)
     post = NachiPost(nachi)
     post.prog_start("flip")
-    post.move_j(T[0], q[0])
+    post.move_j(q[0])
     post.set_speed(20)
     for k in range(1, len(q)):
-        post.move_l(T[k], q[k])
+        post.move_l(T[k])
     text = "\r\n".join(post._header + post._body + ["END"]) + "\r\n"
     prog = parse_program(text, name="SC300F-01-A.001")
     report = verify([prog], nachi)
@@ -90,9 +90,9 @@ def test_joint_speed_limit(nachi):
     post = NachiPost(nachi)
     post.prog_start("fast")
     q = solve_path(nachi, np.stack([T0, T1]), max_step_deg=None).q
-    post.move_j(T0, q[0])
+    post.move_j(q[0])
     post.set_speed(1000)
-    post.move_l(T1, q[1])
+    post.move_l(T1)
     prog = parse_program("\r\n".join(post._header + post._body + ["END"]), name="SC300F-01-A.001")
     report = verify([prog], nachi)
     assert not report.ok
@@ -107,9 +107,9 @@ def test_linear_move_through_the_base_is_caught(nachi):
     qa, qb = solve_path(nachi, a).q[0], solve_path(nachi, b).q[0]  # each end alone is reachable
     post = NachiPost(nachi)
     post.prog_start("through")
-    post.move_j(a, qa)
+    post.move_j(qa)
     post.set_speed(50)
-    post.move_l(b, qb)
+    post.move_l(b)
     prog = parse_program("\r\n".join(post._header + post._body + ["END"]), name="SC300F-01-A.001")
     report = verify([prog], nachi)
     assert not report.ok
