@@ -21,6 +21,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -213,136 +214,178 @@ def _sequence(tables: list[MoveTable], problems: list[Problem]) -> list[tuple[in
     return out
 
 
+@dataclass
+class _Moves:
+    """Every move of the programs in execution order: what the programs say (values, frame,
+    interpolation, speed, tool), then what re-simulation finds (TCP poses, joints, the smallest
+    singularity measures on the way into each move); problem(i, reason) reports move i."""
+
+    values: np.ndarray
+    is_joint: np.ndarray
+    is_var: np.ndarray
+    interp: np.ndarray
+    speed: np.ndarray
+    pct: np.ndarray
+    tool: np.ndarray
+    problem: Callable[[int, str], None]
+    tcp: np.ndarray = field(init=False)
+    q: np.ndarray = field(init=False)
+    sing: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.values)
+        self.tcp = np.full((n, 4, 4), np.nan)
+        self.q = np.full((n, 6), np.nan)
+        self.sing = np.full((n, 3), np.inf)  # wrist deg, shoulder mm, elbow deg
+
+
 def verify(programs, model: RobotModel, planned=None, settings: VerifySettings | None = None) -> VerifyReport:
     """Re-simulate NACHI programs (paths, parsed Programs or MoveTables) on `model`; see the module doc."""
     s = settings or VerifySettings()
     tables = [_table(p) for p in programs]
     if not tables:
         raise InputError("verify: no programs given")
-    problems: list[Problem] = []
-    unverified: list[Problem] = []
-    warnings: list[str] = []
+    report = VerifyReport(ok=False)
     for t in tables:
-        problems += [Problem(t.name, line, step, reason) for line, step, reason in t.problems]
-        unverified += [Problem(t.name, line, step, reason) for line, step, reason in t.unverified]
-    # ---- moves in execution order ----------------------------------------------------------
-    runs = [(k, idx) for k, idx in _sequence(tables, problems) if len(idx)]
-    owner = np.concatenate([np.full(len(idx), k) for k, idx in runs]) if runs else np.empty(0, int)
-    where_move = np.concatenate([idx for _, idx in runs]) if runs else np.empty(0, int)
+        report.problems += [Problem(t.name, line, step, reason) for line, step, reason in t.problems]
+        report.unverified += [Problem(t.name, line, step, reason) for line, step, reason in t.unverified]
+    m = _gather(tables, report)
+    if m is None:
+        report.unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
+        return report
+    _check_commands(m, s)
+    _solve_moves(model, m, s, report)
+    _check_singularities(m.sing, s, m.problem, report.warnings, report)
+    _check_limits(model, m, s, report)
+    _check_speeds(model, m, s, report)
+    if planned is not None:
+        _check_plan(m, planned, s, report)
+    report.ok = not report.problems and not report.unverified
+    return report
+
+
+def _gather(tables: list[MoveTable], report: VerifyReport) -> _Moves | None:
+    """The moves of all tables in execution order (CALLPs expanded), or None when there are none."""
+    runs = [(k, idx) for k, idx in _sequence(tables, report.problems) if len(idx)]
+    if not runs:
+        return None
+    owner = np.concatenate([np.full(len(idx), k) for k, idx in runs])
+    where = np.concatenate([idx for _, idx in runs])
+    report.moves = int(len(owner))
 
     def gather(attr: str) -> np.ndarray:
         return np.concatenate([getattr(tables[k], attr)[idx] for k, idx in runs])
 
-    report = VerifyReport(ok=False, moves=int(len(owner)))
-    report.problems, report.unverified, report.warnings = problems, unverified, warnings
-    if not runs:
-        unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
-        return report
-    values = gather("values")
-    is_joint = gather("frame") == FRAMES.index("M1J")
-    is_var = gather("variable")
-    interp = np.asarray(INTERPS, dtype=object)[gather("interp")]
-    speed = gather("speed")
-    pct = gather("pct")
-    tool = gather("tool")
-    n = len(values)
-    if is_var.any():
-        warnings.append(f"{int(is_var.sum())} moves are not simulated (see the lines not verified)")
-
     def problem(i: int, reason: str) -> None:
         t = tables[int(owner[i])]
-        line, step = t.line_step(int(where_move[i]))
-        problems.append(Problem(t.name, line, step, reason))
+        line, step = t.line_step(int(where[i]))
+        report.problems.append(Problem(t.name, line, step, reason))
 
-    # ---- tools and commanded speeds ---------------------------------------------------------
-    bad_tool = np.flatnonzero(~is_var & ~np.isin(tool, np.asarray(s.tools, dtype=np.int64)))
+    m = _Moves(gather("values"), gather("frame") == FRAMES.index("M1J"), gather("variable"),
+               np.asarray(INTERPS, dtype=object)[gather("interp")], gather("speed"), gather("pct"), gather("tool"),
+               problem)
+    if m.is_var.any():
+        report.warnings.append(f"{int(m.is_var.sum())} moves are not simulated (see the lines not verified)")
+    return m
+
+
+def _check_commands(m: _Moves, s: VerifySettings) -> None:
+    """H= a tool of the cell; S= within the robot's TCP speed limit."""
+    bad_tool = np.flatnonzero(~m.is_var & ~np.isin(m.tool, np.asarray(s.tools, dtype=np.int64)))
     for i in bad_tool[:5]:
-        problem(int(i), f"tool H={int(tool[i])} is not a tool of the cell (tools: {', '.join(map(str, s.tools))})")
-    too_fast = np.flatnonzero(~is_var & ~pct & (speed > s.max_tcp_speed_mm_s))
+        m.problem(int(i), f"tool H={int(m.tool[i])} is not a tool of the cell (tools: {', '.join(map(str, s.tools))})")
+    too_fast = np.flatnonzero(~m.is_var & ~m.pct & (m.speed > s.max_tcp_speed_mm_s))
     for i in too_fast[:5]:
-        problem(int(i), f"S={speed[i]:g} mm/s is above the robot's TCP speed limit {s.max_tcp_speed_mm_s:g} mm/s")
-    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
-    q = np.full((n, 6), np.nan)
-    # smallest singularity measures (wrist deg, shoulder mm, elbow deg) on the way into each move
-    sing = np.full((n, 3), np.inf)
-    tcp = np.empty((n, 4, 4))
-    tcp[is_var] = np.nan
-    jidx = np.flatnonzero(is_joint & ~is_var)
-    if jidx.size:
-        q[jidx] = values[jidx]
-        tcp[jidx] = fk(model, values[jidx])
-    cidx = np.flatnonzero(~is_joint & ~is_var)
-    if cidx.size:
-        targets = pose_matrix(values[cidx])
-        tcp[cidx] = targets if np.array_equal(model.base, np.eye(4)) else model.base @ targets
+        m.problem(int(i), f"S={m.speed[i]:g} mm/s is above the robot's TCP speed limit {s.max_tcp_speed_mm_s:g} mm/s")
 
-    # ---- runs: consecutive Cartesian moves share the posture they started in --------------
-    cart = ~is_joint & ~is_var
+
+def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
+    """TCP poses and joints of every simulated move: joint targets through FK, each run of
+    Cartesian moves through IK in the posture it started in (with interpolated samples), and
+    the singularity measures along joint moves' interpolation."""
+    joint = np.flatnonzero(m.is_joint & ~m.is_var)
+    if joint.size:
+        m.q[joint] = m.values[joint]
+        m.tcp[joint] = fk(model, m.values[joint])
+    cart = ~m.is_joint & ~m.is_var
+    cidx = np.flatnonzero(cart)
+    if cidx.size:
+        targets = pose_matrix(m.values[cidx])
+        m.tcp[cidx] = targets if np.array_equal(model.base, np.eye(4)) else model.base @ targets
+    # runs: consecutive Cartesian moves share the posture they started in
     starts = np.flatnonzero(cart & ~np.concatenate([[False], cart[:-1]]))
     ends = np.flatnonzero(cart & ~np.concatenate([cart[1:], [False]])) + 1
     branches_used = set()
     for a, b in zip(starts, ends):
-        prev = q[a - 1] if a > 0 and np.isfinite(q[a - 1]).all() else None
-        qrun, fail = _solve_run(model, tcp[a - 1] if prev is not None else None, prev, tcp[a:b], interp[a:b], s)
+        prev = m.q[a - 1] if a > 0 and np.isfinite(m.q[a - 1]).all() else None
+        qrun, fail = _solve_run(model, m.tcp[a - 1] if prev is not None else None, prev, m.tcp[a:b], m.interp[a:b], s)
         if fail is not None:
             i, reason = fail
-            problem(a + i, reason)
+            m.problem(a + i, reason)
             continue
-        q[a:b] = qrun[0]
-        sing[a:b] = qrun[2]
+        m.q[a:b] = qrun[0]
+        m.sing[a:b] = qrun[2]
         branches_used.add(qrun[1])
     report.branches = sorted(branches_used)
-    ok_q = np.isfinite(q).all(axis=1)
-    at_joint = np.flatnonzero(ok_q & is_joint)
+    ok_q = np.isfinite(m.q).all(axis=1)
+    at_joint = np.flatnonzero(ok_q & m.is_joint)
     if at_joint.size:  # joint moves: the joints interpolated from the configuration before, target included
-        prev = np.where((at_joint > 0)[:, None] & ok_q[np.maximum(at_joint - 1, 0)][:, None],
-                        q[np.maximum(at_joint - 1, 0)], q[at_joint])
+        before = np.maximum(at_joint - 1, 0)
+        prev = np.where((at_joint > 0)[:, None] & ok_q[before][:, None], m.q[before], m.q[at_joint])
         t = np.linspace(0.0, 1.0, JOINT_MOVE_SAMPLES)[None, :, None]
-        along = prev[:, None, :] + t * (q[at_joint] - prev)[:, None, :]
-        sing[at_joint] = _singularity_measures(model, along.reshape(-1, 6)).reshape(len(at_joint), -1, 3).min(axis=1)
-    _check_singularities(sing, s, problem, warnings, report)
+        along = prev[:, None, :] + t * (m.q[at_joint] - prev)[:, None, :]
+        m.sing[at_joint] = _singularity_measures(model, along.reshape(-1, 6)).reshape(len(at_joint), -1, 3).min(axis=1)
 
-    # ---- limits with margin ------------------------------------------------------------------
-    margin = np.minimum(q - lo, hi - q)
+
+def _check_limits(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
+    """Every joint inside its limits by margin_deg."""
+    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+    ok_q = np.isfinite(m.q).all(axis=1)
+    margin = np.minimum(m.q - lo, hi - m.q)
     if ok_q.any():
         report.min_margin_deg = float(np.nanmin(margin[ok_q]))
     bad = np.flatnonzero(ok_q & (margin < s.margin_deg).any(axis=1))
     for i in bad[:5]:
         j = int(np.argmin(margin[i]))
-        problem(int(i), f"J{j + 1} = {q[i, j]:.3f} deg is within {s.margin_deg:g} deg of (or beyond) its limits "
-                        f"{lo[j]:g}..{hi[j]:g}")
-    # ---- joint speed for the commanded TCP speed, and the cycle time ------------------------------
-    if n > 1:
-        dq = np.abs(np.diff(q, axis=0))
-        dist = np.linalg.norm(np.diff(tcp[:, :3, 3], axis=0), axis=1)
-        lin = (~pct[1:]) & np.isfinite(speed[1:]) & (speed[1:] > 0)
-        t_lin = np.where(lin, dist / np.where(lin, speed[1:], 1.0), 0.0)
-        frac = np.where(pct[1:], speed[1:] / 100.0, 1.0)
-        t_joint = np.where(~lin, np.nanmax(dq / (frac[:, None] * model.joint_max_speed), axis=1, initial=0.0), 0.0)
-        report.duration_s = float(np.nansum(t_lin) + np.nansum(t_joint))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rate = dq / t_lin[:, None]
-        ratio = np.where(lin[:, None] & (t_lin[:, None] > 1e-9) & np.isfinite(rate), rate / model.joint_max_speed, 0.0)
-        report.max_speed_ratio = float(np.nanmax(ratio)) if ratio.size else 0.0
-        fast = np.flatnonzero((ratio > s.speed_fraction).any(axis=1))
-        for i in fast[:5]:
-            j = int(np.argmax(ratio[i]))
-            problem(int(i) + 1, f"J{j + 1} would turn at {ratio[i, j] * model.joint_max_speed[j]:.0f} deg/s at "
-                                f"S={speed[i + 1]:g} mm/s (limit {model.joint_max_speed[j]:g} deg/s)")
-    # ---- the planned path ----------------------------------------------------------------------
-    if planned is not None:
-        pts = tcp[:, :3, 3][np.isfinite(tcp[:, 0, 3])]
-        plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
-        if len(pts) == len(plan):
-            err = np.linalg.norm(pts - plan, axis=1)
-        else:
-            err = np.concatenate([cKDTree(plan).query(pts)[0], cKDTree(pts).query(plan)[0]])
-        report.path_error_mm = float(err.max()) if err.size else 0.0
-        if report.path_error_mm > s.path_tolerance_mm:
-            i = int(np.argmax(err[: len(pts)])) if len(pts) == len(plan) else 0
-            problem(i, f"TCP target is {report.path_error_mm:.4f} mm from the planned path (tolerance {s.path_tolerance_mm:g} mm)")
-    report.ok = not problems and not unverified
-    return report
+        m.problem(int(i), f"J{j + 1} = {m.q[i, j]:.3f} deg is within {s.margin_deg:g} deg of (or beyond) its limits "
+                          f"{lo[j]:g}..{hi[j]:g}")
+
+
+def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
+    """Joint speeds for the commanded TCP speeds within speed_fraction of their limits; the cycle time."""
+    if len(m.q) < 2:
+        return
+    speed, pct = m.speed[1:], m.pct[1:]
+    dq = np.abs(np.diff(m.q, axis=0))
+    dist = np.linalg.norm(np.diff(m.tcp[:, :3, 3], axis=0), axis=1)
+    lin = ~pct & np.isfinite(speed) & (speed > 0)
+    t_lin = np.where(lin, dist / np.where(lin, speed, 1.0), 0.0)
+    frac = np.where(pct, speed / 100.0, 1.0)
+    t_joint = np.where(~lin, np.nanmax(dq / (frac[:, None] * model.joint_max_speed), axis=1, initial=0.0), 0.0)
+    report.duration_s = float(np.nansum(t_lin) + np.nansum(t_joint))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = dq / t_lin[:, None]
+    ratio = np.where(lin[:, None] & (t_lin[:, None] > 1e-9) & np.isfinite(rate), rate / model.joint_max_speed, 0.0)
+    report.max_speed_ratio = float(np.nanmax(ratio)) if ratio.size else 0.0
+    for i in np.flatnonzero((ratio > s.speed_fraction).any(axis=1))[:5]:
+        j = int(np.argmax(ratio[i]))
+        m.problem(int(i) + 1, f"J{j + 1} would turn at {ratio[i, j] * model.joint_max_speed[j]:.0f} deg/s at "
+                              f"S={speed[i]:g} mm/s (limit {model.joint_max_speed[j]:g} deg/s)")
+
+
+def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport) -> None:
+    """The TCP targets on the planned path (a Toolpath or points (N,3) mm) within path_tolerance_mm."""
+    pts = m.tcp[:, :3, 3][np.isfinite(m.tcp[:, 0, 3])]
+    plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
+    if len(pts) == len(plan):
+        err = np.linalg.norm(pts - plan, axis=1)
+    else:
+        err = np.concatenate([cKDTree(plan).query(pts)[0], cKDTree(pts).query(plan)[0]])
+    report.path_error_mm = float(err.max()) if err.size else 0.0
+    if report.path_error_mm > s.path_tolerance_mm:
+        i = int(np.argmax(err[: len(pts)])) if len(pts) == len(plan) else 0
+        m.problem(i, f"TCP target is {report.path_error_mm:.4f} mm from the planned path "
+                     f"(tolerance {s.path_tolerance_mm:g} mm)")
 
 
 def _singularity_measures(model: RobotModel, q: np.ndarray) -> np.ndarray:

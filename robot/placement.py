@@ -100,71 +100,18 @@ def best_placement(
     than max_points are searched on that many evenly spaced points. A search of more than
     max_evaluations pose evaluations (candidates x points) is refused before it starts."""
     w = dict(DEFAULT_WEIGHTS, **(weights or {}))
-    if not (np.isfinite(step_mm) and step_mm > 0):
-        raise InputError(f"placement search: the grid step must be a positive number of mm, got {step_mm!r}")
-    if len(angles_deg) == 0 or not np.all(np.isfinite(np.asarray(angles_deg, dtype=float))):
-        raise InputError("placement search: give at least one finite rotation angle (deg)")
-    cells = 1
-    for lo, hi in region:
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-            raise InputError(f"placement search: region bounds {lo!r}..{hi!r} must be finite with min <= max")
-        cells *= int((hi - lo) // step_mm) + 1
-    work = cells * len(angles_deg) * min(len(points), max_points)
-    if work > max_evaluations:
-        raise InputError(f"placement search: {cells:,} positions x {len(angles_deg)} angles x "
-                         f"{min(len(points), max_points)} path points = {work:,} pose evaluations (limit "
-                         f"{max_evaluations:,}); use a larger step or a smaller region")
+    _check_search(region, step_mm, angles_deg, min(len(points), max_points), max_evaluations)
     full_pts = np.asarray(points, dtype=float).reshape(-1, 3)
     full_ax = np.tile([0.0, 0.0, 1.0], (len(full_pts), 1)) if axis is None else np.asarray(axis, dtype=float).reshape(-1, 3)
     # long paths are searched on evenly spaced points (ends kept); the choice is solved in full
     keep = np.unique(np.linspace(0, len(full_pts) - 1, min(len(full_pts), max_points)).astype(int))
-    pts, ax = full_pts[keep], full_ax[keep]
-    grids = [np.arange(lo, hi + 1e-9, step_mm) if hi > lo else np.array([lo]) for lo, hi in region]
-    zz, yy, xx = np.meshgrid(grids[2], grids[1], grids[0], indexing="ij")
-    pos = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
-    angles = np.asarray(angles_deg, dtype=float)
-    T = candidate_transforms(pos, angles)
-    E, D, M, S, feas = _criteria(model, pts, ax, T, accuracy_weights, load, x_ref)
-    score = _scores(E, D, M, S, feas, w)
-    maps = {"positions": pos, "angles_deg": angles, "accuracy": E.reshape(len(pos), len(angles)),
-            "deflection_mm": D.reshape(len(pos), len(angles)), "margin_deg": M.reshape(len(pos), len(angles)),
-            "feasible": feas.reshape(len(pos), len(angles)), "score": score.reshape(len(pos), len(angles))}
-    if not np.isfinite(score).any():
-        where = ", ".join(f"{lo:g}..{hi:g}" for lo, hi in region)
-        raise PlanningError(f"no placement in the region (x, y, z) {where} mm at angles "
-                            f"{', '.join(f'{a:g}' for a in angles)} deg reaches the whole path in one IK branch "
-                            "inside the joint limits")
-    # candidates as rows: position, angle and criteria
-    rows = [(score[i], pos[i // len(angles)], angles[i % len(angles)], E[i], D[i], M[i], S[i]) for i in range(len(score))]
-    best = min(range(len(rows)), key=lambda i: (rows[i][0], i))
-    cur_pos, cur_ang, step, astep = pos[best // len(angles)], angles[best % len(angles)], step_mm, (
-        float(np.diff(angles).min()) if len(angles) > 1 else 0.0)
-    for _ in range(refine):  # local refinement around the best: half steps in x, y, z and angle
-        step /= 2.0
-        astep /= 2.0
-        offs = np.array([-step, 0.0, step])
-        ox, oy, oz = np.meshgrid(offs, offs, offs, indexing="ij")
-        lp = cur_pos + np.column_stack([ox.ravel(), oy.ravel(), oz.ravel()])
-        inside = np.all([(lp[:, k] >= lo - 1e-9) & (lp[:, k] <= hi + 1e-9) for k, (lo, hi) in enumerate(region)], axis=0)
-        lp = np.unique(lp[inside], axis=0)
-        la = np.unique(cur_ang + np.array([-astep, 0.0, astep])) if astep > 0 else np.array([cur_ang])
-        Tl = candidate_transforms(lp, la)
-        e, d, m, s_, f = _criteria(model, pts, ax, Tl, accuracy_weights, load, x_ref)
-        # score the refined candidates against the same bests as the grid (keeps one scale)
-        allE, allD, allM, allS = (np.concatenate([a, b]) for a, b in ((E, e), (D, d), (M, m), (S, s_)))
-        sc = _scores(allE, allD, allM, allS, np.concatenate([feas, f]), w)[len(E):]
-        for i in range(len(sc)):
-            rows.append((sc[i], lp[i // len(la)], la[i % len(la)], e[i], d[i], m[i], s_[i]))
-        k = min(range(len(rows)), key=lambda i: (rows[i][0], i))
-        cur_pos, cur_ang = rows[k][1], rows[k][2]
-    # one row per distinct candidate (refinement re-scores the current best)
-    seen, unique = set(), []
-    for i in sorted(range(len(rows)), key=lambda i: (rows[i][0], i)):
-        key = (*np.round(rows[i][1], 6), round(float(rows[i][2]), 6))
-        if key not in seen:
-            seen.add(key)
-            unique.append(i)
-    order = unique
+
+    def criteria(T):
+        return _criteria(model, full_pts[keep], full_ax[keep], T, accuracy_weights, load, x_ref)
+
+    grid = _grid_search(criteria, region, step_mm, np.asarray(angles_deg, dtype=float), w)
+    rows = _refine(criteria, grid, region, step_mm, refine, w)
+    order = _ranked(rows)
     for i in order:  # the chosen pose set must pass the real path solver
         sc, p, a, e, d, m, s_ = rows[i]
         if not np.isfinite(sc):
@@ -179,7 +126,95 @@ def best_placement(
                  for r in (rows[j] for j in order[:top]) if np.isfinite(r[0])]
         scores = {"score": float(sc), "accuracy": float(e), "deflection_mm": float(d), "margin_deg": float(m),
                   "sigma_min": float(s_), "position": [float(v) for v in p], "angle_deg": float(a), "weights": w}
-        how = (f"search over {len(pos)} positions x {len(angles)} angles (step {step_mm:g} mm) "
+        how = (f"search over {len(grid.positions)} positions x {len(grid.angles)} angles (step {step_mm:g} mm) "
                f"+ {refine} refinements: best at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm, {a:g} deg")
-        return Placement(Tb, scores, table, maps, how)
+        return Placement(Tb, scores, table, grid.maps, how)
     raise PlanningError("no candidate placement passes the path solver")
+
+
+def _check_search(region, step_mm: float, angles_deg, points: int, max_evaluations: int) -> None:
+    """InputError for a search that is malformed or larger than max_evaluations pose evaluations."""
+    if not (np.isfinite(step_mm) and step_mm > 0):
+        raise InputError(f"placement search: the grid step must be a positive number of mm, got {step_mm!r}")
+    if len(angles_deg) == 0 or not np.all(np.isfinite(np.asarray(angles_deg, dtype=float))):
+        raise InputError("placement search: give at least one finite rotation angle (deg)")
+    cells = 1
+    for lo, hi in region:
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise InputError(f"placement search: region bounds {lo!r}..{hi!r} must be finite with min <= max")
+        cells *= int((hi - lo) // step_mm) + 1
+    work = cells * len(angles_deg) * points
+    if work > max_evaluations:
+        raise InputError(f"placement search: {cells:,} positions x {len(angles_deg)} angles x {points} path points = "
+                         f"{work:,} pose evaluations (limit {max_evaluations:,}); use a larger step or a smaller region")
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The grid stage of the search: positions (n,3), angles (a,), the criteria (E, D, M, S,
+    feasible, each (n*a,)), their maps for the report, and the candidates as rows
+    (score, position, angle, E, D, M, S)."""
+
+    positions: np.ndarray
+    angles: np.ndarray
+    criteria: tuple
+    maps: dict
+    rows: list
+
+
+def _grid_search(criteria, region, step_mm: float, angles: np.ndarray, w: dict) -> _Grid:
+    """Every grid position x angle of the region, scored; PlanningError when none is feasible."""
+    grids = [np.arange(lo, hi + 1e-9, step_mm) if hi > lo else np.array([lo]) for lo, hi in region]
+    zz, yy, xx = np.meshgrid(grids[2], grids[1], grids[0], indexing="ij")
+    pos = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+    E, D, M, S, feas = criteria(candidate_transforms(pos, angles))
+    score = _scores(E, D, M, S, feas, w)
+    shape = (len(pos), len(angles))
+    maps = {"positions": pos, "angles_deg": angles, "accuracy": E.reshape(shape), "deflection_mm": D.reshape(shape),
+            "margin_deg": M.reshape(shape), "feasible": feas.reshape(shape), "score": score.reshape(shape)}
+    if not np.isfinite(score).any():
+        where = ", ".join(f"{lo:g}..{hi:g}" for lo, hi in region)
+        raise PlanningError(f"no placement in the region (x, y, z) {where} mm at angles "
+                            f"{', '.join(f'{a:g}' for a in angles)} deg reaches the whole path in one IK branch "
+                            "inside the joint limits")
+    rows = [(score[i], pos[i // len(angles)], angles[i % len(angles)], E[i], D[i], M[i], S[i]) for i in range(len(score))]
+    return _Grid(pos, angles, (E, D, M, S, feas), maps, rows)
+
+
+def _refine(criteria, grid: _Grid, region, step_mm: float, refine: int, w: dict) -> list:
+    """The grid's rows plus `refine` rounds of half steps in x, y, z and angle around the best so far."""
+    rows = list(grid.rows)
+    angles = grid.angles
+    best = _ranked(rows)[0]
+    cur_pos, cur_ang = rows[best][1], rows[best][2]
+    step, astep = step_mm, (float(np.diff(angles).min()) if len(angles) > 1 else 0.0)
+    E, D, M, S, feas = grid.criteria
+    for _ in range(refine):
+        step /= 2.0
+        astep /= 2.0
+        offs = np.array([-step, 0.0, step])
+        ox, oy, oz = np.meshgrid(offs, offs, offs, indexing="ij")
+        lp = cur_pos + np.column_stack([ox.ravel(), oy.ravel(), oz.ravel()])
+        inside = np.all([(lp[:, k] >= lo - 1e-9) & (lp[:, k] <= hi + 1e-9) for k, (lo, hi) in enumerate(region)], axis=0)
+        lp = np.unique(lp[inside], axis=0)
+        la = np.unique(cur_ang + np.array([-astep, 0.0, astep])) if astep > 0 else np.array([cur_ang])
+        e, d, m, s_, f = criteria(candidate_transforms(lp, la))
+        # score the refined candidates against the same bests as the grid (keeps one scale)
+        allE, allD, allM, allS = (np.concatenate([a, b]) for a, b in ((E, e), (D, d), (M, m), (S, s_)))
+        sc = _scores(allE, allD, allM, allS, np.concatenate([feas, f]), w)[len(E):]
+        rows += [(sc[i], lp[i // len(la)], la[i % len(la)], e[i], d[i], m[i], s_[i]) for i in range(len(sc))]
+        k = _ranked(rows)[0]
+        cur_pos, cur_ang = rows[k][1], rows[k][2]
+    return rows
+
+
+def _ranked(rows: list) -> list[int]:
+    """Row indices best first (score, then order found), one per distinct candidate (refinement
+    re-scores the current best)."""
+    seen, unique = set(), []
+    for i in sorted(range(len(rows)), key=lambda i: (rows[i][0], i)):
+        key = (*np.round(rows[i][1], 6), round(float(rows[i][2]), 6))
+        if key not in seen:
+            seen.add(key)
+            unique.append(i)
+    return unique
