@@ -6,6 +6,7 @@ Reads and writes files (the slicing stages themselves do no I/O); outputs land a
 from __future__ import annotations
 
 import json
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -114,7 +115,7 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
         raise InputError(f"kind must be one of {', '.join(WORK_KINDS)}, got {settings.kind!r}")
     mesh, repairs = model_from_source(source, settings)
     bar = _progress(console)
-    with (bar if bar is not None else _Null()):
+    with (bar if bar is not None else nullcontext()):
         task = bar.add_task("slicing", total=None) if bar else None
         layers = slice_layers(mesh, settings.layer, direction=settings.direction,
                               progress=(lambda k, n: bar.update(task, completed=k, total=n)) if bar else None)
@@ -145,11 +146,3 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
         names = sorted(p.relative_to(tmp) for p in tmp.rglob("*") if p.is_file() and p.parent == tmp)
     result.files = [out_dir / n for n in names]
     return result
-
-
-class _Null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False

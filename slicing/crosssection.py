@@ -19,7 +19,9 @@ def to_shapely(cs: m3.CrossSection) -> MultiPolygon:
         rings = [r for r in rings if len(r) >= 3]
         if not rings:
             continue
-        areas = [_signed_area(r) for r in rings]
+        # the outer ring: the largest counter-clockwise one (holes run clockwise)
+        lr = [shapely.LinearRing(r) for r in rings]
+        areas = shapely.area(shapely.polygons(lr)) * np.where(shapely.is_ccw(lr), 1.0, -1.0)
         outer = int(np.argmax(areas))
         holes = [r for i, r in enumerate(rings) if i != outer]
         polys.append(Polygon(rings[outer], holes))
@@ -37,11 +39,6 @@ def from_shapely(geom: Polygon | MultiPolygon) -> m3.CrossSection:
         contours.append(np.asarray(poly.exterior.coords)[:-1])
         contours.extend(np.asarray(r.coords)[:-1] for r in poly.interiors)
     return m3.CrossSection(contours, m3.FillRule.Positive)
-
-
-def _signed_area(ring: np.ndarray) -> float:
-    x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
 def to_manifold(mesh: trimesh.Trimesh, what: str = "mesh") -> m3.Manifold:

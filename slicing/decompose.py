@@ -33,23 +33,33 @@ CANDIDATES = np.vstack([_H, (_H + [0, 0, 1.0]) / np.sqrt(2.0)])
 def base_face(mesh: trimesh.Trimesh, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray, float]:
     """(outward normal (3,), area-weighted centre (3,), area mm^2) of the largest planar face
     (coplanar facets merged) whose plane has the whole part on one side (Paper IV §5 (2))."""
-    groups = [list(f) for f in mesh.facets] + [[i] for i in set(range(len(mesh.faces))) - set(np.concatenate(mesh.facets) if len(mesh.facets) else [])]
+    facets = list(mesh.facets)
+    in_facet = np.zeros(len(mesh.faces), dtype=bool)
+    if facets:
+        in_facet[np.concatenate(facets)] = True
+    singles = np.flatnonzero(~in_facet)
+    # the candidate faces: trimesh's facets (coplanar neighbours), then every other triangle alone
+    owner = np.empty(len(mesh.faces), dtype=np.int64)
+    if facets:
+        owner[np.concatenate(facets)] = np.repeat(np.arange(len(facets)), [len(f) for f in facets])
+    owner[singles] = len(facets) + np.arange(len(singles))
+    normal = np.vstack([np.reshape(mesh.facets_normal, (-1, 3)), mesh.face_normals[singles]])
+    area = np.concatenate([np.asarray(mesh.facets_area, dtype=float), mesh.area_faces[singles]])
+    moment = np.zeros((len(area), 3))
+    np.add.at(moment, owner, mesh.triangles_center * mesh.area_faces[:, None])
+    centre = moment / area[:, None]
     scale = max(float(np.ptp(mesh.vertices, axis=0).max()), 1.0)
-    com = mesh.center_mass
-    found = []
-    for g in groups:
-        n = mesh.face_normals[g[0]]
-        area = float(mesh.area_faces[g].sum())
-        c = (mesh.triangles_center[g] * mesh.area_faces[g][:, None]).sum(axis=0) / area
-        if np.max((mesh.vertices - c) @ n) <= tol * scale:  # every vertex on the inner side
-            # the most area; among equal areas (1%) the most stable: centre of mass nearest the face
-            found.append((area, float((c - com) @ n), n, c))
-    if not found:
+    # the whole part on the inner side: its convex hull's vertices are the extremes of any plane test
+    hull = mesh.convex_hull.vertices
+    outside = (hull @ normal.T - np.sum(centre * normal, axis=1)).max(axis=0)
+    ok = np.flatnonzero(outside <= tol * scale)
+    if not ok.size:
         raise InputError("the part has no planar face it can stand on")
-    top = max(f[0] for f in found)
-    near = [f for f in found if f[0] >= 0.99 * top]
-    area, _, n, c = min(near, key=lambda f: (f[1], -f[0]))
-    return n, c, area
+    # the most area; among equal areas (1%) the most stable: centre of mass nearest the face
+    near = ok[area[ok] >= 0.99 * area[ok].max()]
+    height = np.sum((centre[near] - mesh.center_mass) * normal[near], axis=1)
+    k = near[np.lexsort((-area[near], height))[0]]
+    return normal[k], centre[k], float(area[k])
 
 
 def to_part_frame(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, np.ndarray]:

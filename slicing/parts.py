@@ -139,8 +139,8 @@ def repair(mesh: trimesh.Trimesh, what: str = "mesh", notes: list[str] | None = 
         if after:
             raise InputError(f"{what}: not a closed volume ({after} open edges remain after filling small holes)")
         if not mesh.is_watertight:
-            _, counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
-            raise InputError(f"{what}: not a closed 2-manifold ({int(np.count_nonzero(counts > 2))} edges are shared by "
+            shared = sum(len(g) > 2 for g in trimesh.grouping.group_rows(mesh.edges_sorted))
+            raise InputError(f"{what}: not a closed 2-manifold ({shared} edges are shared by "
                              "more than two faces: touching bodies or stray faces)")
     if not mesh.is_winding_consistent:
         trimesh.repair.fix_winding(mesh)
@@ -155,9 +155,8 @@ def repair(mesh: trimesh.Trimesh, what: str = "mesh", notes: list[str] | None = 
 
 
 def _open_edges(mesh: trimesh.Trimesh) -> int:
-    edges = mesh.edges_sorted
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    return int(np.count_nonzero(counts == 1))
+    """Edges used by one face only (a closed mesh has none)."""
+    return len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
 
 
 def centre_on_base(mesh: trimesh.Trimesh) -> trimesh.Trimesh:

@@ -284,19 +284,7 @@ def zigzag_toolpath(
     the layer and is at most max_link mm long (default 3 track widths). Speeds in mm/s. The
     tool axis is the layer normal. A path estimated beyond max_points points is refused.
     """
-    if not (np.isfinite(track_width) and track_width > 0):
-        raise InputError(f"track width must be a positive number of mm, got {track_width!r}")
-    if not (0 <= overlap < 1):
-        raise InputError(f"overlap must be in [0, 1), got {overlap!r}")
-    if not angles_deg:
-        raise InputError("raster angles: give at least one angle")
-    if perimeters < 0 or int(perimeters) != perimeters:
-        raise InputError(f"perimeters must be a whole number >= 0, got {perimeters!r}")
-    for name, v in (("deposit speed", deposit_speed), ("travel speed", travel_speed)):
-        if not (np.isfinite(v) and v > 0):
-            raise InputError(f"{name} must be a positive number of mm/s, got {v!r}")
-    if not (np.isfinite(clearance) and clearance >= 0):
-        raise InputError(f"clearance must be a number of mm >= 0, got {clearance!r}")
+    _check_raster(track_width, overlap, angles_deg, perimeters, clearance, deposit_speed, travel_speed)
     spacing = track_spacing(track_width, overlap)
     max_link = 3.0 * track_width if max_link is None else float(max_link)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
@@ -310,22 +298,14 @@ def zigzag_toolpath(
     mid, mid_line, mid_owner = scan_segments(regions, spacing, angles, phase=0.0)
     mid_starts = np.searchsorted(mid_owner, np.arange(len(layers) + 1))
 
-    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (points, kinds, layer ids)
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (points, kinds, layer ids)
     pos2d = None
     for i, layer in enumerate(layers):
         loops = _perimeter_loops(layer.polygon, track_width, spacing, perimeters)
-        s_i = segs[starts[i]:starts[i + 1]]
-        runs_xy: list[np.ndarray] = []
-        if len(s_i):
-            a = np.radians(angles[i])
-            along = np.array([np.cos(a), np.sin(a)])
-            xs = s_i @ along  # (M,2) positions along the raster direction
-            start = pos2d if pos2d is not None else s_i[0, 0]
-            line_i = line[starts[i]:starts[i + 1]]
-            runs = _link_runs(s_i, line_i, start, xs)
-            m = slice(mid_starts[i], mid_starts[i + 1])
-            runs_xy = _split_runs(s_i, line_i, xs, runs, mid[m] @ along, mid_line[m], max_link)
-        chains = loops + runs_xy
+        m = slice(mid_starts[i], mid_starts[i + 1])
+        raster = _raster_chains(segs[starts[i]:starts[i + 1]], line[starts[i]:starts[i + 1]], mid[m], mid_line[m],
+                                angles[i], pos2d, max_link)
+        chains = loops + raster
         if not chains:
             continue
         ordered = _order_chains(chains, pos2d)
@@ -335,6 +315,42 @@ def zigzag_toolpath(
             progress(i + 1, len(layers))
     if not pieces:
         raise InputError("zigzag: no layer has any area to fill at this track width")
+    return _assemble(pieces, layers, track_width, overlap, spacing, angles_deg, perimeters, deposit_speed, travel_speed)
+
+
+def _check_raster(track_width, overlap, angles_deg, perimeters, clearance, deposit_speed, travel_speed) -> None:
+    """InputError naming the first zigzag setting that is out of range."""
+    if not (np.isfinite(track_width) and track_width > 0):
+        raise InputError(f"track width must be a positive number of mm, got {track_width!r}")
+    if not (0 <= overlap < 1):
+        raise InputError(f"overlap must be in [0, 1), got {overlap!r}")
+    if not angles_deg:
+        raise InputError("raster angles: give at least one angle")
+    if perimeters < 0 or int(perimeters) != perimeters:
+        raise InputError(f"perimeters must be a whole number >= 0, got {perimeters!r}")
+    for name, v in (("deposit speed", deposit_speed), ("travel speed", travel_speed)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive number of mm/s, got {v!r}")
+    if not (np.isfinite(clearance) and clearance >= 0):
+        raise InputError(f"clearance must be a number of mm >= 0, got {clearance!r}")
+
+
+def _raster_chains(segs: np.ndarray, line: np.ndarray, mid: np.ndarray, mid_line: np.ndarray, angle_deg: float,
+                   pos2d, max_link: float) -> list[np.ndarray]:
+    """One layer's raster segments (M,2,2) linked into zigzag chains (each (K,2) layer coordinates),
+    starting at the end nearest pos2d (where the previous layer ended); mid: the half-way lines."""
+    if not len(segs):
+        return []
+    a = np.radians(angle_deg)
+    along = np.array([np.cos(a), np.sin(a)])
+    xs = segs @ along  # (M,2) positions along the raster direction
+    runs = _link_runs(segs, line, pos2d if pos2d is not None else segs[0, 0], xs)
+    return _split_runs(segs, line, xs, runs, mid @ along, mid_line, max_link)
+
+
+def _assemble(pieces, layers, track_width, overlap, spacing, angles_deg, perimeters, deposit_speed,
+              travel_speed) -> Toolpath:
+    """The layers' (points, kinds, layer ids) joined into one part-frame Toolpath with its speeds and meta."""
     points = np.vstack([p[0] for p in pieces])
     kind_arr = np.concatenate([p[1] for p in pieces]).astype(np.int8)
     layer_ids = np.concatenate([p[2] for p in pieces])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import trimesh
 
 from robot.exceptions import InputError
 
@@ -21,16 +22,9 @@ class FrameWarning(UserWarning):
 
 
 def _kabsch(a: np.ndarray, b: np.ndarray, scale: bool) -> np.ndarray:
-    ca, cb = a.mean(axis=0), b.mean(axis=0)
-    A, B = a - ca, b - cb
-    U, S, Vt = np.linalg.svd(B.T @ A)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    s = float((S * np.diag(D)).sum() / (A * A).sum()) if scale else 1.0
-    T = np.eye(4)
-    T[:3, :3] = s * R
-    T[:3, 3] = cb - s * R @ ca
-    return T
+    """The least-squares rotation (no reflection) and translation (and, with scale, the ratio of
+    the sets' spreads) taking points a (N,3) onto b (N,3): trimesh's Kabsch/Procrustes, 4x4."""
+    return trimesh.registration.procrustes(a, b, reflection=False, translation=True, scale=scale, return_cost=False)
 
 
 def _apply(T: np.ndarray, p: np.ndarray) -> np.ndarray:
