@@ -1,5 +1,5 @@
 # robohm: `make demo` runs the sample jobs, `make test` runs the test suite.
-# Both create .venv (Python >= 3.11) and install robohm with its dependencies first.
+# Both create .venv (Python >= 3.11) and install robohm with its dependencies first; `make test` lints (ruff) first.
 
 SHELL := /bin/bash
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
@@ -18,6 +18,8 @@ demo: $(STAMP)
 	done
 
 test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
 
 # the fuzz suite with twenty times the cases of make test, drawn afresh each run

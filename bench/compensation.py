@@ -31,12 +31,16 @@ def main() -> None:
     rng = np.random.default_rng(0)
     n = args.points
     p = np.column_stack([rng.uniform(-790, 790, n), rng.uniform(-2090, -1310, n), np.full(n, 737.5)])
-    path = Toolpath(p, np.tile([0.0, 0.0, 1.0], (n, 1)), np.full(n, DEPOSIT), np.zeros(n, int), np.full(n, 20.0), frame="base")
+    path = Toolpath(
+        p, np.tile([0.0, 0.0, 1.0], (n, 1)), np.full(n, DEPOSIT), np.zeros(n, int), np.full(n, 20.0), frame="base"
+    )
     t = time.perf_counter()
     out = compensate(path, surface)
     dt = time.perf_counter() - t
-    print(f"{n:,} points onto the probe-grid surface z(x, y): {dt:.3f} s ({n / dt:,.0f} points/s; target < 2 s); "
-          f"cv {out.meta['compensation']['min_mm']:.2f}..{out.meta['compensation']['max_mm']:.2f} mm")
+    print(
+        f"{n:,} points onto the probe-grid surface z(x, y): {dt:.3f} s ({n / dt:,.0f} points/s; target < 2 s); "
+        f"cv {out.meta['compensation']['min_mm']:.2f}..{out.meta['compensation']['max_mm']:.2f} mm"
+    )
     t = time.perf_counter()
     out = compensate(path, surface, tilt=True)
     print(f"with the tool tilted to the surface normal: {time.perf_counter() - t:.3f} s")
@@ -46,8 +50,10 @@ def main() -> None:
     t = time.perf_counter()
     para.height(p[:m, 0], p[:m, 1])
     dt = time.perf_counter() - t
-    print(f"parametric surface p(u, v), Newton-Raphson on (u, v) (Paper III eq 7): {m:,} points in {dt:.3f} s "
-          f"({m / dt:,.0f} points/s)")
+    print(
+        f"parametric surface p(u, v), Newton-Raphson on (u, v) (Paper III eq 7): {m:,} points in {dt:.3f} s "
+        f"({m / dt:,.0f} points/s)"
+    )
 
 
 if __name__ == "__main__":

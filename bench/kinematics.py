@@ -68,8 +68,10 @@ def main() -> None:
         print("py-opw-kinematics not installed: no peer figure (pip install 'robohm[bench]')")
     else:
         t_ik = best_of(lambda: ik(model, T), args.repeat)
-        print(f"py-opw-kinematics batch_inverse, N={n}: {t_opw / n * 1e6:.3f} us/pose "
-              f"(robohm ik all 8 branches: {t_ik / n * 1e6:.3f} us/pose, {t_opw / t_ik:.1f}x faster)")
+        print(
+            f"py-opw-kinematics batch_inverse, N={n}: {t_opw / n * 1e6:.3f} us/pose "
+            f"(robohm ik all 8 branches: {t_ik / n * 1e6:.3f} us/pose, {t_opw / t_ik:.1f}x faster)"
+        )
 
 
 if __name__ == "__main__":

@@ -40,8 +40,10 @@ def main() -> None:
     t = time.perf_counter()
     E = zigzag_accuracy_study(model, z.points, z.axis)
     t_study = time.perf_counter() - t
-    print(f"zigzag accuracy study, 45 positions x 12 angles x 160 points: {t_study:.3f} s (target < 1 s); "
-          f"best E {np.nanmin(E):.1f}")
+    print(
+        f"zigzag accuracy study, 45 positions x 12 angles x 160 points: {t_study:.3f} s (target < 1 s); "
+        f"best E {np.nanmin(E):.1f}"
+    )
     n_cand = int(np.ceil(args.evaluations / len(z.points)))
     side = int(np.ceil((n_cand / 12) ** (1 / 3)))
     g = np.linspace(-1, 1, side)
@@ -52,15 +54,19 @@ def main() -> None:
     t = time.perf_counter()
     E, sol = evaluate_placements(model, z.points, z.axis, T)
     t_serial = time.perf_counter() - t
-    print(f"large map, {len(T)} placements x {len(z.points)} points = {n:,} pose evaluations: {t_serial:.2f} s serial "
-          f"({n / t_serial:,.0f} poses/s; target < 10 s); {sol.feasible.mean():.0%} feasible")
+    print(
+        f"large map, {len(T)} placements x {len(z.points)} points = {n:,} pose evaluations: {t_serial:.2f} s serial "
+        f"({n / t_serial:,.0f} poses/s; target < 10 s); {sol.feasible.mean():.0%} feasible"
+    )
     # spawn, not fork: the parent holds the kinematics thread pool
     with ProcessPoolExecutor(max_workers=2, mp_context=get_context("spawn")) as pool:
         t = time.perf_counter()
         E2, _, _ = evaluate_placements_chunked(model, z.points, z.axis, T, executor=pool, chunks=8)
         t_pool = time.perf_counter() - t
     same = np.array_equal(np.nan_to_num(E, nan=-1), np.nan_to_num(E2, nan=-1))
-    print(f"the same map in 8 chunks on a 2-process pool: {t_pool:.2f} s ({n / t_pool:,.0f} poses/s); identical: {same}")
+    print(
+        f"the same map in 8 chunks on a 2-process pool: {t_pool:.2f} s ({n / t_pool:,.0f} poses/s); identical: {same}"
+    )
 
 
 if __name__ == "__main__":

@@ -56,11 +56,17 @@ def main() -> None:
         report = verify(files, model, planned=path)
         t_verify = time.perf_counter() - t
     print(f"{args.moves} moves -> {len(files)} files, {size / 2**20:.0f} MB")
-    print(f"write_program (IK path, format, parse back, re-simulate, write): {t_write:.2f} s "
-          f"({args.moves / t_write:,.0f} moves/s)")
-    print(f"verify from disk: {t_verify:.2f} s ({args.moves / t_verify:,.0f} moves/s); {report.summary().splitlines()[0]}")
-    print(f"target: write and verify 1,000,000 moves in < 10 s -> write_program (which verifies before it writes) "
-          f"{t_write * 1e6 / args.moves:.2f} s per 1,000,000 moves")
+    print(
+        f"write_program (IK path, format, parse back, re-simulate, write): {t_write:.2f} s "
+        f"({args.moves / t_write:,.0f} moves/s)"
+    )
+    print(
+        f"verify from disk: {t_verify:.2f} s ({args.moves / t_verify:,.0f} moves/s); {report.summary().splitlines()[0]}"
+    )
+    print(
+        f"target: write and verify 1,000,000 moves in < 10 s -> write_program (which verifies before it writes) "
+        f"{t_write * 1e6 / args.moves:.2f} s per 1,000,000 moves"
+    )
 
 
 if __name__ == "__main__":

@@ -30,9 +30,15 @@ from slicing.crosssection import from_manifold  # noqa: E402
 from slicing.layers import slice_layers  # noqa: E402
 from slicing.raster import scan_segments, zigzag_toolpath  # noqa: E402
 
-CURA_DEFINITIONS = [Path(p) / "fdmprinter.def.json" for p in
-                    (os.environ.get("ROBOHM_CURA_DEFINITIONS", ""), "/usr/share/cura/resources/definitions",
-                     "/opt/cura/usr/share/cura/resources/definitions") if p]
+CURA_DEFINITIONS = [
+    Path(p) / "fdmprinter.def.json"
+    for p in (
+        os.environ.get("ROBOHM_CURA_DEFINITIONS", ""),
+        "/usr/share/cura/resources/definitions",
+        "/opt/cura/usr/share/cura/resources/definitions",
+    )
+    if p
+]
 
 
 def part(triangles: int) -> m3.Manifold:
@@ -41,7 +47,9 @@ def part(triangles: int) -> m3.Manifold:
     body = m3.Manifold.sphere(100.0, circular_segments=seg)
     for k in range(6):
         a = k * np.pi / 3
-        body = body - m3.Manifold.cylinder(260, 12, circular_segments=seg // 4).translate([60 * np.cos(a), 60 * np.sin(a), -130])
+        body = body - m3.Manifold.cylinder(260, 12, circular_segments=seg // 4).translate(
+            [60 * np.cos(a), 60 * np.sin(a), -130]
+        )
     return body
 
 
@@ -61,8 +69,15 @@ def cura_seconds(stl: Path, layer: float) -> float | None:
     if exe is None or definition is None:
         return None
     with tempfile.TemporaryDirectory() as tmp:
-        settings = {"layer_height": layer, "layer_height_0": layer, "infill_line_distance": 1.0, "machine_width": 400,
-                    "machine_depth": 400, "machine_height": 400, "center_object": "true"}
+        settings = {
+            "layer_height": layer,
+            "layer_height_0": layer,
+            "infill_line_distance": 1.0,
+            "machine_width": 400,
+            "machine_depth": 400,
+            "machine_height": 400,
+            "center_object": "true",
+        }
         cmd = [exe, "slice", "-j", str(definition)]
         for key, value in settings.items():
             cmd += ["-s", f"{key}={value}"]
@@ -85,7 +100,7 @@ def main() -> None:
     h = (hi[2] - lo[2]) / args.layers
     layers, t_slice = timed(lambda: slice_layers(man, h))
     print(f"slice {len(layers)} layers to polygons: {t_slice:.2f} s ({len(layers) / t_slice:.0f} layers/s)")
-    polys = [l.polygon for l in layers]
+    polys = [layer.polygon for layer in layers]
     angles = [0.0, 90.0] * (len(polys) // 2 + 1)
     (segs, _, _), t_hatch = timed(lambda: scan_segments(polys, 1.0, angles[: len(polys)]))
     print(f"hatch at 1 mm: {len(segs)} segments in {t_hatch:.2f} s")
@@ -96,8 +111,11 @@ def main() -> None:
     dense = [big[i % len(big)] for i in range(args.dense_layers)]
     verts = sum(len(np.asarray(p.geoms[0].exterior.coords)) for p in dense if not p.is_empty)
     (segs, _, _), t_dense = timed(lambda: scan_segments(dense, 1.0, np.arange(args.dense_layers) * 7.0))
-    print(f"hatch {args.dense_layers} dense layers ({verts / args.dense_layers:.0f} outer vertices each, {len(segs)} segments): "
-          f"{t_dense:.2f} s (target <= 2.5 s)")
+    print(
+        f"hatch {args.dense_layers} dense layers ({verts / args.dense_layers:.0f} outer vertices each, "
+        f"{len(segs)} segments): "
+        f"{t_dense:.2f} s (target <= 2.5 s)"
+    )
     print(f"peak memory: {peak_mb():.0f} MB (target < 2048 MB)")
     with tempfile.TemporaryDirectory() as tmp:
         stl = Path(tmp) / "part.stl"
@@ -106,9 +124,11 @@ def main() -> None:
     if t_cura is None:
         print("CuraEngine with fdmprinter definitions not installed: no peer figure (apt-get install cura-engine)")
     else:
-        print(f"CuraEngine slice of the same STL (whole job to G-code, 1 mm infill): {t_cura:.2f} s; robohm slicing "
-              f"to polygons {t_slice:.2f} s = {t_slice / t_cura:.2f}x CuraEngine's time (target <= 0.5x); robohm "
-              f"slice + hatch + zigzag {t_slice + t_hatch + t_zz:.2f} s = {(t_slice + t_hatch + t_zz) / t_cura:.2f}x")
+        print(
+            f"CuraEngine slice of the same STL (whole job to G-code, 1 mm infill): {t_cura:.2f} s; robohm slicing "
+            f"to polygons {t_slice:.2f} s = {t_slice / t_cura:.2f}x CuraEngine's time (target <= 0.5x); robohm "
+            f"slice + hatch + zigzag {t_slice + t_hatch + t_zz:.2f} s = {(t_slice + t_hatch + t_zz) / t_cura:.2f}x"
+        )
 
 
 if __name__ == "__main__":

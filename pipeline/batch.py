@@ -55,8 +55,14 @@ def _quiet_run(folder: str, use_cache: bool) -> RunResult:
     return run_job(folder, console=None, use_cache=use_cache)
 
 
-def run_jobs(folders: list[str], workers: int = 1, executor: str = "local", scheduler: str | None = None,
-             use_cache: bool = True, console: Console | None = None) -> list[RunResult]:
+def run_jobs(
+    folders: list[str],
+    workers: int = 1,
+    executor: str = "local",
+    scheduler: str | None = None,
+    use_cache: bool = True,
+    console: Console | None = None,
+) -> list[RunResult]:
     """Run job folders; results in the order given. Duplicate folders are an error."""
     resolved = [Path(f).resolve() for f in folders]
     if len(set(resolved)) != len(resolved):

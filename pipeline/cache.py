@@ -51,8 +51,13 @@ def file_digest(path: Path) -> str:
 
 def stage_key(stage: str, upstream: str | None, settings: Any, files: list[Path] = ()) -> str:
     """The key of a stage: its name, the upstream key, settings (JSON) and input file digests."""
-    doc = {"stage": stage, "code": code_version(), "upstream": upstream,
-           "settings": settings, "files": [file_digest(f) for f in files]}
+    doc = {
+        "stage": stage,
+        "code": code_version(),
+        "upstream": upstream,
+        "settings": settings,
+        "files": [file_digest(f) for f in files],
+    }
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:24]
 
 
@@ -74,8 +79,10 @@ class Cache:
         self.misses: list[str] = []
         self.damaged: list[str] = []
         if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
-            raise InputError(f"{folder}: is not a plain folder (a link or a file); robohm keeps its cache only in "
-                             "a real folder (remove it)")
+            raise InputError(
+                f"{folder}: is not a plain folder (a link or a file); robohm keeps its cache only in "
+                "a real folder (remove it)"
+            )
 
     def _path(self, stage: str, key: str, ext: str) -> Path:
         return self.folder / f"{stage}-{key}.{ext}"
@@ -132,8 +139,12 @@ def _load_npz(path: Path) -> dict:
 
 
 def _save_mesh(path: Path, mesh: trimesh.Trimesh) -> None:
-    _save_npz(path, vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces),
-              notes=np.asarray(json.dumps(mesh.metadata.get("robohm_repairs", []))))
+    _save_npz(
+        path,
+        vertices=np.asarray(mesh.vertices),
+        faces=np.asarray(mesh.faces),
+        notes=np.asarray(json.dumps(mesh.metadata.get("robohm_repairs", []))),
+    )
 
 
 def _load_mesh(path: Path) -> trimesh.Trimesh:
@@ -144,12 +155,19 @@ def _load_mesh(path: Path) -> trimesh.Trimesh:
 
 
 def _save_layers(path: Path, layers: list[Layer]) -> None:
-    wkb = [shapely.to_wkb(l.polygon) for l in layers]
+    wkb = [shapely.to_wkb(layer.polygon) for layer in layers]
     sizes = np.array([len(w) for w in wkb], dtype=np.int64)
-    _save_npz(path, wkb=np.frombuffer(b"".join(wkb), dtype=np.uint8), sizes=sizes,
-              index=np.array([l.index for l in layers]), z=np.array([l.z for l in layers]),
-              top=np.array([l.top for l in layers]),
-              frame=np.array([np.concatenate([l.origin, l.u, l.v, l.normal]) for l in layers]).reshape(-1, 12))
+    _save_npz(
+        path,
+        wkb=np.frombuffer(b"".join(wkb), dtype=np.uint8),
+        sizes=sizes,
+        index=np.array([layer.index for layer in layers]),
+        z=np.array([layer.z for layer in layers]),
+        top=np.array([layer.top for layer in layers]),
+        frame=np.array([np.concatenate([layer.origin, layer.u, layer.v, layer.normal]) for layer in layers]).reshape(
+            -1, 12
+        ),
+    )
 
 
 def _load_layers(path: Path) -> list[Layer]:
@@ -159,20 +177,45 @@ def _load_layers(path: Path) -> list[Layer]:
     out = []
     for k, (a, b) in enumerate(zip(np.concatenate([[0], ends[:-1]]), ends)):
         f = z["frame"][k]
-        out.append(Layer(int(z["index"][k]), float(z["z"][k]), float(z["top"][k]), shapely.from_wkb(raw[a:b]),
-                         f[0:3], f[3:6], f[6:9], f[9:12]))
+        out.append(
+            Layer(
+                int(z["index"][k]),
+                float(z["z"][k]),
+                float(z["top"][k]),
+                shapely.from_wkb(raw[a:b]),
+                f[0:3],
+                f[3:6],
+                f[6:9],
+                f[9:12],
+            )
+        )
     return out
 
 
 def _save_toolpath(path: Path, tp: Toolpath) -> None:
-    _save_npz(path, points=tp.points, axis=tp.axis, kind=tp.kind, layer=tp.layer, speed=tp.speed,
-              frame=np.asarray(tp.frame), meta=np.asarray(json.dumps(tp.meta, sort_keys=True)))
+    _save_npz(
+        path,
+        points=tp.points,
+        axis=tp.axis,
+        kind=tp.kind,
+        layer=tp.layer,
+        speed=tp.speed,
+        frame=np.asarray(tp.frame),
+        meta=np.asarray(json.dumps(tp.meta, sort_keys=True)),
+    )
 
 
 def _load_toolpath(path: Path) -> Toolpath:
     z = _load_npz(path)
-    return Toolpath(z["points"], z["axis"], z["kind"], z["layer"], z["speed"], frame=str(z["frame"]),
-                    meta=json.loads(str(z["meta"])))
+    return Toolpath(
+        z["points"],
+        z["axis"],
+        z["kind"],
+        z["layer"],
+        z["speed"],
+        frame=str(z["frame"]),
+        meta=json.loads(str(z["meta"])),
+    )
 
 
 def _save_arrays(path: Path, value: dict) -> None:
@@ -187,7 +230,17 @@ def _load_json(path: Path):
     return json.loads(path.read_text(encoding="utf-8"))
 
 
-_SAVE = {"mesh": _save_mesh, "layers": _save_layers, "toolpath": _save_toolpath, "json": _save_json,
-         "arrays": _save_arrays}
-_LOAD = {"mesh": _load_mesh, "layers": _load_layers, "toolpath": _load_toolpath, "json": _load_json,
-         "arrays": _load_npz}
+_SAVE = {
+    "mesh": _save_mesh,
+    "layers": _save_layers,
+    "toolpath": _save_toolpath,
+    "json": _save_json,
+    "arrays": _save_arrays,
+}
+_LOAD = {
+    "mesh": _load_mesh,
+    "layers": _load_layers,
+    "toolpath": _load_toolpath,
+    "json": _load_json,
+    "arrays": _load_npz,
+}

@@ -60,64 +60,112 @@ def _robot_arg(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The full robohm argument parser."""
-    parser = _Parser(prog="robohm", description="Robotic hybrid manufacturing: part -> NACHI programs + extruder G-code.")
+    parser = _Parser(
+        prog="robohm", description="Robotic hybrid manufacturing: part -> NACHI programs + extruder G-code."
+    )
     parser.add_argument("--version", action="version", version=f"robohm {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     p = sub.add_parser("ik", help="inverse kinematics: every valid joint solution of a TCP pose")
     _robot_arg(p)
-    p.add_argument("--pose", nargs=6, type=_number, required=True, metavar=("X", "Y", "Z", "RZ", "RY", "RX"),
-                   help="TCP pose in the world frame: mm and degrees, R = Rz*Ry*Rx (NACHI convention)")
+    p.add_argument(
+        "--pose",
+        nargs=6,
+        type=_number,
+        required=True,
+        metavar=("X", "Y", "Z", "RZ", "RY", "RX"),
+        help="TCP pose in the world frame: mm and degrees, R = Rz*Ry*Rx (NACHI convention)",
+    )
     p.add_argument("--all", action="store_true", help="also list branches outside the joint limits")
 
     p = sub.add_parser("fk", help="forward kinematics: the TCP pose of a joint configuration")
     _robot_arg(p)
-    p.add_argument("--joints", nargs=6, type=_number, required=True, metavar=("J1", "J2", "J3", "J4", "J5", "J6"),
-                   help="controller joint angles in degrees")
+    p.add_argument(
+        "--joints",
+        nargs=6,
+        type=_number,
+        required=True,
+        metavar=("J1", "J2", "J3", "J4", "J5", "J6"),
+        help="controller joint angles in degrees",
+    )
 
     p = sub.add_parser("slice", help="layers, contour points and the zigzag toolpath of a model or a text")
-    p.add_argument("source", metavar="MODEL_OR_TEXT",
-                   help="a model file (STEP/STP/STL/OBJ/PLY/3MF/GLB) or, if no such file exists, a text to write")
+    p.add_argument(
+        "source",
+        metavar="MODEL_OR_TEXT",
+        help="a model file (STEP/STP/STL/OBJ/PLY/3MF/GLB) or, if no such file exists, a text to write",
+    )
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
     p.add_argument("--layer", type=_number, default=0.2, metavar="MM", help="layer height, mm (default 0.2)")
     p.add_argument("--track", type=_number, default=2.0, metavar="MM", help="track width, mm (default 2)")
     p.add_argument("--overlap", type=_number, default=0.3, help="overlap between tracks, 0..1 (default 0.3)")
-    p.add_argument("--angles", type=_number, nargs="+", default=[0.0, 90.0], metavar="DEG",
-                   help="raster angle per layer, cycled (default 0 90)")
+    p.add_argument(
+        "--angles",
+        type=_number,
+        nargs="+",
+        default=[0.0, 90.0],
+        metavar="DEG",
+        help="raster angle per layer, cycled (default 0 90)",
+    )
     p.add_argument("--perimeters", type=int, default=0, help="inset contour passes before the raster (default 0)")
-    p.add_argument("--direction", type=_number, nargs=3, default=[0.0, 0.0, 1.0], metavar=("X", "Y", "Z"),
-                   help="slicing direction in the part frame (default 0 0 1)")
+    p.add_argument(
+        "--direction",
+        type=_number,
+        nargs=3,
+        default=[0.0, 0.0, 1.0],
+        metavar=("X", "Y", "Z"),
+        help="slicing direction in the part frame (default 0 0 1)",
+    )
     p.add_argument("--clearance", type=_number, default=5.0, metavar="MM", help="lift for travel moves, mm (default 5)")
     p.add_argument("--speed", type=_number, default=10.0, metavar="MM_S", help="deposition speed, mm/s (default 10)")
     p.add_argument("--travel-speed", type=_number, default=50.0, metavar="MM_S", help="travel speed, mm/s (default 50)")
-    p.add_argument("--kind", choices=["deposit", "ink", "machine"], default="deposit", help="what the tool does (default deposit)")
+    p.add_argument(
+        "--kind", choices=["deposit", "ink", "machine"], default="deposit", help="what the tool does (default deposit)"
+    )
     p.add_argument("--units", default=None, help="length unit of the model file if it does not say (mm, m, inch)")
-    p.add_argument("--font", default=None, help="font for text: a TTF/OTF/TTC path[#face] or an alias "
-                   "(dejavu-sans, noto-sans-cjk-sc, ...; default dejavu-sans)")
+    p.add_argument(
+        "--font",
+        default=None,
+        help="font for text: a TTF/OTF/TTC path[#face] or an alias "
+        "(dejavu-sans, noto-sans-cjk-sc, ...; default dejavu-sans)",
+    )
     p.add_argument("--height", type=_number, default=20.0, metavar="MM", help="text cap height, mm (default 20)")
     p.add_argument("--depth", type=_number, default=2.0, metavar="MM", help="text extrusion depth, mm (default 2)")
     p.add_argument("--preview", choices=["none", "svg", "png"], default="none", help="write a picture per layer")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
-    p = sub.add_parser("post", help="robot program (NACHI, or a motion list) and extruder G-code from a toolpath, "
-                       "verified before writing")
+    p = sub.add_parser(
+        "post",
+        help="robot program (NACHI, or a motion list) and extruder G-code from a toolpath, verified before writing",
+    )
     p.add_argument("toolpath", metavar="TOOLPATH", help="toolpath .json or .csv (from robohm slice)")
     _robot_arg(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
-    p.add_argument("--at", nargs=6, type=_number, metavar=("X", "Y", "Z", "RZ", "RY", "RX"),
-                   help="where the part frame sits in the robot's frame (mm, deg), for part-frame toolpaths")
+    p.add_argument(
+        "--at",
+        nargs=6,
+        type=_number,
+        metavar=("X", "Y", "Z", "RZ", "RY", "RX"),
+        help="where the part frame sits in the robot's frame (mm, deg), for part-frame toolpaths",
+    )
     p.add_argument("--number", type=int, default=1, help="program number 0..9999 (default 1)")
     p.add_argument("--chunk-steps", type=int, default=2000, help="steps per chunk program (default 2000)")
     p.add_argument("--callp", choices=["plain", "bracket"], default="plain", help="CALLP operand style (default plain)")
     p.add_argument("--tool", type=int, default=1, help="tool number H= (default 1)")
     p.add_argument("--job", default="", help="job name for the header comments")
-    p.add_argument("--controller", choices=["nachi", "csv"], default="nachi",
-                   help="program format: NACHI AX/FD (default) or a controller-neutral motion list (motion.csv)")
+    p.add_argument(
+        "--controller",
+        choices=["nachi", "csv"],
+        default="nachi",
+        help="program format: NACHI AX/FD (default) or a controller-neutral motion list (motion.csv)",
+    )
 
     p = sub.add_parser("run", help="run job folders: model -> layers -> paths -> place -> programs + report")
     p.add_argument("jobs", nargs="+", metavar="JOB_DIR", help="job folders (each with a job.toml)")
     p.add_argument("--jobs", dest="workers", type=int, default=1, metavar="N", help="run N jobs in parallel processes")
-    p.add_argument("--executor", choices=["local", "dask"], default="local", help="where jobs run (dask needs dask.distributed)")
+    p.add_argument(
+        "--executor", choices=["local", "dask"], default="local", help="where jobs run (dask needs dask.distributed)"
+    )
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--no-cache", action="store_true", help="recompute every stage")
     p.add_argument("--quiet", action="store_true", help="no progress bars, only the result lines")
@@ -127,21 +175,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("kind", choices=["sensitivity", "accuracy", "stiffness", "trackwidth"])
     _robot_arg(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
-    p.add_argument("--force", type=_number, nargs=6, default=None, metavar=("FX", "FY", "FZ", "MX", "MY", "MZ"),
-                   help="stiffness: the TCP wrench in N and N*m (default the 2224 N extruder weight; add a cutting force)")
-    p.add_argument("--executor", choices=["serial", "process", "dask"], default="serial",
-                   help="accuracy: run the study's chunks serially, in 2 processes or on Dask")
+    p.add_argument(
+        "--force",
+        type=_number,
+        nargs=6,
+        default=None,
+        metavar=("FX", "FY", "FZ", "MX", "MY", "MZ"),
+        help="stiffness: the TCP wrench in N and N*m (default the 2224 N extruder weight; add a cutting force)",
+    )
+    p.add_argument(
+        "--executor",
+        choices=["serial", "process", "dask"],
+        default="serial",
+        help="accuracy: run the study's chunks serially, in 2 processes or on Dask",
+    )
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address")
 
     p = sub.add_parser("place", help="best position and angle of a path in the robot's envelope")
     p.add_argument("source", metavar="JOB_OR_PATH_FILE", help="a job folder, or a part-frame toolpath .json/.csv")
     _robot_arg(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
-    p.add_argument("--region", type=_number, nargs=6, default=[-500, 500, -1800, -1200, 800, 1400],
-                   metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"), help="search region, mm")
+    p.add_argument(
+        "--region",
+        type=_number,
+        nargs=6,
+        default=[-500, 500, -1800, -1200, 800, 1400],
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+        help="search region, mm",
+    )
     p.add_argument("--step", type=_number, default=100.0, metavar="MM", help="grid step, mm (default 100)")
-    p.add_argument("--angles", type=_number, nargs="+", default=list(range(0, 360, 30)), metavar="DEG",
-                   help="rotations about z (default every 30)")
+    p.add_argument(
+        "--angles",
+        type=_number,
+        nargs="+",
+        default=list(range(0, 360, 30)),
+        metavar="DEG",
+        help="rotations about z (default every 30)",
+    )
 
     p = sub.add_parser("surface", help="B-spline surface of a probe grid or scan (fit + plot)")
     p.add_argument("points", metavar="PROBE_OR_SCAN", help="x, y, z rows (.csv/.xyz) or a .ply/.pcd scan, mm")
@@ -152,7 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("surface", metavar="SURFACE", help="probe grid or scan the surface is fitted to")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
     p.add_argument("--tilt", action="store_true", help="also turn the tool axis to the surface normal")
-    p.add_argument("--margin", type=_number, default=0.0, metavar="MM", help="allowed distance beyond the measured area")
+    p.add_argument(
+        "--margin", type=_number, default=0.0, metavar="MM", help="allowed distance beyond the measured area"
+    )
 
     p = sub.add_parser("locate", help="where the part is, from a stereo pair of marker images")
     p.add_argument("left", metavar="LEFT", help="the left image")
@@ -160,36 +232,61 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("calibration", metavar="CALIB", help="stereo calibration JSON")
     p.add_argument("layout", metavar="LAYOUT", help="marker layout CSV: id, x, y, z (part frame, mm)")
     p.add_argument("--dictionary", default="DICT_4X4_50", help="ArUco dictionary (default DICT_4X4_50)")
-    p.add_argument("--max-residual", type=_number, default=1.0, metavar="MM",
-                   help="fail when any marker is further than this from the fitted frame (default 1 mm)")
+    p.add_argument(
+        "--max-residual",
+        type=_number,
+        default=1.0,
+        metavar="MM",
+        help="fail when any marker is further than this from the fitted frame (default 1 mm)",
+    )
 
     p = sub.add_parser("plan", help="multi-axis build plan: subparts, build directions, precedence, fewest switches")
     p.add_argument("model", metavar="MODEL", help="part model (STEP/STL/...)")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
-    p.add_argument("--layer", type=_number, default=2.0, metavar="MM", help="layer height of the subpart paths (default 2)")
+    p.add_argument(
+        "--layer", type=_number, default=2.0, metavar="MM", help="layer height of the subpart paths (default 2)"
+    )
     p.add_argument("--track", type=_number, default=4.0, metavar="MM", help="track width (default 4)")
     p.add_argument("--overlap", type=_number, default=0.3, help="track overlap (default 0.3)")
     p.add_argument("--units", default=None, help="length unit of the model file if it does not say")
 
     p = sub.add_parser("job-reference", help="print the job.toml reference (markdown)")
 
-    p = sub.add_parser("verify", help="parse NACHI programs back and re-simulate them "
-                                      "(exit 0 PASSED, 4 FAILED, 5 NOT VERIFIED)")
+    p = sub.add_parser(
+        "verify", help="parse NACHI programs back and re-simulate them (exit 0 PASSED, 4 FAILED, 5 NOT VERIFIED)"
+    )
     p.add_argument("programs", nargs="+", metavar="PROGRAM", help="program files (a main program and its chunks)")
     _robot_arg(p)
     p.add_argument("--toolpath", default=None, help="planned toolpath (.json/.csv, robot frame) the TCP must follow")
-    p.add_argument("--tool", type=int, action="append", default=None, metavar="H",
-                   help="a tool number H= of the cell (repeat for several; default 1)")
-    p.add_argument("--allow-singularities", action="store_true",
-                   help="report points near a wrist, shoulder or elbow singularity as warnings, not failures")
+    p.add_argument(
+        "--tool",
+        type=int,
+        action="append",
+        default=None,
+        metavar="H",
+        help="a tool number H= of the cell (repeat for several; default 1)",
+    )
+    p.add_argument(
+        "--allow-singularities",
+        action="store_true",
+        help="report points near a wrist, shoulder or elbow singularity as warnings, not failures",
+    )
 
     p = sub.add_parser("screw", help="G-code to machine the progressive screw, and an example extruder program")
     p.add_argument("--gcode", required=True, metavar="OUT_DIR", help="output folder (replaced whole on success)")
-    p.add_argument("--mode", choices=["wrap", "helical"], default="wrap",
-                   help="rotary-axis wrap (G1 X A Z) or helical G2 arcs (default wrap)")
-    p.add_argument("--diameter", type=_number, default=50.8, metavar="MM", help="screw diameter, mm (default 50.8 = 2 in)")
+    p.add_argument(
+        "--mode",
+        choices=["wrap", "helical"],
+        default="wrap",
+        help="rotary-axis wrap (G1 X A Z) or helical G2 arcs (default wrap)",
+    )
+    p.add_argument(
+        "--diameter", type=_number, default=50.8, metavar="MM", help="screw diameter, mm (default 50.8 = 2 in)"
+    )
     p.add_argument("--tool-diameter", type=_number, default=6.0, metavar="MM", help="cutter diameter, mm (default 6)")
-    p.add_argument("--depth-per-pass", type=_number, default=2.5, metavar="MM", help="roughing depth of cut, mm (default 2.5)")
+    p.add_argument(
+        "--depth-per-pass", type=_number, default=2.5, metavar="MM", help="roughing depth of cut, mm (default 2.5)"
+    )
     return parser
 
 
@@ -274,7 +371,8 @@ def guarded(command: str, work: Callable[[], int]) -> int:
     robot.exceptions); an unexpected exception is reported as an internal error (exit 1).
     Python warnings become "warning:" lines on stderr."""
     warnings.showwarning = lambda message, category, *rest, **kw: sys.stderr.write(
-        f"robohm {command}: warning: {message}\n")
+        f"robohm {command}: warning: {message}\n"
+    )
     try:
         return work()
     except RobohmError as exc:
@@ -287,16 +385,20 @@ def guarded(command: str, work: Callable[[], int]) -> int:
         sys.stderr.write(f"robohm {command}: an input is nested too deeply to read\n")
         return 2
     except MemoryError:
-        sys.stderr.write(f"robohm {command}: the job needs more memory than this machine has; lower a size, "
-                         "count or resolution setting\n")
+        sys.stderr.write(
+            f"robohm {command}: the job needs more memory than this machine has; lower a size, "
+            "count or resolution setting\n"
+        )
         return 2
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         sys.stderr.write(f"robohm {command}: {where}{exc.strerror or exc}\n")
         return 2
     except Exception as exc:  # a bug: one line, not a traceback, and never a known failure's code
-        sys.stderr.write(f"robohm {command}: internal error ({type(exc).__name__}: {exc}); please report it "
-                         "with the input that caused it\n")
+        sys.stderr.write(
+            f"robohm {command}: internal error ({type(exc).__name__}: {exc}); please report it "
+            "with the input that caused it\n"
+        )
         return 1
 
 

@@ -39,10 +39,21 @@ from vision.stereo import StereoCalibration, locate_part, read_marker_layout
 @command("slice")
 def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
     settings = SliceSettings(
-        layer=args.layer, track=args.track, overlap=args.overlap, angles=tuple(args.angles),
-        perimeters=args.perimeters, direction=tuple(args.direction), clearance=args.clearance,
-        speed=args.speed, travel_speed=args.travel_speed, kind=args.kind, units=args.units,
-        font=args.font, height=args.height, depth=args.depth, preview=args.preview,
+        layer=args.layer,
+        track=args.track,
+        overlap=args.overlap,
+        angles=tuple(args.angles),
+        perimeters=args.perimeters,
+        direction=tuple(args.direction),
+        clearance=args.clearance,
+        speed=args.speed,
+        travel_speed=args.travel_speed,
+        kind=args.kind,
+        units=args.units,
+        font=args.font,
+        height=args.height,
+        depth=args.depth,
+        preview=args.preview,
     )
     result = run_slice(args.source, settings, args.output, console=None if args.quiet else console)
     console.print(result.summary())
@@ -53,8 +64,9 @@ def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
 def _cmd_post(args: argparse.Namespace, console: Console) -> int:
     model = load_robot(args.robot)
     path = load_toolpath(args.toolpath)
-    settings = NachiSettings(number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp,
-                             tool=args.tool, job=args.job)
+    settings = NachiSettings(
+        number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp, tool=args.tool, job=args.job
+    )
     files, report = post_toolpath(model, path, args.output, settings, at=args.at, controller=args.controller)
     console.print(report.summary())
     wrote(console, files)
@@ -63,13 +75,21 @@ def _cmd_post(args: argparse.Namespace, console: Console) -> int:
 
 @command("run")
 def _cmd_run(args: argparse.Namespace, console: Console) -> int:
-    results = run_jobs(args.jobs, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
-                       use_cache=not args.no_cache, console=None if args.quiet else console)
+    results = run_jobs(
+        args.jobs,
+        workers=args.workers,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        use_cache=not args.no_cache,
+        console=None if args.quiet else console,
+    )
     for r in results:
         stream = sys.stdout if r.code == 0 else sys.stderr
         stream.write(("" if r.code == 0 else "robohm run: ") + r.message + "\n")
         if args.verbose and r.code == 0 and not r.up_to_date:
-            stream.write(f"  reused: {', '.join(r.reused) or 'nothing'}; computed: {', '.join(r.computed) or 'nothing'}\n")
+            stream.write(
+                f"  reused: {', '.join(r.reused) or 'nothing'}; computed: {', '.join(r.computed) or 'nothing'}\n"
+            )
     return max(r.code for r in results)
 
 
@@ -77,7 +97,7 @@ def _cmd_run(args: argparse.Namespace, console: Console) -> int:
 def _cmd_map(args: argparse.Namespace, console: Console) -> int:
     model = load_robot(args.robot)
     executor = executor_for(args.executor, args.scheduler)
-    with (executor if executor is not None else nullcontext()), console.status(f"computing the {args.kind} map"):
+    with executor if executor is not None else nullcontext(), console.status(f"computing the {args.kind} map"):
         files, summary = write_map(args.kind, model, args.output, executor=executor, load=args.force)
     console.print(f"{args.kind}: {summary}")
     wrote(console, files)
@@ -98,14 +118,22 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
             raise InputError(f"{src}: the toolpath is already in the robot frame; give a part-frame toolpath")
     r = args.region
     with console.status("searching placements"):
-        pl = best_placement(model, path.points, path.axis, region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
-                            step_mm=args.step, angles_deg=args.angles)
+        pl = best_placement(
+            model,
+            path.points,
+            path.axis,
+            region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
+            step_mm=args.step,
+            angles_deg=args.angles,
+        )
     with atomic_dir(args.output) as tmp:
         names = placement_files(pl, tmp)
     v = pose_vector(pl.T_base_part)[0]
     console.print(pl.how)
     console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")")
-    console.print(", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min")))
+    console.print(
+        ", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min"))
+    )
     wrote(console, [Path(args.output) / n for n in names])
     return 0
 
@@ -130,8 +158,13 @@ def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
 @command("locate")
 def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
     calib = StereoCalibration.from_json(args.calibration)
-    T, res = locate_part((args.left, args.right), calib, read_marker_layout(args.layout), args.dictionary,
-                         max_residual_mm=args.max_residual)
+    T, res = locate_part(
+        (args.left, args.right),
+        calib,
+        read_marker_layout(args.layout),
+        args.dictionary,
+        max_residual_mm=args.max_residual,
+    )
     v = pose_vector(T)[0]
     console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")  [mm, deg]")
     console.print("marker residuals: " + ", ".join(f"{r:.3f}" for r in res) + f" mm (max {res.max():.3f})")
@@ -143,10 +176,14 @@ def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
     for flag, key in (("--layer", "layer_height_mm"), ("--track", "track_width_mm"), ("--overlap", "overlap")):
         check_number(flag, SCHEMA["process"][key], getattr(args, flag[2:]))
     plan, files = plan_outputs(args.model, args.output, args.layer, args.track, args.overlap, args.units)
-    console.print(f"{len(plan.subparts)} subparts, {plan.switches} deposit/machine switches, order: "
-                  + " ".join(f"{op[0].upper()}{i}" for op, i in plan.order))
+    console.print(
+        f"{len(plan.subparts)} subparts, {plan.switches} deposit/machine switches, order: "
+        + " ".join(f"{op[0].upper()}{i}" for op, i in plan.order)
+    )
     for s in plan.subparts:
-        console.print(f"  subpart {s.index} ({s.name}): direction {np.round(s.direction, 3).tolist()}, {s.volume:.0f} mm3")
+        console.print(
+            f"  subpart {s.index} ({s.name}): direction {np.round(s.direction, 3).tolist()}, {s.volume:.0f} mm3"
+        )
     wrote(console, files)
     return 0
 
@@ -168,9 +205,15 @@ def _cmd_verify(args: argparse.Namespace, console: Console) -> int:
 @command("screw")
 def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
     screw = Screw.scaled(args.diameter)
-    files = screw_outputs(args.gcode, screw, MachiningSettings(mode=args.mode, tool_diameter=args.tool_diameter,
-                                                               depth_per_pass=args.depth_per_pass), ExtruderSettings())
-    console.print(f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "
-                  f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against 10 MPa")
+    files = screw_outputs(
+        args.gcode,
+        screw,
+        MachiningSettings(mode=args.mode, tool_diameter=args.tool_diameter, depth_per_pass=args.depth_per_pass),
+        ExtruderSettings(),
+    )
+    console.print(
+        f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "
+        f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against 10 MPa"
+    )
     wrote(console, files)
     return 0

@@ -37,8 +37,12 @@ def read_stereo(measurement: dict) -> StereoInputs | None:
     m = measurement
     if m["stereo_left"] is None:
         return None
-    return StereoInputs(read_gray_image(m["stereo_left"]), read_gray_image(m["stereo_right"]),
-                        StereoCalibration.from_json(m["stereo_calibration"]), read_marker_layout(m["marker_layout"]))
+    return StereoInputs(
+        read_gray_image(m["stereo_left"]),
+        read_gray_image(m["stereo_right"]),
+        StereoCalibration.from_json(m["stereo_calibration"]),
+        read_marker_layout(m["marker_layout"]),
+    )
 
 
 def read_surface(measurement: dict) -> GraphSurface | None:

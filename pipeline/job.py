@@ -54,20 +54,47 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "model": {
         "file": Key("path", None, "", "part model in the job folder: STEP/STP, STL, OBJ, PLY, 3MF or GLB"),
-        "units": Key("choice", None, "", "length unit of the model file when it does not say", choices=("mm", "m", "inch")),
+        "units": Key(
+            "choice", None, "", "length unit of the model file when it does not say", choices=("mm", "m", "inch")
+        ),
         "text": Key("str", None, "", "text to write instead of a model file (several lines with \\n)"),
-        "font": Key("str", "dejavu-sans", "", "font for text: an alias (dejavu-sans, noto-sans-cjk-sc, ...) or a font file in the job folder"),
+        "font": Key(
+            "str",
+            "dejavu-sans",
+            "",
+            "font for text: an alias (dejavu-sans, noto-sans-cjk-sc, ...) or a font file in the job folder",
+        ),
         "height_mm": Key("float", 20.0, "mm", "text cap height", lo=0.1, hi=5000.0),
         "depth_mm": Key("float", 1.0, "mm", "text extrusion depth", lo=0.01, hi=1000.0),
         "line_gap": Key("float", 1.5, "cap heights", "baseline-to-baseline distance of text lines", lo=0.5, hi=20.0),
-        "block_mm": Key("floats", None, "mm", "a parametric block [x, y, z] instead of a model (Papers I/II test parts)", length=3, lo=0.01, hi=10000.0),
-        "multi_axis": Key("bool", False, "", "split the part into support-free subparts with their own build directions "
-                          "and machine each (Paper IV); the part frame is then the plan's (base face on z = 0)"),
+        "block_mm": Key(
+            "floats",
+            None,
+            "mm",
+            "a parametric block [x, y, z] instead of a model (Papers I/II test parts)",
+            length=3,
+            lo=0.01,
+            hi=10000.0,
+        ),
+        "multi_axis": Key(
+            "bool",
+            False,
+            "",
+            "split the part into support-free subparts with their own build directions "
+            "and machine each (Paper IV); the part frame is then the plan's (base face on z = 0)",
+        ),
     },
     "process": {
-        "kind": Key("choice", "deposit", "", "what the tool does along the path", choices=("deposit", "ink", "machine")),
-        "tool": Key("choice", "extruder", "", "which tool signal the robot switches around work segments",
-                    choices=("extruder", "laser", "ink", "spindle")),
+        "kind": Key(
+            "choice", "deposit", "", "what the tool does along the path", choices=("deposit", "ink", "machine")
+        ),
+        "tool": Key(
+            "choice",
+            "extruder",
+            "",
+            "which tool signal the robot switches around work segments",
+            choices=("extruder", "laser", "ink", "spindle"),
+        ),
         "layer_height_mm": Key("float", 1.0, "mm", "layer height", lo=0.01, hi=100.0),
         "track_width_mm": Key("float", 2.0, "mm", "track (bead) width", lo=0.05, hi=200.0),
         "overlap": Key("float", 0.3, "", "overlap between neighbouring tracks, 0..1", lo=0.0, hi=0.95),
@@ -81,33 +108,88 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "model": Key("str", "nachi_sc300f02", "", "built-in robot name, or a robot TOML file in the job folder"),
     },
     "placement": {
-        "transform": Key("floats", None, "mm, deg", "fixed placement of the part frame in the robot frame [x, y, z, Rz, Ry, Rx]; "
-                         "without it the placement is searched", length=6, lo=-10000.0, hi=10000.0),
-        "region": Key("floats", [-500.0, 500.0, -1800.0, -1200.0, 800.0, 1400.0], "mm",
-                      "search region [xmin, xmax, ymin, ymax, zmin, zmax] of the part frame's origin", length=6,
-                      lo=-10000.0, hi=10000.0),
+        "transform": Key(
+            "floats",
+            None,
+            "mm, deg",
+            "fixed placement of the part frame in the robot frame [x, y, z, Rz, Ry, Rx]; "
+            "without it the placement is searched",
+            length=6,
+            lo=-10000.0,
+            hi=10000.0,
+        ),
+        "region": Key(
+            "floats",
+            [-500.0, 500.0, -1800.0, -1200.0, 800.0, 1400.0],
+            "mm",
+            "search region [xmin, xmax, ymin, ymax, zmin, zmax] of the part frame's origin",
+            length=6,
+            lo=-10000.0,
+            hi=10000.0,
+        ),
         "step_mm": Key("float", 100.0, "mm", "search grid step (then two local refinements)", lo=1.0, hi=5000.0),
-        "angles_deg": Key("floats", [0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0, 210.0, 240.0, 270.0, 300.0, 330.0], "deg",
-                          "rotations about z tried", lo=-360.0, hi=360.0),
+        "angles_deg": Key(
+            "floats",
+            [0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0, 210.0, 240.0, 270.0, 300.0, 330.0],
+            "deg",
+            "rotations about z tried",
+            lo=-360.0,
+            hi=360.0,
+        ),
         "weight_accuracy": Key("float", 1.0, "", "objective weight of the accuracy value (Paper I)", lo=0.0, hi=1000.0),
-        "weight_stiffness": Key("float", 1.0, "", "objective weight of the largest TCP deflection (Paper II)", lo=0.0, hi=1000.0),
+        "weight_stiffness": Key(
+            "float", 1.0, "", "objective weight of the largest TCP deflection (Paper II)", lo=0.0, hi=1000.0
+        ),
         "weight_margin": Key("float", 0.25, "", "objective weight of the joint-limit margin", lo=0.0, hi=1000.0),
         "weight_singularity": Key("float", 0.25, "", "objective weight of the singularity margin", lo=0.0, hi=1000.0),
-        "load_n": Key("float", 2224.0, "N", "downward load at the TCP for the deflection term (500 lb extruder)", lo=0.0, hi=100000.0),
-        "x_ref": Key("floats", BOUND, "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0),
+        "load_n": Key(
+            "float",
+            2224.0,
+            "N",
+            "downward load at the TCP for the deflection term (500 lb extruder)",
+            lo=0.0,
+            hi=100000.0,
+        ),
+        "x_ref": Key(
+            "floats", BOUND, "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0
+        ),
     },
     "measurement": {
         "probe_csv": Key("path", None, "", "probe grid (x, y, z rows, mm, robot frame) of the surface to work on"),
-        "scan": Key("path", None, "", "scan of the surface (.xyz/.csv/.ply/.pcd, mm, robot frame), fitted by a smoothing spline"),
-        "max_probe_deviation_mm": Key("float", 5.0, "mm", "a probe point further than this from the surface its 8 "
-                                      "nearest neighbours give is refused (a mistyped or cut value)", lo=0.01, hi=1000.0),
-        "probe_outliers": Key("choice", "error", "", "what a probe point beyond max_probe_deviation_mm does",
-                              choices=("error", "warn")),
-        "max_scan_outlier_fraction": Key("float", 0.05, "", "refuse a scan when more of its points than this lie off the "
-                                         "fitted surface", lo=0.0, hi=0.5),
-        "max_marker_residual_mm": Key("float", 1.0, "mm", "stereo location fails when any marker is further than this "
-                                      "from where the fitted part frame puts it", lo=0.01, hi=100.0),
-        "surface_margin_mm": Key("float", 0.0, "mm", "how far the path may run beyond the measured surface", lo=0.0, hi=1000.0),
+        "scan": Key(
+            "path", None, "", "scan of the surface (.xyz/.csv/.ply/.pcd, mm, robot frame), fitted by a smoothing spline"
+        ),
+        "max_probe_deviation_mm": Key(
+            "float",
+            5.0,
+            "mm",
+            "a probe point further than this from the surface its 8 "
+            "nearest neighbours give is refused (a mistyped or cut value)",
+            lo=0.01,
+            hi=1000.0,
+        ),
+        "probe_outliers": Key(
+            "choice", "error", "", "what a probe point beyond max_probe_deviation_mm does", choices=("error", "warn")
+        ),
+        "max_scan_outlier_fraction": Key(
+            "float",
+            0.05,
+            "",
+            "refuse a scan when more of its points than this lie off the fitted surface",
+            lo=0.0,
+            hi=0.5,
+        ),
+        "max_marker_residual_mm": Key(
+            "float",
+            1.0,
+            "mm",
+            "stereo location fails when any marker is further than this from where the fitted part frame puts it",
+            lo=0.01,
+            hi=100.0,
+        ),
+        "surface_margin_mm": Key(
+            "float", 0.0, "mm", "how far the path may run beyond the measured surface", lo=0.0, hi=1000.0
+        ),
         "tilt_to_normal": Key("bool", False, "", "also turn the tool axis to the surface normal"),
         "stereo_left": Key("path", None, "", "left image of the stereo pair that locates the part"),
         "stereo_right": Key("path", None, "", "right image of the stereo pair"),
@@ -129,43 +211,84 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "ink_output": Key("int", BOUND, "", "robot output: ink valve", lo=1, hi=MAX_IO),
         "laser_output": Key("int", BOUND, "", "robot output: laser enable", lo=1, hi=MAX_IO),
         "spindle_output": Key("int", BOUND, "", "robot output: spindle enable", lo=1, hi=MAX_IO),
-        "extruder_ready_input": Key("int", BOUND, "", "robot input waited for before each deposit segment (optional)",
-                                    lo=1, hi=MAX_IO),
-        "extruder_mode": Key("choice", BOUND, "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")),
-        "zone_temps_c": Key("floats", BOUND, "deg C", "barrel zone temperatures (feed .. nozzle)",
-                            lo=1.0, hi=449.0),
+        "extruder_ready_input": Key(
+            "int", BOUND, "", "robot input waited for before each deposit segment (optional)", lo=1, hi=MAX_IO
+        ),
+        "extruder_mode": Key(
+            "choice", BOUND, "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")
+        ),
+        "zone_temps_c": Key("floats", BOUND, "deg C", "barrel zone temperatures (feed .. nozzle)", lo=1.0, hi=449.0),
         "head_pressure_mpa": Key("float", BOUND, "MPa", "head pressure the screw works against", lo=0.0, hi=100.0),
-        "extruder_enable_pin": Key("int", BOUND, "", "extruder controller input wired to the robot's extruder output", lo=0, hi=255),
-        "screw_diameter_mm": Key("float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", lo=10.0, hi=500.0),
+        "extruder_enable_pin": Key(
+            "int", BOUND, "", "extruder controller input wired to the robot's extruder output", lo=0, hi=255
+        ),
+        "screw_diameter_mm": Key(
+            "float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", lo=10.0, hi=500.0
+        ),
         "screw_machining": Key("bool", False, "", "also write the G-code that machines the screw"),
-        "screw_machining_mode": Key("choice", BOUND, "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")),
+        "screw_machining_mode": Key(
+            "choice", BOUND, "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")
+        ),
         "screw_tool_number": Key("int", BOUND, "", "machining the screw: tool number", lo=0, hi=999),
         "screw_tool_diameter_mm": Key("float", BOUND, "mm", "machining the screw: cutter diameter", lo=0.5, hi=100.0),
         "screw_spindle_rpm": Key("float", BOUND, "rpm", "machining the screw: spindle speed", lo=1.0, hi=60000.0),
         "screw_feed_mm_min": Key("float", BOUND, "mm/min", "machining the screw: roughing feed", lo=1.0, hi=20000.0),
-        "screw_depth_per_pass_mm": Key("float", BOUND, "mm", "machining the screw: roughing depth of cut", lo=0.05, hi=50.0),
-        "extruder_retract_s": Key("float", BOUND, "s", "screw reversed this long after each deposit segment (suck-back)", lo=0.0, hi=60.0),
-        "cnc_spindle_rpm": Key("float", 8000.0, "rpm", "machine jobs: spindle speed of the CNC G-code", lo=1.0, hi=60000.0),
+        "screw_depth_per_pass_mm": Key(
+            "float", BOUND, "mm", "machining the screw: roughing depth of cut", lo=0.05, hi=50.0
+        ),
+        "extruder_retract_s": Key(
+            "float", BOUND, "s", "screw reversed this long after each deposit segment (suck-back)", lo=0.0, hi=60.0
+        ),
+        "cnc_spindle_rpm": Key(
+            "float", 8000.0, "rpm", "machine jobs: spindle speed of the CNC G-code", lo=1.0, hi=60000.0
+        ),
     },
     "verify": {
-        "joint_limit_margin_deg": Key("float", BOUND, "deg", "every joint keeps this far inside its limits", lo=0.0, hi=30.0),
+        "joint_limit_margin_deg": Key(
+            "float", BOUND, "deg", "every joint keeps this far inside its limits", lo=0.0, hi=30.0
+        ),
         "max_tcp_speed_mm_s": Key("float", BOUND, "mm/s", "highest S= the robot may be commanded", lo=1.0, hi=10000.0),
-        "min_wrist_deg": Key("float", BOUND, "deg", "closest J5 may come to the wrist singularity (0/180 deg)", lo=0.0, hi=45.0),
-        "min_shoulder_mm": Key("float", BOUND, "mm", "closest the wrist centre may come to the J1 axis (shoulder singularity)",
-                               lo=0.0, hi=1000.0),
-        "min_elbow_deg": Key("float", BOUND, "deg", "closest the elbow may come to stretched or folded", lo=0.0, hi=45.0),
-        "allow_singularities": Key("bool", BOUND, "", "points within the singularity margins are warnings, not failures"),
+        "min_wrist_deg": Key(
+            "float", BOUND, "deg", "closest J5 may come to the wrist singularity (0/180 deg)", lo=0.0, hi=45.0
+        ),
+        "min_shoulder_mm": Key(
+            "float",
+            BOUND,
+            "mm",
+            "closest the wrist centre may come to the J1 axis (shoulder singularity)",
+            lo=0.0,
+            hi=1000.0,
+        ),
+        "min_elbow_deg": Key(
+            "float", BOUND, "deg", "closest the elbow may come to stretched or folded", lo=0.0, hi=45.0
+        ),
+        "allow_singularities": Key(
+            "bool", BOUND, "", "points within the singularity margins are warnings, not failures"
+        ),
     },
     "limits": {
         "max_layers": Key("int", MAX_LAYERS, "", "refuse a part that needs more layers", lo=1, hi=1000000),
-        "max_path_points": Key("int", MAX_PATH_POINTS, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000),
-        "max_placement_evaluations": Key("int", MAX_EVALUATIONS, "", "refuse a placement search of more pose evaluations "
-                                         "(candidates x path points)", lo=1, hi=10000000000),
+        "max_path_points": Key(
+            "int", MAX_PATH_POINTS, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000
+        ),
+        "max_placement_evaluations": Key(
+            "int",
+            MAX_EVALUATIONS,
+            "",
+            "refuse a placement search of more pose evaluations (candidates x path points)",
+            lo=1,
+            hi=10000000000,
+        ),
     },
     "outputs": {
         "layer_previews": Key("choice", "none", "", "a picture per layer", choices=("none", "svg", "png")),
         "csv": Key("bool", True, "", "also write the toolpath as CSV"),
-        "track_width_check": Key("bool", False, "", "block jobs: track spacing with Paper I's three joint-error groups at the placement (Fig 7.7)"),
+        "track_width_check": Key(
+            "bool",
+            False,
+            "",
+            "block jobs: track spacing with Paper I's three joint-error groups at the placement (Fig 7.7)",
+        ),
     },
 }
 
@@ -295,7 +418,9 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
     m = v["model"]
     sources = [k for k in ("file", "text", "block_mm") if m[k] is not None]
     if len(sources) != 1:
-        raise InputError(f"{toml}: [model] needs exactly one of file, text or block_mm (got {', '.join(sources) or 'none'})")
+        raise InputError(
+            f"{toml}: [model] needs exactly one of file, text or block_mm (got {', '.join(sources) or 'none'})"
+        )
     if m["text"] is not None and not m["text"].strip():
         raise InputError(f"{toml}: [model] text is empty")
     meas = v["measurement"]
@@ -303,41 +428,58 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
         raise InputError(f"{toml}: [measurement] give probe_csv or scan, not both")
     stereo = [meas[k] is not None for k in ("stereo_left", "stereo_right", "stereo_calibration", "marker_layout")]
     if any(stereo) and not all(stereo):
-        raise InputError(f"{toml}: [measurement] stereo location needs stereo_left, stereo_right, stereo_calibration "
-                         "and marker_layout together")
+        raise InputError(
+            f"{toml}: [measurement] stereo location needs stereo_left, stereo_right, stereo_calibration "
+            "and marker_layout together"
+        )
     r = v["placement"]["region"]
     if not (r[0] <= r[1] and r[2] <= r[3] and r[4] <= r[5]):
-        raise InputError(f"{toml}: [placement] region = {r}: expected [xmin, xmax, ymin, ymax, zmin, zmax] with min <= max")
+        raise InputError(
+            f"{toml}: [placement] region = {r}: expected [xmin, xmax, ymin, ymax, zmin, zmax] with min <= max"
+        )
     name = v["job"]["name"]
     if name is not None and not JOB_NAME.fullmatch(name):
-        raise InputError(f"{toml}: [job] name = {name!r}: expected 1 to 64 printable characters (no newline or "
-                         "control character)")
+        raise InputError(
+            f"{toml}: [job] name = {name!r}: expected 1 to 64 printable characters (no newline or control character)"
+        )
     # every path resolves inside the job folder, whatever its suffix; only built-in names are not paths
     robot = v["robot"]["model"]
     if robot not in builtin_robots():
-        v["robot"]["model"] = str(resolve_inside(folder, robot, f"{toml}: [robot] model (a built-in name: "
-                                                                f"{', '.join(builtin_robots())}, or a file)"))
+        v["robot"]["model"] = str(
+            resolve_inside(
+                folder, robot, f"{toml}: [robot] model (a built-in name: {', '.join(builtin_robots())}, or a file)"
+            )
+        )
     font = m["font"]
     if font not in FONT_ALIASES:
         file, _, idx = font.partition("#")
         if idx and not idx.isdigit():
             raise InputError(f"{toml}: [model] font = {font!r}: expected FILE or FILE#N with N a face number")
-        m["font"] = str(resolve_inside(folder, file, f"{toml}: [model] font (an alias: {', '.join(FONT_ALIASES)}, "
-                                                     "or a font file)")) + (f"#{idx}" if idx else "")
+        m["font"] = str(
+            resolve_inside(folder, file, f"{toml}: [model] font (an alias: {', '.join(FONT_ALIASES)}, or a font file)")
+        ) + (f"#{idx}" if idx else "")
 
 
 def reference_markdown() -> str:
     """The job.toml reference page, generated from SCHEMA."""
-    out = ["# job.toml reference", "",
-           "Generated from `pipeline/job.py` (`robohm job-reference`). Unknown sections and keys are errors;",
-           "paths are relative to the job folder and must stay inside it.", ""]
+    out = [
+        "# job.toml reference",
+        "",
+        "Generated from `pipeline/job.py` (`robohm job-reference`). Unknown sections and keys are errors;",
+        "paths are relative to the job folder and must stay inside it.",
+        "",
+    ]
     for section, keys in SCHEMA.items():
         out += [f"## [{section}]", "", "| key | type | unit | default | meaning |", "| --- | --- | --- | --- | --- |"]
         for k, key in keys.items():
             kind = key.kind if key.kind != "choice" else " / ".join(key.choices)
             if key.kind == "floats":
                 kind = f"{key.length} numbers" if key.length else "list of numbers"
-            default = "—" if key.default is None else f"`{key.default!r}`".replace("'", '"').replace("True", "true").replace("False", "false")
+            default = (
+                "—"
+                if key.default is None
+                else f"`{key.default!r}`".replace("'", '"').replace("True", "true").replace("False", "false")
+            )
             out.append(f"| `{k}` | {kind} | {key.unit or ''} | {default} | {key.doc} |")
         out.append("")
     return "\n".join(out)

@@ -50,8 +50,11 @@ def _csv(path: Path, header: list[str], rows) -> None:
 def sensitivity_map(model: RobotModel, out: Path) -> tuple[list[str], str]:
     """Paper I Fig 5.4 and Table 5.1."""
     s = joint_sensitivity(model)
-    _csv(out / "sensitivity.csv", ["joint", "average_error_mm", "rank"],
-         [(f"J{j + 1}", float(s.average[j]), int(s.rank[j])) for j in range(6)])
+    _csv(
+        out / "sensitivity.csv",
+        ["joint", "average_error_mm", "rank"],
+        [(f"J{j + 1}", float(s.average[j]), int(s.rank[j])) for j in range(6)],
+    )
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), dpi=100)
     for k, (ax, (angles, err)) in enumerate(zip(axes.ravel(), s.curves)):
         for e in range(6):
@@ -61,11 +64,17 @@ def sensitivity_map(model: RobotModel, out: Path) -> tuple[list[str], str]:
         ax.set_ylabel("TCP error [mm]")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("joint-error sensitivity (Paper I Fig 5.4); averages " +
-                 ", ".join(f"J{j + 1} {v:.3f}" for j, v in enumerate(s.average)) + " mm", fontsize=10)
+    fig.suptitle(
+        "joint-error sensitivity (Paper I Fig 5.4); averages "
+        + ", ".join(f"J{j + 1} {v:.3f}" for j, v in enumerate(s.average))
+        + " mm",
+        fontsize=10,
+    )
     fig.tight_layout()
     save_figure(fig, out / "sensitivity.png")
-    return ["sensitivity.csv", "sensitivity.png"], "averages " + ", ".join(f"J{j + 1} {v:.3f} mm" for j, v in enumerate(s.average))
+    return ["sensitivity.csv", "sensitivity.png"], "averages " + ", ".join(
+        f"J{j + 1} {v:.3f} mm" for j, v in enumerate(s.average)
+    )
 
 
 def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str], str]:
@@ -73,17 +82,25 @@ def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str
     c = cube_centres()
     z = paper_zigzag()
     E = zigzag_accuracy_study(model, z.points, z.axis, executor=executor)
-    _csv(out / "zigzag_accuracy.csv", ["position", "x", "y", "z", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
-         [(i + 1, *c[i], *E[i]) for i in range(len(c))])
+    _csv(
+        out / "zigzag_accuracy.csv",
+        ["position", "x", "y", "z", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
+        [(i + 1, *c[i], *E[i]) for i in range(len(c))],
+    )
     i, j = np.unravel_index(np.nanargmin(E), E.shape)
     fig, axes = plt.subplots(3, 4, figsize=(13, 9), dpi=100, subplot_kw={"projection": "3d"})
     norm = (E - np.nanmin(E)) / max(np.nanmax(E) - np.nanmin(E), 1e-12)
     for k, ax in enumerate(axes.ravel()):
-        sc = ax.scatter(c[:, 0], c[:, 1], c[:, 2], c=norm[:, k], cmap="RdYlGn_r", vmin=0, vmax=1, s=60, depthshade=False)
+        sc = ax.scatter(
+            c[:, 0], c[:, 1], c[:, 2], c=norm[:, k], cmap="RdYlGn_r", vmin=0, vmax=1, s=60, depthshade=False
+        )
         ax.set_title(f"rotation {ZIGZAG_ANGLES[k]:g} deg", fontsize=9)
         ax.tick_params(labelsize=6)
     fig.colorbar(sc, ax=axes, shrink=0.6, label="normalised accuracy value (0 best)")
-    fig.suptitle(f"zigzag accuracy map (Paper I Table 7.1): best position {tuple(c[i])} mm at {ZIGZAG_ANGLES[j]:g} deg", fontsize=10)
+    fig.suptitle(
+        f"zigzag accuracy map (Paper I Table 7.1): best position {tuple(c[i])} mm at {ZIGZAG_ANGLES[j]:g} deg",
+        fontsize=10,
+    )
     save_figure(fig, out / "zigzag_accuracy.png")
     centres, El = line_map(model)
     _csv(out / "line_accuracy.csv", ["x", "y", "z", "accuracy"], [(*p, e) for p, e in zip(centres, El)])
@@ -110,17 +127,29 @@ def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str
     nf = (fan - fan.min()) / max(np.ptp(fan), 1e-12)
     for a, v, n in zip(ZIGZAG_ANGLES, fan, nf):
         r = np.radians(a)
-        ax.arrow(0, 0, 50 * np.cos(r), 50 * np.sin(r), width=2.5 if v == fan.min() else 0.8, color=cmap(n),
-                 length_includes_head=True)
+        ax.arrow(
+            0,
+            0,
+            50 * np.cos(r),
+            50 * np.sin(r),
+            width=2.5 if v == fan.min() else 0.8,
+            color=cmap(n),
+            length_includes_head=True,
+        )
     ax.set_xlim(-60, 60)
     ax.set_ylim(-60, 60)
     ax.set_aspect("equal")
-    ax.set_title(f"50 mm lines from (200, -1500, 1200): best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg", fontsize=9)
+    ax.set_title(
+        f"50 mm lines from (200, -1500, 1200): best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg", fontsize=9
+    )
     save_figure(fig, out / "direction_fan.png")
     pc, Ef = fan_map(model)
     best_angle = np.asarray(ZIGZAG_ANGLES)[np.nanargmin(np.where(np.isfinite(Ef), Ef, np.inf), axis=1)]
-    _csv(out / "patch_fans.csv", ["x", "y", "z", "best_angle_deg", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
-         [(*p, float(b), *e) for p, b, e in zip(pc, best_angle, Ef)])
+    _csv(
+        out / "patch_fans.csv",
+        ["x", "y", "z", "best_angle_deg", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
+        [(*p, float(b), *e) for p, b, e in zip(pc, best_angle, Ef)],
+    )
     zs = np.unique(pc[:, 2])
     fig, axes = plt.subplots(1, len(zs), figsize=(4.2 * len(zs), 3.8), dpi=100)
     for ax, z in zip(np.atleast_1d(axes), zs):
@@ -134,11 +163,21 @@ def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str
     fig.suptitle("best direction of a 50 mm line in each 120 mm patch (Paper I Fig 6.7)", fontsize=10)
     fig.tight_layout()
     save_figure(fig, out / "patch_fans.png")
-    summary = (f"zigzag study best at {tuple(float(v) for v in c[i])} mm, {ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f}); "
-               f"line map best at {tuple(float(v) for v in centres[np.nanargmin(El)])}; "
-               f"fan best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg")
-    return ["zigzag_accuracy.csv", "zigzag_accuracy.png", "line_accuracy.csv", "line_accuracy.png",
-            "direction_fan.csv", "direction_fan.png", "patch_fans.csv", "patch_fans.png"], summary
+    summary = (
+        f"zigzag study best at {tuple(float(v) for v in c[i])} mm, {ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f}); "
+        f"line map best at {tuple(float(v) for v in centres[np.nanargmin(El)])}; "
+        f"fan best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg"
+    )
+    return [
+        "zigzag_accuracy.csv",
+        "zigzag_accuracy.png",
+        "line_accuracy.csv",
+        "line_accuracy.png",
+        "direction_fan.csv",
+        "direction_fan.png",
+        "patch_fans.csv",
+        "patch_fans.png",
+    ], summary
 
 
 def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[list[str], str]:
@@ -162,8 +201,11 @@ def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[li
     small = paper_zigzag((100.0, 100.0, 30.0), 10.0, 20.0, 0.3)
     c = cube_centres()
     E, D = study(small, c)
-    _csv(out / "stiffness_cubes.csv", ["position", "x", "y", "z", *[f"E_{a:g}" for a in angles], *[f"deflection_mm_{a:g}" for a in angles]],
-         [(i + 1, *c[i], *E[i], *D[i]) for i in range(len(c))])
+    _csv(
+        out / "stiffness_cubes.csv",
+        ["position", "x", "y", "z", *[f"E_{a:g}" for a in angles], *[f"deflection_mm_{a:g}" for a in angles]],
+        [(i + 1, *c[i], *E[i], *D[i]) for i in range(len(c))],
+    )
     large = paper_zigzag((800.0, 800.0, 500.0), 10.0, 20.0, 0.3)
     El, Dl = study(large, np.array([[0.0, -1600.0, 800.0]]))
     _csv(out / "stiffness_large.csv", ["angle_deg", "E", "max_deflection_mm"], list(zip(angles, El[0], Dl[0])))
@@ -182,8 +224,10 @@ def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[li
     fig.tight_layout()
     save_figure(fig, out / "stiffness.png")
     i = int(np.nanargmax(E[:, 0]))
-    summary = (f"stiffest cube {tuple(float(v) for v in c[i])} mm; large path index spread over angles {100 * spread:.1f}%, "
-               f"largest deflection {np.nanmax(Dl):.2f} mm under {np.linalg.norm(load[:3]):.0f} N")
+    summary = (
+        f"stiffest cube {tuple(float(v) for v in c[i])} mm; large path index spread over angles {100 * spread:.1f}%, "
+        f"largest deflection {np.nanmax(Dl):.2f} mm under {np.linalg.norm(load[:3]):.0f} N"
+    )
     return ["stiffness_cubes.csv", "stiffness_large.csv", "stiffness.png"], summary
 
 
@@ -204,25 +248,47 @@ def trackwidth_figure(widths, nominal: float, path: Path, title: str) -> None:
     save_figure(fig, path)
 
 
-def trackwidth_map(model: RobotModel, out: Path, at=(100.0, -1600.0, 1000.0, 0.0, 0.0, 0.0), sigma_deg=(0.02,) * 6,
-                   runs: int = 50, seed: int = 0) -> tuple[list[str], str]:
+def trackwidth_map(
+    model: RobotModel,
+    out: Path,
+    at=(100.0, -1600.0, 1000.0, 0.0, 0.0, 0.0),
+    sigma_deg=(0.02,) * 6,
+    runs: int = 50,
+    seed: int = 0,
+) -> tuple[list[str], str]:
     """Paper I Fig 7.7: track spacing with the three joint-error groups, and a Monte-Carlo run."""
     T = pose_matrix(np.asarray(at, dtype=float))[0]
     z = paper_zigzag()
     tracks = raster_tracks(z)
     widths = [track_widths(model, T, g, z, tracks) for g in PAPER_ERROR_GROUPS]
     frac = track_width_monte_carlo(model, T, sigma_deg, z, tracks, runs=runs, seed=seed)
-    _csv(out / "trackwidth.csv", ["segment", *[f"group_{k + 1}_mm" for k in range(3)]],
-         [(i + 1, *[w[i] for w in widths]) for i in range(len(widths[0]))])
+    _csv(
+        out / "trackwidth.csv",
+        ["segment", *[f"group_{k + 1}_mm" for k in range(3)]],
+        [(i + 1, *[w[i] for w in widths]) for i in range(len(widths[0]))],
+    )
     _csv(out / "trackwidth_montecarlo.csv", ["run", "fraction_in_tolerance"], list(enumerate(frac, start=1)))
-    trackwidth_figure(widths, 1.4, out / "trackwidth.png",
-                      f"track spacing vs 1.4 mm +-10% (Paper I Fig 7.7); Monte-Carlo sigma {sigma_deg[0]:g} deg: "
-                      f"{100 * frac.mean():.1f}% of gaps in tolerance")
+    trackwidth_figure(
+        widths,
+        1.4,
+        out / "trackwidth.png",
+        f"track spacing vs 1.4 mm +-10% (Paper I Fig 7.7); Monte-Carlo sigma {sigma_deg[0]:g} deg: "
+        f"{100 * frac.mean():.1f}% of gaps in tolerance",
+    )
     summary = ", ".join(f"group {k + 1}: {w.min():.4f}..{w.max():.4f} mm" for k, w in enumerate(widths))
-    return ["trackwidth.csv", "trackwidth_montecarlo.csv", "trackwidth.png"], summary + f"; Monte-Carlo {100 * frac.mean():.1f}% in tolerance"
+    return [
+        "trackwidth.csv",
+        "trackwidth_montecarlo.csv",
+        "trackwidth.png",
+    ], summary + f"; Monte-Carlo {100 * frac.mean():.1f}% in tolerance"
 
 
-MAPS = {"sensitivity": sensitivity_map, "accuracy": accuracy_maps, "stiffness": stiffness_maps, "trackwidth": trackwidth_map}
+MAPS = {
+    "sensitivity": sensitivity_map,
+    "accuracy": accuracy_maps,
+    "stiffness": stiffness_maps,
+    "trackwidth": trackwidth_map,
+}
 
 
 def write_map(kind: str, model: RobotModel, out_dir: str | Path, executor=None, load=None) -> tuple[list[Path], str]:
@@ -230,8 +296,11 @@ def write_map(kind: str, model: RobotModel, out_dir: str | Path, executor=None, 
 
     executor: chunks of the accuracy study run on it; load: the stiffness map's TCP wrench (N, N*m)."""
     out_dir = Path(out_dir)
-    kwargs = {"executor": executor} if kind == "accuracy" else ({"load": np.asarray(load, float)} if kind == "stiffness"
-                                                                 and load is not None else {})
+    kwargs = (
+        {"executor": executor}
+        if kind == "accuracy"
+        else ({"load": np.asarray(load, float)} if kind == "stiffness" and load is not None else {})
+    )
     with atomic_dir(out_dir) as tmp:
         names, summary = MAPS[kind](model, tmp, **kwargs)
     return [out_dir / n for n in names], summary
@@ -240,9 +309,18 @@ def write_map(kind: str, model: RobotModel, out_dir: str | Path, executor=None, 
 def placement_files(placement, out: Path, figures: str = "") -> list[str]:
     """placement.json, placement_candidates.csv and (under out/figures) placement_map.png for a
     robot.placement.Placement; returns the names relative to out."""
-    (out / "placement.json").write_text(json.dumps({"T_base_part": np.round(placement.T_base_part, 9).tolist(),
-                                                    "scores": placement.scores, "how": placement.how}, indent=1, sort_keys=True),
-                                        encoding="utf-8")
+    (out / "placement.json").write_text(
+        json.dumps(
+            {
+                "T_base_part": np.round(placement.T_base_part, 9).tolist(),
+                "scores": placement.scores,
+                "how": placement.how,
+            },
+            indent=1,
+            sort_keys=True,
+        ),
+        encoding="utf-8",
+    )
     names = ["placement.json"]
     if placement.table:
         keys = list(TABLE_COLUMNS)  # a fixed order: the cache's JSON sorts the rows' keys

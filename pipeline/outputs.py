@@ -63,15 +63,19 @@ def check_replaceable(target: Path) -> None:
         return
     listed = _listed(target)
     if listed is None:
-        raise InputError(f"{target}: exists, is not empty and was not written by robohm; choose another output "
-                         "folder (robohm never deletes files it did not write)")
+        raise InputError(
+            f"{target}: exists, is not empty and was not written by robohm; choose another output "
+            "folder (robohm never deletes files it did not write)"
+        )
     foreign = sorted(_present(target) - listed)
     if foreign:
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
         raise InputError(f"{target}: holds files robohm did not write ({shown}); move them away first")
     links = [p for p in target.rglob("*") if p.is_symlink()]
     if links:
-        raise InputError(f"{target}: holds a symbolic link ({links[0].relative_to(target)}); robohm does not follow links")
+        raise InputError(
+            f"{target}: holds a symbolic link ({links[0].relative_to(target)}); robohm does not follow links"
+        )
 
 
 def remove_written(folder: Path) -> bool:
@@ -81,8 +85,7 @@ def remove_written(folder: Path) -> bool:
         p = folder / rel
         if p.is_symlink() or p.is_file():
             p.unlink(missing_ok=True)
-    for d in sorted((p for p in folder.rglob("*") if p.is_dir() and not p.is_symlink()),
-                    key=lambda p: -len(p.parts)):
+    for d in sorted((p for p in folder.rglob("*") if p.is_dir() and not p.is_symlink()), key=lambda p: -len(p.parts)):
         with contextlib.suppress(OSError):
             d.rmdir()
     with contextlib.suppress(OSError):

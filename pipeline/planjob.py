@@ -25,10 +25,20 @@ def plan_figure(plan: BuildPlan, out: Path, title: str = "") -> Path:
             pos[n] = (k - (len(nodes) - 1) / 2.0, level)
     fig, ax = plt.subplots(figsize=(7, 5), dpi=100)
     colors = ["tab:blue" if abs(plan.subparts[n].direction[2]) > 0.99 else "tab:orange" for n in g.nodes]
-    nx.draw_networkx(g, pos, ax=ax, node_color=colors, node_size=1400, font_size=8, arrows=True,
-                     labels={n: f"{n}\n{' '.join(step.get(n, []))}" for n in g.nodes})
-    ax.set_title(f"{title} build plan: {plan.switches} deposit/machine switches (blue: built along z, orange: sideways)",
-                 fontsize=9)
+    nx.draw_networkx(
+        g,
+        pos,
+        ax=ax,
+        node_color=colors,
+        node_size=1400,
+        font_size=8,
+        arrows=True,
+        labels={n: f"{n}\n{' '.join(step.get(n, []))}" for n in g.nodes},
+    )
+    ax.set_title(
+        f"{title} build plan: {plan.switches} deposit/machine switches (blue: built along z, orange: sideways)",
+        fontsize=9,
+    )
     ax.axis("off")
     fig.tight_layout()
     save_figure(fig, out)

@@ -27,22 +27,29 @@ from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT, Toolpath, load_toolpath
 
-
 #: Controller formats `robohm post` writes.
 CONTROLLERS = ("nachi", "csv")
 
 
-def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settings: NachiSettings,
-                  at: list[float] | None = None, extruder: ExtruderSettings | None = None,
-                  screw: Screw | None = None, controller: str = "nachi") -> tuple[list[Path], VerifyReport]:
+def post_toolpath(
+    model: RobotModel,
+    path: Toolpath,
+    out_dir: str | Path,
+    settings: NachiSettings,
+    at: list[float] | None = None,
+    extruder: ExtruderSettings | None = None,
+    screw: Screw | None = None,
+    controller: str = "nachi",
+) -> tuple[list[Path], VerifyReport]:
     """Place (if `at` is given), write and verify the robot program (NACHI, or a motion list with
     controller "csv"); extruder G-code for deposits."""
     if controller not in CONTROLLERS:
         raise InputError(f"controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     if path.frame == "part":
         if at is None:
-            raise InputError("the toolpath is in the part frame: give --at X Y Z RZ RY RX (mm, deg) to place it "
-                             "in the robot's frame")
+            raise InputError(
+                "the toolpath is in the part frame: give --at X Y Z RZ RY RX (mm, deg) to place it in the robot's frame"
+            )
         path = path.transformed(pose_matrix(np.asarray(at, dtype=float))[0], frame="base")
     elif at is not None:
         raise InputError("the toolpath is already in the robot's frame: drop --at")
@@ -52,8 +59,14 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
         if controller == "nachi":
             texts, _, _ = program_texts(model, path, settings)
         else:
-            texts, report, _ = motion_csv_texts(model, path, verify_settings=vs, tool=settings.tool,
-                                                joint_speed_pct=settings.joint_speed_pct, name=settings.job or "toolpath")
+            texts, report, _ = motion_csv_texts(
+                model,
+                path,
+                verify_settings=vs,
+                tool=settings.tool,
+                joint_speed_pct=settings.joint_speed_pct,
+                name=settings.job or "toolpath",
+            )
             raise_unless_passed(report, "the motion list")
         files = write_texts(texts, tmp)
         # what ships is what was verified: the files as written, read back from disk
@@ -64,10 +77,14 @@ def post_toolpath(model: RobotModel, path: Toolpath, out_dir: str | Path, settin
             w = float(path.meta.get("track_width_mm", 0.0))
             h = float(path.meta.get("layer_height_mm", 0.0))
             if not (w > 0 and h > 0):
-                raise InputError("the toolpath does not say its track width and layer height (meta "
-                                 "track_width_mm / layer_height_mm): cannot size the extruder's flow")
-            (tmp / "extruder.gcode").write_text(extruder_gcode(path, w, h, screw or Screw(), extruder or ExtruderSettings(),
-                                                               job=settings.job), encoding="ascii")
+                raise InputError(
+                    "the toolpath does not say its track width and layer height (meta "
+                    "track_width_mm / layer_height_mm): cannot size the extruder's flow"
+                )
+            (tmp / "extruder.gcode").write_text(
+                extruder_gcode(path, w, h, screw or Screw(), extruder or ExtruderSettings(), job=settings.job),
+                encoding="ascii",
+            )
             names.append("extruder.gcode")
         (tmp / "verification.txt").write_text(report.summary() + "\n", encoding="utf-8")
         names.append("verification.txt")
@@ -83,8 +100,9 @@ def verify_shipped(files: list, model: RobotModel, planned, settings: VerifySett
     return report
 
 
-def verify_files(model: RobotModel, files: list[str], planned: str | None = None,
-                 settings: VerifySettings | None = None) -> VerifyReport:
+def verify_files(
+    model: RobotModel, files: list[str], planned: str | None = None, settings: VerifySettings | None = None
+) -> VerifyReport:
     """Verify program files: NACHI programs, or motion lists (.csv), optionally against a planned toolpath file."""
     for f in files:
         if not Path(f).is_file():
@@ -94,7 +112,9 @@ def verify_files(model: RobotModel, files: list[str], planned: str | None = None
     return verify(programs, model, planned=plan, settings=settings)
 
 
-def screw_outputs(out_dir: str | Path, screw: Screw, machining: MachiningSettings, extruder: ExtruderSettings) -> list[Path]:
+def screw_outputs(
+    out_dir: str | Path, screw: Screw, machining: MachiningSettings, extruder: ExtruderSettings
+) -> list[Path]:
     """Machining G-code of the screw, an example extruder program, the flow table and curve."""
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
@@ -103,13 +123,19 @@ def screw_outputs(out_dir: str | Path, screw: Screw, machining: MachiningSetting
         path = block_toolpath((100, 100, 30), 10.0, 20.0, 0.3, deposit_speed=20.0)
         (tmp / "example_extruder.gcode").write_text(
             extruder_gcode(path, 20.0, 10.0, screw, extruder, job="example: 100x100x30 mm block, 20 mm track"),
-            encoding="ascii")
+            encoding="ascii",
+        )
         rpm = np.arange(10.0, 301.0, 10.0)
         pressures = (0.0, 5e6, 10e6, 20e6)
         table = {f"{p / 1e6:g} MPa": np.round(screw.flow(rpm, p), 3).tolist() for p in pressures}
-        (tmp / "screw.json").write_text(json.dumps({"screw": asdict(screw), "melt": asdict(Melt()),
-                                                    "rpm": rpm.tolist(), "flow_mm3_s": table}, indent=1, sort_keys=True),
-                                        encoding="utf-8")
+        (tmp / "screw.json").write_text(
+            json.dumps(
+                {"screw": asdict(screw), "melt": asdict(Melt()), "rpm": rpm.tolist(), "flow_mm3_s": table},
+                indent=1,
+                sort_keys=True,
+            ),
+            encoding="utf-8",
+        )
         _flow_plot(tmp / "screw_flow.png", screw, rpm, pressures)
         names = sorted(p.name for p in tmp.iterdir())
     return [out_dir / n for n in names]

@@ -33,8 +33,12 @@ def _register_cjk_fallback() -> None:
 
 _register_cjk_fallback()
 
-_KIND_STYLE = {DEPOSIT: ("tab:blue", 1.2, "deposit"), INK: ("black", 1.2, "ink"),
-               MACHINE: ("tab:red", 1.0, "machine"), TRAVEL: ("tab:orange", 0.6, "travel")}
+_KIND_STYLE = {
+    DEPOSIT: ("tab:blue", 1.2, "deposit"),
+    INK: ("black", 1.2, "ink"),
+    MACHINE: ("tab:red", 1.0, "machine"),
+    TRAVEL: ("tab:orange", 0.6, "travel"),
+}
 
 
 def _draw_polygon(ax, poly: MultiPolygon) -> None:
@@ -55,8 +59,11 @@ def _draw_path_2d(ax, layer: Layer, path: Toolpath, mask: np.ndarray) -> None:
         if seg.size == 0:
             continue
         lines = np.stack([xy[seg - 1], xy[seg]], axis=1)
-        ax.add_collection(LineCollection(lines, colors=color, linewidths=lw,
-                                         linestyles="dotted" if kind == TRAVEL else "solid", label=label))
+        ax.add_collection(
+            LineCollection(
+                lines, colors=color, linewidths=lw, linestyles="dotted" if kind == TRAVEL else "solid", label=label
+            )
+        )
 
 
 def layer_figure(layer: Layer, path: Toolpath | None, out: Path, title: str = "") -> Path:
@@ -79,7 +86,7 @@ def layer_figure(layer: Layer, path: Toolpath | None, out: Path, title: str = ""
 def overview_figure(layers: Sequence[Layer], path: Toolpath, out: Path, title: str = "") -> Path:
     """Toolpath overview: first layer's path from the top, and deposit height along the path."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 5), dpi=100)
-    first = next((l for l in layers if not l.polygon.is_empty), layers[0])
+    first = next((layer for layer in layers if not layer.polygon.is_empty), layers[0])
     _draw_polygon(a, first.polygon)
     _draw_path_2d(a, first, path, path.layer == first.index)
     a.set_aspect("equal")
@@ -106,8 +113,12 @@ def overview_figure(layers: Sequence[Layer], path: Toolpath, out: Path, title: s
     b.set_ylabel("y [mm]")
     b.set_zlabel("z [mm]")
     lengths = path.length_by_kind()
-    b.set_title(f"{len(layers)} layers, {len(path)} points; work {lengths['deposit'] + lengths['ink'] + lengths['machine']:.0f} mm, "
-                f"travel {lengths['travel']:.0f} mm", fontsize=9)
+    b.set_title(
+        f"{len(layers)} layers, {len(path)} points; "
+        f"work {lengths['deposit'] + lengths['ink'] + lengths['machine']:.0f} mm, "
+        f"travel {lengths['travel']:.0f} mm",
+        fontsize=9,
+    )
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     save_figure(fig, out)

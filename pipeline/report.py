@@ -18,6 +18,15 @@ from robot.model import RobotModel
 from robot.poses import pose_vector
 from slicing.toolpath import TRAVEL
 
+_STYLE = (
+    "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}\n"
+    "table{border-collapse:collapse;margin:0.5em 0}"
+    "th,td{border:1px solid #ccc;padding:4px 8px;text-align:left;vertical-align:top}\n"
+    "th{background:#f4f4f4}.ok{color:#fff;background:#2a7;padding:2px 8px}"
+    ".bad{color:#fff;background:#c33;padding:2px 8px}\n"
+    "pre{background:#f7f7f7;padding:8px;overflow-x:auto}"
+)
+
 
 def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") -> Path:
     """Joint angles along the path with each joint's limits (one panel per joint)."""
@@ -50,7 +59,9 @@ def compensation_figure(before, after, out: Path, title: str = "") -> Path:
     ax.set_aspect("equal")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
-    ax.set_title(f"{title}: cv {cv[work].min():.2f} .. {cv[work].max():.2f} mm, mean {cv[work].mean():.2f} mm", fontsize=9)
+    ax.set_title(
+        f"{title}: cv {cv[work].min():.2f} .. {cv[work].max():.2f} mm, mean {cv[work].mean():.2f} mm", fontsize=9
+    )
     fig.tight_layout()
     save_figure(fig, out)
     return out
@@ -84,8 +95,11 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
     status = "PASSED" if ok else "FAILED"
     summary = [
         ("job", job.name),
-        ("made", f"{len(layers)} layers, {len(path)} path points, {work:.1f} mm of {job['process']['kind']} work, "
-                 f"{lengths['travel']:.1f} mm of travel"),
+        (
+            "made",
+            f"{len(layers)} layers, {len(path)} path points, {work:.1f} mm of {job['process']['kind']} work, "
+            f"{lengths['travel']:.1f} mm of travel",
+        ),
         ("verification", posted["report"].splitlines()[0]),
         ("cycle time (estimate)", f"{posted['duration_s'] / 60:.1f} min (programmed speeds, no acceleration)"),
         ("IK branch", posted["branch"]),
@@ -99,25 +113,28 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
     place_img = _img(root / "figures/placement_map.png") if (root / "figures/placement_map.png").exists() else ""
     prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", str(steps))]
     prog_rows += [(Path(f).name, "G-code") for f in programs if f.endswith(".gcode")]
+
+    def figure(title: str, name: str) -> str:  # a section for a picture the run may not have made
+        return (f"<h2>{title}</h2>" + _img(root / name)) if (root / name).exists() else ""
+
+    items = "".join(f"<li>{html.escape(w)}</li>" for w in warnings)
+    warn_html = f"<ul>{items}</ul>" if warnings else "<p>none</p>"
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>robohm report: {html.escape(job.name)}</title>
-<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}}
-table{{border-collapse:collapse;margin:0.5em 0}}th,td{{border:1px solid #ccc;padding:4px 8px;text-align:left;vertical-align:top}}
-th{{background:#f4f4f4}}.ok{{color:#fff;background:#2a7;padding:2px 8px}}.bad{{color:#fff;background:#c33;padding:2px 8px}}
-pre{{background:#f7f7f7;padding:8px;overflow-x:auto}}</style></head><body>
-<h1>{html.escape(job.name)} <span class="{'ok' if ok else 'bad'}">{status}</span></h1>
-<p>{html.escape(job['job']['description'])}</p>
+<style>{_STYLE}</style></head><body>
+<h1>{html.escape(job.name)} <span class="{"ok" if ok else "bad"}">{status}</span></h1>
+<p>{html.escape(job["job"]["description"])}</p>
 {_table(summary)}
 <h2>Placement</h2>{_table(place_rows)}{place_img}
-{('<h2>Build plan</h2>' + _img(root / 'figures/plan.png')) if (root / 'figures/plan.png').exists() else ''}
-<h2>Toolpath</h2>{_img(root / 'figures/toolpath.png')}
-{('<h2>Track width check</h2>' + _img(root / 'figures/track_widths.png')) if (root / 'figures/track_widths.png').exists() else ''}
-<h2>Joints along the path</h2>{_img(root / 'figures/joints.png')}
-{('<h2>Surface compensation</h2>' + _img(root / 'figures/compensation.png')) if (root / 'figures/compensation.png').exists() else ''}
+{figure("Build plan", "figures/plan.png")}
+<h2>Toolpath</h2>{_img(root / "figures/toolpath.png")}
+{figure("Track width check", "figures/track_widths.png")}
+<h2>Joints along the path</h2>{_img(root / "figures/joints.png")}
+{figure("Surface compensation", "figures/compensation.png")}
 <h2>Programs</h2>{_table(prog_rows)}
-<h2>Verification</h2><pre>{html.escape(posted['report'])}</pre>
-<h2>Warnings</h2>{'<ul>' + ''.join(f'<li>{html.escape(w)}</li>' for w in warnings) + '</ul>' if warnings else '<p>none</p>'}
-<h2>Files</h2><ul>{''.join(f'<li>{html.escape(f)}</li>' for f in files)}</ul>
+<h2>Verification</h2><pre>{html.escape(posted["report"])}</pre>
+<h2>Warnings</h2>{warn_html}
+<h2>Files</h2><ul>{"".join(f"<li>{html.escape(f)}</li>" for f in files)}</ul>
 </body></html>
 """
     out.write_text(page, encoding="utf-8")

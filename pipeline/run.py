@@ -96,22 +96,57 @@ def _keys(job: Job) -> dict[str, str]:
     k["layers"] = stage_key("layers", k["model"], [job["process"]["layer_height_mm"], job["limits"]])
     k["toolpath"] = stage_key("toolpath", k["layers"], [job["process"], job["limits"]])
     meas = job["measurement"]
-    meas_files = [meas[f] for f in ("stereo_left", "stereo_right", "stereo_calibration", "marker_layout") if meas[f] is not None]
-    k["placement"] = stage_key("placement", k["toolpath"], {"placement": job["placement"],
-                                                            "robot": _relative(job, {"r": robot})["r"],
-                                                            "stereo": [meas["marker_dictionary"], meas["max_marker_residual_mm"]],
-                                                            "limits": job["limits"]}, robot_files + meas_files)
+    meas_files = [
+        meas[f] for f in ("stereo_left", "stereo_right", "stereo_calibration", "marker_layout") if meas[f] is not None
+    ]
+    k["placement"] = stage_key(
+        "placement",
+        k["toolpath"],
+        {
+            "placement": job["placement"],
+            "robot": _relative(job, {"r": robot})["r"],
+            "stereo": [meas["marker_dictionary"], meas["max_marker_residual_mm"]],
+            "limits": job["limits"],
+        },
+        robot_files + meas_files,
+    )
     surface_files = [meas[f] for f in ("probe_csv", "scan") if meas[f] is not None]
-    k["place"] = stage_key("place", k["placement"], {k_: meas[k_] for k_ in (
-        "surface_margin_mm", "tilt_to_normal", "max_probe_deviation_mm", "probe_outliers", "max_scan_outlier_fraction")},
-        surface_files)
-    k["post"] = stage_key("post", k["place"], {"post": job["post"], "process": job["process"], "verify": job["verify"],
-                                              "robot": _relative(job, {"r": robot})["r"], "name": job.name}, robot_files)
-    k["outputs"] = stage_key("outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]})
+    k["place"] = stage_key(
+        "place",
+        k["placement"],
+        {
+            k_: meas[k_]
+            for k_ in (
+                "surface_margin_mm",
+                "tilt_to_normal",
+                "max_probe_deviation_mm",
+                "probe_outliers",
+                "max_scan_outlier_fraction",
+            )
+        },
+        surface_files,
+    )
+    k["post"] = stage_key(
+        "post",
+        k["place"],
+        {
+            "post": job["post"],
+            "process": job["process"],
+            "verify": job["verify"],
+            "robot": _relative(job, {"r": robot})["r"],
+            "name": job.name,
+        },
+        robot_files,
+    )
+    k["outputs"] = stage_key(
+        "outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]}
+    )
     return k
 
 
-def run_job(folder: str | Path, console: Console | None = None, use_cache: bool = True, verbose: bool = False) -> RunResult:
+def run_job(
+    folder: str | Path, console: Console | None = None, use_cache: bool = True, verbose: bool = False
+) -> RunResult:
     """Run one job folder; never raises a RobohmError (it becomes the result's code and message)."""
     folder = Path(folder)
     try:
@@ -134,7 +169,9 @@ def _up_to_date(out: Path, key: str) -> list[str] | None:
         files = old["files"]
         if old.get("key") != key or not isinstance(files, dict):
             return None
-        if all((out / f).is_file() and not (out / f).is_symlink() and file_digest(out / f) == h for f, h in files.items()):
+        if all(
+            (out / f).is_file() and not (out / f).is_symlink() and file_digest(out / f) == h for f, h in files.items()
+        ):
             return sorted(files)
     except (OSError, ValueError, KeyError, TypeError):
         return None
@@ -146,12 +183,27 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
     keys = _keys(job)
     out = folder / "out"
     if use_cache and (same := _up_to_date(out, keys["outputs"])) is not None:
-        return RunResult(job.name, 0, f"{job.name}: up to date (nothing changed since the last run)",
-                         files=[str(out / f) for f in same], up_to_date=True)
+        return RunResult(
+            job.name,
+            0,
+            f"{job.name}: up to date (nothing changed since the last run)",
+            files=[str(out / f) for f in same],
+            up_to_date=True,
+        )
     cache = Cache(folder / CACHE_DIR, enabled=use_cache)
     log: list[str] = [f"robohm {__version__} job {job.name}"]
-    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                   console=Console(stderr=True), transient=True) if console is not None else None
+    bar = (
+        Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=Console(stderr=True),
+            transient=True,
+        )
+        if console is not None
+        else None
+    )
 
     def step(stage: str, kind: str, compute):
         value = cache.get(stage, keys[stage], kind)
@@ -179,22 +231,54 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
             path = step("toolpath", "toolpath", lambda: multiaxis_toolpath_stage(plan, job["process"]))
             layers = layers_stage(mesh, job["process"], job["limits"])  # the report's previews of the whole part
         else:
-            layers = step("layers", "layers", lambda: layers_stage(mesh, job["process"], job["limits"], progress("slicing")))
-            path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, job["process"], job["limits"],
-                                                                       progress("toolpath")))
-        placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(
-            placement_stage(path, robot, job["placement"], job["measurement"], job["limits"],
-                            read_stereo(job["measurement"])))))
-        placed = step("place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement),
-                                                                    read_surface(job["measurement"]), job["measurement"]))
+            layers = step(
+                "layers", "layers", lambda: layers_stage(mesh, job["process"], job["limits"], progress("slicing"))
+            )
+            path = step(
+                "toolpath",
+                "toolpath",
+                lambda: toolpath_stage(layers, job["process"], job["limits"], progress("toolpath")),
+            )
+        placement = placement_from_dict(
+            step(
+                "placement",
+                "json",
+                lambda: placement_to_dict(
+                    placement_stage(
+                        path,
+                        robot,
+                        job["placement"],
+                        job["measurement"],
+                        job["limits"],
+                        read_stereo(job["measurement"]),
+                    )
+                ),
+            )
+        )
+        placed = step(
+            "place",
+            "toolpath",
+            lambda: compensate_stage(
+                robot_frame_stage(path, placement), read_surface(job["measurement"]), job["measurement"]
+            ),
+        )
         vs = verify_settings(job.values)
 
         def post():
             files, report, jp = post_stage(placed, robot, job.values, job.name, vs)
-            return {"files": files, "report": report.summary(), "ok": report.ok, "branch": jp.label,
-                    "duration_s": report.duration_s, "margin_deg": report.min_margin_deg,
-                    "speed_ratio": report.max_speed_ratio, "path_error_mm": report.path_error_mm,
-                    "warnings": report.warnings, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist()}
+            return {
+                "files": files,
+                "report": report.summary(),
+                "ok": report.ok,
+                "branch": jp.label,
+                "duration_s": report.duration_s,
+                "margin_deg": report.min_margin_deg,
+                "speed_ratio": report.max_speed_ratio,
+                "path_error_mm": report.path_error_mm,
+                "warnings": report.warnings,
+                "flags": jp.describe_flags(),
+                "q": np.round(jp.q, 4).tolist(),
+            }
 
         posted = step("post", "json", post)
     with atomic_dir(out, lock=False) as tmp:
@@ -202,21 +286,31 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
         # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
         nachi = [tmp / n for n in names if not n.endswith(".gcode")]
         report = verify_shipped(nachi, robot, placed, vs, f"{job.name}: the programs written for out/")
-        posted = {**posted, "report": report.summary(), "ok": report.ok, "duration_s": report.duration_s,
-                  "margin_deg": report.min_margin_deg, "speed_ratio": report.max_speed_ratio,
-                  "path_error_mm": report.path_error_mm, "warnings": report.warnings}
+        posted = {
+            **posted,
+            "report": report.summary(),
+            "ok": report.ok,
+            "duration_s": report.duration_s,
+            "margin_deg": report.min_margin_deg,
+            "speed_ratio": report.max_speed_ratio,
+            "path_error_mm": report.path_error_mm,
+            "warnings": report.warnings,
+        }
         log += [f"  {line}" for line in posted["report"].splitlines()]
         names = _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log, plan, names)
         names = sorted(names)
         digests = {n: file_digest(tmp / n) for n in names}
-        (tmp / MANIFEST).write_text(json.dumps({"key": keys["outputs"], "files": digests, "robohm": __version__},
-                                               indent=1, sort_keys=True), encoding="utf-8")
+        (tmp / MANIFEST).write_text(
+            json.dumps({"key": keys["outputs"], "files": digests, "robohm": __version__}, indent=1, sort_keys=True),
+            encoding="utf-8",
+        )
     msg = f"{job.name}: {posted['report'].splitlines()[0]}"
     return RunResult(job.name, 0, msg, files=[str(out / n) for n in names], reused=cache.hits, computed=cache.misses)
 
 
-def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str],
-                   plan, programs: list[str]) -> list[str]:
+def _write_outputs(
+    tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str], plan, programs: list[str]
+) -> list[str]:
     """Everything of out/ but the programs (already written: their names in `programs`); all names."""
 
     names = list(programs)
@@ -228,14 +322,24 @@ def _write_outputs(tmp: Path, job: Job, mesh, layers, path, placed, placement, p
         names.append("toolpath_robot.csv")
     p = job["process"]
     spacing = track_spacing(p["track_width_mm"], p["overlap"])
-    write_contour_points(tmp / "contour_points.txt", layers, spacing, p["angles_deg"],
-                         meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}")
+    write_contour_points(
+        tmp / "contour_points.txt",
+        layers,
+        spacing,
+        p["angles_deg"],
+        meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}",
+    )
     names.append("contour_points.txt")
     figures = tmp / "figures"
     figures.mkdir()
     names += placement_files(placement, tmp, figures="figures")
     overview_figure(layers, path, figures / "toolpath.png", title=job.name)
-    joints_figure(np.asarray(posted["q"]), robot, figures / "joints.png", title=f"{job.name}: joint angles, branch {posted['branch']}")
+    joints_figure(
+        np.asarray(posted["q"]),
+        robot,
+        figures / "joints.png",
+        title=f"{job.name}: joint angles, branch {posted['branch']}",
+    )
     names += ["figures/toolpath.png", "figures/joints.png"]
     if "compensation" in placed.meta:
         flat = robot_frame_stage(path, placement)
@@ -282,7 +386,12 @@ def _track_width_check(tmp: Path, job: Job, path, placement, robot) -> list[str]
     rows += [f"{i + 1}," + ",".join(f"{w[i]:.6f}" for w in widths) for i in range(len(widths[0]))]
     (tmp / "track_widths.csv").write_text("\n".join(rows) + "\n", encoding="ascii")
     inside = [float(np.mean(np.abs(w - nominal) <= 0.1 * nominal)) for w in widths]
-    trackwidth_figure(widths, nominal, tmp / "figures" / "track_widths.png",
-                      "track spacing with Paper I's joint-error groups: " + ", ".join(f"{100 * f:.0f}%" for f in inside)
-                      + f" within {nominal:g} mm +-10%")
+    trackwidth_figure(
+        widths,
+        nominal,
+        tmp / "figures" / "track_widths.png",
+        "track spacing with Paper I's joint-error groups: "
+        + ", ".join(f"{100 * f:.0f}%" for f in inside)
+        + f" within {nominal:g} mm +-10%",
+    )
     return ["track_widths.csv", "figures/track_widths.png"]

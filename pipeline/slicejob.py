@@ -56,18 +56,28 @@ class SliceSettings:
         for attr, (section, key) in _RANGES.items():
             value = getattr(self, attr)
             for k, v in enumerate(value if isinstance(value, tuple) else (value,)):
-                check_number(f"--{attr.replace('_', '-')}" + (f"[{k}]" if isinstance(value, tuple) else ""),
-                             SCHEMA[section][key], v)
+                check_number(
+                    f"--{attr.replace('_', '-')}" + (f"[{k}]" if isinstance(value, tuple) else ""),
+                    SCHEMA[section][key],
+                    v,
+                )
         d = np.asarray(self.direction, dtype=float)
         if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
             raise InputError(f"--direction {list(self.direction)}: expected three finite numbers, not all 0")
 
 
-_RANGES = {"layer": ("process", "layer_height_mm"), "track": ("process", "track_width_mm"),
-           "overlap": ("process", "overlap"), "angles": ("process", "angles_deg"),
-           "perimeters": ("process", "perimeters"), "clearance": ("process", "clearance_mm"),
-           "speed": ("process", "speed_mm_s"), "travel_speed": ("process", "travel_speed_mm_s"),
-           "height": ("model", "height_mm"), "depth": ("model", "depth_mm")}
+_RANGES = {
+    "layer": ("process", "layer_height_mm"),
+    "track": ("process", "track_width_mm"),
+    "overlap": ("process", "overlap"),
+    "angles": ("process", "angles_deg"),
+    "perimeters": ("process", "perimeters"),
+    "clearance": ("process", "clearance_mm"),
+    "speed": ("process", "speed_mm_s"),
+    "travel_speed": ("process", "travel_speed_mm_s"),
+    "height": ("model", "height_mm"),
+    "depth": ("model", "depth_mm"),
+}
 
 
 @dataclass
@@ -105,8 +115,14 @@ def model_from_source(source: str, settings: SliceSettings):
 def _progress(console: Console | None):
     if console is None:
         return None
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    console=Console(stderr=True), transient=True)
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    )
 
 
 def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console: Console | None = None) -> SliceResult:
@@ -115,28 +131,60 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
         raise InputError(f"kind must be one of {', '.join(WORK_KINDS)}, got {settings.kind!r}")
     mesh, repairs = model_from_source(source, settings)
     bar = _progress(console)
-    with (bar if bar is not None else nullcontext()):
+    with bar if bar is not None else nullcontext():
         task = bar.add_task("slicing", total=None) if bar else None
-        layers = slice_layers(mesh, settings.layer, direction=settings.direction,
-                              progress=(lambda k, n: bar.update(task, completed=k, total=n)) if bar else None)
+        layers = slice_layers(
+            mesh,
+            settings.layer,
+            direction=settings.direction,
+            progress=(lambda k, n: bar.update(task, completed=k, total=n)) if bar else None,
+        )
         task2 = bar.add_task("toolpath", total=len(layers)) if bar else None
-        path = zigzag_toolpath(layers, settings.track, settings.overlap, settings.angles, settings.perimeters,
-                               settings.clearance, settings.speed, settings.travel_speed, WORK_KINDS[settings.kind],
-                               progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None)
+        path = zigzag_toolpath(
+            layers,
+            settings.track,
+            settings.overlap,
+            settings.angles,
+            settings.perimeters,
+            settings.clearance,
+            settings.speed,
+            settings.travel_speed,
+            WORK_KINDS[settings.kind],
+            progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None,
+        )
     result = SliceResult(source, layers, path, repairs=repairs)
     spacing = track_spacing(settings.track, settings.overlap)
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         mesh.export(tmp / "model.stl")
-        write_contour_points(tmp / "contour_points.txt", layers, spacing, settings.angles,
-                             meta=f"track {settings.track:g} mm; overlap {settings.overlap:g}")
+        write_contour_points(
+            tmp / "contour_points.txt",
+            layers,
+            spacing,
+            settings.angles,
+            meta=f"track {settings.track:g} mm; overlap {settings.overlap:g}",
+        )
         path.to_json(tmp / "toolpath.json")
         path.to_csv(tmp / "toolpath.csv")
-        (tmp / "layers.json").write_text(json.dumps({
-            "settings": asdict(settings),
-            "layers": [{"index": l.index, "z_mm": round(l.z, 6), "top_mm": round(l.top, 6),
-                        "area_mm2": round(l.area, 6)} for l in layers],
-        }, indent=1, sort_keys=True), encoding="utf-8")
+        (tmp / "layers.json").write_text(
+            json.dumps(
+                {
+                    "settings": asdict(settings),
+                    "layers": [
+                        {
+                            "index": layer.index,
+                            "z_mm": round(layer.z, 6),
+                            "top_mm": round(layer.top, 6),
+                            "area_mm2": round(layer.area, 6),
+                        }
+                        for layer in layers
+                    ],
+                },
+                indent=1,
+                sort_keys=True,
+            ),
+            encoding="utf-8",
+        )
 
         overview_figure(layers, path, tmp / "overview.png", title=f"{source}")
         if settings.preview != "none":

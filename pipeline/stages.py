@@ -47,8 +47,13 @@ def model_stage(model: dict, part: trimesh.Trimesh | None) -> trimesh.Trimesh:
     if model["block_mm"] is not None:
         return block(model["block_mm"])
     if model["text"] is not None:
-        return text_model(model["text"], font=model["font"], height_mm=model["height_mm"], depth_mm=model["depth_mm"],
-                          line_gap=model["line_gap"])
+        return text_model(
+            model["text"],
+            font=model["font"],
+            height_mm=model["height_mm"],
+            depth_mm=model["depth_mm"],
+            line_gap=model["line_gap"],
+        )
     if part is None:
         raise InputError("[model]: give file, text or block_mm")
     out = centre_on_base(part)
@@ -71,21 +76,43 @@ def plan_stage(mesh: trimesh.Trimesh):
 
 def multiaxis_toolpath_stage(plan, process: dict) -> Toolpath:
     """Deposit and machine operations of a plan, each subpart along its own direction (part frame)."""
-    return plan_toolpath(plan, process["layer_height_mm"], process["track_width_mm"], process["overlap"],
-                         process["angles_deg"], process["clearance_mm"], process["speed_mm_s"],
-                         process["travel_speed_mm_s"])
+    return plan_toolpath(
+        plan,
+        process["layer_height_mm"],
+        process["track_width_mm"],
+        process["overlap"],
+        process["angles_deg"],
+        process["clearance_mm"],
+        process["speed_mm_s"],
+        process["travel_speed_mm_s"],
+    )
 
 
 def toolpath_stage(layers: list[Layer], process: dict, limits: dict, progress=None) -> Toolpath:
     """The zigzag work path in the part frame (at most limits["max_path_points"] points)."""
-    return zigzag_toolpath(layers, process["track_width_mm"], process["overlap"], process["angles_deg"],
-                           process["perimeters"], process["clearance_mm"], process["speed_mm_s"],
-                           process["travel_speed_mm_s"], WORK_KINDS[process["kind"]], progress=progress,
-                           max_points=limits["max_path_points"])
+    return zigzag_toolpath(
+        layers,
+        process["track_width_mm"],
+        process["overlap"],
+        process["angles_deg"],
+        process["perimeters"],
+        process["clearance_mm"],
+        process["speed_mm_s"],
+        process["travel_speed_mm_s"],
+        WORK_KINDS[process["kind"]],
+        progress=progress,
+        max_points=limits["max_path_points"],
+    )
 
 
-def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurement: dict, limits: dict,
-                    stereo: StereoInputs | None = None) -> Placement:
+def placement_stage(
+    path: Toolpath,
+    robot: RobotModel,
+    placement: dict,
+    measurement: dict,
+    limits: dict,
+    stereo: StereoInputs | None = None,
+) -> Placement:
     """The part's placement: where the stereo markers say it is, else the job's fixed transform,
     else the best of a search (robot.placement)."""
     if stereo is not None:
@@ -95,29 +122,55 @@ def placement_stage(path: Toolpath, robot: RobotModel, placement: dict, measurem
         how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
         return Placement(T, {}, [], {}, how)
     r = placement["region"]
-    weights = {"accuracy": placement["weight_accuracy"], "stiffness": placement["weight_stiffness"],
-               "margin": placement["weight_margin"], "singularity": placement["weight_singularity"]}
-    return best_placement(robot, path.points, path.axis, region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
-                          step_mm=placement["step_mm"], angles_deg=placement["angles_deg"], weights=weights,
-                          load=np.array([0.0, 0.0, -placement["load_n"], 0.0, 0.0, 0.0]), x_ref=tuple(placement["x_ref"]),
-                          max_evaluations=limits["max_placement_evaluations"])
+    weights = {
+        "accuracy": placement["weight_accuracy"],
+        "stiffness": placement["weight_stiffness"],
+        "margin": placement["weight_margin"],
+        "singularity": placement["weight_singularity"],
+    }
+    return best_placement(
+        robot,
+        path.points,
+        path.axis,
+        region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
+        step_mm=placement["step_mm"],
+        angles_deg=placement["angles_deg"],
+        weights=weights,
+        load=np.array([0.0, 0.0, -placement["load_n"], 0.0, 0.0, 0.0]),
+        x_ref=tuple(placement["x_ref"]),
+        max_evaluations=limits["max_placement_evaluations"],
+    )
 
 
 def _located(stereo: StereoInputs, measurement: dict) -> Placement:
     """The placement the stereo markers give, with their residuals (and any warnings, for the report)."""
     with warnings.catch_warnings(record=True) as caught:  # into the report, not onto the console
         warnings.simplefilter("always")
-        T, res = locate_part((stereo.left, stereo.right), stereo.calibration, stereo.layout,
-                             measurement["marker_dictionary"], max_residual_mm=measurement["max_marker_residual_mm"])
-    how = (f"located by {len(res)} stereo markers: residuals {', '.join(f'{r:.3f}' for r in res)} mm "
-           f"(max {res.max():.3f})")
-    return Placement(T, {"marker_residuals_mm": res.tolist(), "warnings": [str(w.message) for w in caught]}, [], {}, how)
+        T, res = locate_part(
+            (stereo.left, stereo.right),
+            stereo.calibration,
+            stereo.layout,
+            measurement["marker_dictionary"],
+            max_residual_mm=measurement["max_marker_residual_mm"],
+        )
+    how = (
+        f"located by {len(res)} stereo markers: residuals {', '.join(f'{r:.3f}' for r in res)} mm (max {res.max():.3f})"
+    )
+    return Placement(
+        T, {"marker_residuals_mm": res.tolist(), "warnings": [str(w.message) for w in caught]}, [], {}, how
+    )
 
 
 def placement_to_dict(p: Placement) -> dict:
     """A Placement as JSON-ready data (for the cache and placement.json)."""
     maps = {k: np.asarray(v).tolist() for k, v in p.maps.items()}
-    return {"T_base_part": np.asarray(p.T_base_part).tolist(), "scores": p.scores, "table": p.table, "maps": maps, "how": p.how}
+    return {
+        "T_base_part": np.asarray(p.T_base_part).tolist(),
+        "scores": p.scores,
+        "table": p.table,
+        "maps": maps,
+        "how": p.how,
+    }
 
 
 def placement_from_dict(d: dict) -> Placement:
@@ -145,16 +198,33 @@ def post_stage(path: Toolpath, robot: RobotModel, values: dict, job_name: str, v
     """
     post, process = values["post"], values["process"]
     signals = build(CellSignals, values)
-    tool_output = {"extruder": signals.extruder_enable, "laser": signals.laser_enable, "ink": signals.ink_enable,
-                   "spindle": signals.spindle_enable}[process["tool"]]
-    texts, report, jp = program_texts(robot, path, build(NachiSettings, values, job=job_name), build(MotionSettings, values),
-                                      signals, verify_settings=verify, tool_output=tool_output,
-                                      tool_kind=WORK_KINDS[process["kind"]])
+    tool_output = {
+        "extruder": signals.extruder_enable,
+        "laser": signals.laser_enable,
+        "ink": signals.ink_enable,
+        "spindle": signals.spindle_enable,
+    }[process["tool"]]
+    texts, report, jp = program_texts(
+        robot,
+        path,
+        build(NachiSettings, values, job=job_name),
+        build(MotionSettings, values),
+        signals,
+        verify_settings=verify,
+        tool_output=tool_output,
+        tool_kind=WORK_KINDS[process["kind"]],
+    )
     files = dict(texts)
     screw = Screw.scaled(post["screw_diameter_mm"])
     if process["tool"] == "extruder" and (path.kind == DEPOSIT).any():
-        files["extruder.gcode"] = extruder_gcode(path, process["track_width_mm"], process["layer_height_mm"], screw,
-                                                 build(ExtruderSettings, values), job=job_name)
+        files["extruder.gcode"] = extruder_gcode(
+            path,
+            process["track_width_mm"],
+            process["layer_height_mm"],
+            screw,
+            build(ExtruderSettings, values),
+            job=job_name,
+        )
     if post["screw_machining"]:
         files["screw_machining.gcode"] = screw_machining_gcode(screw, build(MachiningSettings, values))
     if (path.kind == MACHINE).any():

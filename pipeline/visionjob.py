@@ -40,14 +40,18 @@ def surface_outputs(points: str, out_dir: str) -> tuple[list[Path], list[str]]:
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_zlabel("z [mm]")
-        ax.set_title(f"{s.kind} surface: z {Z.min():.2f} .. {Z.max():.2f} mm, residual max {np.abs(s.residuals).max():.2e} mm",
-                     fontsize=9)
+        ax.set_title(
+            f"{s.kind} surface: z {Z.min():.2f} .. {Z.max():.2f} mm, residual max {np.abs(s.residuals).max():.2e} mm",
+            fontsize=9,
+        )
         save_figure(fig, tmp / "surface.png")
         rows = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
         np.savetxt(tmp / "surface_grid.csv", rows, fmt="%.4f", delimiter=",", header="x_mm,y_mm,z_mm", comments="")
     c = ((x0 + x1) / 2, (y0 + y1) / 2)
-    lines = [f"{s.kind} surface over x {x0:g}..{x1:g}, y {y0:g}..{y1:g} mm: z {Z.min():.2f} .. {Z.max():.2f} mm, "
-             f"z at the centre {float(s.height(*c)):.2f} mm, largest residual {np.abs(s.residuals).max():.3g} mm"]
+    lines = [
+        f"{s.kind} surface over x {x0:g}..{x1:g}, y {y0:g}..{y1:g} mm: z {Z.min():.2f} .. {Z.max():.2f} mm, "
+        f"z at the centre {float(s.height(*c)):.2f} mm, largest residual {np.abs(s.residuals).max():.3g} mm"
+    ]
     lines += [f"warning: {n}" for n in notes]
     return [out / "surface.png", out / "surface_grid.csv"], lines
 
@@ -62,12 +66,20 @@ def compensate_outputs(toolpath: str, surface: str, out_dir: str, tilt: bool, ma
         new.to_json(tmp / "toolpath_compensated.json")
         new.to_csv(tmp / "toolpath_compensated.csv")
         cv = new.points[:, 2] - path.points[:, 2]
-        np.savetxt(tmp / "offsets.csv", np.column_stack([np.arange(len(cv)), cv]), fmt=["%d", "%.4f"], delimiter=",",
-                   header="point,cv_mm", comments="")
+        np.savetxt(
+            tmp / "offsets.csv",
+            np.column_stack([np.arange(len(cv)), cv]),
+            fmt=["%d", "%.4f"],
+            delimiter=",",
+            header="point,cv_mm",
+            comments="",
+        )
         compensation_figure(path, new, tmp / "compensation.png", title="compensation")
     c = new.meta["compensation"]
-    return ([out / n for n in ("toolpath_compensated.json", "toolpath_compensated.csv", "offsets.csv", "compensation.png")],
-            f"{len(path)} points compensated: cv {c['min_mm']:.3f} .. {c['max_mm']:.3f} mm, mean {c['mean_mm']:.3f} mm")
+    return (
+        [out / n for n in ("toolpath_compensated.json", "toolpath_compensated.csv", "offsets.csv", "compensation.png")],
+        f"{len(path)} points compensated: cv {c['min_mm']:.3f} .. {c['max_mm']:.3f} mm, mean {c['mean_mm']:.3f} mm",
+    )
 
 
 def scan_from_profiles(model, joints, profiles, T_tcp_sensor):

@@ -65,8 +65,14 @@ class DepositSegment:
         return self.flow_mm3_s * self.duration_s
 
 
-def deposit_segments(path: Toolpath, track_width: float, layer_height: float, screw: Screw,
-                     settings: ExtruderSettings, melt: Melt = Melt()) -> list[DepositSegment]:
+def deposit_segments(
+    path: Toolpath,
+    track_width: float,
+    layer_height: float,
+    screw: Screw,
+    settings: ExtruderSettings,
+    melt: Melt = Melt(),
+) -> list[DepositSegment]:
     """Deposit segments with their bead flow = track width x layer height x TCP speed, and rpm."""
     if not (track_width > 0 and layer_height > 0):
         raise InputError("track width and layer height must be positive (mm)")
@@ -87,20 +93,29 @@ def deposit_segments(path: Toolpath, track_width: float, layer_height: float, sc
     return out
 
 
-def extruder_gcode(path: Toolpath, track_width: float, layer_height: float, screw: Screw = Screw(),
-                   settings: ExtruderSettings = ExtruderSettings(), melt: Melt = Melt(), job: str = "") -> str:
+def extruder_gcode(
+    path: Toolpath,
+    track_width: float,
+    layer_height: float,
+    screw: Screw = Screw(),
+    settings: ExtruderSettings = ExtruderSettings(),
+    melt: Melt = Melt(),
+    job: str = "",
+) -> str:
     """Extruder G-code in step with the robot program of the same path (see the module doc)."""
     segs = deposit_segments(path, track_width, layer_height, screw, settings, melt)
     s = settings
-    wait = lambda state: s.wait_for.format(pin=s.enable_pin, state=state)
+
+    def wait(state):
+        return s.wait_for.format(pin=s.enable_pin, state=state)
+
     lines = [
         f"; robohm screw-extruder program{(' for ' + comment_text(job)) if job else ''}",
         f"; screw D {screw.diameter:.2f} mm, L/D {screw.ld_ratio:g}, metering depth {screw.metering_depth:.2f} mm, "
         f"head pressure {s.head_pressure / 1e6:.1f} MPa",
         f"; handshake: each segment waits for input {s.enable_pin} ON ({wait(1)}), set by the robot's",
         "; extruder enable output, runs the screw, and stops when the input goes OFF again.",
-        f"; {len(segs)} deposit segments, bead {track_width:g} x {layer_height:g} mm, "
-        f"mode {s.mode}",
+        f"; {len(segs)} deposit segments, bead {track_width:g} x {layer_height:g} mm, mode {s.mode}",
         "G21 ; mm",
         "M83 ; relative E" if s.mode == "volumetric" else "; spindle-style screw drive (M3/M5)",
     ]
@@ -109,8 +124,10 @@ def extruder_gcode(path: Toolpath, track_width: float, layer_height: float, scre
     for zone, t in enumerate(s.zone_temps):
         lines.append(f"M109 S{t:.0f} T{zone} ; wait for zone {zone}")
     for g in segs:
-        lines.append(f"; segment {g.index}: points {g.start}..{g.stop - 1}, {g.length_mm:.2f} mm at {g.speed_mm_s:.2f} mm/s, "
-                     f"{g.flow_mm3_s:.2f} mm3/s, {g.duration_s:.2f} s")
+        lines.append(
+            f"; segment {g.index}: points {g.start}..{g.stop - 1}, {g.length_mm:.2f} mm at {g.speed_mm_s:.2f} mm/s, "
+            f"{g.flow_mm3_s:.2f} mm3/s, {g.duration_s:.2f} s"
+        )
         lines.append(f"{wait(1)} ; wait for the robot")
         if s.mode == "spindle":
             lines.append(f"M3 S{g.rpm:.3f}")
@@ -149,9 +166,15 @@ class MachiningSettings:
     def __post_init__(self) -> None:
         if self.mode not in ("wrap", "helical"):
             raise InputError(f"machining mode must be 'wrap' or 'helical', got {self.mode!r}")
-        ranges = {"tool_diameter": (0.5, 100.0), "spindle_rpm": (1.0, 60000.0), "feed": (1.0, 20000.0),
-                  "finish_feed": (1.0, 20000.0), "depth_per_pass": (0.05, 50.0), "step_deg": (0.1, 90.0),
-                  "safe_clearance": (0.0, 500.0)}
+        ranges = {
+            "tool_diameter": (0.5, 100.0),
+            "spindle_rpm": (1.0, 60000.0),
+            "feed": (1.0, 20000.0),
+            "finish_feed": (1.0, 20000.0),
+            "depth_per_pass": (0.05, 50.0),
+            "step_deg": (0.1, 90.0),
+            "safe_clearance": (0.0, 500.0),
+        }
         for name, (lo, hi) in ranges.items():
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and lo <= v <= hi):
@@ -177,8 +200,10 @@ def screw_machining_gcode(screw: Screw = Screw(), settings: MachiningSettings = 
     R = screw.diameter / 2.0
     lines = [
         "; robohm: progressive screw flight (Paper V Table 2.1 does the same on the shop's 5-axis CNC)",
-        f"; D {screw.diameter:.3f} mm, L {screw.length:.3f} mm, sections {', '.join(f'{v:.2f}' for v in screw.section_lengths)} mm,",
-        f"; pitches {', '.join(f'{p:.3f}' for p in screw.pitch)} mm, depth {screw.feed_depth:.3f} -> {screw.metering_depth:.3f} mm",
+        f"; D {screw.diameter:.3f} mm, L {screw.length:.3f} mm, "
+        f"sections {', '.join(f'{v:.2f}' for v in screw.section_lengths)} mm,",
+        f"; pitches {', '.join(f'{p:.3f}' for p in screw.pitch)} mm, "
+        f"depth {screw.feed_depth:.3f} -> {screw.metering_depth:.3f} mm",
         f"; mode {s.mode}, tool T{s.tool} D{s.tool_diameter:g}",
         "G21 G90 G17",
         f"M6 T{s.tool}",
@@ -206,7 +231,10 @@ def screw_machining_gcode(screw: Screw = Screw(), settings: MachiningSettings = 
                 seg = np.hypot(np.diff(x), np.pi * 2.0 * np.minimum(z[1:], z[:-1]) * np.diff(a) / 360.0)
                 inv = feed / np.maximum(seg, 1e-9)
                 lines.append("G93")
-                lines.extend("G1 X%.3f A%.3f Z%.3f F%.3f" % (xx, aa, zz, ff) for (xx, aa, zz), ff in zip(moves.tolist(), inv.tolist()))
+                lines.extend(
+                    "G1 X%.3f A%.3f Z%.3f F%.3f" % (xx, aa, zz, ff)
+                    for (xx, aa, zz), ff in zip(moves.tolist(), inv.tolist())
+                )
                 lines.append("G94")
             else:
                 lines.extend("G1 X%.3f A%.3f Z%.3f" % tuple(m) for m in moves.tolist())
@@ -233,11 +261,15 @@ def screw_machining_gcode(screw: Screw = Screw(), settings: MachiningSettings = 
                         lines.append(f"G1 X{_f(r * np.cos(theta))} Y{_f(-r * np.sin(theta))} F{feed:.1f}")
                         r_now = r
                     t2 = theta + dth
-                    lines.append(f"G2 X{_f(r * np.cos(t2))} Y{_f(-r * np.sin(t2))} Z{_f(z_end)} "
-                                 f"I{_f(-r * np.cos(theta))} J{_f(r * np.sin(theta))} F{feed:.1f}")
+                    lines.append(
+                        f"G2 X{_f(r * np.cos(t2))} Y{_f(-r * np.sin(t2))} Z{_f(z_end)} "
+                        f"I{_f(-r * np.cos(theta))} J{_f(r * np.sin(theta))} F{feed:.1f}"
+                    )
                     theta, z = t2, z_end
-            lines.append(f"G1 X{_f((R + rt + s.safe_clearance) * np.cos(theta))} "
-                         f"Y{_f(-(R + rt + s.safe_clearance) * np.sin(theta))} ; out of the channel")
+            lines.append(
+                f"G1 X{_f((R + rt + s.safe_clearance) * np.cos(theta))} "
+                f"Y{_f(-(R + rt + s.safe_clearance) * np.sin(theta))} ; out of the channel"
+            )
             lines.append(f"G0 X{R + rt + s.safe_clearance:.3f} Y0.000")
             lines.append("G0 Z0.000")
     lines += ["M5", "M30", ""]
@@ -258,8 +290,9 @@ def _x_of_turns(screw: Screw, turns: np.ndarray) -> np.ndarray:
     return np.minimum(s[k] + (turns - done[k]) * p[k], screw.length)
 
 
-def cnc_gcode(path: Toolpath, spindle_rpm: float = 8000.0, tool: int = 1, feed_scale: float = 60.0,
-              safe_z: float | None = None) -> str:
+def cnc_gcode(
+    path: Toolpath, spindle_rpm: float = 8000.0, tool: int = 1, feed_scale: float = 60.0, safe_z: float | None = None
+) -> str:
     """Plain CNC G-code for a path: travel as G0, machine (and other work) moves as G1 with
     F = speed x 60 (mm/min). Points in the path's frame, mm."""
     if len(path) == 0:
@@ -270,7 +303,9 @@ def cnc_gcode(path: Toolpath, spindle_rpm: float = 8000.0, tool: int = 1, feed_s
     p = (np.round(path.points, 4) + 0.0).tolist()
     rapid = (path.kind == TRAVEL) | (np.arange(len(path)) == 0)
     feed = (path.speed * feed_scale).tolist()
-    lines.extend(("G0 X%.4f Y%.4f Z%.4f" % tuple(xyz)) if r else ("G1 X%.4f Y%.4f Z%.4f F%.1f" % (*xyz, f))
-                 for xyz, r, f in zip(p, rapid.tolist(), feed))
+    lines.extend(
+        ("G0 X%.4f Y%.4f Z%.4f" % tuple(xyz)) if r else ("G1 X%.4f Y%.4f Z%.4f F%.1f" % (*xyz, f))
+        for xyz, r, f in zip(p, rapid.tolist(), feed)
+    )
     lines += ["M5", "M30", ""]
     return "\n".join(lines)

@@ -55,8 +55,9 @@ class PlannedMotion:
     joints: JointPath
 
 
-def plan_motion(model: RobotModel, path: Toolpath, motion: MotionSettings | None = None,
-                verify: VerifySettings | None = None) -> PlannedMotion:
+def plan_motion(
+    model: RobotModel, path: Toolpath, motion: MotionSettings | None = None, verify: VerifySettings | None = None
+) -> PlannedMotion:
     """Poses and joints of a robot-frame path (frame "base"), held to the verifier's limits.
 
     The first point is reached by a joint move; travel moves turning the tool axis by more than
@@ -66,22 +67,38 @@ def plan_motion(model: RobotModel, path: Toolpath, motion: MotionSettings | None
     motion = motion or MotionSettings()
     vs = verify or VerifySettings()
     if getattr(path, "frame", None) != "base":
-        raise InputError("the toolpath must be in the robot's world frame (frame 'base'); "
-                         "place the part first (a Placement's T_base_part)")
+        raise InputError(
+            "the toolpath must be in the robot's world frame (frame 'base'); "
+            "place the part first (a Placement's T_base_part)"
+        )
     poses = tool_frames(path.points, path.axis, motion.x_ref)
     turn = np.zeros(len(path), dtype=bool)
     if len(path) > 1:
         cosang = np.clip(np.einsum("ij,ij->i", path.axis[1:], path.axis[:-1]), -1.0, 1.0)
         turn[1:] = (np.degrees(np.arccos(cosang)) > motion.reorient_deg) & (path.kind[1:] == TRAVEL)
-    jp = solve_path(model, poses, q_start=None if motion.q_start is None else np.asarray(motion.q_start),
-                    max_step_deg=vs.max_step_deg, sample_mm=vs.sample_mm, sample_deg=vs.sample_deg, joint_moves=turn,
-                    min_margin_deg=vs.margin_deg)
+    jp = solve_path(
+        model,
+        poses,
+        q_start=None if motion.q_start is None else np.asarray(motion.q_start),
+        max_step_deg=vs.max_step_deg,
+        sample_mm=vs.sample_mm,
+        sample_deg=vs.sample_deg,
+        joint_moves=turn,
+        min_margin_deg=vs.margin_deg,
+    )
     return PlannedMotion(poses, turn, jp)
 
 
-def emit_toolpath(post: Post, path: Toolpath, plan: PlannedMotion, name: str, motion: MotionSettings | None = None,
-                  signals: CellSignals | None = None, tool_output: int | None = None,
-                  tool_kind: int | None = None) -> None:
+def emit_toolpath(
+    post: Post,
+    path: Toolpath,
+    plan: PlannedMotion,
+    name: str,
+    motion: MotionSettings | None = None,
+    signals: CellSignals | None = None,
+    tool_output: int | None = None,
+    tool_kind: int | None = None,
+) -> None:
     """Write a planned path through `post`, from prog_start to prog_finish.
 
     Each work segment is bracketed by its tool signal (by kind: deposit -> extruder_enable,
@@ -108,9 +125,9 @@ def emit_toolpath(post: Post, path: Toolpath, plan: PlannedMotion, name: str, mo
             cuts = np.flatnonzero(np.diff(t.astype(int))) + 1
             for u, w in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [b - a]])):
                 if t[u]:
-                    post.moves_j(jp.q[a + u:a + w], zone=zone[u:w])
+                    post.moves_j(jp.q[a + u : a + w], zone=zone[u:w])
                 else:
-                    post.moves_l(poses[a + u:a + w], path.speed[a + u:a + w], zone[u:w], branch=jp.label)
+                    post.moves_l(poses[a + u : a + w], path.speed[a + u : a + w], zone[u:w], branch=jp.label)
             continue
         mine = tool_output is not None and kind == (tool_kind if tool_kind is not None else kind)
         port = tool_output if mine else output[kind]

@@ -66,8 +66,13 @@ class MotionCsvPost(Post):
         self._rows("J", q, np.full(len(q), self.joint_speed_pct), "%", z)
 
     def moves_l(self, poses: np.ndarray, speed: np.ndarray, zone: np.ndarray, branch: str | None = None) -> None:
-        self._rows("L", target_values(self._base_inv, poses), np.asarray(speed, dtype=float), "mm/s",
-                   np.asarray(zone, dtype=float))
+        self._rows(
+            "L",
+            target_values(self._base_inv, poses),
+            np.asarray(speed, dtype=float),
+            "mm/s",
+            np.asarray(zone, dtype=float),
+        )
 
     def move_c(self, pose1, joints1, pose2, joints2) -> None:
         v = target_values(self._base_inv, np.stack([np.asarray(pose1), np.asarray(pose2)]))
@@ -134,10 +139,22 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
     if not ended:
         problems.append((len(text.split("\n")), 0, "no end line: the list is cut short"))
     n = len(values)
-    return MoveTable(name, text, np.asarray(values, dtype=float).reshape(n, 6), np.asarray(frame, dtype=np.int8),
-                     np.asarray(interp, dtype=np.int8), np.asarray(speed, dtype=float), np.asarray(pct, dtype=bool),
-                     np.asarray(tool, dtype=np.int64), np.zeros(n, dtype=bool), np.empty(0, dtype=np.int64),
-                     np.empty(0, dtype=np.int64), problems, [], np.asarray(lines, dtype=np.int64))
+    return MoveTable(
+        name,
+        text,
+        np.asarray(values, dtype=float).reshape(n, 6),
+        np.asarray(frame, dtype=np.int8),
+        np.asarray(interp, dtype=np.int8),
+        np.asarray(speed, dtype=float),
+        np.asarray(pct, dtype=bool),
+        np.asarray(tool, dtype=np.int64),
+        np.zeros(n, dtype=bool),
+        np.empty(0, dtype=np.int64),
+        np.empty(0, dtype=np.int64),
+        problems,
+        [],
+        np.asarray(lines, dtype=np.int64),
+    )
 
 
 def _number(text: str) -> float | None:
@@ -174,9 +191,16 @@ def _check_line(f: list[str]) -> str | None:
     return "not an instruction of a motion list"
 
 
-def motion_csv_texts(model: RobotModel, path, motion: MotionSettings | None = None, signals: CellSignals | None = None,
-                     verify_settings: VerifySettings | None = None, tool: int = 1, joint_speed_pct: float = 10.0,
-                     name: str = "toolpath") -> tuple[dict[str, str], VerifyReport, JointPath]:
+def motion_csv_texts(
+    model: RobotModel,
+    path,
+    motion: MotionSettings | None = None,
+    signals: CellSignals | None = None,
+    verify_settings: VerifySettings | None = None,
+    tool: int = 1,
+    joint_speed_pct: float = 10.0,
+    name: str = "toolpath",
+) -> tuple[dict[str, str], VerifyReport, JointPath]:
     """The verified motion list of a robot-frame Toolpath: planned and emitted as the NACHI
     program is (postproc.motion), read back and re-simulated. ({file: text}, VerifyReport, JointPath)."""
     vs = verify_settings or VerifySettings(tools=(tool,))

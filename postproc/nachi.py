@@ -118,7 +118,9 @@ class NachiPost(Post):
         lv = self._level(np.full(len(q), self.zone) if zone is None else zone)
         tail = f"),R={self.settings.joint_speed_pct:.1f},H={self.tool},MS"
         pre = {int(v): self._prefix(int(v), "M1J", "P") for v in np.unique(lv)}
-        self._body.extend(pre[v] + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(r) + tail for v, r in zip(lv.tolist(), q.tolist()))
+        self._body.extend(
+            pre[v] + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(r) + tail for v, r in zip(lv.tolist(), q.tolist())
+        )
 
     def moves_l(self, poses: np.ndarray, speed: np.ndarray, zone: np.ndarray, branch: str | None = None) -> None:
         """Batch of linear moves: poses (N,4,4) world frame, speed (N,) mm/s, zone (N,) mm; the branch's
@@ -132,15 +134,22 @@ class NachiPost(Post):
         # runs of one accuracy level are formatted by one %-operation over the whole run
         cuts = np.flatnonzero(np.diff(lv)) + 1
         for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(lv)]])):
-            line = self._prefix(int(lv[a]), "M1X", "L") + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f),S=%.1f" + f",H={self.tool},MS{suffix}"
+            line = (
+                self._prefix(int(lv[a]), "M1X", "L")
+                + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f),S=%.1f"
+                + f",H={self.tool},MS{suffix}"
+            )
             self._body.extend(("\n".join([line] * (b - a)) % tuple(rows[a:b].ravel().tolist())).split("\n"))
 
     def move_c(self, pose1, joints1, pose2, joints2) -> None:
         v = target_values(self._base_inv, np.stack([np.asarray(pose1), np.asarray(pose2)]))
         lv = int(self._level(np.array([self.zone]))[0])
         for interp, row in (("C1", v[0]), ("C2", v[1])):
-            self._body.append(self._prefix(lv, "M1X", interp) + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(row)
-                              + f"),S={self.speed:.1f},H={self.tool},MS")
+            self._body.append(
+                self._prefix(lv, "M1X", interp)
+                + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(row)
+                + f"),S={self.speed:.1f},H={self.tool},MS"
+            )
 
     # -- files ------------------------------------------------------------------------------
     def texts(self) -> dict[str, str]:
@@ -160,8 +169,10 @@ class NachiPost(Post):
             return {program_name(prefix, s.number): CRLF.join(self._header + body + ["END"]) + CRLF}
         last = s.number + len(chunks)
         if last > 9999:
-            raise InputError(f"program {s.number} needs {len(chunks)} chunk programs, beyond number 9999: "
-                             "lower the program number or raise chunk_steps")
+            raise InputError(
+                f"program {s.number} needs {len(chunks)} chunk programs, beyond number 9999: "
+                "lower the program number or raise chunk_steps"
+            )
         out = {}
         calls = []
         for k, chunk in enumerate(chunks, start=1):

@@ -206,7 +206,7 @@ def _strip_trailing_comment(line: str) -> tuple[str, str, str]:
         if ch == '"':
             in_quote = not in_quote
         elif ch == "'" and not in_quote:
-            return line[:i].rstrip(), "'", line[i + 1:].strip()
+            return line[:i].rstrip(), "'", line[i + 1 :].strip()
     return line, "", ""
 
 
@@ -225,7 +225,9 @@ _NUM = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # plain decimals only: no exponent, nan or 
 _TAIL = r"(?:[ \t]+'[^\r\n]*)?[ \t]*\r?$"  # a trailing comment needs a blank before its quote
 _STRICT_MOVE = re.compile(  # values as one group (fast); each is then converted and checked: plain decimals only
     r"^[ \t]*MOVEX[ \t]+A=([1-8])P?,AC=[0-3],SM=[0-3],(M1[XJ]),(P|L|C1|C2),"
-    r"\((-?[0-9.]+(?:,-?[0-9.]+){5})\),([SR])=(-?[0-9.]+),H=(\d{1,4}),MS(?:,[ \t]*CONF=\d{4})?" + _TAIL, re.M)
+    r"\((-?[0-9.]+(?:,-?[0-9.]+){5})\),([SR])=(-?[0-9.]+),H=(\d{1,4}),MS(?:,[ \t]*CONF=\d{4})?" + _TAIL,
+    re.M,
+)
 _SETM_LINE = re.compile(r"^[ \t]*SETM[ \t]+O(\d{1,6})[ \t]*,[ \t]*(\d{1,6})" + _TAIL, re.M)
 _SET_LINE = re.compile(r"^[ \t]*(SET|RESET)[ \t]+O(\d{1,6})" + _TAIL, re.M)
 _WAIT_LINE = re.compile(r"^[ \t]*(WAITI|WAITJ)[ \t]+I(\d{1,6})" + _TAIL, re.M)
@@ -236,12 +238,49 @@ _NOTE_LINE = re.compile(r"^[ \t]*(?:'[^\r\n]*|REM(?:[ \t][^\r\n]*)?)?\r?$", re.M
 _ANY_MOVEX = re.compile(r"^[ \t]*MOVEX\b", re.I)
 #: Controller syntax that is valid NACHI but that robohm does not model: such a line makes the
 #: verdict "not verified" (program flow, variables, shifts, conveyor and force functions).
-UNMODELLED = frozenset({
-    "IF", "ELSEIF", "ELSE", "ENDIF", "SWITCH", "CASE", "DEFAULT", "BREAK", "ENDS", "GOTO", "GOSUB", "RET",
-    "RETURN", "FOR", "NEXT", "WHILE", "ENDW", "STOP", "PAUSE", "HALT", "LETVI", "LETVR", "LETVF", "LETVS",
-    "LETR", "LETP", "SHIFTR", "SHIFTA", "CNVSFTSYNC", "CNVI", "CNVSYNCI", "GETFORCE", "INH", "CALLJ", "WAIT",
-    "ONCALL", "TIMER", "MOVEJ", "MOVEL",
-})
+UNMODELLED = frozenset(
+    {
+        "IF",
+        "ELSEIF",
+        "ELSE",
+        "ENDIF",
+        "SWITCH",
+        "CASE",
+        "DEFAULT",
+        "BREAK",
+        "ENDS",
+        "GOTO",
+        "GOSUB",
+        "RET",
+        "RETURN",
+        "FOR",
+        "NEXT",
+        "WHILE",
+        "ENDW",
+        "STOP",
+        "PAUSE",
+        "HALT",
+        "LETVI",
+        "LETVR",
+        "LETVF",
+        "LETVS",
+        "LETR",
+        "LETP",
+        "SHIFTR",
+        "SHIFTA",
+        "CNVSFTSYNC",
+        "CNVI",
+        "CNVSYNCI",
+        "GETFORCE",
+        "INH",
+        "CALLJ",
+        "WAIT",
+        "ONCALL",
+        "TIMER",
+        "MOVEJ",
+        "MOVEL",
+    }
+)
 _ASSIGN = re.compile(r"^[ \t]*[A-Z]\w*[!%$]?[ \t]*=")
 _LABEL = re.compile(r"^[ \t]*\*\w+")
 
@@ -368,9 +407,15 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     move_starts = [mm.start() for mm in _STRICT_MOVE.finditer(text)] if calls else []
     interp = np.array(cols[2], dtype="<U2")
     return MoveTable(
-        name=name, text=text, values=values, frame=np.where(np.array(cols[1], dtype="<U3") == "M1J", 2, 0).astype(np.int8),
+        name=name,
+        text=text,
+        values=values,
+        frame=np.where(np.array(cols[1], dtype="<U3") == "M1J", 2, 0).astype(np.int8),
         interp=np.select([interp == i for i in INTERPS], range(len(INTERPS)), 0).astype(np.int8),
-        speed=speed, pct=pct, tool=np.array(cols[6], dtype=np.int64), variable=np.zeros(m, dtype=bool),
+        speed=speed,
+        pct=pct,
+        tool=np.array(cols[6], dtype=np.int64),
+        variable=np.zeros(m, dtype=bool),
         call_before=np.searchsorted(np.asarray(move_starts, dtype=np.int64), np.asarray(calls, dtype=np.int64)),
         call_target=np.array(targets, dtype=np.int64),
     )
@@ -418,8 +463,14 @@ def _diagnose_move(code: str) -> tuple[str, str]:
     if ins.tool is None or ins.tool < 0:
         return "problem", f"tool number H={ins.tool} is not a tool"
     if ins.extra:
-        return "unverified", f"MOVEX options robohm does not model: {', '.join(f'{k}={v}' for k, v in ins.extra.items())}"
-    return "problem", "not a MOVEX of the form robohm checks (A, AC, SM, frame, interpolation, target, S=/R=, H=, MS in order)"
+        return (
+            "unverified",
+            f"MOVEX options robohm does not model: {', '.join(f'{k}={v}' for k, v in ins.extra.items())}",
+        )
+    return (
+        "problem",
+        "not a MOVEX of the form robohm checks (A, AC, SM, frame, interpolation, target, S=/R=, H=, MS in order)",
+    )
 
 
 def _scan_lines(text: str, name: str) -> MoveTable:
@@ -455,7 +506,9 @@ def _scan_lines(text: str, name: str) -> MoveTable:
             tools.append(int(g[6]))
             variable.append(False)
             if sp <= 0 or (g[4] == "R" and sp > 100.0):
-                problems.append((no, step, f"speed {g[4]}={g[5]} must be {'in 0..100 %' if g[4] == 'R' else 'above 0 mm/s'}"))
+                problems.append(
+                    (no, step, f"speed {g[4]}={g[5]} must be {'in 0..100 %' if g[4] == 'R' else 'above 0 mm/s'}")
+                )
             continue
         if _ANY_MOVEX.match(line):
             kind, reason = _diagnose_move(line)
@@ -497,17 +550,31 @@ def _scan_lines(text: str, name: str) -> MoveTable:
             continue
         word = _first_word(line)
         if word.upper() in UNMODELLED or _ASSIGN.match(line) or _LABEL.match(line):
-            unverified.append((no, step, f"'{line.strip()[:60]}' (program flow, variables or controller "
-                                         "functions) is not simulated by robohm"))
+            unverified.append(
+                (
+                    no,
+                    step,
+                    f"'{line.strip()[:60]}' (program flow, variables or controller "
+                    "functions) is not simulated by robohm",
+                )
+            )
             continue
         problems.append((no, step, f"'{line.strip()[:60]}' is not a NACHI instruction robohm knows"))
     if not ended:
         problems.append((len(lines), step, "no END line (a NACHI program ends with END)"))
     m = len(rows)
     return MoveTable(
-        name=name, text=text, values=np.array(rows, dtype=float).reshape(m, 6), frame=np.array(frames, dtype=np.int8),
-        interp=np.array(interps, dtype=np.int8), speed=np.array(speeds, dtype=float), pct=np.array(pct, dtype=bool),
-        tool=np.array(tools, dtype=np.int64), variable=np.array(variable, dtype=bool),
-        call_before=np.array(call_before, dtype=np.int64), call_target=np.array(call_target, dtype=np.int64),
-        problems=problems, unverified=unverified,
+        name=name,
+        text=text,
+        values=np.array(rows, dtype=float).reshape(m, 6),
+        frame=np.array(frames, dtype=np.int8),
+        interp=np.array(interps, dtype=np.int8),
+        speed=np.array(speeds, dtype=float),
+        pct=np.array(pct, dtype=bool),
+        tool=np.array(tools, dtype=np.int64),
+        variable=np.array(variable, dtype=bool),
+        call_before=np.array(call_before, dtype=np.int64),
+        call_target=np.array(call_target, dtype=np.int64),
+        problems=problems,
+        unverified=unverified,
     )

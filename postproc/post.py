@@ -72,8 +72,9 @@ class Post(ABC):
 
     def move_l(self, pose: np.ndarray, branch: str | None = None) -> None:
         """One linear move to pose (4,4) at the current speed and zone."""
-        self.moves_l(np.asarray(pose, dtype=float).reshape(1, 4, 4), np.array([self.speed]), np.array([self.zone]),
-                     branch)
+        self.moves_l(
+            np.asarray(pose, dtype=float).reshape(1, 4, 4), np.array([self.speed]), np.array([self.zone]), branch
+        )
 
     # -- state ------------------------------------------------------------------------------
     def set_speed(self, mm_s: float) -> None:

@@ -60,8 +60,13 @@ class Screw:
     flight_width: float = 0.1 * 2.0 * INCH  # e, about 0.1 D
 
     def __post_init__(self) -> None:
-        checks = {"diameter": self.diameter, "ld_ratio": self.ld_ratio, "feed_depth": self.feed_depth,
-                  "metering_depth": self.metering_depth, "flight_width": self.flight_width}
+        checks = {
+            "diameter": self.diameter,
+            "ld_ratio": self.ld_ratio,
+            "feed_depth": self.feed_depth,
+            "metering_depth": self.metering_depth,
+            "flight_width": self.flight_width,
+        }
         for name, v in checks.items():
             if not (np.isfinite(v) and v > 0):
                 raise InputError(f"screw {name} must be a positive number, got {v!r}")
@@ -77,8 +82,13 @@ class Screw:
         if not (isinstance(diameter, (int, float)) and MIN_DIAMETER_MM <= diameter <= MAX_DIAMETER_MM):
             raise InputError(f"screw diameter {diameter!r} mm: expected {MIN_DIAMETER_MM:g}..{MAX_DIAMETER_MM:g} mm")
         d = diameter
-        return cls(diameter=d, feed_depth=0.2 * d, metering_depth=0.1 * d, flight_width=0.1 * d,
-                   pitch=(0.75 * d, 0.5 * d, 0.3 * d))
+        return cls(
+            diameter=d,
+            feed_depth=0.2 * d,
+            metering_depth=0.1 * d,
+            flight_width=0.1 * d,
+            pitch=(0.75 * d, 0.5 * d, 0.3 * d),
+        )
 
     @property
     def length(self) -> float:
@@ -139,15 +149,21 @@ class Screw:
         rpm = np.asarray(rpm, dtype=float)
         return self.flow(rpm, head_pressure, melt) * 60.0 / rpm
 
-    def rpm_for_flow(self, flow_mm3_s: float, head_pressure: float = 10e6, melt: Melt = Melt(),
-                     max_rpm: float = 300.0) -> float:
+    def rpm_for_flow(
+        self, flow_mm3_s: float, head_pressure: float = 10e6, melt: Melt = Melt(), max_rpm: float = 300.0
+    ) -> float:
         """Screw speed (rpm) that delivers flow_mm3_s against head_pressure (Pa)."""
         if not (np.isfinite(flow_mm3_s) and flow_mm3_s > 0):
             raise InputError(f"extrusion flow must be positive (mm^3/s), got {flow_mm3_s!r}")
-        f = lambda r: float(self.flow(r, head_pressure, melt)) - flow_mm3_s
+
+        def f(r):
+            return float(self.flow(r, head_pressure, melt)) - flow_mm3_s
+
         if f(max_rpm) < 0:
-            raise PlanningError(f"the screw cannot deliver {flow_mm3_s:.1f} mm^3/s against {head_pressure / 1e6:.1f} MPa "
-                                f"below {max_rpm:g} rpm (it gives {float(self.flow(max_rpm, head_pressure, melt)):.1f})")
+            raise PlanningError(
+                f"the screw cannot deliver {flow_mm3_s:.1f} mm^3/s against {head_pressure / 1e6:.1f} MPa "
+                f"below {max_rpm:g} rpm (it gives {float(self.flow(max_rpm, head_pressure, melt)):.1f})"
+            )
         lo = 1e-3
         while f(lo) > 0 and lo > 1e-9:
             lo /= 10.0

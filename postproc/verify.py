@@ -71,8 +71,18 @@ class VerifySettings:
     allow_singularities: bool = False  # True: singular points are warnings, not problems
 
     def __post_init__(self) -> None:
-        for name in ("margin_deg", "max_step_deg", "sample_mm", "sample_deg", "path_tolerance_mm", "speed_fraction",
-                     "max_tcp_speed_mm_s", "min_wrist_deg", "min_shoulder_mm", "min_elbow_deg"):
+        for name in (
+            "margin_deg",
+            "max_step_deg",
+            "sample_mm",
+            "sample_deg",
+            "path_tolerance_mm",
+            "speed_fraction",
+            "max_tcp_speed_mm_s",
+            "min_wrist_deg",
+            "min_shoulder_mm",
+            "min_elbow_deg",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise InputError(f"verification setting {name} = {v!r}: expected a finite number >= 0")
@@ -139,8 +149,11 @@ class VerifyReport:
             head = "PASSED"
         figures = [f"{self.moves} moves"]
         if np.isfinite(self.min_margin_deg):
-            figures += [f"about {self.duration_s / 60:.1f} min", f"smallest joint-limit margin {self.min_margin_deg:.2f} deg",
-                        f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit"]
+            figures += [
+                f"about {self.duration_s / 60:.1f} min",
+                f"smallest joint-limit margin {self.min_margin_deg:.2f} deg",
+                f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit",
+            ]
         if self.path_error_mm is not None:
             figures.append(f"TCP within {self.path_error_mm:.4f} mm of the plan")
         lines = [f"verification {head}: " + ", ".join(figures)]
@@ -209,8 +222,11 @@ def _sequence(tables: list[MoveTable], problems: list[Problem]) -> list[tuple[in
         walk(k, ())
     for k, t in enumerate(tables):
         if k not in reached:
-            problems.append(Problem(t.name, 0, 0, "no main program reaches this program (it only calls itself "
-                                                  "or sits in a CALLP cycle)"))
+            problems.append(
+                Problem(
+                    t.name, 0, 0, "no main program reaches this program (it only calls itself or sits in a CALLP cycle)"
+                )
+            )
     return out
 
 
@@ -281,9 +297,16 @@ def _gather(tables: list[MoveTable], report: VerifyReport) -> _Moves | None:
         line, step = t.line_step(int(where[i]))
         report.problems.append(Problem(t.name, line, step, reason))
 
-    m = _Moves(gather("values"), gather("frame") == FRAMES.index("M1J"), gather("variable"),
-               np.asarray(INTERPS, dtype=object)[gather("interp")], gather("speed"), gather("pct"), gather("tool"),
-               problem)
+    m = _Moves(
+        gather("values"),
+        gather("frame") == FRAMES.index("M1J"),
+        gather("variable"),
+        np.asarray(INTERPS, dtype=object)[gather("interp")],
+        gather("speed"),
+        gather("pct"),
+        gather("tool"),
+        problem,
+    )
     if m.is_var.any():
         report.warnings.append(f"{int(m.is_var.sum())} moves are not simulated (see the lines not verified)")
     return m
@@ -347,8 +370,11 @@ def _check_limits(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     bad = np.flatnonzero(ok_q & (margin < s.margin_deg).any(axis=1))
     for i in bad[:5]:
         j = int(np.argmin(margin[i]))
-        m.problem(int(i), f"J{j + 1} = {m.q[i, j]:.3f} deg is within {s.margin_deg:g} deg of (or beyond) its limits "
-                          f"{lo[j]:g}..{hi[j]:g}")
+        m.problem(
+            int(i),
+            f"J{j + 1} = {m.q[i, j]:.3f} deg is within {s.margin_deg:g} deg of (or beyond) its limits "
+            f"{lo[j]:g}..{hi[j]:g}",
+        )
 
 
 def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
@@ -369,8 +395,11 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     report.max_speed_ratio = float(np.nanmax(ratio)) if ratio.size else 0.0
     for i in np.flatnonzero((ratio > s.speed_fraction).any(axis=1))[:5]:
         j = int(np.argmax(ratio[i]))
-        m.problem(int(i) + 1, f"J{j + 1} would turn at {ratio[i, j] * model.joint_max_speed[j]:.0f} deg/s at "
-                              f"S={speed[i]:g} mm/s (limit {model.joint_max_speed[j]:g} deg/s)")
+        m.problem(
+            int(i) + 1,
+            f"J{j + 1} would turn at {ratio[i, j] * model.joint_max_speed[j]:.0f} deg/s at "
+            f"S={speed[i]:g} mm/s (limit {model.joint_max_speed[j]:g} deg/s)",
+        )
 
 
 def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport) -> None:
@@ -384,23 +413,30 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport) -> 
     report.path_error_mm = float(err.max()) if err.size else 0.0
     if report.path_error_mm > s.path_tolerance_mm:
         i = int(np.argmax(err[: len(pts)])) if len(pts) == len(plan) else 0
-        m.problem(i, f"TCP target is {report.path_error_mm:.4f} mm from the planned path "
-                     f"(tolerance {s.path_tolerance_mm:g} mm)")
+        m.problem(
+            i,
+            f"TCP target is {report.path_error_mm:.4f} mm from the planned path (tolerance {s.path_tolerance_mm:g} mm)",
+        )
 
 
 def _singularity_measures(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """(N,3): wrist angle (deg), wrist-centre radius from the J1 axis (mm), elbow angle (deg)."""
     theta = model.to_dh(q)
-    return np.column_stack([wrist_angle(model, q, theta), wrist_centre_radius(model, q, theta),
-                            elbow_angle(model, q, theta)])
+    return np.column_stack(
+        [wrist_angle(model, q, theta), wrist_centre_radius(model, q, theta), elbow_angle(model, q, theta)]
+    )
 
 
-_SINGULARITIES = (("wrist", "deg", "J5 from 0/180 deg", "min_wrist_deg"),
-                  ("shoulder", "mm", "wrist centre from the J1 axis", "min_shoulder_mm"),
-                  ("elbow", "deg", "elbow from stretched/folded", "min_elbow_deg"))
+_SINGULARITIES = (
+    ("wrist", "deg", "J5 from 0/180 deg", "min_wrist_deg"),
+    ("shoulder", "mm", "wrist centre from the J1 axis", "min_shoulder_mm"),
+    ("elbow", "deg", "elbow from stretched/folded", "min_elbow_deg"),
+)
 
 
-def _check_singularities(sing: np.ndarray, s: VerifySettings, problem, warnings: list[str], report: VerifyReport) -> None:
+def _check_singularities(
+    sing: np.ndarray, s: VerifySettings, problem, warnings: list[str], report: VerifyReport
+) -> None:
     """Moves that come within the singularity margins: problems (warnings if allowed)."""
     finite = np.isfinite(sing)
     for c, (name, unit, what, key) in enumerate(_SINGULARITIES):
@@ -411,12 +447,16 @@ def _check_singularities(sing: np.ndarray, s: VerifySettings, problem, warnings:
         if not near.size:
             continue
         if s.allow_singularities:
-            warnings.append(f"{near.size} moves pass within {limit:g} {unit} of the {name} singularity "
-                            f"(smallest {what}: {sing[near, c].min():.2f} {unit}); allowed by the settings")
+            warnings.append(
+                f"{near.size} moves pass within {limit:g} {unit} of the {name} singularity "
+                f"(smallest {what}: {sing[near, c].min():.2f} {unit}); allowed by the settings"
+            )
             continue
         for i in near[:3]:
-            problem(int(i), f"passes {sing[i, c]:.2f} {unit} from the {name} singularity ({what}; "
-                            f"the margin is {limit:g} {unit})")
+            problem(
+                int(i),
+                f"passes {sing[i, c]:.2f} {unit} from the {name} singularity ({what}; the margin is {limit:g} {unit})",
+            )
 
 
 def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndarray, s: VerifySettings):
@@ -448,21 +488,34 @@ def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndar
     if not ex.all():
         k = int(np.flatnonzero(~ex)[0])
         i = max(int(owner[k]), 0)
-        if not ik(model, poses[k:k + 1], limits=False)[1].any():
+        if not ik(model, poses[k : k + 1], limits=False)[1].any():
             what = "the pose" if _is_target(owner, k) else "the straight line to the pose"
             return None, (i, f"{what} {tuple(np.round(pose_vector(poses[k])[0], 3))} is out of reach")
-        return None, (i, f"branch flip: the posture {BRANCHES[b]} the run started in cannot reach "
-                         "this pose (another branch would be needed inside a continuous segment)")
+        return None, (
+            i,
+            f"branch flip: the posture {BRANCHES[b]} the run started in cannot reach "
+            "this pose (another branch would be needed inside a continuous segment)",
+        )
     # the controller turns each joint the short way between neighbouring points, from where it is
-    u = unwrap_in_limits(qb, model.joint_limits[:, 0], model.joint_limits[:, 1], s.max_step_deg,
-                         free_steps=~linear_pose, ref=q_prev if q_prev is not None else qb[0], clamp=False)
+    u = unwrap_in_limits(
+        qb,
+        model.joint_limits[:, 0],
+        model.joint_limits[:, 1],
+        s.max_step_deg,
+        free_steps=~linear_pose,
+        ref=q_prev if q_prev is not None else qb[0],
+        clamp=False,
+    )
     if u.first_jump >= 0:
         k = int(u.first_jump)
         step = u.q[k] - u.q[k - 1]
         j = int(np.argmax(np.abs(step)))
         kind = "wrist" if j >= 3 else "arm"
-        return None, (max(int(owner[k]), 0), f"branch flip ({kind}): J{j + 1} turns {abs(step[j]):.1f} deg "
-                      f"between neighbouring points of a linear segment")
+        return None, (
+            max(int(owner[k]), 0),
+            f"branch flip ({kind}): J{j + 1} turns {abs(step[j]):.1f} deg "
+            f"between neighbouring points of a linear segment",
+        )
     qb = u.q
     mask = _target_mask(owner)
     targets = np.flatnonzero(mask)

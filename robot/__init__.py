@@ -1,1 +1,1 @@
-"""Robot models, kinematics and (later) accuracy/stiffness maps and placement."""
+"""Robot models, kinematics, the error and stiffness models, accuracy/stiffness evaluation and placement."""

@@ -34,8 +34,9 @@ def perturbed(model: RobotModel, dparams: np.ndarray, tool_dl: float = 0.0) -> R
     return replace(model, dh=dh, tool=tool)
 
 
-def position_error(model: RobotModel, q: np.ndarray, dparams: np.ndarray, tool_dl: float = 0.0,
-                   vector: bool = False) -> np.ndarray:
+def position_error(
+    model: RobotModel, q: np.ndarray, dparams: np.ndarray, tool_dl: float = 0.0, vector: bool = False
+) -> np.ndarray:
     """TCP position error (N,) in mm, |P_r - P| (eq 37), for joints q (N,6) deg; (N,3) with vector=True."""
     d = fk(perturbed(model, dparams, tool_dl), q)[:, :3, 3] - fk(model, q)[:, :3, 3]
     return d if vector else np.linalg.norm(d, axis=1)
@@ -54,8 +55,9 @@ class Sensitivity:
     q0: tuple
 
 
-def joint_sensitivity(model: RobotModel, q0=None, error_deg: float = 0.01, step_deg: float = 1.0,
-                      sweeps=PAPER_SWEEPS) -> Sensitivity:
+def joint_sensitivity(
+    model: RobotModel, q0=None, error_deg: float = 0.01, step_deg: float = 1.0, sweeps=PAPER_SWEEPS
+) -> Sensitivity:
     """Paper I §5: sweep each joint in turn over its range in step_deg steps from q0 (default
     PAPER_BASE_Q), apply error_deg to each joint in turn, and average the TCP errors.
 

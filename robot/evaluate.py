@@ -22,9 +22,11 @@ from robot.model import RobotModel
 from robot.poses import pose_matrix, tool_frames
 
 #: Paper I §7 joint-error groups for the track-width check (deg).
-PAPER_ERROR_GROUPS = ((0.011, -0.26, 0.05, -0.01, -0.04, -0.01),
-                      (0.023, 0.05, -0.29, 0.38, -0.03, 0.01),
-                      (-0.013, 0.17, -0.09, 0.15, 0.04, 0.01))
+PAPER_ERROR_GROUPS = (
+    (0.011, -0.26, 0.05, -0.01, -0.04, -0.01),
+    (0.023, 0.05, -0.29, 0.38, -0.03, 0.01),
+    (-0.013, 0.17, -0.09, 0.15, 0.04, 0.01),
+)
 
 
 def sensitivity_weights(model: RobotModel) -> np.ndarray:
@@ -43,8 +45,9 @@ class BatchSolution:
     margin: np.ndarray
 
 
-def solve_batch(model: RobotModel, poses: np.ndarray, max_step_deg: float | None = 45.0,
-                max_poses: int = 262144) -> BatchSolution:
+def solve_batch(
+    model: RobotModel, poses: np.ndarray, max_step_deg: float | None = 45.0, max_poses: int = 262144
+) -> BatchSolution:
     """Joint paths for C candidate placements of one path at once: poses (C,P,4,4).
 
     Per candidate the branch with the most joint-limit margin among those that serve the
@@ -53,7 +56,7 @@ def solve_batch(model: RobotModel, poses: np.ndarray, max_step_deg: float | None
     poses = np.asarray(poses, dtype=float)
     C, P = poses.shape[:2]
     step = max(1, max_poses // max(P, 1))
-    parts = [_solve_chunk(model, poses[a:a + step], max_step_deg) for a in range(0, C, step)]
+    parts = [_solve_chunk(model, poses[a : a + step], max_step_deg) for a in range(0, C, step)]
     return BatchSolution(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
 
 
@@ -97,8 +100,15 @@ def candidate_transforms(positions: np.ndarray, angles_deg) -> np.ndarray:
     return pose_matrix(v.reshape(-1, 6))
 
 
-def evaluate_placements(model: RobotModel, points: np.ndarray, axis: np.ndarray, T: np.ndarray,
-                        weights: np.ndarray | None = None, x_ref=(1.0, 0.0, 0.0), max_step_deg: float | None = 45.0):
+def evaluate_placements(
+    model: RobotModel,
+    points: np.ndarray,
+    axis: np.ndarray,
+    T: np.ndarray,
+    weights: np.ndarray | None = None,
+    x_ref=(1.0, 0.0, 0.0),
+    max_step_deg: float | None = 45.0,
+):
     """Accuracy E (C,) and the batch solution of a part-frame path (points, axis (P,3)) placed by T (C,4,4).
 
     E is NaN where the placement is infeasible.
@@ -125,6 +135,7 @@ def straight_line(length_mm: float = 50.0, spacing_mm: float = 1.0, angle_deg: f
 
 def cube_centres(x=(-500.0, 500.0), y=(-1800.0, -1200.0), z=(800.0, 1400.0), counts=(5, 3, 3)) -> np.ndarray:
     """Centres (n,3) of the Paper I §7 / Paper II §7 test cubes: x fastest, then y, then z."""
+
     def centres(r, n):
         edges = np.linspace(r[0], r[1], n + 1)
         return 0.5 * (edges[1:] + edges[:-1])
@@ -136,8 +147,14 @@ def cube_centres(x=(-500.0, 500.0), y=(-1800.0, -1200.0), z=(800.0, 1400.0), cou
 ZIGZAG_ANGLES = tuple(float(a) for a in range(0, 360, 30))
 
 
-def zigzag_accuracy_study(model: RobotModel, points: np.ndarray, axis: np.ndarray, angles=ZIGZAG_ANGLES,
-                          centres: np.ndarray | None = None, executor=None) -> np.ndarray:
+def zigzag_accuracy_study(
+    model: RobotModel,
+    points: np.ndarray,
+    axis: np.ndarray,
+    angles=ZIGZAG_ANGLES,
+    centres: np.ndarray | None = None,
+    executor=None,
+) -> np.ndarray:
     """Paper I Table 7.1: E of a part-frame path (points, axis (P,3); the paper's 10x10x1 mm
     zigzag) at the 45 cube centres x 12 angles, (45, 12).
 
@@ -151,8 +168,14 @@ def zigzag_accuracy_study(model: RobotModel, points: np.ndarray, axis: np.ndarra
     return E.reshape(len(c), len(angles))
 
 
-def line_map(model: RobotModel, z_levels=(800.0, 1200.0, 1600.0, 2000.0), x=(-700.0, 700.0), y=(-2000.0, -1200.0),
-             patch_mm: float = 50.0, length_mm: float = 50.0):
+def line_map(
+    model: RobotModel,
+    z_levels=(800.0, 1200.0, 1600.0, 2000.0),
+    x=(-700.0, 700.0),
+    y=(-2000.0, -1200.0),
+    patch_mm: float = 50.0,
+    length_mm: float = 50.0,
+):
     """Paper I Fig 6.2: E of a 50 mm line along +y centred in each patch; returns (centres (n,3), E (n,))."""
     xs = np.arange(x[0] + patch_mm / 2, x[1], patch_mm)
     ys = np.arange(y[0] + patch_mm / 2, y[1], patch_mm)
@@ -174,8 +197,15 @@ def direction_fan(model: RobotModel, start=(200.0, -1500.0, 1200.0), angles=ZIGZ
     return np.asarray(E)
 
 
-def fan_map(model: RobotModel, z_levels=(800.0, 1200.0, 1600.0, 2000.0), x=(-600.0, 600.0), y=(-1800.0, -1200.0),
-            patch_mm: float = 120.0, angles=ZIGZAG_ANGLES, length_mm: float = 50.0):
+def fan_map(
+    model: RobotModel,
+    z_levels=(800.0, 1200.0, 1600.0, 2000.0),
+    x=(-600.0, 600.0),
+    y=(-1800.0, -1200.0),
+    patch_mm: float = 120.0,
+    angles=ZIGZAG_ANGLES,
+    length_mm: float = 50.0,
+):
     """Paper I Fig 6.7: the direction fan at the centre of every 120 mm patch.
 
     Returns (centres (n,3), E (n, len(angles))); the best direction of a patch is its argmin."""
@@ -190,8 +220,9 @@ def fan_map(model: RobotModel, z_levels=(800.0, 1200.0, 1600.0, 2000.0), x=(-600
     return centres, E
 
 
-def track_widths(model: RobotModel, T_base_part: np.ndarray, joint_error_deg, path, tracks,
-                 x_ref=(1.0, 0.0, 0.0)) -> np.ndarray:
+def track_widths(
+    model: RobotModel, T_base_part: np.ndarray, joint_error_deg, path, tracks, x_ref=(1.0, 0.0, 0.0)
+) -> np.ndarray:
     """Actual spacing (mm) between neighbouring tracks of a layer when the robot, commanded with
     the nominal model, has joint offsets joint_error_deg: (6,) constant or (P,6) per point
     (Paper I §7, Fig 7.7). path: part-frame points and axis (P,3) (a slicing Toolpath);
@@ -199,7 +230,9 @@ def track_widths(model: RobotModel, T_base_part: np.ndarray, joint_error_deg, pa
     slicing.raster.raster_tracks gives them. The spacing is the distance between neighbouring
     tracks' midpoints, across the track direction."""
     ends, track_layer = (np.asarray(t) for t in tracks)
-    pairs = _neighbour_tracks(np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float), ends, track_layer)
+    pairs = _neighbour_tracks(
+        np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float), ends, track_layer
+    )
     world = np.asarray(T_base_part) @ tool_frames(path.points, path.axis, x_ref)
     q = solve_path(model, world).q
     actual = fk(model, q + np.asarray(joint_error_deg, dtype=float))[:, :3, 3]
@@ -229,8 +262,17 @@ def _neighbour_tracks(points: np.ndarray, axis: np.ndarray, ends: np.ndarray, la
     return np.column_stack([i[keep], j[keep]])
 
 
-def track_width_monte_carlo(model: RobotModel, T_base_part: np.ndarray, sigma_deg, path, tracks, runs: int = 100,
-                            seed: int = 0, nominal: float = 1.4, tolerance: float = 0.1) -> np.ndarray:
+def track_width_monte_carlo(
+    model: RobotModel,
+    T_base_part: np.ndarray,
+    sigma_deg,
+    path,
+    tracks,
+    runs: int = 100,
+    seed: int = 0,
+    nominal: float = 1.4,
+    tolerance: float = 0.1,
+) -> np.ndarray:
     """Fraction (runs,) of track spacings within nominal*(1 +- tolerance) mm when every point of
     `path` gets its own joint errors drawn from N(0, sigma_deg (6,) deg) (seeded); see track_widths."""
     rng = np.random.default_rng(seed)
@@ -248,8 +290,16 @@ def _evaluate_chunk(args):
     return E, sol.margin, sol.feasible
 
 
-def evaluate_placements_chunked(model: RobotModel, points: np.ndarray, axis: np.ndarray, T: np.ndarray,
-                                executor=None, chunks: int = 8, weights=None, x_ref=(1.0, 0.0, 0.0)):
+def evaluate_placements_chunked(
+    model: RobotModel,
+    points: np.ndarray,
+    axis: np.ndarray,
+    T: np.ndarray,
+    executor=None,
+    chunks: int = 8,
+    weights=None,
+    x_ref=(1.0, 0.0, 0.0),
+):
     """evaluate_placements over independent chunks of candidates, on `executor` (anything with a
     concurrent.futures-style map: a ProcessPoolExecutor made with the "spawn" start method, as
     this module's callers hold thread pools, or a Dask client wrapper); serial without one.

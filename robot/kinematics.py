@@ -264,7 +264,9 @@ def _ik_geometry(model: RobotModel) -> _IKGeometry:
     return model.derived("kinematics.ik", _IKGeometry)
 
 
-def ik(model: RobotModel, T: np.ndarray, limits: bool = True, branches: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def ik(
+    model: RobotModel, T: np.ndarray, limits: bool = True, branches: Sequence[int] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """All eight closed-form IK branches for world -> TCP poses T (N,4,4) or (4,4).
 
     Returns q (N,8,6) in controller degrees (wrapped into the joint limits where a 360 deg
@@ -296,7 +298,8 @@ def ik(model: RobotModel, T: np.ndarray, limits: bool = True, branches: Sequence
 
 
 def _flange_frames(geo: _IKGeometry, T: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Base-frame flange axes and wrist centre of TCP poses T (m,4,4): (ax, ay, az, nx, ny, nz, wx, wy, wz), each (m,)."""
+    """Base-frame flange axes and wrist centre (mm) of TCP poses T (m,4,4):
+    (ax, ay, az, nx, ny, nz, wx, wy, wz), each (m,)."""
     F = T if geo.base_identity else geo.base_inv @ T
     if not geo.tool_rot_identity:
         F = F @ geo.tool_inv
@@ -425,9 +428,13 @@ def _controller_angles(geo: _IKGeometry, qs: np.ndarray, ok: np.ndarray, limits:
     q = np.remainder(q + 180.0, 360.0)
     q -= 180.0
     for j in geo.wrap_up:  # whole-turn shifts only on joints whose limits can take them
-        q[:, j] = np.where((q[:, j] < geo.lower[j] - 1e-9) & (q[:, j] + 360.0 <= geo.upper[j] + 1e-9), q[:, j] + 360.0, q[:, j])
+        q[:, j] = np.where(
+            (q[:, j] < geo.lower[j] - 1e-9) & (q[:, j] + 360.0 <= geo.upper[j] + 1e-9), q[:, j] + 360.0, q[:, j]
+        )
     for j in geo.wrap_down:
-        q[:, j] = np.where((q[:, j] > geo.upper[j] + 1e-9) & (q[:, j] - 360.0 >= geo.lower[j] - 1e-9), q[:, j] - 360.0, q[:, j])
+        q[:, j] = np.where(
+            (q[:, j] > geo.upper[j] + 1e-9) & (q[:, j] - 360.0 >= geo.lower[j] - 1e-9), q[:, j] - 360.0, q[:, j]
+        )
     good = ok
     if limits:
         for j in geo.limited:
@@ -497,9 +504,16 @@ class Unwrapped:
     first_jump: np.ndarray
 
 
-def unwrap_in_limits(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_step_deg: float | None = None, *,
-                     free_steps: np.ndarray | None = None, ref: np.ndarray | None = None,
-                     clamp: bool = True) -> Unwrapped:
+def unwrap_in_limits(
+    Q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    max_step_deg: float | None = None,
+    *,
+    free_steps: np.ndarray | None = None,
+    ref: np.ndarray | None = None,
+    clamp: bool = True,
+) -> Unwrapped:
     """Branch-consistent joints from one branch's per-point IK solutions Q (..., P, 6) in degrees.
 
     Each step takes the 360-degree equivalent nearest zero (the minimum joint change of Paper I
@@ -594,22 +608,29 @@ def solve_path(
         any_branch = exists.any(axis=1)
         if not any_branch.all():
             i = int(np.flatnonzero(~any_branch)[0])
-            raise UnreachableError(f"point {i} {_fmt_pose(T[i:i + 1])} is out of the robot's reach in every IK branch",
-                                   i, _fmt_pose(T[i:i + 1]))
+            raise UnreachableError(
+                f"point {i} {_fmt_pose(T[i : i + 1])} is out of the robot's reach in every IK branch",
+                i,
+                _fmt_pose(T[i : i + 1]),
+            )
         best, failures = _branch_search(model, Q, exists, list(range(8)), *args)
         if best is None:
             i, b_, why = max(failures, key=lambda f: (f[0], -f[1]))
             raise UnreachableError(
                 f"no single IK branch serves the whole path: the furthest-reaching branch ({BRANCHES[b_]}) "
-                f"fails at point {i} {_fmt_pose(T[i:i + 1])}: {why}", i, _fmt_pose(T[i:i + 1]))
+                f"fails at point {i} {_fmt_pose(T[i : i + 1])}: {why}",
+                i,
+                _fmt_pose(T[i : i + 1]),
+            )
     b, u = best
     flags = singularity_flags(model, u.q, *singular)
     margin = np.minimum(u.q - model.joint_limits[:, 0], model.joint_limits[:, 1] - u.q).min(axis=1)
     return JointPath(q=u.q, branch=b, label=BRANCHES[b], flags=flags, margin=margin)
 
 
-def _solve_sampled(model: RobotModel, T, owner, dense, q_start, max_step_deg, singular, joint_moves,
-                   min_margin_deg) -> JointPath:
+def _solve_sampled(
+    model: RobotModel, T, owner, dense, q_start, max_step_deg, singular, joint_moves, min_margin_deg
+) -> JointPath:
     """solve_path on the densely sampled path `dense` (owner: the path point each sample leads to),
     reported at the path's own points."""
     dense_joint = None
@@ -618,8 +639,17 @@ def _solve_sampled(model: RobotModel, T, owner, dense, q_start, max_step_deg, si
         dense_joint = np.asarray(joint_moves, dtype=bool)[owner] & first
     wrist_deg, shoulder_mm, elbow_deg = singular
     try:
-        jp = solve_path(model, dense, q_start, max_step_deg=max_step_deg, wrist_deg=wrist_deg, shoulder_mm=shoulder_mm,
-                        elbow_deg=elbow_deg, joint_moves=dense_joint, min_margin_deg=min_margin_deg)
+        jp = solve_path(
+            model,
+            dense,
+            q_start,
+            max_step_deg=max_step_deg,
+            wrist_deg=wrist_deg,
+            shoulder_mm=shoulder_mm,
+            elbow_deg=elbow_deg,
+            joint_moves=dense_joint,
+            min_margin_deg=min_margin_deg,
+        )
     except UnreachableError as exc:  # name the path's own point the failing line leads to
         i = int(owner[exc.index]) if exc.index is not None else None
         raise UnreachableError(f"{exc} (on the straight move into path point {i})", i, exc.pose) from None
@@ -636,8 +666,16 @@ def _probe_branches(model: RobotModel, T: np.ndarray) -> list[int]:
     return [k for k in range(8) if ok[:, k].all()]
 
 
-def _branch_search(model: RobotModel, Q: np.ndarray, exists: np.ndarray, ids: list[int], q_start, max_step_deg,
-                   joint_moves, min_margin_deg):
+def _branch_search(
+    model: RobotModel,
+    Q: np.ndarray,
+    exists: np.ndarray,
+    ids: list[int],
+    q_start,
+    max_step_deg,
+    joint_moves,
+    min_margin_deg,
+):
     """solve_path's choice among the branches `ids` (columns of Q (N, len(ids), 6)).
 
     Returns (best as (branch, Unwrapped) or None, failures as (first failing index, branch, reason))."""
@@ -682,8 +720,10 @@ def _branch_failure(Qb: np.ndarray, u: Unwrapped, lo, hi, min_margin_deg: float)
     if u.margin < min_margin_deg:
         margins = np.minimum(u.q - lo, hi - u.q)
         i, j = np.unravel_index(int(np.argmin(margins)), margins.shape)
-        return int(i), (f"J{j + 1} comes within {max(float(u.margin), 0):.2f} deg of its limits "
-                        f"{lo[j]:g}..{hi[j]:g} (at least {min_margin_deg:g} wanted)")
+        return int(i), (
+            f"J{j + 1} comes within {max(float(u.margin), 0):.2f} deg of its limits "
+            f"{lo[j]:g}..{hi[j]:g} (at least {min_margin_deg:g} wanted)"
+        )
     return None
 
 

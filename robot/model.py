@@ -24,8 +24,13 @@ ROBOTS_DIR = Path(__file__).parent / "robots"
 _SCHEMA: dict[str, dict[str, tuple[bool, int | None]]] = {
     "": {"name": (True, None), "program_prefix": (False, None)},
     "dh": {"d": (True, 6), "a": (True, 6), "alpha": (True, 6), "theta_offset": (False, 6)},
-    "joints": {"sign": (False, 6), "lower": (True, 6), "upper": (True, 6), "stiffness": (False, 6),
-               "max_speed": (False, 6)},
+    "joints": {
+        "sign": (False, 6),
+        "lower": (True, 6),
+        "upper": (True, 6),
+        "stiffness": (False, 6),
+        "max_speed": (False, 6),
+    },
     "tool": {"xyz": (False, 3), "rzyx": (False, 3)},
     "base": {"xyz": (False, 3), "rzyx": (False, 3)},
 }
@@ -100,7 +105,9 @@ def robot_from_dh(
 ) -> RobotModel:
     """Build a RobotModel from DH rows (mm, deg); limits default to +-180 deg."""
     dh = np.column_stack([d, a, alpha, theta_offset if theta_offset is not None else np.zeros(6)]).astype(float)
-    limits = np.column_stack([lower if lower is not None else [-180.0] * 6, upper if upper is not None else [180.0] * 6])
+    limits = np.column_stack(
+        [lower if lower is not None else [-180.0] * 6, upper if upper is not None else [180.0] * 6]
+    )
     tool = np.eye(4)
     if tool_xyz is not None:
         tool[:3, 3] = tool_xyz
@@ -169,7 +176,10 @@ def robot_from_mapping(data: dict, where: str = "<memory>") -> RobotModel:
     """Build and validate a RobotModel from a parsed TOML mapping (see robot/robots/*.toml)."""
     for key in data:
         if key not in _SCHEMA and key not in _SCHEMA[""]:
-            raise InputError(f"{where}: unknown key '{key}' (expected one of: {', '.join(k for k in list(_SCHEMA[''])+list(_SCHEMA) if k)})")
+            raise InputError(
+                f"{where}: unknown key '{key}' (expected one of: "
+                f"{', '.join(k for k in list(_SCHEMA['']) + list(_SCHEMA) if k)})"
+            )
     values: dict[str, dict] = {}
     for section, keys in _SCHEMA.items():
         table = data if section == "" else data.get(section, {})
@@ -231,11 +241,15 @@ PROGRAM_PREFIX = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,23}")
 
 def _check_model(model: RobotModel, where: str) -> None:
     if not PROGRAM_PREFIX.fullmatch(model.program_prefix):
-        raise InputError(f"{where}: program_prefix = {model.program_prefix!r}: expected 1 to 24 letters, digits, "
-                         "'-' or '_' (the controller's robot name, e.g. SC300F-01), starting with a letter or digit")
+        raise InputError(
+            f"{where}: program_prefix = {model.program_prefix!r}: expected 1 to 24 letters, digits, "
+            "'-' or '_' (the controller's robot name, e.g. SC300F-01), starting with a letter or digit"
+        )
     lo, hi = model.joint_limits.T
     for j in range(6):
         if lo[j] >= hi[j]:
-            raise InputError(f"{where}: joints.lower[{j}] = {lo[j]:g} must be below joints.upper[{j}] = {hi[j]:g} (J{j + 1})")
+            raise InputError(
+                f"{where}: joints.lower[{j}] = {lo[j]:g} must be below joints.upper[{j}] = {hi[j]:g} (J{j + 1})"
+            )
         if hi[j] - lo[j] > 720:
             raise InputError(f"{where}: J{j + 1} range {lo[j]:g}..{hi[j]:g} deg spans more than 720 deg")

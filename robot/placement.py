@@ -72,10 +72,12 @@ def _scores(E, D, M, S, feasible, w) -> np.ndarray:
     if not f.any():
         return score
     eps = 1e-12
-    score[f] = (w["accuracy"] * E[f] / max(E[f].min(), eps)
-                + w["stiffness"] * D[f] / max(D[f].min(), eps)
-                + w["margin"] * M[f].max() / np.maximum(M[f], eps)
-                + w["singularity"] * S[f].max() / np.maximum(S[f], eps))
+    score[f] = (
+        w["accuracy"] * E[f] / max(E[f].min(), eps)
+        + w["stiffness"] * D[f] / max(D[f].min(), eps)
+        + w["margin"] * M[f].max() / np.maximum(M[f], eps)
+        + w["singularity"] * S[f].max() / np.maximum(S[f], eps)
+    )
     return score
 
 
@@ -102,7 +104,9 @@ def best_placement(
     w = dict(DEFAULT_WEIGHTS, **(weights or {}))
     _check_search(region, step_mm, angles_deg, min(len(points), max_points), max_evaluations)
     full_pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    full_ax = np.tile([0.0, 0.0, 1.0], (len(full_pts), 1)) if axis is None else np.asarray(axis, dtype=float).reshape(-1, 3)
+    full_ax = (
+        np.tile([0.0, 0.0, 1.0], (len(full_pts), 1)) if axis is None else np.asarray(axis, dtype=float).reshape(-1, 3)
+    )
     # long paths are searched on evenly spaced points (ends kept); the choice is solved in full
     keep = np.unique(np.linspace(0, len(full_pts) - 1, min(len(full_pts), max_points)).astype(int))
 
@@ -121,13 +125,40 @@ def best_placement(
             solve_path(model, Tb @ tool_frames(full_pts, full_ax, x_ref), sample_mm=10.0)
         except PlanningError:
             continue
-        table = [dict(zip(TABLE_COLUMNS, (float(r[1][0]), float(r[1][1]), float(r[1][2]), float(r[2]), float(r[0]),
-                                          float(r[3]), float(r[4]), float(r[5]), float(r[6]))))
-                 for r in (rows[j] for j in order[:top]) if np.isfinite(r[0])]
-        scores = {"score": float(sc), "accuracy": float(e), "deflection_mm": float(d), "margin_deg": float(m),
-                  "sigma_min": float(s_), "position": [float(v) for v in p], "angle_deg": float(a), "weights": w}
-        how = (f"search over {len(grid.positions)} positions x {len(grid.angles)} angles (step {step_mm:g} mm) "
-               f"+ {refine} refinements: best at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm, {a:g} deg")
+        table = [
+            dict(
+                zip(
+                    TABLE_COLUMNS,
+                    (
+                        float(r[1][0]),
+                        float(r[1][1]),
+                        float(r[1][2]),
+                        float(r[2]),
+                        float(r[0]),
+                        float(r[3]),
+                        float(r[4]),
+                        float(r[5]),
+                        float(r[6]),
+                    ),
+                )
+            )
+            for r in (rows[j] for j in order[:top])
+            if np.isfinite(r[0])
+        ]
+        scores = {
+            "score": float(sc),
+            "accuracy": float(e),
+            "deflection_mm": float(d),
+            "margin_deg": float(m),
+            "sigma_min": float(s_),
+            "position": [float(v) for v in p],
+            "angle_deg": float(a),
+            "weights": w,
+        }
+        how = (
+            f"search over {len(grid.positions)} positions x {len(grid.angles)} angles (step {step_mm:g} mm) "
+            f"+ {refine} refinements: best at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm, {a:g} deg"
+        )
         return Placement(Tb, scores, table, grid.maps, how)
     raise PlanningError("no candidate placement passes the path solver")
 
@@ -145,8 +176,10 @@ def _check_search(region, step_mm: float, angles_deg, points: int, max_evaluatio
         cells *= int((hi - lo) // step_mm) + 1
     work = cells * len(angles_deg) * points
     if work > max_evaluations:
-        raise InputError(f"placement search: {cells:,} positions x {len(angles_deg)} angles x {points} path points = "
-                         f"{work:,} pose evaluations (limit {max_evaluations:,}); use a larger step or a smaller region")
+        raise InputError(
+            f"placement search: {cells:,} positions x {len(angles_deg)} angles x {points} path points = "
+            f"{work:,} pose evaluations (limit {max_evaluations:,}); use a larger step or a smaller region"
+        )
 
 
 @dataclass(frozen=True)
@@ -170,14 +203,25 @@ def _grid_search(criteria, region, step_mm: float, angles: np.ndarray, w: dict) 
     E, D, M, S, feas = criteria(candidate_transforms(pos, angles))
     score = _scores(E, D, M, S, feas, w)
     shape = (len(pos), len(angles))
-    maps = {"positions": pos, "angles_deg": angles, "accuracy": E.reshape(shape), "deflection_mm": D.reshape(shape),
-            "margin_deg": M.reshape(shape), "feasible": feas.reshape(shape), "score": score.reshape(shape)}
+    maps = {
+        "positions": pos,
+        "angles_deg": angles,
+        "accuracy": E.reshape(shape),
+        "deflection_mm": D.reshape(shape),
+        "margin_deg": M.reshape(shape),
+        "feasible": feas.reshape(shape),
+        "score": score.reshape(shape),
+    }
     if not np.isfinite(score).any():
         where = ", ".join(f"{lo:g}..{hi:g}" for lo, hi in region)
-        raise PlanningError(f"no placement in the region (x, y, z) {where} mm at angles "
-                            f"{', '.join(f'{a:g}' for a in angles)} deg reaches the whole path in one IK branch "
-                            "inside the joint limits")
-    rows = [(score[i], pos[i // len(angles)], angles[i % len(angles)], E[i], D[i], M[i], S[i]) for i in range(len(score))]
+        raise PlanningError(
+            f"no placement in the region (x, y, z) {where} mm at angles "
+            f"{', '.join(f'{a:g}' for a in angles)} deg reaches the whole path in one IK branch "
+            "inside the joint limits"
+        )
+    rows = [
+        (score[i], pos[i // len(angles)], angles[i % len(angles)], E[i], D[i], M[i], S[i]) for i in range(len(score))
+    ]
     return _Grid(pos, angles, (E, D, M, S, feas), maps, rows)
 
 
@@ -195,13 +239,15 @@ def _refine(criteria, grid: _Grid, region, step_mm: float, refine: int, w: dict)
         offs = np.array([-step, 0.0, step])
         ox, oy, oz = np.meshgrid(offs, offs, offs, indexing="ij")
         lp = cur_pos + np.column_stack([ox.ravel(), oy.ravel(), oz.ravel()])
-        inside = np.all([(lp[:, k] >= lo - 1e-9) & (lp[:, k] <= hi + 1e-9) for k, (lo, hi) in enumerate(region)], axis=0)
+        inside = np.all(
+            [(lp[:, k] >= lo - 1e-9) & (lp[:, k] <= hi + 1e-9) for k, (lo, hi) in enumerate(region)], axis=0
+        )
         lp = np.unique(lp[inside], axis=0)
         la = np.unique(cur_ang + np.array([-astep, 0.0, astep])) if astep > 0 else np.array([cur_ang])
         e, d, m, s_, f = criteria(candidate_transforms(lp, la))
         # score the refined candidates against the same bests as the grid (keeps one scale)
         allE, allD, allM, allS = (np.concatenate([a, b]) for a, b in ((E, e), (D, d), (M, m), (S, s_)))
-        sc = _scores(allE, allD, allM, allS, np.concatenate([feas, f]), w)[len(E):]
+        sc = _scores(allE, allD, allM, allS, np.concatenate([feas, f]), w)[len(E) :]
         rows += [(sc[i], lp[i // len(la)], la[i % len(la)], e[i], d[i], m[i], s_[i]) for i in range(len(sc))]
         k = _ranked(rows)[0]
         cur_pos, cur_ang = rows[k][1], rows[k][2]

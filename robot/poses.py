@@ -93,7 +93,9 @@ def check_rigid(T: np.ndarray, what: str = "pose", tol: float = 1e-6) -> np.ndar
     det = np.linalg.det(R)
     bad = np.flatnonzero((err > tol) | (det < 0) | (np.abs(T[:, 3] - [0, 0, 0, 1]).max(axis=1) > tol))
     if bad.size:
-        raise InputError(f"{what} {int(bad[0])}: not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
+        raise InputError(
+            f"{what} {int(bad[0])}: not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)"
+        )
     return T
 
 
@@ -154,8 +156,10 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     total_samples = int(count.sum())
     if total_samples > MAX_SAMPLES:
         k = int(np.argmax(count))
-        raise InputError(f"the straight moves would need {total_samples:,} interpolation samples (limit {MAX_SAMPLES:,}): "
-                         f"move {k + 1} alone is {d[k]:.4g} mm long; check the path's sizes and clearances")
+        raise InputError(
+            f"the straight moves would need {total_samples:,} interpolation samples (limit {MAX_SAMPLES:,}): "
+            f"move {k + 1} alone is {d[k]:.4g} mm long; check the path's sizes and clearances"
+        )
     if not count.any():
         return np.arange(m), T
     per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target

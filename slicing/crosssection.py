@@ -43,8 +43,12 @@ def from_shapely(geom: Polygon | MultiPolygon) -> m3.CrossSection:
 
 def to_manifold(mesh: trimesh.Trimesh, what: str = "mesh") -> m3.Manifold:
     """A trimesh mesh as a manifold3d Manifold (float64 vertices); InputError if not a closed 2-manifold."""
-    man = m3.Manifold(m3.Mesh64(vert_properties=np.array(mesh.vertices, dtype=np.float64, order="C"),
-                                 tri_verts=np.array(mesh.faces, dtype=np.uint64, order="C")))
+    man = m3.Manifold(
+        m3.Mesh64(
+            vert_properties=np.array(mesh.vertices, dtype=np.float64, order="C"),
+            tri_verts=np.array(mesh.faces, dtype=np.uint64, order="C"),
+        )
+    )
     status = man.status()
     if status != m3.Error.NoError:
         raise InputError(f"{what}: not a closed, oriented 2-manifold ({status.name})")
@@ -54,4 +58,6 @@ def to_manifold(mesh: trimesh.Trimesh, what: str = "mesh") -> m3.Manifold:
 def from_manifold(man: m3.Manifold) -> trimesh.Trimesh:
     """A Manifold as a trimesh mesh (mm), vertices merged as manifold3d keeps them."""
     mesh = man.to_mesh64()
-    return trimesh.Trimesh(vertices=np.asarray(mesh.vert_properties)[:, :3], faces=np.asarray(mesh.tri_verts), process=False)
+    return trimesh.Trimesh(
+        vertices=np.asarray(mesh.vert_properties)[:, :3], faces=np.asarray(mesh.tri_verts), process=False
+    )

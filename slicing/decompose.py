@@ -202,7 +202,9 @@ def _rests_on(a: m3.Manifold, b: m3.Manifold, d: np.ndarray, eps: float = 1e-3) 
     return (moved ^ b).volume() > 1e-9 * max(1.0, a.volume())
 
 
-def decompose(mesh: trimesh.Trimesh, limit_deg: float = 45.0, step: float | None = None) -> tuple[list[Subpart], Skeleton]:
+def decompose(
+    mesh: trimesh.Trimesh, limit_deg: float = 45.0, step: float | None = None
+) -> tuple[list[Subpart], Skeleton]:
     """Subparts of a part-frame mesh (base on z = 0): see the module doc.
 
     Cuts at every event height; above an overhang event, the material over the overhanging
@@ -217,8 +219,13 @@ def decompose(mesh: trimesh.Trimesh, limit_deg: float = 45.0, step: float | None
     # overhang cuts go a hair below the region's start, so a tessellation's rounding cannot leave a
     # sliver of the overhanging facets in the slab below (what moves up is supported anyway)
     delta = min(0.05, 0.05 * step)
-    cuts = sorted({round(z - (delta if kind == "overhang" else 0.0), 9) for z, kind in sk.events
-                   if lo[2] + 1e-6 < z < hi[2] - 1e-6})
+    cuts = sorted(
+        {
+            round(z - (delta if kind == "overhang" else 0.0), 9)
+            for z, kind in sk.events
+            if lo[2] + 1e-6 < z < hi[2] - 1e-6
+        }
+    )
     regions = [(z - delta, foot, z_end) for z, foot, z_end in regions]
     slabs, rest = [], man
     for z in cuts:
@@ -234,8 +241,11 @@ def decompose(mesh: trimesh.Trimesh, limit_deg: float = 45.0, step: float | None
         z0 = float(np.asarray(slab.bounding_box()).reshape(2, 3)[0, 2])
         # overhang regions that begin at or below this slab's bottom and reach into it: the
         # material above them is free (it has nothing under it within the overhang limit)
-        feet = [foot for z, foot, z_end in regions if not foot.is_empty and z <= z0 + 1e-6
-                and (z_end > z0 + 1e-6 or abs(z - z0) <= 1e-6)]
+        feet = [
+            foot
+            for z, foot, z_end in regions
+            if not foot.is_empty and z <= z0 + 1e-6 and (z_end > z0 + 1e-6 or abs(z - z0) <= 1e-6)
+        ]
         free = m3.Manifold()
         if feet and s_idx > 0:
             # grown a little, so facets on the footprint's jagged edge fall inside it
@@ -254,8 +264,14 @@ def decompose(mesh: trimesh.Trimesh, limit_deg: float = 45.0, step: float | None
             pool = np.vstack([CANDIDATES, axis, -axis])
             cands = [d for d in pool if d[2] >= -1e-9 and any(_rests_on(fp, p, d) for p, _, _ in parts)]
             # least overhang; then horizontal before tilted, then a fixed order
-            best = min(cands or list(CANDIDATES), key=lambda d: (round(overhang_area(fmesh, d, limit_deg), 6),
-                                                                  round(abs(d[2]), 9), tuple(np.round(-d, 9))))
+            best = min(
+                cands or list(CANDIDATES),
+                key=lambda d: (
+                    round(overhang_area(fmesh, d, limit_deg), 6),
+                    round(abs(d[2]), 9),
+                    tuple(np.round(-d, 9)),
+                ),
+            )
             parts.append((fp, best, f"overhang{s_idx}.{k}"))
     subparts = [Subpart(i, from_manifold(p), d, name) for i, (p, d, name) in enumerate(parts)]
     return subparts, sk
@@ -293,9 +309,9 @@ def check_support_free(subparts: list[Subpart], limit_deg: float = 45.0, tol_mm2
         a = overhang_area(s.mesh, s.direction, limit_deg)
         if a > tol_mm2:
             lo, hi = s.mesh.bounds
-            out.append(f"subpart {s.index} ({s.name}) needs support along {np.round(s.direction, 3).tolist()}: "
-                       f"{a:.1f} mm^2 overhang in x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f}, "
-                       f"z {lo[2]:.1f}..{hi[2]:.1f} mm")
+            out.append(
+                f"subpart {s.index} ({s.name}) needs support along {np.round(s.direction, 3).tolist()}: "
+                f"{a:.1f} mm^2 overhang in x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f}, "
+                f"z {lo[2]:.1f}..{hi[2]:.1f} mm"
+            )
     return out
-
-

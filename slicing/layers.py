@@ -90,11 +90,15 @@ def slice_layers(
     zmin, zmax = float(lo[2]), float(hi[2])
     count = int(np.ceil((zmax - zmin - first) / layer_height - 1e-9))  # cuts strictly below the top
     if zmin + first >= zmax:
-        raise InputError(f"the part is only {zmax - zmin:.4g} mm thick along the slicing direction, "
-                         f"thinner than the first cut at {first:g} mm")
+        raise InputError(
+            f"the part is only {zmax - zmin:.4g} mm thick along the slicing direction, "
+            f"thinner than the first cut at {first:g} mm"
+        )
     if count > max_layers:
-        raise InputError(f"the part is {zmax - zmin:.4g} mm along the slicing direction: {count:,} layers of "
-                         f"{layer_height:g} mm (limit {max_layers:,}); check the layer height and the model's units")
+        raise InputError(
+            f"the part is {zmax - zmin:.4g} mm along the slicing direction: {count:,} layers of "
+            f"{layer_height:g} mm (limit {max_layers:,}); check the layer height and the model's units"
+        )
     heights = zmin + first + layer_height * np.arange(count)
     origin = zmin * F[2]  # so that layer heights count from the part's lowest point
     layers = []

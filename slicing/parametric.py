@@ -35,8 +35,9 @@ def block_toolpath(
     return zigzag_toolpath(layers, track_width, overlap, angles_deg, 0, clearance, deposit_speed, travel_speed, kind)
 
 
-def paper_zigzag(size: Sequence[float] = (10.0, 10.0, 1.0), layer_height: float = 0.1, track_width: float = 2.0,
-                 overlap: float = 0.3) -> Toolpath:
+def paper_zigzag(
+    size: Sequence[float] = (10.0, 10.0, 1.0), layer_height: float = 0.1, track_width: float = 2.0, overlap: float = 0.3
+) -> Toolpath:
     """Paper I §7's test zigzag (defaults: the 10x10x1 mm block, 0.1 mm layers, 2 mm tracks,
     30% overlap, rasters at 0 and 90 deg): links straight to the next track and layer, no lifts."""
     return block_toolpath(size, layer_height, track_width, overlap, clearance=0.0)

@@ -30,7 +30,9 @@ def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
     path = Path(path)
     kind = FORMATS.get(path.suffix.lower())
     if kind is None:
-        raise InputError(f"{path}: unsupported model format '{path.suffix}' (expected {', '.join(sorted(set(FORMATS)))})")
+        raise InputError(
+            f"{path}: unsupported model format '{path.suffix}' (expected {', '.join(sorted(set(FORMATS)))})"
+        )
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     size = path.stat().st_size
@@ -49,8 +51,10 @@ def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
     mesh = _as_single_mesh(loaded, path)
     bad = ~np.isfinite(mesh.vertices).all(axis=1)
     if bad.any():
-        raise InputError(f"{path}: vertex {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf; {int(bad.sum())} "
-                         "such vertices): the file is damaged")
+        raise InputError(
+            f"{path}: vertex {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf; {int(bad.sum())} "
+            "such vertices): the file is damaged"
+        )
     if len(mesh.faces) and (mesh.faces.min() < 0 or mesh.faces.max() >= len(mesh.vertices)):
         raise InputError(f"{path}: a face refers to a vertex that does not exist")
     repairs: list[str] = []
@@ -59,8 +63,10 @@ def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
         mesh.apply_scale(scale)
     extent = float(np.ptp(mesh.vertices, axis=0).max())
     if not extent <= MAX_EXTENT_MM:
-        raise InputError(f"{path}: the part is {extent:.4g} mm across, larger than any cell (limit {MAX_EXTENT_MM:g} mm): "
-                         "are its units right? (set [model] units)")
+        raise InputError(
+            f"{path}: the part is {extent:.4g} mm across, larger than any cell (limit {MAX_EXTENT_MM:g} mm): "
+            "are its units right? (set [model] units)"
+        )
     mesh = repair(mesh, str(path), repairs)
     mesh.metadata["robohm_repairs"] = repairs
     mesh.metadata["robohm_source"] = str(path)
@@ -80,11 +86,14 @@ def _check_obj_faces(path: Path) -> None:
                     try:
                         i = int(head)
                     except ValueError:
-                        raise InputError(f"{path}, line {no}: face index {head.decode('ascii', 'replace')!r} is not "
-                                         "a whole number") from None
+                        raise InputError(
+                            f"{path}, line {no}: face index {head.decode('ascii', 'replace')!r} is not a whole number"
+                        ) from None
                     if i == 0 or i > vertices or -i > vertices:
-                        raise InputError(f"{path}, line {no}: face index {i} refers to no vertex (OBJ indices run "
-                                         f"from 1 to the {vertices} vertices defined so far, or -1 backwards)")
+                        raise InputError(
+                            f"{path}, line {no}: face index {i} refers to no vertex (OBJ indices run "
+                            f"from 1 to the {vertices} vertices defined so far, or -1 backwards)"
+                        )
 
 
 def _as_single_mesh(loaded, path: Path) -> trimesh.Trimesh:
@@ -140,8 +149,10 @@ def repair(mesh: trimesh.Trimesh, what: str = "mesh", notes: list[str] | None = 
             raise InputError(f"{what}: not a closed volume ({after} open edges remain after filling small holes)")
         if not mesh.is_watertight:
             shared = sum(len(g) > 2 for g in trimesh.grouping.group_rows(mesh.edges_sorted))
-            raise InputError(f"{what}: not a closed 2-manifold ({shared} edges are shared by "
-                             "more than two faces: touching bodies or stray faces)")
+            raise InputError(
+                f"{what}: not a closed 2-manifold ({shared} edges are shared by "
+                "more than two faces: touching bodies or stray faces)"
+            )
     if not mesh.is_winding_consistent:
         trimesh.repair.fix_winding(mesh)
         notes.append("made face winding consistent")

@@ -83,8 +83,11 @@ def scan_segments(
 
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:  # ufuncs release the GIL
         parts = list(pool.map(work, zip(bounds[:-1], bounds[1:])))
-    return (np.concatenate([q[0] for q in parts]), np.concatenate([q[1] for q in parts]),
-            np.concatenate([q[2] for q in parts]))
+    return (
+        np.concatenate([q[0] for q in parts]),
+        np.concatenate([q[1] for q in parts]),
+        np.concatenate([q[2] for q in parts]),
+    )
 
 
 _EDGE_CHUNK = 65536
@@ -94,8 +97,15 @@ MAX_CROSSINGS = 20_000_000
 MAX_PATH_POINTS = 5_000_000
 
 
-def _scan_chunk(p0: np.ndarray, p1: np.ndarray, owner: np.ndarray, real: np.ndarray, angles: np.ndarray,
-                spacing: float, phase: float):
+def _scan_chunk(
+    p0: np.ndarray,
+    p1: np.ndarray,
+    owner: np.ndarray,
+    real: np.ndarray,
+    angles: np.ndarray,
+    spacing: float,
+    phase: float,
+):
     """scan_segments for a run of edges of whole polygons."""
     # rotate by -angle so that the planes are the lines y = (k + phase) * spacing
     c, s = np.cos(angles[owner]), np.sin(angles[owner])
@@ -107,8 +117,10 @@ def _scan_chunk(p0: np.ndarray, p1: np.ndarray, owner: np.ndarray, real: np.ndar
     count = np.where(real, np.maximum(hi - lo, 0), 0)
     total = int(count.sum())
     if total > MAX_CROSSINGS:
-        raise InputError(f"the raster would cut {total:,} edge crossings at a {spacing:g} mm plane spacing (limit "
-                         f"{MAX_CROSSINGS:,}): the part is too large for this track width, or its units are wrong")
+        raise InputError(
+            f"the raster would cut {total:,} edge crossings at a {spacing:g} mm plane spacing (limit "
+            f"{MAX_CROSSINGS:,}): the part is too large for this track width, or its units are wrong"
+        )
     if total == 0:
         return np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
     edge = np.repeat(np.arange(len(count)), count)
@@ -158,8 +170,9 @@ def spacing_for_void_density(a: float, b: float, target: float, flatten: float =
     return np.pi * a * b / ((1.0 - target) * (2 * b - flatten))
 
 
-def write_contour_points(path: str | Path, layers: Sequence[Layer], spacing: float, angles_deg: Sequence[float],
-                         meta: str = "") -> None:
+def write_contour_points(
+    path: str | Path, layers: Sequence[Layer], spacing: float, angles_deg: Sequence[float], meta: str = ""
+) -> None:
     """Scan the layers' polygons at `spacing` mm (layer i at angles_deg[i % len], deg) and write the
     contour points in robohm's plain text format (like the paper's BOEING.txt).
 
@@ -174,11 +187,11 @@ def write_contour_points(path: str | Path, layers: Sequence[Layer], spacing: flo
         "# LAYER <index> <top_mm> <raster_angle_deg>, then: x_entry y_entry x_exit y_exit",
     ]
     angles = [angles_deg[i % len(angles_deg)] for i in range(len(layers))]
-    segs, _, owner = scan_segments([l.polygon for l in layers], spacing, angles)
+    segs, _, owner = scan_segments([layer.polygon for layer in layers], spacing, angles)
     starts = np.searchsorted(owner, np.arange(len(layers) + 1))
     for i, layer in enumerate(layers):
         out.append(f"LAYER {layer.index} {layer.top:.4f} {float(angles[i]):g}")
-        block = segs[starts[i]:starts[i + 1]].reshape(-1, 4)
+        block = segs[starts[i] : starts[i + 1]].reshape(-1, 4)
         if len(block):
             buf = io.StringIO()
             np.savetxt(buf, block, fmt="%.4f", delimiter=" ")
@@ -236,7 +249,7 @@ def _link_runs(segs: np.ndarray, line: np.ndarray, start: np.ndarray, xs: np.nda
         step = 0  # +1 or -1 once the run knows which way it walks across the lines
         while True:
             nxt = None
-            for direction in ((step,) if step else (1, -1)):
+            for direction in (step,) if step else (1, -1):
                 cand = by_line.get(int(line[seg]) + direction)
                 if cand is None:
                     continue
@@ -291,8 +304,10 @@ def zigzag_toolpath(
     regions = [layer.polygon.buffer(-perimeters * spacing) if perimeters else layer.polygon for layer in layers]
     segs, line, owner = scan_segments(regions, spacing, angles)
     if 2 * len(segs) > max_points:
-        raise InputError(f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
-                         "tracks or thicker layers, or raise [limits] max_path_points")
+        raise InputError(
+            f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
+            "tracks or thicker layers, or raise [limits] max_path_points"
+        )
     starts = np.searchsorted(owner, np.arange(len(layers) + 1))
     # the half-way lines between the planes decide whether a link stays inside (see _split_runs)
     mid, mid_line, mid_owner = scan_segments(regions, spacing, angles, phase=0.0)
@@ -303,8 +318,15 @@ def zigzag_toolpath(
     for i, layer in enumerate(layers):
         loops = _perimeter_loops(layer.polygon, track_width, spacing, perimeters)
         m = slice(mid_starts[i], mid_starts[i + 1])
-        raster = _raster_chains(segs[starts[i]:starts[i + 1]], line[starts[i]:starts[i + 1]], mid[m], mid_line[m],
-                                angles[i], pos2d, max_link)
+        raster = _raster_chains(
+            segs[starts[i] : starts[i + 1]],
+            line[starts[i] : starts[i + 1]],
+            mid[m],
+            mid_line[m],
+            angles[i],
+            pos2d,
+            max_link,
+        )
         chains = loops + raster
         if not chains:
             continue
@@ -335,8 +357,9 @@ def _check_raster(track_width, overlap, angles_deg, perimeters, clearance, depos
         raise InputError(f"clearance must be a number of mm >= 0, got {clearance!r}")
 
 
-def _raster_chains(segs: np.ndarray, line: np.ndarray, mid: np.ndarray, mid_line: np.ndarray, angle_deg: float,
-                   pos2d, max_link: float) -> list[np.ndarray]:
+def _raster_chains(
+    segs: np.ndarray, line: np.ndarray, mid: np.ndarray, mid_line: np.ndarray, angle_deg: float, pos2d, max_link: float
+) -> list[np.ndarray]:
     """One layer's raster segments (M,2,2) linked into zigzag chains (each (K,2) layer coordinates),
     starting at the end nearest pos2d (where the previous layer ended); mid: the half-way lines."""
     if not len(segs):
@@ -348,8 +371,9 @@ def _raster_chains(segs: np.ndarray, line: np.ndarray, mid: np.ndarray, mid_line
     return _split_runs(segs, line, xs, runs, mid @ along, mid_line, max_link)
 
 
-def _assemble(pieces, layers, track_width, overlap, spacing, angles_deg, perimeters, deposit_speed,
-              travel_speed) -> Toolpath:
+def _assemble(
+    pieces, layers, track_width, overlap, spacing, angles_deg, perimeters, deposit_speed, travel_speed
+) -> Toolpath:
     """The layers' (points, kinds, layer ids) joined into one part-frame Toolpath with its speeds and meta."""
     points = np.vstack([p[0] for p in pieces])
     kind_arr = np.concatenate([p[1] for p in pieces]).astype(np.int8)
@@ -357,8 +381,14 @@ def _assemble(pieces, layers, track_width, overlap, spacing, angles_deg, perimet
     speed = np.where(kind_arr == TRAVEL, travel_speed, deposit_speed).astype(float)
     axis = np.broadcast_to(layers[0].normal, points.shape).copy()
     layer_height = 2.0 * (layers[0].top - layers[0].z) if layers else 0.0
-    meta = {"track_width_mm": track_width, "layer_height_mm": round(layer_height, 9), "overlap": overlap, "spacing_mm": spacing,
-            "angles_deg": [float(a) for a in angles_deg], "perimeters": int(perimeters)}
+    meta = {
+        "track_width_mm": track_width,
+        "layer_height_mm": round(layer_height, 9),
+        "overlap": overlap,
+        "spacing_mm": spacing,
+        "angles_deg": [float(a) for a in angles_deg],
+        "perimeters": int(perimeters),
+    }
     return Toolpath(points, axis, kind_arr, layer_ids, speed, frame="part", meta=meta)
 
 
@@ -377,8 +407,12 @@ def raster_tracks(path: Toolpath, tol_deg: float = 0.5) -> tuple[np.ndarray, np.
     length = np.linalg.norm(d[:, :2], axis=1)
     along = np.abs(d[:, 0] * np.cos(a) + d[:, 1] * np.sin(a))
     work = (path.kind[1:] != TRAVEL) & (path.layer[1:] == path.layer[:-1])
-    end = np.flatnonzero(work & (length > 1e-9) & (np.abs(d[:, 2]) < 1e-9)
-                         & (along >= np.cos(np.radians(tol_deg)) * length)) + 1
+    end = (
+        np.flatnonzero(
+            work & (length > 1e-9) & (np.abs(d[:, 2]) < 1e-9) & (along >= np.cos(np.radians(tol_deg)) * length)
+        )
+        + 1
+    )
     return np.column_stack([end - 1, end]), path.layer[end]
 
 
@@ -419,8 +453,15 @@ def _perimeter_loops(polygon, track_width: float, spacing: float, perimeters: in
     return loops
 
 
-def _split_runs(segs: np.ndarray, line: np.ndarray, xs: np.ndarray, runs: list[list[tuple[int, bool]]],
-                mid_xs: np.ndarray, mid_line: np.ndarray, max_link: float) -> list[np.ndarray]:
+def _split_runs(
+    segs: np.ndarray,
+    line: np.ndarray,
+    xs: np.ndarray,
+    runs: list[list[tuple[int, bool]]],
+    mid_xs: np.ndarray,
+    mid_line: np.ndarray,
+    max_link: float,
+) -> list[np.ndarray]:
     """Points of each run, cut where a link would leave the region or be longer than max_link.
 
     A link joins planes k and k+-1 and crosses the half-way line between them once, at its
@@ -451,7 +492,9 @@ def _split_runs(segs: np.ndarray, line: np.ndarray, xs: np.ndarray, runs: list[l
     return out
 
 
-def _on_segments(line: np.ndarray, xs: np.ndarray, q_line: np.ndarray, q_x: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+def _on_segments(
+    line: np.ndarray, xs: np.ndarray, q_line: np.ndarray, q_x: np.ndarray, tol: float = 1e-7
+) -> np.ndarray:
     """For queries (line, x): does x fall in one of that line's intervals xs (M,2)? Vectorised."""
     if len(line) == 0:
         return np.zeros(len(q_line), dtype=bool)

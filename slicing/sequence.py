@@ -65,13 +65,21 @@ class BuildPlan:
 
     def to_dict(self) -> dict:
         return {
-            "subparts": [{"index": s.index, "name": s.name, "direction": np.round(s.direction, 9).tolist(),
-                          "volume_mm3": round(s.volume, 6), "bounds_mm": np.round(s.mesh.bounds, 6).tolist(),
-                          "undercut_mm2": round(s.undercut_area, 3)}
-                         for s in self.subparts],
+            "subparts": [
+                {
+                    "index": s.index,
+                    "name": s.name,
+                    "direction": np.round(s.direction, 9).tolist(),
+                    "volume_mm3": round(s.volume, 6),
+                    "bounds_mm": np.round(s.mesh.bounds, 6).tolist(),
+                    "undercut_mm2": round(s.undercut_area, 3),
+                }
+                for s in self.subparts
+            ],
             "precedence": sorted([list(e) for e in self.graph.edges]),
             "adjacency": sorted([sorted(e) for e in self.adjacency.edges]),
-            "order": [list(o) for o in self.order], "switches": self.switches,
+            "order": [list(o) for o in self.order],
+            "switches": self.switches,
             "estimated_s": round(self.estimated_s, 3),
             "events": [[round(z, 6), k] for z, k in self.events],
             "alternatives": self.alternatives,
@@ -128,7 +136,8 @@ class _Checker:
         for j in sorted(built):
             if j != i and self.blocked_by(op, i, j):
                 tool = "nozzle" if op == "deposit" else "cutter"
-                return f"{op} {i}: the {tool} approaching along {np.round(self.sub[i].direction, 3).tolist()} hits subpart {j}"
+                towards = np.round(self.sub[i].direction, 3).tolist()
+                return f"{op} {i}: the {tool} approaching along {towards} hits subpart {j}"
         return None
 
 
@@ -143,8 +152,7 @@ MAX_SUBPARTS = 40
 MAX_PLAN_STATES = 50_000
 
 
-def plan_orders(subparts: list[Subpart], graph: nx.DiGraph, checker: _Checker, cap: int,
-                max_states: int | None = None):
+def plan_orders(subparts: list[Subpart], graph: nx.DiGraph, checker: _Checker, cap: int, max_states: int | None = None):
     """Depth-first over operation orders: (feasible orders, the first failure reasons), fewest switches first.
 
     More than max_states expansions is a PlanningError (bounded time on any part).
@@ -160,8 +168,10 @@ def plan_orders(subparts: list[Subpart], graph: nx.DiGraph, checker: _Checker, c
             return
         expanded[0] += 1
         if expanded[0] > max_states:
-            raise PlanningError(f"the build-order search of {n} subparts passed {max_states:,} states without "
-                                "finishing: the part splits into too many subparts to plan (simplify the model)")
+            raise PlanningError(
+                f"the build-order search of {n} subparts passed {max_states:,} states without "
+                "finishing: the part splits into too many subparts to plan (simplify the model)"
+            )
         if len(order) == 2 * n:
             feasible.append(list(order))
             best[0] = min(best[0], sw)
@@ -199,9 +209,11 @@ def build_plan(mesh: trimesh.Trimesh, settings: PlanSettings | None = None) -> B
     part, T = to_part_frame(mesh)
     subs, sk = decompose(part, s.limit_deg, s.step)
     if len(subs) > MAX_SUBPARTS:
-        raise PlanningError(f"the part splits into {len(subs)} subparts (limit {MAX_SUBPARTS}): too many to order and "
-                            "check; is the model one solid? (touching bodies, a non-manifold edge or thin slivers "
-                            "split it apart)")
+        raise PlanningError(
+            f"the part splits into {len(subs)} subparts (limit {MAX_SUBPARTS}): too many to order and "
+            "check; is the model one solid? (touching bodies, a non-manifold edge or thin slivers "
+            "split it apart)"
+        )
     bad = check_support_free(subs, s.limit_deg)
     if bad:
         raise PlanningError("the part cannot be made support-free with the allowed directions: " + "; ".join(bad))
@@ -222,7 +234,17 @@ def build_plan(mesh: trimesh.Trimesh, settings: PlanSettings | None = None) -> B
 
     feasible.sort(key=lambda o: (switches(o), estimate(o), [(op, i) for op, i in o]))
     best = feasible[0]
-    alts = [{"order": [list(x) for x in o], "switches": switches(o), "estimated_s": round(estimate(o), 3),
-             "feasible": True, "kept": k == 0} for k, o in enumerate(feasible[: s.max_plans])]
+    alts = [
+        {
+            "order": [list(x) for x in o],
+            "switches": switches(o),
+            "estimated_s": round(estimate(o), 3),
+            "feasible": True,
+            "kept": k == 0,
+        }
+        for k, o in enumerate(feasible[: s.max_plans])
+    ]
     alts += [dict(f, feasible=False, kept=False) for f in failures[: s.max_plans]]
-    return BuildPlan(subs, g, [tuple(o) for o in best], switches(best), alts, adjacency(subs), sk.events, T, estimate(best))
+    return BuildPlan(
+        subs, g, [tuple(o) for o in best], switches(best), alts, adjacency(subs), sk.events, T, estimate(best)
+    )

@@ -48,7 +48,9 @@ def font_path(font: str | None) -> tuple[Path, int]:
         try:
             mod = __import__(package)
         except ImportError:
-            raise InputError(f"font '{font}' needs the Python package {package} (pip install {package.replace('_', '-')})") from None
+            raise InputError(
+                f"font '{font}' needs the Python package {package} (pip install {package.replace('_', '-')})"
+            ) from None
         return Path(os.path.dirname(mod.__file__)) / name, index
     text, _, idx = font.partition("#")
     if idx and not idx.isdigit():
@@ -105,7 +107,9 @@ class _FlattenPen(BasePen):
 
     def _curveToOne(self, pt1, pt2, pt3):
         ctrl = np.array([self._getCurrentPoint(), pt1, pt2, pt3], dtype=float)
-        dev = 0.75 * max(np.linalg.norm(ctrl[0] - 2 * ctrl[1] + ctrl[2]), np.linalg.norm(ctrl[1] - 2 * ctrl[2] + ctrl[3]))
+        dev = 0.75 * max(
+            np.linalg.norm(ctrl[0] - 2 * ctrl[1] + ctrl[2]), np.linalg.norm(ctrl[1] - 2 * ctrl[2] + ctrl[3])
+        )
         self._bezier(ctrl, dev)
 
     def _closePath(self):
@@ -124,7 +128,9 @@ def _pair_kerning(font: TTFont):
     lookups = []
     if "GPOS" in font and font["GPOS"].table.FeatureList is not None:
         gpos = font["GPOS"].table
-        indices = sorted({i for fr in gpos.FeatureList.FeatureRecord if fr.FeatureTag == "kern" for i in fr.Feature.LookupListIndex})
+        indices = sorted(
+            {i for fr in gpos.FeatureList.FeatureRecord if fr.FeatureTag == "kern" for i in fr.Feature.LookupListIndex}
+        )
         for i in indices:
             lookup = gpos.LookupList.Lookup[i]
             subs = []
@@ -194,7 +200,9 @@ def _load(font: str | None) -> _Font:
     return _Font(tt, f"{font or DEFAULT_FONT} ({path.name}#{index})", cmap, glyphset, _cap_height(tt, glyphset, cmap))
 
 
-def glyph_positions(text: str, font: str | None = None, spacing_units: float = 0.0, line_gap: float = 1.5) -> list[GlyphPlacement]:
+def glyph_positions(
+    text: str, font: str | None = None, spacing_units: float = 0.0, line_gap: float = 1.5
+) -> list[GlyphPlacement]:
     """Glyph origins (font units) of `text`: advances plus pair kerning, lines line_gap caps apart."""
     f = _load(font)
     kern = _pair_kerning(f.tt)
@@ -214,7 +222,9 @@ def glyph_positions(text: str, font: str | None = None, spacing_units: float = 0
     return placed
 
 
-def _layout(text: str, font: str | None, height_mm: float, spacing: float, line_gap: float, tolerance_mm: float) -> list[np.ndarray]:
+def _layout(
+    text: str, font: str | None, height_mm: float, spacing: float, line_gap: float, tolerance_mm: float
+) -> list[np.ndarray]:
     """Flattened glyph contours of `text` in mm."""
     if not text or not text.strip():
         raise InputError("text: nothing to write (the text is empty)")
@@ -252,8 +262,12 @@ MAX_TEXT_CHARS = 10_000
 
 
 def _cross_section(text, font, height_mm, spacing, line_gap, tolerance_mm) -> m3.CrossSection:
-    for name, v, lo, hi in (("height_mm", height_mm, 0.0, MAX_TEXT_HEIGHT_MM), ("line_gap", line_gap, 0.0, 100.0),
-                            ("tolerance_mm", tolerance_mm, 1e-4, 10.0), ("spacing", spacing, -1000.0, 1000.0)):
+    for name, v, lo, hi in (
+        ("height_mm", height_mm, 0.0, MAX_TEXT_HEIGHT_MM),
+        ("line_gap", line_gap, 0.0, 100.0),
+        ("tolerance_mm", tolerance_mm, 1e-4, 10.0),
+        ("spacing", spacing, -1000.0, 1000.0),
+    ):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi and (v > 0 or name == "spacing")):
             raise InputError(f"text: {name} = {v!r}: expected a number in {lo:g}..{hi:g}")
     if len(text) > MAX_TEXT_CHARS:

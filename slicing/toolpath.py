@@ -53,8 +53,9 @@ class Toolpath:
             if bad.any():
                 raise InputError(f"toolpath {name}: point {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf)")
         if np.any(np.asarray(self.speed, dtype=float) < 0):
-            raise InputError(f"toolpath speed: point {int(np.flatnonzero(np.asarray(self.speed) < 0)[0])} has a "
-                             "negative speed")
+            raise InputError(
+                f"toolpath speed: point {int(np.flatnonzero(np.asarray(self.speed) < 0)[0])} has a negative speed"
+            )
         if n and not np.isin(np.asarray(self.kind), list(range(len(KIND_NAMES)))).all():
             raise InputError(f"toolpath kind: codes must be 0..{len(KIND_NAMES) - 1} ({', '.join(KIND_NAMES)})")
         object.__setattr__(self, "points", p)
@@ -88,8 +89,15 @@ class Toolpath:
         """The path moved by a 4x4 rigid transform T (points and axes), in `frame` if given."""
         T = np.asarray(T, dtype=float)
         R, t = T[:3, :3], T[:3, 3]
-        return Toolpath(self.points @ R.T + t, self.axis @ R.T, self.kind, self.layer, self.speed,
-                        frame=frame or self.frame, meta=dict(self.meta))
+        return Toolpath(
+            self.points @ R.T + t,
+            self.axis @ R.T,
+            self.kind,
+            self.layer,
+            self.speed,
+            frame=frame or self.frame,
+            meta=dict(self.meta),
+        )
 
     def segments(self) -> list[tuple[int, int, int]]:
         """Runs of one kind as (kind, start, stop) with stop exclusive.
@@ -125,8 +133,9 @@ class Toolpath:
         numbers = np.column_stack([self.points, self.axis, self.layer, self.speed])
         buf = io.StringIO()
         np.savetxt(buf, numbers, fmt=["%.6f"] * 6 + ["%d", "%.3f"], delimiter=",")
-        rows = np.char.add(np.char.add(np.asarray(buf.getvalue().splitlines(), dtype=str), ","),
-                           np.asarray(KIND_NAMES)[self.kind])
+        rows = np.char.add(
+            np.char.add(np.asarray(buf.getvalue().splitlines(), dtype=str), ","), np.asarray(KIND_NAMES)[self.kind]
+        )
         text = f"# frame={self.frame}\n{_CSV_HEADER}\n" + "\n".join(rows.tolist()) + ("\n" if len(self) else "")
         Path(path).write_text(text, encoding="ascii")
 
@@ -140,7 +149,7 @@ class Toolpath:
             frame, first = lines[0].split("=", 1)[1].strip(), 1
         if len(lines) <= first or lines[first].strip() != _CSV_HEADER:
             raise InputError(f"{path}, line {first + 1}: expected the header '{_CSV_HEADER}'")
-        body = lines[first + 1:]
+        body = lines[first + 1 :]
         index = {name: i for i, name in enumerate(KIND_NAMES)}
         try:  # fast path: numpy parses the whole table
             numbers = np.loadtxt(body, delimiter=",", usecols=range(8), ndmin=2) if body else np.empty((0, 8))
@@ -150,7 +159,9 @@ class Toolpath:
             pos = np.minimum(np.searchsorted(ordered, names), len(KIND_NAMES) - 1)
             kinds = order[pos]
             if np.all(np.isfinite(numbers)) and numbers.shape[1] == 8 and np.all(ordered[pos] == names):
-                return Toolpath(numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame)
+                return Toolpath(
+                    numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame
+                )
         except ValueError:
             pass
         # slow path, only to name the first bad line
@@ -199,7 +210,7 @@ class Toolpath:
         except RecursionError:
             raise InputError(f"{path}: nested too deeply to be a toolpath") from None
         if not isinstance(doc, dict) or doc.get("format") != "robohm-toolpath/1":
-            raise InputError(f"{path}: not a robohm toolpath (expected \"format\": \"robohm-toolpath/1\")")
+            raise InputError(f'{path}: not a robohm toolpath (expected "format": "robohm-toolpath/1")')
         try:
             return Toolpath(
                 np.asarray(doc["points"], dtype=float).reshape(-1, 3),

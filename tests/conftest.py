@@ -47,10 +47,13 @@ def pytest_terminal_summary(terminalreporter):
         total.update(c)
         terminalreporter.write_line(f"{kind}: {_counts(c)}")
     terminalreporter.write_line(f"all: {_counts(total)}")
-    terminalreporter.write_line("verdicts of the fuzzed NACHI programs: "
-                                + ", ".join(f"{v} {n}" for v, n in sorted(fuzz.VERDICTS.items())))
+    terminalreporter.write_line(
+        "verdicts of the fuzzed NACHI programs: " + ", ".join(f"{v} {n}" for v, n in sorted(fuzz.VERDICTS.items()))
+    )
 
 
 def _counts(c) -> str:
-    return (f"{c['cases']} cases, {c['ok']} accepted, {c['clear errors']} clear errors, {c['tracebacks']} tracebacks, "
-            f"{c['hangs']} hangs, {c['false PASS']} false PASS")
+    return (
+        f"{c['cases']} cases, {c['ok']} accepted, {c['clear errors']} clear errors, {c['tracebacks']} tracebacks, "
+        f"{c['hangs']} hangs, {c['false PASS']} false PASS"
+    )

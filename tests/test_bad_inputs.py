@@ -119,19 +119,28 @@ def test_singularities_can_be_allowed_as_warnings(capsys):
 
 
 def test_verify_through_the_installed_entry_point_exit_codes():
-    run = lambda case: subprocess.run([sys.executable, "-m", "pipeline.entry", "verify",
-                                       *sorted((BAD / "programs" / case).iterdir())], capture_output=True, text=True)
+    def run(case):
+        return subprocess.run(
+            [sys.executable, "-m", "pipeline.entry", "verify", *sorted((BAD / "programs" / case).iterdir())],
+            capture_output=True,
+            text=True,
+        )
+
     assert [run(c).returncode for c in ("ok", "nan", "work-frame")] == [0, 4, 5]
 
 
 # ---- measured inputs are checked before use -----------------------------------------------------
 
-@pytest.mark.parametrize("name, text", [
-    ("scan-truncated.ply", "truncated"),
-    ("scan-truncated.pcd", "truncated"),
-    ("probe-last-value-cut.csv", "from the surface its neighbours give"),
-    ("probe-short-row.csv", "expected three"),
-])
+
+@pytest.mark.parametrize(
+    "name, text",
+    [
+        ("scan-truncated.ply", "truncated"),
+        ("scan-truncated.pcd", "truncated"),
+        ("probe-last-value-cut.csv", "from the surface its neighbours give"),
+        ("probe-short-row.csv", "expected three"),
+    ],
+)
 def test_measurement_files_refused(name, text, capsys, tmp_path):
     refused(capsys, 2, text, "surface", BAD / name, "-o", tmp_path / "s")
     assert not (tmp_path / "s").exists()
@@ -163,24 +172,32 @@ def test_scan_truncated_in_a_job_is_refused(capsys, tmp_path):
 @pytest.fixture(scope="module")
 def stereo_pair():
     seat = SAMPLES / "bearing-seat"
-    return (cv2.imread(str(seat / "left.png"), cv2.IMREAD_GRAYSCALE), cv2.imread(str(seat / "right.png"), cv2.IMREAD_GRAYSCALE),
-            seat / "stereo.json", seat / "markers.csv")
+    return (
+        cv2.imread(str(seat / "left.png"), cv2.IMREAD_GRAYSCALE),
+        cv2.imread(str(seat / "right.png"), cv2.IMREAD_GRAYSCALE),
+        seat / "stereo.json",
+        seat / "markers.csv",
+    )
 
 
 def test_stereo_location_accepts_the_sample(stereo_pair, capsys):
     left, right, calib, layout = stereo_pair
-    code, out, err = cli(capsys, "locate", SAMPLES / "bearing-seat" / "left.png", SAMPLES / "bearing-seat" / "right.png",
-                         calib, layout)
+    code, out, err = cli(
+        capsys, "locate", SAMPLES / "bearing-seat" / "left.png", SAMPLES / "bearing-seat" / "right.png", calib, layout
+    )
     assert code == 0, err
 
 
-@pytest.mark.parametrize("fault, text", [
-    ("half-size right", "the calibration is for"),
-    ("same image twice", "locate"),
-    ("swapped", "locate"),
-    ("zero baseline", "baseline"),
-    ("mirrored layout", "from where the fitted part frame puts it"),
-])
+@pytest.mark.parametrize(
+    "fault, text",
+    [
+        ("half-size right", "the calibration is for"),
+        ("same image twice", "locate"),
+        ("swapped", "locate"),
+        ("zero baseline", "baseline"),
+        ("mirrored layout", "from where the fitted part frame puts it"),
+    ],
+)
 def test_stereo_location_fails_closed(fault, text, stereo_pair, capsys, tmp_path):
     left, right, calib, layout = stereo_pair
     lf, rf = tmp_path / "l.png", tmp_path / "r.png"
@@ -203,18 +220,24 @@ def test_stereo_location_fails_closed(fault, text, stereo_pair, capsys, tmp_path
 def test_stereo_files_that_used_to_crash(stereo_pair, capsys):
     _, _, calib, layout = stereo_pair
     seat = SAMPLES / "bearing-seat"
-    refused(capsys, 2, "not a text file", "locate", seat / "left.png", seat / "right.png", calib, BAD / "markers-binary.csv")
+    refused(
+        capsys, 2, "not a text file", "locate", seat / "left.png", seat / "right.png", calib, BAD / "markers-binary.csv"
+    )
     code, _, err = cli(capsys, "locate", seat / "left.png", seat / "right.png", BAD / "stereo-null-rms.json", layout)
     assert code == 0, err
 
 
 # ---- models, fonts, tomls and toolpaths ---------------------------------------------------------
 
-@pytest.mark.parametrize("name, text", [
-    ("nan-vertex.stl", "not finite"),
-    ("face-index-zero.obj", "face index 0"),
-    ("huge-1e9mm.stl", "larger than any cell"),
-])
+
+@pytest.mark.parametrize(
+    "name, text",
+    [
+        ("nan-vertex.stl", "not finite"),
+        ("face-index-zero.obj", "face index 0"),
+        ("huge-1e9mm.stl", "larger than any cell"),
+    ],
+)
 def test_damaged_models_refused(name, text, capsys, tmp_path):
     refused(capsys, 2, text, "slice", BAD / name, "-o", tmp_path / "s")
     refused(capsys, 2, text, "plan", BAD / name, "-o", tmp_path / "p")
@@ -237,30 +260,36 @@ def test_plan_search_is_bounded(monkeypatch):
         sequence.build_plan(seat)
 
 
-@pytest.mark.parametrize("extra, text", [
-    ('[post]\nchunk_steps = 5\n', "chunk_steps = 5: expected a value in 10..100000"),
-    ('[post]\nprime_s = 1e12\n', "prime_s"),
-    ('[post]\nextruder_output = 99999\n', "extruder_output"),
-    ('[post]\ntool_number = -1\n', "tool_number"),
-    ('[process2]\n', "unknown section"),
-    ('[limits]\nmax_layers = 1\n', "limit 1"),
-    ('[robot]\nmodel = "../../etc/passwd"\n', "leaves the job folder"),
-    ('[robot]\nmodel = "nachi"\n', "no such file"),
-])
+@pytest.mark.parametrize(
+    "extra, text",
+    [
+        ("[post]\nchunk_steps = 5\n", "chunk_steps = 5: expected a value in 10..100000"),
+        ("[post]\nprime_s = 1e12\n", "prime_s"),
+        ("[post]\nextruder_output = 99999\n", "extruder_output"),
+        ("[post]\ntool_number = -1\n", "tool_number"),
+        ("[process2]\n", "unknown section"),
+        ("[limits]\nmax_layers = 1\n", "limit 1"),
+        ('[robot]\nmodel = "../../etc/passwd"\n', "leaves the job folder"),
+        ('[robot]\nmodel = "nachi"\n', "no such file"),
+    ],
+)
 def test_job_values_refused(extra, text, capsys, tmp_path):
     job = tiny_job(tmp_path, extra)
     refused(capsys, 2, text, "run", job)
     assert not (job / "out").exists() and not [p for p in job.iterdir() if "robohm-tmp" in p.name]
 
 
-@pytest.mark.parametrize("edit, text", [
-    (("layer_height_mm = 0.5", "layer_height_mm = 1e-6"), "layer_height_mm"),
-    (("[placement]\ntransform = [0, -1600, 1000, 0, 0, 0]", "[placement]\nstep_mm = 0.01"), "step_mm"),
-    (("layer_height_mm = 0.5", "layer_height_mm = 0.5\nclearance_mm = 1e9"), "clearance_mm"),
-    (('name = "tiny"', 'name = "a\\nM104 S999 T0"'), "no newline or control character"),
-    (("[model]\nblock_mm = [10, 10, 1]", '[model]\ntext = "Hi"\nfont = "../font.ttf"'), "leaves the job folder"),
-    (("[model]\nblock_mm = [10, 10, 1]", '[model]\ntext = "Hi"\nheight_mm = 1e6'), "height_mm"),
-])
+@pytest.mark.parametrize(
+    "edit, text",
+    [
+        (("layer_height_mm = 0.5", "layer_height_mm = 1e-6"), "layer_height_mm"),
+        (("[placement]\ntransform = [0, -1600, 1000, 0, 0, 0]", "[placement]\nstep_mm = 0.01"), "step_mm"),
+        (("layer_height_mm = 0.5", "layer_height_mm = 0.5\nclearance_mm = 1e9"), "clearance_mm"),
+        (('name = "tiny"', 'name = "a\\nM104 S999 T0"'), "no newline or control character"),
+        (("[model]\nblock_mm = [10, 10, 1]", '[model]\ntext = "Hi"\nfont = "../font.ttf"'), "leaves the job folder"),
+        (("[model]\nblock_mm = [10, 10, 1]", '[model]\ntext = "Hi"\nheight_mm = 1e6'), "height_mm"),
+    ],
+)
 def test_job_edits_refused(edit, text, capsys, tmp_path):
     job = tiny_job(tmp_path)
     toml = job / "job.toml"
@@ -271,8 +300,11 @@ def test_job_edits_refused(edit, text, capsys, tmp_path):
 
 def test_files_refused_in_a_job(capsys, tmp_path):
     job = tiny_job(tmp_path, '[robot]\nmodel = "robot.toml"\n')
-    for name, text in (("robot-prefix-traversal.toml", "program_prefix"), ("robot-prefix-long.toml", "program_prefix"),
-                       ("deep.toml", "nested too deeply")):
+    for name, text in (
+        ("robot-prefix-traversal.toml", "program_prefix"),
+        ("robot-prefix-long.toml", "program_prefix"),
+        ("deep.toml", "nested too deeply"),
+    ):
         shutil.copy(BAD / name, job / "robot.toml")
         refused(capsys, 2, text, "run", job)
     shutil.copy(BAD / "deep.toml", job / "job.toml")
@@ -290,14 +322,17 @@ def test_truncated_font_and_nan_toolpath(capsys, tmp_path):
     refused(capsys, 2, "not finite", "post", BAD / "toolpath-nan.json", "-o", tmp_path / "p")
 
 
-@pytest.mark.parametrize("args, text", [
-    (["slice", "Hi", "--layer", "1e-5"], "--layer = 1e-05: expected a value in 0.01..100 mm"),
-    (["slice", "Hi", "--track", "1e-9"], "track"),
-    (["slice", "Hi", "--clearance", "1e9"], "clearance"),
-    (["slice", "Hi", "--perimeters", "100000"], "perimeters"),
-    (["screw", "--diameter", "1e9"], "diameter"),
-    (["post", BAD / "toolpath-nan.json", "--chunk-steps", "5"], "not finite"),
-])
+@pytest.mark.parametrize(
+    "args, text",
+    [
+        (["slice", "Hi", "--layer", "1e-5"], "--layer = 1e-05: expected a value in 0.01..100 mm"),
+        (["slice", "Hi", "--track", "1e-9"], "track"),
+        (["slice", "Hi", "--clearance", "1e9"], "clearance"),
+        (["slice", "Hi", "--perimeters", "100000"], "perimeters"),
+        (["screw", "--diameter", "1e9"], "diameter"),
+        (["post", BAD / "toolpath-nan.json", "--chunk-steps", "5"], "not finite"),
+    ],
+)
 def test_cli_values_refused(args, text, capsys, tmp_path):
     flag = "--gcode" if args[0] == "screw" else "-o"
     refused(capsys, 2, text, *args, flag, tmp_path / "o")
@@ -310,6 +345,7 @@ def test_place_step_zero(capsys, tmp_path):
 
 
 # ---- never lose a file, never write outside ------------------------------------------------------
+
 
 def test_output_folder_holding_foreign_files_is_refused(capsys, tmp_path):
     out = tmp_path / "probe"
@@ -380,9 +416,12 @@ def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
 def test_leftovers_of_killed_runs_are_removed_and_columns_keep_their_order(capsys, tmp_path):
     job = tiny_job(tmp_path)
     toml = job / "job.toml"
-    toml.write_text(toml.read_text().replace("transform = [0, -1600, 1000, 0, 0, 0]",
-                                             "region = [-100, 100, -1700, -1500, 900, 1100]\nstep_mm = 100\n"
-                                             "angles_deg = [0, 90]"))
+    toml.write_text(
+        toml.read_text().replace(
+            "transform = [0, -1600, 1000, 0, 0, 0]",
+            "region = [-100, 100, -1700, -1500, 900, 1100]\nstep_mm = 100\nangles_deg = [0, 90]",
+        )
+    )
     stale = job / ".out.robohm-tmp-killed"
     stale.mkdir()
     (stale / "half.txt").write_text("x")
@@ -408,8 +447,12 @@ def test_ctrl_c_mid_run_is_interrupted_exit_130_and_out_unchanged(tmp_path):
     shutil.copytree(SAMPLES / "fpm-large", job, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("[placement]\n", "[placement]\ntransform = [0, -1600, 1000, 0, 0, 0]\n"))
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline.entry", "run", str(job), "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline.entry", "run", str(job), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list((job / ".robohm-cache").glob("toolpath-*.npz")):
         assert proc.poll() is None, proc.communicate()
@@ -428,8 +471,9 @@ def test_ctrl_c_while_the_libraries_load_is_not_lost(tmp_path, after_s):
     # swallowed and the run went on to write its programs
     job = tiny_job(tmp_path)
     exe = Path(sys.executable).with_name("robohm")
-    proc = subprocess.Popen([str(exe), "run", str(job), "--quiet", "--no-cache"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [str(exe), "run", str(job), "--quiet", "--no-cache"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     time.sleep(after_s)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

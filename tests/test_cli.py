@@ -70,8 +70,21 @@ def test_post_and_verify_a_motion_list(tmp_path):
     exit 0) and refuses a copy cut short (FAILED, exit 4)."""
     path = block_toolpath()
     path.to_json(tmp_path / "block.json")
-    r = run("post", str(tmp_path / "block.json"), "--at", "0", "-1500", "1000", "0", "0", "0", "-o", str(tmp_path / "out"),
-            "--controller", "csv")
+    r = run(
+        "post",
+        str(tmp_path / "block.json"),
+        "--at",
+        "0",
+        "-1500",
+        "1000",
+        "0",
+        "0",
+        "0",
+        "-o",
+        str(tmp_path / "out"),
+        "--controller",
+        "csv",
+    )
     assert r.returncode == 0, r.stderr
     assert {"extruder.gcode", "motion.csv", "verification.txt"} <= {p.name for p in (tmp_path / "out").iterdir()}
     r = run("verify", str(tmp_path / "out" / "motion.csv"))

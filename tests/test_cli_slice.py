@@ -15,11 +15,37 @@ def run(*args):
 
 def test_slice_text_writes_everything(tmp_path):
     out = tmp_path / "out"
-    r = run("slice", "BOE\n激光", "--font", "noto-sans-cjk-sc", "--height", "30", "--depth", "0.5", "--layer", "0.5",
-            "--kind", "ink", "--track", "1.5", "--preview", "svg", "-o", str(out), "--quiet")
+    r = run(
+        "slice",
+        "BOE\n激光",
+        "--font",
+        "noto-sans-cjk-sc",
+        "--height",
+        "30",
+        "--depth",
+        "0.5",
+        "--layer",
+        "0.5",
+        "--kind",
+        "ink",
+        "--track",
+        "1.5",
+        "--preview",
+        "svg",
+        "-o",
+        str(out),
+        "--quiet",
+    )
     assert r.returncode == 0, r.stderr
-    for name in ("toolpath.json", "toolpath.csv", "contour_points.txt", "layers.json", "overview.png", "model.stl",
-                 "layers/layer_0000.svg"):
+    for name in (
+        "toolpath.json",
+        "toolpath.csv",
+        "contour_points.txt",
+        "layers.json",
+        "overview.png",
+        "model.stl",
+        "layers/layer_0000.svg",
+    ):
         assert (out / name).is_file(), name
     path = load_toolpath(out / "toolpath.json")
     assert (path.kind == INK).any()

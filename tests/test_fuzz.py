@@ -46,8 +46,13 @@ CODES = {0, 2, 3, 4, 5}
 
 # make test: a fixed, repeatable set of cases (about half a minute); make fuzz: ROBOHM_FUZZ_SCALE=20, random
 SCALE = float(os.environ.get("ROBOHM_FUZZ_SCALE", "1"))
-settings.register_profile("robohm", deadline=None, derandomize=SCALE == 1, database=None,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+settings.register_profile(
+    "robohm",
+    deadline=None,
+    derandomize=SCALE == 1,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 settings.load_profile("robohm")
 
 
@@ -101,10 +106,14 @@ def record(kind: str, work):
 
 OK_TEXT = OK_PROGRAM.read_bytes().decode("ascii")
 OK_LINES = OK_TEXT.split("\r\n")[:-1]
-JUNK = st.text(alphabet=st.sampled_from(list("0123456789.,-+()=ASMHRLPCOXJWIE eEnaifNA'\"\r\n\tMOVEXSETDLY")),
-               max_size=12)
-NUMBERS = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                    st.integers(-10**6, 10**6).map(str), st.sampled_from(["1e308", "-0", ".5", "5.", "00", ""]))
+JUNK = st.text(
+    alphabet=st.sampled_from(list("0123456789.,-+()=ASMHRLPCOXJWIE eEnaifNA'\"\r\n\tMOVEXSETDLY")), max_size=12
+)
+NUMBERS = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-(10**6), 10**6).map(str),
+    st.sampled_from(["1e308", "-0", ".5", "5.", "00", ""]),
+)
 
 
 @st.composite
@@ -112,23 +121,36 @@ def mutated_programs(draw) -> str:
     lines = list(OK_LINES)
     for _ in range(draw(st.integers(1, 3))):
         k = draw(st.integers(0, len(lines) - 1))
-        op = draw(st.sampled_from(["replace-char", "insert", "delete-span", "number", "drop-line", "duplicate",
-                                   "lowercase", "new-line", "swap"]))
+        op = draw(
+            st.sampled_from(
+                [
+                    "replace-char",
+                    "insert",
+                    "delete-span",
+                    "number",
+                    "drop-line",
+                    "duplicate",
+                    "lowercase",
+                    "new-line",
+                    "swap",
+                ]
+            )
+        )
         line = lines[k]
         if op == "replace-char" and line:
             i = draw(st.integers(0, len(line) - 1))
-            lines[k] = line[:i] + draw(JUNK.filter(bool)) [0] + line[i + 1:]
+            lines[k] = line[:i] + draw(JUNK.filter(bool))[0] + line[i + 1 :]
         elif op == "insert":
             i = draw(st.integers(0, len(line)))
             lines[k] = line[:i] + draw(JUNK) + line[i:]
         elif op == "delete-span" and line:
             i = draw(st.integers(0, len(line) - 1))
-            lines[k] = line[:i] + line[i + draw(st.integers(1, 8)):]
+            lines[k] = line[:i] + line[i + draw(st.integers(1, 8)) :]
         elif op == "number":
             nums = list(re.finditer(r"-?\d+(?:\.\d+)?", line))
             if nums:
                 m = nums[draw(st.integers(0, len(nums) - 1))]
-                lines[k] = line[:m.start()] + draw(NUMBERS) + line[m.end():]
+                lines[k] = line[: m.start()] + draw(NUMBERS) + line[m.end() :]
         elif op == "drop-line":
             del lines[k]
         elif op == "duplicate":
@@ -136,9 +158,30 @@ def mutated_programs(draw) -> str:
         elif op == "lowercase":
             lines[k] = line.lower()
         elif op == "new-line":
-            lines.insert(k, draw(st.sampled_from(["IF V1%=1", "GOTO *A", "*A", "CALLP 1", "CALLP 7", "SETM O0,1",
-                                                  "WAITI I3", "DELAY -1", "REM \"x\"", "' comment", "", "END",
-                                                  "P1 = (1,2,3,4,5,6)", "SET O5", "RESET O99999"])))
+            lines.insert(
+                k,
+                draw(
+                    st.sampled_from(
+                        [
+                            "IF V1%=1",
+                            "GOTO *A",
+                            "*A",
+                            "CALLP 1",
+                            "CALLP 7",
+                            "SETM O0,1",
+                            "WAITI I3",
+                            "DELAY -1",
+                            'REM "x"',
+                            "' comment",
+                            "",
+                            "END",
+                            "P1 = (1,2,3,4,5,6)",
+                            "SET O5",
+                            "RESET O99999",
+                        ]
+                    )
+                ),
+            )
         elif op == "swap" and len(lines) > 1:
             j = draw(st.integers(0, len(lines) - 1))
             lines[k], lines[j] = lines[j], lines[k]
@@ -172,9 +215,14 @@ def oracle_problem(text: str) -> str | None:
             head, rest = fields
             values, _, tail = rest.partition("),")
             h = head.split(",")
-            if (len(h) != 5 or not re.fullmatch(r"A=[1-8]P?", h[0]) or h[1] not in ("AC=0", "AC=1", "AC=2", "AC=3")
-                    or h[2] not in ("SM=0", "SM=1", "SM=2", "SM=3") or h[3] not in ("M1X", "M1J")
-                    or h[4] not in ("P", "L", "C1", "C2")):
+            if (
+                len(h) != 5
+                or not re.fullmatch(r"A=[1-8]P?", h[0])
+                or h[1] not in ("AC=0", "AC=1", "AC=2", "AC=3")
+                or h[2] not in ("SM=0", "SM=1", "SM=2", "SM=3")
+                or h[3] not in ("M1X", "M1J")
+                or h[4] not in ("P", "L", "C1", "C2")
+            ):
                 return f"head: {ln}"
             v = values.split(",")
             if len(v) != 6 or not all(re.fullmatch(_DEC, x) for x in v):
@@ -192,8 +240,11 @@ def oracle_problem(text: str) -> str | None:
             elif np.any(q < NACHI.joint_limits[:, 0]) or np.any(q > NACHI.joint_limits[:, 1]):
                 return f"joint limits: {ln}"
             moves += 1
-        elif m := (re.fullmatch(r"SETM O(\d+),([01])", ln) or re.fullmatch(r"(?:SET|RESET) O(\d+)", ln)
-                   or re.fullmatch(r"WAIT[IJ] I(\d+)", ln)):
+        elif m := (
+            re.fullmatch(r"SETM O(\d+),([01])", ln)
+            or re.fullmatch(r"(?:SET|RESET) O(\d+)", ln)
+            or re.fullmatch(r"WAIT[IJ] I(\d+)", ln)
+        ):
             if not 1 <= int(m.group(1)) <= 2048:
                 return f"port: {ln}"
         elif m := re.fullmatch(rf"DELAY ({_DEC})", ln):
@@ -234,6 +285,7 @@ def test_fuzz_the_unmutated_program_passes():
 
 # ---- probe CSVs ---------------------------------------------------------------------------------
 
+
 @st.composite
 def probe_files(draw) -> tuple[bytes, bool]:
     """A probe grid over a smooth board (z 740 +- 15 mm) as CSV text, perhaps damaged; and whether
@@ -242,8 +294,9 @@ def probe_files(draw) -> tuple[bytes, bool]:
     xs, ys = np.linspace(-400, 400, nx), np.linspace(-1900, -1500, ny)
     rows = [[x, y, 740 + 10 * math.sin(x / 500) + 5 * math.cos((y + 1700) / 300)] for x in xs for y in ys]
     moved = False
-    mutation = draw(st.sampled_from(["none", "z", "cut", "text", "short", "extra", "duplicate", "nan", "header",
-                                     "bytes"]))
+    mutation = draw(
+        st.sampled_from(["none", "z", "cut", "text", "short", "extra", "duplicate", "nan", "header", "bytes"])
+    )
     k = draw(st.integers(0, len(rows) - 1))
     body = [f"{x:g},{y:g},{z:.3f}" for x, y, z in rows]
     if mutation == "z":
@@ -264,8 +317,11 @@ def probe_files(draw) -> tuple[bytes, bool]:
         body[k] = body[k].rsplit(",", 1)[0] + "," + draw(st.sampled_from(["nan", "inf", "-inf", "1e308"]))
     elif mutation == "header":
         body.insert(0, "x_mm,y_mm,z_mm")
-    raw = ("\n".join(body) + "\n").encode("utf-8", "surrogatepass") if mutation != "bytes" else bytes(
-        draw(st.lists(st.integers(0, 255), max_size=200)))
+    raw = (
+        ("\n".join(body) + "\n").encode("utf-8", "surrogatepass")
+        if mutation != "bytes"
+        else bytes(draw(st.lists(st.integers(0, 255), max_size=200)))
+    )
     return raw, moved
 
 
@@ -285,6 +341,7 @@ def test_fuzz_probe_csvs(tmp_path_factory, case):
 
 # ---- meshes -------------------------------------------------------------------------------------
 
+
 @st.composite
 def mesh_files(draw) -> tuple[str, bytes]:
     base = trimesh.creation.box((draw(st.floats(0.5, 500)),) * 3)
@@ -292,7 +349,9 @@ def mesh_files(draw) -> tuple[str, bytes]:
     f = np.array(base.faces)
     mutation = draw(st.sampled_from(["none", "vertex", "drop-face", "index", "scale", "flip"]))
     if mutation == "vertex":
-        v[draw(st.integers(0, len(v) - 1)), draw(st.integers(0, 2))] = draw(st.floats(allow_nan=True, allow_infinity=True))
+        v[draw(st.integers(0, len(v) - 1)), draw(st.integers(0, 2))] = draw(
+            st.floats(allow_nan=True, allow_infinity=True)
+        )
     elif mutation == "drop-face":
         f = np.delete(f, draw(st.integers(0, len(f) - 1)), axis=0)
     elif mutation == "index":
@@ -303,12 +362,15 @@ def mesh_files(draw) -> tuple[str, bytes]:
         f = f[:, ::-1]
     kind = draw(st.sampled_from(["stl", "obj"]))
     if kind == "obj":
-        lines = [f"v {a!r} {b!r} {c!r}" for a, b, c in v.tolist()] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f.tolist()]
+        lines = [f"v {a!r} {b!r} {c!r}" for a, b, c in v.tolist()] + [
+            f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f.tolist()
+        ]
         return kind, ("\n".join(lines) + "\n").encode("ascii")
     valid = (f >= 0).all() and (f < len(v)).all()
     tri = v[np.clip(f, 0, len(v) - 1)] if valid else v[np.abs(f) % len(v)]
-    return kind, trimesh.exchange.stl.export_stl(trimesh.Trimesh(tri.reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3),
-                                                                process=False))
+    return kind, trimesh.exchange.stl.export_stl(
+        trimesh.Trimesh(tri.reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3), process=False)
+    )
 
 
 @examples(100)
@@ -324,10 +386,13 @@ def test_fuzz_meshes(tmp_path_factory, case):
 
 # ---- job.toml values ----------------------------------------------------------------------------
 
-TINY = {"job": {"name": "tiny"}, "model": {"block_mm": [10, 10, 1]},
-        "process": {"layer_height_mm": 0.5, "track_width_mm": 2.0, "tool": "laser"},
-        "placement": {"transform": [0, -1600, 1000, 0, 0, 0]},
-        "limits": {"max_layers": 400, "max_path_points": 100000, "max_placement_evaluations": 2000000}}
+TINY = {
+    "job": {"name": "tiny"},
+    "model": {"block_mm": [10, 10, 1]},
+    "process": {"layer_height_mm": 0.5, "track_width_mm": 2.0, "tool": "laser"},
+    "placement": {"transform": [0, -1600, 1000, 0, 0, 0]},
+    "limits": {"max_layers": 400, "max_path_points": 100000, "max_placement_evaluations": 2000000},
+}
 # [limits] stays at the tiny job's values: raising them lets a case legitimately run for minutes
 KEYS = [(s, k) for s, keys in SCHEMA.items() if s != "limits" for k in keys]
 
@@ -347,11 +412,16 @@ def toml_value(v) -> str:
 
 
 VALUES = st.recursive(
-    st.one_of(st.booleans(), st.integers(-10**12, 10**12), st.floats(allow_nan=True, allow_infinity=True),
-              st.text(max_size=30), st.sampled_from(["../x", "/etc/passwd", "probe.csv", "nachi_sc300f02", "a\nb",
-                                                     "dejavu-sans", "job.toml", ""])),
+    st.one_of(
+        st.booleans(),
+        st.integers(-(10**12), 10**12),
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.text(max_size=30),
+        st.sampled_from(["../x", "/etc/passwd", "probe.csv", "nachi_sc300f02", "a\nb", "dejavu-sans", "job.toml", ""]),
+    ),
     lambda inner: st.lists(inner, max_size=7) | st.dictionaries(st.text(min_size=1, max_size=5), inner, max_size=2),
-    max_leaves=8)
+    max_leaves=8,
+)
 
 
 def write_job(folder: Path, values: dict) -> None:
@@ -414,8 +484,11 @@ def test_fuzz_job_values(fuzz_job, changes):
             values["placement"].pop("transform", None)  # the search runs only without a fixed transform
         values.setdefault(section, {})[key] = v
     write_job(fuzz_job, values)
-    outside = {p: p.read_bytes() for p in fuzz_job.parent.rglob("*") if p.is_file() and "out" not in p.parts
-               and ".robohm-cache" not in p.parts}
+    outside = {
+        p: p.read_bytes()
+        for p in fuzz_job.parent.rglob("*")
+        if p.is_file() and "out" not in p.parts and ".robohm-cache" not in p.parts
+    }
     before, _ = out_state(fuzz_job / "out")
     start = time.monotonic()
     outcome, result = record("job.toml values", lambda: run_job(fuzz_job))

@@ -36,12 +36,14 @@ def dh_product(model, q_deg):
         theta = np.radians(q) * model.joint_sign + np.radians(model.dh[:, 3])
         for (d, a, alpha, _), th in zip(model.dh, theta):
             al = np.radians(alpha)
-            A = np.array([
-                [np.cos(th), -np.sin(th) * np.cos(al), np.sin(th) * np.sin(al), a * np.cos(th)],
-                [np.sin(th), np.cos(th) * np.cos(al), -np.cos(th) * np.sin(al), a * np.sin(th)],
-                [0, np.sin(al), np.cos(al), d],
-                [0, 0, 0, 1],
-            ])
+            A = np.array(
+                [
+                    [np.cos(th), -np.sin(th) * np.cos(al), np.sin(th) * np.sin(al), a * np.cos(th)],
+                    [np.sin(th), np.cos(th) * np.cos(al), -np.cos(th) * np.sin(al), a * np.sin(th)],
+                    [0, np.sin(al), np.cos(al), d],
+                    [0, 0, 0, 1],
+                ]
+            )
             T = T @ A
         out.append(T @ model.tool)
     return np.array(out)
@@ -66,12 +68,16 @@ def assert_round_trip(model, q):
 def rot_err(Ra, Rb):
     """Rotation angle (rad) between batches of rotation matrices."""
     c = (np.einsum("nij,nij->n", Ra, Rb) - 1.0) / 2.0
-    s = np.linalg.norm(np.einsum("nji,njk->nik", Ra, Rb) - np.einsum("nji,njk->nki", Ra, Rb), axis=(1, 2)) / (2 * np.sqrt(2))
+    s = np.linalg.norm(np.einsum("nji,njk->nik", Ra, Rb) - np.einsum("nji,njk->nki", Ra, Rb), axis=(1, 2)) / (
+        2 * np.sqrt(2)
+    )
     return np.arctan2(s, np.clip(c, -1, 1))
 
 
 def test_fk_matches_dh_product(any_robot, rng):
-    model = any_robot.with_base(pose_matrix([100, -50, 20, 30, 5, -10])[0]).with_tool(pose_matrix([10, 20, 150, 0, 45, 0])[0])
+    model = any_robot.with_base(pose_matrix([100, -50, 20, 30, 5, -10])[0]).with_tool(
+        pose_matrix([10, 20, 150, 0, 45, 0])[0]
+    )
     q = random_joints(model, rng, 300)
     assert np.allclose(fk(model, q), dh_product(model, q), atol=1e-9)
 
@@ -116,7 +122,9 @@ def test_ik_round_trip_all_branches(any_robot, rng):
 
 
 def test_ik_with_base_and_rotated_tool(nachi, rng):
-    model = nachi.with_base(pose_matrix([500, 200, -30, 90, 0, 0])[0]).with_tool(pose_matrix([30, 0, 250, 0, -30, 0])[0])
+    model = nachi.with_base(pose_matrix([500, 200, -30, 90, 0, 0])[0]).with_tool(
+        pose_matrix([30, 0, 250, 0, -30, 0])[0]
+    )
     assert_round_trip(model, random_joints(model, rng, 2000))
 
 
@@ -164,8 +172,15 @@ def _fd_jacobian(model, q, h=1e-6):
 @pytest.mark.parametrize("frame", ["world", "base", "tool"])
 def test_jacobian_matches_finite_differences(nachi, rng, frame):
     model = nachi.with_base(pose_matrix([100, 0, 50, 40, 0, 0])[0])
-    model = robot_from_dh("signed", model.dh[:, 0], model.dh[:, 1], model.dh[:, 2], sign=[1, -1, 1, -1, 1, 1],
-                          theta_offset=[0, 90, 0, 0, 0, 0], tool_xyz=[0, 0, 235]).with_base(model.base)
+    model = robot_from_dh(
+        "signed",
+        model.dh[:, 0],
+        model.dh[:, 1],
+        model.dh[:, 2],
+        sign=[1, -1, 1, -1, 1, 1],
+        theta_offset=[0, 90, 0, 0, 0, 0],
+        tool_xyz=[0, 0, 235],
+    ).with_base(model.base)
     q = random_joints(model, rng, 20)
     J = jacobian(model, q, frame=frame)
     for k in range(len(q)):
@@ -181,7 +196,10 @@ PSI = np.degrees(np.arctan2(-1300.0, 200.0))  # forearm vector angle in frame 2 
 
 def _shoulder_singular_j3():
     """theta3 that puts the wrist centre on the J1 axis at J2 = 90 (a1 + x1 = 0)."""
-    x1 = lambda t3: 340.0 + np.hypot(200, 1300) * np.cos(np.radians(90 + t3 + PSI))
+
+    def x1(t3):
+        return 340.0 + np.hypot(200, 1300) * np.cos(np.radians(90 + t3 + PSI))
+
     return brentq(x1, -120, 60, xtol=1e-14)
 
 
@@ -248,8 +266,15 @@ def test_solve_path_follows_q_start_branch(nachi):
 
 def test_solve_path_minimum_joint_change_unwraps(nachi):
     """Turning the tool about its axis so that J6 passes -180: it continues past it where the limits allow."""
-    wide = robot_from_dh("wide J6", nachi.dh[:, 0], nachi.dh[:, 1], nachi.dh[:, 2],
-                         lower=[-180, 0, -120, -180, -240, -360], upper=[180, 150, 60, 180, 240, 360], tool_xyz=[0, 0, 235])
+    wide = robot_from_dh(
+        "wide J6",
+        nachi.dh[:, 0],
+        nachi.dh[:, 1],
+        nachi.dh[:, 2],
+        lower=[-180, 0, -120, -180, -240, -360],
+        upper=[180, 150, 60, 180, 240, 360],
+        tool_xyz=[0, 0, 235],
+    )
     n = 61
     P = np.zeros((n, 6))
     P[:, :3] = [300, -1600, 1000]

@@ -141,10 +141,24 @@ def test_singular_pose_gives_finite_stiffness(nachi):
 
 def test_placement_is_feasible_and_deterministic(nachi):
     z = paper_zigzag()
-    a = best_placement(nachi, z.points, z.axis, region=((-300, 300), (-1700, -1300), (900, 1100)), step_mm=200,
-                       angles_deg=(0, 90, 180, 270), refine=1)
-    b = best_placement(nachi, z.points, z.axis, region=((-300, 300), (-1700, -1300), (900, 1100)), step_mm=200,
-                       angles_deg=(0, 90, 180, 270), refine=1)
+    a = best_placement(
+        nachi,
+        z.points,
+        z.axis,
+        region=((-300, 300), (-1700, -1300), (900, 1100)),
+        step_mm=200,
+        angles_deg=(0, 90, 180, 270),
+        refine=1,
+    )
+    b = best_placement(
+        nachi,
+        z.points,
+        z.axis,
+        region=((-300, 300), (-1700, -1300), (900, 1100)),
+        step_mm=200,
+        angles_deg=(0, 90, 180, 270),
+        refine=1,
+    )
     assert np.array_equal(a.T_base_part, b.T_base_part) and a.scores == b.scores
     solve_path(nachi, a.T_base_part @ tool_frames(z.points, z.axis))  # must not raise
     lo = np.array([-300, -1700, 900]) - 1e-9
@@ -168,8 +182,9 @@ def test_fan_map_matches_single_fans(nachi):
 def test_accuracy_study_on_a_dask_cluster(nachi):
     z = paper_zigzag()
     serial = zigzag_accuracy_study(nachi, z.points, z.axis)
-    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         with DaskExecutor(cluster.scheduler_address) as ex:
             distributed = zigzag_accuracy_study(nachi, z.points, z.axis, executor=ex)
     assert np.array_equal(serial, distributed)

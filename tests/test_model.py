@@ -31,7 +31,9 @@ def test_builtin_nachi_is_table_3_1(nachi):
     assert np.array_equal(nachi.tool[:3, 3], [0, 0, 235])
     assert np.array_equal(nachi.joint_stiffness, [2.0e6, 2.0e6, 1.5e6, 0.5e6, 0.5e6, 0.3e6])
     # Table 4.1 with its minus signs restored (J2 chosen as 0..150, see the TOML comments)
-    assert np.array_equal(nachi.joint_limits, [[-180, 180], [0, 150], [-120, 60], [-180, 180], [-240, 240], [-180, 180]])
+    assert np.array_equal(
+        nachi.joint_limits, [[-180, 180], [0, 150], [-120, 60], [-180, 180], [-240, 240], [-180, 180]]
+    )
 
 
 def test_load_from_file(tmp_path):
@@ -46,9 +48,15 @@ def test_load_from_file(tmp_path):
     "edit, message",
     [
         (lambda s: s.replace('name = "Test arm"\n', ""), "missing key 'name'"),
-        (lambda s: s.replace("d = [1070, 0, 0, 1300, 0, 0]", "d = [1070, 0, 0, 1300, 0]"), "dh.d must be a list of 6 numbers"),
+        (
+            lambda s: s.replace("d = [1070, 0, 0, 1300, 0, 0]", "d = [1070, 0, 0, 1300, 0]"),
+            "dh.d must be a list of 6 numbers",
+        ),
         (lambda s: s.replace("a = [340,", 'a = ["x",'), "dh.a must hold only numbers"),
-        (lambda s: s.replace("lower = [-180, 0,", "lower = [-180, 200,"), r"joints.lower\[1\] = 200 must be below joints.upper\[1\] = 150"),
+        (
+            lambda s: s.replace("lower = [-180, 0,", "lower = [-180, 200,"),
+            r"joints.lower\[1\] = 200 must be below joints.upper\[1\] = 150",
+        ),
         (lambda s: s.replace("[tool]", "[tool]\nxzy = [0, 0, 1]"), "unknown key 'tool.xzy'"),
         (lambda s: "speed = 3\n" + s, "unknown key 'speed'"),
         (lambda s: s.replace("[joints]", "[joints]\nsign = [1, 1, 2, 1, 1, 1]"), "joints.sign must hold only 1 or -1"),
@@ -75,8 +83,14 @@ def test_unknown_robot_name():
 
 
 def test_sign_and_offset_convention(nachi):
-    flipped = robot_from_dh("flipped", nachi.dh[:, 0], nachi.dh[:, 1], nachi.dh[:, 2],
-                            theta_offset=[0, 90, 0, 0, 0, 0], sign=[1, -1, 1, 1, 1, 1])
+    flipped = robot_from_dh(
+        "flipped",
+        nachi.dh[:, 0],
+        nachi.dh[:, 1],
+        nachi.dh[:, 2],
+        theta_offset=[0, 90, 0, 0, 0, 0],
+        sign=[1, -1, 1, 1, 1, 1],
+    )
     q = np.array([10.0, 20, -30, 40, 50, 60])
     theta = flipped.to_dh(q)
     assert np.allclose(np.degrees(theta), [10, 70, -30, 40, 50, 60])

@@ -1,6 +1,7 @@
 """The second controller writer (a motion list): the same parse-back shape as the NACHI writer."""
 
 import numpy as np
+from test_nachi import _line_poses
 
 from postproc.motion_csv import MotionCsvPost, motion_csv_texts, read_motion_csv
 from postproc.nachi import program_texts
@@ -9,8 +10,6 @@ from postproc.verify import verify
 from robot.kinematics import solve_path
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
-
-from test_nachi import _line_poses
 
 
 def test_round_trip_every_instruction(nachi, tmp_path):
@@ -42,10 +41,16 @@ def test_round_trip_every_instruction(nachi, tmp_path):
     # the linear targets are the poses: through the controller's Rz Ry Rx convention back to 4x4
     back = pose_matrix(table.values[1:])
     want = T[[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 12]]
-    assert np.allclose(back[:, :3, 3], want[:, :3, 3], atol=5e-4) and np.allclose(back[:, :3, :3], want[:, :3, :3], atol=1e-4)
+    assert np.allclose(back[:, :3, 3], want[:, :3, 3], atol=5e-4) and np.allclose(
+        back[:, :3, :3], want[:, :3, :3], atol=1e-4
+    )
     assert np.all(table.speed[1:] == 25.0) and np.all(table.tool == 2)
     assert [line for line in raw.decode().splitlines() if line.startswith(("do", "wait", "pause"))] == [
-        "do,11,1", "wait,3,1", "pause,0.50", "do,11,0"]
+        "do,11,1",
+        "wait,3,1",
+        "pause,0.50",
+        "do,11,0",
+    ]
 
 
 def test_the_same_path_gives_the_nachi_program_s_moves(nachi):
@@ -57,7 +62,9 @@ def test_the_same_path_gives_the_nachi_program_s_moves(nachi):
     (text,) = nachi_texts.values()
     a = scan_moves(text, "nachi")
     b = read_motion_csv(next(iter(csv_texts.values())), "motion.csv")
-    assert np.array_equal(a.values, b.values) and np.array_equal(a.frame, b.frame) and np.array_equal(a.interp, b.interp)
+    assert (
+        np.array_equal(a.values, b.values) and np.array_equal(a.frame, b.frame) and np.array_equal(a.interp, b.interp)
+    )
     assert np.array_equal(a.speed, b.speed) and np.array_equal(a.pct, b.pct) and np.array_equal(a.tool, b.tool)
     assert nachi_report.ok and csv_report.ok and np.array_equal(jp_a.q, jp_b.q)
     assert abs(nachi_report.duration_s - csv_report.duration_s) < 1e-9
@@ -71,7 +78,7 @@ def test_a_damaged_list_fails_closed(nachi):
     r = verify([read_motion_csv(cut, "cut.csv")], nachi)
     assert not r.ok and any("cut short" in p.reason for p in r.problems)
     k = next(i for i, line in enumerate(lines) if line.startswith("move,L"))
-    bad = lines[:k] + ["move,L,1,2,3,x,0,0,10,mm/s,1,1"] + lines[k + 1:]
+    bad = lines[:k] + ["move,L,1,2,3,x,0,0,10,mm/s,1,1"] + lines[k + 1 :]
     r = verify([read_motion_csv("\n".join(bad) + "\n", "bad.csv")], nachi)
     assert not r.ok and r.problems[0].line == k + 1 and "not a finite number" in r.problems[0].reason
     jump = lines[:k] + ["goto,3"] + lines[k:]

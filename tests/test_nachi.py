@@ -14,7 +14,7 @@ from robot.poses import pose_matrix, pose_vector
 from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT
 
-# programs saved by real NACHI controllers (copied from shared/reference/nachi-examples, see SOURCES.md)
+# programs saved by real NACHI controllers (public repositories, see SOURCES.md)
 EXAMPLES = Path(__file__).resolve().parent / "data" / "nachi-examples"
 
 

@@ -60,7 +60,9 @@ def test_mesh_formats_round_trip(tmp_path, ext):
 
 def test_unwelded_flipped_and_holed_meshes_are_repaired(tmp_path):
     mesh = from_manifold(bracket())
-    soup = trimesh.Trimesh(mesh.vertices[mesh.faces].reshape(-1, 3), np.arange(len(mesh.faces) * 3).reshape(-1, 3), process=False)
+    soup = trimesh.Trimesh(
+        mesh.vertices[mesh.faces].reshape(-1, 3), np.arange(len(mesh.faces) * 3).reshape(-1, 3), process=False
+    )
     faces = soup.faces.copy()
     faces[:5] = faces[:5, ::-1]  # five faces wound the wrong way
     holed = trimesh.Trimesh(soup.vertices, faces[1:], process=False)  # and one triangle missing

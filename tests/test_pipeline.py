@@ -71,8 +71,13 @@ def test_fpm_large_sample(tmp_path):
     main = parse_program(out / "SC300F-01-A.100")
     calls = [i.target for i in main.instructions if i.kind == "call"]
     assert calls == list(range(101, 101 + len(calls))) and len(calls) >= 2
-    enables = sum(1 for n in names if n.startswith("SC300F") for i in parse_program(out / n).instructions
-                  if i.kind == "set_output" and i.port == 11 and i.value == 1)
+    enables = sum(
+        1
+        for n in names
+        if n.startswith("SC300F")
+        for i in parse_program(out / n).instructions
+        if i.kind == "set_output" and i.port == 11 and i.value == 1
+    )
     waits = sum(1 for line in (out / "extruder.gcode").read_text().splitlines() if line.startswith("M226 P11 S1"))
     assert enables == waits > 0
 
@@ -93,7 +98,9 @@ def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
     toml.write_text(toml.read_text().replace("speed_mm_s = 5", "speed_mm_s = 6"))
     fourth = run_job(job)
     assert fourth.computed == ["toolpath", "placement", "place", "post"] and set(fourth.reused) == {"model", "layers"}
-    toml.write_text(toml.read_text().replace("transform = [0, -1600, 1000, 0, 0, 0]", "transform = [0, -1500, 1000, 0, 0, 0]"))
+    toml.write_text(
+        toml.read_text().replace("transform = [0, -1600, 1000, 0, 0, 0]", "transform = [0, -1500, 1000, 0, 0, 0]")
+    )
     fifth = run_job(job)
     assert fifth.computed == ["placement", "place", "post"]
 
@@ -116,8 +123,11 @@ def test_killed_run_leaves_previous_output_intact(tmp_path):
     old_paths = set((job / ".robohm-cache").glob("toolpath-*"))
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("speed_mm_s = 20", "speed_mm_s = 19"))
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline.cli", "run", str(job), "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline.cli", "run", str(job), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # mid-way: the new toolpath is cached, placement and post still to come
         if set((job / ".robohm-cache").glob("toolpath-*.npz")) - old_paths:
@@ -138,15 +148,22 @@ def test_killed_run_leaves_previous_output_intact(tmp_path):
     "edit, message",
     [
         (lambda s: s.replace("[process]", "[process]\nlayer_hieght_mm = 0.1"), "unknown key [process] layer_hieght_mm"),
-        (lambda s: s.replace("track_width_mm = 2.0", 'track_width_mm = "wide"'), "[process] track_width_mm = 'wide': expected a number"),
+        (
+            lambda s: s.replace("track_width_mm = 2.0", 'track_width_mm = "wide"'),
+            "[process] track_width_mm = 'wide': expected a number",
+        ),
         (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "../../etc/passwd.stl"'), "leaves the job folder"),
         (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "/etc/part.stl"'), "not an absolute path"),
         (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "missing.stl"'), "missing.stl': no such file"),
         (lambda s: s.replace("overlap = 0.3", "overlap = 1.5"), "[process] overlap = 1.5: expected a value in 0..0.95"),
         (lambda s: s + "\n[extras]\nx = 1\n", "unknown section [extras]"),
         (lambda s: s.replace("region = [-500, 500, -1800, -1200, 800, 1400]", "region = [0, 1]"), "expected 6 numbers"),
-        (lambda s: s.replace("region = [-500, 500, -1800, -1200, 800, 1400]", "region = [500, -500, -1800, -1200, 800, 1400]"),
-         "with min <= max"),
+        (
+            lambda s: s.replace(
+                "region = [-500, 500, -1800, -1200, 800, 1400]", "region = [500, -500, -1800, -1200, 800, 1400]"
+            ),
+            "with min <= max",
+        ),
     ],
 )
 def test_malformed_job_one_line_exit_2(tmp_path, edit, message):
@@ -165,7 +182,11 @@ def test_unreachable_placement_exit_3(tmp_path):
     assert r.returncode == 3 and "out of the robot's reach" in r.stderr
     job = copy_sample("zigzag-laser", tmp_path / "search")
     toml = job / "job.toml"
-    toml.write_text(toml.read_text().replace("region = [-500, 500, -1800, -1200, 800, 1400]", "region = [0, 0, -4000, -4000, 900, 900]"))
+    toml.write_text(
+        toml.read_text().replace(
+            "region = [-500, 500, -1800, -1200, 800, 1400]", "region = [0, 0, -4000, -4000, 900, 900]"
+        )
+    )
     r = robohm("run", str(job), "--quiet")
     assert r.returncode == 3 and "no placement in the region" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
@@ -181,8 +202,9 @@ def test_dask_executor_runs_jobs_and_refuses_without_a_scheduler(tmp_path):
     r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path / "x")), "--executor", "dask")
     assert r.returncode == 2 and "--scheduler" in r.stderr
     jobs = [fixed_copy("zigzag-laser", tmp_path / "a"), fixed_copy("zigzag-laser", tmp_path / "b")]
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         r = robohm("run", *map(str, jobs), "--executor", "dask", "--scheduler", cluster.scheduler_address, "--quiet")
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("verification PASSED") == 2 and all((j / "out" / "report.html").is_file() for j in jobs)
@@ -191,14 +213,16 @@ def test_dask_executor_runs_jobs_and_refuses_without_a_scheduler(tmp_path):
 def test_machine_job_writes_cnc_gcode(tmp_path):
     job = fixed_copy("zigzag-laser", tmp_path)
     toml = job / "job.toml"
-    toml.write_text(toml.read_text().replace('kind = "deposit"', 'kind = "machine"').replace('tool = "laser"', 'tool = "spindle"'))
+    toml.write_text(
+        toml.read_text().replace('kind = "deposit"', 'kind = "machine"').replace('tool = "laser"', 'tool = "spindle"')
+    )
     assert run_job(job).code == 0
     g = (job / "out" / "programs" / "machining.gcode").read_text()
     assert "M3" in g and g.count("G1 ") > 100
 
 
 def test_job_reference_page_is_current():
-    assert (ROOT / "pipeline" / "job_reference.md").read_text() == reference_markdown() + "\n"
+    assert (ROOT / "docs" / "job-reference.md").read_text() == reference_markdown() + "\n"
 
 
 def test_boeing_board_sample(tmp_path):
@@ -230,8 +254,10 @@ def test_job_located_by_stereo_markers(tmp_path):
     calib.to_json(job / "stereo.json")
     (job / "markers.csv").write_text("id,x,y,z\n" + "".join(f"{k},{x},{y},{z}\n" for k, (x, y, z) in layout.items()))
     toml = job / "job.toml"
-    toml.write_text(toml.read_text() + '\n[measurement]\nstereo_left = "left.png"\nstereo_right = "right.png"\n'
-                    'stereo_calibration = "stereo.json"\nmarker_layout = "markers.csv"\n')
+    toml.write_text(
+        toml.read_text() + '\n[measurement]\nstereo_left = "left.png"\nstereo_right = "right.png"\n'
+        'stereo_calibration = "stereo.json"\nmarker_layout = "markers.csv"\n'
+    )
     r = run_job(job)
     assert r.code == 0, r.message
     placement = __import__("json").loads((job / "out" / "placement.json").read_text())

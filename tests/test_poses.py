@@ -9,8 +9,14 @@ from robot.poses import check_rigid, invert, pose_matrix, pose_vector
 
 
 def test_rotation_matches_scipy_intrinsic_zyx(rng):
-    v = np.column_stack([rng.uniform(-1000, 1000, (500, 3)), rng.uniform(-180, 180, (500, 1)),
-                         rng.uniform(-89, 89, (500, 1)), rng.uniform(-180, 180, (500, 1))])
+    v = np.column_stack(
+        [
+            rng.uniform(-1000, 1000, (500, 3)),
+            rng.uniform(-180, 180, (500, 1)),
+            rng.uniform(-89, 89, (500, 1)),
+            rng.uniform(-180, 180, (500, 1)),
+        ]
+    )
     T = pose_matrix(v)
     ref = Rotation.from_euler("ZYX", v[:, 3:], degrees=True).as_matrix()
     assert np.allclose(T[:, :3, :3], ref, atol=1e-12)
@@ -18,8 +24,14 @@ def test_rotation_matches_scipy_intrinsic_zyx(rng):
 
 
 def test_vector_round_trip(rng):
-    v = np.column_stack([rng.uniform(-1000, 1000, (500, 3)), rng.uniform(-179, 179, (500, 1)),
-                         rng.uniform(-89, 89, (500, 1)), rng.uniform(-179, 179, (500, 1))])
+    v = np.column_stack(
+        [
+            rng.uniform(-1000, 1000, (500, 3)),
+            rng.uniform(-179, 179, (500, 1)),
+            rng.uniform(-89, 89, (500, 1)),
+            rng.uniform(-179, 179, (500, 1)),
+        ]
+    )
     assert np.allclose(pose_vector(pose_matrix(v)), v, atol=1e-9)
 
 

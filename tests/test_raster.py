@@ -25,7 +25,9 @@ from slicing.toolpath import DEPOSIT, INK, TRAVEL
 
 def plate_with_holes():
     outer = Polygon([(0, 0), (60, 0), (60, 10), (35, 40), (0, 40)])
-    return MultiPolygon([outer.difference(shapely.Point(15, 20).buffer(6)).difference(Polygon([(40, 5), (52, 5), (52, 12), (40, 12)]))])
+    return MultiPolygon(
+        [outer.difference(shapely.Point(15, 20).buffer(6)).difference(Polygon([(40, 5), (52, 5), (52, 12), (40, 12)]))]
+    )
 
 
 SHAPES = {"plate": plate_with_holes, "text": lambda: text_outline("Rg激", font="noto-sans-cjk-sc", height_mm=30)}
@@ -68,7 +70,10 @@ def test_segments_equal_shapely_intersection():
     ref_segs = np.array([np.asarray(g.coords)[[0, -1]] for g in getattr(ref, "geoms", [ref])])
     ref_segs.sort(axis=1)
     ours = np.sort(segs, axis=1)
-    key = lambda a: np.lexsort((a[:, 0, 0], a[:, 0, 1]))
+
+    def key(a):
+        return np.lexsort((a[:, 0, 0], a[:, 0, 1]))
+
     assert len(ours) == len(ref_segs)
     assert np.allclose(ours[key(ours)], ref_segs[key(ref_segs)], atol=1e-9)
 
@@ -97,7 +102,9 @@ def test_zigzag_block_paper_i():
         along = 0 if i % 2 == 0 else 1
         across = 1 - along
         assert np.allclose(np.diff(np.unique(np.round(p[:, across], 9))), 1.4)
-        work = np.linalg.norm(np.diff(path.points[path.layer == i], axis=0), axis=1)[path.kind[path.layer == i][1:] == DEPOSIT]
+        work = np.linalg.norm(np.diff(path.points[path.layer == i], axis=0), axis=1)[
+            path.kind[path.layer == i][1:] == DEPOSIT
+        ]
         assert abs(work.sum() - (8 * 10 + 7 * 1.4)) < 1e-9  # tracks at +-0.7, +-2.1, +-3.5, +-4.9 and seven links
 
 
@@ -125,7 +132,7 @@ def test_zigzag_is_deterministic():
 
 def test_contour_point_file_round_trip(tmp_path):
     layers = slice_layers(block((12, 8, 1)), 0.5)
-    segs, line, owner = scan_segments([l.polygon for l in layers], 1.4, [0, 90])
+    segs, line, owner = scan_segments([layer.polygon for layer in layers], 1.4, [0, 90])
     p = tmp_path / "contour_points.txt"
     write_contour_points(p, layers, 1.4, [0, 90])
     back = read_contour_points(p)
@@ -137,13 +144,23 @@ def test_void_density_paper_v():
     # touching ellipses, no flattening: 1 - pi/4 (eq 2 with delta = 0)
     assert abs(void_density(1.0, 1.0) - (1 - np.pi / 4)) < 1e-12
     # overlap (negative gap) and flattening both lower the void density (eq 3)
-    assert void_density(1.0, 0.5, gap=-0.3, flatten=0.1) < void_density(1.0, 0.5, gap=0.0, flatten=0.1) < void_density(1.0, 0.5)
+    assert (
+        void_density(1.0, 0.5, gap=-0.3, flatten=0.1)
+        < void_density(1.0, 0.5, gap=0.0, flatten=0.1)
+        < void_density(1.0, 0.5)
+    )
     s = spacing_for_void_density(1.0, 0.5, 0.05, flatten=0.1)
     assert abs(void_density(1.0, 0.5, gap=s - 2.0, flatten=0.1) - 0.05) < 1e-12
 
 
-@pytest.mark.parametrize("kw, message", [({"track_width": 0}, "track width"), ({"track_width": 2, "overlap": 1.0}, "overlap"),
-                                         ({"track_width": 2, "angles_deg": ()}, "raster angles")])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"track_width": 0}, "track width"),
+        ({"track_width": 2, "overlap": 1.0}, "overlap"),
+        ({"track_width": 2, "angles_deg": ()}, "raster angles"),
+    ],
+)
 def test_bad_zigzag_arguments(kw, message):
     with pytest.raises(InputError, match=message):
         zigzag_toolpath(slice_layers(block((5, 5, 1)), 0.5), **kw)

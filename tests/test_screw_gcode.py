@@ -81,12 +81,12 @@ def fpm_path():
 def test_extruder_rpm_times_displacement_is_the_bead_volume(fpm_path):
     s, settings = Screw(), ExtruderSettings()
     text = extruder_gcode(fpm_path, 20.0, 10.0, s, settings)
-    rpm = [l.params["S"] for l in gcode(text) if l.command == ("M", 3)]
+    rpm = [ln.params["S"] for ln in gcode(text) if ln.command == ("M", 3)]
     # independent bead volumes: width x height x the length of each deposit run of the path
     d = np.linalg.norm(np.diff(fpm_path.points, axis=0), axis=1)
     runs = [(a, b) for k, a, b in fpm_path.segments() if k == DEPOSIT]
-    volumes = [20.0 * 10.0 * d[a - 1:b - 1].sum() for a, b in runs]
-    durations = [d[a - 1:b - 1].sum() / 25.0 for a, b in runs]
+    volumes = [20.0 * 10.0 * d[a - 1 : b - 1].sum() for a, b in runs]
+    durations = [d[a - 1 : b - 1].sum() / 25.0 for a, b in runs]
     assert len(rpm) == len(runs)
     for r, t, v in zip(rpm, durations, volumes):
         delivered = r / 60.0 * float(s.displacement(r, settings.head_pressure)) * t
@@ -95,7 +95,7 @@ def test_extruder_rpm_times_displacement_is_the_bead_volume(fpm_path):
 
 def test_volumetric_mode_feeds_the_melt_volume(fpm_path):
     text = extruder_gcode(fpm_path, 20.0, 10.0, settings=ExtruderSettings(mode="volumetric"))
-    e = sum(l.params["E"] for l in gcode(text) if l.command == ("G", 1) and "E" in l.params)
+    e = sum(ln.params["E"] for ln in gcode(text) if ln.command == ("G", 1) and "E" in ln.params)
     work = fpm_path.length_by_kind()["deposit"]
     assert abs(e - 20.0 * 10.0 * work) < 1e-2 * len(fpm_path.segments())
 
@@ -105,16 +105,18 @@ def test_extruder_in_step_with_the_robot_program(nachi, fpm_path, tmp_path):
     prog = parse_program(write_program(nachi, placed, tmp_path, 1)[0])
     enables = [i for i in prog.instructions if i.kind == "set_output" and i.port == 11 and i.value == 1]
     lines = gcode(extruder_gcode(placed, 20.0, 10.0))
-    waits_on = [l for l in lines if l.command == ("M", 226) and l.params == {"P": 11, "S": 1}]
+    waits_on = [ln for ln in lines if ln.command == ("M", 226) and ln.params == {"P": 11, "S": 1}]
     assert len(enables) == len(waits_on) == len(deposit_segments(placed, 20, 10, Screw(), ExtruderSettings()))
-    temps = {(l.command[1], l.params["T"]) for l in lines if l.command[1] in (104, 109) and l.params.get("S", 0) > 0}
+    temps = {
+        (ln.command[1], ln.params["T"]) for ln in lines if ln.command[1] in (104, 109) and ln.params.get("S", 0) > 0
+    }
     assert temps == {(c, t) for c in (104, 109) for t in range(4)}
 
 
 def test_wrap_machining_follows_pitch_and_depth():
     s = Screw()
     lines = gcode(screw_machining_gcode(s, MachiningSettings(mode="wrap")))
-    moves = [l.params for l in lines if l.command == ("G", 1) and {"X", "A", "Z"} <= set(l.params)]
+    moves = [ln.params for ln in lines if ln.command == ("G", 1) and {"X", "A", "Z"} <= set(ln.params)]
     xaz = np.array([[m["X"], m["A"], m["Z"]] for m in moves])
     passes = np.split(xaz, np.flatnonzero(np.diff(xaz[:, 1]) < 0) + 1)
     finish = passes[-1]
@@ -130,7 +132,7 @@ def test_wrap_machining_follows_pitch_and_depth():
     assert np.allclose(z, s.diameter / 2 - s.depth_at(x), atol=2e-3)
     # roughing never goes deeper than the finishing pass
     assert all(np.all(p[:, 2] >= s.diameter / 2 - s.feed_depth - 1e-6) for p in passes)
-    assert any(l.command == ("G", 93) for l in lines)
+    assert any(ln.command == ("G", 93) for ln in lines)
 
 
 def test_helical_machining_traces_the_pitch():
@@ -138,11 +140,11 @@ def test_helical_machining_traces_the_pitch():
     lines = gcode(screw_machining_gcode(s, MachiningSettings(mode="helical")))
     x = y = z = 0.0
     leads = []
-    for l in lines:
-        p = l.params
-        if l.command in (("G", 0), ("G", 1), ("G", 2)):
+    for ln in lines:
+        p = ln.params
+        if ln.command in (("G", 0), ("G", 1), ("G", 2)):
             nx, ny, nz = p.get("X", x), p.get("Y", y), p.get("Z", z)
-            if l.command == ("G", 2):
+            if ln.command == ("G", 2):
                 cx, cy = x + p["I"], y + p["J"]
                 r0, r1 = np.hypot(x - cx, y - cy), np.hypot(nx - cx, ny - cy)
                 assert abs(r0 - r1) < 1e-3  # a true arc about the screw axis
@@ -158,9 +160,9 @@ def test_helical_machining_traces_the_pitch():
 def test_cnc_gcode_for_machine_paths():
     path = block_toolpath((20, 10, 2), 1.0, 4.0, 0.25, kind=MACHINE, deposit_speed=5.0)
     lines = gcode(cnc_gcode(path, spindle_rpm=6000))
-    g1 = [l for l in lines if l.command == ("G", 1)]
-    assert g1 and all(abs(l.params["F"] - 300.0) < 1e-9 for l in g1)
-    assert any(l.command == ("M", 3) for l in lines) and any(l.command == ("G", 0) for l in lines)
+    g1 = [ln for ln in lines if ln.command == ("G", 1)]
+    assert g1 and all(abs(ln.params["F"] - 300.0) < 1e-9 for ln in g1)
+    assert any(ln.command == ("M", 3) for ln in lines) and any(ln.command == ("G", 0) for ln in lines)
 
 
 def test_bad_settings():

@@ -72,8 +72,14 @@ def test_two_lines_stack_downwards():
     assert abs((two.bounds[3] - two.bounds[1]) - (10 * 1.5 + (one.bounds[3] - one.bounds[1]))) < 1e-6
 
 
-@pytest.mark.parametrize("kw, message", [({"text": ""}, "nothing to write"), ({"text": "A", "height_mm": -1}, "height_mm"),
-                                         ({"text": "A", "font": "/no/such.ttf"}, "no such file")])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"text": ""}, "nothing to write"),
+        ({"text": "A", "height_mm": -1}, "height_mm"),
+        ({"text": "A", "font": "/no/such.ttf"}, "no such file"),
+    ],
+)
 def test_bad_text_arguments(kw, message):
     with pytest.raises(InputError, match=message):
         text_outline(**kw)

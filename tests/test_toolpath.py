@@ -39,7 +39,10 @@ def test_transform_moves_points_and_axes(path):
     assert moved.frame == "base"
     assert np.allclose(moved.points, path.points @ T[:3, :3].T + T[:3, 3])
     assert np.allclose(moved.axis[0], T[:3, :3] @ path.axis[0])
-    d = lambda p: np.linalg.norm(np.diff(p.points, axis=0), axis=1)
+
+    def d(p):
+        return np.linalg.norm(np.diff(p.points, axis=0), axis=1)
+
     assert np.allclose(d(moved), d(path))  # rigid: move lengths unchanged
     assert abs(moved.duration_s() - path.duration_s()) < 1e-9
 

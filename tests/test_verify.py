@@ -104,7 +104,7 @@ def test_linear_move_through_the_base_is_caught(nachi):
     """Both ends reachable, the straight line between them sweeps past the J1 axis."""
     a = pose_matrix([900, -300, 1200, 0, 0, 180])[0]
     b = pose_matrix([-900, 300, 1200, 0, 0, 180])[0]
-    qa, qb = solve_path(nachi, a).q[0], solve_path(nachi, b).q[0]  # each end alone is reachable
+    qa, _qb = solve_path(nachi, a).q[0], solve_path(nachi, b).q[0]  # each end alone is reachable
     post = NachiPost(nachi)
     post.prog_start("through")
     post.move_j(qa)

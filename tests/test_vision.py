@@ -45,6 +45,7 @@ def _apply(T, p):
 
 # ---- frames ---------------------------------------------------------------------------------
 
+
 def test_fit_rigid_exact_and_with_noise(rng):
     T = _transform(rng)
     src = rng.uniform(-200, 200, (12, 3))
@@ -101,6 +102,7 @@ def test_four_point_method_is_exact_only_without_noise(rng):
 
 # ---- surfaces ---------------------------------------------------------------------------------
 
+
 def test_table_3_1_surface():
     pts = read_points(TABLE_3_1)
     s = fit_probe_surface(pts)
@@ -132,7 +134,10 @@ def test_normal_against_finite_differences():
 
 def test_scan_surface_smooths_noise_and_rejects_outliers(rng):
     x, y = rng.uniform(0, 400, 6000), rng.uniform(0, 300, 6000)
-    f = lambda x, y: 5 * np.sin(x / 80) + 3 * np.cos(y / 60) + 0.01 * x
+
+    def f(x, y):
+        return 5 * np.sin(x / 80) + 3 * np.cos(y / 60) + 0.01 * x
+
     z = f(x, y) + rng.normal(0, 0.05, x.size)
     z[:30] += 25.0  # spikes
     with pytest.warns(UserWarning, match="outliers"):
@@ -145,7 +150,7 @@ def test_scan_surface_smooths_noise_and_rejects_outliers(rng):
 
 def test_parametric_surface_newton_inverts_a_warped_grid():
     u, v = np.meshgrid(np.linspace(0, 1, 7), np.linspace(0, 1, 6), indexing="ij")
-    grid = np.stack([300 * u + 20 * v ** 2, 200 * v + 15 * np.sin(3 * u), 10 * np.cos(2 * u + v)], axis=-1)
+    grid = np.stack([300 * u + 20 * v**2, 200 * v + 15 * np.sin(3 * u), 10 * np.cos(2 * u + v)], axis=-1)
     s = ParametricSurface.through(grid)
     uu, vv = np.random.default_rng(3).uniform(0.05, 0.95, (2, 500))
     x, y, z = s.sx.ev(uu, vv), s.sy.ev(uu, vv), s.sz.ev(uu, vv)
@@ -154,9 +159,23 @@ def test_parametric_surface_newton_inverts_a_warped_grid():
     assert np.allclose(s.height(x, y), z, atol=1e-7)
     with pytest.raises(OutsideSurfaceError):
         s.height(np.array([1000.0]), np.array([0.0]))
+    with pytest.raises(OutsideSurfaceError):  # the normal is not extrapolated either
+        s.normal(np.array([1000.0]), np.array([0.0]))
+    # the normal is the unit cross product of the (finite-difference) tangents, z up
+    h = 1e-6
+    du = np.stack([s.sx.ev(uu + h, vv), s.sy.ev(uu + h, vv), s.sz.ev(uu + h, vv)], -1) - np.stack(
+        [s.sx.ev(uu - h, vv), s.sy.ev(uu - h, vv), s.sz.ev(uu - h, vv)], -1
+    )
+    dv = np.stack([s.sx.ev(uu, vv + h), s.sy.ev(uu, vv + h), s.sz.ev(uu, vv + h)], -1) - np.stack(
+        [s.sx.ev(uu, vv - h), s.sy.ev(uu, vv - h), s.sz.ev(uu, vv - h)], -1
+    )
+    n = np.cross(du, dv)
+    n *= np.sign(n[:, 2:3])
+    assert np.allclose(s.normal(x, y), n / np.linalg.norm(n, axis=1, keepdims=True), atol=1e-6)
 
 
 # ---- compensation -----------------------------------------------------------------------------
+
 
 def _flat_path(n=200, z=740.0):
     p = np.column_stack([np.linspace(-300, 300, n), np.linspace(-1800, -1500, n), np.full(n, z)])
@@ -190,8 +209,13 @@ def test_compensation_refuses_to_extrapolate():
 
 # ---- stereo -----------------------------------------------------------------------------------
 
-LAYOUT = {1: [-150.0, -100.0, 0.0], 2: [150.0, -100.0, 0.0], 3: [150.0, 100.0, 60.0], 4: [-150.0, 100.0, 30.0],
-          5: [0.0, 0.0, 90.0]}
+LAYOUT = {
+    1: [-150.0, -100.0, 0.0],
+    2: [150.0, -100.0, 0.0],
+    3: [150.0, 100.0, 60.0],
+    4: [-150.0, 100.0, 30.0],
+    5: [0.0, 0.0, 90.0],
+}
 
 
 def test_locate_part_from_synthetic_stereo_images():
@@ -215,8 +239,16 @@ def test_stereo_calibration_recovers_the_rig():
     rng = np.random.default_rng(5)
     left, right = [], []
     for k in range(6):
-        Tb = pose_matrix([-120 + rng.uniform(-40, 40), -1560 + rng.uniform(-40, 40), 820 + rng.uniform(-60, 60),
-                          rng.uniform(-40, 40), rng.uniform(-28, 28), rng.uniform(-28, 28)])[0]
+        Tb = pose_matrix(
+            [
+                -120 + rng.uniform(-40, 40),
+                -1560 + rng.uniform(-40, 40),
+                820 + rng.uniform(-60, 60),
+                rng.uniform(-40, 40),
+                rng.uniform(-28, 28),
+                rng.uniform(-28, 28),
+            ]
+        )[0]
         p = [chessboard_patch((9, 6), 30.0, Tb)]
         left.append(render(calib.K1, T1, calib.image_size, p, seed=10 + k))
         right.append(render(calib.K2, T2, calib.image_size, p, seed=30 + k))
@@ -231,13 +263,19 @@ def test_hand_eye_recovers_the_mount(rng):
     target = pose_matrix([0, -1500, 0, 0, 0, 0])[0]  # the fixed target in the base frame
     Rg, tg, Rt, tt = [], [], [], []
     for k in range(8):
-        G = pose_matrix(np.concatenate([rng.uniform([-200, -1700, 600], [200, -1300, 900]), rng.uniform(-30, 30, 3)]))[0]
+        G = pose_matrix(np.concatenate([rng.uniform([-200, -1700, 600], [200, -1300, 900]), rng.uniform(-30, 30, 3)]))[
+            0
+        ]
         C = np.linalg.inv(G @ X) @ target  # target in the camera frame
-        Rg.append(G[:3, :3]); tg.append(G[:3, 3]); Rt.append(C[:3, :3]); tt.append(C[:3, 3])
+        Rg.append(G[:3, :3])
+        tg.append(G[:3, 3])
+        Rt.append(C[:3, :3])
+        tt.append(C[:3, 3])
     assert np.allclose(hand_eye(Rg, tg, Rt, tt), X, atol=1e-4)
 
 
 # ---- clouds and scan paths --------------------------------------------------------------------
+
 
 def test_cloud_io_profiles_and_cleaning(tmp_path, rng):
     pts = rng.uniform(-50, 50, (500, 3))
@@ -295,7 +333,10 @@ def test_rectified_pairs_share_rows():
     a, b = detect_markers(left), detect_markers(right)
     common = sorted(set(a) & set(b))
     assert len(common) == len(layout)
-    to_rect = lambda px, K, d, R, P: cv2.undistortPoints(px.reshape(-1, 1, 2), K, d, R=R, P=P).reshape(-1, 2)
+
+    def to_rect(px, K, d, R, P):
+        return cv2.undistortPoints(px.reshape(-1, 1, 2), K, d, R=R, P=P).reshape(-1, 2)
+
     ya = np.array([to_rect(a[i], calib.K1, calib.d1, r["R1"], r["P1"])[:, 1].mean() for i in common])
     yb = np.array([to_rect(b[i], calib.K2, calib.d2, r["R2"], r["P2"])[:, 1].mean() for i in common])
     raw = np.array([a[i][:, 1].mean() - b[i][:, 1].mean() for i in common])

@@ -15,8 +15,24 @@ import numpy as np
 
 from robot.exceptions import InputError
 
-_PLY_SIZES = {"char": 1, "int8": 1, "uchar": 1, "uint8": 1, "short": 2, "int16": 2, "ushort": 2, "uint16": 2,
-              "int": 4, "int32": 4, "uint": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+_PLY_SIZES = {
+    "char": 1,
+    "int8": 1,
+    "uchar": 1,
+    "uint8": 1,
+    "short": 2,
+    "int16": 2,
+    "ushort": 2,
+    "uint16": 2,
+    "int": 4,
+    "int32": 4,
+    "uint": 4,
+    "uint32": 4,
+    "float": 4,
+    "float32": 4,
+    "double": 8,
+    "float64": 8,
+}
 _PLY_DTYPES = {1: "u1", 2: "u2", 4: "u4"}
 MAX_HEADER_BYTES = 64 * 1024
 
@@ -25,8 +41,9 @@ def _header(raw: bytes, path: Path, end: bytes) -> tuple[list[str], int]:
     """Header lines (decoded) and the byte offset where the data starts."""
     stop = raw.find(end, 0, MAX_HEADER_BYTES)
     if stop < 0:
-        raise InputError(f"{path}: no complete header (no '{end.decode().strip()}' in the first "
-                         f"{MAX_HEADER_BYTES // 1024} KB)")
+        raise InputError(
+            f"{path}: no complete header (no '{end.decode().strip()}' in the first {MAX_HEADER_BYTES // 1024} KB)"
+        )
     nl = raw.find(b"\n", stop + 1)
     data = len(raw) if nl < 0 else nl + 1
     try:
@@ -78,7 +95,9 @@ def check_ply(path: Path, raw) -> int:
     elif fmt in ("binary_little_endian", "binary_big_endian"):
         _check_binary(path, raw, start, elements, "<" if fmt == "binary_little_endian" else ">")
     else:
-        raise InputError(f"{path}: unknown PLY format {fmt!r} (expected ascii, binary_little_endian, binary_big_endian)")
+        raise InputError(
+            f"{path}: unknown PLY format {fmt!r} (expected ascii, binary_little_endian, binary_big_endian)"
+        )
     return vertex[1]
 
 
@@ -90,8 +109,10 @@ def _check_binary(path: Path, raw: bytes, start: int, elements: list, order: str
         if not lists:
             need = count * fixed
             if offset + need > len(raw):
-                raise InputError(f"{path}: truncated: {count:,} {name} records need {need:,} bytes from offset "
-                                 f"{offset:,}, the file ends at {len(raw):,}")
+                raise InputError(
+                    f"{path}: truncated: {count:,} {name} records need {need:,} bytes from offset "
+                    f"{offset:,}, the file ends at {len(raw):,}"
+                )
             offset += need
             continue
         # records with list properties: walk them (counts are read where each record says)
@@ -108,8 +129,10 @@ def _check_binary(path: Path, raw: bytes, start: int, elements: list, order: str
             if offset > len(raw):
                 raise InputError(f"{path}: truncated in {name} record {rec}: the file ends at {len(raw):,}")
     if offset != len(raw):
-        raise InputError(f"{path}: {len(raw) - offset:,} bytes after the last record (offset {offset:,}): "
-                         "the header does not describe this file")
+        raise InputError(
+            f"{path}: {len(raw) - offset:,} bytes after the last record (offset {offset:,}): "
+            "the header does not describe this file"
+        )
 
 
 def _check_ascii_rows(path: Path, body: bytes, elements: list, header: list[str]) -> None:
@@ -117,20 +140,23 @@ def _check_ascii_rows(path: Path, body: bytes, elements: list, header: list[str]
     need = sum(e[1] for e in elements)
     first = len(header) + 1
     if len(rows) < need:
-        raise InputError(f"{path}: truncated: the header declares {need:,} records, the file holds {len(rows):,} "
-                         f"(from line {first})")
+        raise InputError(
+            f"{path}: truncated: the header declares {need:,} records, the file holds {len(rows):,} (from line {first})"
+        )
     vertex = next(e for e in elements if e[0] == "vertex")
     before = sum(e[1] for e in elements[: elements.index(vertex)])
     width = len(vertex[2])
-    for k, row in enumerate(rows[before: before + vertex[1]]):
+    for k, row in enumerate(rows[before : before + vertex[1]]):
         parts = row.split()
         try:
             ok = len(parts) == width and all(np.isfinite(float(p)) for p in parts)
         except ValueError:
             ok = False
         if not ok:
-            raise InputError(f"{path}, line {first + before + k}: expected {width} finite numbers, got "
-                             f"{row.decode('ascii', 'replace')[:60]!r}")
+            raise InputError(
+                f"{path}, line {first + before + k}: expected {width} finite numbers, got "
+                f"{row.decode('ascii', 'replace')[:60]!r}"
+            )
 
 
 def check_pcd(path: Path, raw) -> int:
@@ -149,19 +175,25 @@ def check_pcd(path: Path, raw) -> int:
     if data == "ascii":
         rows = [r for r in raw[start:].split(b"\n") if r.strip()]
         if len(rows) < points:
-            raise InputError(f"{path}: truncated: the header declares {points:,} points, the file holds {len(rows):,} rows")
+            raise InputError(
+                f"{path}: truncated: the header declares {points:,} points, the file holds {len(rows):,} rows"
+            )
     elif data == "binary":
         need = points * sum(s * c for s, c in zip(sizes, counts))
         if start + need > len(raw):
-            raise InputError(f"{path}: truncated: {points:,} points need {need:,} bytes from offset {start:,}, "
-                             f"the file ends at {len(raw):,}")
+            raise InputError(
+                f"{path}: truncated: {points:,} points need {need:,} bytes from offset {start:,}, "
+                f"the file ends at {len(raw):,}"
+            )
     elif data == "binary_compressed":
         if start + 8 > len(raw):
             raise InputError(f"{path}: truncated right after the header (offset {start:,})")
         compressed = int(np.frombuffer(raw, dtype="<u4", count=1, offset=start)[0])
         if start + 8 + compressed > len(raw):
-            raise InputError(f"{path}: truncated: {compressed:,} compressed bytes from offset {start + 8:,}, the file "
-                             f"ends at {len(raw):,}")
+            raise InputError(
+                f"{path}: truncated: {compressed:,} compressed bytes from offset {start + 8:,}, the file "
+                f"ends at {len(raw):,}"
+            )
     else:
         raise InputError(f"{path}: unknown PCD DATA {data!r} (expected ascii, binary or binary_compressed)")
     return points

@@ -49,8 +49,9 @@ def read_cloud(path: str | Path) -> np.ndarray:
             raise InputError(f"{path}: Open3D read {len(pts):,} points where the header declares {declared:,}")
         bad = ~np.isfinite(pts).all(axis=1)
         if bad.any():
-            raise InputError(f"{path}: point {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf), "
-                             f"{int(bad.sum())} such points")
+            raise InputError(
+                f"{path}: point {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf), {int(bad.sum())} such points"
+            )
         return pts.copy()
     if ext in (".xyz", ".csv", ".txt"):
         return read_points(path)
@@ -78,8 +79,13 @@ def profiles_to_base(profiles: np.ndarray, T_base_tcp: np.ndarray, T_tcp_sensor:
     return world[np.all(np.isfinite(world), axis=1)]
 
 
-def clean(points: np.ndarray, voxel_mm: float | None = None, neighbours: int = 20, std_ratio: float = 2.0,
-          crop: tuple | None = None) -> np.ndarray:
+def clean(
+    points: np.ndarray,
+    voxel_mm: float | None = None,
+    neighbours: int = 20,
+    std_ratio: float = 2.0,
+    crop: tuple | None = None,
+) -> np.ndarray:
     """Crop to an (xmin, xmax, ymin, ymax, zmin, zmax) box, voxel-downsample, drop statistical outliers."""
     pc = _pcd(points)
     if crop is not None:
@@ -92,8 +98,13 @@ def clean(points: np.ndarray, voxel_mm: float | None = None, neighbours: int = 2
     return np.asarray(pc.points).copy()
 
 
-def icp(source: np.ndarray, target: np.ndarray, voxel_mm: float = 5.0, max_distance_mm: float = 20.0,
-        init: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+def icp(
+    source: np.ndarray,
+    target: np.ndarray,
+    voxel_mm: float = 5.0,
+    max_distance_mm: float = 20.0,
+    init: np.ndarray | None = None,
+) -> tuple[np.ndarray, float]:
     """Point-to-plane ICP of source onto target after voxel downsampling: (T 4x4, rms mm).
 
     Warns when the fit is ill-conditioned (e.g. a featureless sheet lets ICP slide): the
@@ -105,9 +116,13 @@ def icp(source: np.ndarray, target: np.ndarray, voxel_mm: float = 5.0, max_dista
         raise InputError("icp: fewer than 10 points left after downsampling; lower voxel_mm")
     tgt.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * voxel_mm, max_nn=30))
     res = o3d.pipelines.registration.registration_icp(
-        src, tgt, max_distance_mm, np.eye(4) if init is None else np.asarray(init, float),
+        src,
+        tgt,
+        max_distance_mm,
+        np.eye(4) if init is None else np.asarray(init, float),
         o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=60))
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=60),
+    )
     # conditioning: eigenvalues of sum [p x n; n][p x n; n]^T over the matched target points
     corr = np.asarray(res.correspondence_set)
     if len(corr):
@@ -118,6 +133,10 @@ def icp(source: np.ndarray, target: np.ndarray, voxel_mm: float = 5.0, max_dista
         A = np.hstack([np.cross(c / scale, n), n])
         ev = np.linalg.eigvalsh(A.T @ A / len(A))
         if ev[0] < 1e-3 * ev[-1]:
-            warnings.warn(f"icp: ill-conditioned fit (eigenvalue ratio {ev[0] / ev[-1]:.1e}): the surface lacks "
-                          "features in some direction, so the registration may slide along it", CloudWarning, stacklevel=2)
+            warnings.warn(
+                f"icp: ill-conditioned fit (eigenvalue ratio {ev[0] / ev[-1]:.1e}): the surface lacks "
+                "features in some direction, so the registration may slide along it",
+                CloudWarning,
+                stacklevel=2,
+            )
     return np.asarray(res.transformation).copy(), float(res.inlier_rmse)

@@ -4,7 +4,8 @@ Each point keeps its height above the path's reference plane (the lowest work po
 one given), measured from the surface instead: z' = surface(x, y) + (z - z_ref). For a graph
 surface z(x, y) is evaluated directly; for a parametric surface (u, v) comes from Newton-
 Raphson on x(u, v) = x0, y(u, v) = y0 (eq 7) and z0' = z(u, v). The offset cv = z0' - z0
-is stored per point in the returned path's meta (summary) and by compensation_offsets().
+is summarised (min, max, mean) in the returned path's meta["compensation"]; per point it is
+compensation_offsets(before, after).
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ from robot.exceptions import InputError
 from slicing.toolpath import TRAVEL, Toolpath
 
 
-def compensate(toolpath: Toolpath, surface, tilt: bool = False, margin_mm: float = 0.0,
-               reference_z: float | None = None) -> Toolpath:
+def compensate(
+    toolpath: Toolpath, surface, tilt: bool = False, margin_mm: float = 0.0, reference_z: float | None = None
+) -> Toolpath:
     """The path with every point lifted or lowered onto `surface` (same frame as the surface: "base").
 
     tilt=True also turns the tool axis to the surface normal. Points outside the measured
@@ -35,8 +37,13 @@ def compensate(toolpath: Toolpath, surface, tilt: bool = False, margin_mm: float
         axis = surface.normal(p[:, 0], p[:, 1], margin=margin_mm)
     cv = new[:, 2] - p[:, 2]
     meta = dict(toolpath.meta)
-    meta["compensation"] = {"reference_z_mm": z_ref, "min_mm": float(cv.min()), "max_mm": float(cv.max()),
-                            "mean_mm": float(cv.mean()), "tilted": bool(tilt)}
+    meta["compensation"] = {
+        "reference_z_mm": z_ref,
+        "min_mm": float(cv.min()),
+        "max_mm": float(cv.max()),
+        "mean_mm": float(cv.mean()),
+        "tilted": bool(tilt),
+    }
     return Toolpath(new, axis, toolpath.kind, toolpath.layer, toolpath.speed, frame="base", meta=meta)
 
 

@@ -38,8 +38,15 @@ def planarity(points: np.ndarray) -> float:
     return float(s[-1] / s[0]) if s[0] > 0 else 0.0
 
 
-def fit_rigid(P_src: np.ndarray, P_dst: np.ndarray, scale: bool = False, ransac: bool = True,
-              threshold_mm: float = 1.0, iterations: int = 200, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def fit_rigid(
+    P_src: np.ndarray,
+    P_dst: np.ndarray,
+    scale: bool = False,
+    ransac: bool = True,
+    threshold_mm: float = 1.0,
+    iterations: int = 200,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
     """T (4x4) with T @ P_src ~ P_dst (mm), and per-point residuals (N,) mm.
 
     With ransac and at least 5 points: minimal 3-point fits (seeded) pick the largest inlier
@@ -57,11 +64,18 @@ def fit_rigid(P_src: np.ndarray, P_dst: np.ndarray, scale: bool = False, ransac:
     if np.linalg.svd(a - a.mean(axis=0), compute_uv=False)[1] < 1e-9 * max(1.0, np.abs(a).max()):
         raise InputError("fit_rigid: the source points are collinear; the rotation about their line is undetermined")
     if len(a) <= 3:
-        warnings.warn(f"fit_rigid: only {len(a)} points: the fit cannot be checked (residuals are zero by construction)",
-                      FrameWarning, stacklevel=2)
+        warnings.warn(
+            f"fit_rigid: only {len(a)} points: the fit cannot be checked (residuals are zero by construction)",
+            FrameWarning,
+            stacklevel=2,
+        )
     elif flat < 0.02:
-        warnings.warn(f"fit_rigid: the points are nearly coplanar (thickness ratio {flat:.3g}); "
-                      "out-of-plane errors are poorly observed", FrameWarning, stacklevel=2)
+        warnings.warn(
+            f"fit_rigid: the points are nearly coplanar (thickness ratio {flat:.3g}); "
+            "out-of-plane errors are poorly observed",
+            FrameWarning,
+            stacklevel=2,
+        )
     inliers = np.ones(len(a), dtype=bool)
     if ransac and len(a) >= 5:
         rng = np.random.default_rng(seed)
@@ -79,8 +93,12 @@ def fit_rigid(P_src: np.ndarray, P_dst: np.ndarray, scale: bool = False, ransac:
     T = _kabsch(a[inliers], b[inliers], scale)
     residuals = np.linalg.norm(_apply(T, a) - b, axis=1)
     if (~inliers).any():
-        warnings.warn(f"fit_rigid: {int((~inliers).sum())} of {len(a)} correspondences rejected as outliers "
-                      f"(residual > {threshold_mm:g} mm)", FrameWarning, stacklevel=2)
+        warnings.warn(
+            f"fit_rigid: {int((~inliers).sum())} of {len(a)} correspondences rejected as outliers "
+            f"(residual > {threshold_mm:g} mm)",
+            FrameWarning,
+            stacklevel=2,
+        )
     return T, residuals
 
 

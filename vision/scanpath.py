@@ -21,9 +21,18 @@ def height_map(points: np.ndarray, x_edges: np.ndarray, y_edges: np.ndarray) -> 
     return stat.statistic
 
 
-def machining_passes(scan_height: np.ndarray, target_height: np.ndarray, x_centres: np.ndarray, y_centres: np.ndarray,
-                     step_over: float, depth_of_cut: float, stock: float = 0.0, clearance: float = 5.0,
-                     feed: float = 20.0, rapid: float = 100.0) -> Toolpath:
+def machining_passes(
+    scan_height: np.ndarray,
+    target_height: np.ndarray,
+    x_centres: np.ndarray,
+    y_centres: np.ndarray,
+    step_over: float,
+    depth_of_cut: float,
+    stock: float = 0.0,
+    clearance: float = 5.0,
+    feed: float = 20.0,
+    rapid: float = 100.0,
+) -> Toolpath:
     """Raster passes (kind MACHINE, base frame) removing scan_height - target_height - stock.
 
     Both maps are (nx, ny) on the grid centres; NaN scan cells count as no material.
@@ -61,5 +70,12 @@ def machining_passes(scan_height: np.ndarray, target_height: np.ndarray, x_centr
     p = np.vstack(pts)
     kind = np.concatenate(kinds).astype(np.int8)
     speed = np.where(kind == TRAVEL, rapid, feed)
-    return Toolpath(p, np.tile([0.0, 0.0, 1.0], (len(p), 1)), kind, np.zeros(len(p), int), speed, frame="base",
-                    meta={"levels_mm": levels.tolist(), "step_over_mm": step_over, "stock_mm": stock})
+    return Toolpath(
+        p,
+        np.tile([0.0, 0.0, 1.0], (len(p), 1)),
+        kind,
+        np.zeros(len(p), int),
+        speed,
+        frame="base",
+        meta={"levels_mm": levels.tolist(), "step_over_mm": step_over, "stock_mm": stock},
+    )

@@ -50,7 +50,15 @@ class StereoCalibration:
         path = Path(path)
         try:
             doc = json.loads(path.read_text(encoding="utf-8"))
-            shapes = {"K1": (3, 3), "d1": (-1,), "K2": (3, 3), "d2": (-1,), "R": (3, 3), "t": (3,), "T_base_cam1": (4, 4)}
+            shapes = {
+                "K1": (3, 3),
+                "d1": (-1,),
+                "K2": (3, 3),
+                "d2": (-1,),
+                "R": (3, 3),
+                "t": (3,),
+                "T_base_cam1": (4, 4),
+            }
             vals = {k: np.asarray(doc[k], dtype=float).reshape(s) for k, s in shapes.items()}
             size = tuple(int(v) for v in doc["image_size"])
             rms = doc.get("rms")
@@ -116,8 +124,9 @@ def calibrate_camera(images, pattern: tuple[int, int], square_mm: float):
     return _intrinsics(found, size, pattern, square_mm, "camera calibration")
 
 
-def calibrate_stereo(left, right, pattern: tuple[int, int], square_mm: float,
-                     T_base_cam1: np.ndarray | None = None) -> StereoCalibration:
+def calibrate_stereo(
+    left, right, pattern: tuple[int, int], square_mm: float, T_base_cam1: np.ndarray | None = None
+) -> StereoCalibration:
     """Both cameras and their relative pose from chessboard views seen by both (cv2.stereoCalibrate)."""
     fl, size = _corners(left, pattern)
     fr, _ = _corners(right, pattern)
@@ -128,10 +137,28 @@ def calibrate_stereo(left, right, pattern: tuple[int, int], square_mm: float,
     K2, d2, _ = _intrinsics(fr, size, pattern, square_mm, "stereo calibration (camera 2)")
     obj = [chessboard_points(pattern, square_mm)] * len(pairs)
     rms, K1, d1, K2, d2, R, t, _, _ = cv2.stereoCalibrate(
-        obj, [a for a, _ in pairs], [b for _, b in pairs], K1, d1, K2, d2, size,
-        flags=cv2.CALIB_FIX_INTRINSIC, criteria=(cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-6))
-    return StereoCalibration(K1, d1.ravel(), K2, d2.ravel(), R, t.ravel(), tuple(size),
-                             np.eye(4) if T_base_cam1 is None else np.asarray(T_base_cam1, dtype=float), float(rms))
+        obj,
+        [a for a, _ in pairs],
+        [b for _, b in pairs],
+        K1,
+        d1,
+        K2,
+        d2,
+        size,
+        flags=cv2.CALIB_FIX_INTRINSIC,
+        criteria=(cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-6),
+    )
+    return StereoCalibration(
+        K1,
+        d1.ravel(),
+        K2,
+        d2.ravel(),
+        R,
+        t.ravel(),
+        tuple(size),
+        np.eye(4) if T_base_cam1 is None else np.asarray(T_base_cam1, dtype=float),
+        float(rms),
+    )
 
 
 def rectify(calib: StereoCalibration, alpha: float = 0.0) -> dict:
@@ -140,8 +167,9 @@ def rectify(calib: StereoCalibration, alpha: float = 0.0) -> dict:
     Returns R1, R2, P1, P2, Q and the remap tables map1 = (x, y), map2 = (x, y) for
     cv2.remap(image, *map, cv2.INTER_LINEAR).
     """
-    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(calib.K1, calib.d1, calib.K2, calib.d2, calib.image_size,
-                                                calib.R, calib.t.reshape(3, 1), alpha=alpha)
+    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
+        calib.K1, calib.d1, calib.K2, calib.d2, calib.image_size, calib.R, calib.t.reshape(3, 1), alpha=alpha
+    )
     map1 = cv2.initUndistortRectifyMap(calib.K1, calib.d1, R1, P1, calib.image_size, cv2.CV_32FC1)
     map2 = cv2.initUndistortRectifyMap(calib.K2, calib.d2, R2, P2, calib.image_size, cv2.CV_32FC1)
     return {"R1": R1, "R2": R2, "P1": P1, "P2": P2, "Q": Q, "map1": map1, "map2": map2}
@@ -167,11 +195,11 @@ def detect_markers(image, dictionary: str = "DICT_4X4_50") -> dict[int, np.ndarr
 
 def triangulate(calib: StereoCalibration, left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
     """3D points (N,3) mm in camera 1's frame from matching pixels (N,2) of both images."""
-    l = cv2.undistortPoints(np.asarray(left_px, dtype=float).reshape(-1, 1, 2), calib.K1, calib.d1).reshape(-1, 2)
-    r = cv2.undistortPoints(np.asarray(right_px, dtype=float).reshape(-1, 1, 2), calib.K2, calib.d2).reshape(-1, 2)
+    left = cv2.undistortPoints(np.asarray(left_px, dtype=float).reshape(-1, 1, 2), calib.K1, calib.d1).reshape(-1, 2)
+    right = cv2.undistortPoints(np.asarray(right_px, dtype=float).reshape(-1, 1, 2), calib.K2, calib.d2).reshape(-1, 2)
     P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
     P2 = np.hstack([calib.R, calib.t.reshape(3, 1)])
-    X = cv2.triangulatePoints(P1, P2, l.T, r.T)
+    X = cv2.triangulatePoints(P1, P2, left.T, right.T)
     return (X[:3] / X[3]).T
 
 
@@ -207,8 +235,14 @@ def _located(left: np.ndarray, right: np.ndarray, calib: StereoCalibration, dict
     reproj = np.maximum(np.linalg.norm(pl - lp, axis=1), np.linalg.norm(pr - rp, axis=1))
     centres = corners.reshape(len(common), 4, 3).mean(axis=1)
     world = centres @ calib.T_base_cam1[:3, :3].T + calib.T_base_cam1[:3, 3]
-    quality = {i: {"depth_mm": float(depth[4 * k:4 * k + 4].min()), "ray_angle_deg": float(ray_deg[4 * k:4 * k + 4].min()),
-                   "reprojection_px": float(reproj[4 * k:4 * k + 4].max())} for k, i in enumerate(common)}
+    quality = {
+        i: {
+            "depth_mm": float(depth[4 * k : 4 * k + 4].min()),
+            "ray_angle_deg": float(ray_deg[4 * k : 4 * k + 4].min()),
+            "reprojection_px": float(reproj[4 * k : 4 * k + 4].max()),
+        }
+        for k, i in enumerate(common)
+    }
     return {i: world[k] for k, i in enumerate(common)}, quality
 
 
@@ -219,8 +253,13 @@ MIN_RAY_ANGLE_DEG = 0.5
 MAX_REPROJECTION_PX = 3.0
 
 
-def locate_part(images, calibration: StereoCalibration, marker_layout: dict[int, np.ndarray],
-                dictionary: str = "DICT_4X4_50", max_residual_mm: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def locate_part(
+    images,
+    calibration: StereoCalibration,
+    marker_layout: dict[int, np.ndarray],
+    dictionary: str = "DICT_4X4_50",
+    max_residual_mm: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """T_base_part (4x4) and per-marker residuals (mm) from a stereo pair and the markers'
     part-frame positions (id -> (3,) mm).
 
@@ -232,37 +271,51 @@ def locate_part(images, calibration: StereoCalibration, marker_layout: dict[int,
     want = tuple(int(v) for v in calibration.image_size)
     for side, img in (("left", left), ("right", right)):
         if (img.shape[1], img.shape[0]) != want:
-            raise LocationError(f"locate: the {side} image is {img.shape[1]} x {img.shape[0]} px but the calibration is "
-                                f"for {want[0]} x {want[1]} px: use the images the calibration was made for")
+            raise LocationError(
+                f"locate: the {side} image is {img.shape[1]} x {img.shape[0]} px but the calibration is "
+                f"for {want[0]} x {want[1]} px: use the images the calibration was made for"
+            )
     baseline = float(np.linalg.norm(calibration.t))
     if not baseline >= MIN_BASELINE_MM:
-        raise LocationError(f"locate: the calibration's baseline is {baseline:.3g} mm; two cameras at one place "
-                            "cannot triangulate (recalibrate the pair)")
+        raise LocationError(
+            f"locate: the calibration's baseline is {baseline:.3g} mm; two cameras at one place "
+            "cannot triangulate (recalibrate the pair)"
+        )
     seen, quality = _located(left, right, calibration, dictionary)
     ids = [i for i in sorted(marker_layout) if i in seen]
     if len(ids) < 3:
-        raise InputError(f"locate: markers {sorted(seen)} seen in both images, layout has {sorted(marker_layout)}; "
-                         "need at least 3 of the layout's markers in both images")
+        raise InputError(
+            f"locate: markers {sorted(seen)} seen in both images, layout has {sorted(marker_layout)}; "
+            "need at least 3 of the layout's markers in both images"
+        )
     for i in ids:
         q = quality[i]
         if not q["depth_mm"] > 0:
-            raise LocationError(f"locate: marker {i} triangulates behind a camera (depth {q['depth_mm']:.1f} mm): are "
-                                "the left and right images swapped?")
+            raise LocationError(
+                f"locate: marker {i} triangulates behind a camera (depth {q['depth_mm']:.1f} mm): are "
+                "the left and right images swapped?"
+            )
         if not q["ray_angle_deg"] >= MIN_RAY_ANGLE_DEG:
-            raise LocationError(f"locate: marker {i} is seen along nearly parallel rays ({q['ray_angle_deg']:.3f} deg): "
-                                "the pair has no usable disparity (the same image twice?)")
+            raise LocationError(
+                f"locate: marker {i} is seen along nearly parallel rays ({q['ray_angle_deg']:.3f} deg): "
+                "the pair has no usable disparity (the same image twice?)"
+            )
         if not q["reprojection_px"] <= MAX_REPROJECTION_PX:
-            raise LocationError(f"locate: marker {i}'s corners reproject {q['reprojection_px']:.1f} px from where they were "
-                                f"seen (limit {MAX_REPROJECTION_PX:g} px): the images do not match the calibration "
-                                "(swapped, resized or from another rig?)")
+            raise LocationError(
+                f"locate: marker {i}'s corners reproject {q['reprojection_px']:.1f} px from where they were "
+                f"seen (limit {MAX_REPROJECTION_PX:g} px): the images do not match the calibration "
+                "(swapped, resized or from another rig?)"
+            )
     src = np.array([marker_layout[i] for i in ids], dtype=float)
     dst = np.array([seen[i] for i in ids])
     T, res = fit_rigid(src, dst)
     worst = int(np.argmax(res))
     if not res[worst] <= max_residual_mm:
-        raise LocationError(f"locate: marker {ids[worst]} is {res[worst]:.2f} mm from where the fitted part frame puts it "
-                            f"(limit {max_residual_mm:g} mm; residuals {', '.join(f'{r:.2f}' for r in res)} mm): the layout "
-                            "does not match the markers (mirrored, moved, or a wrong id?)")
+        raise LocationError(
+            f"locate: marker {ids[worst]} is {res[worst]:.2f} mm from where the fitted part frame puts it "
+            f"(limit {max_residual_mm:g} mm; residuals {', '.join(f'{r:.2f}' for r in res)} mm): the layout "
+            "does not match the markers (mirrored, moved, or a wrong id?)"
+        )
     return T, res
 
 
@@ -296,8 +349,13 @@ def read_marker_layout(path) -> dict[int, np.ndarray]:
 
 def hand_eye(R_gripper2base, t_gripper2base, R_target2cam, t_target2cam) -> np.ndarray:
     """T_gripper_cam (4x4, mm) for a camera on the flange (cv2.calibrateHandEye, Tsai)."""
-    R, t = cv2.calibrateHandEye(list(R_gripper2base), list(t_gripper2base), list(R_target2cam), list(t_target2cam),
-                                method=cv2.CALIB_HAND_EYE_TSAI)
+    R, t = cv2.calibrateHandEye(
+        list(R_gripper2base),
+        list(t_gripper2base),
+        list(R_target2cam),
+        list(t_target2cam),
+        method=cv2.CALIB_HAND_EYE_TSAI,
+    )
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = np.ravel(t)

@@ -48,7 +48,8 @@ class GraphSurface:
             raise OutsideSurfaceError(
                 f"{int(out.sum())} points lie outside the measured surface x {x0:g}..{x1:g}, y {y0:g}..{y1:g} mm "
                 f"(margin {margin:g} mm); the first is point {i} at ({np.ravel(x)[i]:.2f}, {np.ravel(y)[i]:.2f}): "
-                "measure a larger area or allow a margin")
+                "measure a larger area or allow a margin"
+            )
 
     def inside(self, x, y, margin: float = 0.0) -> np.ndarray:
         x0, x1, y0, y1 = self.domain
@@ -115,8 +116,9 @@ def probe_deviations(points: np.ndarray, neighbours: int = 8) -> np.ndarray:
     return np.abs(p[:, 2] - coef[:, 0, 0])
 
 
-def check_probe_points(points: np.ndarray, max_deviation_mm: float, source: str = "probe grid",
-                       warn_only: bool = False) -> np.ndarray:
+def check_probe_points(
+    points: np.ndarray, max_deviation_mm: float, source: str = "probe grid", warn_only: bool = False
+) -> np.ndarray:
     """Each probe point against its neighbours (probe_deviations): ProbeOutlierError (or a
     SurfaceWarning with warn_only) naming the worst point beyond max_deviation_mm; the deviations."""
     p = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -126,17 +128,20 @@ def check_probe_points(points: np.ndarray, max_deviation_mm: float, source: str 
     bad = np.flatnonzero(dev > max_deviation_mm)
     if bad.size:
         i = int(bad[np.argmax(dev[bad])])
-        msg = (f"{source}: point {i + 1} at (x {p[i, 0]:g}, y {p[i, 1]:g}) has z = {p[i, 2]:g} mm, {dev[i]:.1f} mm from "
-               f"the surface its neighbours give (limit {max_deviation_mm:g} mm; {bad.size} point"
-               f"{'s' * (bad.size != 1)} beyond it): a mistyped or cut-off value?")
+        msg = (
+            f"{source}: point {i + 1} at (x {p[i, 0]:g}, y {p[i, 1]:g}) has z = {p[i, 2]:g} mm, {dev[i]:.1f} mm from "
+            f"the surface its neighbours give (limit {max_deviation_mm:g} mm; {bad.size} point"
+            f"{'s' * (bad.size != 1)} beyond it): a mistyped or cut-off value?"
+        )
         if not warn_only:
             raise ProbeOutlierError(msg + " Fix the value, or raise [measurement] max_probe_deviation_mm")
         warnings.warn(msg, SurfaceWarning, stacklevel=2)
     return dev
 
 
-def fit_probe_surface(points: np.ndarray, max_deviation_mm: float | None = 5.0, source: str = "probe grid",
-                      warn_only: bool = False) -> GraphSurface:
+def fit_probe_surface(
+    points: np.ndarray, max_deviation_mm: float | None = 5.0, source: str = "probe grid", warn_only: bool = False
+) -> GraphSurface:
     """The exact bicubic interpolant z(x, y) of a complete probe grid (Paper III Table 3.1 style).
 
     Every (x, y) of the grid must be probed once; a missing or repeated point is an error
@@ -146,14 +151,18 @@ def fit_probe_surface(points: np.ndarray, max_deviation_mm: float | None = 5.0, 
     p = np.asarray(points, dtype=float).reshape(-1, 3)
     xs, ys = np.unique(np.round(p[:, 0], 6)), np.unique(np.round(p[:, 1], 6))
     if len(xs) < 4 or len(ys) < 4:
-        raise InputError(f"probe grid: {len(xs)} x {len(ys)} distinct positions; a bicubic surface needs at least 4 x 4")
+        raise InputError(
+            f"probe grid: {len(xs)} x {len(ys)} distinct positions; a bicubic surface needs at least 4 x 4"
+        )
     if len(p) != len(xs) * len(ys):
         have = {(round(a, 6), round(b, 6)) for a, b in p[:, :2]}
         missing = [(a, b) for a in xs for b in ys if (a, b) not in have]
         if missing:
             a, b = missing[0]
-            raise InputError(f"probe grid: {len(missing)} of {len(xs) * len(ys)} grid points missing, e.g. "
-                             f"(x={a:g}, y={b:g}); probe the full {len(xs)} x {len(ys)} grid (or use a scan fit)")
+            raise InputError(
+                f"probe grid: {len(missing)} of {len(xs) * len(ys)} grid points missing, e.g. "
+                f"(x={a:g}, y={b:g}); probe the full {len(xs)} x {len(ys)} grid (or use a scan fit)"
+            )
         raise InputError(f"probe grid: {len(p) - len(xs) * len(ys)} points probed twice")
     if max_deviation_mm is not None:  # a complete grid: now each point against its neighbours
         check_probe_points(p, max_deviation_mm, source, warn_only)
@@ -168,8 +177,13 @@ def fit_probe_surface(points: np.ndarray, max_deviation_mm: float | None = 5.0, 
     return GraphSurface(spline, (xs[0], xs[-1], ys[0], ys[-1]), res, 0, "probe")
 
 
-def fit_scan_surface(points: np.ndarray, knot_spacing: float | None = None, reject_sigma: float = 4.0,
-                     iterations: int = 3, max_outlier_fraction: float = 0.05) -> GraphSurface:
+def fit_scan_surface(
+    points: np.ndarray,
+    knot_spacing: float | None = None,
+    reject_sigma: float = 4.0,
+    iterations: int = 3,
+    max_outlier_fraction: float = 0.05,
+) -> GraphSurface:
     """Least-squares smoothing bicubic spline z(x, y) of scattered scan points, with outlier rejection.
 
     Interior knots are spaced `knot_spacing` mm (default: about 6 points per knot cell from the
@@ -194,13 +208,15 @@ def fit_scan_surface(points: np.ndarray, knot_spacing: float | None = None, reje
     spline = None
     for _ in range(iterations):
         if keep.sum() < 16:
-            raise InputError(f"scan surface: {int(keep.sum())} of {len(p)} points lie on one smooth surface; a fit "
-                             "needs at least 16")
+            raise InputError(
+                f"scan surface: {int(keep.sum())} of {len(p)} points lie on one smooth surface; a fit needs at least 16"
+            )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
-                spline = LSQBivariateSpline(p[keep, 0], p[keep, 1], p[keep, 2], tx, ty, kx=3, ky=3,
-                                            bbox=[x0, x1, y0, y1])
+                spline = LSQBivariateSpline(
+                    p[keep, 0], p[keep, 1], p[keep, 2], tx, ty, kx=3, ky=3, bbox=[x0, x1, y0, y1]
+                )
             except ValueError as exc:  # too few points for the knots, or all on a line
                 raise InputError(f"scan surface: the points cannot carry a bicubic fit ({exc})") from None
         res = spline.ev(p[:, 0], p[:, 1]) - p[:, 2]
@@ -211,9 +227,11 @@ def fit_scan_surface(points: np.ndarray, knot_spacing: float | None = None, reje
         keep = new
     outliers = int((~keep).sum())
     if outliers > max_outlier_fraction * len(p):
-        raise InputError(f"scan surface: {outliers} of {len(p)} points ({100 * outliers / len(p):.1f} %) lie off the "
-                         f"fitted surface (limit {100 * max_outlier_fraction:g} %): the scan is not one smooth surface "
-                         "(crop it to the work area, or check the file)")
+        raise InputError(
+            f"scan surface: {outliers} of {len(p)} points ({100 * outliers / len(p):.1f} %) lie off the "
+            f"fitted surface (limit {100 * max_outlier_fraction:g} %): the scan is not one smooth surface "
+            "(crop it to the work area, or check the file)"
+        )
     if outliers:
         warnings.warn(f"scan surface: {outliers} of {len(p)} points rejected as outliers", SurfaceWarning, stacklevel=2)
     return GraphSurface(spline, (x0, x1, y0, y1), res[keep], outliers, "scan")
@@ -235,8 +253,8 @@ class ParametricSurface:
             raise InputError("parametric surface: expected an (r, s, 3) grid of points with r, s >= 4")
         u = np.linspace(0.0, 1.0, g.shape[0])
         v = np.linspace(0.0, 1.0, g.shape[1])
-        mk = lambda k: RectBivariateSpline(u, v, g[:, :, k], kx=3, ky=3, s=0)
-        return ParametricSurface(mk(0), mk(1), mk(2), g)
+        sx, sy, sz = (RectBivariateSpline(u, v, g[:, :, k], kx=3, ky=3, s=0) for k in range(3))
+        return ParametricSurface(sx, sy, sz, g)
 
     def uv_of(self, x0, y0, tol: float = 1e-9, iterations: int = 30):
         """(u, v) with x(u, v) = x0 and y(u, v) = y0 by Newton-Raphson (eq 7), vectorised; and a
@@ -264,19 +282,27 @@ class ParametricSurface:
         ok = (fx * fx + fy * fy < (1e3 * tol) ** 2) & (u >= -1e-9) & (u <= 1 + 1e-9) & (v >= -1e-9) & (v <= 1 + 1e-9)
         return u, v, ok
 
-    def height(self, x, y, margin: float = 0.0) -> np.ndarray:
-        """z(u, v) where (x(u, v), y(u, v)) = (x, y); OutsideSurfaceError where no such (u, v) in [0, 1]^2."""
-        shape = np.shape(x)
+    def _inside_uv(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """(u, v) of points (x, y); OutsideSurfaceError where no such (u, v) in [0, 1]^2 exists."""
         u, v, ok = self.uv_of(x, y)
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise OutsideSurfaceError(f"{int((~ok).sum())} points lie outside the measured surface; the first is "
-                                      f"point {i} at ({np.ravel(x)[i]:.2f}, {np.ravel(y)[i]:.2f})")
-        return self.sz.ev(u, v).reshape(shape)
+            raise OutsideSurfaceError(
+                f"{int((~ok).sum())} points lie outside the measured surface; the first is "
+                f"point {i} at ({np.ravel(x)[i]:.2f}, {np.ravel(y)[i]:.2f})"
+            )
+        return u, v
+
+    def height(self, x, y, margin: float = 0.0) -> np.ndarray:
+        """z(u, v) mm where (x(u, v), y(u, v)) = (x, y); OutsideSurfaceError where no such (u, v) in [0, 1]^2
+        (margin is not used: the parametric domain is the grid's)."""
+        u, v = self._inside_uv(x, y)
+        return self.sz.ev(u, v).reshape(np.shape(x))
 
     def normal(self, x, y, margin: float = 0.0) -> np.ndarray:
+        """Unit normals (..., 3), z up, of the surface at (x, y); OutsideSurfaceError as height."""
         shape = np.shape(x)
-        u, v, ok = self.uv_of(x, y)
+        u, v = self._inside_uv(x, y)
         pu = np.stack([self.sx.ev(u, v, dx=1), self.sy.ev(u, v, dx=1), self.sz.ev(u, v, dx=1)], axis=-1)
         pv = np.stack([self.sx.ev(u, v, dy=1), self.sy.ev(u, v, dy=1), self.sz.ev(u, v, dy=1)], axis=-1)
         n = np.cross(pu, pv)

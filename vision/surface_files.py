@@ -21,8 +21,13 @@ ROLES = ("auto", "probe", "scan")
 CLOUD_SUFFIXES = (".ply", ".pcd")
 
 
-def load_surface(path: str | Path, role: str = "auto", max_probe_deviation_mm: float | None = 5.0,
-                 warn_probe_outliers: bool = False, max_scan_outlier_fraction: float = 0.05) -> GraphSurface:
+def load_surface(
+    path: str | Path,
+    role: str = "auto",
+    max_probe_deviation_mm: float | None = 5.0,
+    warn_probe_outliers: bool = False,
+    max_scan_outlier_fraction: float = 0.05,
+) -> GraphSurface:
     """The surface of a probe-grid or scan file.
 
     role "probe": the exact bicubic interpolant of a complete grid (each point first checked
@@ -44,6 +49,7 @@ def load_surface(path: str | Path, role: str = "auto", max_probe_deviation_mm: f
     except InputError as exc:
         if role == "probe" or "grid" not in str(exc):
             raise
-        warnings.warn(f"{p}: not a complete probe grid ({exc}); fitting a smoothing surface instead",
-                      SurfaceWarning, stacklevel=2)
+        warnings.warn(
+            f"{p}: not a complete probe grid ({exc}); fitting a smoothing surface instead", SurfaceWarning, stacklevel=2
+        )
         return fit_scan_surface(pts, max_outlier_fraction=max_scan_outlier_fraction)

@@ -29,8 +29,13 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     return T
 
 
-def stereo_rig(centre=(0.0, -1500.0, 800.0), height: float = 1200.0, baseline: float = 300.0, f_px: float = 1600.0,
-               size=(1280, 960)) -> tuple[StereoCalibration, np.ndarray, np.ndarray]:
+def stereo_rig(
+    centre=(0.0, -1500.0, 800.0),
+    height: float = 1200.0,
+    baseline: float = 300.0,
+    f_px: float = 1600.0,
+    size=(1280, 960),
+) -> tuple[StereoCalibration, np.ndarray, np.ndarray]:
     """A ground-truth rig above `centre` (base frame, mm): (calibration, T_world_cam1, T_world_cam2)."""
     c = np.asarray(centre, float)
     K = np.array([[f_px, 0, size[0] / 2], [0, f_px, size[1] / 2], [0, 0, 1]])
@@ -62,8 +67,9 @@ def render(K: np.ndarray, T_world_cam: np.ndarray, size, patches, noise: float =
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
-def marker_patches(layout: dict[int, np.ndarray], T_world_part: np.ndarray, size_mm: float = 40.0,
-                   dictionary: str = "DICT_4X4_50") -> list:
+def marker_patches(
+    layout: dict[int, np.ndarray], T_world_part: np.ndarray, size_mm: float = 40.0, dictionary: str = "DICT_4X4_50"
+) -> list:
     """Markers lying flat (normal +z of the part frame) centred on their layout positions (part frame, mm)."""
     d = cv2.aruco.getPredefinedDictionary(DICTIONARIES[dictionary])
     out = []
@@ -86,7 +92,7 @@ def chessboard_patch(pattern=(9, 6), square_mm: float = 30.0, T_world_board: np.
     for r in range(rows + 1):
         for c in range(cols + 1):
             if (r + c) % 2 == 0:
-                tex[px + r * px:px + (r + 1) * px, px + c * px:px + (c + 1) * px] = 0
+                tex[px + r * px : px + (r + 1) * px, px + c * px : px + (c + 1) * px] = 0
     s = square_mm
     # the texture spans cols + 3 squares: the first inner corner is two squares in from its edge
     x0, y0 = -2 * s, -2 * s

@@ -19,8 +19,13 @@ HERE = Path(__file__).resolve().parent
 TRUE_POSE = (30.0, -1450.0, 700.0, 90.0, 0.0, 0.0)
 #: marker centres in the part frame (base face centre at the origin, mm): on the plate, the wall's top
 #: and the boss's top (five, not all in one plane)
-MARKERS = {1: (-60.0, -35.0, 15.0), 2: (60.0, -35.0, 15.0), 3: (-60.0, 40.0, 95.0), 4: (60.0, 40.0, 95.0),
-           5: (0.0, 5.0, 90.0)}
+MARKERS = {
+    1: (-60.0, -35.0, 15.0),
+    2: (60.0, -35.0, 15.0),
+    3: (-60.0, 40.0, 95.0),
+    4: (60.0, 40.0, 95.0),
+    5: (0.0, 5.0, 90.0),
+}
 
 
 def write_step(path: Path) -> None:
@@ -44,7 +49,7 @@ def write_step(path: Path) -> None:
     stamp = text.index("'", text.index("'", start) + 1)
     a = text.index("'", stamp + 1)
     b = text.index("'", a + 1)
-    path.write_text(text[:a + 1] + "2026-01-01T00:00:00" + text[b:])
+    path.write_text(text[: a + 1] + "2026-01-01T00:00:00" + text[b:])
 
 
 def main() -> None:
@@ -55,7 +60,9 @@ def main() -> None:
     cv2.imwrite(str(HERE / "left.png"), render(calib.K1, T1, calib.image_size, patches, seed=11))
     cv2.imwrite(str(HERE / "right.png"), render(calib.K2, T2, calib.image_size, patches, seed=12))
     calib.to_json(HERE / "stereo.json")
-    (HERE / "markers.csv").write_text("id,x_mm,y_mm,z_mm\n" + "".join(f"{k},{x:g},{y:g},{z:g}\n" for k, (x, y, z) in MARKERS.items()))
+    (HERE / "markers.csv").write_text(
+        "id,x_mm,y_mm,z_mm\n" + "".join(f"{k},{x:g},{y:g},{z:g}\n" for k, (x, y, z) in MARKERS.items())
+    )
 
 
 if __name__ == "__main__":

@@ -32,7 +32,9 @@ def programs() -> None:
     out = HERE / "programs"
     shutil.rmtree(out, ignore_errors=True)
     nachi = load_robot("nachi_sc300f02")
-    path = block_toolpath((10, 10, 1), 0.5, 2.0, 0.3).transformed(pose_matrix([0, -1600, 1000, 0, 0, 0])[0], frame="base")
+    path = block_toolpath((10, 10, 1), 0.5, 2.0, 0.3).transformed(
+        pose_matrix([0, -1600, 1000, 0, 0, 0])[0], frame="base"
+    )
     good = out / "ok"
     write_program(nachi, path, good, 1)
     text = (good / "SC300F-01-A.001").read_bytes().decode("ascii")
@@ -53,7 +55,7 @@ def programs() -> None:
             (folder / fname).write_bytes(ftext.encode("ascii"))
 
     def edit(k: int, new: str) -> list[str]:
-        return lines[:k] + [new] + lines[k + 1:]
+        return lines[:k] + [new] + lines[k + 1 :]
 
     line = lines[m]
     case("lowercase-movex", edit(m, target(line, "9000.000,0.000,0.000,0.000,0.000,180.000").replace("MOVEX", "movex")))
@@ -85,8 +87,14 @@ def programs() -> None:
     case("wrist-singular", [joint.format("-90.000,80.000,-30.000,0.000,0.000,0.000"), "END"])
     case("shoulder-singular", [joint.format("130.828,117.615,48.699,95.069,109.150,-111.164"), "END"])
     # both targets clear of the wrist singularity, the joint move between them through J5 = 0
-    case("wrist-crossed-by-joint-move", [joint.format("-90.000,80.000,-30.000,0.000,-30.000,0.000"),
-                                         joint.format("-90.000,80.000,-30.000,0.000,30.000,0.000"), "END"])
+    case(
+        "wrist-crossed-by-joint-move",
+        [
+            joint.format("-90.000,80.000,-30.000,0.000,-30.000,0.000"),
+            joint.format("-90.000,80.000,-30.000,0.000,30.000,0.000"),
+            "END",
+        ],
+    )
 
 
 def meshes() -> None:
@@ -95,8 +103,20 @@ def meshes() -> None:
     v[0] = np.nan
     trimesh.Trimesh(v, box.faces, process=False).export(HERE / "nan-vertex.stl")
     cube = ["v 0 0 0", "v 10 0 0", "v 10 10 0", "v 0 10 0", "v 0 0 10", "v 10 0 10", "v 10 10 10", "v 0 10 10"]
-    faces = ["f 0 3 2", "f 1 3 2", "f 1 2 6", "f 1 6 5", "f 5 6 7", "f 5 7 8", "f 4 8 7", "f 4 7 3",
-             "f 1 5 8", "f 1 8 4", "f 2 3 7", "f 2 7 6"]
+    faces = [
+        "f 0 3 2",
+        "f 1 3 2",
+        "f 1 2 6",
+        "f 1 6 5",
+        "f 5 6 7",
+        "f 5 7 8",
+        "f 4 8 7",
+        "f 4 7 3",
+        "f 1 5 8",
+        "f 1 8 4",
+        "f 2 3 7",
+        "f 2 7 6",
+    ]
     (HERE / "face-index-zero.obj").write_text("\n".join(cube + faces) + "\n", encoding="ascii")
     huge = trimesh.creation.box((1e9, 1e9, 1e9))
     huge.export(HERE / "huge-1e9mm.stl")
@@ -111,7 +131,9 @@ def measurements() -> None:
     probe = (ROOT / "samples" / "boeing-board" / "probe.csv").read_text(encoding="utf-8").rstrip("\n").split("\n")
     cut = probe[:-1] + [probe[-1].rsplit(",", 1)[0] + ",7"]
     (HERE / "probe-last-value-cut.csv").write_text("\n".join(cut) + "\n", encoding="utf-8")
-    (HERE / "probe-short-row.csv").write_text("\n".join(probe[:-1] + [probe[-1].rsplit(",", 1)[0]]) + "\n", encoding="utf-8")
+    (HERE / "probe-short-row.csv").write_text(
+        "\n".join(probe[:-1] + [probe[-1].rsplit(",", 1)[0]]) + "\n", encoding="utf-8"
+    )
     rng = np.random.default_rng(13)
     x, y = np.meshgrid(np.linspace(-300, 300, 60), np.linspace(-1900, -1500, 30))
     pts = np.column_stack([x.ravel(), y.ravel(), 740.0 + 0.01 * x.ravel() + rng.normal(0, 0.05, x.size)])
@@ -150,11 +172,23 @@ def other_files() -> None:
     (HERE / "deep.toml").write_text("[job]\nname = " + "[" * 2000 + "]" * 2000 + "\n", encoding="ascii")
     base = (ROOT / "robot" / "robots" / "nachi_sc300f02.toml").read_text(encoding="utf-8")
     for name, prefix in (("robot-prefix-traversal.toml", "../../../../x/PWNED"), ("robot-prefix-long.toml", "X" * 300)):
-        (HERE / name).write_text(base.replace('program_prefix = "SC300F-01"', f'program_prefix = "{prefix}"'),
-                                 encoding="utf-8")
-    (HERE / "toolpath-nan.json").write_text(json.dumps({
-        "format": "robohm-toolpath/1", "frame": "base", "points": [[0, -1600, 1000], [float("nan"), -1600, 1000]],
-        "axis": [[0, 0, 1], [0, 0, 1]], "kind": [0, 1], "layer": [0, 0], "speed": [50, 10]}), encoding="ascii")
+        (HERE / name).write_text(
+            base.replace('program_prefix = "SC300F-01"', f'program_prefix = "{prefix}"'), encoding="utf-8"
+        )
+    (HERE / "toolpath-nan.json").write_text(
+        json.dumps(
+            {
+                "format": "robohm-toolpath/1",
+                "frame": "base",
+                "points": [[0, -1600, 1000], [float("nan"), -1600, 1000]],
+                "axis": [[0, 0, 1], [0, 0, 1]],
+                "kind": [0, 1],
+                "layer": [0, 0],
+                "speed": [50, 10],
+            }
+        ),
+        encoding="ascii",
+    )
 
 
 if __name__ == "__main__":
