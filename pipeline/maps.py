@@ -79,6 +79,14 @@ def sensitivity_map(model: RobotModel, out: Path) -> tuple[list[str], str]:
 
 def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str], str]:
     """Paper I Table 7.1 (zigzag study), Fig 6.2 (line map), Fig 6.6 (direction fan), Fig 6.7 (fans per patch)."""
+    summary = "; ".join([_zigzag_study(model, out, executor), _line_study(model, out), _direction_fan(model, out)])
+    _patch_fans(model, out)
+    names = ("zigzag_accuracy", "line_accuracy", "direction_fan", "patch_fans")
+    return [f"{n}.{ext}" for n in names for ext in ("csv", "png")], summary
+
+
+def _zigzag_study(model: RobotModel, out: Path, executor) -> str:
+    """Table 7.1: the 10x10x1 mm zigzag at the 45 cube centres x 12 angles (CSV + picture); its summary."""
     c = cube_centres()
     z = paper_zigzag()
     E = zigzag_accuracy_study(model, z.points, z.axis, executor=executor)
@@ -102,6 +110,11 @@ def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str
         fontsize=10,
     )
     save_figure(fig, out / "zigzag_accuracy.png")
+    return f"zigzag study best at {tuple(float(v) for v in c[i])} mm, {ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f})"
+
+
+def _line_study(model: RobotModel, out: Path) -> str:
+    """Fig 6.2: a 50 mm line along +y in every 50 mm patch of four heights (CSV + picture); its summary."""
     centres, El = line_map(model)
     _csv(out / "line_accuracy.csv", ["x", "y", "z", "accuracy"], [(*p, e) for p, e in zip(centres, El)])
     zs = np.unique(centres[:, 2])
@@ -120,6 +133,11 @@ def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str
     fig.suptitle("50 mm line along +y: accuracy value per 50 mm patch (Paper I Fig 6.2; blue: best)", fontsize=10)
     fig.tight_layout()
     save_figure(fig, out / "line_accuracy.png")
+    return f"line map best at {tuple(float(v) for v in centres[np.nanargmin(El)])}"
+
+
+def _direction_fan(model: RobotModel, out: Path) -> str:
+    """Fig 6.6: 50 mm lines from one point in 12 directions (CSV + picture); its summary."""
     fan = direction_fan(model)
     _csv(out / "direction_fan.csv", ["angle_deg", "accuracy"], list(zip(ZIGZAG_ANGLES, fan)))
     fig, ax = plt.subplots(figsize=(5.5, 5.5), dpi=100)
@@ -143,6 +161,11 @@ def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str
         f"50 mm lines from (200, -1500, 1200): best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg", fontsize=9
     )
     save_figure(fig, out / "direction_fan.png")
+    return f"fan best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg"
+
+
+def _patch_fans(model: RobotModel, out: Path) -> None:
+    """Fig 6.7: the best direction of a 50 mm line in each 120 mm patch (CSV + picture)."""
     pc, Ef = fan_map(model)
     best_angle = np.asarray(ZIGZAG_ANGLES)[np.nanargmin(np.where(np.isfinite(Ef), Ef, np.inf), axis=1)]
     _csv(
@@ -163,21 +186,6 @@ def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str
     fig.suptitle("best direction of a 50 mm line in each 120 mm patch (Paper I Fig 6.7)", fontsize=10)
     fig.tight_layout()
     save_figure(fig, out / "patch_fans.png")
-    summary = (
-        f"zigzag study best at {tuple(float(v) for v in c[i])} mm, {ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f}); "
-        f"line map best at {tuple(float(v) for v in centres[np.nanargmin(El)])}; "
-        f"fan best towards {ZIGZAG_ANGLES[int(np.argmin(fan))]:g} deg"
-    )
-    return [
-        "zigzag_accuracy.csv",
-        "zigzag_accuracy.png",
-        "line_accuracy.csv",
-        "line_accuracy.png",
-        "direction_fan.csv",
-        "direction_fan.png",
-        "patch_fans.csv",
-        "patch_fans.png",
-    ], summary
 
 
 def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[list[str], str]:

@@ -179,133 +179,139 @@ def _up_to_date(out: Path, key: str) -> list[str] | None:
 
 
 def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> RunResult:
-    folder = job.folder
     keys = _keys(job)
-    out = folder / "out"
+    out = job.folder / "out"
     if use_cache and (same := _up_to_date(out, keys["outputs"])) is not None:
-        return RunResult(
-            job.name,
-            0,
-            f"{job.name}: up to date (nothing changed since the last run)",
-            files=[str(out / f) for f in same],
-            up_to_date=True,
-        )
-    cache = Cache(folder / CACHE_DIR, enabled=use_cache)
-    log: list[str] = [f"robohm {__version__} job {job.name}"]
-    bar = (
-        Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=Console(stderr=True),
-            transient=True,
-        )
-        if console is not None
-        else None
+        msg = f"{job.name}: up to date (nothing changed since the last run)"
+        return RunResult(job.name, 0, msg, files=[str(out / f) for f in same], up_to_date=True)
+    steps = _Steps(Cache(job.folder / CACHE_DIR, enabled=use_cache), keys, console)
+    robot = load_robot(job["robot"]["model"])
+    with steps.bar if steps.bar is not None else nullcontext():
+        done = _compute(job, robot, steps)
+    with atomic_dir(out, lock=False) as tmp:
+        names = _ship(tmp, job, robot, done, steps.log, keys["outputs"])
+    msg = f"{job.name}: {done.posted['report'].splitlines()[0]}"
+    return RunResult(
+        job.name, 0, msg, files=[str(out / n) for n in names], reused=steps.cache.hits, computed=steps.cache.misses
     )
 
-    def step(stage: str, kind: str, compute):
-        value = cache.get(stage, keys[stage], kind)
+
+class _Steps:
+    """The run's stages through the cache, with a log line each and (on a console) progress bars."""
+
+    def __init__(self, cache: Cache, keys: dict[str, str], console: Console | None):
+        self.cache, self.keys = cache, keys
+        self.log: list[str] = []
+        self.bar = None
+        if console is not None:
+            columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+            self.bar = Progress(*columns, console=Console(stderr=True), transient=True)
+
+    def __call__(self, stage: str, kind: str, compute):
+        """The stage's value from the cache, else computed (and stored)."""
+        key = self.keys[stage]
+        value = self.cache.get(stage, key, kind)
         if value is None:
             value = compute()
-            cache.put(stage, keys[stage], kind, value)
-            damaged = " (its cache entry did not match its digest)" if stage in cache.damaged else ""
-            log.append(f"{stage}: computed ({keys[stage]}){damaged}")
+            self.cache.put(stage, key, kind, value)
+            damaged = " (its cache entry did not match its digest)" if stage in self.cache.damaged else ""
+            self.log.append(f"{stage}: computed ({key}){damaged}")
         else:
-            log.append(f"{stage}: reused from the cache ({keys[stage]})")
+            self.log.append(f"{stage}: reused from the cache ({key})")
         return value
 
-    def progress(label):
-        if bar is None:
+    def progress(self, label: str):
+        """A (done, total) callback that drives a progress bar, or None without a console."""
+        if self.bar is None:
             return None
-        task = bar.add_task(label, total=None)
-        return lambda k, n: bar.update(task, completed=k, total=n)
+        task = self.bar.add_task(label, total=None)
+        return lambda k, n: self.bar.update(task, completed=k, total=n)
 
-    robot = load_robot(job["robot"]["model"])
-    with bar if bar is not None else nullcontext():
-        mesh = step("model", "mesh", lambda: model_stage(job["model"], read_part(job["model"])))
-        plan = None
-        if job["model"]["multi_axis"]:
-            plan, mesh = plan_stage(mesh)  # quick on the parts it serves; not cached (plain arrays only)
-            path = step("toolpath", "toolpath", lambda: multiaxis_toolpath_stage(plan, job["process"]))
-            layers = layers_stage(mesh, job["process"], job["limits"])  # the report's previews of the whole part
-        else:
-            layers = step(
-                "layers", "layers", lambda: layers_stage(mesh, job["process"], job["limits"], progress("slicing"))
-            )
-            path = step(
-                "toolpath",
-                "toolpath",
-                lambda: toolpath_stage(layers, job["process"], job["limits"], progress("toolpath")),
-            )
-        placement = placement_from_dict(
-            step(
-                "placement",
-                "json",
-                lambda: placement_to_dict(
-                    placement_stage(
-                        path,
-                        robot,
-                        job["placement"],
-                        job["measurement"],
-                        job["limits"],
-                        read_stereo(job["measurement"]),
-                    )
-                ),
-            )
-        )
-        placed = step(
-            "place",
-            "toolpath",
-            lambda: compensate_stage(
-                robot_frame_stage(path, placement), read_surface(job["measurement"]), job["measurement"]
-            ),
-        )
-        vs = verify_settings(job.values)
 
-        def post():
-            files, report, jp = post_stage(placed, robot, job.values, job.name, vs)
-            return {
-                "files": files,
-                "report": report.summary(),
-                "ok": report.ok,
-                "branch": jp.label,
-                "duration_s": report.duration_s,
-                "margin_deg": report.min_margin_deg,
-                "speed_ratio": report.max_speed_ratio,
-                "path_error_mm": report.path_error_mm,
-                "warnings": report.warnings,
-                "flags": jp.describe_flags(),
-                "q": np.round(jp.q, 4).tolist(),
-            }
+@dataclass
+class _Computed:
+    """What the stages made: the part, its plan (multi-axis jobs), layers, paths, placement and the posted programs."""
 
-        posted = step("post", "json", post)
-    with atomic_dir(out, lock=False) as tmp:
-        names = _write_programs(tmp, posted)
-        # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
-        nachi = [tmp / n for n in names if not n.endswith(".gcode")]
-        report = verify_shipped(nachi, robot, placed, vs, f"{job.name}: the programs written for out/")
-        posted = {
-            **posted,
-            "report": report.summary(),
-            "ok": report.ok,
-            "duration_s": report.duration_s,
-            "margin_deg": report.min_margin_deg,
-            "speed_ratio": report.max_speed_ratio,
-            "path_error_mm": report.path_error_mm,
-            "warnings": report.warnings,
-        }
-        log += [f"  {line}" for line in posted["report"].splitlines()]
-        names = _write_outputs(tmp, job, mesh, layers, path, placed, placement, posted, robot, log, plan, names)
-        names = sorted(names)
-        digests = {n: file_digest(tmp / n) for n in names}
-        (tmp / MANIFEST).write_text(
-            json.dumps({"key": keys["outputs"], "files": digests, "robohm": __version__}, indent=1, sort_keys=True),
-            encoding="utf-8",
-        )
-    msg = f"{job.name}: {posted['report'].splitlines()[0]}"
-    return RunResult(job.name, 0, msg, files=[str(out / n) for n in names], reused=cache.hits, computed=cache.misses)
+    mesh: object
+    plan: object
+    layers: list
+    path: object
+    placement: object
+    placed: object
+    posted: dict
+    verify: object
+
+
+def _compute(job: Job, robot, step: _Steps) -> _Computed:
+    """Every stage of the job in order (each from the cache when its key is unchanged)."""
+    model, process, limits, meas = job["model"], job["process"], job["limits"], job["measurement"]
+    mesh = step("model", "mesh", lambda: model_stage(model, read_part(model)))
+    plan = None
+    if model["multi_axis"]:
+        plan, mesh = plan_stage(mesh)  # quick on the parts it serves; not cached (plain arrays only)
+        path = step("toolpath", "toolpath", lambda: multiaxis_toolpath_stage(plan, process))
+        layers = layers_stage(mesh, process, limits)  # the report's previews of the whole part
+    else:
+        layers = step("layers", "layers", lambda: layers_stage(mesh, process, limits, step.progress("slicing")))
+        path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, process, limits, step.progress("toolpath")))
+
+    def choose():
+        return placement_stage(path, robot, job["placement"], meas, limits, read_stereo(meas))
+
+    placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(choose())))
+    placed = step(
+        "place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement), read_surface(meas), meas)
+    )
+    vs = verify_settings(job.values)
+
+    def post():
+        files, report, jp = post_stage(placed, robot, job.values, job.name, vs)
+        extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist()}
+        return {"files": files, **_report_fields(report), **extra}
+
+    return _Computed(mesh, plan, layers, path, placement, placed, step("post", "json", post), vs)
+
+
+def _report_fields(report) -> dict:
+    """A verification report's figures as stored with the posted programs."""
+    return {
+        "report": report.summary(),
+        "ok": report.ok,
+        "duration_s": report.duration_s,
+        "margin_deg": report.min_margin_deg,
+        "speed_ratio": report.max_speed_ratio,
+        "path_error_mm": report.path_error_mm,
+        "warnings": report.warnings,
+    }
+
+
+def _ship(tmp: Path, job: Job, robot, done: _Computed, log: list[str], key: str) -> list[str]:
+    """Programs, their verification on the written bytes, every other output and the manifest, into tmp; the names."""
+    names = _write_programs(tmp, done.posted)
+    # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
+    nachi = [tmp / n for n in names if not n.endswith(".gcode")]
+    report = verify_shipped(nachi, robot, done.placed, done.verify, f"{job.name}: the programs written for out/")
+    done.posted = {**done.posted, **_report_fields(report)}
+    log = [f"robohm {__version__} job {job.name}", *log] + [f"  {line}" for line in done.posted["report"].splitlines()]
+    names = _write_outputs(
+        tmp,
+        job,
+        done.mesh,
+        done.layers,
+        done.path,
+        done.placed,
+        done.placement,
+        done.posted,
+        robot,
+        log,
+        done.plan,
+        names,
+    )
+    names = sorted(names)
+    digests = {n: file_digest(tmp / n) for n in names}
+    manifest = {"key": key, "files": digests, "robohm": __version__}
+    (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True), encoding="utf-8")
+    return names
 
 
 def _write_outputs(
