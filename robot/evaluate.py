@@ -168,6 +168,14 @@ def zigzag_accuracy_study(
     return E.reshape(len(c), len(angles))
 
 
+def patch_centres(z_levels, x, y, patch_mm: float) -> np.ndarray:
+    """Centres (n,3) mm of square patch_mm patches tiling x (lo, hi) by y (lo, hi) at each height: x fastest."""
+    xs = np.arange(x[0] + patch_mm / 2, x[1], patch_mm)
+    ys = np.arange(y[0] + patch_mm / 2, y[1], patch_mm)
+    zz, yy, xx = np.meshgrid(np.asarray(z_levels, float), ys, xs, indexing="ij")
+    return np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+
+
 def line_map(
     model: RobotModel,
     z_levels=(800.0, 1200.0, 1600.0, 2000.0),
@@ -177,10 +185,7 @@ def line_map(
     length_mm: float = 50.0,
 ):
     """Paper I Fig 6.2: E of a 50 mm line along +y centred in each patch; returns (centres (n,3), E (n,))."""
-    xs = np.arange(x[0] + patch_mm / 2, x[1], patch_mm)
-    ys = np.arange(y[0] + patch_mm / 2, y[1], patch_mm)
-    zz, yy, xx = np.meshgrid(np.asarray(z_levels, float), ys, xs, indexing="ij")
-    centres = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+    centres = patch_centres(z_levels, x, y, patch_mm)
     pts, axis = straight_line(length_mm)
     pts = pts - [0.0, length_mm / 2.0, 0.0]
     E, _ = evaluate_placements(model, pts, axis, candidate_transforms(centres, [0.0]))
@@ -209,10 +214,7 @@ def fan_map(
     """Paper I Fig 6.7: the direction fan at the centre of every 120 mm patch.
 
     Returns (centres (n,3), E (n, len(angles))); the best direction of a patch is its argmin."""
-    xs = np.arange(x[0] + patch_mm / 2, x[1], patch_mm)
-    ys = np.arange(y[0] + patch_mm / 2, y[1], patch_mm)
-    zz, yy, xx = np.meshgrid(np.asarray(z_levels, float), ys, xs, indexing="ij")
-    centres = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+    centres = patch_centres(z_levels, x, y, patch_mm)
     E = np.empty((len(centres), len(angles)))
     for k, a in enumerate(angles):  # one batch per direction, over all patches
         pts, axis = straight_line(length_mm, angle_deg=a - 90.0)

@@ -141,23 +141,17 @@ def test_singular_pose_gives_finite_stiffness(nachi):
 
 def test_placement_is_feasible_and_deterministic(nachi):
     z = paper_zigzag()
-    a = best_placement(
-        nachi,
-        z.points,
-        z.axis,
-        region=((-300, 300), (-1700, -1300), (900, 1100)),
-        step_mm=200,
-        angles_deg=(0, 90, 180, 270),
-        refine=1,
-    )
-    b = best_placement(
-        nachi,
-        z.points,
-        z.axis,
-        region=((-300, 300), (-1700, -1300), (900, 1100)),
-        step_mm=200,
-        angles_deg=(0, 90, 180, 270),
-        refine=1,
+    a, b = (
+        best_placement(
+            nachi,
+            z.points,
+            z.axis,
+            region=((-300, 300), (-1700, -1300), (900, 1100)),
+            step_mm=200,
+            angles_deg=(0, 90, 180, 270),
+            refine=1,
+        )
+        for _ in range(2)
     )
     assert np.array_equal(a.T_base_part, b.T_base_part) and a.scores == b.scores
     solve_path(nachi, a.T_base_part @ tool_frames(z.points, z.axis))  # must not raise

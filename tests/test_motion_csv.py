@@ -1,7 +1,7 @@
 """The second controller writer (a motion list): the same parse-back shape as the NACHI writer."""
 
 import numpy as np
-from test_nachi import _line_poses
+from test_nachi import _line_poses, every_instruction
 
 from postproc.motion_csv import MotionCsvPost, motion_csv_texts, read_motion_csv
 from postproc.nachi import program_texts
@@ -15,21 +15,8 @@ from slicing.parametric import block_toolpath
 def test_round_trip_every_instruction(nachi, tmp_path):
     T = _line_poses()
     q = solve_path(nachi, T).q
-    post = MotionCsvPost(nachi, joint_speed_pct=20.0, tool=2)
-    post.prog_start("rt")
-    post.move_j(q[0])
-    post.set_do(11, 1)
-    post.wait_di(3, 1)
-    post.pause(0.5)
-    post.comment("linear part\nwith a newline")
-    post.set_speed(25.0)
-    post.set_zone(2.0)
-    for k in range(1, 10):
-        post.move_l(T[k])
-    post.set_zone(-1)
-    post.move_c(T[10], q[10], T[12], q[12])
-    post.set_do(11, 0)
-    post.prog_finish()
+    post = MotionCsvPost(nachi, joint_speed_pct=20.0, tool=1)
+    every_instruction(post, T, q, note="linear part\nwith a newline")
     (path,) = post.save(tmp_path)
     raw = path.read_bytes()
     assert raw.isascii() and raw.endswith(b"end\n") and b"\r" not in raw
@@ -48,9 +35,11 @@ def test_round_trip_every_instruction(nachi, tmp_path):
     assert [line for line in raw.decode().splitlines() if line.startswith(("do", "wait", "pause"))] == [
         "do,11,1",
         "wait,3,1",
+        "wait,4,0",
         "pause,0.50",
         "do,11,0",
     ]
+    assert "# linear part?with a newline" in raw.decode()  # one comment line, control characters replaced
 
 
 def test_the_same_path_gives_the_nachi_program_s_moves(nachi):

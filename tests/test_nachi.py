@@ -28,10 +28,10 @@ def _line_poses(n=20):
     return pose_matrix(v)
 
 
-def test_round_trip_every_instruction(nachi, tmp_path):
-    T = _line_poses()
-    q = solve_path(nachi, T).q  # the branch with the most joint-limit margin
-    post = NachiPost(nachi, NachiSettings(number=7, job="round trip"))
+def every_instruction(post, T, q, note="linear part"):
+    """Drive a Post through every call of its interface: tool 2, a joint move, output 11 on, waits for
+    inputs 3 (on) and 4 (off), a 0.5 s dwell, a comment, nine linear moves at 25 mm/s with a 2 mm zone,
+    an exact-stop circle through T[10] to T[12], output 11 off."""
     post.prog_start("rt")
     post.set_tool(2)
     post.move_j(q[0])
@@ -39,7 +39,7 @@ def test_round_trip_every_instruction(nachi, tmp_path):
     post.wait_di(3, 1)
     post.wait_di(4, 0)
     post.pause(0.5)
-    post.comment("linear part")
+    post.comment(note)
     post.set_speed(25.0)
     post.set_zone(2.0)
     for k in range(1, 10):
@@ -48,6 +48,13 @@ def test_round_trip_every_instruction(nachi, tmp_path):
     post.move_c(T[10], q[10], T[12], q[12])
     post.set_do(11, 0)
     post.prog_finish()
+
+
+def test_round_trip_every_instruction(nachi, tmp_path):
+    T = _line_poses()
+    q = solve_path(nachi, T).q  # the branch with the most joint-limit margin
+    post = NachiPost(nachi, NachiSettings(number=7, job="round trip"))
+    every_instruction(post, T, q)
     files = post.save(tmp_path)
     assert [f.name for f in files] == ["SC300F-01-A.007"]
     raw = files[0].read_bytes()
