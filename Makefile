@@ -56,4 +56,4 @@ system-deps:
 	fi
 
 clean:
-	rm -rf $(VENV) samples/*/out samples/*/.robohm-cache samples/*/motion-list samples/*/*/out samples/*/*/.robohm-cache
+	rm -rf $(VENV) samples/*/out samples/*/.robohm-cache samples/*/motion-list samples/*/out.failed samples/*/*/out samples/*/*/out.failed samples/*/*/.robohm-cache

@@ -11,7 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from robot.cell import Cell, load_cell
 from slicing.parts import load_model
+from slicing.toolpath import DEFAULT_TOOLS
 from vision.stereo import StereoCalibration, read_gray_image, read_marker_layout
 from vision.surface import GraphSurface
 from vision.surface_files import load_surface
@@ -25,6 +27,16 @@ class StereoInputs:
     right: np.ndarray
     calibration: StereoCalibration
     layout: dict[int, np.ndarray]
+
+
+def read_cell(values: dict) -> Cell:
+    """The job's [cell] (a built-in name or a cell file), with every tool the job names checked."""
+    cell = load_cell(values["cell"]["file"])
+    process = values["process"]
+    cell.tool(process["tool"] or DEFAULT_TOOLS[process["kind"]])
+    if values["model"]["multi_axis"]:
+        cell.tool(process["machine_tool"])
+    return cell
 
 
 def read_part(model: dict) -> trimesh.Trimesh | None:

@@ -15,6 +15,7 @@ from typing import Any
 
 from pipeline.settings import BINDINGS, job_default
 from postproc.nachi_parse import MAX_IO
+from robot.cell import builtin_cells
 from robot.exceptions import InputError
 from robot.model import builtin_robots
 from robot.placement import MAX_EVALUATIONS
@@ -89,11 +90,22 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "choice", "deposit", "", "what the tool does along the path", choices=("deposit", "ink", "machine")
         ),
         "tool": Key(
-            "choice",
-            "extruder",
+            "str",
+            None,
             "",
-            "which tool signal the robot switches around work segments",
-            choices=("extruder", "laser", "ink", "spindle"),
+            "the cell tool the work uses (default by kind: deposit -> extruder, ink -> ink, machine -> spindle)",
+        ),
+        "machine_tool": Key("str", "spindle", "", "multi-axis jobs: the cell tool that machines"),
+        "max_overhang_deg": Key(
+            "float",
+            45.0,
+            "deg",
+            "downward faces steeper than this from vertical need support (planar jobs)",
+            lo=0.0,
+            hi=89.0,
+        ),
+        "allow_overhang": Key(
+            "bool", False, "", "overhangs beyond max_overhang_deg are a report warning, not a failure"
         ),
         "layer_height_mm": Key("float", 1.0, "mm", "layer height", lo=0.01, hi=100.0),
         "track_width_mm": Key("float", 2.0, "mm", "track (bead) width", lo=0.05, hi=200.0),
@@ -106,6 +118,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "robot": {
         "model": Key("str", "nachi_sc300f02", "", "built-in robot name, or a robot TOML file in the job folder"),
+    },
+    "cell": {
+        "file": Key(
+            "str", "paper_cell", "", "the cell: a built-in name (paper_cell) or a cell TOML file in the job folder"
+        ),
     },
     "placement": {
         "transform": Key(
@@ -144,11 +161,19 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "weight_singularity": Key("float", 0.25, "", "objective weight of the singularity margin", lo=0.0, hi=1000.0),
         "load_n": Key(
             "float",
-            2224.0,
+            None,
             "N",
-            "downward load at the TCP for the deflection term (500 lb extruder)",
+            "downward load at the TCP for the deflection term (default: the job's tool's mass x 9.81)",
             lo=0.0,
             hi=100000.0,
+        ),
+        "on": Key(
+            "choice",
+            "table",
+            "",
+            "table: the part's base rests on the build plate (or the measured surface), searched over x, y "
+            "and the rotation; free: anywhere in region (the report says so)",
+            choices=("table", "free"),
         ),
         "x_ref": Key(
             "floats", BOUND, "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0
@@ -201,16 +226,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "program_number": Key("int", BOUND, "", "NACHI program number 0..9999", lo=0, hi=9999),
         "chunk_steps": Key("int", BOUND, "steps", "steps per chunk program of long jobs", lo=10, hi=100000),
         "callp_style": Key("choice", BOUND, "", "CALLP operand form", choices=("plain", "bracket")),
-        "tool_number": Key("int", BOUND, "", "NACHI tool number H=", lo=1, hi=999),
         "joint_speed_pct": Key("float", BOUND, "%", "speed of joint moves, percent of maximum", lo=0.1, hi=100.0),
         "work_zone_mm": Key("float", BOUND, "mm", "blending zone inside work segments", lo=0.0, hi=100.0),
         "travel_zone_mm": Key("float", BOUND, "mm", "blending zone of travel moves", lo=0.0, hi=500.0),
         "prime_s": Key("float", BOUND, "s", "dwell after switching the tool on", lo=0.0, hi=60.0),
         "retract_s": Key("float", BOUND, "s", "dwell after switching the tool off", lo=0.0, hi=60.0),
-        "extruder_output": Key("int", BOUND, "", "robot output: extruder enable", lo=1, hi=MAX_IO),
-        "ink_output": Key("int", BOUND, "", "robot output: ink valve", lo=1, hi=MAX_IO),
-        "laser_output": Key("int", BOUND, "", "robot output: laser enable", lo=1, hi=MAX_IO),
-        "spindle_output": Key("int", BOUND, "", "robot output: spindle enable", lo=1, hi=MAX_IO),
         "extruder_ready_input": Key(
             "int", BOUND, "", "robot input waited for before each deposit segment (optional)", lo=1, hi=MAX_IO
         ),
@@ -448,6 +468,13 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
         v["robot"]["model"] = str(
             resolve_inside(
                 folder, robot, f"{toml}: [robot] model (a built-in name: {', '.join(builtin_robots())}, or a file)"
+            )
+        )
+    cell = v["cell"]["file"]
+    if cell not in builtin_cells():
+        v["cell"]["file"] = str(
+            resolve_inside(
+                folder, cell, f"{toml}: [cell] file (a built-in name: {', '.join(builtin_cells())}, or a file)"
             )
         )
     font = m["font"]

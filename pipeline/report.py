@@ -77,8 +77,9 @@ def _table(rows: list[tuple[str, str]]) -> str:
     return f"<table>{body}</table>"
 
 
-def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, files: list[str]) -> Path:
-    """Write report.html next to the other outputs (figures read from out's folder)."""
+def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, files: list[str], cell=None) -> Path:
+    """Write report.html next to the other outputs (figures read from out's folder); with the cell,
+    its tools and every provisional value the run used."""
     root = out.parent
     lengths = path.length_by_kind()
     work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
@@ -106,6 +107,10 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
         ("smallest joint-limit margin", f"{posted['margin_deg']:.2f} deg"),
         ("robot", job["robot"]["model"]),
     ]
+    if cell is not None:
+        summary.append(("cell", f"{cell.name} ({Path(cell.source).name}), build plate at z = {cell.table_top_z:g} mm"))
+        summary.append(("tools", ", ".join(f"{t.name} H={t.h}" for t in cell.tools.values())))
+        warnings += [f"provisional ({cell.name}): {p}" for p in cell.provisional]
     place_rows = [("T_base_part (x, y, z, Rz, Ry, Rx)", ", ".join(f"{x:.3f}" for x in v)), ("chosen by", placement.how)]
     for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min"):
         if k in placement.scores:
@@ -135,6 +140,23 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
 <h2>Verification</h2><pre>{html.escape(posted["report"])}</pre>
 <h2>Warnings</h2>{warn_html}
 <h2>Files</h2><ul>{"".join(f"<li>{html.escape(f)}</li>" for f in files)}</ul>
+</body></html>
+"""
+    out.write_text(page, encoding="utf-8")
+    return out
+
+
+def write_failure_report(out: Path, job, kind: str, message: str, problems: list[str]) -> Path:
+    """out.failed/report.html: what failed and every problem, for a run that shipped nothing."""
+    items = "".join(f"<li>{html.escape(p)}</li>" for p in problems)
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>robohm report: {html.escape(job.name)} ({html.escape(kind)})</title>
+<style>{_STYLE}</style></head><body>
+<h1>{html.escape(job.name)} <span class="bad">{html.escape(kind)}</span></h1>
+<p>{html.escape(job["job"]["description"])}</p>
+<p>Nothing was written to out/: the last good run (if any) is still there.</p>
+<pre>{html.escape(message)}</pre>
+<h2>Problems ({len(problems)})</h2><ol>{items}</ol>
 </body></html>
 """
     out.write_text(page, encoding="utf-8")

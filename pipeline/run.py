@@ -24,20 +24,22 @@ from rich.progress import (
 
 from pipeline import __version__
 from pipeline.cache import Cache, file_digest, stage_key
-from pipeline.inputs import read_part, read_stereo, read_surface
+from pipeline.inputs import read_cell, read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
 from pipeline.maps import placement_files, trackwidth_figure
-from pipeline.outputs import atomic_dir, folder_lock
+from pipeline.outputs import atomic_dir, folder_lock, remove_written
 from pipeline.planjob import write_plan_graph
 from pipeline.postjob import verify_shipped
 from pipeline.previews import layer_figure, overview_figure
-from pipeline.report import compensation_figure, joints_figure, write_report
-from pipeline.settings import verify_settings
+from pipeline.report import compensation_figure, joints_figure, write_failure_report, write_report
 from pipeline.stages import (
+    cell_verify_settings,
     compensate_stage,
     layers_stage,
+    main_tool,
     model_stage,
     multiaxis_toolpath_stage,
+    part_pieces,
     placement_from_dict,
     placement_stage,
     placement_to_dict,
@@ -47,10 +49,13 @@ from pipeline.stages import (
     toolpath_stage,
 )
 from robot.evaluate import PAPER_ERROR_GROUPS, track_widths
-from robot.exceptions import InputError, RobohmError
+from robot.exceptions import InputError, NotVerifiedError, PlanningError, RobohmError, VerificationError
 from robot.model import load_robot
+from slicing.buildability import check_planar
 from slicing.raster import raster_tracks, track_spacing, write_contour_points
 
+#: Standard gravity, m/s^2 (a tool's mass as the load the placement's deflection term carries).
+GRAVITY = 9.80665
 MANIFEST = "manifest.json"
 CACHE_DIR = ".robohm-cache"
 #: File names the post stage may write under out/programs (NACHI programs and G-code).
@@ -83,7 +88,7 @@ def _relative(job: Job, section: dict) -> dict:
     return out
 
 
-def _keys(job: Job) -> dict[str, str]:
+def _keys(job: Job, cell) -> dict[str, str]:
     m = job["model"]
     files = [m["file"]] if m["file"] is not None else []
     font = m["font"].split("#")[0]
@@ -91,6 +96,7 @@ def _keys(job: Job) -> dict[str, str]:
         files.append(Path(font))
     robot = job["robot"]["model"]
     robot_files = [Path(robot)] if Path(robot).is_file() else []
+    robot_files += list(cell.files)  # the cell (its tools' TCPs, table, fixtures) shapes placement and programs
     k = {}
     k["model"] = stage_key("model", None, _relative(job, m), files)
     k["layers"] = stage_key("layers", k["model"], [job["process"]["layer_height_mm"], job["limits"]])
@@ -155,11 +161,27 @@ def run_job(
             if (folder / sub).is_symlink():
                 raise InputError(f"{folder / sub}: is a symbolic link; robohm does not write through links (remove it)")
         with folder_lock(folder):  # one run of a folder at a time: its cache and out/ are shared
-            return _run(job, console, use_cache, verbose)
+            try:
+                return _run(job, console, use_cache, verbose)
+            except (PlanningError, VerificationError, NotVerifiedError) as exc:
+                _write_failed(job, exc)
+                raise
     except RobohmError as exc:
         return RunResult(str(folder), exc.exit_code, str(exc))
     except OSError as exc:
         return RunResult(str(folder), 2, f"{exc.filename or folder}: {exc.strerror or exc}")
+
+
+def _write_failed(job: Job, exc: RobohmError) -> None:
+    """out.failed/: problems.txt (every problem found, each with its program line) and report.html,
+    for a run that planned or verified nothing it may ship; out/ keeps the last good run."""
+    problems = [str(p) for p in getattr(exc, "problems", [])] or [str(exc)]
+    kind = {3: "planning failed", 4: "verification FAILED", 5: "NOT VERIFIED"}[exc.exit_code]
+    with atomic_dir(job.folder / "out.failed", lock=False) as tmp:
+        lines = [f"robohm {__version__} job {job.name}: {kind} (exit {exc.exit_code})", str(exc), ""]
+        lines += [f"problem {k + 1}: {p}" for k, p in enumerate(problems)]
+        (tmp / "problems.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
+        write_failure_report(tmp / "report.html", job, kind, str(exc), problems)
 
 
 def _up_to_date(out: Path, key: str) -> list[str] | None:
@@ -179,7 +201,8 @@ def _up_to_date(out: Path, key: str) -> list[str] | None:
 
 
 def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> RunResult:
-    keys = _keys(job)
+    cell = read_cell(job.values)
+    keys = _keys(job, cell)
     out = job.folder / "out"
     if use_cache and (same := _up_to_date(out, keys["outputs"])) is not None:
         msg = f"{job.name}: up to date (nothing changed since the last run)"
@@ -187,9 +210,11 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
     steps = _Steps(Cache(job.folder / CACHE_DIR, enabled=use_cache), keys, console)
     robot = load_robot(job["robot"]["model"])
     with steps.bar if steps.bar is not None else nullcontext():
-        done = _compute(job, robot, steps)
+        done = _compute(job, robot, cell, steps)
     with atomic_dir(out, lock=False) as tmp:
-        names = _ship(tmp, job, robot, done, steps.log, keys["outputs"])
+        names = _ship(tmp, job, robot, cell, done, steps.log, keys["outputs"])
+    if (job.folder / "out.failed").is_dir():
+        remove_written(job.folder / "out.failed")  # a failure report older than this good run
     msg = f"{job.name}: {done.posted['report'].splitlines()[0]}"
     return RunResult(
         job.name, 0, msg, files=[str(out / n) for n in names], reused=steps.cache.hits, computed=steps.cache.misses
@@ -240,36 +265,46 @@ class _Computed:
     placed: object
     posted: dict
     verify: object
+    notes: list  # buildability warnings, for the report
 
 
-def _compute(job: Job, robot, step: _Steps) -> _Computed:
-    """Every stage of the job in order (each from the cache when its key is unchanged)."""
+def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
+    """Every stage of the job in order (each from the cache when its key is unchanged), in the cell:
+    placed with the job's tool (its TCP and its mass as the load), programmed with each operation's
+    tool, verified against the cell and the part."""
     model, process, limits, meas = job["model"], job["process"], job["limits"], job["measurement"]
     mesh = step("model", "mesh", lambda: model_stage(model, read_part(model)))
-    plan = None
+    plan, notes = None, []
     if model["multi_axis"]:
         plan, mesh = plan_stage(mesh)  # quick on the parts it serves; not cached (plain arrays only)
         path = step("toolpath", "toolpath", lambda: multiaxis_toolpath_stage(plan, process))
         layers = layers_stage(mesh, process, limits)  # the report's previews of the whole part
     else:
         layers = step("layers", "layers", lambda: layers_stage(mesh, process, limits, step.progress("slicing")))
+        notes = check_planar(
+            mesh, layers, process["track_width_mm"], process["max_overhang_deg"], process["allow_overhang"]
+        )
+        step.log += [f"buildability: {n}" for n in notes]
         path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, process, limits, step.progress("toolpath")))
+    tool = main_tool(cell, process)
+    held = robot.with_tool(tool.tcp)
 
     def choose():
-        return placement_stage(path, robot, job["placement"], meas, limits, read_stereo(meas))
+        load = tool.mass_kg * GRAVITY
+        return placement_stage(path, held, job["placement"], meas, limits, read_stereo(meas), cell, load)
 
     placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(choose())))
     placed = step(
         "place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement), read_surface(meas), meas)
     )
-    vs = verify_settings(job.values)
+    vs = cell_verify_settings(job.values, cell, robot, *part_pieces(mesh, plan, placement, process["kind"]))
 
     def post():
-        files, report, jp = post_stage(placed, robot, job.values, job.name, vs)
+        files, report, jp = post_stage(placed, robot, job.values, job.name, vs, cell)
         extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist()}
         return {"files": files, **_report_fields(report), **extra}
 
-    return _Computed(mesh, plan, layers, path, placement, placed, step("post", "json", post), vs)
+    return _Computed(mesh, plan, layers, path, placement, placed, step("post", "json", post), vs, notes)
 
 
 def _report_fields(report) -> dict:
@@ -285,13 +320,14 @@ def _report_fields(report) -> dict:
     }
 
 
-def _ship(tmp: Path, job: Job, robot, done: _Computed, log: list[str], key: str) -> list[str]:
+def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, log: list[str], key: str) -> list[str]:
     """Programs, their verification on the written bytes, every other output and the manifest, into tmp; the names."""
     names = _write_programs(tmp, done.posted)
     # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
     nachi = [tmp / n for n in names if not n.endswith(".gcode")]
     report = verify_shipped(nachi, robot, done.placed, done.verify, f"{job.name}: the programs written for out/")
     done.posted = {**done.posted, **_report_fields(report)}
+    done.posted["warnings"] = [*done.notes, *done.posted["warnings"]]
     log = [f"robohm {__version__} job {job.name}", *log] + [f"  {line}" for line in done.posted["report"].splitlines()]
     names = _write_outputs(
         tmp,
@@ -306,6 +342,7 @@ def _ship(tmp: Path, job: Job, robot, done: _Computed, log: list[str], key: str)
         log,
         done.plan,
         names,
+        cell,
     )
     names = sorted(names)
     digests = {n: file_digest(tmp / n) for n in names}
@@ -315,7 +352,19 @@ def _ship(tmp: Path, job: Job, robot, done: _Computed, log: list[str], key: str)
 
 
 def _write_outputs(
-    tmp: Path, job: Job, mesh, layers, path, placed, placement, posted, robot, log: list[str], plan, programs: list[str]
+    tmp: Path,
+    job: Job,
+    mesh,
+    layers,
+    path,
+    placed,
+    placement,
+    posted,
+    robot,
+    log: list[str],
+    plan,
+    programs: list[str],
+    cell=None,
 ) -> list[str]:
     """Everything of out/ but the programs (already written: their names in `programs`); all names."""
 
@@ -363,7 +412,7 @@ def _write_outputs(
         names += write_plan_graph(plan, tmp, "figures/plan.png", title=job.name)
     (tmp / "robohm.log").write_text("\n".join(log) + "\n", encoding="utf-8")
     names.append("robohm.log")
-    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names)
+    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names, cell)
     names.append("report.html")
     return names
 

@@ -21,16 +21,11 @@ BINDINGS: dict[tuple[str, str], tuple[type, str, float]] = {
     ("post", "chunk_steps"): (NachiSettings, "chunk_steps", 1.0),
     ("post", "callp_style"): (NachiSettings, "callp_style", 1.0),
     ("post", "joint_speed_pct"): (NachiSettings, "joint_speed_pct", 1.0),
-    ("post", "tool_number"): (NachiSettings, "tool", 1.0),
     ("post", "work_zone_mm"): (MotionSettings, "work_zone_mm", 1.0),
     ("post", "travel_zone_mm"): (MotionSettings, "travel_zone_mm", 1.0),
     ("post", "prime_s"): (MotionSettings, "prime_s", 1.0),
     ("post", "retract_s"): (MotionSettings, "retract_s", 1.0),
     ("placement", "x_ref"): (MotionSettings, "x_ref", 1.0),
-    ("post", "extruder_output"): (CellSignals, "extruder_enable", 1.0),
-    ("post", "ink_output"): (CellSignals, "ink_enable", 1.0),
-    ("post", "laser_output"): (CellSignals, "laser_enable", 1.0),
-    ("post", "spindle_output"): (CellSignals, "spindle_enable", 1.0),
     ("post", "extruder_ready_input"): (CellSignals, "extruder_ready", 1.0),
     ("post", "zone_temps_c"): (ExtruderSettings, "zone_temps", 1.0),
     ("post", "extruder_mode"): (ExtruderSettings, "mode", 1.0),
@@ -82,6 +77,6 @@ def build(cls: type, values: Mapping[str, Mapping[str, Any]], **extra: Any) -> A
     return cls(**kwargs, **extra)
 
 
-def verify_settings(values: Mapping[str, Mapping[str, Any]]) -> VerifySettings:
-    """The verifier's limits from a job's [verify] section; the cell's tool is [post] tool_number."""
-    return build(VerifySettings, values, tools=(values["post"]["tool_number"],))
+def verify_settings(values: Mapping[str, Mapping[str, Any]], **cell: Any) -> VerifySettings:
+    """The verifier's limits from a job's [verify] section, with the cell's tools, TCPs and collision queries."""
+    return build(VerifySettings, values, **cell)

@@ -15,10 +15,10 @@ from postproc.post import Post
 from postproc.verify import VerifySettings
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
-from robot.kinematics import solve_path
+from robot.kinematics import BRANCHES, solve_path
 from robot.model import RobotModel
 from robot.poses import tool_frames
-from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL, Toolpath
+from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL, Toolpath
 
 
 @dataclass(frozen=True)
@@ -46,23 +46,92 @@ class MotionSettings:
 
 
 @dataclass(frozen=True)
+class ToolUse:
+    """The tool a kind of work uses: name, controller tool number h (H=), flange -> TCP (4x4), enable output."""
+
+    name: str
+    h: int
+    tcp: np.ndarray
+    output: int | None
+
+
+@dataclass(frozen=True)
+class ToolChange:
+    """A tool change between operations: "pause" (joint move to home_deg, wait for confirm_input) or
+    "callp" (joint move to home_deg, CALLP program, which returns to home_deg)."""
+
+    mode: str
+    home_deg: tuple[float, ...]
+    confirm_input: int = 20
+    program: int | None = None
+
+
+def default_tools(model: RobotModel, h: int = 1, signals: CellSignals | None = None) -> dict[int, ToolUse]:
+    """Without a cell: every kind on the robot's own TCP and tool h, switched by the signals' outputs."""
+    s = signals or CellSignals()
+    return {
+        DEPOSIT: ToolUse("extruder", h, model.tool, s.extruder_enable),
+        INK: ToolUse("ink", h, model.tool, s.ink_enable),
+        MACHINE: ToolUse("spindle", h, model.tool, s.spindle_enable),
+    }
+
+
+@dataclass(frozen=True)
 class PlannedMotion:
     """The robot's motion along a path: TCP poses (N,4,4), which points are reached by a joint
-    move (N,) bool (travel moves that turn the tool axis), and the joints (one IK branch)."""
+    move (N,) bool (travel moves that turn the tool axis, and the first point after a tool
+    change), the joints (N,6 in a JointPath: one IK branch per tool), the tool of each point
+    (N,) as an index into tools, and the tool change to use between them."""
 
     poses: np.ndarray
     joint_move: np.ndarray
     joints: JointPath
+    tool: np.ndarray
+    tools: tuple[ToolUse, ...]
+    change: ToolChange | None = None
+
+
+def point_tools(path: Toolpath, tools: dict[int, ToolUse]) -> tuple[np.ndarray, tuple[ToolUse, ...]]:
+    """The tool of every point (N,) (an index into the returned distinct tools): a work point's
+    kind decides; a travel point takes the tool of the next work segment (the last one's at the end)."""
+    kinds = np.unique(path.kind[path.kind != TRAVEL])
+    for k in kinds:
+        if int(k) not in tools:
+            raise InputError(f"the path has {KIND_NAMES[int(k)]} segments but no tool is set for them")
+    distinct: list[ToolUse] = []
+    for k in sorted(tools):
+        if tools[k] not in distinct and k in kinds:
+            distinct.append(tools[k])
+    if not distinct:
+        distinct = [next(iter(tools.values()))]
+    code = np.full(len(path), -1)
+    for k in kinds:
+        code[path.kind == k] = distinct.index(tools[int(k)])
+    # travel points: the next work point's tool (backward fill), then the previous one's at the end
+    idx = np.where(code >= 0, np.arange(len(code)), len(code))
+    nxt = np.minimum.accumulate(idx[::-1])[::-1]
+    code = np.where(nxt < len(code), code[np.minimum(nxt, len(code) - 1)], -1)
+    last = np.where(code >= 0, np.arange(len(code)), -1)
+    prev = np.maximum.accumulate(last)
+    code = np.where(code >= 0, code, np.where(prev >= 0, code[np.maximum(prev, 0)], 0))
+    return code, tuple(distinct)
 
 
 def plan_motion(
-    model: RobotModel, path: Toolpath, motion: MotionSettings | None = None, verify: VerifySettings | None = None
+    model: RobotModel,
+    path: Toolpath,
+    motion: MotionSettings | None = None,
+    verify: VerifySettings | None = None,
+    tools: dict[int, ToolUse] | None = None,
+    change: ToolChange | None = None,
 ) -> PlannedMotion:
     """Poses and joints of a robot-frame path (frame "base"), held to the verifier's limits.
 
     The first point is reached by a joint move; travel moves turning the tool axis by more than
     motion.reorient_deg are joint moves (a straight move could sweep the wrist through a
-    singularity); every other point is reached by a straight move in one IK branch.
+    singularity); every other point is reached by a straight move in one IK branch per tool,
+    solved on that tool's TCP. Where the tool changes, the robot goes to change.home_deg and the
+    next point is reached by a joint move; a path with several tools needs a change.
     """
     motion = motion or MotionSettings()
     vs = verify or VerifySettings()
@@ -71,22 +140,37 @@ def plan_motion(
             "the toolpath must be in the robot's world frame (frame 'base'); "
             "place the part first (a Placement's T_base_part)"
         )
+    tools = tools or default_tools(model)
+    code, distinct = point_tools(path, tools)
     poses = tool_frames(path.points, path.axis, motion.x_ref)
     turn = np.zeros(len(path), dtype=bool)
     if len(path) > 1:
         cosang = np.clip(np.einsum("ij,ij->i", path.axis[1:], path.axis[:-1]), -1.0, 1.0)
         turn[1:] = (np.degrees(np.arccos(cosang)) > motion.reorient_deg) & (path.kind[1:] == TRAVEL)
-    jp = solve_path(
-        model,
-        poses,
-        q_start=None if motion.q_start is None else np.asarray(motion.q_start),
-        max_step_deg=vs.max_step_deg,
-        sample_mm=vs.sample_mm,
-        sample_deg=vs.sample_deg,
-        joint_moves=turn,
-        min_margin_deg=vs.margin_deg,
-    )
-    return PlannedMotion(poses, turn, jp)
+    starts = np.flatnonzero(np.concatenate([[True], code[1:] != code[:-1]]))
+    if len(starts) > 1 and change is None:
+        names = ", ".join(t.name for t in distinct)
+        raise InputError(f"the path uses the tools {names}: the cell needs a [tool_change] to switch between them")
+    turn[starts[1:]] = True  # after a tool change the robot comes from the home pose: a joint move
+    q = np.empty((len(path), 6))
+    labels, flags, margin = [], np.zeros(len(path), dtype=np.uint8), np.empty(len(path))
+    for a, b in zip(starts, np.append(starts[1:], len(path))):
+        use = distinct[code[a]]
+        q_start = motion.q_start if a == 0 else change.home_deg
+        jp = solve_path(
+            model.with_tool(use.tcp),
+            poses[a:b],
+            q_start=None if q_start is None else np.asarray(q_start, dtype=float),
+            max_step_deg=vs.max_step_deg,
+            sample_mm=vs.sample_mm,
+            sample_deg=vs.sample_deg,
+            joint_moves=turn[a:b],
+            min_margin_deg=vs.margin_deg,
+        )
+        q[a:b], flags[a:b], margin[a:b] = jp.q, jp.flags, jp.margin
+        labels.append(jp.label)
+    joints = JointPath(q=q, branch=BRANCHES.index(labels[0]), label=labels[0], flags=flags, margin=margin)
+    return PlannedMotion(poses, turn, joints, code, distinct, change)
 
 
 def emit_toolpath(
@@ -96,51 +180,75 @@ def emit_toolpath(
     name: str,
     motion: MotionSettings | None = None,
     signals: CellSignals | None = None,
-    tool_output: int | None = None,
-    tool_kind: int | None = None,
 ) -> None:
     """Write a planned path through `post`, from prog_start to prog_finish.
 
-    Each work segment is bracketed by its tool signal (by kind: deposit -> extruder_enable,
-    ink -> ink_enable, machine -> spindle_enable; or `tool_output` for the segments of
-    `tool_kind`, e.g. a laser for deposition) with prime/retract dwells, and ends in an exact stop.
+    Each work segment is bracketed by its tool's enable output with prime/retract dwells and ends
+    in an exact stop; every move carries its tool's number. Between tools the robot goes to the
+    change's home pose and waits for the operator (or calls the tool-change program). After each
+    work segment, with every output off, the post is told a restart point (where a chunk may begin).
     """
     motion = motion or MotionSettings()
     signals = signals or CellSignals()
-    jp, poses, turn = plan.joints, plan.poses, plan.joint_move
+    jp = plan.joints
+    first = plan.tools[plan.tool[0]]
     post.prog_start(name)
-    post.comment(f"{len(path)} points, IK branch {jp.label}, {post.tool_name(post.tool)}")
+    post.comment(f"{len(path)} points, IK branch {jp.label}, {post.tool_name(first.h)}")
+    post.set_tool(first.h)
     post.set_zone(motion.travel_zone_mm)
     post.moves_j(jp.q[:1], zone=np.array([-1.0]))
-    output = {DEPOSIT: signals.extruder_enable, INK: signals.ink_enable, MACHINE: signals.spindle_enable}
+    current = int(plan.tool[0])
     for kind, a, b in path.segments():
         a = max(a, 1)  # point 0 was the joint move
         if a >= b:
             continue
+        if int(plan.tool[a]) != current:
+            _tool_change(post, plan, current, int(plan.tool[a]))
+            current = int(plan.tool[a])
+        use = plan.tools[current]
         if kind == TRAVEL:
             zone = np.full(b - a, motion.travel_zone_mm)
             zone[-1] = -1.0  # arrive exactly where the next segment starts
-            # runs of straight and of joint (re-orienting) moves, in order
-            t = turn[a:b]
-            cuts = np.flatnonzero(np.diff(t.astype(int))) + 1
-            for u, w in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [b - a]])):
-                if t[u]:
-                    post.moves_j(jp.q[a + u : a + w], zone=zone[u:w])
-                else:
-                    post.moves_l(poses[a + u : a + w], path.speed[a + u : a + w], zone[u:w], branch=jp.label)
+            _moves(post, plan, a, b, zone, jp.label, path.speed)
             continue
-        mine = tool_output is not None and kind == (tool_kind if tool_kind is not None else kind)
-        port = tool_output if mine else output[kind]
         if kind == DEPOSIT and signals.extruder_ready is not None:
             post.wait_di(signals.extruder_ready, 1)
         post.comment(f"work segment, points {a}..{b - 1}")
-        post.set_do(port, 1)
+        if use.output is not None:
+            post.set_do(use.output, 1)
         if motion.prime_s > 0:
             post.pause(motion.prime_s)
         zone = np.full(b - a, motion.work_zone_mm)
         zone[-1] = -1.0
-        post.moves_l(poses[a:b], path.speed[a:b], zone, branch=jp.label)
-        post.set_do(port, 0)
+        _moves(post, plan, a, b, zone, jp.label, path.speed)
+        if use.output is not None:
+            post.set_do(use.output, 0)
         if motion.retract_s > 0:
             post.pause(motion.retract_s)
+        post.restart_point(jp.q[b - 1], int(path.layer[b - 1]))
     post.prog_finish()
+
+
+def _moves(post: Post, plan: PlannedMotion, a: int, b: int, zone: np.ndarray, label: str, speed: np.ndarray) -> None:
+    """Points a..b-1 as runs of straight moves and of joint moves (re-orienting travel, after a tool change)."""
+    t = plan.joint_move[a:b]
+    cuts = np.flatnonzero(np.diff(t.astype(int))) + 1
+    for u, w in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [b - a]])):
+        if t[u]:
+            post.moves_j(plan.joints.q[a + u : a + w], zone=zone[u:w])
+        else:
+            post.moves_l(plan.poses[a + u : a + w], speed[a + u : a + w], zone[u:w], branch=label)
+
+
+def _tool_change(post: Post, plan: PlannedMotion, old: int, new: int) -> None:
+    """Home pose, then the operator's confirm (or the cell's tool-change program), then the new tool."""
+    change = plan.change
+    a, b = plan.tools[old], plan.tools[new]
+    post.comment(f"tool change: {a.name} ({post.tool_name(a.h)}) -> {b.name} ({post.tool_name(b.h)})")
+    post.moves_j(np.asarray(change.home_deg, dtype=float).reshape(1, 6), zone=np.array([-1.0]))
+    if change.mode == "pause":
+        post.comment(f"operator: fit the {b.name}, then confirm on input {change.confirm_input}")
+        post.wait_di(change.confirm_input, 1)
+    else:
+        post.call_program(change.program)
+    post.set_tool(b.h)

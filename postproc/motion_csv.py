@@ -5,7 +5,7 @@ One line per instruction, ASCII, LF, comma-separated (lengths mm, angles deg, sp
     move,J,j1,j2,j3,j4,j5,j6,speed_pct,%,zone_mm,tool      joint move (controller joints)
     move,L,x,y,z,rz,ry,rx,speed,mm/s,zone_mm,tool          linear move (robot base frame, R = Rz Ry Rx)
     move,C1|C2,x,y,z,rz,ry,rx,speed,mm/s,zone_mm,tool      circular move: via point, end point
-    do,output,0|1      wait,input,0|1      pause,seconds      # comment      end
+    do,output,0|1      wait,input,0|1      pause,seconds      call,program      # comment      end
 
 A negative zone is an exact stop. The reader gives the same MoveTable as the NACHI parser, so
 postproc.verify re-simulates a motion list exactly as it does a NACHI program.
@@ -18,7 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.motion import CellSignals, MotionSettings, emit_toolpath, plan_motion
+from postproc.motion import (
+    CellSignals,
+    MotionSettings,
+    ToolChange,
+    ToolUse,
+    default_tools,
+    emit_toolpath,
+    plan_motion,
+)
 from postproc.nachi_parse import FRAMES, INTERPS, MAX_IO, MAX_PROGRAM_BYTES, MoveTable
 from postproc.post import Post, comment_text, target_values
 from postproc.verify import VerifyReport, VerifySettings, verify
@@ -91,6 +99,12 @@ class MotionCsvPost(Post):
     def comment(self, text: str) -> None:
         self._lines.append(f"# {comment_text(text)}")
 
+    def call_program(self, number: int) -> None:
+        self._lines.append(f"call,{int(number)}")
+
+    def instruction_count(self) -> int:
+        return len(self._lines)
+
 
 def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
     """The moves of a motion list (a file path, or its text with a name) as a MoveTable.
@@ -111,6 +125,7 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
     else:
         text, name = str(source), name or FILE_NAME
     values, frame, interp, speed, pct, tool, lines = [], [], [], [], [], [], []
+    call_before, call_target, call_lines = [], [], []
     problems: list[tuple[int, int, str]] = []
     ended = False
     for k, raw in enumerate(text.split("\n"), start=1):
@@ -127,6 +142,10 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
         f = line.split(",")
         if f[0] == "end":
             ended = True
+        elif f[0] == "call":
+            call_before.append(len(values))
+            call_target.append(int(f[1]))
+            call_lines.append(k)
         elif f[0] == "move":
             fr, ip = _INTERP[f[1]]
             values.append([float(v) for v in f[2:8]])
@@ -149,11 +168,12 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
         np.asarray(pct, dtype=bool),
         np.asarray(tool, dtype=np.int64),
         np.zeros(n, dtype=bool),
-        np.empty(0, dtype=np.int64),
-        np.empty(0, dtype=np.int64),
+        np.asarray(call_before, dtype=np.int64),
+        np.asarray(call_target, dtype=np.int64),
         problems,
         [],
         np.asarray(lines, dtype=np.int64),
+        np.asarray(call_lines, dtype=np.int64),
     )
 
 
@@ -185,6 +205,8 @@ def _check_line(f: list[str]) -> str | None:
         if len(f) != 3 or not f[1].isdigit() or not 1 <= int(f[1]) <= MAX_IO or f[2] not in ("0", "1"):
             return f"expected {f[0]},1..{MAX_IO},0|1"
         return None
+    if f[0] == "call":
+        return None if len(f) == 2 and f[1].isdigit() and int(f[1]) <= 9999 else "expected call,0..9999"
     if f[0] == "pause":
         v = _number(f[1]) if len(f) == 2 else None
         return None if v is not None and 0 <= v <= 600 else "expected pause,0..600 (seconds)"
@@ -200,11 +222,13 @@ def motion_csv_texts(
     tool: int = 1,
     joint_speed_pct: float = 10.0,
     name: str = "toolpath",
+    tools: dict[int, ToolUse] | None = None,
+    change: ToolChange | None = None,
 ) -> tuple[dict[str, str], VerifyReport, JointPath]:
     """The verified motion list of a robot-frame Toolpath: planned and emitted as the NACHI
     program is (postproc.motion), read back and re-simulated. ({file: text}, VerifyReport, JointPath)."""
     vs = verify_settings or VerifySettings(tools=(tool,))
-    plan = plan_motion(model, path, motion, vs)
+    plan = plan_motion(model, path, motion, vs, tools or default_tools(model, tool, signals), change)
     post = MotionCsvPost(model, joint_speed_pct, tool)
     emit_toolpath(post, path, plan, name, motion, signals)
     texts = post.texts()

@@ -14,7 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.motion import CellSignals, MotionSettings, emit_toolpath, plan_motion
+from postproc.motion import (
+    CellSignals,
+    MotionSettings,
+    ToolChange,
+    ToolUse,
+    default_tools,
+    emit_toolpath,
+    plan_motion,
+)
 from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
 from postproc.verify import VerifySettings, verify
@@ -101,6 +109,15 @@ class NachiPost(Post):
     def comment(self, text: str) -> None:
         self._body.append(f"' {comment_text(text)}")
 
+    def call_program(self, number: int) -> None:
+        self._body.append(self._callp(int(number)))
+
+    def instruction_count(self) -> int:
+        return len(self._body)
+
+    def _callp(self, number: int) -> str:
+        return f"CALLP {number}" if self.settings.callp_style == "plain" else f"CALLP [{number:03d}]"
+
     # -- motion -----------------------------------------------------------------------------
     def _level(self, zone: np.ndarray) -> np.ndarray:
         """Accuracy level 1..8 per zone (mm); 0 marks an exact stop."""
@@ -153,35 +170,60 @@ class NachiPost(Post):
 
     # -- files ------------------------------------------------------------------------------
     def texts(self) -> dict[str, str]:
-        """Program file name -> text (CRLF, ending in END): one file, or a main plus chunks."""
+        """Program file name -> text (CRLF, ending in END): one file, or a main plus chunks.
+
+        A long program is cut only at restart points (every output off, after a work segment), at
+        most chunk_steps instructions apart where the points allow; each chunk after the first
+        starts with an exact joint move to where the robot is, so any chunk can be restarted alone.
+        The main program calls the chunks in order and lists the layers each one works."""
         s = self.settings
         prefix = self.model.program_prefix
         body = self._body
-        # keep a C1/C2 pair in one chunk
-        chunks, start = [], 0
-        while start < len(body):
-            stop = min(start + s.chunk_steps, len(body))
-            if stop < len(body) and ",C1," in body[stop - 1]:
-                stop += 1
-            chunks.append(body[start:stop])
-            start = stop
-        if len(chunks) <= 1:
+        cuts = self._cuts()
+        if not cuts:
             return {program_name(prefix, s.number): CRLF.join(self._header + body + ["END"]) + CRLF}
-        last = s.number + len(chunks)
-        if last > 9999:
+        bounds = [0, *[c[0] for c in cuts], len(body)]
+        n_chunks = len(bounds) - 1
+        if s.number + n_chunks > 9999:
             raise InputError(
-                f"program {s.number} needs {len(chunks)} chunk programs, beyond number 9999: "
+                f"program {s.number} needs {n_chunks} chunk programs, beyond number 9999: "
                 "lower the program number or raise chunk_steps"
             )
-        out = {}
-        calls = []
-        for k, chunk in enumerate(chunks, start=1):
-            number = s.number + k
-            calls.append(f"CALLP {number}" if s.callp_style == "plain" else f"CALLP [{number:03d}]")
-            head = [f"' robohm program {comment_text(self.name)}: chunk {k} of {len(chunks)}"]
-            out[program_name(prefix, number)] = CRLF.join(head + chunk + ["END"]) + CRLF
-        main = self._header + [f"' main program: calls {len(chunks)} chunks in order"] + calls + ["END"]
+        out, calls, notes = {}, [], []
+        for k in range(n_chunks):
+            number = s.number + k + 1
+            head = [f"' robohm program {comment_text(self.name)}: chunk {k + 1} of {n_chunks}"]
+            if k > 0:  # restartable: first an exact joint move to the place the previous chunk ended
+                _, joints, _, tool = cuts[k - 1]
+                q = np.round(joints, 3) + 0.0
+                head += [
+                    "' start: where the previous chunk ended, every output off",
+                    self._prefix(0, "M1J", "P")
+                    + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(q.tolist())
+                    + f"),R={s.joint_speed_pct:.1f},H={tool},MS",
+                ]
+            out[program_name(prefix, number)] = CRLF.join(head + body[bounds[k] : bounds[k + 1]] + ["END"]) + CRLF
+            calls.append(self._callp(number))
+            layers = [p[2] for p in self.restart_points if bounds[k] < p[0] <= bounds[k + 1]]
+            span = f"layers {min(layers)}..{max(layers)}" if layers else "no work segment"
+            notes.append(f"' chunk {k + 1} (program {number}): {span}")
+        main = self._header + [f"' main program: calls {n_chunks} chunks in order"] + notes + calls + ["END"]
         return {program_name(prefix, s.number): CRLF.join(main) + CRLF, **out}
+
+    def _cuts(self) -> list[tuple[int, np.ndarray, int, int]]:
+        """The restart points the program is cut at (none when it fits in one chunk)."""
+        steps, body = self.settings.chunk_steps, self._body
+        points = [p for p in self.restart_points if 0 < p[0] < len(body)]
+        cuts, start = [], 0
+        while len(body) - start > steps:
+            within = [p for p in points if start < p[0] <= start + steps]
+            later = [p for p in points if p[0] > start]
+            if not within and not later:
+                break  # no place to cut safely: the rest stays one (longer) chunk
+            cut = within[-1] if within else later[0]
+            cuts.append(cut)
+            start = cut[0]
+        return cuts
 
     def save(self, folder: str | Path, planned=None) -> list[Path]:
         """Verify, then write the program files into folder; VerificationError if verification fails."""
@@ -198,20 +240,23 @@ def program_texts(
     motion: MotionSettings | None = None,
     signals: CellSignals | None = None,
     verify_settings: VerifySettings | None = None,
-    tool_output: int | None = None,
-    tool_kind: int | None = None,
+    tools: dict[int, ToolUse] | None = None,
+    change: ToolChange | None = None,
 ):
     """The verified NACHI program files of a Toolpath (frame "base": world coordinates).
 
-    The motion is planned (postproc.motion.plan_motion), emitted (emit_toolpath) and the texts
-    parsed back and re-simulated (verified). Returns ({file name: text}, VerifyReport,
-    JointPath); raises VerificationError when the parsed-back program fails re-simulation.
+    tools: the tool of each kind of work (default: the robot's own TCP as tool settings.tool, switched
+    by the signals' outputs); change: how to change between them. The motion is planned
+    (postproc.motion.plan_motion), emitted (emit_toolpath) and the texts parsed back and
+    re-simulated (verified). Returns ({file name: text}, VerifyReport, JointPath); raises
+    VerificationError when the parsed-back program fails re-simulation.
     """
     settings = settings or NachiSettings()
     vs = verify_settings or VerifySettings(tools=(settings.tool,))
-    plan = plan_motion(model, path, motion, vs)
+    tools = tools or default_tools(model, settings.tool, signals)
+    plan = plan_motion(model, path, motion, vs, tools, change)
     post = NachiPost(model, settings, verify_settings)
-    emit_toolpath(post, path, plan, settings.job or "toolpath", motion, signals, tool_output, tool_kind)
+    emit_toolpath(post, path, plan, settings.job or "toolpath", motion, signals)
     texts = post.texts()
     return texts, verified(texts, model, post.name, path, vs), plan.joints
 
@@ -229,7 +274,9 @@ def raise_unless_passed(report, what: str) -> None:
     """VerificationError (a problem) or NotVerifiedError (lines not simulated) unless the report PASSED."""
     if report.problems:
         more = f" (and {len(report.problems) - 1} more)" if len(report.problems) > 1 else ""
-        raise VerificationError(f"{what} failed verification, nothing written: {report.problems[0]}{more}")
+        raise VerificationError(
+            f"{what} failed verification, nothing written: {report.problems[0]}{more}", report.problems
+        )
     if not report.ok:
         first = report.unverified[0] if report.unverified else "nothing was checked"
         more = f" (and {len(report.unverified) - 1} more)" if len(report.unverified) > 1 else ""

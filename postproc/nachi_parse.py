@@ -311,6 +311,7 @@ class MoveTable:
     unverified: list[tuple[int, int, str]] = field(default_factory=list)
     #: 1-based line of each move, for programs of other formats (NACHI programs: found on demand)
     move_lines: np.ndarray | None = None
+    call_lines: np.ndarray | None = None
 
     def _line_of_offset(self, offset: int) -> tuple[int, int]:
         """(1-based line, program step) of the line holding character `offset`."""
@@ -331,6 +332,9 @@ class MoveTable:
         return 0, 0
 
     def call_line_step(self, call: int) -> tuple[int, int]:
+        if self.call_lines is not None:
+            line = int(self.call_lines[call])
+            return line, line
         m = list(_CALL_LINE.finditer(self.text))[call]
         return self._line_of_offset(m.start())
 

@@ -34,6 +34,8 @@ class Post(ABC):
         self.zone = 1.0  # mm; negative: exact stop
         self.tool = int(tool)
         self.tools = {self.tool}  # every tool number the program selects
+        #: where a program may be cut into chunks: (instruction count so far, joints there (6,), layer, tool)
+        self.restart_points: list[tuple[int, np.ndarray, int, int]] = []
 
     # -- program ----------------------------------------------------------------------------
     @abstractmethod
@@ -112,6 +114,20 @@ class Post(ABC):
     @abstractmethod
     def comment(self, text: str) -> None:
         """A comment line."""
+
+    @abstractmethod
+    def call_program(self, number: int) -> None:
+        """Call controller program `number` (it returns here)."""
+
+    @abstractmethod
+    def instruction_count(self) -> int:
+        """How many instructions (lines of the program body) are written so far."""
+
+    def restart_point(self, joints: np.ndarray, layer: int) -> None:
+        """Mark the current place as one a program may be cut at: every output is off and the robot
+        is at `joints` (6,) deg, after a work segment of `layer`."""
+        point = (self.instruction_count(), np.asarray(joints, dtype=float).copy(), int(layer), self.tool)
+        self.restart_points.append(point)
 
 
 def target_values(base_inv: np.ndarray, poses: np.ndarray) -> np.ndarray:

@@ -47,6 +47,7 @@ from robot.kinematics import (
 )
 from robot.model import RobotModel
 from robot.poses import interpolate_poses, pose_matrix, pose_vector
+from slicing.toolpath import DEPOSIT, MACHINE
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,12 @@ class VerifySettings:
     min_shoulder_mm: float = 50.0
     min_elbow_deg: float = 5.0
     allow_singularities: bool = False  # True: singular points are warnings, not problems
+    # the cell: flange -> TCP (4x4) by tool number H (empty: the robot model's own tool for every H),
+    # programs a CALLP may name that belong to the cell (the tool change), and its collision queries
+    tool_tcp: dict = field(default_factory=dict, compare=False)
+    external_programs: tuple[int, ...] = ()
+    tool_change_home: tuple[float, ...] | None = None  # joint moves there are tool changes, not points of the plan
+    collisions: object = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         for name in (
@@ -126,6 +133,10 @@ class VerifyReport:
     path_error_mm: float | None = None
     branches: list[str] = field(default_factory=list)
     min_singularity: dict = field(default_factory=dict)
+    #: smallest robot-link clearance from the cell (mm), where (program, line) and from what; NaN: not checked
+    min_clearance_mm: float = float("nan")
+    clearance_where: str = ""
+    collision_checks: int = 0
 
     @property
     def verdict(self) -> str:
@@ -156,6 +167,8 @@ class VerifyReport:
             ]
         if self.path_error_mm is not None:
             figures.append(f"TCP within {self.path_error_mm:.4f} mm of the plan")
+        if np.isfinite(self.min_clearance_mm):
+            figures.append(f"smallest clearance {self.min_clearance_mm:.0f} mm ({self.clearance_where})")
         lines = [f"verification {head}: " + ", ".join(figures)]
         lines += [f"  problem: {p}" for p in self.problems[:20]]
         if len(self.problems) > 20:
@@ -183,7 +196,7 @@ def _number(name: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def _sequence(tables: list[MoveTable], problems: list[Problem]) -> list[tuple[int, np.ndarray]]:
+def _sequence(tables: list[MoveTable], problems: list[Problem], external=()) -> list[tuple[int, np.ndarray]]:
     """(table index, move indices) runs in execution order: from each program nobody calls,
     its CALLP targets expanded in place. A call cycle, a call deeper than 8, a missing target
     and a program no main program reaches are problems."""
@@ -207,6 +220,8 @@ def _sequence(tables: list[MoveTable], problems: list[Problem]) -> list[tuple[in
             out.append((k, np.arange(start, cut)))
             start = cut
             line, step = t.call_line_step(c)
+            if target in external and target not in by_number:
+                continue  # the cell's own program (the tool change): it returns where it started
             if target not in by_number:
                 problems.append(Problem(t.name, line, step, f"calls program {target}, which was not given"))
             elif by_number[target] in stack + (k,):
@@ -247,6 +262,10 @@ class _Moves:
     tcp: np.ndarray = field(init=False)
     q: np.ndarray = field(init=False)
     sing: np.ndarray = field(init=False)
+    #: every simulated configuration on the way (targets and interpolated samples) and the move it leads to
+    samples: list = field(init=False, default_factory=list)
+    sample_move: list = field(init=False, default_factory=list)
+    where: Callable[[int], str] = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         n = len(self.values)
@@ -265,13 +284,15 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     for t in tables:
         report.problems += [Problem(t.name, line, step, reason) for line, step, reason in t.problems]
         report.unverified += [Problem(t.name, line, step, reason) for line, step, reason in t.unverified]
-    m = _gather(tables, report)
+    m = _gather(tables, report, s.external_programs)
     if m is None:
         report.unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
         return report
     _check_commands(m, s)
     _solve_moves(model, m, s, report)
     _check_singularities(m.sing, s, m.problem, report.warnings, report)
+    if s.collisions is not None:
+        _check_collisions(m, s, planned, report)
     _check_limits(model, m, s, report)
     _check_speeds(model, m, s, report)
     if planned is not None:
@@ -280,13 +301,13 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     return report
 
 
-def _gather(tables: list[MoveTable], report: VerifyReport) -> _Moves | None:
+def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Moves | None:
     """The moves of all tables in execution order (CALLPs expanded), or None when there are none."""
-    runs = [(k, idx) for k, idx in _sequence(tables, report.problems) if len(idx)]
+    runs = [(k, idx) for k, idx in _sequence(tables, report.problems, external) if len(idx)]
     if not runs:
         return None
     owner = np.concatenate([np.full(len(idx), k) for k, idx in runs])
-    where = np.concatenate([idx for _, idx in runs])
+    index = np.concatenate([idx for _, idx in runs])
     report.moves = int(len(owner))
 
     def gather(attr: str) -> np.ndarray:
@@ -294,8 +315,12 @@ def _gather(tables: list[MoveTable], report: VerifyReport) -> _Moves | None:
 
     def problem(i: int, reason: str) -> None:
         t = tables[int(owner[i])]
-        line, step = t.line_step(int(where[i]))
+        line, step = t.line_step(int(index[i]))
         report.problems.append(Problem(t.name, line, step, reason))
+
+    def where(i: int) -> str:
+        t = tables[int(owner[i])]
+        return f"{t.name} line {t.line_step(int(index[i]))[0]}"
 
     m = _Moves(
         gather("values"),
@@ -307,6 +332,7 @@ def _gather(tables: list[MoveTable], report: VerifyReport) -> _Moves | None:
         gather("tool"),
         problem,
     )
+    m.where = where
     if m.is_var.any():
         report.warnings.append(f"{int(m.is_var.sum())} moves are not simulated (see the lines not verified)")
     return m
@@ -323,31 +349,45 @@ def _check_commands(m: _Moves, s: VerifySettings) -> None:
 
 
 def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
-    """TCP poses and joints of every simulated move: joint targets through FK, each run of
-    Cartesian moves through IK in the posture it started in (with interpolated samples), and
-    the singularity measures along joint moves' interpolation."""
-    joint = np.flatnonzero(m.is_joint & ~m.is_var)
-    if joint.size:
-        m.q[joint] = m.values[joint]
-        m.tcp[joint] = fk(model, m.values[joint])
+    """TCP poses and joints of every simulated move, each on its tool's TCP: joint targets through
+    FK, each run of Cartesian moves (one tool) through IK in the posture it started in (with
+    interpolated samples), and the singularity measures along joint moves' interpolation."""
+    models = {h: model.with_tool(s.tool_tcp[h]) if h in s.tool_tcp else model for h in np.unique(m.tool).tolist()}
+    joint = m.is_joint & ~m.is_var
+    for h, mh in models.items():
+        idx = np.flatnonzero(joint & (m.tool == h))
+        if idx.size:
+            m.q[idx] = m.values[idx]
+            m.tcp[idx] = fk(mh, m.values[idx])
     cart = ~m.is_joint & ~m.is_var
     cidx = np.flatnonzero(cart)
     if cidx.size:
         targets = pose_matrix(m.values[cidx])
         m.tcp[cidx] = targets if np.array_equal(model.base, np.eye(4)) else model.base @ targets
-    # runs: consecutive Cartesian moves share the posture they started in
-    starts = np.flatnonzero(cart & ~np.concatenate([[False], cart[:-1]]))
-    ends = np.flatnonzero(cart & ~np.concatenate([cart[1:], [False]])) + 1
+    # runs: consecutive Cartesian moves of one tool share the posture they started in
+    switch = np.concatenate([[False], m.tool[1:] != m.tool[:-1]])
+    for i in np.flatnonzero(switch & cart & np.concatenate([[False], cart[:-1]]))[:5]:
+        m.problem(
+            int(i),
+            f"the tool changes from H={int(m.tool[i - 1])} to H={int(m.tool[i])} between linear moves "
+            "(a tool change needs the robot at rest: a joint move and a stop between them)",
+        )
+    starts = np.flatnonzero(cart & (~np.concatenate([[False], cart[:-1]]) | switch))
+    ends = np.append(starts[1:], len(cart))
+    ends = np.array([a + int(np.argmin(np.append(cart[a:e], False))) for a, e in zip(starts, ends)], dtype=int)
     branches_used = set()
     for a, b in zip(starts, ends):
-        prev = m.q[a - 1] if a > 0 and np.isfinite(m.q[a - 1]).all() else None
-        qrun, fail = _solve_run(model, m.tcp[a - 1] if prev is not None else None, prev, m.tcp[a:b], m.interp[a:b], s)
+        mh = models[int(m.tool[a])]
+        prev = m.q[a - 1] if a > 0 and np.isfinite(m.q[a - 1]).all() and m.tool[a - 1] == m.tool[a] else None
+        qrun, fail = _solve_run(mh, m.tcp[a - 1] if prev is not None else None, prev, m.tcp[a:b], m.interp[a:b], s)
         if fail is not None:
             i, reason = fail
             m.problem(a + i, reason)
             continue
         m.q[a:b] = qrun[0]
         m.sing[a:b] = qrun[2]
+        m.samples.append(qrun[3])
+        m.sample_move.append(a + qrun[4])
         branches_used.add(qrun[1])
     report.branches = sorted(branches_used)
     ok_q = np.isfinite(m.q).all(axis=1)
@@ -358,6 +398,8 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         t = np.linspace(0.0, 1.0, JOINT_MOVE_SAMPLES)[None, :, None]
         along = prev[:, None, :] + t * (m.q[at_joint] - prev)[:, None, :]
         m.sing[at_joint] = _singularity_measures(model, along.reshape(-1, 6)).reshape(len(at_joint), -1, 3).min(axis=1)
+        m.samples.append(along.reshape(-1, 6))
+        m.sample_move.append(np.repeat(at_joint, JOINT_MOVE_SAMPLES))
 
 
 def _check_limits(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
@@ -402,9 +444,17 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
         )
 
 
+def _on_plan(m: _Moves, s: VerifySettings) -> np.ndarray:
+    """(M,) moves that belong to the planned path: simulated, and not a tool change's move home."""
+    keep = np.isfinite(m.tcp[:, 0, 3])
+    if s.tool_change_home is not None:
+        keep &= ~(m.is_joint & np.all(np.abs(m.values - np.asarray(s.tool_change_home)) < 1e-3, axis=1))
+    return keep
+
+
 def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport) -> None:
     """The TCP targets on the planned path (a Toolpath or points (N,3) mm) within path_tolerance_mm."""
-    pts = m.tcp[:, :3, 3][np.isfinite(m.tcp[:, 0, 3])]
+    pts = m.tcp[:, :3, 3][_on_plan(m, s)]
     plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
     if len(pts) == len(plan):
         err = np.linalg.norm(pts - plan, axis=1)
@@ -527,7 +577,8 @@ def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndar
     np.minimum.at(sing, group, meas)
     if T_prev is not None:
         q_targets, sing = q_targets[1:], sing[1:]
-    return (q_targets, BRANCHES[b], sing), None
+    keep = owner >= 0  # every sample on the way into the run's targets, with the target it leads to
+    return (q_targets, BRANCHES[b], sing, qb[keep], owner[keep]), None
 
 
 def _target_mask(owner: np.ndarray) -> np.ndarray:
@@ -536,3 +587,80 @@ def _target_mask(owner: np.ndarray) -> np.ndarray:
 
 def _is_target(owner: np.ndarray, k: int) -> bool:
     return k == len(owner) - 1 or owner[k + 1] != owner[k]
+
+
+def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyReport) -> None:
+    """Robot links and the active tool against the cell (and the part as built, when the programs
+    follow the planned path point for point) at every simulated configuration."""
+    if not m.samples:
+        return
+    q = np.concatenate(m.samples)
+    move = np.concatenate(m.sample_move)
+    built = None
+    if planned is not None and hasattr(planned, "layer"):
+        on = _on_plan(m, s)
+        point = _plan_points(m.tcp[on], np.asarray(planned.points, dtype=float), s.path_tolerance_mm)
+        if point is not None:
+            op_p, built_p = built_heights(planned)
+            # a move off the plan (a tool change at home) keeps the state of the move before it
+            last = np.maximum.accumulate(np.where(on, np.arange(len(on)), 0))
+            index = np.cumsum(on) - 1
+            at = point[np.maximum(index[last], 0)]
+            op, built = op_p[at][move], built_p[at][move]
+        else:
+            report.warnings.append(
+                "collisions with the part as built are not checked: the programs do not follow "
+                "the planned path point for point"
+            )
+    r = s.collisions.check(q, m.tool[move], None if built is None else op, built)
+    report.collision_checks = r.checked
+    if np.isfinite(r.min_clearance_mm):
+        report.min_clearance_mm = r.min_clearance_mm
+        report.clearance_where = f"{r.min_clearance_to}, {m.where(int(move[r.min_clearance_at]))}"
+    if r.first is not None:
+        c = r.first
+        what = f"comes within {s.collisions.clearance:g} mm of" if c.clearance else "collides with"
+        m.problem(int(move[c.index]), f"{c.robot_part} {what} {c.obstacle}")
+
+
+def _plan_points(tcp: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
+    """The planned point (M,) each move reaches, when the moves follow the plan point for point
+    (a move that repeats the one before, as a chunk's opening joint move does, reaches the same
+    point); None otherwise."""
+    pos = tcp[:, :3, 3]
+    if not np.isfinite(pos).all():
+        return None
+    repeat = np.concatenate([[False], np.linalg.norm(np.diff(pos, axis=0), axis=1) <= tol])
+    point = np.cumsum(~repeat) - 1
+    if point[-1] != len(plan) - 1 or np.linalg.norm(pos - plan[point], axis=1).max() > tol:
+        return None
+    return point
+
+
+def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
+    """For each point of a robot-frame path: the operation it belongs to (N,) (path.meta
+    "operation_first_layer" for a multi-axis plan, else 0) and how far along the point's tool axis
+    that operation's piece stands before it (N,) mm: the highest work point of its earlier layers
+    for deposition (-inf in the first), +inf for machining (the piece is whole), -inf for ink."""
+    kind = np.asarray(path.kind)
+    layer = np.asarray(path.layer)
+    firsts = np.asarray(path.meta.get("operation_first_layer", [0]), dtype=int)
+    op = np.searchsorted(firsts, layer, side="right") - 1
+    height = np.einsum("ij,ij->i", np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float))
+    out = np.full(len(kind), -np.inf)
+    dep = kind == DEPOSIT
+    if dep.any():
+        layers = np.unique(layer)
+        top = np.full(len(layers), -np.inf)
+        np.maximum.at(top, np.searchsorted(layers, layer[dep]), height[dep])
+        # within an operation: the best of its earlier layers; a new operation starts from nothing
+        op_of_layer = np.searchsorted(firsts, layers, side="right") - 1
+        before = np.full(len(layers), -np.inf)
+        for k in np.unique(op_of_layer):
+            sel = np.flatnonzero(op_of_layer == k)
+            before[sel[1:]] = np.maximum.accumulate(top[sel])[:-1]
+        out = before[np.searchsorted(layers, layer)]
+    machining = np.zeros(len(firsts), dtype=bool)
+    np.logical_or.at(machining, op[kind == MACHINE], True)
+    out[machining[op]] = np.inf
+    return op, out

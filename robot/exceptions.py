@@ -54,9 +54,13 @@ class LocationError(PlanningError):
 
 
 class VerificationError(RobohmError):
-    """An emitted program failed its parse-back and re-simulation."""
+    """An emitted program failed its parse-back and re-simulation; `problems` lists every one found."""
 
     exit_code = 4
+
+    def __init__(self, message: str, problems: list | None = None):
+        super().__init__(message)
+        self.problems = list(problems or [])
 
 
 class NotVerifiedError(RobohmError):

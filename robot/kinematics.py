@@ -106,7 +106,7 @@ def _frames(chain: _Chain, c: np.ndarray, s: np.ndarray, keep: bool):
     """Walk the DH chain column-wise. c, s: (6, n) cos/sin of DH angles.
 
     Returns the TCP frame (X, Y, Z, P as lists of (n,) arrays) and, with keep=True, the
-    joint axes z_{i-1} and origins o_{i-1} (i = 1..6) in the world frame.
+    joint axes z_{i-1} (i = 1..6) and origins o_0..o_6 (o_6: the flange) in the world frame.
     """
     B = chain.base_R
     X = [B[0, 0], B[1, 0], B[2, 0]]
@@ -125,6 +125,8 @@ def _frames(chain: _Chain, c: np.ndarray, s: np.ndarray, keep: bool):
         Zn = [_comb(((-sa, T[k]), (ca, Z[k]))) for k in range(3)]
         P = [_comb(((1.0, P[k]), (a, Xn[k]), (d, Z[k]))) for k in range(3)]
         X, Y, Z = Xn, Yn, Zn
+    if keep:
+        origins.append(P)
     tR, tp = chain.tool_R, chain.tool_p
     Pt = [_comb(((1.0, P[k]), (tp[0], X[k]), (tp[1], Y[k]), (tp[2], Z[k]))) for k in range(3)]
     cols = [[_comb(((tR[0, j], X[k]), (tR[1, j], Y[k]), (tR[2, j], Z[k]))) for k in range(3)] for j in range(3)]
@@ -194,6 +196,25 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
     if frame == "base" and not np.allclose(Rb, np.eye(3)):
         out[:, :3] = np.einsum("ji,njk->nik", Rb, out[:, :3])
         out[:, 3:] = np.einsum("ji,njk->nik", Rb, out[:, 3:])
+    return out
+
+
+def joint_origins(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """DH frame origins (N,7,3) mm in the world frame for joints q (N,6) deg: o_0 (the base) .. o_6 (the flange)."""
+    q = _as_joints(q)
+    n = q.shape[0]
+    chain = model.derived("kinematics.chain", _Chain)
+    theta = model.to_dh(q)
+    out = np.empty((n, 7, 3))
+
+    def work(lo: int, hi: int) -> None:
+        th = theta[lo:hi].T
+        *_, origins = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        for i, o in enumerate(origins):
+            for k in range(3):
+                out[lo:hi, i, k] = o[k]
+
+    _chunked(n, work)
     return out
 
 

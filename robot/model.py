@@ -33,6 +33,7 @@ _SCHEMA: dict[str, dict[str, tuple[bool, int | None]]] = {
     },
     "tool": {"xyz": (False, 3), "rzyx": (False, 3)},
     "base": {"xyz": (False, 3), "rzyx": (False, 3)},
+    "links": {"radius": (False, 6)},
 }
 
 #: Order-of-magnitude placeholder joint stiffness for a heavy-payload arm, N*m/rad.
@@ -60,6 +61,8 @@ class RobotModel:
     base: np.ndarray = field(default_factory=lambda: np.eye(4))
     program_prefix: str = "ROBOT-01"
     source: str = "<memory>"
+    #: collision capsules: link i runs from DH origin i-1 to origin i with this radius (mm); None: not modelled
+    link_radius: np.ndarray | None = None
 
     @cached_property
     def dh_rad(self) -> np.ndarray:
@@ -230,7 +233,10 @@ def robot_from_mapping(data: dict, where: str = "<memory>") -> RobotModel:
         tool=transform("tool"),
         base=transform("base"),
         source=where,
+        link_radius=values["links"].get("radius"),
     )
+    if model.link_radius is not None and np.any(model.link_radius < 0):
+        raise InputError(f"{where}: links.radius must be >= 0 mm, got {model.link_radius.tolist()}")
     _check_model(model, where)
     return model
 

@@ -25,7 +25,9 @@ def plan_toolpath(
     over the subpart's last layer (its far face), `stock` mm below its deposited top."""
     parts = []
     layer_base = 0
+    first_layers = []
     for op, i in plan.order:
+        first_layers.append(layer_base)
         sub = plan.subparts[i]
         layers = slice_layers(sub.mesh, layer_height, direction=sub.direction)
         if op == "deposit":
@@ -49,6 +51,7 @@ def plan_toolpath(
     meta.update(
         {
             "operations": [list(o) for o in plan.order],
+            "operation_first_layer": first_layers,
             "track_width_mm": track_width,
             "layer_height_mm": layer_height,
             "multi_axis": True,

@@ -19,6 +19,8 @@ TRAVEL, DEPOSIT, MACHINE, INK = 0, 1, 2, 3
 KIND_NAMES = ("travel", "deposit", "machine", "ink")
 #: The kinds a work path can have, by their job.toml / CLI names.
 WORK_KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
+#: The cell tool a kind of work uses when the job does not name one.
+DEFAULT_TOOLS = {"deposit": "extruder", "ink": "ink", "machine": "spindle"}
 _CSV_HEADER = "x_mm,y_mm,z_mm,axis_x,axis_y,axis_z,layer,speed_mm_s,kind"
 
 

@@ -34,7 +34,7 @@ layer_height_mm = 0.5
 track_width_mm = 2.0
 tool = "laser"
 [placement]
-transform = [0, -1600, 1000, 0, 0, 0]
+transform = [0, -1600, 735, 0, 0, 0]
 """
 
 
@@ -283,7 +283,7 @@ def test_job_values_refused(extra, text, capsys, tmp_path):
     "edit, text",
     [
         (("layer_height_mm = 0.5", "layer_height_mm = 1e-6"), "layer_height_mm"),
-        (("[placement]\ntransform = [0, -1600, 1000, 0, 0, 0]", "[placement]\nstep_mm = 0.01"), "step_mm"),
+        (("[placement]\ntransform = [0, -1600, 735, 0, 0, 0]", "[placement]\nstep_mm = 0.01"), "step_mm"),
         (("layer_height_mm = 0.5", "layer_height_mm = 0.5\nclearance_mm = 1e9"), "clearance_mm"),
         (('name = "tiny"', 'name = "a\\nM104 S999 T0"'), "no newline or control character"),
         (("[model]\nblock_mm = [10, 10, 1]", '[model]\ntext = "Hi"\nfont = "../font.ttf"'), "leaves the job folder"),
@@ -418,7 +418,7 @@ def test_leftovers_of_killed_runs_are_removed_and_columns_keep_their_order(capsy
     toml = job / "job.toml"
     toml.write_text(
         toml.read_text().replace(
-            "transform = [0, -1600, 1000, 0, 0, 0]",
+            "transform = [0, -1600, 735, 0, 0, 0]",
             "region = [-100, 100, -1700, -1500, 900, 1100]\nstep_mm = 100\nangles_deg = [0, 90]",
         )
     )
@@ -446,7 +446,7 @@ def test_ctrl_c_mid_run_is_interrupted_exit_130_and_out_unchanged(tmp_path):
     job = tmp_path / "fpm-large"
     shutil.copytree(SAMPLES / "fpm-large", job, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
     toml = job / "job.toml"
-    toml.write_text(toml.read_text().replace("[placement]\n", "[placement]\ntransform = [0, -1600, 1000, 0, 0, 0]\n"))
+    toml.write_text(toml.read_text().replace("[placement]\n", "[placement]\ntransform = [0, -1600, 735, 0, 0, 0]\n"))
     proc = subprocess.Popen(
         [sys.executable, "-m", "pipeline.entry", "run", str(job), "--quiet"],
         stdout=subprocess.PIPE,

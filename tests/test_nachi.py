@@ -106,12 +106,22 @@ def test_chunked_program_calls_chunks_in_order(nachi, tmp_path):
         calls = [i for i in main.instructions if i.kind == "call"]
         assert [c.target for c in calls] == list(range(11, 10 + len(names)))
         assert call in files[0].read_text()
-        for f in files[1:]:
+        for k, f in enumerate(files[1:]):
             prog = parse_program(f)
             steps = [i for i in prog.instructions if i.kind not in ("comment", "blank", "end")]
-            assert len(steps) <= 26 and prog.instructions[-1].kind == "end"
+            assert prog.instructions[-1].kind == "end"
+            # cut only where every output is off; each chunk after the first opens with a joint move
+            outputs = {}
+            for i in steps:
+                if i.kind == "set_output":
+                    outputs[i.port] = i.value
+            assert not any(outputs.values()), f"{f.name} ends with an output on"
+            if k > 0:
+                assert steps[0].kind == "move" and steps[0].target_kind == "joints"
+            # at most chunk_steps instructions plus the opening move, unless one work segment is longer
+            assert len(steps) <= 26 + 1 or sum(i.kind == "set_output" for i in steps) == 2
         report = verify(files, nachi, planned=path)
-        assert report.ok and report.moves == len(path)
+        assert report.ok and report.moves == len(path) + len(names) - 2
 
 
 def test_write_program_signals_follow_segments(nachi, tmp_path):

@@ -29,7 +29,7 @@ def copy_sample(name, tmp_path):
     return dst
 
 
-def fixed_copy(name, tmp_path, transform="[0, -1600, 1000, 0, 0, 0]"):
+def fixed_copy(name, tmp_path, transform="[0, -1600, 735, 0, 0, 0]"):
     """A sample with a fixed placement instead of the search (for tests about other stages)."""
     job = copy_sample(name, tmp_path)
     toml = job / "job.toml"
@@ -99,7 +99,7 @@ def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
     fourth = run_job(job)
     assert fourth.computed == ["toolpath", "placement", "place", "post"] and set(fourth.reused) == {"model", "layers"}
     toml.write_text(
-        toml.read_text().replace("transform = [0, -1600, 1000, 0, 0, 0]", "transform = [0, -1500, 1000, 0, 0, 0]")
+        toml.read_text().replace("transform = [0, -1600, 735, 0, 0, 0]", "transform = [0, -1500, 735, 0, 0, 0]")
     )
     fifth = run_job(job)
     assert fifth.computed == ["placement", "place", "post"]
@@ -177,18 +177,28 @@ def test_malformed_job_one_line_exit_2(tmp_path, edit, message):
 
 
 def test_unreachable_placement_exit_3(tmp_path):
-    job = fixed_copy("zigzag-laser", tmp_path, transform="[0, -5000, 1000, 0, 0, 0]")
+    """Off the build plate, out of reach when placed freely, and a search region with no reachable
+    placement: each a planning failure (exit 3) in one line, with its reason."""
+    job = fixed_copy("zigzag-laser", tmp_path, transform="[0, -5000, 735, 0, 0, 0]")
+    r = robohm("run", str(job), "--quiet")
+    assert r.returncode == 3 and "off the build plate" in r.stderr
+    toml = job / "job.toml"
+    toml.write_text(toml.read_text().replace("[placement]\n", '[placement]\non = "free"\n'))
     r = robohm("run", str(job), "--quiet")
     assert r.returncode == 3 and "out of the robot's reach" in r.stderr
     job = copy_sample("zigzag-laser", tmp_path / "search")
     toml = job / "job.toml"
     toml.write_text(
         toml.read_text().replace(
-            "region = [-500, 500, -1800, -1200, 800, 1400]", "region = [0, 0, -4000, -4000, 900, 900]"
+            "region = [-500, 500, -1800, -1200, 800, 1400]", 'region = [0, 0, -4000, -4000, 900, 900]\non = "free"'
         )
     )
     r = robohm("run", str(job), "--quiet")
     assert r.returncode == 3 and "no placement in the region" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    # a failed run shows every problem in out.failed/ and writes no out/
+    failed = job / "out.failed"
+    assert not (job / "out").exists() and "no placement in the region" in (failed / "problems.txt").read_text()
+    assert "planning failed" in (failed / "report.html").read_text()
 
 
 def test_parallel_batch(tmp_path):
@@ -246,8 +256,8 @@ def test_job_located_by_stereo_markers(tmp_path):
 
     job = copy_sample("zigzag-laser", tmp_path)
     layout = {1: (-150.0, -100.0, 0.0), 2: (150.0, -100.0, 0.0), 3: (150.0, 100.0, 60.0), 4: (-150.0, 100.0, 30.0)}
-    T_true = pose_matrix([20, -1480, 900, 15, 0, 0])[0]
-    calib, T1, T2 = stereo_rig(centre=(0.0, -1500.0, 900.0))
+    T_true = pose_matrix([20, -1480, 735, 15, 0, 0])[0]  # on the build plate of paper_cell
+    calib, T1, T2 = stereo_rig(centre=(0.0, -1500.0, 795.0))
     patches = marker_patches({k: np.asarray(v) for k, v in layout.items()}, T_true)
     cv2.imwrite(str(job / "left.png"), render(calib.K1, T1, calib.image_size, patches, seed=1))
     cv2.imwrite(str(job / "right.png"), render(calib.K2, T2, calib.image_size, patches, seed=2))
@@ -280,7 +290,7 @@ def test_bearing_seat_sample(tmp_path):
     placement = __import__("json").loads((out / "placement.json").read_text())
     assert "stereo markers" in placement["how"]
 
-    true = pose_matrix([30.0, -1450.0, 700.0, 90.0, 0.0, 0.0])[0]
+    true = pose_matrix([30.0, -1450.0, 935.0, 90.0, 0.0, 0.0])[0]
     assert np.abs(np.asarray(placement["T_base_part"])[:3, 3] - true[:3, 3]).max() < 1.0
     prog = [parse_program(p) for p in sorted((out / "programs").glob("SC300F-01-A.*"))]
     ports = {i.port for p in prog for i in p.instructions if i.kind == "set_output" and i.value == 1}

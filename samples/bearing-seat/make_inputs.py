@@ -16,7 +16,7 @@ from vision.synthetic import marker_patches, render, stereo_rig
 
 HERE = Path(__file__).resolve().parent
 #: where the part really is on the table (robot frame: mm, deg); the job must find it from the images
-TRUE_POSE = (30.0, -1450.0, 700.0, 90.0, 0.0, 0.0)
+TRUE_POSE = (30.0, -1450.0, 935.0, 90.0, 0.0, 0.0)  # on the riser of cell.toml (z = 935)
 #: marker centres in the part frame (base face centre at the origin, mm): on the plate, the wall's top
 #: and the boss's top (five, not all in one plane)
 MARKERS = {
@@ -29,7 +29,8 @@ MARKERS = {
 
 
 def write_step(path: Path) -> None:
-    """Plate 160 x 100 x 15, wall 160 x 20 x 80 at its back, a horizontal boss r 30 on the wall."""
+    """Plate 160 x 100 x 15, wall 160 x 20 x 80 at its back, a horizontal boss r 25 on the wall (its
+    underside 25 mm above the plate: room for the laser head when the boss is built sideways)."""
     gmsh.initialize(["-noenv"])
     try:
         gmsh.option.setNumber("General.Terminal", 0)
@@ -37,7 +38,7 @@ def write_step(path: Path) -> None:
         occ = gmsh.model.occ
         plate = occ.addBox(-80, -50, 0, 160, 100, 15)
         wall = occ.addBox(-80, 30, 15, 160, 20, 80)
-        boss = occ.addCylinder(0, -10, 60, 0, 40.5, 0, 30)
+        boss = occ.addCylinder(0, -10, 65, 0, 40.5, 0, 25)
         occ.fuse([(3, plate)], [(3, wall), (3, boss)])
         occ.synchronize()
         gmsh.write(str(path))
@@ -54,7 +55,7 @@ def write_step(path: Path) -> None:
 
 def main() -> None:
     write_step(HERE / "bearing_seat.step")
-    calib, T1, T2 = stereo_rig(centre=TRUE_POSE[:2] + (760.0,))
+    calib, T1, T2 = stereo_rig(centre=TRUE_POSE[:2] + (TRUE_POSE[2] + 60.0,))
     T = pose_matrix(np.asarray(TRUE_POSE))[0]
     patches = marker_patches({k: np.asarray(v) for k, v in MARKERS.items()}, T, size_mm=30.0)
     cv2.imwrite(str(HERE / "left.png"), render(calib.K1, T1, calib.image_size, patches, seed=11))

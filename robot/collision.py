@@ -1,0 +1,218 @@
+"""Collision checks of the robot and its tool against the cell and the part as built (python-fcl).
+
+The robot's links are capsules between consecutive DH frame origins (RobotModel.link_radius,
+mm); the active tool's body is a cylinder or box along the tool's z from the flange (robot.cell).
+Obstacles are the cell's table, fixtures and keep-out zones, and optionally the part. A link
+must keep `clearance` mm from every obstacle (its capsule is tested grown by that much: the
+Minkowski sum of a capsule and a ball is a capsule); the tool body only must not touch them.
+The part counts only below the height built so far (a contact above it is material not yet
+deposited). Batches of joint configurations go through FK at once; the narrow phase is fcl's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import fcl
+import numpy as np
+import trimesh
+
+from robot.cell import Cell, Solid
+from robot.kinematics import fk, joint_origins
+from robot.model import RobotModel
+
+#: How many configurations of a check the smallest-clearance figure is measured on (evenly spread).
+CLEARANCE_SAMPLES = 400
+
+
+@dataclass(frozen=True)
+class Collision:
+    """The first collision found: index of the configuration, what of the robot and what it hits."""
+
+    index: int
+    robot_part: str
+    obstacle: str
+    clearance: bool  # True: inside the required clearance only; False: touching
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """The first collision (None: none), the smallest link clearance (mm, on a spread of the
+    configurations) with its configuration index and obstacle, and how many configurations were checked."""
+
+    first: Collision | None
+    min_clearance_mm: float
+    min_clearance_at: int
+    min_clearance_to: str
+    checked: int
+
+
+def _fcl_geometry(solid: Solid):
+    if solid.shape == "box":
+        return fcl.Box(*solid.size)
+    if solid.shape == "cylinder":
+        return fcl.Cylinder(solid.size[0], solid.size[1])
+    return _bvh(solid.mesh)
+
+
+def _bvh(mesh: trimesh.Trimesh):
+    model = fcl.BVHModel()
+    model.beginModel(len(mesh.vertices), len(mesh.faces))
+    model.addSubModel(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int32))
+    model.endModel()
+    return model
+
+
+def _transform(T: np.ndarray) -> fcl.Transform:
+    return fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+def _axis_frames(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Frames (N,4,4) centred between p and q (N,3) with z along q - p (any z where p = q)."""
+    d = q - p
+    length = np.linalg.norm(d, axis=1, keepdims=True)
+    z = np.where(length > 1e-9, d / np.maximum(length, 1e-300), [0.0, 0.0, 1.0])
+    helper = np.where(np.abs(z[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    T = np.zeros((len(p), 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2], T[:, :3, 3], T[:, 3, 3] = x, y, z, 0.5 * (p + q), 1.0
+    return T
+
+
+class CellCollisions:
+    """Collision queries of one robot in one cell (and, if given, a placed part mesh in the robot frame)."""
+
+    def __init__(
+        self,
+        cell: Cell,
+        model: RobotModel,
+        parts: list[tuple[trimesh.Trimesh, np.ndarray]] | None = None,
+        operations: list[tuple[str, int]] | None = None,
+        clearance: float | None = None,
+    ):
+        """parts: the placed part's pieces (robot frame) with their build directions (3,) (one piece
+        along +z for a planar job; the subparts of a multi-axis plan); operations: the (kind, piece)
+        order they are made in (default: each piece deposited in turn)."""
+        self.cell, self.model = cell, model
+        self.clearance = cell.min_clearance_mm if clearance is None else float(clearance)
+        flange = model.with_tool(np.eye(4))
+        self._flange = flange
+        radius = np.zeros(6) if model.link_radius is None else np.asarray(model.link_radius, dtype=float)
+        o = joint_origins(model, np.zeros((1, 6)))[0]
+        length = np.linalg.norm(np.diff(o, axis=0), axis=1)  # constant along a DH chain
+        self._links = [i for i in range(6) if radius[i] > 0]
+        self._link_geoms = {
+            i: (fcl.Capsule(radius[i] + self.clearance, length[i]), fcl.Capsule(radius[i], length[i]))
+            for i in self._links
+        }
+        self._obstacles = [(s.name, fcl.CollisionObject(_fcl_geometry(s), _transform(s.T))) for s in cell.obstacles]
+        self._parts = [(fcl.CollisionObject(_bvh(m), fcl.Transform()), np.asarray(d, float)) for m, d in parts or []]
+        self._ops = list(operations) if operations is not None else [("deposit", j) for j in range(len(self._parts))]
+        # the pieces finished before each operation starts (deposited by an earlier operation)
+        self._done = [{j for kind, j in self._ops[:k] if kind == "deposit"} for k in range(len(self._ops))]
+        self._tools = {}
+        for tool in cell.tools.values():
+            b = tool.body
+            geom = (
+                fcl.Cylinder(b["radius"], b["length"]) if b["shape"] == "cylinder" else fcl.Box(*b["size"], b["length"])
+            )
+            self._tools[tool.h] = (tool.name, geom, b["length"])
+
+        self._env = fcl.DynamicAABBTreeCollisionManager()
+        self._env.registerObjects([obj for _, obj in self._obstacles])
+        self._env.setup()
+        self._grown = {i: fcl.CollisionObject(self._link_geoms[i][0]) for i in self._links}
+        self._touch = {i: fcl.CollisionObject(self._link_geoms[i][1]) for i in self._links}
+        self._tool_objects = {
+            h: (name, fcl.CollisionObject(geom), length) for h, (name, geom, length) in self._tools.items()
+        }
+
+    def _poses(self, q: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Link capsule frames (N,6,4,4) and tool body frames (N,4,4) of configurations q (N,6)."""
+        o = joint_origins(self.model, q)
+        links = _axis_frames(o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3)).reshape(len(q), 6, 4, 4)
+        tool = fk(self._flange, q)
+        length = np.array([self._tools[int(k)][2] if int(k) in self._tools else 0.0 for k in h])
+        tool[:, :3, 3] += tool[:, :3, 2] * (length[:, None] / 2.0)  # the body runs from the flange along the tool's z
+        return links, tool
+
+    def _hits(self, obj) -> str | None:
+        """The name of the first obstacle obj touches, or None (broad phase first)."""
+        data = fcl.CollisionData()
+        self._env.collide(obj, data, fcl.defaultCollisionCallback)
+        if not data.result.is_collision:
+            return None
+        req = fcl.CollisionRequest()
+        return next((name for name, o in self._obstacles if fcl.collide(obj, o, req, fcl.CollisionResult())), "?")
+
+    def check(
+        self, q: np.ndarray, h: np.ndarray, op: np.ndarray | None = None, built: np.ndarray | None = None
+    ) -> CollisionReport:
+        """Check configurations q (N,6) deg with tool numbers h (N,). op (N,): the operation each
+        configuration belongs to, built (N,) mm: how far along its piece's build direction that piece
+        stands (-inf: nothing yet, +inf: all of it); the pieces of earlier operations are whole.
+        Without op the part is not checked."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
+        links, tools = self._poses(q, h)
+        first = None
+        for n in range(len(q)):
+            for i in self._links:
+                self._grown[i].setTransform(_transform(links[n, i]))
+                hit = self._hits(self._grown[i])
+                if hit is not None:  # inside the clearance: touching, or only too close?
+                    self._touch[i].setTransform(_transform(links[n, i]))
+                    first = Collision(n, f"link {i + 1}", hit, clearance=self._hits(self._touch[i]) is None)
+                    break
+            if first is None and int(h[n]) in self._tool_objects:
+                name, obj, _ = self._tool_objects[int(h[n])]
+                obj.setTransform(_transform(tools[n]))
+                hit = self._hits(obj)
+                if hit is not None:
+                    first = Collision(n, f"tool {name}", hit, clearance=False)
+            if first is None and op is not None and self._parts:
+                objs = [(f"link {i + 1}", self._touch[i]) for i in self._links]
+                for i in self._links:
+                    self._touch[i].setTransform(_transform(links[n, i]))
+                if int(h[n]) in self._tool_objects:
+                    objs.append((f"tool {self._tool_objects[int(h[n])][0]}", self._tool_objects[int(h[n])][1]))
+                for part_name, obj in objs:
+                    if self._hits_built_part(obj, int(op[n]), float(built[n])):
+                        first = Collision(n, part_name, "the part as built so far", clearance=False)
+                        break
+            if first is not None:
+                break
+        dist, at, to = self._smallest_clearance(links)
+        return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
+
+    def _hits_built_part(self, obj, op: int, built: float) -> bool:
+        """Does obj touch a piece finished before operation op, or the piece op works below `built`?"""
+        kind, current = self._ops[op]
+        req = fcl.CollisionRequest(num_max_contacts=64, enable_contact=True)
+        for j, (piece, direction) in enumerate(self._parts):
+            whole = j in self._done[op] or (j == current and built == np.inf)
+            if not whole and (j != current or not built > -np.inf):
+                continue
+            res = fcl.CollisionResult()
+            if fcl.collide(obj, piece, req, res):
+                if whole or any(float(np.dot(c.pos, direction)) < built - 1e-6 for c in res.contacts):
+                    return True
+        return False
+
+    def _smallest_clearance(self, links: np.ndarray) -> tuple[float, int, str]:
+        """The smallest distance (mm) of a link from an obstacle, on up to CLEARANCE_SAMPLES configurations."""
+        best = (np.inf, -1, "")
+        if not len(links):
+            return best
+        req = fcl.DistanceRequest()
+        for n in np.unique(np.linspace(0, len(links) - 1, min(len(links), CLEARANCE_SAMPLES)).astype(int)):
+            for i in self._links:
+                obj = self._touch[i]
+                obj.setTransform(_transform(links[n, i]))
+                for name, obstacle in self._obstacles:
+                    d = fcl.distance(obj, obstacle, req, fcl.DistanceResult())
+                    if d < best[0]:
+                        best = (float(d), int(n), name)
+        return best
