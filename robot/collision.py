@@ -108,7 +108,9 @@ class CellCollisions:
             for i in self._links
         }
         self._obstacles = [(s.name, fcl.CollisionObject(_fcl_geometry(s), _transform(s.T))) for s in cell.obstacles]
+        self._meshes = [m for m, _ in parts or []]
         self._parts = [(fcl.CollisionObject(_bvh(m), fcl.Transform()), np.asarray(d, float)) for m, d in parts or []]
+        self._clipped: dict[tuple[int, float], object] = {}
         self._ops = list(operations) if operations is not None else [("deposit", j) for j in range(len(self._parts))]
         # the pieces finished before each operation starts (deposited by an earlier operation)
         self._done = [{j for kind, j in self._ops[:k] if kind == "deposit"} for k in range(len(self._ops))]
@@ -119,6 +121,16 @@ class CellCollisions:
                 fcl.Cylinder(b["radius"], b["length"]) if b["shape"] == "cylinder" else fcl.Box(*b["size"], b["length"])
             )
             self._tools[tool.h] = (tool.name, geom, b["length"])
+        # broad phase in numpy: the obstacles' and pieces' bounding boxes, the link and tool extents
+        self._radius = radius
+        self._length = length
+        self._obstacle_boxes = np.array([s.geometry().bounds for s in cell.obstacles]).reshape(-1, 2, 3)
+        self._piece_boxes = np.array([m.bounds for m in self._meshes]).reshape(-1, 2, 3)
+        self._tool_cylinder = {t.h: t.body["shape"] == "cylinder" for t in cell.tools.values()}
+        self._tool_reach = {
+            t.h: float(t.body["radius"] if t.body["shape"] == "cylinder" else np.hypot(*t.body["size"]) / 2)
+            for t in cell.tools.values()
+        }
 
         self._env = fcl.DynamicAABBTreeCollisionManager()
         self._env.registerObjects([obj for _, obj in self._obstacles])
@@ -137,6 +149,44 @@ class CellCollisions:
         length = np.array([self._tools[int(k)][2] if int(k) in self._tools else 0.0 for k in h])
         tool[:, :3, 3] += tool[:, :3, 2] * (length[:, None] / 2.0)  # the body runs from the flange along the tool's z
         return links, tool
+
+    def _near(self, links: np.ndarray, tools: np.ndarray, h: np.ndarray, op, built) -> np.ndarray:
+        """(N,) configurations where some link (grown by the clearance) or the tool body's bounding
+        box meets an obstacle's or a piece's (as built): only those go to fcl."""
+        boxes = []  # (N, K, 2, 3): the robot's parts' boxes per configuration
+        for i in self._links:
+            c, z = links[:, i, :3, 3], links[:, i, :3, 2]
+            ends = np.stack([c - z * self._length[i] / 2, c + z * self._length[i] / 2], axis=1)
+            r = self._radius[i] + self.clearance
+            boxes.append(np.stack([ends.min(axis=1) - r, ends.max(axis=1) + r], axis=1))
+        lengths = np.array([self._tools[int(k)][2] if int(k) in self._tools else 0.0 for k in h])
+        c, z = tools[:, :3, 3], tools[:, :3, 2]
+        # a cylinder's box: its axis' ends widened by r sqrt(1 - z_k^2) along axis k; a box body: its half diagonal
+        cyl = np.array([self._tool_cylinder.get(int(k), True) for k in h])
+        r = np.array([self._tool_reach.get(int(k), 0.0) for k in h])[:, None]
+        reach = np.where(cyl[:, None], r * np.sqrt(np.clip(1.0 - z * z, 0.0, 1.0)), r)
+        ends = np.stack([c - z * lengths[:, None] / 2, c + z * lengths[:, None] / 2], axis=1)
+        boxes.append(np.stack([ends.min(axis=1) - reach, ends.max(axis=1) + reach], axis=1))
+        robot = np.stack(boxes, axis=1)  # (N, K, 2, 3)
+
+        def meets(others: np.ndarray) -> np.ndarray:  # others (N or 1, M, 2, 3)
+            lo, hi = robot[:, :, None, 0], robot[:, :, None, 1]
+            o_lo, o_hi = others[:, None, :, 0], others[:, None, :, 1]
+            return np.all((lo <= o_hi) & (hi >= o_lo), axis=-1).any(axis=(1, 2))
+
+        near = meets(self._obstacle_boxes[None]) if len(self._obstacle_boxes) else np.zeros(len(links), bool)
+        if op is not None and len(self._piece_boxes):
+            pieces = np.broadcast_to(self._piece_boxes, (len(links), *self._piece_boxes.shape)).copy()
+            current = np.array([self._ops[int(k)][1] for k in op])
+            for j, (_, d) in enumerate(self._parts):
+                mine = current == j
+                if np.allclose(np.abs(d), [0, 0, 1]) and d[2] > 0:  # built up along +z: its box ends where built
+                    top = np.where(mine, np.minimum(pieces[:, j, 1, 2], built), pieces[:, j, 1, 2])
+                    pieces[:, j, 1, 2] = top
+                started = np.array([j in self._done[int(k)] for k in op]) | (mine & (built > -np.inf))
+                pieces[~started, j] = [[np.inf] * 3, [-np.inf] * 3]  # not begun: an empty box
+            near |= meets(pieces)
+        return near
 
     def _hits(self, obj) -> str | None:
         """The name of the first obstacle obj touches, or None (broad phase first)."""
@@ -157,8 +207,9 @@ class CellCollisions:
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
         links, tools = self._poses(q, h)
+        near = self._near(links, tools, h, op, built)
         first = None
-        for n in range(len(q)):
+        for n in np.flatnonzero(near):
             for i in self._links:
                 self._grown[i].setTransform(_transform(links[n, i]))
                 hit = self._hits(self._grown[i])
@@ -188,18 +239,33 @@ class CellCollisions:
         return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
 
     def _hits_built_part(self, obj, op: int, built: float) -> bool:
-        """Does obj touch a piece finished before operation op, or the piece op works below `built`?"""
+        """Does obj touch a piece finished before operation op, or the piece op works, as far as it
+        is built (cut at `built` along its build direction)?"""
         kind, current = self._ops[op]
-        req = fcl.CollisionRequest(num_max_contacts=64, enable_contact=True)
-        for j, (piece, direction) in enumerate(self._parts):
+        req = fcl.CollisionRequest()
+        for j, (piece, _) in enumerate(self._parts):
             whole = j in self._done[op] or (j == current and built == np.inf)
             if not whole and (j != current or not built > -np.inf):
                 continue
-            res = fcl.CollisionResult()
-            if fcl.collide(obj, piece, req, res):
-                if whole or any(float(np.dot(c.pos, direction)) < built - 1e-6 for c in res.contacts):
-                    return True
+            if not fcl.collide(obj, piece, req, fcl.CollisionResult()):
+                continue  # clear of the whole piece: clear of any part of it
+            target = piece if whole else self._built_piece(j, built)
+            if target is not None and fcl.collide(obj, target, req, fcl.CollisionResult()):
+                return True
         return False
+
+    def _built_piece(self, j: int, built: float):
+        """Piece j cut at `built` mm along its build direction (the side already deposited), as an
+        fcl object (None: nothing of it yet); cached per height."""
+        key = (j, round(built, 6))
+        if key not in self._clipped:
+            d = self._parts[j][1]
+            cut = trimesh.intersections.slice_mesh_plane(
+                self._meshes[j], plane_normal=-d, plane_origin=d * built, cap=True
+            )
+            ok = cut is not None and len(cut.faces) > 0
+            self._clipped[key] = fcl.CollisionObject(_bvh(cut), fcl.Transform()) if ok else None
+        return self._clipped[key]
 
     def _smallest_clearance(self, links: np.ndarray) -> tuple[float, int, str]:
         """The smallest distance (mm) of a link from an obstacle, on up to CLEARANCE_SAMPLES configurations."""

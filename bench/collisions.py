@@ -1,0 +1,71 @@
+"""Collision checking throughput: fpm-large's verified program against paper_cell (target: < 2 s added).
+
+Run: .venv/bin/python bench/collisions.py
+Plans the sample job samples/fpm-large (800 x 800 x 500 mm, the 500 lb extruder), writes its
+programs, then verifies them twice: without the cell's collision queries and with them (robot
+links and the tool against the table, and the part as built so far). Prints the time each takes,
+the configurations checked and the checks per second.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+# bench/slicing.py is named like the package it measures: keep this folder off the import path
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+from pipeline.inputs import read_cell, read_part  # noqa: E402
+from pipeline.job import load_job  # noqa: E402
+from pipeline.stages import (  # noqa: E402
+    cell_verify_settings,
+    layers_stage,
+    main_tool,
+    model_stage,
+    part_pieces,
+    placement_stage,
+    post_stage,
+    robot_frame_stage,
+    toolpath_stage,
+)
+from postproc.nachi_parse import scan_moves  # noqa: E402
+from postproc.verify import verify  # noqa: E402
+from robot.model import load_robot  # noqa: E402
+
+JOB = Path(__file__).resolve().parents[1] / "samples" / "fpm-large"
+
+
+def main() -> None:
+    job = load_job(JOB)
+    cell = read_cell(job.values)
+    robot = load_robot(job["robot"]["model"])
+    mesh = model_stage(job["model"], read_part(job["model"]))
+    path = toolpath_stage(layers_stage(mesh, job["process"], job["limits"]), job["process"], job["limits"])
+    tool = main_tool(cell, job["process"])
+    placement = placement_stage(
+        path, robot.with_tool(tool.tcp), job["placement"], job["measurement"], job["limits"], None, cell, 2224.0
+    )
+    placed = robot_frame_stage(path, placement)
+    vs = cell_verify_settings(job.values, cell, robot, *part_pieces(mesh, None, placement, job["process"]["kind"]))
+    files, _, _ = post_stage(placed, robot, job.values, job.name, vs, cell)
+    tables = [scan_moves(text, name) for name, text in files.items() if not name.endswith(".gcode")]
+    plain = replace(vs, collisions=None)
+    verify(tables, robot, planned=placed, settings=plain)  # warm-up
+    t = time.perf_counter()
+    verify(tables, robot, planned=placed, settings=plain)
+    t_plain = time.perf_counter() - t
+    t = time.perf_counter()
+    report = verify(tables, robot, planned=placed, settings=vs)
+    t_cell = time.perf_counter() - t
+    added = t_cell - t_plain
+    print(f"fpm-large: {report.moves} moves, {report.collision_checks:,} configurations checked against {cell.name}")
+    print(
+        f"verify without collisions {t_plain:.2f} s, with {t_cell:.2f} s: {added:.2f} s added (target < 2 s), "
+        f"{report.collision_checks / max(added, 1e-9):,.0f} checks/s; {report.summary().splitlines()[0]}"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,276 @@
+"""The cell model and physical verification: tools, collisions, the build plate, buildability, chunks."""
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import fcl
+import numpy as np
+import pytest
+import trimesh
+
+from pipeline.cli import main
+from pipeline.run import run_job
+from postproc.nachi_parse import parse_program
+from postproc.verify import built_heights
+from robot.cell import load_cell
+from robot.collision import CellCollisions
+from robot.exceptions import InputError
+from robot.kinematics import fk, ik, joint_origins
+from robot.poses import pose_matrix
+from slicing.buildability import overhang
+from slicing.parametric import block
+from slicing.parts import load_model
+from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_CELL = (ROOT / "robot" / "cells" / "paper_cell.toml").read_text()
+TINY = """[job]
+name = "tiny"
+[model]
+block_mm = [10, 10, 1]
+[process]
+layer_height_mm = 0.5
+track_width_mm = 2.0
+tool = "laser"
+[placement]
+transform = [0, -1600, 735, 0, 0, 0]
+"""
+
+
+def job_with_cell(tmp_path: Path, cell_text: str, job_text: str = TINY, name: str = "job") -> Path:
+    job = tmp_path / name
+    job.mkdir()
+    (job / "cell.toml").write_text(cell_text)
+    (job / "job.toml").write_text(job_text + '[cell]\nfile = "cell.toml"\n')
+    return job
+
+
+def cli(capsys, *args):
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+# ---- the cell file ----------------------------------------------------------------------------
+
+
+def test_paper_cell_reads_its_tools_and_plate():
+    cell = load_cell("paper_cell")
+    assert cell.table_top_z == 735.0 and cell.table_xy == (-900.0, 900.0, -2200.0, -1200.0)
+    assert {t.name: t.h for t in cell.tools.values()} == {"extruder": 1, "laser": 2, "ink": 3, "spindle": 4}
+    assert cell.tool("extruder").mass_kg == 227 and np.allclose(cell.tool("spindle").tcp[:3, 3], [0, 0, 285])
+    assert cell.provisional and cell.tool_change.mode == "pause"
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda s: s.replace("min_clearance_mm = 20.0", "min_clearance_mm = 20.0\ncolour = 1"), "unknown key 'colour'"),
+        (lambda s: s.replace("h = 3\n", "", 1), "missing key 'h'"),
+        (lambda s: s.replace("h = 3\n", "h = 1\n", 1), "both have h = 1"),
+        (lambda s: s.replace('kind = "ink"', 'kind = "paint"'), "kind = 'paint'"),
+        (
+            lambda s: s + '\n[[fixture]]\nname = "clamp"\nshape = "mesh"\nfile = "open.stl"\n',
+            "open.stl' is not a closed mesh",
+        ),
+    ],
+)
+def test_bad_cell_files_are_one_clear_line(capsys, tmp_path, edit, message):
+    job = job_with_cell(tmp_path, edit(PAPER_CELL))
+    box = trimesh.creation.box([10, 10, 10])
+    trimesh.Trimesh(box.vertices, box.faces[:-2]).export(job / "open.stl")  # two faces missing: not closed
+    code, _, err = cli(capsys, "run", job)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (job / "out").exists() and not (job / "out.failed").exists()
+
+
+def test_unknown_tool_name_is_bad_input(capsys, tmp_path):
+    job = job_with_cell(tmp_path, PAPER_CELL, TINY.replace('tool = "laser"', 'tool = "welder"'))
+    code, _, err = cli(capsys, "run", job)
+    assert code == 2 and "no tool named 'welder'" in err and "laser" in err
+
+
+# ---- collision queries against a second library's view ------------------------------------------
+
+
+def test_link_capsules_match_trimesh_distances(nachi, rng):
+    """The clearance the checker reports is the distance between the link capsules and the table,
+    measured independently: a point's distance to an axis-aligned box, along each capsule's axis."""
+    cell = load_cell("paper_cell")
+    q = rng.uniform([-120, 40, -90, -90, -100, -90], [-60, 110, 0, 90, -20, 90], (6, 6))
+    cc = CellCollisions(cell, nachi)
+    lo = cell.table.T[:3, 3] - np.asarray(cell.table.size) / 2
+    hi = cell.table.T[:3, 3] + np.asarray(cell.table.size) / 2
+    o = joint_origins(nachi, q)
+    compared = 0
+    for n in range(len(q)):
+        r = cc.check(q[n : n + 1], np.array([1]))
+        best = np.inf
+        for i in range(6):
+            rad = nachi.link_radius[i]
+            if rad <= 0:
+                continue
+            a, b = o[n, i], o[n, i + 1]
+            seg = a + np.linspace(0, 1, 400)[:, None] * (b - a)  # the capsule's axis, densely
+            d = np.linalg.norm(np.maximum(np.maximum(lo - seg, seg - hi), 0.0), axis=1)
+            best = min(best, float(d.min()) - rad)
+        if best > 1.0:  # clear of the table: the checker's smallest clearance is that distance
+            assert r.min_clearance_to == "table" and abs(r.min_clearance_mm - best) < 1.0
+            assert r.first is None or r.first.clearance == (best < cell.min_clearance_mm)
+            compared += 1
+    assert compared >= 3
+
+
+def test_tool_body_and_part_as_built(nachi):
+    """The tool body hits the plate when the TCP goes well below it; the part counts only as far as it is built."""
+    cell = load_cell("paper_cell")
+    laser = cell.tool("laser")
+    held = nachi.with_tool(laser.tcp)
+    T = pose_matrix(np.array([[0, -1600, 736, 0, 0, 180], [0, -1600, 650, 0, 0, 180]]))  # the body ends 60 mm up
+    Q, ok = ik(held, T)
+    q = np.array([Q[i][np.argmax(ok[i])] for i in range(2)])
+    assert np.allclose(fk(held, q)[:, :3, 3], T[:, :3, 3], atol=1e-6)
+    cc = CellCollisions(cell, replace(nachi, link_radius=None))  # the tool alone
+    assert cc.check(q[:1], np.array([laser.h])).first is None
+    hit = cc.check(q[1:], np.array([laser.h])).first
+    assert hit is not None and hit.robot_part == "tool laser" and hit.obstacle == "table"
+    # a 200 mm tall block under the TCP: nothing built yet -> clear; built to 100 mm -> the tool body dips into it
+    part = block((300, 300, 200))
+    part.apply_transform(pose_matrix([0, -1600, 735, 0, 0, 0])[0])
+    T2 = pose_matrix(np.array([[0, -1600, 735 + 120, 0, 0, 180]]))
+    Q2, ok2 = ik(held, T2)
+    q2 = Q2[0][np.argmax(ok2[0])][None]
+    cc = CellCollisions(cell, nachi, [(part, np.array([0.0, 0.0, 1.0]))])
+    assert cc.check(q2, np.array([laser.h]), np.array([0]), np.array([-np.inf])).first is None
+    assert cc.check(q2, np.array([laser.h]), np.array([0]), np.array([735 + 60.0])).first is None  # body above
+    built = cc.check(q2, np.array([laser.h]), np.array([0]), np.array([735 + 200.0])).first
+    assert built is not None and built.obstacle == "the part as built so far"
+
+
+def test_built_heights_of_a_layered_path():
+    pts = np.array([[0, 0, 1.0], [1, 0, 1.0], [1, 0, 3.0], [0, 0, 2.0], [1, 0, 2.0], [1, 0, 2.5], [0, 0, 2.5]])
+    kind = np.array([TRAVEL, DEPOSIT, TRAVEL, DEPOSIT, DEPOSIT, MACHINE, MACHINE])
+    layer = np.array([0, 0, 1, 1, 1, 2, 2])
+    meta = {"operation_first_layer": [0, 2]}  # deposition (layers 0, 1), then machining (layer 2)
+    path = Toolpath(pts, np.tile([0.0, 0, 1], (7, 1)), kind, layer, np.ones(7), frame="base", meta=meta)
+    op, h = built_heights(path)
+    assert np.array_equal(op, [0, 0, 0, 0, 0, 1, 1]) and np.array_equal(h[:2], [-np.inf, -np.inf])
+    assert np.array_equal(h[2:5], [1.0, 1.0, 1.0]) and np.all(h[5:] == np.inf)
+
+
+# ---- whole jobs ---------------------------------------------------------------------------------
+
+
+def test_a_fixture_across_the_path_fails_and_passes_when_moved(capsys, tmp_path):
+    clamp = '\n[[fixture]]\nname = "clamp"\nxyz = [0, -1600, 1000]\nsize = [150, 150, 150]\n'
+    job = job_with_cell(tmp_path, PAPER_CELL + clamp)
+    code, _, err = cli(capsys, "run", job)
+    assert code == 4 and "collides with clamp" in err and ("link" in err or "tool" in err)
+    assert "clamp" in (job / "out.failed" / "problems.txt").read_text() and not (job / "out").exists()
+    moved = job_with_cell(tmp_path, PAPER_CELL + clamp.replace("[0, -1600, 1000]", "[600, -1300, 800]"), name="moved")
+    code, out, err = cli(capsys, "run", moved)
+    assert code == 0, err
+    assert "smallest clearance" in out
+
+
+def test_a_low_placement_pushes_the_robot_through_the_table(capsys, tmp_path):
+    low = TINY.replace("transform = [0, -1600, 735, 0, 0, 0]", 'transform = [0, -1600, 400, 0, 0, 0]\non = "free"')
+    job = job_with_cell(tmp_path, PAPER_CELL, low)
+    code, _, err = cli(capsys, "run", job)
+    assert code == 4 and "collides with table" in err
+
+
+def test_an_overhang_fails_planar_planning_and_passes_multi_axis(capsys, tmp_path):
+    """The bearing seat's boss overhangs (its underside faces down): planar planning refuses it
+    (exit 3, naming the area and the fix); the sample itself (multi_axis = true) is built."""
+    seat = ROOT / "samples" / "bearing-seat" / "bearing_seat.step"
+    job = tmp_path / "planar"
+    job.mkdir()
+    shutil.copy(seat, job / "part.step")
+    (job / "job.toml").write_text(
+        '[model]\nfile = "part.step"\n[process]\ntool = "laser"\nlayer_height_mm = 5\ntrack_width_mm = 10\n'
+    )
+    code, _, err = cli(capsys, "run", job)
+    assert code == 3 and "planar layers" in err and "mm^2" in err and "multi_axis = true" in err
+    o = overhang(load_model(job / "part.step"))
+    # the boss (r 25, 40.5 long) faces down more than 45 deg from vertical within 45 deg of its lowest
+    # line: an arc of r * pi / 2, from z = 40 up to 40 + r (1 - cos 45)
+    assert o is not None and abs(o.area_mm2 - 25 * np.pi / 2 * 40.5) < 0.01 * o.area_mm2
+    assert abs(o.z_min - 40.0) < 0.01 and abs(o.z_max - (40 + 25 * (1 - np.cos(np.pi / 4)))) < 0.5
+    assert (job / "out.failed" / "problems.txt").is_file()
+
+
+def test_the_text_job_lands_on_the_build_plate(tmp_path):
+    job = tmp_path / "text"
+    job.mkdir()
+    (job / "job.toml").write_text(
+        '[model]\ntext = "HM"\nheight_mm = 40\ndepth_mm = 2\n[process]\nkind = "ink"\nlayer_height_mm = 2\n'
+        "track_width_mm = 3\n[placement]\nstep_mm = 200\nangles_deg = [0]\n"
+    )
+    r = run_job(job)
+    assert r.code == 0, r.message
+    path = Toolpath.from_json(job / "out" / "toolpath_robot.json")
+    work = path.points[path.kind != TRAVEL]
+    layer_top = 2.0  # one layer of 2 mm: the tool works at its top
+    assert np.allclose(work[:, 2], load_cell("paper_cell").table_top_z + layer_top, atol=1e-6)
+
+
+def test_bearing_seat_uses_a_tool_per_operation_with_a_change_between(tmp_path):
+    out = ROOT / "samples" / "bearing-seat" / "out" / "programs"
+    if not out.is_dir():  # make demo has not run here: run the sample
+        job = tmp_path / "bearing-seat"
+        shutil.copytree(ROOT / "samples" / "bearing-seat", job, ignore=shutil.ignore_patterns("out*", ".robohm-cache"))
+        assert run_job(job).code == 0
+        out = job / "out" / "programs"
+    (program,) = sorted(out.glob("*-A.*"))
+    prog = parse_program(program)
+    tools, changes, last = [], 0, None
+    for i in prog.instructions:
+        if i.kind == "move":
+            if last is not None and i.tool != last:
+                assert changes, f"line {i.line}: H={last} -> H={i.tool} without a tool change"
+                changes = 0
+            last = i.tool
+            tools.append(i.tool)
+        elif i.kind == "wait_input":
+            changes += 1
+    cell = load_cell(ROOT / "samples" / "bearing-seat" / "cell.toml")
+    assert set(tools) == {cell.tool("laser").h, cell.tool("spindle").h}
+
+
+def test_every_chunk_starts_with_a_joint_move_and_ends_with_outputs_off(tmp_path):
+    job = tmp_path / "fpm-large"
+    shutil.copytree(ROOT / "samples" / "fpm-large", job, ignore=shutil.ignore_patterns("out*", ".robohm-cache"))
+    r = run_job(job)
+    assert r.code == 0, r.message
+    programs = sorted((job / "out" / "programs").glob("*-A.*"))
+    main_prog, chunks = programs[0], programs[1:]
+    assert len(chunks) > 1 and "layers" in main_prog.read_text()
+    for f in chunks:
+        steps = [i for i in parse_program(f).instructions if i.kind not in ("comment", "blank", "end")]
+        assert steps[0].kind == "move" and steps[0].target_kind == "joints", f.name
+        state = {}
+        for i in steps:
+            if i.kind == "set_output":
+                state[i.port] = i.value
+        assert not any(state.values()), f"{f.name} ends with an output on"
+
+
+def test_a_cell_file_edit_invalidates_the_cache(tmp_path):
+    job = job_with_cell(tmp_path, PAPER_CELL)
+    assert run_job(job).code == 0
+    (job / "cell.toml").write_text(PAPER_CELL.replace("h = 2\n", "h = 7\n"))
+    r = run_job(job)
+    assert r.code == 0 and "post" in r.computed
+    text = next((job / "out" / "programs").glob("*-A.*")).read_text()
+    assert "H=7" in text and "H=2" not in text
+
+
+def test_fcl_is_the_narrow_phase():
+    """The checker's capsule is fcl's: two capsules 10 mm apart are 10 mm apart."""
+    a = fcl.CollisionObject(fcl.Capsule(50, 200), fcl.Transform(np.eye(3), [0, 0, 0]))
+    b = fcl.CollisionObject(fcl.Capsule(50, 200), fcl.Transform(np.eye(3), [110, 0, 0]))
+    assert abs(fcl.distance(a, b, fcl.DistanceRequest(), fcl.DistanceResult()) - 10.0) < 1e-6
+    with pytest.raises(InputError):
+        load_cell(ROOT / "no-such-cell.toml")
