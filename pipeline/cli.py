@@ -58,6 +58,15 @@ def _robot_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _cell_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cell",
+        default="paper_cell",
+        metavar="NAME_OR_TOML",
+        help="the cell: its tools (H=, TCP), table and fixtures for the collision checks (default: paper_cell)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full robohm argument parser."""
     parser = _Parser(
@@ -151,7 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--number", type=int, default=1, help="program number 0..9999 (default 1)")
     p.add_argument("--chunk-steps", type=int, default=2000, help="steps per chunk program (default 2000)")
     p.add_argument("--callp", choices=["plain", "bracket"], default="plain", help="CALLP operand style (default plain)")
-    p.add_argument("--tool", type=int, default=1, help="tool number H= (default 1)")
+    _cell_arg(p)
+    p.add_argument(
+        "--tool",
+        default=None,
+        metavar="NAME",
+        help="the cell tool for the path's work (default by kind: extruder, ink, spindle)",
+    )
     p.add_argument("--job", default="", help="job name for the header comments")
     p.add_argument(
         "--controller",
@@ -258,14 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("programs", nargs="+", metavar="PROGRAM", help="program files (a main program and its chunks)")
     _robot_arg(p)
     p.add_argument("--toolpath", default=None, help="planned toolpath (.json/.csv, robot frame) the TCP must follow")
-    p.add_argument(
-        "--tool",
-        type=int,
-        action="append",
-        default=None,
-        metavar="H",
-        help="a tool number H= of the cell (repeat for several; default 1)",
-    )
+    _cell_arg(p)
     p.add_argument(
         "--allow-singularities",
         action="store_true",

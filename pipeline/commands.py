@@ -22,12 +22,13 @@ from pipeline.outputs import atomic_dir
 from pipeline.planjob import plan_outputs
 from pipeline.postjob import post_toolpath, screw_outputs, verify_files
 from pipeline.slicejob import SliceSettings, run_slice
-from pipeline.stages import layers_stage, model_stage, toolpath_stage
+from pipeline.stages import cell_checks, layers_stage, model_stage, toolpath_stage
 from pipeline.visionjob import compensate_outputs, surface_outputs
 from postproc.gcode import ExtruderSettings, MachiningSettings
 from postproc.nachi import NachiSettings
 from postproc.screw import Screw
 from postproc.verify import VerifySettings
+from robot.cell import load_cell
 from robot.exceptions import InputError
 from robot.model import load_robot
 from robot.placement import best_placement
@@ -64,10 +65,11 @@ def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
 def _cmd_post(args: argparse.Namespace, console: Console) -> int:
     model = load_robot(args.robot)
     path = load_toolpath(args.toolpath)
-    settings = NachiSettings(
-        number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp, tool=args.tool, job=args.job
+    settings = NachiSettings(number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp, job=args.job)
+    cell = load_cell(args.cell)
+    files, report = post_toolpath(
+        model, path, args.output, settings, at=args.at, controller=args.controller, cell=cell, tool=args.tool
     )
-    files, report = post_toolpath(model, path, args.output, settings, at=args.at, controller=args.controller)
     console.print(report.summary())
     wrote(console, files)
     return 0
@@ -196,8 +198,10 @@ def _cmd_job_reference(args: argparse.Namespace, console: Console) -> int:
 
 @command("verify")
 def _cmd_verify(args: argparse.Namespace, console: Console) -> int:
-    settings = VerifySettings(tools=tuple(args.tool or (1,)), allow_singularities=args.allow_singularities)
-    report = verify_files(load_robot(args.robot), args.programs, args.toolpath, settings)
+    model = load_robot(args.robot)
+    checks = cell_checks(load_cell(args.cell), model)
+    settings = VerifySettings(allow_singularities=args.allow_singularities, **checks)
+    report = verify_files(model, args.programs, args.toolpath, settings)
     console.print(report.summary())
     return report.exit_code
 

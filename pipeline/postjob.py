@@ -10,6 +10,7 @@ import numpy as np
 
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
+from pipeline.stages import cell_checks, path_tools, tool_change
 from postproc.gcode import (
     ExtruderSettings,
     MachiningSettings,
@@ -21,6 +22,7 @@ from postproc.nachi import NachiSettings, program_texts, raise_unless_passed
 from postproc.post import write_texts
 from postproc.screw import Melt, Screw
 from postproc.verify import VerifyReport, VerifySettings, verify
+from robot.cell import Cell
 from robot.exceptions import InputError
 from robot.model import RobotModel
 from robot.poses import pose_matrix
@@ -40,9 +42,12 @@ def post_toolpath(
     extruder: ExtruderSettings | None = None,
     screw: Screw | None = None,
     controller: str = "nachi",
+    cell: Cell | None = None,
+    tool: str | None = None,
 ) -> tuple[list[Path], VerifyReport]:
     """Place (if `at` is given), write and verify the robot program (NACHI, or a motion list with
-    controller "csv"); extruder G-code for deposits."""
+    controller "csv"); extruder G-code for deposits. With a cell: each kind of work on its cell tool
+    (`tool` names the one for a path of one kind), tool changes, collisions with the cell."""
     if controller not in CONTROLLERS:
         raise InputError(f"controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     if path.frame == "part":
@@ -54,10 +59,12 @@ def post_toolpath(
     elif at is not None:
         raise InputError("the toolpath is already in the robot's frame: drop --at")
     out_dir = Path(out_dir)
-    vs = VerifySettings(tools=(settings.tool,))
+    tools = path_tools(cell, path, tool) if cell is not None else None
+    change = tool_change(cell) if cell is not None else None
+    vs = VerifySettings(**cell_checks(cell, model)) if cell is not None else VerifySettings(tools=(settings.tool,))
     with atomic_dir(out_dir) as tmp:
         if controller == "nachi":
-            texts, _, _ = program_texts(model, path, settings)
+            texts, _, _ = program_texts(model, path, settings, verify_settings=vs, tools=tools, change=change)
         else:
             texts, report, _ = motion_csv_texts(
                 model,
@@ -66,6 +73,8 @@ def post_toolpath(
                 tool=settings.tool,
                 joint_speed_pct=settings.joint_speed_pct,
                 name=settings.job or "toolpath",
+                tools=tools,
+                change=change,
             )
             raise_unless_passed(report, "the motion list")
         files = write_texts(texts, tmp)

@@ -343,18 +343,35 @@ def tool_change(cell: Cell) -> ToolChange:
     return ToolChange(tc.mode, tuple(tc.home_deg), tc.confirm_input, tc.program)
 
 
+def cell_checks(cell: Cell, robot: RobotModel, parts: list | None = None, operations: list | None = None) -> dict:
+    """VerifySettings fields for a cell: its tool numbers and TCPs, its tool-change program and home
+    pose, and collision queries against the cell and the placed part's pieces (robot frame, with
+    their build directions; see robot.collision.CellCollisions)."""
+    return {
+        "tools": tuple(sorted(t.h for t in cell.tools.values())),
+        "tool_tcp": cell.tool_tcps(),
+        "external_programs": (cell.tool_change.program,) if cell.tool_change.mode == "callp" else (),
+        "tool_change_home": tuple(cell.tool_change.home_deg),
+        "collisions": CellCollisions(cell, robot, parts, operations),
+    }
+
+
 def cell_verify_settings(
     values: dict, cell: Cell, robot: RobotModel, parts: list | None = None, operations: list | None = None
 ) -> VerifySettings:
-    """The verifier's limits for a job in a cell: the cell's tool numbers and TCPs, its tool-change
-    program, and collision queries against the cell and the placed part's pieces (robot frame, with
-    their build directions; see robot.collision.CellCollisions)."""
-    external = (cell.tool_change.program,) if cell.tool_change.mode == "callp" else ()
-    return verify_settings(
-        values,
-        tools=tuple(sorted(t.h for t in cell.tools.values())),
-        tool_tcp=cell.tool_tcps(),
-        external_programs=external,
-        tool_change_home=tuple(cell.tool_change.home_deg),
-        collisions=CellCollisions(cell, robot, parts, operations),
-    )
+    """The verifier's limits for a job ([verify]) in a cell (cell_checks)."""
+    return verify_settings(values, **cell_checks(cell, robot, parts, operations))
+
+
+def path_tools(cell: Cell, path: Toolpath, tool: str | None = None) -> dict[int, ToolUse]:
+    """The tool of each kind of work a path holds: `tool` for its one kind of work (when it has one),
+    else each kind's default cell tool (deposit -> extruder, ink -> ink, machine -> spindle)."""
+    names = {v: k for k, v in WORK_KINDS.items()}
+    kinds = sorted({int(k) for k in np.unique(path.kind) if k != TRAVEL})
+    if tool is not None and len(kinds) > 1:
+        raise InputError(f"the path holds {', '.join(names[k] for k in kinds)} work: name no single tool for it")
+    out = {}
+    for k in kinds:
+        t = cell.tool(tool if tool is not None else DEFAULT_TOOLS[names[k]])
+        out[k] = ToolUse(t.name, t.h, t.tcp, t.output)
+    return out

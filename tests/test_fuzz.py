@@ -390,7 +390,7 @@ TINY = {
     "job": {"name": "tiny"},
     "model": {"block_mm": [10, 10, 1]},
     "process": {"layer_height_mm": 0.5, "track_width_mm": 2.0, "tool": "laser"},
-    "placement": {"transform": [0, -1600, 1000, 0, 0, 0]},
+    "placement": {"transform": [0, -1600, 735, 0, 0, 0]},
     "limits": {"max_layers": 400, "max_path_points": 100000, "max_placement_evaluations": 2000000},
 }
 # [limits] stays at the tiny job's values: raising them lets a case legitimately run for minutes
