@@ -596,7 +596,7 @@ def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyRepor
         return
     q = np.concatenate(m.samples)
     move = np.concatenate(m.sample_move)
-    built = None
+    built, at = None, None
     if planned is not None and hasattr(planned, "layer"):
         on = _on_plan(m, s)
         point = _plan_points(m.tcp[on], np.asarray(planned.points, dtype=float), s.path_tolerance_mm)
@@ -619,8 +619,10 @@ def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyRepor
         report.clearance_where = f"{r.min_clearance_to}, {m.where(int(move[r.min_clearance_at]))}"
     if r.first is not None:
         c = r.first
+        i = int(move[c.index])
         what = f"comes within {s.collisions.clearance:g} mm of" if c.clearance else "collides with"
-        m.problem(int(move[c.index]), f"{c.robot_part} {what} {c.obstacle}")
+        where = f"on the way to path point {int(at[i])}" if at is not None else f"on the way to move {i + 1}"
+        m.problem(i, f"{c.robot_part} {what} {c.obstacle} {where}")
 
 
 def _plan_points(tcp: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
