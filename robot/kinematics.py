@@ -133,12 +133,15 @@ def _frames(chain: _Chain, c: np.ndarray, s: np.ndarray, keep: bool):
     return cols[0], cols[1], cols[2], Pt, axes, origins
 
 
+def _chain_angles(model: RobotModel, q: np.ndarray) -> tuple[int, _Chain, np.ndarray]:
+    """(N, the model's DH chain constants, DH angles (N,6) rad) of joints q (N,6) or (6,) deg."""
+    q = _as_joints(q)
+    return q.shape[0], model.derived("kinematics.chain", _Chain), model.to_dh(q)
+
+
 def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """World -> TCP poses (N,4,4), mm, for controller joint angles q (N,6) or (6,) in degrees."""
-    q = _as_joints(q)
-    n = q.shape[0]
-    chain = model.derived("kinematics.chain", _Chain)
-    theta = model.to_dh(q)
+    n, chain, theta = _chain_angles(model, q)
     out = np.zeros((n, 4, 4))
     out[:, 3, 3] = 1.0
 
@@ -164,10 +167,7 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
     """
     if frame not in ("world", "base", "tool"):
         raise InputError(f"jacobian frame: expected 'world', 'base' or 'tool', got {frame!r}")
-    q = _as_joints(q)
-    n = q.shape[0]
-    chain = model.derived("kinematics.chain", _Chain)
-    theta = model.to_dh(q)
+    n, chain, theta = _chain_angles(model, q)
     sign = model.joint_sign
     out = np.empty((n, 6, 6))
     Rb = model.base[:3, :3]
@@ -201,10 +201,7 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
 
 def joint_origins(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """DH frame origins (N,7,3) mm in the world frame for joints q (N,6) deg: o_0 (the base) .. o_6 (the flange)."""
-    q = _as_joints(q)
-    n = q.shape[0]
-    chain = model.derived("kinematics.chain", _Chain)
-    theta = model.to_dh(q)
+    n, chain, theta = _chain_angles(model, q)
     out = np.empty((n, 7, 3))
 
     def work(lo: int, hi: int) -> None:

@@ -8,6 +8,7 @@ import fcl
 import numpy as np
 import pytest
 import trimesh
+from test_bad_inputs import TINY
 
 from pipeline.cli import main
 from pipeline.run import run_job
@@ -25,17 +26,6 @@ from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_CELL = (ROOT / "robot" / "cells" / "paper_cell.toml").read_text()
-TINY = """[job]
-name = "tiny"
-[model]
-block_mm = [10, 10, 1]
-[process]
-layer_height_mm = 0.5
-track_width_mm = 2.0
-tool = "laser"
-[placement]
-transform = [0, -1600, 735, 0, 0, 0]
-"""
 
 
 def job_with_cell(tmp_path: Path, cell_text: str, job_text: str = TINY, name: str = "job") -> Path:
@@ -168,10 +158,11 @@ def test_a_fixture_across_the_path_fails_and_passes_when_moved(capsys, tmp_path)
     code, _, err = cli(capsys, "run", job)
     assert code == 4 and "collides with clamp" in err and ("link" in err or "tool" in err)
     assert "clamp" in (job / "out.failed" / "problems.txt").read_text() and not (job / "out").exists()
-    moved = job_with_cell(tmp_path, PAPER_CELL + clamp.replace("[0, -1600, 1000]", "[600, -1300, 800]"), name="moved")
-    code, out, err = cli(capsys, "run", moved)
+    (job / "cell.toml").write_text(PAPER_CELL + clamp.replace("[0, -1600, 1000]", "[600, -1300, 800]"))
+    code, out, err = cli(capsys, "run", job)
     assert code == 0, err
     assert "smallest clearance" in out
+    assert not (job / "out.failed").exists()  # the good run removed the old failure report
 
 
 def test_a_low_placement_pushes_the_robot_through_the_table(capsys, tmp_path):
