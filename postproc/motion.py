@@ -7,7 +7,7 @@ segments into moves, tool signals and dwells through the Post interface (postpro
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -45,7 +45,7 @@ class MotionSettings:
     q_start: tuple[float, ...] | None = None  # joints (deg) the robot starts from: picks the IK branch
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ToolUse:
     """The tool a kind of work uses: name, controller tool number h (H=), flange -> TCP (4x4), enable output."""
 
@@ -89,6 +89,7 @@ class PlannedMotion:
     tool: np.ndarray
     tools: tuple[ToolUse, ...]
     change: ToolChange | None = None
+    outputs: dict = field(default_factory=dict)  # the enable output of each kind of work
 
 
 def point_tools(path: Toolpath, tools: dict[int, ToolUse]) -> tuple[np.ndarray, tuple[ToolUse, ...]]:
@@ -98,15 +99,15 @@ def point_tools(path: Toolpath, tools: dict[int, ToolUse]) -> tuple[np.ndarray, 
     for k in kinds:
         if int(k) not in tools:
             raise InputError(f"the path has {KIND_NAMES[int(k)]} segments but no tool is set for them")
-    distinct: list[ToolUse] = []
+    distinct: list[ToolUse] = []  # one per tool number: two kinds of work on one tool need no change
     for k in sorted(tools):
-        if tools[k] not in distinct and k in kinds:
+        if k in kinds and all(t.h != tools[k].h for t in distinct):
             distinct.append(tools[k])
     if not distinct:
         distinct = [next(iter(tools.values()))]
     code = np.full(len(path), -1)
     for k in kinds:
-        code[path.kind == k] = distinct.index(tools[int(k)])
+        code[path.kind == k] = next(i for i, t in enumerate(distinct) if t.h == tools[int(k)].h)
     # travel points: the next work point's tool (backward fill), then the previous one's at the end
     idx = np.where(code >= 0, np.arange(len(code)), len(code))
     nxt = np.minimum.accumulate(idx[::-1])[::-1]
@@ -170,7 +171,8 @@ def plan_motion(
         q[a:b], flags[a:b], margin[a:b] = jp.q, jp.flags, jp.margin
         labels.append(jp.label)
     joints = JointPath(q=q, branch=BRANCHES.index(labels[0]), label=labels[0], flags=flags, margin=margin)
-    return PlannedMotion(poses, turn, joints, code, distinct, change)
+    outputs = {k: t.output for k, t in tools.items()}
+    return PlannedMotion(poses, turn, joints, code, distinct, change, outputs)
 
 
 def emit_toolpath(
@@ -214,15 +216,16 @@ def emit_toolpath(
         if kind == DEPOSIT and signals.extruder_ready is not None:
             post.wait_di(signals.extruder_ready, 1)
         post.comment(f"work segment, points {a}..{b - 1}")
-        if use.output is not None:
-            post.set_do(use.output, 1)
+        port = plan.outputs.get(kind, use.output)
+        if port is not None:
+            post.set_do(port, 1)
         if motion.prime_s > 0:
             post.pause(motion.prime_s)
         zone = np.full(b - a, motion.work_zone_mm)
         zone[-1] = -1.0
         _moves(post, plan, a, b, zone, jp.label, path.speed)
-        if use.output is not None:
-            post.set_do(use.output, 0)
+        if port is not None:
+            post.set_do(port, 0)
         if motion.retract_s > 0:
             post.pause(motion.retract_s)
         post.restart_point(jp.q[b - 1], int(path.layer[b - 1]))

@@ -12,6 +12,8 @@ from test_bad_inputs import TINY
 
 from pipeline.cli import main
 from pipeline.run import run_job
+from postproc.motion import ToolUse
+from postproc.nachi import program_texts
 from postproc.nachi_parse import parse_program
 from postproc.verify import built_heights
 from robot.cell import load_cell
@@ -20,7 +22,7 @@ from robot.exceptions import InputError
 from robot.kinematics import fk, ik, joint_origins
 from robot.poses import pose_matrix
 from slicing.buildability import overhang
-from slicing.parametric import block
+from slicing.parametric import block, block_toolpath
 from slicing.parts import load_model
 from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
 
@@ -265,3 +267,18 @@ def test_fcl_is_the_narrow_phase():
     assert abs(fcl.distance(a, b, fcl.DistanceRequest(), fcl.DistanceResult()) - 10.0) < 1e-6
     with pytest.raises(InputError):
         load_cell(ROOT / "no-such-cell.toml")
+
+
+def test_two_kinds_of_work_on_one_tool_need_no_change(nachi):
+    """Deposit and machine segments on one tool number: no tool change, each kind on its own output."""
+    p = block_toolpath((20, 20, 2), 1.0, 4.0).transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
+    kind = p.kind.copy()
+    half = kind[len(kind) // 2 :]
+    half[half == DEPOSIT] = MACHINE
+    path = Toolpath(p.points, p.axis, kind, p.layer, p.speed, frame="base", meta=p.meta)
+    tools = {DEPOSIT: ToolUse("head", 1, nachi.tool, 11), MACHINE: ToolUse("head", 1, nachi.tool, 14)}
+    texts, report, _ = program_texts(nachi, path, tools=tools)
+    (text,) = texts.values()
+    assert report.ok and "tool change" not in text and "SETM O11,1" in text and "SETM O14,1" in text
+    with pytest.raises(InputError, match="needs a \\[tool_change\\]"):  # two tool numbers and no change: refused
+        program_texts(nachi, path, tools={**tools, MACHINE: ToolUse("spindle", 4, nachi.tool, 14)})
