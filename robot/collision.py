@@ -142,23 +142,26 @@ class CellCollisions:
         }
 
     def _poses(self, q: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Link capsule frames (N,6,4,4) and tool body frames (N,4,4) of configurations q (N,6)."""
+        """DH frame origins (N,7,3) (link i runs from origin i to i+1) and tool body frames (N,4,4)
+        of configurations q (N,6)."""
         o = joint_origins(self.model, q)
-        links = _axis_frames(o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3)).reshape(len(q), 6, 4, 4)
         tool = fk(self._flange, q)
         length = np.array([self._tools[int(k)][2] if int(k) in self._tools else 0.0 for k in h])
         tool[:, :3, 3] += tool[:, :3, 2] * (length[:, None] / 2.0)  # the body runs from the flange along the tool's z
-        return links, tool
+        return o, tool
 
-    def _near(self, links: np.ndarray, tools: np.ndarray, h: np.ndarray, op, built) -> np.ndarray:
+    @staticmethod
+    def _link_frames(o: np.ndarray) -> np.ndarray:
+        """Capsule frames (M,6,4,4) from DH frame origins (M,7,3)."""
+        return _axis_frames(o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3)).reshape(len(o), 6, 4, 4)
+
+    def _near(self, o: np.ndarray, tools: np.ndarray, h: np.ndarray, op, built) -> np.ndarray:
         """(N,) configurations where some link (grown by the clearance) or the tool body's bounding
         box meets an obstacle's or a piece's (as built): only those go to fcl."""
         boxes = []  # (N, K, 2, 3): the robot's parts' boxes per configuration
         for i in self._links:
-            c, z = links[:, i, :3, 3], links[:, i, :3, 2]
-            ends = np.stack([c - z * self._length[i] / 2, c + z * self._length[i] / 2], axis=1)
             r = self._radius[i] + self.clearance
-            boxes.append(np.stack([ends.min(axis=1) - r, ends.max(axis=1) + r], axis=1))
+            boxes.append(np.stack([np.minimum(o[:, i], o[:, i + 1]) - r, np.maximum(o[:, i], o[:, i + 1]) + r], axis=1))
         lengths = np.array([self._tools[int(k)][2] if int(k) in self._tools else 0.0 for k in h])
         c, z = tools[:, :3, 3], tools[:, :3, 2]
         # a cylinder's box: its axis' ends widened by r sqrt(1 - z_k^2) along axis k; a box body: its half diagonal
@@ -174,9 +177,9 @@ class CellCollisions:
             o_lo, o_hi = others[:, None, :, 0], others[:, None, :, 1]
             return np.all((lo <= o_hi) & (hi >= o_lo), axis=-1).any(axis=(1, 2))
 
-        near = meets(self._obstacle_boxes[None]) if len(self._obstacle_boxes) else np.zeros(len(links), bool)
+        near = meets(self._obstacle_boxes[None]) if len(self._obstacle_boxes) else np.zeros(len(o), bool)
         if op is not None and len(self._piece_boxes):
-            pieces = np.broadcast_to(self._piece_boxes, (len(links), *self._piece_boxes.shape)).copy()
+            pieces = np.broadcast_to(self._piece_boxes, (len(o), *self._piece_boxes.shape)).copy()
             current = np.array([self._ops[int(k)][1] for k in op])
             for j, (_, d) in enumerate(self._parts):
                 mine = current == j
@@ -206,15 +209,17 @@ class CellCollisions:
         Without op the part is not checked."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
-        links, tools = self._poses(q, h)
-        near = self._near(links, tools, h, op, built)
+        origins, tools = self._poses(q, h)
+        near = np.flatnonzero(self._near(origins, tools, h, op, built))
+        frames = self._link_frames(origins[near])  # only where fcl is asked
+        links = dict(zip(near.tolist(), frames))
         first = None
-        for n in np.flatnonzero(near):
+        for n in near:
             for i in self._links:
-                self._grown[i].setTransform(_transform(links[n, i]))
+                self._grown[i].setTransform(_transform(links[n][i]))
                 hit = self._hits(self._grown[i])
                 if hit is not None:  # inside the clearance: touching, or only too close?
-                    self._touch[i].setTransform(_transform(links[n, i]))
+                    self._touch[i].setTransform(_transform(links[n][i]))
                     first = Collision(n, f"link {i + 1}", hit, clearance=self._hits(self._touch[i]) is None)
                     break
             if first is None and int(h[n]) in self._tool_objects:
@@ -226,7 +231,7 @@ class CellCollisions:
             if first is None and op is not None and self._parts:
                 objs = [(f"link {i + 1}", self._touch[i]) for i in self._links]
                 for i in self._links:
-                    self._touch[i].setTransform(_transform(links[n, i]))
+                    self._touch[i].setTransform(_transform(links[n][i]))
                 if int(h[n]) in self._tool_objects:
                     objs.append((f"tool {self._tool_objects[int(h[n])][0]}", self._tool_objects[int(h[n])][1]))
                 for part_name, obj in objs:
@@ -235,7 +240,7 @@ class CellCollisions:
                         break
             if first is not None:
                 break
-        dist, at, to = self._smallest_clearance(links)
+        dist, at, to = self._smallest_clearance(origins)
         return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
 
     def _hits_built_part(self, obj, op: int, built: float) -> bool:
@@ -267,16 +272,18 @@ class CellCollisions:
             self._clipped[key] = fcl.CollisionObject(_bvh(cut), fcl.Transform()) if ok else None
         return self._clipped[key]
 
-    def _smallest_clearance(self, links: np.ndarray) -> tuple[float, int, str]:
+    def _smallest_clearance(self, origins: np.ndarray) -> tuple[float, int, str]:
         """The smallest distance (mm) of a link from an obstacle, on up to CLEARANCE_SAMPLES configurations."""
         best = (np.inf, -1, "")
-        if not len(links):
+        if not len(origins):
             return best
         req = fcl.DistanceRequest()
-        for n in np.unique(np.linspace(0, len(links) - 1, min(len(links), CLEARANCE_SAMPLES)).astype(int)):
+        spread = np.unique(np.linspace(0, len(origins) - 1, min(len(origins), CLEARANCE_SAMPLES)).astype(int))
+        links = dict(zip(spread.tolist(), self._link_frames(origins[spread])))
+        for n in spread:
             for i in self._links:
                 obj = self._touch[i]
-                obj.setTransform(_transform(links[n, i]))
+                obj.setTransform(_transform(links[n][i]))
                 for name, obstacle in self._obstacles:
                     d = fcl.distance(obj, obstacle, req, fcl.DistanceResult())
                     if d < best[0]:
