@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
-from pipeline.stages import cell_checks, path_tools, tool_change
+from pipeline.stages import cell_checks, path_tools
 from postproc.gcode import (
     ExtruderSettings,
     MachiningSettings,
@@ -60,7 +60,7 @@ def post_toolpath(
         raise InputError("the toolpath is already in the robot's frame: drop --at")
     out_dir = Path(out_dir)
     tools = path_tools(cell, path, tool) if cell is not None else None
-    change = tool_change(cell) if cell is not None else None
+    change = cell.tool_change if cell is not None else None
     vs = VerifySettings(**cell_checks(cell, model)) if cell is not None else VerifySettings(tools=(settings.tool,))
     with atomic_dir(out_dir) as tmp:
         if controller == "nachi":

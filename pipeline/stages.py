@@ -20,7 +20,7 @@ from postproc.gcode import (
     extruder_gcode,
     screw_machining_gcode,
 )
-from postproc.motion import CellSignals, MotionSettings, ToolChange, ToolUse
+from postproc.motion import CellSignals, MotionSettings, ToolUse
 from postproc.nachi import NachiSettings, program_texts
 from postproc.screw import Screw
 from postproc.verify import VerifySettings
@@ -278,7 +278,7 @@ def post_stage(
         build(CellSignals, values),
         verify_settings=verify,
         tools=tools,
-        change=tool_change(cell) if cell is not None else None,
+        change=cell.tool_change if cell is not None else None,
     )
     files = dict(texts)
     screw = Screw.scaled(post["screw_diameter_mm"])
@@ -335,12 +335,6 @@ def part_pieces(mesh: trimesh.Trimesh, plan, placement: Placement, kind: str) ->
         m.apply_transform(T)
         pieces.append((m, T[:3, :3] @ np.asarray(sub.direction, dtype=float)))
     return pieces, [(op, i) for op, i in plan.order]
-
-
-def tool_change(cell: Cell) -> ToolChange:
-    """The cell's tool change for the emitter."""
-    tc = cell.tool_change
-    return ToolChange(tc.mode, tuple(tc.home_deg), tc.confirm_input, tc.program)
 
 
 def cell_checks(cell: Cell, robot: RobotModel, parts: list | None = None, operations: list | None = None) -> dict:

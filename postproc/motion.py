@@ -13,6 +13,7 @@ import numpy as np
 
 from postproc.post import Post
 from postproc.verify import VerifySettings
+from robot.cell import ToolChange
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
 from robot.kinematics import BRANCHES, solve_path
@@ -53,17 +54,6 @@ class ToolUse:
     h: int
     tcp: np.ndarray
     output: int | None
-
-
-@dataclass(frozen=True)
-class ToolChange:
-    """A tool change between operations: "pause" (joint move to home_deg, wait for confirm_input) or
-    "callp" (joint move to home_deg, CALLP program, which returns to home_deg)."""
-
-    mode: str
-    home_deg: tuple[float, ...]
-    confirm_input: int = 20
-    program: int | None = None
 
 
 def default_tools(model: RobotModel, h: int = 1, signals: CellSignals | None = None) -> dict[int, ToolUse]:

@@ -21,7 +21,6 @@ import numpy as np
 from postproc.motion import (
     CellSignals,
     MotionSettings,
-    ToolChange,
     ToolUse,
     default_tools,
     emit_toolpath,
@@ -30,6 +29,7 @@ from postproc.motion import (
 from postproc.nachi_parse import FRAMES, INTERPS, MAX_IO, MAX_PROGRAM_BYTES, MoveTable
 from postproc.post import Post, comment_text, target_values
 from postproc.verify import VerifyReport, VerifySettings, verify
+from robot.cell import ToolChange
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
 from robot.model import RobotModel

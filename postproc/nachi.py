@@ -17,7 +17,6 @@ import numpy as np
 from postproc.motion import (
     CellSignals,
     MotionSettings,
-    ToolChange,
     ToolUse,
     default_tools,
     emit_toolpath,
@@ -26,6 +25,7 @@ from postproc.motion import (
 from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
 from postproc.verify import VerifySettings, verify
+from robot.cell import ToolChange
 from robot.exceptions import InputError, NotVerifiedError, VerificationError
 from robot.model import RobotModel
 from robot.poses import invert
