@@ -124,7 +124,10 @@ class CellCollisions:
         # broad phase in numpy: the obstacles' and pieces' bounding boxes, the link and tool extents
         self._radius = radius
         self._length = length
-        self._obstacle_boxes = np.array([s.geometry().bounds for s in cell.obstacles]).reshape(-1, 2, 3)
+        # (padded: a meshed cylinder's box can be a sliver smaller than the true cylinder fcl tests)
+        boxes = np.array([s.geometry().bounds for s in cell.obstacles]).reshape(-1, 2, 3)
+        pad = 1.0 + 0.01 * (boxes[:, 1] - boxes[:, 0]).max(axis=1, initial=0.0)[:, None]
+        self._obstacle_boxes = np.stack([boxes[:, 0] - pad, boxes[:, 1] + pad], axis=1)
         self._piece_boxes = np.array([m.bounds for m in self._meshes]).reshape(-1, 2, 3)
         self._tool_cylinder = {t.h: t.body["shape"] == "cylinder" for t in cell.tools.values()}
         self._tool_reach = {
