@@ -310,13 +310,15 @@ def job_tools(cell: Cell, process: dict, multi_axis: bool) -> dict[int, ToolUse]
     """The tool of each kind of work in the job: its main kind on [process] tool; a multi-axis
     job machines with [process] machine_tool."""
 
-    def use(t: Tool) -> ToolUse:
-        return ToolUse(t.name, t.h, t.tcp, t.output)
-
-    tools = {WORK_KINDS[process["kind"]]: use(main_tool(cell, process))}
+    tools = {WORK_KINDS[process["kind"]]: _tool_use(main_tool(cell, process))}
     if multi_axis:
-        tools[MACHINE] = use(cell.tool(process["machine_tool"]))
+        tools[MACHINE] = _tool_use(cell.tool(process["machine_tool"]))
     return tools
+
+
+def _tool_use(t: Tool) -> ToolUse:
+    """A cell tool as the emitter takes it."""
+    return ToolUse(t.name, t.h, t.tcp, t.output)
 
 
 def part_pieces(mesh: trimesh.Trimesh, plan, placement: Placement, kind: str) -> tuple[list, list]:
@@ -366,6 +368,5 @@ def path_tools(cell: Cell, path: Toolpath, tool: str | None = None) -> dict[int,
         raise InputError(f"the path holds {', '.join(names[k] for k in kinds)} work: name no single tool for it")
     out = {}
     for k in kinds:
-        t = cell.tool(tool if tool is not None else DEFAULT_TOOLS[names[k]])
-        out[k] = ToolUse(t.name, t.h, t.tcp, t.output)
+        out[k] = _tool_use(cell.tool(tool if tool is not None else DEFAULT_TOOLS[names[k]]))
     return out

@@ -292,7 +292,7 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     _solve_moves(model, m, s, report)
     _check_singularities(m.sing, s, m.problem, report.warnings, report)
     if s.collisions is not None:
-        _check_collisions(m, s, planned, report)
+        _check_collisions(m, s, planned, report, tables[0].name)
     _check_limits(model, m, s, report)
     _check_speeds(model, m, s, report)
     if planned is not None:
@@ -589,14 +589,19 @@ def _is_target(owner: np.ndarray, k: int) -> bool:
     return k == len(owner) - 1 or owner[k + 1] != owner[k]
 
 
-def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyReport) -> None:
-    """Robot links and the active tool against the cell (and the part as built, when the programs
-    follow the planned path point for point) at every simulated configuration."""
+def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyReport, program: str) -> None:
+    """Robot links and the active tool against the cell, and the part as built, at every simulated
+    configuration. With a part but no way to tell how much of it stands (no planned path, or
+    programs that do not follow it point for point) the verdict is NOT VERIFIED, never PASSED."""
     if not m.samples:
         return
     q = np.concatenate(m.samples)
     move = np.concatenate(m.sample_move)
     built, at = None, None
+    if s.collisions.has_part and not (planned is not None and hasattr(planned, "layer")):
+        report.unverified.append(
+            Problem(program, 0, 0, "collisions with the part as built are not checked: no planned path")
+        )
     if planned is not None and hasattr(planned, "layer"):
         on = _on_plan(m, s)
         point = _plan_points(m.tcp[on], np.asarray(planned.points, dtype=float), s.path_tolerance_mm)
@@ -607,10 +612,15 @@ def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyRepor
             index = np.cumsum(on) - 1
             at = point[np.maximum(index[last], 0)]
             op, built = op_p[at][move], built_p[at][move]
-        else:
-            report.warnings.append(
-                "collisions with the part as built are not checked: the programs do not follow "
-                "the planned path point for point"
+        elif s.collisions.has_part:  # a part to check against, but no way to know how much of it stands
+            report.unverified.append(
+                Problem(
+                    program,
+                    0,
+                    0,
+                    "collisions with the part as built are not checked: the programs do not "
+                    "follow the planned path point for point",
+                )
             )
     r = s.collisions.check(q, m.tool[move], None if built is None else op, built)
     report.collision_checks = r.checked

@@ -144,6 +144,11 @@ class CellCollisions:
             h: (name, fcl.CollisionObject(geom), length) for h, (name, geom, length) in self._tools.items()
         }
 
+    @property
+    def has_part(self) -> bool:
+        """Were pieces of a part given (so that collisions with the part as built are expected)?"""
+        return bool(self._parts)
+
     def _poses(self, q: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """DH frame origins (N,7,3) (link i runs from origin i to i+1) and tool body frames (N,4,4)
         of configurations q (N,6)."""

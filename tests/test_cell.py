@@ -12,10 +12,11 @@ from test_bad_inputs import TINY
 
 from pipeline.cli import main
 from pipeline.run import run_job
+from pipeline.stages import cell_checks
 from postproc.motion import ToolUse
 from postproc.nachi import program_texts
-from postproc.nachi_parse import parse_program
-from postproc.verify import built_heights
+from postproc.nachi_parse import parse_program, scan_moves
+from postproc.verify import VerifySettings, built_heights, verify
 from robot.cell import load_cell
 from robot.collision import CellCollisions
 from robot.exceptions import InputError
@@ -282,3 +283,18 @@ def test_two_kinds_of_work_on_one_tool_need_no_change(nachi):
     assert report.ok and "tool change" not in text and "SETM O11,1" in text and "SETM O14,1" in text
     with pytest.raises(InputError, match="needs a \\[tool_change\\]"):  # two tool numbers and no change: refused
         program_texts(nachi, path, tools={**tools, MACHINE: ToolUse("spindle", 4, nachi.tool, 14)})
+
+
+def test_a_part_without_a_plan_is_not_verified(nachi):
+    """Collision queries that hold a part, but no planned path to say how much of it stands:
+    NOT VERIFIED (never PASSED)."""
+    cell = load_cell("paper_cell")
+    path = block_toolpath().transformed(pose_matrix([0, -1600, 735, 0, 0, 0])[0], frame="base")
+    part = block((10, 10, 1))
+    part.apply_transform(pose_matrix([0, -1600, 735, 0, 0, 0])[0])
+    checks = cell_checks(cell, nachi, [(part, np.array([0.0, 0.0, 1.0]))], [("deposit", 0)])
+    tools = {DEPOSIT: ToolUse("extruder", 1, cell.tool("extruder").tcp, 11)}
+    texts, report, _ = program_texts(nachi, path, verify_settings=VerifySettings(**checks), tools=tools)
+    assert report.ok  # with the plan: checked, PASSED
+    again = verify([scan_moves(t, n) for n, t in texts.items()], nachi, settings=VerifySettings(**checks))
+    assert again.verdict == "NOT VERIFIED" and "no planned path" in str(again.unverified[0])
