@@ -200,6 +200,7 @@ def _save_toolpath(path: Path, tp: Toolpath) -> None:
         kind=tp.kind,
         layer=tp.layer,
         speed=tp.speed,
+        width=tp.width,
         frame=np.asarray(tp.frame),
         meta=np.asarray(json.dumps(tp.meta, sort_keys=True)),
     )
@@ -215,6 +216,7 @@ def _load_toolpath(path: Path) -> Toolpath:
         z["speed"],
         frame=str(z["frame"]),
         meta=json.loads(str(z["meta"])),
+        width=z["width"] if "width" in z else None,
     )
 
 

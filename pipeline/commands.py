@@ -26,7 +26,7 @@ from pipeline.stages import cell_checks, layers_stage, model_stage, toolpath_sta
 from pipeline.visionjob import compensate_outputs, surface_outputs
 from postproc.gcode import ExtruderSettings, MachiningSettings
 from postproc.nachi import NachiSettings
-from postproc.screw import Screw
+from postproc.screw import HEAD_PRESSURE_PA, Screw
 from postproc.verify import VerifySettings
 from robot.cell import load_cell
 from robot.exceptions import InputError
@@ -217,7 +217,7 @@ def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
     )
     console.print(
         f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "
-        f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against 10 MPa"
+        f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against {HEAD_PRESSURE_PA / 1e6:g} MPa"
     )
     wrote(console, files)
     return 0

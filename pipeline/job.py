@@ -20,7 +20,7 @@ from robot.exceptions import InputError
 from robot.model import builtin_robots
 from robot.placement import MAX_EVALUATIONS
 from slicing.layers import MAX_LAYERS
-from slicing.raster import MAX_PATH_POINTS
+from slicing.raster import MAX_PATH_POINTS, zero_void_overlap
 from slicing.text import FONT_ALIASES
 
 #: The default of a key bound to a postproc settings field (pipeline.settings.BINDINGS): that field's default.
@@ -46,6 +46,7 @@ class Key:
     nonneg: bool = False
     lo: float | None = None
     hi: float | None = None
+    auto: bool = False  # the string "auto" is allowed too (resolved by the cross-checks)
 
 
 SCHEMA: dict[str, dict[str, Key]] = {
@@ -109,7 +110,23 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
         "layer_height_mm": Key("float", 1.0, "mm", "layer height", lo=0.01, hi=100.0),
         "track_width_mm": Key("float", 2.0, "mm", "track (bead) width", lo=0.05, hi=200.0),
-        "overlap": Key("float", 0.3, "", "overlap between neighbouring tracks, 0..1", lo=0.0, hi=0.95),
+        "overlap": Key(
+            "float",
+            0.3,
+            "",
+            'overlap between neighbouring tracks, 0..0.9, or "auto": the overlap that leaves no voids for the bead',
+            lo=0.0,
+            hi=0.9,
+            auto=True,
+        ),
+        "bead_shape": Key(
+            "choice",
+            "round",
+            "",
+            "the bead's cross-section for the void estimate: round (an ellipse, Paper V eq 3) or flat (a "
+            "rectangle with round sides)",
+            choices=("round", "flat"),
+        ),
         "angles_deg": Key("floats", [0.0, 90.0], "deg", "raster angle per layer, cycled", lo=-360.0, hi=360.0),
         "perimeters": Key("int", 0, "", "inset contour passes before the raster", lo=0, hi=100),
         "speed_mm_s": Key("float", 10.0, "mm/s", "TCP speed while working", lo=0.01, hi=2000.0),
@@ -234,17 +251,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "extruder_ready_input": Key(
             "int", BOUND, "", "robot input waited for before each deposit segment (optional)", lo=1, hi=MAX_IO
         ),
-        "extruder_mode": Key(
-            "choice", BOUND, "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")
-        ),
-        "zone_temps_c": Key("floats", BOUND, "deg C", "barrel zone temperatures (feed .. nozzle)", lo=1.0, hi=449.0),
-        "head_pressure_mpa": Key("float", BOUND, "MPa", "head pressure the screw works against", lo=0.0, hi=100.0),
-        "extruder_enable_pin": Key(
-            "int", BOUND, "", "extruder controller input wired to the robot's extruder output", lo=0, hi=255
-        ),
-        "screw_diameter_mm": Key(
-            "float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", lo=10.0, hi=500.0
-        ),
         "screw_machining": Key("bool", False, "", "also write the G-code that machines the screw"),
         "screw_machining_mode": Key(
             "choice", BOUND, "", "rotary wrap (G1 X A Z) or helical (G2)", choices=("wrap", "helical")
@@ -256,12 +262,35 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "screw_depth_per_pass_mm": Key(
             "float", BOUND, "mm", "machining the screw: roughing depth of cut", lo=0.05, hi=50.0
         ),
-        "extruder_retract_s": Key(
+        "date": Key("bool", False, "", "write the date into program headers (outputs are then not byte-identical)"),
+    },
+    "extruder": {
+        "firmware": Key("choice", BOUND, "", "the extruder controller's G-code dialect", choices=("marlin",)),
+        "mode": Key("choice", BOUND, "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")),
+        "zone_temps_c": Key("floats", BOUND, "deg C", "barrel zone temperatures (feed .. nozzle)", lo=1.0, hi=449.0),
+        "head_pressure_mpa": Key(
+            "float", BOUND, "MPa", "head pressure the screw works against (Paper V: 20 MPa)", lo=0.0, hi=100.0
+        ),
+        "enable_pin": Key(
+            "int", BOUND, "", "extruder controller input wired to the robot's extruder output", lo=0, hi=255
+        ),
+        "retract_s": Key(
             "float", BOUND, "s", "screw reversed this long after each deposit segment (suck-back)", lo=0.0, hi=60.0
         ),
-        "cnc_spindle_rpm": Key(
-            "float", 8000.0, "rpm", "machine jobs: spindle speed of the CNC G-code", lo=1.0, hi=60000.0
+        "max_rpm": Key("float", BOUND, "rpm", "highest screw speed; a flow beyond it is refused", lo=1.0, hi=2000.0),
+        "screw_diameter_mm": Key(
+            "float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", lo=10.0, hi=500.0
         ),
+    },
+    "cnc": {
+        "frame": Key(
+            "choice",
+            "part",
+            "",
+            "coordinates of machining.gcode: the part frame (base face centre, z up the build) or the table's",
+            choices=("part", "table"),
+        ),
+        "spindle_rpm": Key("float", 8000.0, "rpm", "spindle speed of machining.gcode", lo=1.0, hi=60000.0),
     },
     "verify": {
         "joint_limit_margin_deg": Key(
@@ -312,6 +341,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 
+
+#: Keys that moved to another section: the error names the new place.
+MOVED = {
+    ("post", "extruder_mode"): ("extruder", "mode"),
+    ("post", "zone_temps_c"): ("extruder", "zone_temps_c"),
+    ("post", "head_pressure_mpa"): ("extruder", "head_pressure_mpa"),
+    ("post", "extruder_enable_pin"): ("extruder", "enable_pin"),
+    ("post", "extruder_retract_s"): ("extruder", "retract_s"),
+    ("post", "screw_diameter_mm"): ("extruder", "screw_diameter_mm"),
+    ("post", "cnc_spindle_rpm"): ("cnc", "spindle_rpm"),
+}
 
 for _section, _key in BINDINGS:  # the bound keys' defaults are their settings fields' defaults
     SCHEMA[_section][_key] = replace(SCHEMA[_section][_key], default=job_default(_section, _key))
@@ -368,6 +408,8 @@ def resolve_inside(folder: Path, rel: str, where: str) -> Path:
 
 
 def _value(folder: Path, where: str, key: Key, v: Any) -> Any:
+    if key.auto and v == "auto":
+        return v
     if key.kind in ("float", "int"):
         return check_number(where, key, v)
     if key.kind == "bool":
@@ -422,6 +464,9 @@ def load_job(folder: str | Path) -> Job:
     for section, keys in SCHEMA.items():
         given = data.get(section, {})
         for k in given:
+            if (section, k) in MOVED:
+                new_section, new_key = MOVED[(section, k)]
+                raise InputError(f"{toml}: [{section}] {k} has moved: write it as [{new_section}] {new_key}")
             if k not in keys:
                 close = [c for c in keys if c.split("_")[0] == k.split("_")[0]]
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -457,6 +502,10 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
         raise InputError(
             f"{toml}: [placement] region = {r}: expected [xmin, xmax, ymin, ymax, zmin, zmax] with min <= max"
         )
+    p = v["process"]
+    if p["overlap"] == "auto":  # the overlap whose beads leave no voids (Paper V eq 3)
+        p["overlap"] = round(zero_void_overlap(p["track_width_mm"], p["layer_height_mm"], p["bead_shape"]), 6)
+        p["overlap_auto"] = True
     name = v["job"]["name"]
     if name is not None and not JOB_NAME.fullmatch(name):
         raise InputError(

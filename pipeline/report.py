@@ -116,6 +116,23 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
         if k in placement.scores:
             place_rows.append((k.replace("_", " "), f"{placement.scores[k]:.4g}"))
     place_img = _img(root / "figures/placement_map.png") if (root / "figures/placement_map.png").exists() else ""
+    proc = posted.get("process", {})
+    process_rows = []
+    if proc:
+        bead = f"{proc['bead_mm'][0]:g} x {proc['bead_mm'][1]:g} mm, {proc['bead_shape']}"
+        over = f"{proc['overlap']:.3f}" + (" (auto: no voids for this bead)" if proc["overlap_auto"] else "")
+        process_rows += [
+            ("bead (width x layer height)", bead),
+            ("overlap; track spacing", f"{over}; {proc['spacing_mm']:.3f} mm nominal, evened out per island"),
+            ("predicted voids (Paper V eq 3)", f"{100 * proc['voids']:.1f} %"),
+        ]
+        if "volume_cm3" in proc:
+            process_rows += [
+                ("material", f"{proc['volume_cm3']:.1f} cm³, {proc['mass_g']:.0f} g of melt"),
+                ("flow", f"{proc['mean_flow_mm3_s']:.0f} mm³/s mean, {proc['max_flow_mm3_s']:.0f} mm³/s highest"),
+                ("screw speed", f"{proc['min_rpm']:.1f} .. {proc['max_rpm']:.1f} rpm over {proc['segments']} segments"),
+                ("screw model", proc["screw"]),
+            ]
     prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", str(steps))]
     prog_rows += [(Path(f).name, "G-code") for f in programs if f.endswith(".gcode")]
 
@@ -130,6 +147,7 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
 <h1>{html.escape(job.name)} <span class="{"ok" if ok else "bad"}">{status}</span></h1>
 <p>{html.escape(job["job"]["description"])}</p>
 {_table(summary)}
+{("<h2>Process</h2>" + _table(process_rows)) if process_rows else ""}
 <h2>Placement</h2>{_table(place_rows)}{place_img}
 {figure("Build plan", "figures/plan.png")}
 <h2>Toolpath</h2>{_img(root / "figures/toolpath.png")}

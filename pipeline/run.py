@@ -52,7 +52,7 @@ from robot.evaluate import PAPER_ERROR_GROUPS, track_widths
 from robot.exceptions import InputError, NotVerifiedError, PlanningError, RobohmError, VerificationError
 from robot.model import load_robot
 from slicing.buildability import check_planar
-from slicing.raster import raster_tracks, track_spacing, write_contour_points
+from slicing.raster import raster_tracks, write_contour_points
 
 #: Standard gravity, m/s^2 (a tool's mass as the load the placement's deflection term carries).
 GRAVITY = 9.80665
@@ -300,8 +300,10 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
     vs = cell_verify_settings(job.values, cell, robot, *part_pieces(mesh, plan, placement, process["kind"]))
 
     def post():
-        files, report, jp = post_stage(placed, robot, job.values, job.name, vs, cell)
-        extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist()}
+        files, report, jp, summary = post_stage(
+            placed, robot, job.values, job.name, vs, cell, placement.T_base_part, step.keys["post"]
+        )
+        extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist(), "process": summary}
         return {"files": files, **_report_fields(report), **extra}
 
     return _Computed(mesh, plan, layers, path, placement, placed, step("post", "json", post), vs, notes)
@@ -376,12 +378,13 @@ def _write_outputs(
         placed.to_csv(tmp / "toolpath_robot.csv")
         names.append("toolpath_robot.csv")
     p = job["process"]
-    spacing = track_spacing(p["track_width_mm"], p["overlap"])
     write_contour_points(
         tmp / "contour_points.txt",
         layers,
-        spacing,
+        p["track_width_mm"],
+        p["overlap"],
         p["angles_deg"],
+        p["perimeters"],
         meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}",
     )
     names.append("contour_points.txt")
@@ -433,14 +436,15 @@ def _write_programs(tmp: Path, posted: dict) -> list[str]:
 def _track_width_check(tmp: Path, job: Job, path, placement, robot) -> list[str]:
     """Paper I Fig 7.7 for the job's own block path at its placement: CSV, picture, summary line."""
 
-    p = job["process"]
-    nominal = track_spacing(p["track_width_mm"], p["overlap"])
     tracks = raster_tracks(path)
+    # the planned spacing of each gap: the tracks' own spacing (evened out over each layer), no joint error
+    planned = track_widths(robot, placement.T_base_part, np.zeros(6), path, tracks)
+    nominal = float(np.median(planned)) if len(planned) else 0.0
     widths = [track_widths(robot, placement.T_base_part, g, path, tracks) for g in PAPER_ERROR_GROUPS]
     rows = ["gap," + ",".join(f"group_{k + 1}_mm" for k in range(3))]
     rows += [f"{i + 1}," + ",".join(f"{w[i]:.6f}" for w in widths) for i in range(len(widths[0]))]
     (tmp / "track_widths.csv").write_text("\n".join(rows) + "\n", encoding="ascii")
-    inside = [float(np.mean(np.abs(w - nominal) <= 0.1 * nominal)) for w in widths]
+    inside = [float(np.mean(np.abs(w - planned) <= 0.1 * planned)) for w in widths]
     trackwidth_figure(
         widths,
         nominal,

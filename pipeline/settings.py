@@ -27,11 +27,13 @@ BINDINGS: dict[tuple[str, str], tuple[type, str, float]] = {
     ("post", "retract_s"): (MotionSettings, "retract_s", 1.0),
     ("placement", "x_ref"): (MotionSettings, "x_ref", 1.0),
     ("post", "extruder_ready_input"): (CellSignals, "extruder_ready", 1.0),
-    ("post", "zone_temps_c"): (ExtruderSettings, "zone_temps", 1.0),
-    ("post", "extruder_mode"): (ExtruderSettings, "mode", 1.0),
-    ("post", "head_pressure_mpa"): (ExtruderSettings, "head_pressure", 1e6),  # MPa -> Pa
-    ("post", "extruder_enable_pin"): (ExtruderSettings, "enable_pin", 1.0),
-    ("post", "extruder_retract_s"): (ExtruderSettings, "retract_s", 1.0),
+    ("extruder", "firmware"): (ExtruderSettings, "firmware", 1.0),
+    ("extruder", "zone_temps_c"): (ExtruderSettings, "zone_temps", 1.0),
+    ("extruder", "mode"): (ExtruderSettings, "mode", 1.0),
+    ("extruder", "head_pressure_mpa"): (ExtruderSettings, "head_pressure", 1e6),  # MPa -> Pa
+    ("extruder", "enable_pin"): (ExtruderSettings, "enable_pin", 1.0),
+    ("extruder", "retract_s"): (ExtruderSettings, "retract_s", 1.0),
+    ("extruder", "max_rpm"): (ExtruderSettings, "max_rpm", 1.0),
     ("post", "screw_machining_mode"): (MachiningSettings, "mode", 1.0),
     ("post", "screw_tool_number"): (MachiningSettings, "tool", 1.0),
     ("post", "screw_tool_diameter_mm"): (MachiningSettings, "tool_diameter", 1.0),

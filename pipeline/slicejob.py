@@ -26,7 +26,7 @@ from pipeline.previews import layer_figure, overview_figure
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
 from slicing.parts import FORMATS, centre_on_base, load_model
-from slicing.raster import track_spacing, write_contour_points, zigzag_toolpath
+from slicing.raster import write_contour_points, zigzag_toolpath
 from slicing.text import text_model
 from slicing.toolpath import WORK_KINDS, Toolpath
 
@@ -153,15 +153,16 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
             progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None,
         )
     result = SliceResult(source, layers, path, repairs=repairs)
-    spacing = track_spacing(settings.track, settings.overlap)
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         mesh.export(tmp / "model.stl")
         write_contour_points(
             tmp / "contour_points.txt",
             layers,
-            spacing,
+            settings.track,
+            settings.overlap,
             settings.angles,
+            settings.perimeters,
             meta=f"track {settings.track:g} mm; overlap {settings.overlap:g}",
         )
         path.to_json(tmp / "toolpath.json")

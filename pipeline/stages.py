@@ -7,37 +7,42 @@ model -> layers -> toolpath (part frame) -> placement -> robot frame (+ surface 
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
+from datetime import datetime, timezone
 
 import numpy as np
 import trimesh
 
+from pipeline import __version__
 from pipeline.inputs import StereoInputs
 from pipeline.settings import build, verify_settings
 from postproc.gcode import (
     ExtruderSettings,
     MachiningSettings,
     cnc_gcode,
+    deposit_segments,
+    deposit_totals,
     extruder_gcode,
     screw_machining_gcode,
 )
 from postproc.motion import CellSignals, MotionSettings, ToolUse
-from postproc.nachi import NachiSettings, program_texts
-from postproc.screw import Screw
+from postproc.nachi import NachiSettings, program_name, program_texts
+from postproc.screw import Melt, Screw
 from postproc.verify import VerifySettings
 from robot.cell import Cell, Tool
 from robot.collision import CellCollisions
 from robot.exceptions import InputError, PlanningError
 from robot.model import RobotModel
 from robot.placement import Placement, best_placement
-from robot.poses import pose_matrix
+from robot.poses import pose_matrix, pose_vector
 from slicing.layers import Layer, slice_layers
 from slicing.multiaxis import plan_toolpath
 from slicing.parametric import block
 from slicing.parts import centre_on_base
-from slicing.raster import zigzag_toolpath
+from slicing.raster import bead_voids, track_spacing, zigzag_toolpath
 from slicing.sequence import build_plan
 from slicing.text import text_model
-from slicing.toolpath import DEFAULT_TOOLS, DEPOSIT, MACHINE, TRAVEL, WORK_KINDS, Toolpath
+from slicing.toolpath import DEFAULT_TOOLS, DEPOSIT, KIND_NAMES, MACHINE, TRAVEL, WORK_KINDS, Toolpath
 from vision.compensate import compensate
 from vision.stereo import locate_part
 from vision.surface import GraphSurface
@@ -262,43 +267,133 @@ def post_stage(
     job_name: str,
     verify: VerifySettings | None = None,
     cell: Cell | None = None,
+    T_base_part: np.ndarray | None = None,
+    job_hash: str = "",
 ):
-    """NACHI programs (verified), the synced extruder G-code and, if asked, the screw's machining G-code.
+    """NACHI programs (verified), the synced extruder G-code, the job's machining G-code and, if
+    asked, the screw's machining G-code, every file headed by the job's provenance.
 
     values: the job's sections (pipeline.settings builds the postproc settings from them); cell:
-    the tools (H=, TCP, enable output) and the tool change. Returns ({file: text}, VerifyReport, JointPath).
+    the tools (H=, TCP, enable output) and the tool change; T_base_part: the placement (the part
+    frame of machining.gcode); job_hash: the job's content hash for the headers. Returns
+    ({file: text}, VerifyReport, JointPath, process summary dict).
     """
-    post, process = values["post"], values["process"]
+    post, process, ext, cnc = values["post"], values["process"], values["extruder"], values["cnc"]
     tools = job_tools(cell, process, values["model"]["multi_axis"]) if cell is not None else None
+    screw = Screw.scaled(ext["screw_diameter_mm"])
+    extruder = build(ExtruderSettings, values)
+    deposit_tool = cell.tool(tools[DEPOSIT].name).kind if tools is not None and DEPOSIT in tools else "extruder"
+    w, h = process["track_width_mm"], process["layer_height_mm"]
+    segs = (
+        deposit_segments(path, w, h, screw, extruder)
+        if deposit_tool == "extruder" and (path.kind == DEPOSIT).any()
+        else []
+    )
+    summary = process_summary(path, process, screw, extruder, segs)
+    nachi_settings = build(NachiSettings, values, job=job_name)
+    siblings = [program_name(robot.program_prefix, nachi_settings.number)]
+    siblings += ["extruder.gcode"] if segs else []
+    siblings += ["machining.gcode"] if (path.kind == MACHINE).any() else []
+    siblings += ["screw_machining.gcode"] if post["screw_machining"] else []
+    date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC") if post["date"] else None
+    motion = build(MotionSettings, values)
+    header = provenance(job_name, job_hash, tools, T_base_part, summary, motion, siblings, date)
     texts, report, jp = program_texts(
         robot,
         path,
-        build(NachiSettings, values, job=job_name),
-        build(MotionSettings, values),
+        replace(nachi_settings, header=header, date=date),
+        motion,
         build(CellSignals, values),
         verify_settings=verify,
         tools=tools,
         change=cell.tool_change if cell is not None else None,
     )
     files = dict(texts)
-    screw = Screw.scaled(post["screw_diameter_mm"])
-    deposit_tool = cell.tool(tools[DEPOSIT].name).kind if tools is not None and DEPOSIT in tools else "extruder"
-    if deposit_tool == "extruder" and (path.kind == DEPOSIT).any():
+    if segs:
         files["extruder.gcode"] = extruder_gcode(
-            path,
-            process["track_width_mm"],
-            process["layer_height_mm"],
-            screw,
-            build(ExtruderSettings, values),
-            job=job_name,
+            path, w, h, screw, extruder, job=job_name, header=header, segments=segs
         )
     if post["screw_machining"]:
-        files["screw_machining.gcode"] = screw_machining_gcode(screw, build(MachiningSettings, values))
+        files["screw_machining.gcode"] = screw_machining_gcode(screw, build(MachiningSettings, values), header=header)
     if (path.kind == MACHINE).any():
-        # the hybrid cell's CNC side: the same machining path as plain G-code in the robot frame
-        h = tools[MACHINE].h if tools is not None else 1
-        files["machining.gcode"] = cnc_gcode(path, spindle_rpm=post["cnc_spindle_rpm"], tool=h)
-    return files, report, jp
+        frame, where = _cnc_frame(cnc["frame"], T_base_part, cell)
+        h_tool = tools[MACHINE].h if tools is not None else 1
+        files["machining.gcode"] = cnc_gcode(
+            path.transformed(frame), spindle_rpm=cnc["spindle_rpm"], tool=h_tool, header=header, frame=where
+        )
+    return files, report, jp, summary
+
+
+def _cnc_frame(name: str, T_base_part: np.ndarray | None, cell: Cell | None) -> tuple[np.ndarray, str]:
+    """The transform from the robot base frame to machining.gcode's frame, and its description."""
+    if name == "part":
+        if T_base_part is None:
+            raise InputError("[cnc] frame = 'part': the job has no placement to take the part frame from")
+        return np.linalg.inv(T_base_part), "the part frame (origin at the base face centre, z up the build)"
+    if cell is None:
+        raise InputError("[cnc] frame = 'table': the job has no cell")
+    x0, x1, y0, y1 = cell.table_xy
+    T = np.eye(4)
+    T[:3, 3] = [-(x0 + x1) / 2.0, -(y0 + y1) / 2.0, -cell.table_top_z]
+    return T, "the table frame (origin at the build plate's centre, axes as the robot base)"
+
+
+def process_summary(path: Toolpath, process: dict, screw: Screw, extruder: ExtruderSettings, segs: list) -> dict:
+    """The process figures of a job for the headers and the report: bead, spacing, predicted voids
+    (Paper V eqs 2-3), material (cm^3, g), flow and screw speed, the screw model's assumptions."""
+    w, h = process["track_width_mm"], process["layer_height_mm"]
+    spacing = track_spacing(w, process["overlap"])
+    out = {
+        "bead_mm": [w, h],
+        "bead_shape": process["bead_shape"],
+        "overlap": process["overlap"],
+        "overlap_auto": bool(process.get("overlap_auto", False)),
+        "spacing_mm": spacing,
+        "voids": bead_voids(w, h, spacing, process["bead_shape"]),
+        "duration_s": path.duration_s(),
+    }
+    if segs:
+        totals = deposit_totals(segs, Melt())
+        f_d, f_p = screw.shape_factors()
+        out.update(totals)
+        out["min_rpm"] = min(g.rpm for g in segs)
+        out["mean_flow_mm3_s"] = totals["volume_cm3"] * 1000.0 / max(totals["deposit_s"], 1e-9)
+        out["screw"] = (
+            f"D {screw.diameter:.1f} mm, metering H {screw.metering_depth:.2f} mm x W {screw.channel_width():.2f} mm, "
+            f"flight width {screw.flight_width:.2f} mm, F_d {f_d:.3f}, F_p {f_p:.3f}, head pressure "
+            f"{extruder.head_pressure / 1e6:g} MPa, Carreau mu0 {Melt().mu0:g} Pa*s, mu_inf {Melt().mu_inf:g} Pa*s, "
+            f"melt density {Melt().density:g} kg/m3"
+        )
+    return out
+
+
+def provenance(job_name, job_hash, tools, T_base_part, summary, motion, siblings, date) -> tuple[str, ...]:
+    """The header lines every emitted file carries (each at most 120 characters)."""
+    lines = [f"robohm {__version__}; job {job_name}; content hash {job_hash[:16] or 'none'}"]
+    lines.append("units: mm, mm/s, deg (poses x y z Rz Ry Rx, R = Rz Ry Rx); flow mm3/s; screw rpm")
+    for kind, t in sorted((tools or {}).items()):
+        tcp = pose_vector(t.tcp)[0]
+        lines.append(
+            f"tool {t.name} H={t.h} for {KIND_NAMES[kind]}, TCP {' '.join(f'{v:.3f}' for v in tcp)}, output O{t.output}"
+        )
+    if T_base_part is not None:
+        v = pose_vector(np.asarray(T_base_part))[0]
+        lines.append(f"placement: part frame in the robot base at {' '.join(f'{x:.3f}' for x in v)}")
+    t = summary["duration_s"] + (motion.prime_s + motion.retract_s) * summary.get("segments", 0)
+    lines.append(
+        f"cycle time about {int(t // 3600)}:{int(t % 3600 // 60):02d} h:min (programmed speeds, no acceleration)"
+    )
+    if "volume_cm3" in summary:
+        lines.append(
+            f"material {summary['volume_cm3']:.1f} cm3, {summary['mass_g']:.0f} g of melt; flow "
+            f"{summary['mean_flow_mm3_s']:.0f} mm3/s mean, screw {summary['min_rpm']:.1f}..{summary['max_rpm']:.1f} rpm"
+        )
+    lines.append(
+        f"bead {summary['bead_mm'][0]:g} x {summary['bead_mm'][1]:g} mm ({summary['bead_shape']}), overlap "
+        f"{summary['overlap']:.3f}, predicted voids {100 * summary['voids']:.1f} % (Paper V eq 3)"
+    )
+    lines.append("files that belong together: " + ", ".join(siblings))
+    return tuple(lines)
 
 
 def main_tool(cell: Cell, process: dict) -> Tool:

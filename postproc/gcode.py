@@ -14,39 +14,65 @@ from dataclasses import dataclass
 import numpy as np
 
 from postproc.post import comment_text
-from postproc.screw import Melt, Screw
-from robot.exceptions import InputError
-from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
+from postproc.screw import HEAD_PRESSURE_PA, Melt, Screw
+from robot.exceptions import InputError, PlanningError
+from slicing.toolpath import DEPOSIT, MACHINE, Toolpath
+
+#: Extruder controller dialects: what the handshake and drive commands are, and what each does there.
+FIRMWARE = {
+    "marlin": {
+        "wait_for": "M226 P{pin} S{state}",
+        "commands": (
+            "M226 P<pin> S<state>: Marlin's G-code initiated pause, the queue waits until the input pin reads state",
+            "M3 S<rpm> / M4 S<rpm> / M5: Marlin's spindle (SPINDLE_FEATURE, CUTTER_POWER_UNIT RPM): screw "
+            "forward, reverse, stop",
+            "M104/M109 S<degC> T<zone>: set / wait for a barrel zone's temperature (the zones as hotends)",
+            "G1 E<mm3> F<mm3/min> (volumetric mode, M83 relative E, E in mm^3 of melt)",
+        ),
+    },
+}
 
 
 @dataclass(frozen=True)
 class ExtruderSettings:
     """Screw-extruder controller settings. Temperatures in deg C per barrel zone (feed,
-    transition, metering, nozzle), pressure in Pa, times in s. `wait_for` is the firmware's
-    wait-for-input command with {pin} and {state} (Marlin M226 by default; RepRapFirmware
-    users may put their own)."""
+    transition, metering, nozzle), pressure in Pa, times in s. `firmware` names the dialect
+    (FIRMWARE); `wait_for` overrides its wait-for-input command, with {pin} and {state}."""
 
     zone_temps: tuple[float, ...] = (160.0, 190.0, 215.0, 220.0)
     mode: str = "spindle"  # "spindle": M3 S<rpm> / M5; "volumetric": E = mm^3 of melt
-    head_pressure: float = 10e6
+    head_pressure: float = HEAD_PRESSURE_PA
     enable_pin: int = 11  # controller input wired to the robot's extruder enable output
-    wait_for: str = "M226 P{pin} S{state}"
+    firmware: str = "marlin"
+    wait_for: str | None = None
     max_rpm: float = 300.0
     prime_s: float = 0.0  # dwell after starting the screw (the robot program dwells too)
     retract_s: float = 0.3  # suck-back: the screw reversed this long after each segment (0: none)
 
     def __post_init__(self) -> None:
+        if self.firmware not in FIRMWARE:
+            raise InputError(
+                f"extruder firmware {self.firmware!r}: robohm writes the dialect of {', '.join(sorted(FIRMWARE))}"
+            )
         if self.mode not in ("spindle", "volumetric"):
             raise InputError(f"extruder mode must be 'spindle' or 'volumetric', got {self.mode!r}")
         if not self.zone_temps or any(not (0 < t < 450) for t in self.zone_temps):
             raise InputError(f"barrel zone temperatures must be in (0, 450) deg C, got {self.zone_temps}")
-        if "{pin}" not in self.wait_for or "{state}" not in self.wait_for:
+        if self.wait_for is not None and ("{pin}" not in self.wait_for or "{state}" not in self.wait_for):
             raise InputError("extruder wait_for must contain {pin} and {state}")
+        if not (np.isfinite(self.max_rpm) and 0 < self.max_rpm <= 2000):
+            raise InputError(f"extruder max_rpm must be in (0, 2000] rpm, got {self.max_rpm!r}")
+
+    @property
+    def wait_command(self) -> str:
+        """The wait-for-input command with {pin} and {state}."""
+        return self.wait_for or FIRMWARE[self.firmware]["wait_for"]
 
 
 @dataclass(frozen=True)
 class DepositSegment:
-    """One deposit segment: points a..b-1 of the path, its length (mm), speed (mm/s), flow."""
+    """One deposit segment: points a..b-1 of the path, its length (mm), speed (mm/s), the layer
+    cross-section it fills (mm^2: its material over its length) and flow (mm^3/s), screw rpm."""
 
     index: int
     start: int
@@ -55,6 +81,7 @@ class DepositSegment:
     speed_mm_s: float
     flow_mm3_s: float
     rpm: float
+    section_mm2: float = 0.0
 
     @property
     def duration_s(self) -> float:
@@ -73,10 +100,20 @@ def deposit_segments(
     settings: ExtruderSettings,
     melt: Melt = Melt(),
 ) -> list[DepositSegment]:
-    """Deposit segments with their bead flow = track width x layer height x TCP speed, and rpm."""
+    """Deposit segments with their flow (mm^3/s) and screw rpm.
+
+    The volume balance (slicing.raster): each move fills width x layer height of the layer
+    over its length (Toolpath.width: the track spacing between two neighbouring tracks, the
+    bead's own width along a free edge); where the path does not say, the nominal spacing
+    meta["spacing_mm"] (else the track width). A segment runs at one TCP speed and one screw
+    speed: its flow is its material over its duration. PlanningError when the screw cannot
+    deliver a segment's flow below settings.max_rpm.
+    """
     if not (track_width > 0 and layer_height > 0):
         raise InputError("track width and layer height must be positive (mm)")
+    nominal = float(path.meta.get("spacing_mm", track_width))
     d = np.concatenate([[0.0], np.linalg.norm(np.diff(path.points, axis=0), axis=1)])
+    width = np.where(np.isnan(path.width), nominal, path.width)
     out = []
     for kind, a, b in path.segments():
         if kind != DEPOSIT:
@@ -86,11 +123,32 @@ def deposit_segments(
         if length <= 0:
             continue
         # a segment runs at one TCP speed: its time-weighted mean (robot-side speeds are constant)
-        speed = float(length / (d[a:b] / path.speed[a:b]).sum())
-        flow = track_width * layer_height * speed
-        rpm = screw.rpm_for_flow(flow, settings.head_pressure, melt, settings.max_rpm)
-        out.append(DepositSegment(len(out), a, b, length, speed, flow, rpm))
+        duration = float((d[a:b] / path.speed[a:b]).sum())
+        speed = length / duration
+        volume = layer_height * float(np.dot(width[a:b], d[a:b]))
+        flow = volume / duration
+        try:
+            rpm = screw.rpm_for_flow(flow, settings.head_pressure, melt, settings.max_rpm)
+        except PlanningError as exc:
+            raise PlanningError(
+                f"deposit segment {len(out)} (path points {a}..{b - 1}): {exc}; lower [process] speed_mm_s, "
+                "the bead, or [extruder] head_pressure_mpa, or raise [extruder] max_rpm"
+            ) from None
+        out.append(DepositSegment(len(out), a, b, length, speed, flow, rpm, volume / (layer_height * length)))
     return out
+
+
+def deposit_totals(segs: list[DepositSegment], melt: Melt = Melt()) -> dict:
+    """Material and time of the deposit segments: volume (cm^3), mass (g, at the melt density), deposit time (s)."""
+    volume = float(sum(g.volume_mm3 for g in segs))
+    return {
+        "volume_cm3": volume / 1000.0,
+        "mass_g": volume * 1e-9 * melt.density * 1000.0,
+        "deposit_s": float(sum(g.duration_s for g in segs)),
+        "segments": len(segs),
+        "max_rpm": max((g.rpm for g in segs), default=0.0),
+        "max_flow_mm3_s": max((g.flow_mm3_s for g in segs), default=0.0),
+    }
 
 
 def extruder_gcode(
@@ -101,21 +159,34 @@ def extruder_gcode(
     settings: ExtruderSettings = ExtruderSettings(),
     melt: Melt = Melt(),
     job: str = "",
+    header: tuple[str, ...] = (),
+    segments: list[DepositSegment] | None = None,
 ) -> str:
-    """Extruder G-code in step with the robot program of the same path (see the module doc)."""
-    segs = deposit_segments(path, track_width, layer_height, screw, settings, melt)
+    """Extruder G-code in step with the robot program of the same path (see the module doc).
+    header: lines (the job's provenance) written as comments after the title; segments: the
+    path's deposit_segments when already computed."""
+    segs = deposit_segments(path, track_width, layer_height, screw, settings, melt) if segments is None else segments
     s = settings
+    f_d, f_p = screw.shape_factors()
 
     def wait(state):
-        return s.wait_for.format(pin=s.enable_pin, state=state)
+        return s.wait_command.format(pin=s.enable_pin, state=state)
 
     lines = [
         f"; robohm screw-extruder program{(' for ' + comment_text(job)) if job else ''}",
+        *(f"; {comment_text(h)}" for h in header),
+        f"; firmware: {s.firmware}",
+        *(f";   {comment_text(c)}" for c in FIRMWARE[s.firmware]["commands"]),
         f"; screw D {screw.diameter:.2f} mm, L/D {screw.ld_ratio:g}, metering depth {screw.metering_depth:.2f} mm, "
-        f"head pressure {s.head_pressure / 1e6:.1f} MPa",
+        f"flight width {screw.flight_width:.2f} mm, channel width {screw.channel_width():.2f} mm",
+        f"; flow model: drag - pressure flow, shape factors F_d {f_d:.3f}, F_p {f_p:.3f}, against "
+        f"{s.head_pressure / 1e6:.1f} MPa head pressure;",
+        f"; Carreau melt mu0 {melt.mu0:g} Pa*s, mu_inf {melt.mu_inf:g} Pa*s, n {melt.n:g}, lambda {melt.lam:g} s, "
+        f"density {melt.density:g} kg/m3",
         f"; handshake: each segment waits for input {s.enable_pin} ON ({wait(1)}), set by the robot's",
         "; extruder enable output, runs the screw, and stops when the input goes OFF again.",
-        f"; {len(segs)} deposit segments, bead {track_width:g} x {layer_height:g} mm, mode {s.mode}",
+        f"; {len(segs)} deposit segments, bead {track_width:g} x {layer_height:g} mm, mode {s.mode}; each "
+        "segment's flow is the layer area it fills x the layer height over its time",
         "G21 ; mm",
         "M83 ; relative E" if s.mode == "volumetric" else "; spindle-style screw drive (M3/M5)",
     ]
@@ -126,7 +197,7 @@ def extruder_gcode(
     for g in segs:
         lines.append(
             f"; segment {g.index}: points {g.start}..{g.stop - 1}, {g.length_mm:.2f} mm at {g.speed_mm_s:.2f} mm/s, "
-            f"{g.flow_mm3_s:.2f} mm3/s, {g.duration_s:.2f} s"
+            f"fills {g.section_mm2:.3f} mm2, {g.flow_mm3_s:.2f} mm3/s, {g.duration_s:.2f} s"
         )
         lines.append(f"{wait(1)} ; wait for the robot")
         if s.mode == "spindle":
@@ -160,6 +231,7 @@ class MachiningSettings:
     depth_per_pass: float = 2.5
     finish_stock: float = 0.2
     step_deg: float = 10.0  # wrap mode: A increment along the flight
+    stepover: float = 0.75  # axial step between passes, fraction of the cutter's cut width
     safe_clearance: float = 5.0
     inverse_time: bool = True
 
@@ -173,6 +245,7 @@ class MachiningSettings:
             "finish_feed": (1.0, 20000.0),
             "depth_per_pass": (0.05, 50.0),
             "step_deg": (0.1, 90.0),
+            "stepover": (0.05, 1.0),
             "safe_clearance": (0.0, 500.0),
         }
         for name, (lo, hi) in ranges.items():
@@ -183,28 +256,112 @@ class MachiningSettings:
             raise InputError("finish_stock must be >= 0 and below depth_per_pass")
 
 
-def _passes(screw: Screw, s: MachiningSettings) -> list[tuple[str, float]]:
-    """(label, depth cap) of each pass: roughing steps, then the finishing pass at full depth."""
+def _levels(screw: Screw, s: MachiningSettings) -> list[tuple[str, float, float]]:
+    """(label, depth cap mm, stock left on the flight faces mm) of each depth level: roughing
+    steps of depth_per_pass down to finish_stock above the root, then finishing at full depth."""
     rough_to = screw.feed_depth - s.finish_stock
-    caps = list(np.arange(s.depth_per_pass, rough_to, s.depth_per_pass)) + [rough_to]
-    return [(f"roughing {k + 1}", float(c)) for k, c in enumerate(caps)] + [("finishing", float("inf"))]
+    caps = list(np.arange(s.depth_per_pass, rough_to - 1e-9, s.depth_per_pass)) + [rough_to]
+    rough = [(f"roughing {k + 1}", float(c), s.finish_stock) for k, c in enumerate(caps)]
+    return rough + [("finishing", float("inf"), 0.0)]
 
 
-def screw_machining_gcode(screw: Screw = Screw(), settings: MachiningSettings = MachiningSettings()) -> str:
-    """G-code cutting the progressive screw's flight channel (varying pitch and root depth).
+@dataclass(frozen=True)
+class ChannelPass:
+    """One helical pass of the cutter along the channel: flight turns t (K,), the cutter centre's
+    axial position x (K,) mm and the depth it cuts to (K,) mm below the barrel radius."""
+
+    label: str
+    feed: float
+    t: np.ndarray
+    x: np.ndarray
+    depth: np.ndarray
+
+
+def channel_passes(screw: Screw, settings: MachiningSettings, per_turn: int) -> list[ChannelPass]:
+    """The passes that cut the designed channel between the flight's turns (Paper V Table 2.1).
+
+    At turn t the channel runs axially from the flight face at x_f(t) + e/2 to the next turn's
+    face at x_f(t + 1) - e/2 (x_f the flight's centre, e its width). At each depth level the
+    cutter steps across that width: the outer passes put the cut's edge on the flight faces
+    (roughing leaves the finishing stock on them and on the root), the ones between are evenly spread
+    at most `stepover` cut widths apart. The cut's axial half-width is the cutter radius over
+    cos(helix angle at the cut's radius) in wrap mode (a radial end mill on the unrolled
+    surface), the cutter radius in helical mode. InputError when the cutter does not fit.
+    """
+    s = settings
+    R, rc, e = screw.diameter / 2.0, s.tool_diameter / 2.0, screw.flight_width
+    turns = float(screw.turns_at(screw.length))
+    if turns < 1.0:
+        raise InputError(f"the screw has {turns:.2f} flight turns: no channel between two turns to machine")
+    t = np.linspace(0.0, turns - 1.0, int(np.ceil((turns - 1.0) * per_turn)) + 1)
+    # where a flight face changes its lead (a section boundary), sample the pass densely: the cutter
+    # turns the corner there (below) and a straight move between far samples would cut into the flight
+    kinks = np.concatenate([screw.turns_at(screw.section_starts[1:3]), screw.turns_at(screw.section_starts[1:3]) - 1])
+    near = (kinks[:, None] + np.linspace(-0.1, 0.1, 41)[None, :]).ravel()
+    t = np.unique(np.concatenate([t, near[(near > 0) & (near < turns - 1.0)]]))
+    lo = _x_of_turns(screw, t) + e / 2.0
+    hi = _x_of_turns(screw, t + 1.0) - e / 2.0
+    centre = 0.5 * (lo + hi)
+    fine = np.linspace(-1.0, turns + 1.0, int((turns + 2.0) * 1440) + 1)  # 0.25 deg
+    lo_f = _x_of_turns(screw, np.clip(fine, 0.0, turns)) + e / 2.0
+    hi_f = _x_of_turns(screw, np.clip(fine + 1.0, 0.0, turns)) - e / 2.0
+    out = []
+    for label, cap, stock in _levels(screw, s):
+        r_tip = R - np.minimum(screw.depth_at(centre) - stock, cap)
+        if s.mode == "wrap":
+            # the cutter centre as close to each face as a disc of the cutter's radius on the unrolled
+            # surface at the cut's radius allows: the face line eroded by the disc, sampled at 0.25 deg
+            w = int(np.ceil(rc / (2.0 * np.pi * r_tip.min()) * 1440)) + 1
+            k = np.searchsorted(fine, t)[:, None] + np.arange(-w, w + 1)[None, :]
+            arc = 2.0 * np.pi * r_tip[:, None] * (fine[k] - t[:, None])
+            reach = np.sqrt(np.maximum(rc**2 - arc**2, 0.0))
+            inside = np.abs(arc) < rc
+            first = np.where(inside, lo_f[k] + reach, -np.inf).max(axis=1) + stock
+            last = np.where(inside, hi_f[k] - reach, np.inf).min(axis=1) - stock
+        else:
+            first, last = lo + rc + stock, hi - rc - stock
+        span = last - first
+        if span.min() < -1e-9:
+            k = int(np.argmin(span))
+            raise InputError(
+                f"the screw's channel is {hi[k] - lo[k]:.2f} mm wide at x = {centre[k]:.1f} mm (pitch minus flight "
+                f"width): narrower than the {s.tool_diameter:g} mm cutter's {hi[k] - lo[k] - span[k] - 2 * stock:.2f} "
+                "mm cut"
+                + (f" and {stock:g} mm finishing stock each side" if stock else "")
+                + ": use a smaller [post] screw_tool_diameter_mm"
+            )
+        span = np.maximum(span, 0.0)
+        n = int(np.ceil(span.max() / (s.stepover * s.tool_diameter) - 1e-9)) + 1 if span.max() > 1e-9 else 1
+        feed = s.finish_feed if label == "finishing" else s.feed
+        for j in range(n):
+            x = first + (span * j / (n - 1) if n > 1 else 0.5 * span)
+            depth = np.minimum(screw.depth_at(x) - stock, cap)  # roughing leaves the stock on the root too
+            out.append(ChannelPass(f"{label}, pass {j + 1} of {n}", feed, t, x, depth))
+    return out
+
+
+def screw_machining_gcode(
+    screw: Screw = Screw(), settings: MachiningSettings = MachiningSettings(), header: tuple[str, ...] = ()
+) -> str:
+    """G-code cutting the progressive screw's channel (varying pitch and root depth), see channel_passes.
 
     Coordinates: X along the screw axis from the feed end (wrap mode) or Z (helical mode);
-    the radial coordinate is the cutter tip's distance from the screw axis.
+    wrap: A the rotation (deg), Z the cutter tip's distance from the screw axis.
     """
     s = settings
     R = screw.diameter / 2.0
+    passes = channel_passes(screw, s, int(np.ceil(360.0 / s.step_deg)) if s.mode == "wrap" else 4)
     lines = [
-        "; robohm: progressive screw flight (Paper V Table 2.1 does the same on the shop's 5-axis CNC)",
+        "; robohm: progressive screw channel (Paper V Table 2.1 does the same on the shop's 5-axis CNC)",
+        *(f"; {comment_text(h)}" for h in header),
+        "; units: mm, mm/min, deg",
         f"; D {screw.diameter:.3f} mm, L {screw.length:.3f} mm, "
         f"sections {', '.join(f'{v:.2f}' for v in screw.section_lengths)} mm,",
-        f"; pitches {', '.join(f'{p:.3f}' for p in screw.pitch)} mm, "
-        f"depth {screw.feed_depth:.3f} -> {screw.metering_depth:.3f} mm",
-        f"; mode {s.mode}, tool T{s.tool} D{s.tool_diameter:g}",
+        f"; pitches {', '.join(f'{p:.3f}' for p in screw.pitch)} mm, flight width {screw.flight_width:.3f} mm, "
+        f"channel widths {', '.join(f'{p - screw.flight_width:.3f}' for p in screw.pitch)} mm (axial),",
+        f"; depth {screw.feed_depth:.3f} -> {screw.metering_depth:.3f} mm",
+        f"; mode {s.mode}, tool T{s.tool} D{s.tool_diameter:g}, {len(passes)} passes "
+        f"({len(_levels(screw, s))} depth levels, stepping across the channel), stepover {s.stepover:g}",
         "G21 G90 G17",
         f"M6 T{s.tool}",
         f"S{s.spindle_rpm:.0f} M3",
@@ -212,24 +369,17 @@ def screw_machining_gcode(screw: Screw = Screw(), settings: MachiningSettings = 
     if s.mode == "wrap":
         lines.append("; wrap: X axial (mm), A rotation (deg), Z cutter tip radius (mm)")
         lines.append(f"G0 Z{R + s.safe_clearance:.3f}")
-        lines.append("G0 X0.000 A0.000")
-        turns_total = float(screw.turns_at(screw.length))
-        n = int(np.ceil(turns_total * 360.0 / s.step_deg))
-        a = np.linspace(0.0, turns_total * 360.0, n + 1)
-        x = _x_of_turns(screw, a / 360.0)
-        full = screw.depth_at(x)
-        for label, cap in _passes(screw, s):
-            depth = np.minimum(full, cap)
-            z = R - depth
-            feed = s.finish_feed if label == "finishing" else s.feed
-            lines.append(f"; {label}")
-            lines.append(f"G0 X{x[0]:.3f} A{a[0]:.3f}")
-            lines.append(f"G1 Z{z[0]:.3f} F{feed:.1f}")
-            moves = np.column_stack([x[1:], a[1:], z[1:]])
+        for p in passes:
+            a = 360.0 * p.t
+            z = R - p.depth
+            lines.append(f"; {p.label}")
+            lines.append(f"G0 X{p.x[0]:.3f} A{a[0]:.3f}")
+            lines.append(f"G1 Z{z[0]:.3f} F{p.feed:.1f}")
+            moves = np.column_stack([p.x[1:], a[1:], z[1:]])
             if s.inverse_time:
-                # G93: F is 1/minutes for each move; the flight's helical length at the cut radius over the feed
-                seg = np.hypot(np.diff(x), np.pi * 2.0 * np.minimum(z[1:], z[:-1]) * np.diff(a) / 360.0)
-                inv = feed / np.maximum(seg, 1e-9)
+                # G93: F is 1/minutes for each move; the helix's length at the cut radius over the feed
+                seg = np.hypot(np.diff(p.x), np.pi * 2.0 * np.minimum(z[1:], z[:-1]) * np.diff(a) / 360.0)
+                inv = p.feed / np.maximum(seg, 1e-9)
                 lines.append("G93")
                 lines.extend(
                     "G1 X%.3f A%.3f Z%.3f F%.3f" % (xx, aa, zz, ff)
@@ -241,37 +391,24 @@ def screw_machining_gcode(screw: Screw = Screw(), settings: MachiningSettings = 
             lines.append(f"G0 Z{R + s.safe_clearance:.3f}")
             lines.append("G0 A0.000 ; unwind")
     else:
-        lines.append("; helical: Z along the screw axis; the cutter centre follows the flight in quarter-turn G2 arcs")
+        lines.append("; helical: Z along the screw axis; the cutter centre follows the channel in quarter-turn G2 arcs")
         rt = s.tool_diameter / 2.0
-        for label, cap in _passes(screw, s):
-            feed = s.finish_feed if label == "finishing" else s.feed
-            lines.append(f"; {label}")
-            lines.append(f"G0 X{R + rt + s.safe_clearance:.3f} Y0.000 Z0.000")
-            theta, z, r_now = 0.0, 0.0, None
-            for sec in range(3):
-                p = screw.pitch[sec]
-                z_a, z_b = screw.section_starts[sec], screw.section_starts[sec + 1]
-                total = 2.0 * np.pi * (z_b - z_a) / p
-                k = int(np.ceil(total / (np.pi / 2.0) - 1e-9))
-                dth = total / k
-                for _ in range(k):
-                    z_end = z + p * dth / (2.0 * np.pi)
-                    r = R - min(float(screw.depth_at(0.5 * (z + z_end))), cap) + rt
-                    if r_now is None or abs(r - r_now) > 1e-9:  # radial step at the current angle
-                        lines.append(f"G1 X{_f(r * np.cos(theta))} Y{_f(-r * np.sin(theta))} F{feed:.1f}")
-                        r_now = r
-                    t2 = theta + dth
-                    lines.append(
-                        f"G2 X{_f(r * np.cos(t2))} Y{_f(-r * np.sin(t2))} Z{_f(z_end)} "
-                        f"I{_f(-r * np.cos(theta))} J{_f(r * np.sin(theta))} F{feed:.1f}"
-                    )
-                    theta, z = t2, z_end
-            lines.append(
-                f"G1 X{_f((R + rt + s.safe_clearance) * np.cos(theta))} "
-                f"Y{_f(-(R + rt + s.safe_clearance) * np.sin(theta))} ; out of the channel"
-            )
-            lines.append(f"G0 X{R + rt + s.safe_clearance:.3f} Y0.000")
-            lines.append("G0 Z0.000")
+        out_r = R + rt + s.safe_clearance
+        for p in passes:
+            lines.append(f"; {p.label}")
+            theta = 2.0 * np.pi * p.t
+            lines.append(f"G0 X{_f(out_r * np.cos(theta[0]))} Y{_f(-out_r * np.sin(theta[0]))} Z{_f(p.x[0])}")
+            r_now = None
+            for k in range(len(p.t) - 1):
+                r = R - 0.5 * (p.depth[k] + p.depth[k + 1]) + rt
+                if r_now is None or abs(r - r_now) > 1e-9:  # radial step at the current angle
+                    lines.append(f"G1 X{_f(r * np.cos(theta[k]))} Y{_f(-r * np.sin(theta[k]))} F{p.feed:.1f}")
+                    r_now = r
+                lines.append(
+                    f"G2 X{_f(r * np.cos(theta[k + 1]))} Y{_f(-r * np.sin(theta[k + 1]))} Z{_f(p.x[k + 1])} "
+                    f"I{_f(-r * np.cos(theta[k]))} J{_f(r * np.sin(theta[k]))} F{p.feed:.1f}"
+                )
+            lines.append(f"G1 X{_f(out_r * np.cos(theta[-1]))} Y{_f(-out_r * np.sin(theta[-1]))} ; out of the channel")
     lines += ["M5", "M30", ""]
     return "\n".join(lines)
 
@@ -291,21 +428,50 @@ def _x_of_turns(screw: Screw, turns: np.ndarray) -> np.ndarray:
 
 
 def cnc_gcode(
-    path: Toolpath, spindle_rpm: float = 8000.0, tool: int = 1, feed_scale: float = 60.0, safe_z: float | None = None
+    path: Toolpath,
+    spindle_rpm: float = 8000.0,
+    tool: int = 1,
+    feed_scale: float = 60.0,
+    clearance: float = 5.0,
+    header: tuple[str, ...] = (),
+    frame: str = "the path's frame",
 ) -> str:
-    """Plain CNC G-code for a path: travel as G0, machine (and other work) moves as G1 with
-    F = speed x 60 (mm/min). Points in the path's frame, mm."""
-    if len(path) == 0:
-        raise InputError("cnc_gcode: the path is empty")
-    lines = ["; robohm machining path", "G21 G90 G17", f"M6 T{tool}", f"S{spindle_rpm:.0f} M3"]
-    if safe_z is not None:
-        lines.append(f"G0 Z{safe_z:.3f}")
-    p = (np.round(path.points, 4) + 0.0).tolist()
-    rapid = (path.kind == TRAVEL) | (np.arange(len(path)) == 0)
-    feed = (path.speed * feed_scale).tolist()
-    lines.extend(
-        ("G0 X%.4f Y%.4f Z%.4f" % tuple(xyz)) if r else ("G1 X%.4f Y%.4f Z%.4f F%.1f" % (*xyz, f))
-        for xyz, r, f in zip(p, rapid.tolist(), feed)
-    )
+    """3-axis CNC G-code of the path's machining segments only (MACHINE moves as G1 with F =
+    speed x 60 mm/min), points in the path's frame (mm): each segment entered by a rapid at a safe
+    height (clearance above the highest machining point) and a plunge onto its start, left by a
+    rapid up. A segment whose tool axis is not along +z cannot be cut on 3 axes: it is left out
+    and named in the header (the robot's own program machines it). InputError when the path has
+    no machining to write."""
+    runs = [(a, b) for k, a, b in path.segments() if k == MACHINE and a > 0]
+    if not runs:
+        raise InputError("machining G-code: the path has no machining segment")
+    axis = np.asarray(path.axis, dtype=float)
+    vertical = [bool(np.all(axis[a - 1 : b, 2] > np.cos(np.radians(0.5)))) for a, b in runs]
+    kept = [r for r, v in zip(runs, vertical) if v]
+    skipped = [i for i, v in enumerate(vertical) if not v]
+    lines = ["; robohm machining program: the job's machining segments for a 3-axis CNC"]
+    lines += [f"; {comment_text(h)}" for h in header]
+    lines.append(f"; coordinates: {comment_text(frame)}; units mm, mm/min; tool T{tool}, spindle {spindle_rpm:.0f} rpm")
+    lines.append(f"; {len(kept)} of {len(runs)} machining segments")
+    if skipped:
+        lines.append(
+            f"; left out (tool axis not along +z, machined by the robot program): segments {comment_text(str(skipped))}"
+        )
+    if not kept:
+        raise InputError(
+            "machining G-code: every machining segment has a tilted tool axis; a 3-axis CNC cannot cut them "
+            "(the robot program machines them)"
+        )
+    lines += ["G21 G90 G17", f"M6 T{tool}", f"S{spindle_rpm:.0f} M3"]
+    top = max(float(path.points[a - 1 : b, 2].max()) for a, b in kept)
+    safe = top + clearance
+    lines.append(f"G0 Z{_f(safe, 3)}")
+    for a, b in kept:
+        p = np.round(path.points[a - 1 : b], 4) + 0.0
+        feed = path.speed[a:b] * feed_scale
+        lines.append(f"G0 X{_f(p[0, 0])} Y{_f(p[0, 1])}")
+        lines.append(f"G1 Z{_f(p[0, 2])} F{feed[0]:.1f} ; plunge")
+        lines.extend("G1 X%.4f Y%.4f Z%.4f F%.1f" % (*xyz, f) for xyz, f in zip(p[1:].tolist(), feed.tolist()))
+        lines.append(f"G0 Z{_f(safe, 3)}")
     lines += ["M5", "M30", ""]
     return "\n".join(lines)

@@ -48,6 +48,7 @@ class NachiSettings:
     conf_codes: dict = field(default_factory=dict)  # branch label -> CONF=dddd (UNCERTAIN digits)
     job: str = ""
     date: str | None = None  # only when the user asks: outputs are byte-identical by default
+    header: tuple[str, ...] = ()  # provenance lines (job hash, units, tools, placement, siblings) as comments
 
     def __post_init__(self) -> None:
         if not 0 <= self.number <= 9999:
@@ -88,6 +89,7 @@ class NachiPost(Post):
         self._header = [f"' robohm program {comment_text(name)}", f"' robot {comment_text(self.model.name)}"]
         if s.job:
             self._header.append(f"' job {comment_text(s.job)}")
+        self._header += [f"' {comment_text(line)}" for line in s.header]
         if s.date:
             self._header.append(f"' written {comment_text(s.date)}")
 
@@ -193,6 +195,7 @@ class NachiPost(Post):
         for k in range(n_chunks):
             number = s.number + k + 1
             head = [f"' robohm program {comment_text(self.name)}: chunk {k + 1} of {n_chunks}"]
+            head += [f"' {comment_text(line)}" for line in s.header]
             if k > 0:  # restartable: first an exact joint move to the place the previous chunk ended
                 _, joints, _, tool = cuts[k - 1]
                 q = np.round(joints, 3) + 0.0

@@ -4,15 +4,25 @@ Geometry (Paper V §2): L/D 10:1; feed, transition and metering sections about 2
 length; pitches 1.5, 1.0 and 0.6 in; feed channel depth 0.2 D (0.4 in for D = 2 in),
 metering depth 0.2 in; the root rises linearly through the transition section.
 
-Throughput: the classic metering-section model of single-screw extrusion, drag flow minus
-pressure flow in the unrolled helical channel,
+Throughput: the metering-section model of single-screw extrusion, drag flow minus pressure
+flow in the unrolled helical channel of a rectangular cross-section,
 
-    Q = 1/2 W H V_b cos(phi) - W H^3 dP / (12 mu L_channel),
+    Q = F_d 1/2 W H V_b cos(phi) - F_p W H^3 dP / (12 mu L_channel),
 
-with channel width W = (p - e) cos(phi), helix angle tan(phi) = p / (pi D), barrel speed
-V_b = pi D N and the melt viscosity from the Carreau model (Paper V eq 7),
-mu = mu_inf + (mu0 - mu_inf) (1 + (lambda gamma)^2)^((n - 1)/2), at the channel shear rate
-gamma = V_b / H. Defaults are LDPE at about 220 C (Paper V Table 4.1). Units: mm, s, Pa.
+with channel width W = (p - e) cos(phi) (p the pitch, e the flight width), helix angle
+tan(phi) = p / (pi D), barrel speed V_b = pi D N, and the shape factors of a rectangular
+channel whose flight flanks drag and resist the flow (Tadmor & Gogos, Principles of Polymer
+Processing, 2nd ed., eqs 6.3-19 and 6.3-20; Rauwendaal, Polymer Extrusion, §7.4):
+
+    F_d = 16 W / (pi^3 H) * sum_{i odd} tanh(i pi H / (2 W)) / i^3,
+    F_p = 1 - 192 H / (pi^5 W) * sum_{i odd} tanh(i pi W / (2 H)) / i^5,
+
+both 1 for a shallow channel (H/W -> 0). The melt viscosity is the Carreau model (Paper V eq
+7), mu = mu_inf + (mu0 - mu_inf) (1 + (lambda gamma)^2)^((n - 1)/2), at the channel shear
+rate gamma = V_b / H. Assumed: an isothermal Newtonian-in-the-channel melt at that one shear
+rate, no leakage over the flights, a full channel. Defaults are LDPE at about 220 C (Paper V
+Table 4.1) and the head pressure the paper works at, 20 MPa (Paper V §4.1: "usually the
+working pressure of plastic extrusion machine is 20 MPa"). Units: mm, s, Pa.
 """
 
 from __future__ import annotations
@@ -25,6 +35,18 @@ from scipy.optimize import brentq
 from robot.exceptions import InputError, PlanningError
 
 INCH = 25.4
+#: Paper V §4.1: the extruder's usual working (head) pressure, Pa.
+HEAD_PRESSURE_PA = 20e6
+_ODD = np.arange(1, 200, 2, dtype=float)  # terms of the shape-factor series (converged to 1e-9)
+
+
+def shape_factors(depth: float, width: float) -> tuple[float, float]:
+    """Drag and pressure flow shape factors (F_d, F_p) of a rectangular channel depth x width (mm);
+    Tadmor & Gogos eqs 6.3-19/20 (see the module doc)."""
+    r = depth / width
+    f_d = 16.0 / (np.pi**3 * r) * float(np.sum(np.tanh(_ODD * np.pi * r / 2.0) / _ODD**3))
+    f_p = 1.0 - 192.0 * r / np.pi**5 * float(np.sum(np.tanh(_ODD * np.pi / (2.0 * r)) / _ODD**5))
+    return f_d, f_p
 
 
 #: Screw diameters robohm designs and machines, mm (Paper V's is 50.8).
@@ -131,26 +153,43 @@ class Screw:
         return float(np.arctan(self.pitch[section] / (np.pi * self.diameter)))
 
     # ---- metering-section throughput ------------------------------------------------------------
-    def flow(self, rpm, head_pressure: float = 10e6, melt: Melt = Melt()) -> np.ndarray:
-        """Volumetric output (mm^3/s) at screw speed rpm against head pressure (Pa)."""
+    def channel_width(self, section: int = 2) -> float:
+        """Channel width normal to the flight, W = (p - e) cos(phi), mm."""
+        return float((self.pitch[section] - self.flight_width) * np.cos(self.helix_angle(section)))
+
+    def shape_factors(self, section: int = 2) -> tuple[float, float]:
+        """(F_d, F_p) of a section's channel (module doc)."""
+        return shape_factors(self.metering_depth if section == 2 else self.feed_depth, self.channel_width(section))
+
+    def flow_terms(self, rpm, head_pressure: float = HEAD_PRESSURE_PA, melt: Melt = Melt(), shaped: bool = True):
+        """(drag, pressure) flow of the metering section, mm^3/s, at rpm against head_pressure (Pa);
+        with the rectangular channel's shape factors unless shaped is False (the bare formulas)."""
         N = np.asarray(rpm, dtype=float) / 60.0
         phi = self.helix_angle(2)
         H = self.metering_depth
-        W = (self.pitch[2] - self.flight_width) * np.cos(phi)
+        W = self.channel_width(2)
+        f_d, f_p = shape_factors(H, W) if shaped else (1.0, 1.0)  # Tadmor & Gogos eqs 6.3-19/20
         vb = np.pi * self.diameter * N
-        drag = 0.5 * W * H * vb * np.cos(phi)
+        drag = f_d * 0.5 * W * H * vb * np.cos(phi)
         mu = melt.viscosity(vb / H)  # Pa*s; with dP in Pa the ratio dP/mu is 1/s
         channel = self.section_lengths[2] / np.sin(phi)
-        pressure = W * H**3 * head_pressure / (12.0 * mu * channel)
+        pressure = f_p * W * H**3 * head_pressure / (12.0 * mu * channel)
+        return drag, pressure
+
+    def flow(
+        self, rpm, head_pressure: float = HEAD_PRESSURE_PA, melt: Melt = Melt(), shaped: bool = True
+    ) -> np.ndarray:
+        """Volumetric output (mm^3/s) at screw speed rpm against head pressure (Pa): drag minus pressure flow."""
+        drag, pressure = self.flow_terms(rpm, head_pressure, melt, shaped)
         return drag - pressure
 
-    def displacement(self, rpm, head_pressure: float = 10e6, melt: Melt = Melt()) -> np.ndarray:
+    def displacement(self, rpm, head_pressure: float = HEAD_PRESSURE_PA, melt: Melt = Melt()) -> np.ndarray:
         """Output per screw revolution (mm^3/rev) at rpm and head pressure."""
         rpm = np.asarray(rpm, dtype=float)
         return self.flow(rpm, head_pressure, melt) * 60.0 / rpm
 
     def rpm_for_flow(
-        self, flow_mm3_s: float, head_pressure: float = 10e6, melt: Melt = Melt(), max_rpm: float = 300.0
+        self, flow_mm3_s: float, head_pressure: float = HEAD_PRESSURE_PA, melt: Melt = Melt(), max_rpm: float = 300.0
     ) -> float:
         """Screw speed (rpm) that delivers flow_mm3_s against head_pressure (Pa)."""
         if not (np.isfinite(flow_mm3_s) and flow_mm3_s > 0):

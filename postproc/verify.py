@@ -638,15 +638,17 @@ def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyRepor
 def _plan_points(tcp: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
     """The planned point (M,) each move reaches, when the moves follow the plan point for point
     (a move that repeats the one before, as a chunk's opening joint move does, reaches the same
-    point); None otherwise."""
+    point; planned points closer than tol to the one before, a bead's tangent dot, count as one);
+    None otherwise."""
     pos = tcp[:, :3, 3]
     if not np.isfinite(pos).all():
         return None
     repeat = np.concatenate([[False], np.linalg.norm(np.diff(pos, axis=0), axis=1) <= tol])
     point = np.cumsum(~repeat) - 1
-    if point[-1] != len(plan) - 1 or np.linalg.norm(pos - plan[point], axis=1).max() > tol:
+    distinct = np.flatnonzero(np.concatenate([[True], np.linalg.norm(np.diff(plan, axis=0), axis=1) > tol]))
+    if point[-1] != len(distinct) - 1 or np.linalg.norm(pos - plan[distinct[point]], axis=1).max() > tol:
         return None
-    return point
+    return distinct[point]
 
 
 def built_heights(path) -> tuple[np.ndarray, np.ndarray]:

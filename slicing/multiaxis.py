@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from slicing.layers import slice_layers
 from slicing.raster import zigzag_toolpath
 from slicing.sequence import BuildPlan
@@ -39,12 +41,8 @@ def plan_toolpath(
             tp = zigzag_toolpath(
                 last, track_width, overlap, (angles_deg[0] + 90.0,), 0, clearance, machine_speed, travel_speed, MACHINE
             )
-            tp = Toolpath(tp.points - stock * sub.direction, tp.axis, tp.kind, tp.layer, tp.speed, frame="part")
-        parts.append(
-            Toolpath(
-                tp.points, tp.axis, tp.kind, tp.layer + layer_base, tp.speed, frame="part", meta={"operation": [op, i]}
-            )
-        )
+            tp = replace(tp, points=tp.points - stock * sub.direction, meta={})
+        parts.append(replace(tp, layer=tp.layer + layer_base, meta={"operation": [op, i]}))
         layer_base += int(tp.layer.max()) + 1
     path = Toolpath.concatenate(parts)
     meta = dict(parts[0].meta)
@@ -57,4 +55,4 @@ def plan_toolpath(
             "multi_axis": True,
         }
     )
-    return Toolpath(path.points, path.axis, path.kind, path.layer, path.speed, frame="part", meta=meta)
+    return replace(path, meta=meta)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import io
 import os
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -50,18 +51,25 @@ def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def scan_segments(
-    polygons: Sequence, spacing: float, angles_deg: Sequence[float] | float = 0.0, phase: float = 0.5
+    polygons: Sequence,
+    spacing,
+    angles_deg: Sequence[float] | float = 0.0,
+    phase: float = 0.5,
+    offset=0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Contour-point segments of many polygons in one vectorised even-odd scanline.
 
-    The planes are y = (k + phase) * spacing in each polygon's frame rotated by its angle.
-    Returns segs (M,2,2) end points in each polygon's own 2D frame (ordered along the raster
-    direction), line (M,) the integer plane index k, owner (M,) the polygon index. Segments
-    are sorted by owner, then k, then position along the line.
+    The planes are y = offset + (k + phase) * spacing in each polygon's frame rotated by its
+    angle (spacing and offset in mm, one value or one per polygon). Returns segs (M,2,2) end
+    points in each polygon's own 2D frame (ordered along the raster direction), line (M,) the
+    integer plane index k, owner (M,) the polygon index. Segments are sorted by owner, then k,
+    then position along the line.
     """
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise InputError(f"track spacing must be a positive number of mm, got {spacing!r}")
     n = len(polygons)
+    spacing = np.broadcast_to(np.asarray(spacing, dtype=float), (n,))
+    offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
+    if not (np.isfinite(spacing).all() and (spacing > 0).all() and np.isfinite(offset).all()):
+        raise InputError(f"track spacing must be a positive number of mm, got {spacing[~(spacing > 0)][:1]!r}")
     angles = np.broadcast_to(np.radians(np.asarray(angles_deg, dtype=float)), (n,))
     empty = (np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
     if n == 0:
@@ -78,7 +86,7 @@ def scan_segments(
         p0, p1, owner, real = _polygon_edges(geoms[a:b])
         if len(p0) == 0:
             return empty
-        segs, k, own = _scan_chunk(p0, p1, owner, real, angles[a:b], spacing, phase)
+        segs, k, own = _scan_chunk(p0, p1, owner, real, angles[a:b], spacing[a:b], offset[a:b], phase)
         return segs, k, own + a
 
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:  # ufuncs release the GIL
@@ -103,32 +111,35 @@ def _scan_chunk(
     owner: np.ndarray,
     real: np.ndarray,
     angles: np.ndarray,
-    spacing: float,
+    spacing: np.ndarray,
+    offset: np.ndarray,
     phase: float,
 ):
     """scan_segments for a run of edges of whole polygons."""
-    # rotate by -angle so that the planes are the lines y = (k + phase) * spacing
+    # rotate by -angle so that the planes are the lines y = offset + (k + phase) * spacing
     c, s = np.cos(angles[owner]), np.sin(angles[owner])
-    x0, y0 = c * p0[:, 0] + s * p0[:, 1], -s * p0[:, 0] + c * p0[:, 1]
-    x1, y1 = c * p1[:, 0] + s * p1[:, 1], -s * p1[:, 0] + c * p1[:, 1]
+    sp, off = spacing[owner], offset[owner]
+    x0, y0 = c * p0[:, 0] + s * p0[:, 1], -s * p0[:, 0] + c * p0[:, 1] - off
+    x1, y1 = c * p1[:, 0] + s * p1[:, 1], -s * p1[:, 0] + c * p1[:, 1] - off
     # half-open rule: an edge crosses line y when min(y0, y1) <= y < max(y0, y1)
-    lo = np.ceil(np.minimum(y0, y1) / spacing - phase).astype(np.int64)
-    hi = np.ceil(np.maximum(y0, y1) / spacing - phase).astype(np.int64)
+    lo = np.ceil(np.minimum(y0, y1) / sp - phase).astype(np.int64)
+    hi = np.ceil(np.maximum(y0, y1) / sp - phase).astype(np.int64)
     count = np.where(real, np.maximum(hi - lo, 0), 0)
     total = int(count.sum())
     if total > MAX_CROSSINGS:
         raise InputError(
-            f"the raster would cut {total:,} edge crossings at a {spacing:g} mm plane spacing (limit "
+            f"the raster would cut {total:,} edge crossings at a {sp.min():g} mm plane spacing (limit "
             f"{MAX_CROSSINGS:,}): the part is too large for this track width, or its units are wrong"
         )
     if total == 0:
         return np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
     edge = np.repeat(np.arange(len(count)), count)
     k = lo[edge] + (np.arange(total) - np.repeat(np.cumsum(count) - count, count))
-    y = (k + phase) * spacing
+    y = (k + phase) * sp[edge]
     t = (y - y0[edge]) / (y1[edge] - y0[edge])
     x = x0[edge] + t * (x1[edge] - x0[edge])
     own = owner[edge]
+    y = y + off[edge]
     order = np.lexsort((x, k, own))
     x, k, own, y = x[order], k[order], own[order], y[order]
     # even-odd: crossings pair up in order along each line of each polygon
@@ -170,25 +181,71 @@ def spacing_for_void_density(a: float, b: float, target: float, flatten: float =
     return np.pi * a * b / ((1.0 - target) * (2 * b - flatten))
 
 
+BEAD_SHAPES = ("round", "flat")
+
+
+def bead_area(track_width: float, layer_height: float, shape: str = "round") -> float:
+    """Cross-section of one bead, mm^2: "round" an ellipse w x h (Paper V §3's stacked
+    elliptical tracks), "flat" a rectangle with round sides (a stadium: (w - h) h + pi h^2 / 4)."""
+    w, h = float(track_width), float(layer_height)
+    if shape == "round":
+        return np.pi * w * h / 4.0
+    if shape == "flat":
+        return (w - h) * h + np.pi * h * h / 4.0 if w >= h else np.pi * w * h / 4.0
+    raise InputError(f"bead shape {shape!r}: expected one of {', '.join(BEAD_SHAPES)}")
+
+
+def bead_voids(track_width: float, layer_height: float, spacing: float, shape: str = "round") -> float:
+    """Predicted void fraction of the deposit (0..1): one track-spacing x layer-height cell less the
+    bead's own cross-section (Paper V eqs 2-3 for the round bead, flattening 0); 0 where the
+    overlapping beads fill the cell (the extra material is squeezed into the neighbours)."""
+    if not (spacing > 0 and layer_height > 0):
+        raise InputError("void fraction: spacing and layer height must be positive (mm)")
+    if shape == "round":
+        a, b = track_width / 2.0, layer_height / 2.0
+        return max(0.0, float(void_density(a, b, gap=spacing - track_width)))
+    return max(0.0, 1.0 - bead_area(track_width, layer_height, shape) / (spacing * layer_height))
+
+
+def zero_void_overlap(track_width: float, layer_height: float, shape: str = "round") -> float:
+    """The overlap at which the beads just fill the layer (bead_voids = 0): spacing = area / height,
+    overlap = 1 - spacing / width (round bead: 1 - pi/4 = 0.215, whatever the size)."""
+    spacing = bead_area(track_width, layer_height, shape) / layer_height
+    return float(min(max(1.0 - spacing / track_width, 0.0), 0.9))
+
+
 def write_contour_points(
-    path: str | Path, layers: Sequence[Layer], spacing: float, angles_deg: Sequence[float], meta: str = ""
+    path: str | Path,
+    layers: Sequence[Layer],
+    track_width: float,
+    overlap: float,
+    angles_deg: Sequence[float],
+    perimeters: int = 0,
+    meta: str = "",
 ) -> None:
-    """Scan the layers' polygons at `spacing` mm (layer i at angles_deg[i % len], deg) and write the
-    contour points in robohm's plain text format (like the paper's BOEING.txt).
+    """Write the contour points of the layers' raster tracks in robohm's plain text format (like
+    the paper's BOEING.txt): the planes of zigzag_toolpath's tracks (layer i at angles_deg[i %
+    len], deg) cut the track-centre region, the outline inset by half a bead (and the perimeters).
 
     Format: '#' comment lines, then per layer a line 'LAYER <index> <top mm> <angle deg>'
     followed by one line per plane cut: 'x_entry y_entry x_exit y_exit' in mm in the
     layer's 2D frame (4 decimals). Layers without segments are listed with no lines.
     """
+    spacing = track_spacing(track_width, overlap)
+    angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
+    grid = track_grid(
+        [_centre_region(layer.polygon, track_width, spacing, perimeters) for layer in layers], spacing, angles
+    )
+    segs, _, own = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset)
+    seg_layer = grid.layer[own]
     out = [
-        "# robohm contour points v1",
+        "# robohm contour points v2",
         "# units: mm; coordinates in each layer's 2D frame (see the toolpath for 3D)",
-        f"# plane spacing {spacing:.4f} mm; {meta}".rstrip("; "),
+        f"# track planes {spacing:.4f} mm nominal, evened out per island; outline inset by half a bead",
+        f"# {meta}" if meta else "#",
         "# LAYER <index> <top_mm> <raster_angle_deg>, then: x_entry y_entry x_exit y_exit",
     ]
-    angles = [angles_deg[i % len(angles_deg)] for i in range(len(layers))]
-    segs, _, owner = scan_segments([layer.polygon for layer in layers], spacing, angles)
-    starts = np.searchsorted(owner, np.arange(len(layers) + 1))
+    starts = np.searchsorted(seg_layer, np.arange(len(layers) + 1))
     for i, layer in enumerate(layers):
         out.append(f"LAYER {layer.index} {layer.top:.4f} {float(angles[i]):g}")
         block = segs[starts[i] : starts[i + 1]].reshape(-1, 4)
@@ -197,6 +254,123 @@ def write_contour_points(
             np.savetxt(buf, block, fmt="%.4f", delimiter=" ")
             out.append(buf.getvalue().rstrip("\n"))
     Path(path).write_text("\n".join(out) + "\n", encoding="ascii")
+
+
+#: The outermost track lines sit this far (mm) inside the track-centre region, so that the
+#: half-open scanline rule cuts them (a line on a horizontal edge would cut nothing).
+_EDGE_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class TrackGrid:
+    """The raster lines of a batch of layers, one grid per island of the track-centre regions.
+
+    parts (P,) the islands (shapely Polygons), layer (P,) the position of each island's layer
+    in the batch, angle (P,) its raster angle (deg), offset (P,) the first line's position
+    across the raster (mm, in the frame rotated by the angle), pitch (P,) the evened-out
+    spacing (mm), count (P,) the number of lines, base (P,) the global id of the first line
+    (ids of one island are base..base+count-1; islands are two ids apart so that no line of
+    one is the neighbour of a line of another).
+    """
+
+    parts: np.ndarray
+    layer: np.ndarray
+    angle: np.ndarray
+    offset: np.ndarray
+    pitch: np.ndarray
+    count: np.ndarray
+    base: np.ndarray
+    extent: np.ndarray  # (P,4) xmin, xmax, ymin, ymax in the rotated frame, mm
+
+    @property
+    def lines(self) -> int:
+        """Number of global line ids (an upper bound on the ids used)."""
+        return int(self.base[-1] + self.count[-1] + 2) if len(self.base) else 0
+
+
+def track_grid(centres: Sequence, spacing: float, angles_deg: Sequence[float]) -> TrackGrid:
+    """Evened-out raster lines over each island of the layers' track-centre regions (mm, deg).
+
+    Over an island's span s across the raster (between its outer track centres), n = round(s /
+    spacing) + 1 lines with the spacing adjusted to s / (n - 1): the outer tracks run on the
+    island's edges, so their beads end on the outline; an island narrower than half a spacing
+    gets one line through its middle.
+    """
+    geoms = np.asarray(list(centres), dtype=object)
+    parts, layer = shapely.get_parts(geoms, return_index=True)
+    keep = ~shapely.is_empty(parts) & (shapely.area(parts) > 0)
+    parts, layer = parts[keep], layer[keep]
+    angle = np.asarray(angles_deg, dtype=float)[layer] if len(layer) else np.empty(0)
+    if len(parts) == 0:
+        z = np.empty(0)
+        return TrackGrid(parts, layer, angle, z, z, z.astype(int), z.astype(int), np.empty((0, 4)))
+    xy, owner = shapely.get_coordinates(parts, return_index=True)
+    a = np.radians(angle[owner])
+    xr = np.cos(a) * xy[:, 0] + np.sin(a) * xy[:, 1]
+    yr = -np.sin(a) * xy[:, 0] + np.cos(a) * xy[:, 1]
+    first = np.searchsorted(owner, np.arange(len(parts)))
+    extent = np.column_stack(
+        [
+            np.minimum.reduceat(xr, first),
+            np.maximum.reduceat(xr, first),
+            np.minimum.reduceat(yr, first),
+            np.maximum.reduceat(yr, first),
+        ]
+    )
+    span = extent[:, 3] - extent[:, 2] - 2.0 * _EDGE_EPS
+    count = np.where(span > 0, np.floor(span / spacing + 0.5) + 1, 1).astype(np.int64)
+    pitch = np.where(count > 1, span / np.maximum(count - 1, 1), spacing)
+    offset = np.where(count > 1, extent[:, 2] + _EDGE_EPS, 0.5 * (extent[:, 2] + extent[:, 3]))
+    base = np.cumsum(count + 2) - (count + 2)
+    return TrackGrid(parts, layer, angle, offset, pitch, count, base, extent)
+
+
+def _centre_region(polygon, track_width: float, spacing: float, perimeters: int):
+    """Where the raster's track centres may run: the outline inset by half a bead and the perimeters."""
+    return polygon.buffer(-(track_width / 2.0 + perimeters * spacing))
+
+
+def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndarray, np.ndarray]:
+    """(area mm^2, height mm), each (grid.lines,): the area of its layer's region `owned` that
+    each raster line fills, and the strip's height across the raster.
+
+    Line j of an island fills the strip half-way to its neighbours (the outer lines out to
+    the outline: `edge` mm past them and beyond), within the island's share of the region
+    (the island grown by `edge`, mitred, so that square corners stay filled). Paper I §7's
+    volume balance: a track between two neighbours fills spacing x layer height; an outer
+    track the spacing's half plus its own bead's free half.
+    """
+    out, height = np.zeros(grid.lines), np.zeros(grid.lines)
+    if len(grid.parts) == 0:
+        return out, height
+    share = shapely.intersection(
+        np.asarray(list(owned), dtype=object)[grid.layer], shapely.buffer(grid.parts, edge, join_style="mitre")
+    )
+    n = grid.count
+    part = np.repeat(np.arange(len(n)), n)
+    j = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+    reach = 6.0 * edge + 1.0  # past the mitre limit (5) of the grown island
+    y = grid.offset[part] + j * grid.pitch[part]
+    lo = np.where(j > 0, y - 0.5 * grid.pitch[part], grid.extent[part, 2] - reach)
+    hi = np.where(j < n[part] - 1, y + 0.5 * grid.pitch[part], grid.extent[part, 3] + reach)
+    x0, x1 = grid.extent[part, 0] - reach, grid.extent[part, 1] + reach
+    corners = np.stack(
+        [np.column_stack([x0, lo]), np.column_stack([x1, lo]), np.column_stack([x1, hi]), np.column_stack([x0, hi])],
+        axis=1,
+    )  # (S,4,2) rotated frame
+    a = np.radians(grid.angle[part])[:, None]
+    world = np.stack(
+        [
+            np.cos(a) * corners[..., 0] - np.sin(a) * corners[..., 1],
+            np.sin(a) * corners[..., 0] + np.cos(a) * corners[..., 1],
+        ],
+        axis=-1,
+    )
+    strips = shapely.polygons(world)
+    out[grid.base[part] + j] = shapely.area(shapely.intersection(share[part], strips))
+    half = 0.5 * grid.pitch[part]
+    height[grid.base[part] + j] = np.where(j > 0, half, edge) + np.where(j < n[part] - 1, half, edge)
+    return out, height
 
 
 def read_contour_points(path: str | Path) -> list[tuple[int, float, float, np.ndarray]]:
@@ -290,30 +464,42 @@ def zigzag_toolpath(
 ) -> Toolpath:
     """Deposition path over `layers`: optional perimeters, then the zigzag raster (part frame).
 
-    Plane spacing is track_width * (1 - overlap); layer i uses angles_deg[i % len]. Perimeter
-    j runs along the polygon inset by track_width/2 + j*spacing; the raster fills the polygon
-    inset by perimeters*spacing. Moves between runs lift by `clearance` mm along the layer
-    normal. A link between neighbouring tracks is worked (not travelled) when it stays inside
-    the layer and is at most max_link mm long (default 3 track widths). Speeds in mm/s. The
-    tool axis is the layer normal. A path estimated beyond max_points points is refused.
+    Beads sit inside the outline: perimeter j runs along the polygon inset by track_width/2 +
+    j*spacing (spacing = track_width * (1 - overlap)), and the raster's track centres fill the
+    polygon inset by track_width/2 + perimeters*spacing, on lines evened out over each island
+    (track_grid). Layer i uses angles_deg[i % len]. Each work move carries the width of the
+    layer it fills (Toolpath.width; _strip_areas): the path's material is the layer's area x
+    its height. Moves between runs lift by `clearance` mm along the layer normal. A link
+    between neighbouring tracks is worked (not travelled) when it stays inside and is at most
+    max_link mm long (default 3 track widths). Speeds in mm/s. The tool axis is the layer
+    normal. A path estimated beyond max_points points is refused.
     """
     _check_raster(track_width, overlap, angles_deg, perimeters, clearance, deposit_speed, travel_speed)
     spacing = track_spacing(track_width, overlap)
     max_link = 3.0 * track_width if max_link is None else float(max_link)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    regions = [layer.polygon.buffer(-perimeters * spacing) if perimeters else layer.polygon for layer in layers]
-    segs, line, owner = scan_segments(regions, spacing, angles)
+    grid = track_grid(
+        [_centre_region(layer.polygon, track_width, spacing, perimeters) for layer in layers], spacing, angles
+    )
+    segs, k, own = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset)
     if 2 * len(segs) > max_points:
         raise InputError(
             f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
             "tracks or thicker layers, or raise [limits] max_path_points"
         )
-    starts = np.searchsorted(owner, np.arange(len(layers) + 1))
+    line, seg_layer = grid.base[own] + k, grid.layer[own]
+    starts = np.searchsorted(seg_layer, np.arange(len(layers) + 1))
     # the half-way lines between the planes decide whether a link stays inside (see _split_runs)
-    mid, mid_line, mid_owner = scan_segments(regions, spacing, angles, phase=0.0)
-    mid_starts = np.searchsorted(mid_owner, np.arange(len(layers) + 1))
+    mid, mk, mown = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
+    mid_line = grid.base[mown] + mk  # the half-way line between lines k and k+1 has id k
+    mid_starts = np.searchsorted(grid.layer[mown], np.arange(len(layers) + 1))
+    owned = [
+        _band(layer.polygon, track_width, spacing, perimeters - 0.5) if perimeters else layer.polygon
+        for layer in layers
+    ]
+    area = _strip_areas(grid, owned, 0.5 * (spacing if perimeters else track_width))
 
-    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (points, kinds, layer ids)
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (points, kinds, layer ids, widths)
     pos2d = None
     for i, layer in enumerate(layers):
         loops = _perimeter_loops(layer.polygon, track_width, spacing, perimeters)
@@ -326,13 +512,14 @@ def zigzag_toolpath(
             angles[i],
             pos2d,
             max_link,
+            area,
         )
         chains = loops + raster
         if not chains:
             continue
         ordered = _order_chains(chains, pos2d)
         pieces.append(_layer_points(layer, ordered, clearance, kind))
-        pos2d = ordered[-1][-1]
+        pos2d = ordered[-1][0][-1]
         if progress is not None:
             progress(i + 1, len(layers))
     if not pieces:
@@ -344,8 +531,11 @@ def _check_raster(track_width, overlap, angles_deg, perimeters, clearance, depos
     """InputError naming the first zigzag setting that is out of range."""
     if not (np.isfinite(track_width) and track_width > 0):
         raise InputError(f"track width must be a positive number of mm, got {track_width!r}")
-    if not (0 <= overlap < 1):
-        raise InputError(f"overlap must be in [0, 1), got {overlap!r}")
+    if not (0 <= overlap <= 0.9):
+        raise InputError(
+            f"overlap must be in [0, 0.9], got {overlap!r}: below 0 the beads leave gaps between the tracks, "
+            "above 0.9 they pile up"
+        )
     if not angles_deg:
         raise InputError("raster angles: give at least one angle")
     if perimeters < 0 or int(perimeters) != perimeters:
@@ -358,17 +548,25 @@ def _check_raster(track_width, overlap, angles_deg, perimeters, clearance, depos
 
 
 def _raster_chains(
-    segs: np.ndarray, line: np.ndarray, mid: np.ndarray, mid_line: np.ndarray, angle_deg: float, pos2d, max_link: float
-) -> list[np.ndarray]:
-    """One layer's raster segments (M,2,2) linked into zigzag chains (each (K,2) layer coordinates),
-    starting at the end nearest pos2d (where the previous layer ended); mid: the half-way lines."""
+    segs: np.ndarray,
+    line: np.ndarray,
+    mid: np.ndarray,
+    mid_line: np.ndarray,
+    angle_deg: float,
+    pos2d,
+    max_link: float,
+    area: tuple[np.ndarray, np.ndarray],
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """One layer's raster segments (M,2,2) linked into zigzag chains, each ((K,2) layer coordinates,
+    (K,) widths of the moves into them), starting at the end nearest pos2d (where the previous
+    layer ended); mid: the half-way lines; area: each line's strip area (_strip_areas)."""
     if not len(segs):
         return []
     a = np.radians(angle_deg)
     along = np.array([np.cos(a), np.sin(a)])
     xs = segs @ along  # (M,2) positions along the raster direction
     runs = _link_runs(segs, line, pos2d if pos2d is not None else segs[0, 0], xs)
-    return _split_runs(segs, line, xs, runs, mid @ along, mid_line, max_link)
+    return _split_runs(segs, line, xs, runs, mid @ along, mid_line, max_link, area)
 
 
 def _assemble(
@@ -378,6 +576,7 @@ def _assemble(
     points = np.vstack([p[0] for p in pieces])
     kind_arr = np.concatenate([p[1] for p in pieces]).astype(np.int8)
     layer_ids = np.concatenate([p[2] for p in pieces])
+    width = np.concatenate([p[3] for p in pieces])
     speed = np.where(kind_arr == TRAVEL, travel_speed, deposit_speed).astype(float)
     axis = np.broadcast_to(layers[0].normal, points.shape).copy()
     layer_height = 2.0 * (layers[0].top - layers[0].z) if layers else 0.0
@@ -388,8 +587,9 @@ def _assemble(
         "spacing_mm": spacing,
         "angles_deg": [float(a) for a in angles_deg],
         "perimeters": int(perimeters),
+        "inset": "half a bead",
     }
-    return Toolpath(points, axis, kind_arr, layer_ids, speed, frame="part", meta=meta)
+    return Toolpath(points, axis, kind_arr, layer_ids, speed, frame="part", meta=meta, width=width)
 
 
 def raster_tracks(path: Toolpath, tol_deg: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
@@ -416,10 +616,11 @@ def raster_tracks(path: Toolpath, tol_deg: float = 0.5) -> tuple[np.ndarray, np.
     return np.column_stack([end - 1, end]), path.layer[end]
 
 
-def _layer_points(layer: Layer, chains: list[np.ndarray], clearance: float, kind: int):
+def _layer_points(layer: Layer, chains: list[tuple[np.ndarray, np.ndarray]], clearance: float, kind: int):
     """One layer's path: each chain entered from `clearance` above its first point and left
-    upwards from its last; the moves in between are work of `kind`. Returns (points, kinds, layer ids)."""
-    n = np.array([len(c) for c in chains])
+    upwards from its last; the moves in between are work of `kind`. Returns (points, kinds,
+    layer ids, widths: the chains' work widths, 0 for the travel moves)."""
+    n = np.array([len(c) for c, _ in chains])
     lifted = clearance > 0
     per = n + 1 + int(lifted)  # lift above the start, the chain, lift above the end
     first = np.concatenate([[0], np.cumsum(per)[:-1]])
@@ -427,29 +628,49 @@ def _layer_points(layer: Layer, chains: list[np.ndarray], clearance: float, kind
     xy = np.empty((total, 2))
     height = np.full(total, layer.top)
     kinds = np.full(total, kind, dtype=np.int8)
+    width = np.zeros(total)
     body = np.concatenate([np.arange(f + 1, f + 1 + k) for f, k in zip(first, n)])
-    xy[body] = np.concatenate(chains)
+    xy[body] = np.concatenate([c for c, _ in chains])
+    width[body] = np.concatenate([w for _, w in chains])
     xy[first] = xy[first + 1]
     height[first] += clearance
     kinds[first] = TRAVEL
     kinds[first + 1] = TRAVEL  # down onto the first point
+    width[first + 1] = 0.0
     if lifted:
         last = first + per - 1
         xy[last] = xy[last - 1]
         height[last] += clearance
         kinds[last] = TRAVEL
     pts = layer.origin + xy[:, :1] * layer.u + xy[:, 1:2] * layer.v + height[:, None] * layer.normal
-    return pts, kinds, np.full(total, layer.index, dtype=np.int32)
+    return pts, kinds, np.full(total, layer.index, dtype=np.int32), width
 
 
-def _perimeter_loops(polygon, track_width: float, spacing: float, perimeters: int) -> list[np.ndarray]:
+def _band(polygon, track_width: float, spacing: float, j: float):
+    """The polygon inset to the centre line of perimeter j (j may be fractional: half-way between two)."""
+    return polygon.buffer(-(track_width / 2.0 + j * spacing)) if j > -0.5 else polygon
+
+
+def _perimeter_loops(
+    polygon, track_width: float, spacing: float, perimeters: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The perimeter loops of one layer, each ((K,2) points, (K,) widths): perimeter j's loops
+    share the band half-way to its neighbours (the outer one out to the outline) in
+    proportion to their lengths."""
     loops = []
     for j in range(perimeters):
-        inset = polygon.buffer(-(track_width / 2.0 + j * spacing))
+        inset = _band(polygon, track_width, spacing, j)
+        rings = []
         for part in getattr(inset, "geoms", [inset]):
             if isinstance(part, Polygon) and not part.is_empty:
-                loops.append(np.asarray(part.exterior.coords))
-                loops.extend(np.asarray(r.coords) for r in part.interiors)
+                rings.append(np.asarray(part.exterior.coords))
+                rings.extend(np.asarray(r.coords) for r in part.interiors)
+        if not rings:
+            continue
+        band = _band(polygon, track_width, spacing, j - 0.5).area - _band(polygon, track_width, spacing, j + 0.5).area
+        length = sum(float(np.linalg.norm(np.diff(r, axis=0), axis=1).sum()) for r in rings)
+        w = band / length if length > 0 else 0.0
+        loops.extend((r, np.concatenate([[0.0], np.full(len(r) - 1, w)])) for r in rings)
     return loops
 
 
@@ -461,13 +682,16 @@ def _split_runs(
     mid_xs: np.ndarray,
     mid_line: np.ndarray,
     max_link: float,
-) -> list[np.ndarray]:
-    """Points of each run, cut where a link would leave the region or be longer than max_link.
+    area: tuple[np.ndarray, np.ndarray],
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Points and move widths of each run, cut where a link would leave the region or be longer
+    than max_link.
 
     A link joins planes k and k+-1 and crosses the half-way line between them once, at its
     midpoint; it stays inside the region when that crossing lies on one of the half-way
-    line's own contour segments (mid_xs, mid_line: the scan at phase 0). Vectorised over
-    all links of the layer.
+    line's own contour segments (mid_xs, mid_line: the scan at phase 1/2). area: each line's
+    strip (area, height) from _strip_areas, shared out to the moves as below; the width of a
+    move is its share over its length. Vectorised over all links of the layer.
     """
     idx = np.array([s for run in runs for s, _ in run])
     rev = np.array([r for run in runs for _, r in run])
@@ -481,14 +705,36 @@ def _split_runs(
         x_exit = np.where(rev[inner - 1], xs[idx[inner - 1], 0], xs[idx[inner - 1], 1])
         x_entry = np.where(rev[inner], xs[idx[inner], 1], xs[idx[inner], 0])
         x_mid = 0.5 * (x_exit + x_entry)
-        m = np.maximum(line[idx[inner]], line[idx[inner - 1]])  # half-way line (k + 1/2 + 1/2) * s
+        m = np.minimum(line[idx[inner]], line[idx[inner - 1]])  # the half-way line between k and k+1 is k
         ok[inner] = short & _on_segments(mid_line, mid_xs, m, x_mid)
+    # Each line's strip: its tracks fill their length x the strip's height (spacing between two
+    # neighbours, half a spacing and the free bead half at the outer lines); the rest of the strip
+    # lies past the tracks' ends and is filled at each end by the worked link that turns there
+    # (a link runs along the outline: the bead's own width) or, at a run's end, by the track.
+    track = np.linalg.norm(exit_ - entry, axis=1)
+    link = np.zeros(len(idx))
+    link[1:] = np.linalg.norm(entry[1:] - exit_[:-1], axis=1)
+    ids, local = np.unique(line[idx], return_inverse=True)
+    strip, height = area[0][ids], area[1][ids]
+    base = track * height[local]
+    filled = np.bincount(local, base, len(ids))
+    base *= np.where(filled > strip, strip / np.maximum(filled, 1e-300), 1.0)[local]
+    end = np.maximum(strip - filled, 0.0) / (2.0 * np.bincount(local, minlength=len(ids)))  # each track end's share
+    linked_in = ok
+    linked_out = np.append(ok[1:], False)
+    track_w = (base + end[local] * (2 - linked_in.astype(int) - linked_out.astype(int))) / np.maximum(track, 1e-12)
+    into = np.zeros(len(idx))
+    into[1:] = end[local[1:]] + end[local[:-1]]
+    link_w = np.where(ok, into / np.maximum(link, 1e-12), 0.0)
     cuts = np.flatnonzero(~ok)
     out = []
     for a, b in zip(cuts, np.append(cuts[1:], len(idx))):
         pts = np.empty((2 * (b - a), 2))
         pts[0::2], pts[1::2] = entry[a:b], exit_[a:b]
-        out.append(pts)
+        w = np.empty(2 * (b - a))
+        w[0::2], w[1::2] = link_w[a:b], track_w[a:b]
+        w[0] = 0.0  # the move onto the run's first point is travel
+        out.append((pts, w))
     return out
 
 
@@ -511,24 +757,25 @@ def _on_segments(
     return (j >= 0) & (line[jj] == q_line) & (lo[jj] <= q_x + tol) & (hi[jj] >= q_x - tol)
 
 
-def _order_chains(chains: list[np.ndarray], pos) -> list[np.ndarray]:
-    """Nearest-neighbour order of chains (each may be reversed) starting from pos."""
+def _order_chains(chains: list[tuple[np.ndarray, np.ndarray]], pos) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Nearest-neighbour order of chains ((K,2) points, (K,) widths of the moves into them; each
+    may be reversed) starting from pos."""
     if pos is None:
-        pos = chains[0][0]
+        pos = chains[0][0][0]
     left = list(range(len(chains)))
-    heads = np.array([c[0] for c in chains])
-    tails = np.array([c[-1] for c in chains])
-    closed = np.array([len(c) > 2 for c in chains]) & (np.abs(heads - tails).max(axis=1) < 1e-9)
+    heads = np.array([c[0] for c, _ in chains])
+    tails = np.array([c[-1] for c, _ in chains])
+    closed = np.array([len(c) > 2 for c, _ in chains]) & (np.abs(heads - tails).max(axis=1) < 1e-9)
     out = []
     while left:
         li = np.array(left)
         dh = np.linalg.norm(heads[li] - pos, axis=1)
         dt = np.where(closed[li], np.inf, np.linalg.norm(tails[li] - pos, axis=1))
         j = int(np.argmin(np.minimum(dh, dt)))
-        c = chains[li[j]]
-        if dt[j] < dh[j]:
-            c = c[::-1]
-        out.append(c)
+        c, w = chains[li[j]]
+        if dt[j] < dh[j]:  # reversed: move i of the reversed chain is move K - i of the original
+            c, w = c[::-1], np.concatenate([[0.0], w[1:][::-1]])
+        out.append((c, w))
         pos = c[-1]
         left.pop(j)
     return out

@@ -22,13 +22,17 @@ WORK_KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
 #: The cell tool a kind of work uses when the job does not name one.
 DEFAULT_TOOLS = {"deposit": "extruder", "ink": "ink", "machine": "spindle"}
 _CSV_HEADER = "x_mm,y_mm,z_mm,axis_x,axis_y,axis_z,layer,speed_mm_s,kind"
+_CSV_HEADER_WIDTH = _CSV_HEADER + ",width_mm"
 
 
 @dataclass(frozen=True)
 class Toolpath:
     """A tool path: ``points`` (N,3) mm, ``axis`` (N,3) unit tool axis (pointing from the
     work towards the tool), ``kind`` (N,) of TRAVEL/DEPOSIT/MACHINE/INK, ``layer`` (N,) int,
-    ``speed`` (N,) mm/s for the move that ends at each point, ``frame`` "part" or "base".
+    ``speed`` (N,) mm/s for the move that ends at each point, ``frame`` "part" or "base";
+    ``width`` (N,) mm: the width of the layer the move ending at each point fills, so that its
+    material is width x layer height x length (the slicer's volume balance, see
+    slicing.raster); NaN where the path does not say (then the nominal track spacing is used).
     """
 
     points: np.ndarray
@@ -38,13 +42,16 @@ class Toolpath:
     speed: np.ndarray
     frame: str = "part"
     meta: dict = field(default_factory=dict)
+    width: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.points)
         p = np.asarray(self.points, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3:
             raise InputError(f"toolpath points: expected shape (N, 3), got {p.shape}")
-        shapes = {"axis": (n, 3), "kind": (n,), "layer": (n,), "speed": (n,)}
+        if self.width is None:
+            object.__setattr__(self, "width", np.full(n, np.nan))
+        shapes = {"axis": (n, 3), "kind": (n,), "layer": (n,), "speed": (n,), "width": (n,)}
         for name, shape in shapes.items():
             if np.shape(getattr(self, name)) != shape:
                 raise InputError(f"toolpath {name}: expected shape {shape}, got {np.shape(getattr(self, name))}")
@@ -54,6 +61,10 @@ class Toolpath:
             bad = ~np.isfinite(np.asarray(getattr(self, name), dtype=float).reshape(n, -1)).all(axis=1)
             if bad.any():
                 raise InputError(f"toolpath {name}: point {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf)")
+        width = np.asarray(self.width, dtype=float)
+        if np.any(np.isinf(width) | (width < 0)):
+            bad = int(np.flatnonzero(np.isinf(width) | (width < 0))[0])
+            raise InputError(f"toolpath width: point {bad} must be a finite width >= 0 mm (or unknown, NaN)")
         if np.any(np.asarray(self.speed, dtype=float) < 0):
             raise InputError(
                 f"toolpath speed: point {int(np.flatnonzero(np.asarray(self.speed) < 0)[0])} has a negative speed"
@@ -65,6 +76,7 @@ class Toolpath:
         object.__setattr__(self, "kind", np.asarray(self.kind, dtype=np.int8))
         object.__setattr__(self, "layer", np.asarray(self.layer, dtype=np.int32))
         object.__setattr__(self, "speed", np.asarray(self.speed, dtype=float))
+        object.__setattr__(self, "width", width)
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -85,6 +97,7 @@ class Toolpath:
             np.concatenate([p.speed for p in paths]),
             frame=paths[0].frame,
             meta=dict(paths[0].meta),
+            width=np.concatenate([p.width for p in paths]),
         )
 
     def transformed(self, T: np.ndarray, frame: str | None = None) -> "Toolpath":
@@ -99,6 +112,7 @@ class Toolpath:
             self.speed,
             frame=frame or self.frame,
             meta=dict(self.meta),
+            width=self.width,
         )
 
     def segments(self) -> list[tuple[int, int, int]]:
@@ -131,59 +145,84 @@ class Toolpath:
     # ---- files -----------------------------------------------------------------------------
 
     def to_csv(self, path: str | Path) -> None:
-        """Write the path as CSV: a frame comment, the header, one row a point (kind by name)."""
+        """Write the path as CSV: a frame comment, the header, one row a point (kind by name; a
+        last column width_mm when the path knows its widths, "nan" where a point does not)."""
         numbers = np.column_stack([self.points, self.axis, self.layer, self.speed])
         buf = io.StringIO()
         np.savetxt(buf, numbers, fmt=["%.6f"] * 6 + ["%d", "%.3f"], delimiter=",")
         rows = np.char.add(
             np.char.add(np.asarray(buf.getvalue().splitlines(), dtype=str), ","), np.asarray(KIND_NAMES)[self.kind]
         )
-        text = f"# frame={self.frame}\n{_CSV_HEADER}\n" + "\n".join(rows.tolist()) + ("\n" if len(self) else "")
+        header = _CSV_HEADER
+        if np.isfinite(self.width).any():
+            wbuf = io.StringIO()
+            np.savetxt(wbuf, self.width[:, None], fmt="%.6f")
+            rows = np.char.add(np.char.add(rows, ","), np.asarray(wbuf.getvalue().splitlines(), dtype=str))
+            header = _CSV_HEADER_WIDTH
+        text = f"# frame={self.frame}\n{header}\n" + "\n".join(rows.tolist()) + ("\n" if len(self) else "")
         Path(path).write_text(text, encoding="ascii")
 
     @staticmethod
     def from_csv(path: str | Path) -> "Toolpath":
-        """Read a path written by to_csv; errors name the file and line."""
+        """Read a path written by to_csv (with or without its width_mm column); errors name the file and line."""
         path = Path(path)
         lines = _read_text(path).splitlines()
         frame, first = "part", 0
         if lines and lines[0].startswith("# frame="):
             frame, first = lines[0].split("=", 1)[1].strip(), 1
-        if len(lines) <= first or lines[first].strip() != _CSV_HEADER:
-            raise InputError(f"{path}, line {first + 1}: expected the header '{_CSV_HEADER}'")
+        header = lines[first].strip() if len(lines) > first else ""
+        if header not in (_CSV_HEADER, _CSV_HEADER_WIDTH):
+            raise InputError(f"{path}, line {first + 1}: expected the header '{_CSV_HEADER}' (optionally ',width_mm')")
+        cols = header.count(",") + 1
         body = lines[first + 1 :]
         index = {name: i for i, name in enumerate(KIND_NAMES)}
         try:  # fast path: numpy parses the whole table
             numbers = np.loadtxt(body, delimiter=",", usecols=range(8), ndmin=2) if body else np.empty((0, 8))
             names = np.loadtxt(body, delimiter=",", usecols=8, dtype=str, ndmin=1) if body else np.empty(0, str)
+            width = None
+            if cols == 10:
+                width = np.loadtxt(body, delimiter=",", usecols=9, ndmin=1) if body else np.empty(0)
             order = np.argsort(KIND_NAMES)
             ordered = np.asarray(KIND_NAMES)[order]
             pos = np.minimum(np.searchsorted(ordered, names), len(KIND_NAMES) - 1)
             kinds = order[pos]
             if np.all(np.isfinite(numbers)) and numbers.shape[1] == 8 and np.all(ordered[pos] == names):
                 return Toolpath(
-                    numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame
+                    numbers[:, :3],
+                    numbers[:, 3:6],
+                    kinds,
+                    numbers[:, 6].astype(int),
+                    numbers[:, 7],
+                    frame=frame,
+                    width=width,
                 )
         except ValueError:
             pass
         # slow path, only to name the first bad line
         numbers = np.empty((len(body), 8))
+        width = np.full(len(body), np.nan)
         kinds = np.empty(len(body), dtype=np.int8)
         for i, line in enumerate(body):  # parsing text: one pass, errors with their line number
             fields = line.split(",")
             where = f"{path}, line {first + 2 + i}"
-            if len(fields) != 9:
-                raise InputError(f"{where}: expected 9 comma-separated fields, got {len(fields)}")
+            if len(fields) != cols:
+                raise InputError(f"{where}: expected {cols} comma-separated fields, got {len(fields)}")
             if fields[8].strip() not in index:
                 raise InputError(f"{where}: kind must be one of {', '.join(KIND_NAMES)}, got {fields[8]!r}")
             kinds[i] = index[fields[8].strip()]
             try:
                 numbers[i] = [float(v) for v in fields[:8]]
+                if cols == 10:
+                    width[i] = float(fields[9])
             except ValueError:
-                raise InputError(f"{where}: expected numbers in the first 8 fields, got {line!r}") from None
+                raise InputError(
+                    f"{where}: expected numbers in the first 8 fields (and width_mm), got {line!r}"
+                ) from None
             if not np.all(np.isfinite(numbers[i])):
                 raise InputError(f"{where}: numbers must be finite")
-        return Toolpath(numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame)
+        return Toolpath(
+            numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame, width=width
+        )
 
     def to_json(self, path: str | Path) -> None:
         """Write the path as JSON with one array a field (compact, exact to 1e-6 mm)."""
@@ -199,6 +238,9 @@ class Toolpath:
             "speed": np.round(self.speed, 6).tolist(),
             "meta": self.meta,
         }
+        if np.isfinite(self.width).any():  # unknown widths (NaN) as null
+            w = np.round(self.width, 6)
+            doc["width"] = np.where(np.isnan(w), None, w).tolist()
         Path(path).write_text(json.dumps(doc, separators=(",", ":"), sort_keys=True), encoding="utf-8")
 
     @staticmethod
@@ -222,6 +264,7 @@ class Toolpath:
                 np.asarray(doc["speed"], dtype=float),
                 frame=doc.get("frame", "part"),
                 meta=doc.get("meta", {}),
+                width=(np.asarray(doc["width"], dtype=float) if "width" in doc else None),
             )
         except KeyError as exc:
             raise InputError(f"{path}: missing field {exc.args[0]!r}") from None

@@ -15,11 +15,13 @@ import pytest
 
 from pipeline.cache import file_digest
 from pipeline.cli import main
+from pipeline.job import load_job
 from pipeline.outputs import folder_lock
 from pipeline.run import run_job
 from robot.exceptions import PlanningError
 from slicing import sequence
 from slicing.parts import load_model
+from slicing.raster import void_density
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "data" / "bad"
@@ -380,6 +382,12 @@ def test_same_folder_twice_and_readonly_place(capsys, tmp_path):
     refused(capsys, 2, "/proc", "slice", "Hi", "-o", "/proc/robohm-out")
 
 
+def _forge(program: str) -> str:
+    """A program with its first move's y changed (the header comments left alone)."""
+    head, sep, body = program.partition("\r\nMOVE")
+    return head + sep + body.replace("-1600.", "-9600.", 1)
+
+
 def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
     job = tiny_job(tmp_path)
     assert cli(capsys, "run", job)[0] == 0
@@ -395,7 +403,7 @@ def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
     post = next(cache.glob("post-*.json"))
     doc = json.loads(post.read_text())
     name = next(n for n in doc["files"] if n.startswith("SC300F"))
-    doc["files"][name] = doc["files"][name].replace("-1600.", "-9600.", 1)
+    doc["files"][name] = _forge(doc["files"][name])
     post.write_text(json.dumps(doc, sort_keys=True))
     (out / "report.html").unlink()
     assert cli(capsys, "run", job)[0] == 0
@@ -403,7 +411,7 @@ def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
     # an edit that also forges the digest still never reaches out/: the shipped bytes are verified
     post = next(cache.glob("post-*.json"))
     doc = json.loads(post.read_text())
-    doc["files"][name] = doc["files"][name].replace("-1600.", "-9600.", 1)
+    doc["files"][name] = _forge(doc["files"][name])
     post.write_text(json.dumps(doc, sort_keys=True))
 
     Path(str(post) + ".sha256").write_text(file_digest(post) + "\n")
@@ -488,3 +496,58 @@ def test_fail_closed_sample_refuses_what_it_shows(tmp_path):
     r = subprocess.run(["make", "-C", str(sample), f"ROBOHM={exe}"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stdout.count("as expected") == 3
+
+
+# ---- process physics: settings the bead, the screw or its cutter cannot honour --------------------
+
+EXTRUDED = """[job]
+name = "block"
+[model]
+block_mm = [100, 100, 20]
+[process]
+layer_height_mm = 10
+track_width_mm = 20
+speed_mm_s = {speed}
+overlap = {overlap}
+[placement]
+transform = [0, -1600, 735, 0, 0, 0]
+[post]
+screw_machining = true
+screw_tool_diameter_mm = {cutter}
+"""
+
+
+@pytest.mark.parametrize(
+    "values, code, text",
+    [
+        ({"overlap": -0.1}, 2, "[process] overlap = -0.1: expected a value in 0..0.9"),
+        ({"overlap": 0.95}, 2, "[process] overlap = 0.95: expected a value in 0..0.9"),
+        ({"cutter": 12.0}, 2, "narrower than the 12 mm cutter"),
+        ({"speed": 150.0}, 3, "screw cannot deliver"),
+    ],
+)
+def test_process_limits_are_one_clear_line(capsys, tmp_path, values, code, text):
+    job = tmp_path / "block"
+    job.mkdir()
+    settings = {"speed": 20.0, "overlap": 0.3, "cutter": 6.0, **values}
+    (job / "job.toml").write_text(EXTRUDED.format(**settings), encoding="utf-8")
+    err = refused(capsys, code, text, "run", job)
+    if values.get("cutter"):
+        assert "screw_tool_diameter_mm" in err
+    if values.get("speed"):
+        assert "max_rpm" in err and "speed_mm_s" in err
+    assert not (job / "out").exists()
+
+
+def test_moved_extruder_key_names_its_new_place(capsys, tmp_path):
+    job = tiny_job(tmp_path, "[post]\nhead_pressure_mpa = 20\n")
+    refused(capsys, 2, "[post] head_pressure_mpa has moved: write it as [extruder] head_pressure_mpa", "run", job)
+
+
+def test_overlap_auto_leaves_no_voids(capsys, tmp_path):
+    job = tiny_job(tmp_path, "")
+    text = (job / "job.toml").read_text().replace("track_width_mm = 2.0", 'track_width_mm = 2.0\noverlap = "auto"')
+    (job / "job.toml").write_text(text)
+    p = load_job(job)["process"]
+    assert abs(p["overlap"] - (1 - np.pi / 4)) < 1e-6 and p["overlap_auto"]
+    assert abs(void_density(1.0, 0.25, gap=2.0 * (1 - p["overlap"]) - 2.0)) < 1e-5

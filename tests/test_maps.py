@@ -62,22 +62,25 @@ def test_accuracy_value_is_invariant_under_reversing_the_path(nachi):
 
 
 def test_raster_tracks_of_the_paper_zigzag():
-    """Paper I §7's block: 10 layers of 8 tracks 10 mm long on the lines (k + 1/2) * 1.4 mm, 0/90 deg."""
+    """Paper I §7's block: 10 layers of 7 tracks 8 mm long (half a 2 mm bead inside the 10 mm
+    outline) on the lines k * 8/6 mm about the centre, 0/90 deg."""
     z = paper_zigzag()
     ends, layer = raster_tracks(z)
-    assert np.array_equal(np.bincount(layer), [8] * 10)
+    assert np.array_equal(np.bincount(layer), [7] * 10)
     a, b = z.points[ends[:, 0]], z.points[ends[:, 1]]
-    assert np.allclose(np.linalg.norm(b - a, axis=1), 10.0)
+    assert np.allclose(np.linalg.norm(b - a, axis=1), 8.0)
     across = np.where((layer % 2 == 0)[:, None], a[:, 1:2], a[:, 0:1]).ravel()  # y on 0 deg layers, x on 90 deg
-    lines = np.sort(np.abs(across.reshape(10, 8)), axis=1)
-    assert np.allclose(lines, [0.7, 0.7, 2.1, 2.1, 3.5, 3.5, 4.9, 4.9])
+    lines = np.sort(across.reshape(10, 7), axis=1)
+    assert np.allclose(lines, np.arange(-3, 4) * 4.0 / 3.0)
 
 
 def test_track_widths_of_a_45_degree_raster(nachi):
     """The job path with angles [0, 45] (once a traceback): with no joint error every gap is the plane spacing."""
     path = block_toolpath(angles_deg=(0.0, 45.0))
     w = track_widths(nachi, pose_matrix([100, -1600, 1000, 0, 0, 0])[0], np.zeros(6), path, raster_tracks(path))
-    assert len(w) > 0 and np.allclose(w, 1.4, atol=1e-6)
+    # each layer's own evened-out spacing: 8 mm over 6 gaps at 0 deg, the 8 mm square's diagonal over 8 at 45
+    gaps = np.concatenate([[8.0 / 6.0] * 6 if i % 2 == 0 else [8.0 * np.sqrt(2) / 8] * 8 for i in range(10)])
+    assert np.allclose(w, gaps, atol=1e-6)
 
 
 def test_zigzag_study_shape_and_determinism(nachi):
@@ -95,10 +98,10 @@ def test_track_widths_and_monte_carlo(nachi):
     z = paper_zigzag()
     tracks = raster_tracks(z)
     w0 = track_widths(nachi, T, np.zeros(6), z, tracks)
-    assert np.allclose(w0, 1.4, atol=1e-9)  # no joint error: exactly the plane spacing
+    assert len(w0) == 60 and np.allclose(w0, 8.0 / 6.0, atol=1e-9)  # no joint error: exactly the plane spacing
     for g in PAPER_ERROR_GROUPS:
         w = track_widths(nachi, T, g, z, tracks)
-        assert len(w) == len(w0) and np.all(np.abs(w - 1.4) < 0.14)
+        assert len(w) == len(w0) and np.all(np.abs(w - 8.0 / 6.0) < 0.14)
     frac = track_width_monte_carlo(nachi, T, (0.02,) * 6, z, tracks, runs=5, seed=1)
     again = track_width_monte_carlo(nachi, T, (0.02,) * 6, z, tracks, runs=5, seed=1)
     assert np.array_equal(frac, again) and np.all((0 <= frac) & (frac <= 1)) and frac.mean() < 1.0

@@ -155,7 +155,7 @@ def test_killed_run_leaves_previous_output_intact(tmp_path):
         (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "../../etc/passwd.stl"'), "leaves the job folder"),
         (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "/etc/part.stl"'), "not an absolute path"),
         (lambda s: s.replace("block_mm = [10, 10, 1]", 'file = "missing.stl"'), "missing.stl': no such file"),
-        (lambda s: s.replace("overlap = 0.3", "overlap = 1.5"), "[process] overlap = 1.5: expected a value in 0..0.95"),
+        (lambda s: s.replace("overlap = 0.3", "overlap = 1.5"), "[process] overlap = 1.5: expected a value in 0..0.9"),
         (lambda s: s + "\n[extras]\nx = 1\n", "unknown section [extras]"),
         (lambda s: s.replace("region = [-500, 500, -1800, -1200, 800, 1400]", "region = [0, 1]"), "expected 6 numbers"),
         (

@@ -12,6 +12,7 @@ from slicing.layers import slice_layers
 from slicing.parametric import block, block_toolpath
 from slicing.raster import (
     contour_points,
+    raster_tracks,
     read_contour_points,
     scan_segments,
     spacing_for_void_density,
@@ -88,24 +89,87 @@ def test_batch_equals_one_by_one():
 
 
 def test_zigzag_block_paper_i():
-    """Paper I test path: 10x10x1 mm, 0.1 mm layers, 2 mm track, 0.3 overlap, 0/90 alternation."""
+    """Paper I test path: 10x10x1 mm, 0.1 mm layers, 2 mm track, 0.3 overlap, 0/90 alternation:
+    7 tracks a layer on the 8 mm between the outer track centres, spacing evened out to 8/6 mm."""
     path = block_toolpath()
     dep = path.kind == DEPOSIT
     layers = np.unique(path.layer)
     assert len(layers) == 10
-    # deposits at each layer's top, inside the block (tracks end on its edges)
     assert np.allclose(np.sort(np.unique(np.round(path.points[dep, 2], 9))), 0.1 * np.arange(1, 11))
-    assert np.all(np.abs(path.points[dep, :2]) <= 5 + 1e-9)
-    # 7 tracks of 10 mm a layer, spaced 1.4 mm, alternating directions
+    assert np.all(np.abs(path.points[dep, :2]) <= 4 + 1e-9)  # track centres half a bead inside
     for i in layers:
         p = path.points[(path.layer == i) & dep]
-        along = 0 if i % 2 == 0 else 1
-        across = 1 - along
-        assert np.allclose(np.diff(np.unique(np.round(p[:, across], 9))), 1.4)
+        across = 1 if i % 2 == 0 else 0
+        assert np.allclose(np.diff(np.unique(np.round(p[:, across], 9))), 8.0 / 6.0)
         work = np.linalg.norm(np.diff(path.points[path.layer == i], axis=0), axis=1)[
             path.kind[path.layer == i][1:] == DEPOSIT
         ]
-        assert abs(work.sum() - (8 * 10 + 7 * 1.4)) < 1e-9  # tracks at +-0.7, +-2.1, +-3.5, +-4.9 and seven links
+        assert abs(work.sum() - (7 * 8 + 6 * 8.0 / 6.0)) < 1e-6  # seven 8 mm tracks and six links
+    # Paper I counts 60 track-to-track gaps over the 10 layers
+    ends, layer = raster_tracks(path)
+    assert np.array_equal(np.bincount(layer), [7] * 10) and sum(np.bincount(layer) - 1) == 60
+
+
+def _beads(path, w, cap="round"):
+    """The area the path's beads cover: every work move swept by a w-wide bead (shapely buffers)."""
+    work = np.flatnonzero(path.kind[1:] != TRAVEL) + 1
+    moves = shapely.linestrings(np.stack([path.points[work - 1, :2], path.points[work, :2]], axis=1))
+    return shapely.union_all(
+        shapely.buffer(moves, w / 2, cap_style=cap, join_style="mitre" if cap == "square" else "round")
+    )
+
+
+OUTLINES = {
+    "rectangle": shapely.box(-50, -30, 50, 30),
+    "disc": shapely.Point(0, 0).buffer(40, quad_segs=64),
+    "plate": plate_with_holes().geoms[0],
+}
+
+
+@pytest.mark.parametrize("name", list(OUTLINES))
+@pytest.mark.parametrize("angle", [0.0, 90.0, 30.0])
+def test_beads_end_on_the_outline(name, angle):
+    """The beads stay inside the outline (within 0.01 mm) and reach it: the outer beads' edges
+    and the tracks' ends lie on the outline, not half a track over it (shapely buffers)."""
+    outline, w = OUTLINES[name], 4.0
+    layers = slice_layers(from_manifold(m3.Manifold.extrude(from_shapely(outline), 2.0)), 2.0)
+    path = zigzag_toolpath(layers, w, 0.3, (angle,), clearance=0.0)
+    round_beads = _beads(path, w)
+    assert shapely.covered_by(round_beads, outline.buffer(0.01))
+    # every raster track ends half a bead from the outline
+    ends, _ = raster_tracks(path)
+    tips = shapely.points(path.points[ends.ravel(), :2])
+    assert np.abs(shapely.distance(tips, outline.boundary) - w / 2).max() < 0.01
+    if name == "disc" or angle in (0.0, 90.0) and name == "rectangle":
+        # where the outline's extreme across the raster is an edge (not a corner a round bead
+        # cannot fill), the outer beads' edges are on it
+        across = [shapely.affinity.rotate(g, -angle, origin=(0, 0)).bounds for g in (round_beads, outline)]
+        assert abs(across[0][1] - across[1][1]) < 0.01 and abs(across[0][3] - across[1][3]) < 0.01
+    if name == "rectangle" and angle == 0.0:
+        # square-ended beads fill the rectangle to its corners
+        assert outline.buffer(-0.01).difference(_beads(path, w, "square")).area < 1e-6
+
+
+def test_volume_balance_of_the_path_is_the_layer_area():
+    """Each layer's moves fill (width x length) exactly its polygon's area, a track between two
+    neighbours the track spacing, a link along the outline the bead's own width."""
+    layers = slice_layers(from_manifold(m3.Manifold.extrude(from_shapely(plate_with_holes()), 3.0)), 1.0)
+    for perimeters in (0, 1, 2):
+        path = zigzag_toolpath(layers, 2.0, 0.3, (0, 90), perimeters=perimeters, clearance=3.0)
+        d = np.linalg.norm(np.diff(path.points, axis=0), axis=1)
+        for layer in layers:
+            m = path.layer[1:] == layer.index
+            filled = float(np.dot(np.nan_to_num(path.width[1:][m]), d[m]))
+            assert abs(filled - layer.polygon.area) < 0.01 * layer.polygon.area
+    block_path = block_toolpath()
+    tracks, layer = raster_tracks(block_path)
+    w, y = block_path.width[tracks[:, 1]], block_path.points[tracks[:, 1], 1]
+    inner = (layer % 2 == 0) & (np.abs(y) < 3.9)  # 0 deg layers: the tracks between two neighbours
+    assert inner.sum() == 25 and np.allclose(w[inner], 8.0 / 6.0)
+    links = np.flatnonzero((block_path.kind[1:] == DEPOSIT) & (np.abs(np.diff(block_path.points[:, 0])) < 1e-9)) + 1
+    inner_links = links[(block_path.layer[links] % 2 == 0) & (np.abs(block_path.points[links - 1, 1]) < 3.9)]
+    inner_links = inner_links[np.abs(block_path.points[inner_links, 1]) < 3.9]
+    assert len(inner_links) and np.allclose(block_path.width[inner_links], 2.0)  # the bead's own width
 
 
 def test_zigzag_deposits_stay_inside_each_layer():
@@ -132,12 +196,16 @@ def test_zigzag_is_deterministic():
 
 def test_contour_point_file_round_trip(tmp_path):
     layers = slice_layers(block((12, 8, 1)), 0.5)
-    segs, line, owner = scan_segments([layer.polygon for layer in layers], 1.4, [0, 90])
     p = tmp_path / "contour_points.txt"
-    write_contour_points(p, layers, 1.4, [0, 90])
+    write_contour_points(p, layers, 2.0, 0.3, [0, 90])
     back = read_contour_points(p)
     assert [b[0] for b in back] == [0, 1] and [b[2] for b in back] == [0.0, 90.0]
-    assert np.allclose(np.concatenate([b[3] for b in back]), segs, atol=5e-5)
+    # the file holds the path's tracks: its raster moves start and end at the listed points
+    path = zigzag_toolpath(layers, 2.0, 0.3, (0, 90))
+    ends, _ = raster_tracks(path)
+    listed = np.concatenate([b[3] for b in back]).reshape(-1, 2)
+    assert len(listed) == 2 * len(ends)
+    assert np.allclose(np.sort(listed, axis=0), np.sort(path.points[ends.ravel(), :2], axis=0), atol=5e-5)
 
 
 def test_void_density_paper_v():

@@ -5,6 +5,9 @@ G-code is read back with gcodeparser (an independent parser from PyPI)."""
 import numpy as np
 import pytest
 from gcodeparser import parse_gcode_lines
+from scipy.optimize import brentq
+from scipy.sparse import diags_array, eye_array, kron
+from scipy.sparse.linalg import spsolve
 
 from postproc.gcode import (
     ExtruderSettings,
@@ -16,11 +19,11 @@ from postproc.gcode import (
 )
 from postproc.nachi import write_program
 from postproc.nachi_parse import parse_program
-from postproc.screw import INCH, Melt, Screw
+from postproc.screw import INCH, Melt, Screw, shape_factors
 from robot.exceptions import InputError, PlanningError
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
-from slicing.toolpath import DEPOSIT, MACHINE
+from slicing.toolpath import DEPOSIT, MACHINE, Toolpath
 
 
 def gcode(text):
@@ -53,18 +56,48 @@ def test_carreau_limits():
     assert abs(slope[0] - (m.n - 1)) < 1e-3  # power-law region
 
 
+def _channel_flow_fd(depth, width, n=48):
+    """Independent reference: finite-difference flow through a rectangular channel (depth x width),
+    (drag with the top wall moving at 1, no pressure; pressure-driven with the walls at rest, the
+    Poisson equation lap u = -1), both over the parallel-plate values (W H / 2 and W H^3 / 12)."""
+    ny, nz = int(n * width / depth), n
+    hy, hz = width / (ny + 1), depth / (nz + 1)
+    Ly = diags_array([1.0, -2.0, 1.0], offsets=[-1, 0, 1], shape=(ny, ny)) / hy**2
+    Lz = diags_array([1.0, -2.0, 1.0], offsets=[-1, 0, 1], shape=(nz, nz)) / hz**2
+    L = (kron(eye_array(nz), Ly) + kron(Lz, eye_array(ny))).tocsc()
+    top = np.zeros((nz, ny))
+    top[-1, :] = -1.0 / hz**2  # u = 1 on the moving top wall
+    # trapezoidal rule: the interior nodes, and the moving wall's nodes (u = 1) with half a cell
+    drag = spsolve(L, top.ravel()).sum() * hy * hz + 0.5 * hz * ny * hy
+    pressure = spsolve(L, -np.ones(ny * nz)).sum() * hy * hz
+    return drag / (0.5 * width * depth), pressure / (width * depth**3 / 12.0)
+
+
+@pytest.mark.parametrize("ratio", [0.1, 0.5, 1.0])
+def test_shape_factors_against_a_finite_difference_channel(ratio):
+    f_d, f_p = shape_factors(ratio, 1.0)
+    ref_d, ref_p = _channel_flow_fd(ratio, 1.0)
+    assert abs(f_d - ref_d) < 0.01 and abs(f_p - ref_p) < 0.01
+
+
 def test_flow_model():
     s = Screw()
     rpm = np.array([30.0, 60.0, 120.0])
-    # without back pressure the output is pure drag flow: proportional to rpm, 1/2 W H Vb cos(phi)
+    # without back pressure the output is pure drag flow: proportional to rpm, F_d 1/2 W H Vb cos(phi)
     phi = np.arctan(s.pitch[2] / (np.pi * s.diameter))
     W = (s.pitch[2] - s.flight_width) * np.cos(phi)
     drag = 0.5 * W * s.metering_depth * np.pi * s.diameter * rpm / 60 * np.cos(phi)
-    assert np.allclose(s.flow(rpm, 0.0), drag)
-    assert np.all(s.flow(rpm, 10e6) < drag)
+    f_d, _ = shape_factors(s.metering_depth, W)
+    assert np.allclose(s.flow(rpm, 0.0), f_d * drag)
+    assert np.allclose(s.flow(rpm, 0.0, shaped=False), drag)
+    # the bare formula overestimates the output of this H/W = 0.5 channel by about a third
+    bare = s.flow(60.0, 20e6, shaped=False) / s.flow(60.0, 20e6)
+    assert 1.2 < bare < 1.5
+    assert np.all(s.flow(rpm, 10e6) < f_d * drag)
     assert np.allclose(s.displacement(rpm, 5e6) * rpm / 60, s.flow(rpm, 5e6))
     for q in (500.0, 4000.0):
-        assert abs(s.flow(s.rpm_for_flow(q, 10e6), 10e6) - q) < 1e-6
+        assert abs(s.flow(s.rpm_for_flow(q, 20e6), 20e6) - q) < 1e-6
+    assert ExtruderSettings().head_pressure == 20e6  # Paper V's working pressure
 
 
 def test_unreachable_flow_is_a_clear_error():
@@ -78,14 +111,14 @@ def fpm_path():
     return block_toolpath((100, 100, 30), 10.0, 20.0, 0.3, deposit_speed=25.0)
 
 
-def test_extruder_rpm_times_displacement_is_the_bead_volume(fpm_path):
+def test_extruder_rpm_delivers_each_segments_material(fpm_path):
     s, settings = Screw(), ExtruderSettings()
     text = extruder_gcode(fpm_path, 20.0, 10.0, s, settings)
     rpm = [ln.params["S"] for ln in gcode(text) if ln.command == ("M", 3)]
-    # independent bead volumes: width x height x the length of each deposit run of the path
+    # independent material per run: the layer width each move fills x the layer height x its length
     d = np.linalg.norm(np.diff(fpm_path.points, axis=0), axis=1)
     runs = [(a, b) for k, a, b in fpm_path.segments() if k == DEPOSIT]
-    volumes = [20.0 * 10.0 * d[a - 1 : b - 1].sum() for a, b in runs]
+    volumes = [10.0 * float(np.dot(fpm_path.width[a:b], d[a - 1 : b - 1])) for a, b in runs]
     durations = [d[a - 1 : b - 1].sum() / 25.0 for a, b in runs]
     assert len(rpm) == len(runs)
     for r, t, v in zip(rpm, durations, volumes):
@@ -96,8 +129,15 @@ def test_extruder_rpm_times_displacement_is_the_bead_volume(fpm_path):
 def test_volumetric_mode_feeds_the_melt_volume(fpm_path):
     text = extruder_gcode(fpm_path, 20.0, 10.0, settings=ExtruderSettings(mode="volumetric"))
     e = sum(ln.params["E"] for ln in gcode(text) if ln.command == ("G", 1) and "E" in ln.params)
-    work = fpm_path.length_by_kind()["deposit"]
-    assert abs(e - 20.0 * 10.0 * work) < 1e-2 * len(fpm_path.segments())
+    # the block's volume: the path fills each layer's area (100 x 100 mm) at its height
+    assert abs(e - 100.0 * 100.0 * 30.0) < 1e-2 * len(fpm_path.segments())
+
+
+def test_unknown_firmware_is_a_clear_error():
+    with pytest.raises(InputError, match="firmware 'klipper'.*marlin"):
+        ExtruderSettings(firmware="klipper")
+    text = extruder_gcode(block_toolpath((10, 10, 1), 0.5, 2.0, 0.3), 2.0, 0.5)
+    assert "; firmware: marlin" in text and "M226 P<pin> S<state>" in text
 
 
 def test_extruder_in_step_with_the_robot_program(nachi, fpm_path, tmp_path):
@@ -113,26 +153,68 @@ def test_extruder_in_step_with_the_robot_program(nachi, fpm_path, tmp_path):
     assert temps == {(c, t) for c in (104, 109) for t in range(4)}
 
 
-def test_wrap_machining_follows_pitch_and_depth():
-    s = Screw()
-    lines = gcode(screw_machining_gcode(s, MachiningSettings(mode="wrap")))
-    moves = [ln.params for ln in lines if ln.command == ("G", 1) and {"X", "A", "Z"} <= set(ln.params)]
-    xaz = np.array([[m["X"], m["A"], m["Z"]] for m in moves])
-    passes = np.split(xaz, np.flatnonzero(np.diff(xaz[:, 1]) < 0) + 1)
-    finish = passes[-1]
-    x, a, z = finish.T
-    # the flight's lead: dX per turn equals the section pitch (away from section boundaries)
-    for k in range(3):
-        lo, hi = s.section_starts[k], s.section_starts[k + 1]
-        inside = (x > lo + 1.0) & (x < hi - 1.0)
-        lead = np.polyfit(a[inside] / 360.0, x[inside], 1)[0]  # mm per turn over the section
-        assert abs(lead - s.pitch[k]) < 1e-4
-    assert abs(a[-1] - 360.0 * s.turns_at(s.length)) < 1e-2
-    # the finishing pass cuts to the full root: radius = D/2 - depth(x)
-    assert np.allclose(z, s.diameter / 2 - s.depth_at(x), atol=2e-3)
-    # roughing never goes deeper than the finishing pass
-    assert all(np.all(p[:, 2] >= s.diameter / 2 - s.feed_depth - 1e-6) for p in passes)
-    assert any(ln.command == ("G", 93) for ln in lines)
+def _wrap_samples(text, step_deg=0.2):
+    """Cutting samples (X, A, Z) of a wrap-mode program every step_deg of A along each G1 move,
+    and the lowest Z of any rapid (G0) move."""
+    x = a = z = None
+    out, rapid_z = [], np.inf
+    for ln in gcode(text):
+        if ln.command not in (("G", 0), ("G", 1)):
+            continue
+        p = ln.params
+        nx, na, nz = p.get("X", x), p.get("A", a), p.get("Z", z)
+        if ln.command == ("G", 1) and None not in (x, a, z):
+            k = max(1, int(np.ceil(abs(na - a) / step_deg)))
+            f = np.linspace(0, 1, k + 1)[1:]
+            out.append(np.column_stack([x + f * (nx - x), a + f * (na - a), z + f * (nz - z)]))
+        elif ln.command == ("G", 0) and nz is not None:
+            rapid_z = min(rapid_z, nz)
+        x, a, z = nx, na, nz
+    return np.vstack(out), rapid_z
+
+
+def test_wrap_machining_cuts_the_designed_channel():
+    """Simulate the cutter along the emitted G-code: a height field over the unrolled screw
+    (axial position x angle), the radial end mill a disc of its radius at the cut's radius. In
+    every section the channel between two flight turns is as wide (pitch - flight width) and
+    as deep (the design's root depth) as designed, within 0.1 mm, and no flight is cut into."""
+    s, settings = Screw(), MachiningSettings(mode="wrap")
+    samples, rapid_z = _wrap_samples(screw_machining_gcode(s, settings))
+    R, rc, e = s.diameter / 2, settings.tool_diameter / 2, s.flight_width
+    assert rapid_z > R  # rapids only above the barrel radius
+    turns = float(s.turns_at(s.length))
+
+    def flight(t):  # the flight centre after t turns, from the design table (turns_at inverted)
+        return brentq(lambda x: float(s.turns_at(x)) - t, 0.0, s.length)
+
+    dx = 0.01
+    grid = np.arange(0.0, s.length, dx) + dx / 2
+    checked = {0: 0, 1: 0, 2: 0}
+    for theta in (0.0, 37.0, 95.0, 150.0, 222.0, 300.0):
+        off = ((samples[:, 1] - theta + 180.0) % 360.0) - 180.0
+        arc = samples[:, 2] * np.radians(off)
+        near = np.abs(arc) < rc
+        x, z, half = samples[near, 0], samples[near, 2], np.sqrt(rc**2 - arc[near] ** 2)
+        h = np.full(len(grid), R)  # material radius left at each x on this angle
+        for lo, hi, zz in zip(np.searchsorted(grid, x - half).tolist(), np.searchsorted(grid, x + half).tolist(), z):
+            np.minimum(h[lo:hi], zz, out=h[lo:hi])
+        t = theta / 360.0 + np.arange(0, int(turns) + 1)
+        for ta in t[(t > 0.1) & (t < turns - 1.1)]:
+            a, b = flight(ta) + e / 2, flight(ta + 1) - e / 2  # the designed channel between two turns
+            around = (grid > a - 1.0) & (grid < b + 1.0)
+            cut = around & (h < R - 1e-9)
+            assert abs(cut.sum() * dx - (b - a)) < 0.1
+            floor = cut & (grid > a + 0.05) & (grid < b - 0.05)
+            assert np.abs((R - h[floor]) - s.depth_at(grid[floor])).max() < 0.1
+            lands = (grid > b + 0.01) & (grid < b + e - 0.01)  # the next flight turn: untouched
+            assert np.all(h[lands] == R)
+            checked[int(np.searchsorted(s.section_starts, 0.5 * (a + b)) - 1)] += 1
+    assert min(checked.values()) >= 6  # every section's channel was measured
+
+
+def test_a_cutter_wider_than_the_channel_is_refused():
+    with pytest.raises(InputError, match="narrower than the 12 mm cutter.*screw_tool_diameter_mm"):
+        screw_machining_gcode(Screw(), MachiningSettings(tool_diameter=12.0))
 
 
 def test_helical_machining_traces_the_pitch():
@@ -154,15 +236,42 @@ def test_helical_machining_traces_the_pitch():
             x, y, z = nx, ny, nz
     leads = np.array(leads)
     assert len(leads) > 40
-    assert np.allclose(leads[:, 1], s.pitch_at(leads[:, 0]), atol=2e-3)
+    # inside a section (a turn away from its ends) the channel's lead is the section's pitch
+    inside = np.abs(leads[:, 0][:, None] - s.section_starts[None, :]).min(axis=1) > max(s.pitch)
+    assert inside.sum() > 40
+    assert np.allclose(leads[inside, 1], s.pitch_at(leads[inside, 0]), atol=2e-3)
 
 
-def test_cnc_gcode_for_machine_paths():
-    path = block_toolpath((20, 10, 2), 1.0, 4.0, 0.25, kind=MACHINE, deposit_speed=5.0)
-    lines = gcode(cnc_gcode(path, spindle_rpm=6000))
-    g1 = [ln for ln in lines if ln.command == ("G", 1)]
-    assert g1 and all(abs(ln.params["F"] - 300.0) < 1e-9 for ln in g1)
-    assert any(ln.command == ("M", 3) for ln in lines) and any(ln.command == ("G", 0) for ln in lines)
+def test_machining_gcode_holds_only_the_machining_segments():
+    """A hybrid path (deposit layers, then a machining pass, then a tilted machining pass): the
+    G-code's cutting moves are exactly the path's machining moves, nothing deposited, nothing tilted."""
+    dep = block_toolpath((20, 10, 2), 1.0, 4.0, 0.25)
+    mach = block_toolpath((20, 10, 2), 1.0, 4.0, 0.25, kind=MACHINE, deposit_speed=5.0)
+    tilted = mach.transformed(pose_matrix([0, 0, 0, 0, 30, 0])[0])
+    path = Toolpath.concatenate([dep, mach, tilted])
+    lines = gcode(cnc_gcode(path, spindle_rpm=6000, header=("robohm test",)))
+    pos, cuts = None, []
+    for ln in lines:
+        if ln.command in (("G", 0), ("G", 1)):
+            new = np.array([ln.params.get(k, pos[i] if pos is not None else np.nan) for i, k in enumerate("XYZ")])
+            if ln.command == ("G", 1):
+                cuts.append((pos, new, ln.params.get("F")))
+            pos = new
+    wanted = [
+        (path.points[i - 1], path.points[i])
+        for i in range(1, len(path))
+        if path.kind[i] == MACHINE and path.axis[i, 2] > 0.99
+    ]
+    plunges = [c for c in cuts if np.allclose(c[0][:2], c[1][:2]) and c[0][2] > c[1][2]]
+    moves = [c for c in cuts if not any(c is p for p in plunges)]
+    assert len(moves) == len(wanted) and len(plunges) == sum(1 for k, a, b in mach.segments() if k == MACHINE)
+    for (a, b, f), (pa, pb) in zip(moves, wanted):
+        assert np.allclose(a, pa, atol=1e-4) and np.allclose(b, pb, atol=1e-4) and abs(f - 300.0) < 1e-9
+    assert any(ln.command == ("M", 3) for ln in lines)
+    text = cnc_gcode(path)
+    assert "left out (tool axis not along +z" in text
+    with pytest.raises(InputError, match="no machining segment"):
+        cnc_gcode(dep)
 
 
 def test_bad_settings():

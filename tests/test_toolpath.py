@@ -57,7 +57,7 @@ def test_bad_csv_names_the_line(tmp_path, path):
         load_toolpath(p)
     lines[5] = "1,2,3"
     p.write_text("\n".join(lines) + "\n")
-    with pytest.raises(InputError, match=r"line 6: expected 9 comma-separated fields"):
+    with pytest.raises(InputError, match=r"line 6: expected 10 comma-separated fields"):
         load_toolpath(p)
 
 

@@ -10,6 +10,8 @@ compensation_offsets(before, after).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from robot.exceptions import InputError
@@ -44,7 +46,7 @@ def compensate(
         "mean_mm": float(cv.mean()),
         "tilted": bool(tilt),
     }
-    return Toolpath(new, axis, toolpath.kind, toolpath.layer, toolpath.speed, frame="base", meta=meta)
+    return replace(toolpath, points=new, axis=axis, frame="base", meta=meta)
 
 
 def compensation_offsets(before: Toolpath, after: Toolpath) -> np.ndarray:
