@@ -82,7 +82,8 @@ def post_toolpath(
         shipped = files if controller == "nachi" else [read_motion_csv(f) for f in files]
         report = verify_shipped(shipped, model, path, vs, "the written programs")
         names = [f.name for f in files]
-        if (path.kind == DEPOSIT).any():
+        extruding = tools is None or DEPOSIT not in tools or cell.tool(tools[DEPOSIT].name).kind == "extruder"
+        if (path.kind == DEPOSIT).any() and extruding:  # a laser or ink tool deposits without the screw
             w = float(path.meta.get("track_width_mm", 0.0))
             h = float(path.meta.get("layer_height_mm", 0.0))
             if not (w > 0 and h > 0):
