@@ -256,6 +256,8 @@ def write_contour_points(
     Path(path).write_text("\n".join(out) + "\n", encoding="ascii")
 
 
+#: Sub-lines per strip in the area integral of _strip_areas.
+_SUB = 8
 #: The outermost track lines sit this far (mm) inside the track-centre region, so that the
 #: half-open scanline rule cuts them (a line on a horizontal edge would cut nothing).
 _EDGE_EPS = 1e-9
@@ -349,25 +351,13 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     n = grid.count
     part = np.repeat(np.arange(len(n)), n)
     j = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    reach = 6.0 * edge + 1.0  # past the mitre limit (5) of the grown island
-    y = grid.offset[part] + j * grid.pitch[part]
-    lo = np.where(j > 0, y - 0.5 * grid.pitch[part], grid.extent[part, 2] - reach)
-    hi = np.where(j < n[part] - 1, y + 0.5 * grid.pitch[part], grid.extent[part, 3] + reach)
-    x0, x1 = grid.extent[part, 0] - reach, grid.extent[part, 1] + reach
-    corners = np.stack(
-        [np.column_stack([x0, lo]), np.column_stack([x1, lo]), np.column_stack([x1, hi]), np.column_stack([x0, hi])],
-        axis=1,
-    )  # (S,4,2) rotated frame
-    a = np.radians(grid.angle[part])[:, None]
-    world = np.stack(
-        [
-            np.cos(a) * corners[..., 0] - np.sin(a) * corners[..., 1],
-            np.sin(a) * corners[..., 0] + np.cos(a) * corners[..., 1],
-        ],
-        axis=-1,
-    )
-    strips = shapely.polygons(world)
-    out[grid.base[part] + j] = shapely.area(shapely.intersection(share[part], strips))
+    # Cavalieri: the area between two lines is the integral of the region's chord; midpoint rule on
+    # _SUB lines a strip (exact for straight sides), one vectorised scan for every island at once
+    q = grid.pitch / _SUB
+    sub, m, own = scan_segments(share, q, grid.angle, phase=0.5, offset=grid.offset - 0.5 * grid.pitch)
+    strip = np.clip(np.floor((m + 0.5) / _SUB).astype(np.int64), 0, n[own] - 1)
+    chord = np.linalg.norm(sub[:, 1] - sub[:, 0], axis=1) * q[own]
+    np.add.at(out, grid.base[own] + strip, chord)
     half = 0.5 * grid.pitch[part]
     height[grid.base[part] + j] = np.where(j > 0, half, edge) + np.where(j < n[part] - 1, half, edge)
     return out, height
