@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.settings import BINDINGS, job_default
+from postproc.gcode import FIRMWARE
 from postproc.nachi_parse import MAX_IO
 from robot.cell import builtin_cells
 from robot.exceptions import InputError
@@ -265,7 +266,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "date": Key("bool", False, "", "write the date into program headers (outputs are then not byte-identical)"),
     },
     "extruder": {
-        "firmware": Key("choice", BOUND, "", "the extruder controller's G-code dialect", choices=("marlin",)),
+        "firmware": Key("choice", BOUND, "", "the extruder controller's G-code dialect", choices=tuple(FIRMWARE)),
         "mode": Key("choice", BOUND, "", "screw drive in the extruder G-code", choices=("spindle", "volumetric")),
         "zone_temps_c": Key("floats", BOUND, "deg C", "barrel zone temperatures (feed .. nozzle)", lo=1.0, hi=449.0),
         "head_pressure_mpa": Key(

@@ -353,7 +353,8 @@ def process_summary(path: Toolpath, process: dict, screw: Screw, extruder: Extru
         "duration_s": path.duration_s(),
     }
     if segs:
-        totals = deposit_totals(segs, Melt())
+        melt = Melt()  # the melt deposit_segments sized the flow with
+        totals = deposit_totals(segs, melt)
         f_d, f_p = screw.shape_factors()
         out.update(totals)
         out["min_rpm"] = min(g.rpm for g in segs)
@@ -361,8 +362,8 @@ def process_summary(path: Toolpath, process: dict, screw: Screw, extruder: Extru
         out["screw"] = (
             f"D {screw.diameter:.1f} mm, metering H {screw.metering_depth:.2f} mm x W {screw.channel_width():.2f} mm, "
             f"flight width {screw.flight_width:.2f} mm, F_d {f_d:.3f}, F_p {f_p:.3f}, head pressure "
-            f"{extruder.head_pressure / 1e6:g} MPa, Carreau mu0 {Melt().mu0:g} Pa*s, mu_inf {Melt().mu_inf:g} Pa*s, "
-            f"melt density {Melt().density:g} kg/m3"
+            f"{extruder.head_pressure / 1e6:g} MPa, Carreau mu0 {melt.mu0:g} Pa*s, mu_inf {melt.mu_inf:g} Pa*s, "
+            f"melt density {melt.density:g} kg/m3"
         )
     return out
 
@@ -374,7 +375,8 @@ def provenance(job_name, job_hash, tools, T_base_part, summary, motion, siblings
     for kind, t in sorted((tools or {}).items()):
         tcp = pose_vector(t.tcp)[0]
         lines.append(
-            f"tool {t.name} H={t.h} for {KIND_NAMES[kind]}, TCP {' '.join(f'{v:.3f}' for v in tcp)}, output O{t.output}"
+            f"tool {t.name} H={t.h} for {KIND_NAMES[kind]}, TCP {' '.join(f'{v:.3f}' for v in tcp)}"
+            + (f", output O{t.output}" if t.output is not None else ", no enable output")
         )
     if T_base_part is not None:
         v = pose_vector(np.asarray(T_base_part))[0]

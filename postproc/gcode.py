@@ -296,7 +296,8 @@ def channel_passes(screw: Screw, settings: MachiningSettings, per_turn: int) -> 
     t = np.linspace(0.0, turns - 1.0, int(np.ceil((turns - 1.0) * per_turn)) + 1)
     # where a flight face changes its lead (a section boundary), sample the pass densely: the cutter
     # turns the corner there (below) and a straight move between far samples would cut into the flight
-    kinks = np.concatenate([screw.turns_at(screw.section_starts[1:3]), screw.turns_at(screw.section_starts[1:3]) - 1])
+    bounds = screw.turns_at(screw.section_starts[1:3])  # the flight's turns at the section boundaries
+    kinks = np.concatenate([bounds, bounds - 1.0])  # and the turns whose next turn is at one
     near = (kinks[:, None] + np.linspace(-0.1, 0.1, 41)[None, :]).ravel()
     t = np.unique(np.concatenate([t, near[(near > 0) & (near < turns - 1.0)]]))
     lo = _x_of_turns(screw, t) + e / 2.0

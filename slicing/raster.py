@@ -233,10 +233,7 @@ def write_contour_points(
     """
     spacing = track_spacing(track_width, overlap)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    grid = track_grid(
-        [_centre_region(layer.polygon, track_width, spacing, perimeters) for layer in layers], spacing, angles
-    )
-    segs, _, own = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset)
+    grid, segs, _, own = _track_segments(layers, track_width, spacing, angles, perimeters)
     seg_layer = grid.layer[own]
     out = [
         "# robohm contour points v2",
@@ -327,9 +324,16 @@ def track_grid(centres: Sequence, spacing: float, angles_deg: Sequence[float]) -
     return TrackGrid(parts, layer, angle, offset, pitch, count, base, extent)
 
 
-def _centre_region(polygon, track_width: float, spacing: float, perimeters: int):
-    """Where the raster's track centres may run: the outline inset by half a bead and the perimeters."""
-    return polygon.buffer(-(track_width / 2.0 + perimeters * spacing))
+def _track_segments(
+    layers: Sequence[Layer], track_width: float, spacing: float, angles: Sequence[float], perimeters: int
+):
+    """The raster tracks of the layers, as the path and the contour-point file both take them:
+    (TrackGrid, segs (M,2,2), line index k within its island (M,), island (M,)). The track
+    centres run in the outline inset by half a bead and the perimeters (_band)."""
+    centres = [_band(layer.polygon, track_width, spacing, perimeters) for layer in layers]
+    grid = track_grid(centres, spacing, angles)
+    segs, k, own = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset)
+    return grid, segs, k, own
 
 
 def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndarray, np.ndarray]:
@@ -468,10 +472,7 @@ def zigzag_toolpath(
     spacing = track_spacing(track_width, overlap)
     max_link = 3.0 * track_width if max_link is None else float(max_link)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    grid = track_grid(
-        [_centre_region(layer.polygon, track_width, spacing, perimeters) for layer in layers], spacing, angles
-    )
-    segs, k, own = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset)
+    grid, segs, k, own = _track_segments(layers, track_width, spacing, angles, perimeters)
     if 2 * len(segs) > max_points:
         raise InputError(
             f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
@@ -483,11 +484,8 @@ def zigzag_toolpath(
     mid, mk, mown = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
     mid_line = grid.base[mown] + mk  # the half-way line between lines k and k+1 has id k
     mid_starts = np.searchsorted(grid.layer[mown], np.arange(len(layers) + 1))
-    owned = [
-        _band(layer.polygon, track_width, spacing, perimeters - 0.5) if perimeters else layer.polygon
-        for layer in layers
-    ]
-    area = _strip_areas(grid, owned, 0.5 * (spacing if perimeters else track_width))
+    owned = [_band(layer.polygon, track_width, spacing, perimeters - 0.5) for layer in layers]  # the outline if none
+    strips = _strip_areas(grid, owned, 0.5 * (spacing if perimeters else track_width))
 
     pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (points, kinds, layer ids, widths)
     pos2d = None
@@ -502,7 +500,7 @@ def zigzag_toolpath(
             angles[i],
             pos2d,
             max_link,
-            area,
+            strips,
         )
         chains = loops + raster
         if not chains:
