@@ -443,7 +443,8 @@ def cnc_gcode(
     rapid up. A segment whose tool axis is not along +z cannot be cut on 3 axes: it is left out
     and named in the header (the robot's own program machines it). InputError when the path has
     no machining to write."""
-    runs = [(a, b) for k, a, b in path.segments() if k == MACHINE and a > 0]
+    # a segment's moves end at points a..b-1 and start from a-1 (at the path's start, from point 0)
+    runs = [(max(a, 1), b) for k, a, b in path.segments() if k == MACHINE and b > max(a, 1)]
     if not runs:
         raise InputError("machining G-code: the path has no machining segment")
     axis = np.asarray(path.axis, dtype=float)

@@ -648,7 +648,9 @@ def _plan_points(tcp: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | 
     distinct = np.flatnonzero(np.concatenate([[True], np.linalg.norm(np.diff(plan, axis=0), axis=1) > tol]))
     if point[-1] != len(distinct) - 1 or np.linalg.norm(pos - plan[distinct[point]], axis=1).max() > tol:
         return None
-    return distinct[point]
+    # of planned points counted as one, the last: the part stands highest there (the safe side)
+    last = np.append(distinct[1:] - 1, len(plan) - 1)
+    return last[point]
 
 
 def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
