@@ -501,6 +501,7 @@ def zigzag_toolpath(
             pos2d,
             max_link,
             strips,
+            0.5 * track_width,
         )
         chains = loops + raster
         if not chains:
@@ -544,17 +545,19 @@ def _raster_chains(
     pos2d,
     max_link: float,
     area: tuple[np.ndarray, np.ndarray],
+    min_run: float = 0.0,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """One layer's raster segments (M,2,2) linked into zigzag chains, each ((K,2) layer coordinates,
     (K,) widths of the moves into them), starting at the end nearest pos2d (where the previous
-    layer ended); mid: the half-way lines; area: each line's strip area (_strip_areas)."""
+    layer ended); mid: the half-way lines; area: each line's strip area (_strip_areas); a lone
+    track shorter than min_run mm is left out (_split_runs)."""
     if not len(segs):
         return []
     a = np.radians(angle_deg)
     along = np.array([np.cos(a), np.sin(a)])
     xs = segs @ along  # (M,2) positions along the raster direction
     runs = _link_runs(segs, line, pos2d if pos2d is not None else segs[0, 0], xs)
-    return _split_runs(segs, line, xs, runs, mid @ along, mid_line, max_link, area)
+    return _split_runs(segs, line, xs, runs, mid @ along, mid_line, max_link, area, along, min_run)
 
 
 def _assemble(
@@ -671,9 +674,14 @@ def _split_runs(
     mid_line: np.ndarray,
     max_link: float,
     area: tuple[np.ndarray, np.ndarray],
+    along: np.ndarray,
+    min_run: float = 0.0,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Points and move widths of each run, cut where a link would leave the region or be longer
-    than max_link.
+    than max_link. A lone track shorter than min_run mm (a line grazing an island's tip, down to a
+    single point) is a dot no extruder can lay at the path's speed: it is left out, and its strip's
+    material is laid by the next line in, whose beads widen a little over their length (an island
+    of one dot has no such line: its track is drawn out along its line to min_run instead).
 
     A link joins planes k and k+-1 and crosses the half-way line between them once, at its
     midpoint; it stays inside the region when that crossing lies on one of the half-way
@@ -700,11 +708,42 @@ def _split_runs(
     # lies past the tracks' ends and is filled at each end by the worked link that turns there
     # (a link runs along the outline: the bead's own width) or, at a run's end, by the track.
     track = np.linalg.norm(exit_ - entry, axis=1)
+    cuts = np.flatnonzero(~ok)
+    lone = cuts[np.diff(np.append(cuts, len(idx))) == 1]  # runs of a single track
+    dot = lone[track[lone] < min_run]
+    others = np.setdiff1d(np.arange(len(idx)), dot)
+    rest = np.unique(line[idx[others]])  # the lines with a track that stays
+    extra_of = {}  # a dot's line -> the neighbouring line of its island that takes its strip
+    for k in np.unique(line[idx[dot]]):
+        if k in rest:
+            continue  # the line's other tracks take its whole strip
+        near = [n for n in (k + 1, k - 1) if n in rest]  # islands' line ids are 2 apart
+        if near:
+            extra_of[int(k)] = int(near[0])
+    drop = dot[np.isin(line[idx[dot]], rest) | np.isin(line[idx[dot]], list(extra_of))]
+    stretch = np.setdiff1d(dot, drop)  # an island of one dot: drawn out along its line to min_run
+    if stretch.size:
+        centre = 0.5 * (entry[stretch] + exit_[stretch])
+        sign = np.where(rev[stretch], -1.0, 1.0)[:, None]
+        entry[stretch] = centre - sign * (0.5 * min_run) * along
+        exit_[stretch] = centre + sign * (0.5 * min_run) * along
+        track[stretch] = min_run
+    if drop.size:  # left out; ok stays right: a lone track's neighbours in the visit order start runs
+        keep = np.ones(len(idx), dtype=bool)
+        keep[drop] = False
+        idx, rev, ok, entry, exit_, track = idx[keep], rev[keep], ok[keep], entry[keep], exit_[keep], track[keep]
+        cuts = np.flatnonzero(~ok)
     link = np.zeros(len(idx))
     link[1:] = np.linalg.norm(entry[1:] - exit_[:-1], axis=1)
     ids, local = np.unique(line[idx], return_inverse=True)
     strip, height = area[0][ids], area[1][ids]
-    base = track * height[local]
+    # a dot's strip (the cap of an island's tip) goes to the next line in, spread along its tracks
+    extra = np.zeros(len(ids))
+    for k, n in extra_of.items():
+        extra[np.searchsorted(ids, n)] += area[0][k]
+    line_len = np.bincount(local, track, len(ids))
+    base = track * (height[local] + extra[local] / np.maximum(line_len[local], 1e-12))
+    strip = strip + extra
     filled = np.bincount(local, base, len(ids))
     base *= np.where(filled > strip, strip / np.maximum(filled, 1e-300), 1.0)[local]
     end = np.maximum(strip - filled, 0.0) / (2.0 * np.bincount(local, minlength=len(ids)))  # each track end's share
@@ -714,7 +753,6 @@ def _split_runs(
     into = np.zeros(len(idx))
     into[1:] = end[local[1:]] + end[local[:-1]]
     link_w = np.where(ok, into / np.maximum(link, 1e-12), 0.0)
-    cuts = np.flatnonzero(~ok)
     out = []
     for a, b in zip(cuts, np.append(cuts[1:], len(idx))):
         pts = np.empty((2 * (b - a), 2))

@@ -20,7 +20,7 @@ from slicing.raster import (
     write_contour_points,
     zigzag_toolpath,
 )
-from slicing.text import text_outline
+from slicing.text import text_model, text_outline
 from slicing.toolpath import DEPOSIT, INK, TRAVEL
 
 
@@ -140,9 +140,10 @@ def test_beads_end_on_the_outline(name, angle):
     ends, _ = raster_tracks(path)
     tips = shapely.points(path.points[ends.ravel(), :2])
     assert np.abs(shapely.distance(tips, outline.boundary) - w / 2).max() < 0.01
-    if name == "disc" or angle in (0.0, 90.0) and name == "rectangle":
+    if angle in (0.0, 90.0) and name == "rectangle":
         # where the outline's extreme across the raster is an edge (not a corner a round bead
-        # cannot fill), the outer beads' edges are on it
+        # cannot fill, nor a disc's tangent point, where the outer line's track is a dot), the outer
+        # beads' edges are on it
         across = [shapely.affinity.rotate(g, -angle, origin=(0, 0)).bounds for g in (round_beads, outline)]
         assert abs(across[0][1] - across[1][1]) < 0.01 and abs(across[0][3] - across[1][3]) < 0.01
     if name == "rectangle" and angle == 0.0:
@@ -170,6 +171,28 @@ def test_volume_balance_of_the_path_is_the_layer_area():
     inner_links = links[(block_path.layer[links] % 2 == 0) & (np.abs(block_path.points[links - 1, 1]) < 3.9)]
     inner_links = inner_links[np.abs(block_path.points[inner_links, 1]) < 3.9]
     assert len(inner_links) and np.allclose(block_path.width[inner_links], 2.0)  # the bead's own width
+
+
+@pytest.mark.parametrize("source", ["disc", "text"])
+def test_island_tips_are_filled_at_a_finite_flow(source):
+    """Where a raster line only grazes an island (a disc's extreme, a glyph's tip) its track is a
+    dot: no deposit segment may carry its strip's material on a vanishing length (an infinite
+    screw flow). Every segment is at least half a bead long and every layer still gets its area's material."""
+    if source == "disc":
+        outline = OUTLINES["disc"]
+        layers = slice_layers(from_manifold(m3.Manifold.extrude(from_shapely(outline), 2.0)), 2.0)
+    else:
+        layers = slice_layers(text_model("Hello", height_mm=40.0, depth_mm=1.0), 1.0)
+    w = 2.0 if source == "text" else 4.0
+    path = zigzag_toolpath(layers, w, 0.3, (0.0, 90.0), clearance=5.0)
+    d = np.linalg.norm(np.diff(path.points, axis=0), axis=1)
+    c = np.concatenate([[0.0], np.cumsum(d)])
+    runs = [c[b - 1] - c[max(a, 1) - 1] for kind, a, b in path.segments() if kind == DEPOSIT]
+    assert runs and min(runs) >= 0.5 * w - 1e-9
+    for layer in layers:
+        m = path.layer[1:] == layer.index
+        filled = float(np.dot(np.nan_to_num(path.width[1:][m]), d[m]))
+        assert abs(filled - layer.polygon.area) < 0.01 * layer.polygon.area
 
 
 def test_zigzag_deposits_stay_inside_each_layer():
