@@ -6,8 +6,9 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.robohm-installed
-# Debian packages the Python wheels need at run time (open3d's rendering libraries).
-SYSTEM_PACKAGES := libegl1 libgl1 libx11-6 libusb-1.0-0
+# Debian packages the Python wheels need at run time (open3d's rendering libraries), and the
+# headless browser the test suite opens the report and the 3D viewer in.
+SYSTEM_PACKAGES := libegl1 libgl1 libx11-6 libusb-1.0-0 chromium
 SAMPLES := $(sort $(dir $(wildcard samples/*/Makefile)))
 
 .PHONY: demo test fuzz bench venv system-deps clean
@@ -56,4 +57,4 @@ system-deps:
 	fi
 
 clean:
-	rm -rf $(VENV) samples/*/out samples/*/.robohm-cache samples/*/motion-list samples/*/out.failed samples/*/*/out samples/*/*/out.failed samples/*/*/.robohm-cache
+	rm -rf $(VENV) samples/*/out samples/*/.robohm-cache samples/*/motion-list samples/*/out.failed samples/*/*/out samples/*/*/out.failed samples/*/*/.robohm-cache samples/quick-start/job

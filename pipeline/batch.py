@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
-from pathlib import Path
 
 from rich.console import Console
 
+from pipeline.job import job_toml
 from pipeline.run import RunResult, run_job
 from robot.exceptions import InputError
 
@@ -51,8 +51,8 @@ def executor_for(kind: str, scheduler: str | None = None, workers: int = 2):
     return DaskExecutor(scheduler)
 
 
-def _quiet_run(folder: str, use_cache: bool) -> RunResult:
-    return run_job(folder, console=None, use_cache=use_cache)
+def _quiet_run(folder: str, use_cache: bool, overrides: tuple[str, ...] = ()) -> RunResult:
+    return run_job(folder, console=None, use_cache=use_cache, overrides=overrides)
 
 
 def run_jobs(
@@ -62,9 +62,11 @@ def run_jobs(
     scheduler: str | None = None,
     use_cache: bool = True,
     console: Console | None = None,
+    overrides: tuple[str, ...] = (),
 ) -> list[RunResult]:
-    """Run job folders; results in the order given. Duplicate folders are an error."""
-    resolved = [Path(f).resolve() for f in folders]
+    """Run job folders (or their job.toml files), each with the --set overrides; results in the order
+    given. Duplicate folders are an error."""
+    resolved = [job_toml(f)[0].resolve() for f in folders]
     if len(set(resolved)) != len(resolved):
         twice = next(f for f, r in zip(folders, resolved) if resolved.count(r) > 1)
         raise InputError(f"{twice}: the same job folder is given twice")
@@ -72,11 +74,11 @@ def run_jobs(
         raise InputError(f"--jobs must be at least 1, got {workers}")
     if executor == "dask":
         with DaskExecutor(scheduler) as ex:
-            return ex.map(_quiet_run, folders, use_cache=use_cache)
+            return ex.map(_quiet_run, folders, use_cache=use_cache, overrides=overrides)
     if scheduler:
         raise InputError("--scheduler goes with --executor dask")
     if workers == 1 or len(folders) == 1:
-        return [run_job(f, console=console, use_cache=use_cache) for f in folders]
+        return [run_job(f, console=console, use_cache=use_cache, overrides=overrides) for f in folders]
     # spawn: a clean interpreter per worker (the parent may hold thread pools)
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        return list(pool.map(_quiet_run, folders, [use_cache] * len(folders)))
+        return list(pool.map(_quiet_run, folders, [use_cache] * len(folders), [overrides] * len(folders)))

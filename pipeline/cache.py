@@ -61,6 +61,8 @@ def stage_key(stage: str, upstream: str | None, settings: Any, files: list[Path]
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:24]
 
 
+#: Entries kept per stage (the newest): the job's own and a few --set variants.
+KEEP = 3
 _ENTRY = re.compile(r"(?P<stage>[a-z]+)-[0-9a-f]{24}\.(npz|json)(\.sha256)?(\.tmp)?")
 
 
@@ -69,6 +71,7 @@ class Cache:
 
     Each entry `STAGE-KEY.npz|json` has a `.sha256` beside it, the digest of its bytes: an
     entry whose bytes no longer match (a damaged or edited file) is recomputed, never used.
+    The newest KEEP entries of a stage are kept.
     Only files of this naming are ever deleted, and a symbolic-link cache folder is refused.
     """
 
@@ -105,24 +108,40 @@ class Cache:
         self.hits.append(stage)
         return value
 
+    def _prune(self, stage: str) -> None:
+        """Make room for a new entry of `stage`: keep its KEEP - 1 newest entries (a run with --set
+        does not evict the job's own), delete the older ones and any leftover temporary files."""
+        entries, stale = [], []
+        for old in self.folder.iterdir():
+            m = _ENTRY.fullmatch(old.name)
+            if not m or m.group("stage") != stage or old.is_dir():
+                continue
+            if old.name.endswith(".tmp"):
+                stale.append(old)
+            elif not old.name.endswith(".sha256"):
+                entries.append(old)
+        entries.sort(key=lambda p: (p.stat().st_mtime_ns, p.name), reverse=True)
+        for old in entries[KEEP - 1 :]:
+            stale += [old, old.with_name(old.name + ".sha256")]
+        for old in stale:
+            old.unlink(missing_ok=True)
+
     def put(self, stage: str, key: str, kind: str, value) -> None:
         self.misses.append(stage)
         if not self.enabled:
             return
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            for old in self.folder.iterdir():
-                m = _ENTRY.fullmatch(old.name)
-                if m and m.group("stage") == stage and not old.is_dir():
-                    old.unlink()
+            self._prune(stage)
             p = self._path(stage, key, "json" if kind == "json" else "npz")
             tmp = p.with_suffix(p.suffix + ".tmp")
             _SAVE[kind](tmp, value)
             digest = file_digest(tmp)
-            tmp.replace(p)
+            # the digest first, then the entry: an entry is never seen without its digest
             sidecar = p.with_name(p.name + ".sha256.tmp")
             sidecar.write_text(digest + "\n", encoding="ascii")
             sidecar.replace(p.with_name(p.name + ".sha256"))
+            tmp.replace(p)
         except OSError as exc:
             raise InputError(f"{self.folder}: cannot write the cache ({exc.strerror})") from None
 
@@ -193,31 +212,11 @@ def _load_layers(path: Path) -> list[Layer]:
 
 
 def _save_toolpath(path: Path, tp: Toolpath) -> None:
-    _save_npz(
-        path,
-        points=tp.points,
-        axis=tp.axis,
-        kind=tp.kind,
-        layer=tp.layer,
-        speed=tp.speed,
-        width=tp.width,
-        frame=np.asarray(tp.frame),
-        meta=np.asarray(json.dumps(tp.meta, sort_keys=True)),
-    )
+    tp.to_npz(path)
 
 
 def _load_toolpath(path: Path) -> Toolpath:
-    z = _load_npz(path)
-    return Toolpath(
-        z["points"],
-        z["axis"],
-        z["kind"],
-        z["layer"],
-        z["speed"],
-        frame=str(z["frame"]),
-        meta=json.loads(str(z["meta"])),
-        width=z["width"] if "width" in z else None,
-    )
+    return Toolpath.from_npz(path)
 
 
 def _save_arrays(path: Path, value: dict) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import re
 import sys
 import warnings
 from typing import Callable, Sequence
@@ -49,6 +50,58 @@ def _number(text: str) -> float:
     return value
 
 
+_JOB_DEFAULT = re.compile(r"\{(\w+)\.(\w+)\}")
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Help text whose "{section.key}" marks show job.toml's default of that key (one set of defaults:
+    pipeline.job's SCHEMA, loaded only when help is printed; the epilog's example keeps its lines)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "{" not in text:
+            return text
+        schema = importlib.import_module("pipeline.job").SCHEMA
+
+        def default(m: re.Match) -> str:
+            v = schema[m.group(1)][m.group(2)].default
+            return " ".join(f"{x:g}" for x in v) if isinstance(v, list) else (f"{v:g}" if _is_number(v) else str(v))
+
+        return _JOB_DEFAULT.sub(default, text)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _command(sub, name: str, help: str, example: str, description: str | None = None) -> argparse.ArgumentParser:
+    """A subcommand with its one-line help, an example in its --help and a --quiet flag."""
+    p = sub.add_parser(
+        name,
+        help=help,
+        description=description or help,
+        epilog="example:\n  " + example,
+        formatter_class=_Formatter,
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress display, only the results")
+    return p
+
+
+def _output_arg(p: argparse.ArgumentParser, required: bool = True, what: str = "output folder") -> None:
+    p.add_argument(
+        "-o",
+        "--output",
+        required=required,
+        metavar="OUT",
+        help=f"{what} (replaced whole on success)" if what == "output folder" else what,
+    )
+
+
+def _formats_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--csv", action="store_true", help="also write the toolpath as CSV (the .npz is always written)")
+    p.add_argument("--json", action="store_true", help="also write the toolpath as JSON")
+
+
 def _robot_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--robot",
@@ -70,12 +123,20 @@ def _cell_arg(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The full robohm argument parser."""
     parser = _Parser(
-        prog="robohm", description="Robotic hybrid manufacturing: part -> NACHI programs + extruder G-code."
+        prog="robohm",
+        description="Robotic hybrid manufacturing: part -> NACHI programs + extruder G-code.",
+        epilog="example:\n  robohm init my-job --model part.step && robohm run my-job",
+        formatter_class=_Formatter,
     )
     parser.add_argument("--version", action="version", version=f"robohm {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    p = sub.add_parser("ik", help="inverse kinematics: every valid joint solution of a TCP pose")
+    p = _command(
+        sub,
+        "ik",
+        "inverse kinematics: every valid joint solution of a TCP pose",
+        "robohm ik --pose 0 -1500 900 0 180 0",
+    )
     _robot_arg(p)
     p.add_argument(
         "--pose",
@@ -87,7 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--all", action="store_true", help="also list branches outside the joint limits")
 
-    p = sub.add_parser("fk", help="forward kinematics: the TCP pose of a joint configuration")
+    p = _command(
+        sub, "fk", "forward kinematics: the TCP pose of a joint configuration", "robohm fk --joints 0 90 0 0 -90 0"
+    )
     _robot_arg(p)
     p.add_argument(
         "--joints",
@@ -98,25 +161,43 @@ def build_parser() -> argparse.ArgumentParser:
         help="controller joint angles in degrees",
     )
 
-    p = sub.add_parser("slice", help="layers, contour points and the zigzag toolpath of a model or a text")
+    p = _command(
+        sub,
+        "init",
+        "start a job folder: a commented job.toml with every key at its default",
+        "robohm init my-job --model part.step",
+    )
+    p.add_argument("folder", metavar="DIR", help="the job folder (created if needed)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--model", metavar="FILE", help="the part model (copied into the folder)")
+    src.add_argument("--text", metavar="TEXT", help="a text to write instead of a model")
+    p.add_argument("--force", action="store_true", help="overwrite an existing job.toml")
+
+    p = _command(
+        sub,
+        "slice",
+        "layers, contour points and the zigzag toolpath of a model or a text",
+        "robohm slice part.stl -o part-slices --layer 1 --track 2",
+    )
     p.add_argument(
         "source",
         metavar="MODEL_OR_TEXT",
         help="a model file (STEP/STP/STL/OBJ/PLY/3MF/GLB) or, if no such file exists, a text to write",
     )
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
-    p.add_argument("--layer", type=_number, default=0.2, metavar="MM", help="layer height, mm (default 0.2)")
-    p.add_argument("--track", type=_number, default=2.0, metavar="MM", help="track width, mm (default 2)")
-    p.add_argument("--overlap", type=_number, default=0.3, help="overlap between tracks, 0..1 (default 0.3)")
+    _output_arg(p)
+    p.add_argument("--layer", type=_number, metavar="MM", help="layer height, mm (default {process.layer_height_mm})")
+    p.add_argument("--track", type=_number, metavar="MM", help="track width, mm (default {process.track_width_mm})")
+    p.add_argument("--overlap", type=_number, help="overlap between tracks, 0..0.9 (default {process.overlap})")
     p.add_argument(
         "--angles",
         type=_number,
         nargs="+",
-        default=[0.0, 90.0],
         metavar="DEG",
-        help="raster angle per layer, cycled (default 0 90)",
+        help="raster angle per layer, cycled (default {process.angles_deg})",
     )
-    p.add_argument("--perimeters", type=int, default=0, help="inset contour passes before the raster (default 0)")
+    p.add_argument(
+        "--perimeters", type=int, help="inset contour passes before the raster (default {process.perimeters})"
+    )
     p.add_argument(
         "--direction",
         type=_number,
@@ -125,31 +206,37 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "Z"),
         help="slicing direction in the part frame (default 0 0 1)",
     )
-    p.add_argument("--clearance", type=_number, default=5.0, metavar="MM", help="lift for travel moves, mm (default 5)")
-    p.add_argument("--speed", type=_number, default=10.0, metavar="MM_S", help="deposition speed, mm/s (default 10)")
-    p.add_argument("--travel-speed", type=_number, default=50.0, metavar="MM_S", help="travel speed, mm/s (default 50)")
     p.add_argument(
-        "--kind", choices=["deposit", "ink", "machine"], default="deposit", help="what the tool does (default deposit)"
+        "--clearance", type=_number, metavar="MM", help="lift for travel moves, mm (default {process.clearance_mm})"
     )
+    p.add_argument(
+        "--speed", type=_number, metavar="MM_S", help="deposition speed, mm/s (default {process.speed_mm_s})"
+    )
+    p.add_argument(
+        "--travel-speed", type=_number, metavar="MM_S", help="travel speed, mm/s (default {process.travel_speed_mm_s})"
+    )
+    p.add_argument("--kind", choices=["deposit", "ink", "machine"], help="what the tool does (default {process.kind})")
     p.add_argument("--units", default=None, help="length unit of the model file if it does not say (mm, m, inch)")
     p.add_argument(
         "--font",
         default=None,
         help="font for text: a TTF/OTF/TTC path[#face] or an alias "
-        "(dejavu-sans, noto-sans-cjk-sc, ...; default dejavu-sans)",
+        "(dejavu-sans, noto-sans-cjk-sc, ...; default {model.font})",
     )
-    p.add_argument("--height", type=_number, default=20.0, metavar="MM", help="text cap height, mm (default 20)")
-    p.add_argument("--depth", type=_number, default=2.0, metavar="MM", help="text extrusion depth, mm (default 2)")
+    p.add_argument("--height", type=_number, metavar="MM", help="text cap height, mm (default {model.height_mm})")
+    p.add_argument("--depth", type=_number, metavar="MM", help="text extrusion depth, mm (default {model.depth_mm})")
     p.add_argument("--preview", choices=["none", "svg", "png"], default="none", help="write a picture per layer")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _formats_arg(p)
 
-    p = sub.add_parser(
+    p = _command(
+        sub,
         "post",
-        help="robot program (NACHI, or a motion list) and extruder G-code from a toolpath, verified before writing",
+        "robot program (NACHI, or a motion list) and extruder G-code from a toolpath, verified before writing",
+        "robohm post part-slices/toolpath.npz --at 0 -1600 735 0 0 0 -o programs",
     )
-    p.add_argument("toolpath", metavar="TOOLPATH", help="toolpath .json or .csv (from robohm slice)")
+    p.add_argument("toolpath", metavar="TOOLPATH", help="toolpath .npz, .json or .csv (from robohm slice)")
     _robot_arg(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    _output_arg(p)
     p.add_argument(
         "--at",
         nargs=6,
@@ -175,21 +262,38 @@ def build_parser() -> argparse.ArgumentParser:
         help="program format: NACHI AX/FD (default) or a controller-neutral motion list (motion.csv)",
     )
 
-    p = sub.add_parser("run", help="run job folders: model -> layers -> paths -> place -> programs + report")
-    p.add_argument("jobs", nargs="+", metavar="JOB_DIR", help="job folders (each with a job.toml)")
+    p = _command(
+        sub,
+        "run",
+        "run job folders: model -> layers -> paths -> place -> programs + report",
+        "robohm run samples/fpm-large --set process.speed_mm_s=15",
+    )
+    p.add_argument("jobs", nargs="+", metavar="JOB", help="job folders (each with a job.toml), or their job.toml files")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a job.toml key for this run (repeatable; checked as job.toml is)",
+    )
     p.add_argument("--jobs", dest="workers", type=int, default=1, metavar="N", help="run N jobs in parallel processes")
     p.add_argument(
         "--executor", choices=["local", "dask"], default="local", help="where jobs run (dask needs dask.distributed)"
     )
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--no-cache", action="store_true", help="recompute every stage")
-    p.add_argument("--quiet", action="store_true", help="no progress bars, only the result lines")
     p.add_argument("--verbose", action="store_true", help="also list the stages reused and recomputed")
 
-    p = sub.add_parser("map", help="the papers' maps: joint sensitivity, accuracy, stiffness, track width (CSV + PNG)")
+    p = _command(
+        sub,
+        "map",
+        "the papers' maps: joint sensitivity, accuracy, stiffness, track width (CSV + PNG)",
+        "robohm map accuracy -o accuracy-map",
+    )
     p.add_argument("kind", choices=["sensitivity", "accuracy", "stiffness", "trackwidth"])
     _robot_arg(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    _output_arg(p)
     p.add_argument(
         "--force",
         type=_number,
@@ -206,73 +310,105 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address")
 
-    p = sub.add_parser("place", help="best position and angle of a path in the robot's envelope")
-    p.add_argument("source", metavar="JOB_OR_PATH_FILE", help="a job folder, or a part-frame toolpath .json/.csv")
+    p = _command(
+        sub,
+        "place",
+        "best position and angle of a path in the robot's envelope",
+        "robohm place samples/fpm-large -o placement",
+    )
+    p.add_argument("source", metavar="JOB_OR_PATH_FILE", help="a job folder, or a part-frame toolpath .npz/.json/.csv")
     _robot_arg(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    _output_arg(p)
     p.add_argument(
         "--region",
         type=_number,
         nargs=6,
-        default=[-500, 500, -1800, -1200, 800, 1400],
         metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
-        help="search region, mm",
+        help="search region, mm (default {placement.region})",
     )
-    p.add_argument("--step", type=_number, default=100.0, metavar="MM", help="grid step, mm (default 100)")
+    p.add_argument("--step", type=_number, metavar="MM", help="grid step, mm (default {placement.step_mm})")
     p.add_argument(
-        "--angles",
-        type=_number,
-        nargs="+",
-        default=list(range(0, 360, 30)),
-        metavar="DEG",
-        help="rotations about z (default every 30)",
+        "--angles", type=_number, nargs="+", metavar="DEG", help="rotations about z (default {placement.angles_deg})"
     )
 
-    p = sub.add_parser("surface", help="B-spline surface of a probe grid or scan (fit + plot)")
+    p = _command(
+        sub,
+        "surface",
+        "B-spline surface of a probe grid or scan (fit + plot)",
+        "robohm surface samples/boeing-board/probe.csv -o board-surface",
+    )
     p.add_argument("points", metavar="PROBE_OR_SCAN", help="x, y, z rows (.csv/.xyz) or a .ply/.pcd scan, mm")
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    _output_arg(p)
 
-    p = sub.add_parser("compensate", help="bend a robot-frame toolpath onto a measured surface")
-    p.add_argument("toolpath", metavar="PATH", help="toolpath .json/.csv in the robot frame")
+    p = _command(
+        sub,
+        "compensate",
+        "bend a robot-frame toolpath onto a measured surface",
+        "robohm compensate toolpath_robot.npz samples/boeing-board/probe.csv -o compensated",
+    )
+    p.add_argument("toolpath", metavar="PATH", help="toolpath .npz/.json/.csv in the robot frame")
     p.add_argument("surface", metavar="SURFACE", help="probe grid or scan the surface is fitted to")
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    _output_arg(p)
     p.add_argument("--tilt", action="store_true", help="also turn the tool axis to the surface normal")
+    _formats_arg(p)
     p.add_argument(
         "--margin", type=_number, default=0.0, metavar="MM", help="allowed distance beyond the measured area"
     )
 
-    p = sub.add_parser("locate", help="where the part is, from a stereo pair of marker images")
+    p = _command(
+        sub,
+        "locate",
+        "where the part is, from a stereo pair of marker images",
+        "cd samples/bearing-seat && robohm locate left.png right.png stereo.json markers.csv",
+    )
     p.add_argument("left", metavar="LEFT", help="the left image")
     p.add_argument("right", metavar="RIGHT", help="the right image")
     p.add_argument("calibration", metavar="CALIB", help="stereo calibration JSON")
     p.add_argument("layout", metavar="LAYOUT", help="marker layout CSV: id, x, y, z (part frame, mm)")
-    p.add_argument("--dictionary", default="DICT_4X4_50", help="ArUco dictionary (default DICT_4X4_50)")
+    p.add_argument("--dictionary", default=None, help="ArUco dictionary (default {measurement.marker_dictionary})")
     p.add_argument(
         "--max-residual",
         type=_number,
-        default=1.0,
         metavar="MM",
-        help="fail when any marker is further than this from the fitted frame (default 1 mm)",
+        help="fail when any marker is further than this from the fitted frame (default "
+        "{measurement.max_marker_residual_mm} mm)",
     )
 
-    p = sub.add_parser("plan", help="multi-axis build plan: subparts, build directions, precedence, fewest switches")
+    p = _command(
+        sub,
+        "plan",
+        "multi-axis build plan: subparts, build directions, precedence, fewest switches",
+        "robohm plan samples/bearing-seat/bearing_seat.step -o bearing-plan",
+    )
     p.add_argument("model", metavar="MODEL", help="part model (STEP/STL/...)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output folder (replaced whole on success)")
+    _output_arg(p)
     p.add_argument(
-        "--layer", type=_number, default=2.0, metavar="MM", help="layer height of the subpart paths (default 2)"
+        "--layer",
+        type=_number,
+        metavar="MM",
+        help="layer height of the subpart paths (default {process.layer_height_mm})",
     )
-    p.add_argument("--track", type=_number, default=4.0, metavar="MM", help="track width (default 4)")
-    p.add_argument("--overlap", type=_number, default=0.3, help="track overlap (default 0.3)")
+    p.add_argument("--track", type=_number, metavar="MM", help="track width (default {process.track_width_mm})")
+    p.add_argument("--overlap", type=_number, help="track overlap (default {process.overlap})")
     p.add_argument("--units", default=None, help="length unit of the model file if it does not say")
+    _formats_arg(p)
 
-    p = sub.add_parser("job-reference", help="print the job.toml reference (markdown)")
+    p = _command(
+        sub, "job-reference", "print the job.toml reference (markdown)", "robohm job-reference -o job-reference.md"
+    )
+    _output_arg(p, required=False, what="write it to this file instead of printing it")
 
-    p = sub.add_parser(
-        "verify", help="parse NACHI programs back and re-simulate them (exit 0 PASSED, 4 FAILED, 5 NOT VERIFIED)"
+    p = _command(
+        sub,
+        "verify",
+        "parse NACHI programs back and re-simulate them (exit 0 PASSED, 4 FAILED, 5 NOT VERIFIED)",
+        "robohm verify out/programs/SC300F-01-A.* --toolpath out/toolpath_robot.npz",
     )
     p.add_argument("programs", nargs="+", metavar="PROGRAM", help="program files (a main program and its chunks)")
     _robot_arg(p)
-    p.add_argument("--toolpath", default=None, help="planned toolpath (.json/.csv, robot frame) the TCP must follow")
+    p.add_argument(
+        "--toolpath", default=None, help="planned toolpath (.npz/.json/.csv, robot frame) the TCP must follow"
+    )
     _cell_arg(p)
     p.add_argument(
         "--allow-singularities",
@@ -280,8 +416,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="report points near a wrist, shoulder or elbow singularity as warnings, not failures",
     )
 
-    p = sub.add_parser("screw", help="G-code to machine the progressive screw, and an example extruder program")
-    p.add_argument("--gcode", required=True, metavar="OUT_DIR", help="output folder (replaced whole on success)")
+    p = _command(
+        sub,
+        "screw",
+        "G-code to machine the progressive screw, and an example extruder program",
+        "robohm screw -o screw-gcode --diameter 50.8",
+    )
+    _output_arg(p, required=False)
+    p.add_argument("--gcode", dest="gcode_dir", metavar="OUT_DIR", help=argparse.SUPPRESS)  # the old name of -o
     p.add_argument(
         "--mode",
         choices=["wrap", "helical"],
@@ -289,11 +431,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="rotary-axis wrap (G1 X A Z) or helical G2 arcs (default wrap)",
     )
     p.add_argument(
-        "--diameter", type=_number, default=50.8, metavar="MM", help="screw diameter, mm (default 50.8 = 2 in)"
+        "--diameter",
+        type=_number,
+        metavar="MM",
+        help="screw diameter, mm (default {extruder.screw_diameter_mm})",
     )
-    p.add_argument("--tool-diameter", type=_number, default=6.0, metavar="MM", help="cutter diameter, mm (default 6)")
     p.add_argument(
-        "--depth-per-pass", type=_number, default=2.5, metavar="MM", help="roughing depth of cut, mm (default 2.5)"
+        "--tool-diameter",
+        type=_number,
+        metavar="MM",
+        help="cutter diameter, mm (default {post.screw_tool_diameter_mm})",
+    )
+    p.add_argument(
+        "--depth-per-pass",
+        type=_number,
+        metavar="MM",
+        help="roughing depth of cut, mm (default {post.screw_depth_per_pass_mm})",
     )
     return parser
 

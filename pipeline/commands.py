@@ -17,6 +17,7 @@ from pipeline.batch import executor_for, run_jobs
 from pipeline.cli import command, wrote
 from pipeline.inputs import read_part
 from pipeline.job import SCHEMA, check_number, load_job, reference_markdown
+from pipeline.jobfile import init_job
 from pipeline.maps import placement_files, write_map
 from pipeline.outputs import atomic_dir
 from pipeline.planjob import plan_outputs
@@ -37,27 +38,56 @@ from slicing.toolpath import load_toolpath
 from vision.stereo import StereoCalibration, locate_part, read_marker_layout
 
 
+def _given(args: argparse.Namespace, **names: str) -> dict:
+    """{field: args.<name>} for the options given on the command line (the others keep job.toml's default)."""
+    return {f: getattr(args, a) for f, a in names.items() if getattr(args, a) is not None}
+
+
+def _formats(args: argparse.Namespace) -> tuple[str, ...]:
+    """The toolpath file formats asked for: npz, and csv / json with --csv / --json."""
+    return ("npz",) + (("csv",) if args.csv else ()) + (("json",) if args.json else ())
+
+
+def _default(args: argparse.Namespace, name: str, section: str, key: str):
+    """An option's value, or job.toml's default of the key it stands for."""
+    v = getattr(args, name)
+    return SCHEMA[section][key].default if v is None else v
+
+
 @command("slice")
 def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
+    given = _given(
+        args,
+        layer="layer",
+        track="track",
+        overlap="overlap",
+        perimeters="perimeters",
+        clearance="clearance",
+        speed="speed",
+        travel_speed="travel_speed",
+        kind="kind",
+        height="height",
+        depth="depth",
+    )
+    if args.angles is not None:
+        given["angles"] = tuple(args.angles)
     settings = SliceSettings(
-        layer=args.layer,
-        track=args.track,
-        overlap=args.overlap,
-        angles=tuple(args.angles),
-        perimeters=args.perimeters,
+        **given,
         direction=tuple(args.direction),
-        clearance=args.clearance,
-        speed=args.speed,
-        travel_speed=args.travel_speed,
-        kind=args.kind,
         units=args.units,
         font=args.font,
-        height=args.height,
-        depth=args.depth,
         preview=args.preview,
+        formats=_formats(args),
     )
     result = run_slice(args.source, settings, args.output, console=None if args.quiet else console)
     console.print(result.summary())
+    return 0
+
+
+@command("init")
+def _cmd_init(args: argparse.Namespace, console: Console) -> int:
+    toml = init_job(args.folder, model=args.model, text=args.text, force=args.force)
+    console.print(f"wrote {toml}: every key at its default; run it with: robohm run {args.folder}")
     return 0
 
 
@@ -67,9 +97,10 @@ def _cmd_post(args: argparse.Namespace, console: Console) -> int:
     path = load_toolpath(args.toolpath)
     settings = NachiSettings(number=args.number, chunk_steps=args.chunk_steps, callp_style=args.callp, job=args.job)
     cell = load_cell(args.cell)
-    files, report = post_toolpath(
-        model, path, args.output, settings, at=args.at, controller=args.controller, cell=cell, tool=args.tool
-    )
+    with _status(args, console, f"posting and verifying {len(path)} points"):
+        files, report = post_toolpath(
+            model, path, args.output, settings, at=args.at, controller=args.controller, cell=cell, tool=args.tool
+        )
     console.print(report.summary())
     wrote(console, files)
     return 0
@@ -84,6 +115,7 @@ def _cmd_run(args: argparse.Namespace, console: Console) -> int:
         scheduler=args.scheduler,
         use_cache=not args.no_cache,
         console=None if args.quiet else console,
+        overrides=tuple(args.overrides),
     )
     for r in results:
         stream = sys.stdout if r.code == 0 else sys.stderr
@@ -99,7 +131,7 @@ def _cmd_run(args: argparse.Namespace, console: Console) -> int:
 def _cmd_map(args: argparse.Namespace, console: Console) -> int:
     model = load_robot(args.robot)
     executor = executor_for(args.executor, args.scheduler)
-    with executor if executor is not None else nullcontext(), console.status(f"computing the {args.kind} map"):
+    with executor if executor is not None else nullcontext(), _status(args, console, f"computing the {args.kind} map"):
         files, summary = write_map(args.kind, model, args.output, executor=executor, load=args.force)
     console.print(f"{args.kind}: {summary}")
     wrote(console, files)
@@ -118,15 +150,15 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
         path = load_toolpath(src)
         if path.frame != "part":
             raise InputError(f"{src}: the toolpath is already in the robot frame; give a part-frame toolpath")
-    r = args.region
-    with console.status("searching placements"):
+    r = _default(args, "region", "placement", "region")
+    with _status(args, console, "searching placements"):
         pl = best_placement(
             model,
             path.points,
             path.axis,
             region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
-            step_mm=args.step,
-            angles_deg=args.angles,
+            step_mm=_default(args, "step", "placement", "step_mm"),
+            angles_deg=_default(args, "angles", "placement", "angles_deg"),
         )
     with atomic_dir(args.output) as tmp:
         names = placement_files(pl, tmp)
@@ -142,7 +174,8 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
 
 @command("surface")
 def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
-    files, lines = surface_outputs(args.points, args.output)
+    with _status(args, console, "fitting the surface"):
+        files, lines = surface_outputs(args.points, args.output)
     for line in lines:
         console.print(line)
     wrote(console, files)
@@ -151,7 +184,10 @@ def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
 
 @command("compensate")
 def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
-    files, line = compensate_outputs(args.toolpath, args.surface, args.output, args.tilt, args.margin)
+    with _status(args, console, "compensating the path"):
+        files, line = compensate_outputs(
+            args.toolpath, args.surface, args.output, args.tilt, args.margin, _formats(args)
+        )
     console.print(line)
     wrote(console, files)
     return 0
@@ -160,13 +196,14 @@ def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
 @command("locate")
 def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
     calib = StereoCalibration.from_json(args.calibration)
-    T, res = locate_part(
-        (args.left, args.right),
-        calib,
-        read_marker_layout(args.layout),
-        args.dictionary,
-        max_residual_mm=args.max_residual,
-    )
+    with _status(args, console, "locating the markers"):
+        T, res = locate_part(
+            (args.left, args.right),
+            calib,
+            read_marker_layout(args.layout),
+            _default(args, "dictionary", "measurement", "marker_dictionary"),
+            max_residual_mm=_default(args, "max_residual", "measurement", "max_marker_residual_mm"),
+        )
     v = pose_vector(T)[0]
     console.print("T_base_part (x, y, z, Rz, Ry, Rx) = (" + ", ".join(f"{x:.3f}" for x in v) + ")  [mm, deg]")
     console.print("marker residuals: " + ", ".join(f"{r:.3f}" for r in res) + f" mm (max {res.max():.3f})")
@@ -175,9 +212,21 @@ def _cmd_locate(args: argparse.Namespace, console: Console) -> int:
 
 @command("plan")
 def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
+    p = SCHEMA["process"]
+    values = {}
     for flag, key in (("--layer", "layer_height_mm"), ("--track", "track_width_mm"), ("--overlap", "overlap")):
-        check_number(flag, SCHEMA["process"][key], getattr(args, flag[2:]))
-    plan, files = plan_outputs(args.model, args.output, args.layer, args.track, args.overlap, args.units)
+        values[key] = _default(args, flag[2:], "process", key)
+        check_number(flag, p[key], values[key])
+    with _status(args, console, "planning the build"):
+        plan, files = plan_outputs(
+            args.model,
+            args.output,
+            values["layer_height_mm"],
+            values["track_width_mm"],
+            values["overlap"],
+            args.units,
+            _formats(args),
+        )
     console.print(
         f"{len(plan.subparts)} subparts, {plan.switches} deposit/machine switches, order: "
         + " ".join(f"{op[0].upper()}{i}" for op, i in plan.order)
@@ -192,7 +241,18 @@ def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
 
 @command("job-reference")
 def _cmd_job_reference(args: argparse.Namespace, console: Console) -> int:
-    sys.stdout.write(reference_markdown() + "\n")
+    if args.output is None:
+        sys.stdout.write(reference_markdown() + "\n")
+        return 0
+    out = Path(args.output)
+    tmp = out.with_name(f".{out.name}.robohm-tmp")
+    try:
+        tmp.write_text(reference_markdown() + "\n", encoding="utf-8")
+        tmp.replace(out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"{out}: cannot write it ({exc.strerror})") from None
+    wrote(console, [out])
     return 0
 
 
@@ -201,23 +261,30 @@ def _cmd_verify(args: argparse.Namespace, console: Console) -> int:
     model = load_robot(args.robot)
     checks = cell_checks(load_cell(args.cell), model)
     settings = VerifySettings(allow_singularities=args.allow_singularities, **checks)
-    report = verify_files(model, args.programs, args.toolpath, settings)
+    with _status(args, console, f"verifying {len(args.programs)} program file(s)"):
+        report = verify_files(model, args.programs, args.toolpath, settings)
     console.print(report.summary())
     return report.exit_code
 
 
 @command("screw")
 def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
-    screw = Screw.scaled(args.diameter)
-    files = screw_outputs(
-        args.gcode,
-        screw,
-        MachiningSettings(mode=args.mode, tool_diameter=args.tool_diameter, depth_per_pass=args.depth_per_pass),
-        ExtruderSettings(),
+    out = args.output or args.gcode_dir
+    if out is None:
+        raise InputError("screw: the output folder is missing: give -o OUT")
+    screw = Screw.scaled(_default(args, "diameter", "extruder", "screw_diameter_mm"))
+    machining = MachiningSettings(
+        mode=args.mode, **_given(args, tool_diameter="tool_diameter", depth_per_pass="depth_per_pass")
     )
+    files = screw_outputs(out, screw, machining, ExtruderSettings())
     console.print(
         f"screw D {screw.diameter:.2f} mm, L {screw.length:.1f} mm, {float(screw.turns_at(screw.length)):.2f} "
         f"flight turns; {float(screw.flow(60.0)) / 1000:.2f} cm3/s at 60 rpm against {HEAD_PRESSURE_PA / 1e6:g} MPa"
     )
     wrote(console, files)
     return 0
+
+
+def _status(args: argparse.Namespace, console: Console, text: str):
+    """A spinner with the text while the work runs (nothing with --quiet)."""
+    return nullcontext() if args.quiet else console.status(text)

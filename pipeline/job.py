@@ -6,6 +6,7 @@ errors; paths must stay inside the job folder; input files have size limits.
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 import tomllib
@@ -332,7 +333,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "outputs": {
         "layer_previews": Key("choice", "none", "", "a picture per layer", choices=("none", "svg", "png")),
-        "csv": Key("bool", True, "", "also write the toolpath as CSV"),
+        "csv": Key("bool", False, "", "also write the toolpaths as CSV (toolpath_*.npz is always written)"),
+        "json": Key("bool", False, "", "also write the toolpaths as JSON"),
         "track_width_check": Key(
             "bool",
             False,
@@ -367,6 +369,7 @@ class Job:
     folder: Path
     toml: Path
     values: dict[str, dict[str, Any]] = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()  # the --set SECTION.KEY=VALUE texts applied over job.toml
 
     def __getitem__(self, section: str) -> dict[str, Any]:
         return self.values[section]
@@ -438,10 +441,42 @@ def _value(folder: Path, where: str, key: Key, v: Any) -> Any:
     raise AssertionError(key.kind)
 
 
-def load_job(folder: str | Path) -> Job:
-    """Read and validate JOB_DIR/job.toml; InputError names the file, key, value and expectation."""
-    folder = Path(folder)
-    toml = folder / "job.toml"
+def did_you_mean(word: str, choices) -> str:
+    """' (did you mean 'x'?)' for the closest of `choices` (difflib), else ''."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    if not close:  # a key written without its unit suffix, e.g. "track_width" for track_width_mm
+        close = [c for c in choices if c.startswith(word) or word.startswith(c)][:1]
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def job_toml(path: str | Path) -> tuple[Path, Path]:
+    """(folder, job.toml) of a job given as its folder or as its job.toml file."""
+    path = Path(path)
+    if path.is_file() and path.name == "job.toml":
+        return path.parent, path
+    if path.is_file():
+        raise InputError(f"{path}: expected a job folder or its job.toml, not another file")
+    return path, path / "job.toml"
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """(section, key, value) of a --set SECTION.KEY=VALUE; the value read as TOML (a bare word as a string)."""
+    name, eq, raw = text.partition("=")
+    section, dot, key = name.strip().partition(".")
+    if not eq or not dot or not section or not key:
+        raise InputError(f"--set {text!r}: expected SECTION.KEY=VALUE (e.g. process.layer_height_mm=0.5)")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # a bare word: a font alias, a file name, a choice
+    return section, key.strip(), value
+
+
+def load_job(folder: str | Path, overrides: tuple[str, ...] | list[str] = ()) -> Job:
+    """Read and validate JOB_DIR/job.toml (the folder or its job.toml given), with --set overrides
+    SECTION.KEY=VALUE applied over it; InputError names the file (or --set), key, value and expectation."""
+    folder, toml = job_toml(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: not a job folder (no such directory)")
     if not toml.is_file():
@@ -456,28 +491,38 @@ def load_job(folder: str | Path) -> Job:
         raise InputError(f"{toml}: invalid TOML: {exc}") from None
     except RecursionError:
         raise InputError(f"{toml}: nested too deeply to be a job file") from None
+    set_by: dict[tuple[str, str], str] = {}  # (section, key) -> where an override came from
+    for text in overrides:
+        section, key, value = parse_override(text)
+        if not isinstance(data.get(section, {}), dict):
+            raise InputError(f"{toml}: '{section}' must be a table [{section}]")
+        data.setdefault(section, {})[key] = value
+        set_by[(section, key)] = "--set"
     values: dict[str, dict[str, Any]] = {}
     for section in data:
         if section not in SCHEMA:
-            raise InputError(f"{toml}: unknown section [{section}] (expected one of: {', '.join(SCHEMA)})")
+            where = "--set" if any(s == section for s, _ in set_by) else str(toml)
+            raise InputError(
+                f"{where}: unknown section [{section}]{did_you_mean(section, SCHEMA)} "
+                f"(expected one of: {', '.join(SCHEMA)})"
+            )
         if not isinstance(data[section], dict):
             raise InputError(f"{toml}: '{section}' must be a table [{section}]")
     for section, keys in SCHEMA.items():
         given = data.get(section, {})
         for k in given:
+            origin = set_by.get((section, k), str(toml))
             if (section, k) in MOVED:
                 new_section, new_key = MOVED[(section, k)]
-                raise InputError(f"{toml}: [{section}] {k} has moved: write it as [{new_section}] {new_key}")
+                raise InputError(f"{origin}: [{section}] {k} has moved: write it as [{new_section}] {new_key}")
             if k not in keys:
-                close = [c for c in keys if c.split("_")[0] == k.split("_")[0]]
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise InputError(f"{toml}: unknown key [{section}] {k}{hint}")
+                raise InputError(f"{origin}: unknown key [{section}] {k}{did_you_mean(k, keys)}")
         values[section] = {}
         for k, key in keys.items():
-            where = f"{toml}: [{section}] {k}"
+            where = f"{set_by.get((section, k), str(toml))}: [{section}] {k}"
             values[section][k] = _value(folder, where, key, given[k]) if k in given else key.default
     _cross_checks(toml, folder, values)
-    return Job(folder, toml, values)
+    return Job(folder, toml, values, tuple(overrides))
 
 
 def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -338,20 +339,49 @@ def placement_files(placement, out: Path, figures: str = "") -> list[str]:
     if m:
         pos, score = m["positions"], m["score"]
         best = np.where(np.isfinite(score), score, np.inf).min(axis=1)
-        fig = plt.figure(figsize=(7, 5.5), dpi=100)
-        ax = fig.add_subplot(projection="3d")
-        ok = np.isfinite(best)
-        sc = ax.scatter(pos[ok, 0], pos[ok, 1], pos[ok, 2], c=best[ok], cmap="RdYlGn_r", s=25, depthshade=False)
-        ax.scatter(pos[~ok, 0], pos[~ok, 1], pos[~ok, 2], c="lightgray", s=8, depthshade=False, label="unreachable")
-        p = placement.scores["position"]
-        ax.scatter([p[0]], [p[1]], [p[2]], marker="*", s=250, c="blue", label="chosen")
-        fig.colorbar(sc, ax=ax, shrink=0.6, label="score at the best angle (lower is better)")
-        ax.set_xlabel("x [mm]")
-        ax.set_ylabel("y [mm]")
-        ax.set_zlabel("z [mm]")
-        ax.legend(fontsize=7)
-        ax.set_title(placement.how, fontsize=8)
+        fig = _placement_figure(pos, score, best, placement)
         picture = f"{figures}/placement_map.png" if figures else "placement_map.png"
         save_figure(fig, out / picture)
         names.append(picture)
     return names
+
+
+def _placement_figure(pos: np.ndarray, score: np.ndarray, best: np.ndarray, placement):
+    """The search's scores: over the angles when it tried one position, as an x-y map when every
+    position had the same height (a part on the table), else in 3D; the chosen placement marked."""
+    chosen = placement.scores["position"]
+    span = np.ptp(pos, axis=0) if len(pos) else np.zeros(3)
+    ok = np.isfinite(best)
+    fig = plt.figure(figsize=(7.5, 5.5), dpi=100)
+    label = "score at the best angle (lower is better)"
+    if np.all(span < 1.0):  # one position: the score of each angle tried
+        ax = fig.add_subplot()
+        angles = np.asarray(placement.maps.get("angles_deg", np.arange(score.shape[1])), dtype=float)
+        ax.plot(angles, score[0], "o-", color="tab:blue")
+        ax.axvline(float(placement.scores.get("angle_deg", angles[np.nanargmin(score[0])])), color="tab:red", lw=1)
+        ax.set_xlabel("rotation about z [deg]")
+        ax.set_ylabel("score (lower is better)")
+        ax.grid(alpha=0.3)
+    elif span[2] < 1.0:  # on the table: x, y only
+        ax = fig.add_subplot()
+        sc = ax.scatter(pos[ok, 0], pos[ok, 1], c=best[ok], cmap="RdYlGn_r", s=40)
+        ax.scatter(pos[~ok, 0], pos[~ok, 1], c="lightgray", s=12, label="unreachable")
+        ax.scatter([chosen[0]], [chosen[1]], marker="*", s=250, c="blue", label="chosen")
+        fig.colorbar(sc, ax=ax, shrink=0.8, label=label)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.legend(fontsize=7)
+    else:
+        ax = fig.add_subplot(projection="3d")
+        sc = ax.scatter(pos[ok, 0], pos[ok, 1], pos[ok, 2], c=best[ok], cmap="RdYlGn_r", s=25, depthshade=False)
+        ax.scatter(pos[~ok, 0], pos[~ok, 1], pos[~ok, 2], c="lightgray", s=8, depthshade=False, label="unreachable")
+        ax.scatter([chosen[0]], [chosen[1]], [chosen[2]], marker="*", s=250, c="blue", label="chosen")
+        fig.colorbar(sc, ax=ax, shrink=0.6, label=label)
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.legend(fontsize=7)
+    ax.set_title(textwrap.fill(placement.how, 90), fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -11,14 +11,15 @@ from pipeline.previews import plt, save_figure
 from slicing.multiaxis import plan_toolpath
 from slicing.parts import load_model
 from slicing.sequence import BuildPlan, build_plan
+from slicing.toolpath import write_toolpath
 
 
 def plan_figure(plan: BuildPlan, out: Path, title: str = "") -> Path:
     """The precedence graph, nodes coloured by build direction, labelled with their operation steps."""
     g = plan.graph
-    step = {}
+    step = {}  # the CLI's notation: step number, then D (deposit) or M (machine) and the subpart
     for k, (op, i) in enumerate(plan.order):
-        step.setdefault(i, []).append(f"{op[0].upper()}{k + 1}")
+        step.setdefault(i, []).append(f"{k + 1}:{op[0].upper()}{i}")
     pos = {}
     for level, nodes in enumerate(nx.topological_generations(g)):
         for k, n in enumerate(sorted(nodes)):
@@ -30,13 +31,15 @@ def plan_figure(plan: BuildPlan, out: Path, title: str = "") -> Path:
         pos,
         ax=ax,
         node_color=colors,
-        node_size=1400,
+        node_size=3400,
         font_size=8,
         arrows=True,
-        labels={n: f"{n}\n{' '.join(step.get(n, []))}" for n in g.nodes},
+        labels={n: f"subpart {n}\n{' '.join(step.get(n, []))}" for n in g.nodes},
     )
+    order = " ".join(f"{op[0].upper()}{i}" for op, i in plan.order)
     ax.set_title(
-        f"{title} build plan: {plan.switches} deposit/machine switches (blue: built along z, orange: sideways)",
+        f"{title} build plan: {plan.switches} deposit/machine switches, order {order}\n"
+        "(blue: built along z, orange: sideways; k:D1 = step k deposits subpart 1, M machines it)",
         fontsize=9,
     )
     ax.axis("off")
@@ -53,22 +56,24 @@ def write_plan_graph(plan: BuildPlan, tmp: Path, figure: str = "plan.png", title
     return ["plan.json", "plan.dot", figure]
 
 
-def plan_files(plan: BuildPlan, tmp: Path, layer: float, track: float, overlap: float) -> list[str]:
-    """Write a plan's files into tmp: the graph, the subpart meshes and their toolpaths; their names."""
+def plan_files(plan: BuildPlan, tmp: Path, layer: float, track: float, overlap: float, formats=("npz",)) -> list[str]:
+    """Write a plan's files into tmp: the graph, the subpart meshes and their toolpath (.npz, and
+    CSV / JSON in `formats`); their names."""
     names = write_plan_graph(plan, tmp)
     for s in plan.subparts:
         s.mesh.export(tmp / f"subpart_{s.index}.stl")
         names.append(f"subpart_{s.index}.stl")
     path = plan_toolpath(plan, layer, track, overlap)
-    path.to_json(tmp / "toolpath_plan.json")
-    names.append("toolpath_plan.json")
+    names += write_toolpath(path, tmp, "toolpath_plan", formats)
     return names
 
 
-def plan_outputs(model_path: str, out_dir: str, layer: float, track: float, overlap: float, units=None):
+def plan_outputs(
+    model_path: str, out_dir: str, layer: float, track: float, overlap: float, units=None, formats=("npz",)
+):
     """`robohm plan`: build the plan of a model file and write its files into out_dir; (plan, paths)."""
     plan = build_plan(load_model(model_path, units=units))
     out = Path(out_dir)
     with atomic_dir(out) as tmp:
-        names = plan_files(plan, tmp, layer, track, overlap)
+        names = plan_files(plan, tmp, layer, track, overlap, formats)
     return plan, [out / n for n in names]

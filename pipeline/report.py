@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.jobfile import effective_values, toml_value
 from pipeline.previews import plt, save_figure
+from pipeline.webfont import font_face_css, font_stack
+from postproc.verify import hours_minutes
 from robot.model import RobotModel
 from robot.poses import pose_vector
-from slicing.toolpath import TRAVEL
+from slicing.toolpath import KIND_NAMES, TRAVEL
 
 _STYLE = (
     "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}\n"
@@ -24,8 +28,10 @@ _STYLE = (
     "th,td{border:1px solid #ccc;padding:4px 8px;text-align:left;vertical-align:top}\n"
     "th{background:#f4f4f4}.ok{color:#fff;background:#2a7;padding:2px 8px}"
     ".bad{color:#fff;background:#c33;padding:2px 8px}\n"
-    "pre{background:#f7f7f7;padding:8px;overflow-x:auto}"
+    "pre{background:#f7f7f7;padding:8px;overflow-x:auto;white-space:pre-wrap}"
+    ".m{color:#555;font-size:90%}"
 )
+_TAGS = re.compile(r"<[^>]+>")
 
 
 def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") -> Path:
@@ -67,9 +73,9 @@ def compensation_figure(before, after, out: Path, title: str = "") -> Path:
     return out
 
 
-def _img(path: Path) -> str:
+def _img(path: Path, alt: str = "") -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{data}" style="max-width:100%">'
+    return f'<img alt="{html.escape(alt or path.stem)}" src="data:image/png;base64,{data}" style="max-width:100%">'
 
 
 def _table(rows: list[tuple[str, str]]) -> str:
@@ -77,9 +83,56 @@ def _table(rows: list[tuple[str, str]]) -> str:
     return f"<table>{body}</table>"
 
 
-def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, files: list[str], cell=None) -> Path:
-    """Write report.html next to the other outputs (figures read from out's folder); with the cell,
-    its tools and every provisional value the run used."""
+def _metrics(rows: list[tuple[str, str, str]]) -> str:
+    """A table of (metric, value with its unit, what it means)."""
+    head = "<tr><th>metric</th><th>value</th><th>meaning</th></tr>"
+    body = "".join(
+        f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td><td class=m>{html.escape(m)}</td></tr>"
+        for k, v, m in rows
+    )
+    return f"<table>{head}{body}</table>"
+
+
+#: What each placement score means (Papers I and II), shown beside its value.
+PLACEMENT_METRICS = {
+    "accuracy": (
+        "accuracy value E",
+        "deg x mm/deg",
+        "joint travel weighted by Paper I Table 5.1's joint-error sensitivities, summed over the path; lower is better",
+    ),
+    "deflection_mm": (
+        "largest TCP deflection",
+        "mm",
+        "the tool's weight on the joint stiffnesses of Paper II, worst point of the path; lower is better",
+    ),
+    "margin_deg": ("smallest joint-limit margin", "deg", "closest any joint comes to a limit; higher is better"),
+    "sigma_min": (
+        "smallest singular value",
+        "",
+        "of the Jacobian along the path: near 0 is near a singularity; higher is better",
+    ),
+}
+
+
+def _page(title: str, body: str, text_for_fonts: str) -> str:
+    """A whole page: the style, the embedded font subsets of its text, the body."""
+    fonts = font_face_css(text_for_fonts + title)
+    style = _STYLE.replace("font-family:sans-serif", f"font-family:{font_stack()}")
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>{fonts}
+{style}</style></head><body>
+{body}
+</body></html>
+"""
+
+
+def write_report(
+    out: Path, job, mesh, layers, path, placement, posted: dict, files: list[str], cell=None, tools=None
+) -> Path:
+    """Write report.html next to the other outputs (figures read from out's folder): the verdict and
+    the key figures first, then the process, placement, pictures, programs, verification, the
+    effective job and the files; tools: the cell tool of each kind of work (pipeline.stages.job_tools)."""
     root = out.parent
     lengths = path.length_by_kind()
     work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
@@ -93,47 +146,98 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
     flags = {k: n for k, n in posted.get("flags", {}).items() if n}
     if flags:
         warnings.append("points near singularities: " + ", ".join(f"{k} {n}" for k, n in flags.items()))
+    if cell is not None:
+        warnings += [f"provisional ({cell.name}): {p}" for p in cell.provisional]
     status = "PASSED" if ok else "FAILED"
-    summary = [
-        ("job", job.name),
+    proc = posted.get("process", {})
+    clearance = posted.get("clearance_mm")
+    key = [
+        (
+            "verdict",
+            posted["report"].splitlines()[0],
+            "the programs as written, parsed back and re-simulated in the cell",
+        ),
         (
             "made",
-            f"{len(layers)} layers, {len(path)} path points, {work:.1f} mm of {job['process']['kind']} work, "
-            f"{lengths['travel']:.1f} mm of travel",
+            f"{len(layers)} layer{'s' * (len(layers) != 1)}, {len(path):,} path points",
+            f"{job['process']['kind']} work",
         ),
-        ("verification", posted["report"].splitlines()[0]),
-        ("cycle time (estimate)", f"{posted['duration_s'] / 60:.1f} min (programmed speeds, no acceleration)"),
-        ("IK branch", posted["branch"]),
-        ("smallest joint-limit margin", f"{posted['margin_deg']:.2f} deg"),
-        ("robot", job["robot"]["model"]),
+        (
+            "cycle time",
+            hours_minutes(posted["duration_s"]),
+            "at the programmed speeds, without acceleration: an estimate from below",
+        ),
+        (
+            "path length",
+            f"{(work + lengths['travel']) / 1000:.2f} m "
+            f"({work / 1000:.2f} m work, {lengths['travel'] / 1000:.2f} m travel)",
+            "TCP travel along the programmed points",
+        ),
     ]
-    if cell is not None:
-        summary.append(("cell", f"{cell.name} ({Path(cell.source).name}), build plate at z = {cell.table_top_z:g} mm"))
-        summary.append(("tools", ", ".join(f"{t.name} H={t.h}" for t in cell.tools.values())))
-        warnings += [f"provisional ({cell.name}): {p}" for p in cell.provisional]
-    place_rows = [("T_base_part (x, y, z, Rz, Ry, Rx)", ", ".join(f"{x:.3f}" for x in v)), ("chosen by", placement.how)]
-    for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min"):
-        if k in placement.scores:
-            place_rows.append((k.replace("_", " "), f"{placement.scores[k]:.4g}"))
-    place_img = _img(root / "figures/placement_map.png") if (root / "figures/placement_map.png").exists() else ""
-    proc = posted.get("process", {})
-    process_rows = []
+    if "volume_cm3" in proc:
+        key.append(
+            (
+                "material deposited",
+                f"{proc['volume_cm3']:.1f} cm³, {proc['mass_g']:.0f} g",
+                "what the extruder G-code delivers (bead x length), at the melt's density",
+            )
+        )
+    if clearance is not None:
+        key.append(
+            (
+                "smallest clearance",
+                f"{clearance:.0f} mm ({posted.get('clearance_where', '')})",
+                "robot links from the table, fixtures and keep-outs (the cell keeps at least "
+                + (f"{cell.min_clearance_mm:g} mm)" if cell is not None else "its minimum)"),
+            )
+        )
+    key += [
+        ("smallest joint-limit margin", f"{posted['margin_deg']:.2f} deg", "closest any joint comes to its limit"),
+        ("IK branch", posted["branch"], "the arm configuration held along the whole path"),
+        ("warnings", str(len(warnings)), "listed below; provisional cell values are among them"),
+    ]
+    p = job["process"]
+    process_rows = [
+        ("layer height", f"{p['layer_height_mm']:g} mm"),
+        ("track width", f"{p['track_width_mm']:g} mm"),
+        ("speeds", f"{p['speed_mm_s']:g} mm/s working, {p['travel_speed_mm_s']:g} mm/s travel"),
+        ("raster angles; perimeters", f"{', '.join(f'{a:g}' for a in p['angles_deg'])} deg; {p['perimeters']}"),
+    ]
+    for kind, t in sorted((tools or {}).items()):
+        out_no = f"output O{t.output}" if t.output is not None else "no enable output"
+        process_rows.append((f"tool for {KIND_NAMES[kind]}", f"{t.name}, tool number H={t.h}, {out_no}"))
     if proc:
-        bead = f"{proc['bead_mm'][0]:g} x {proc['bead_mm'][1]:g} mm, {proc['bead_shape']}"
         over = f"{proc['overlap']:.3f}" + (" (auto: no voids for this bead)" if proc["overlap_auto"] else "")
         process_rows += [
-            ("bead (width x layer height)", bead),
+            (
+                "bead (width x layer height)",
+                f"{proc['bead_mm'][0]:g} x {proc['bead_mm'][1]:g} mm, {proc['bead_shape']}",
+            ),
             ("overlap; track spacing", f"{over}; {proc['spacing_mm']:.3f} mm nominal, evened out per island"),
-            ("predicted voids (Paper V eq 3)", f"{100 * proc['voids']:.1f} %"),
+            ("predicted voids", f"{100 * proc['voids']:.1f} % (Paper V eq 3)"),
         ]
         if "volume_cm3" in proc:
             process_rows += [
-                ("material", f"{proc['volume_cm3']:.1f} cm³, {proc['mass_g']:.0f} g of melt"),
-                ("flow", f"{proc['mean_flow_mm3_s']:.0f} mm³/s mean, {proc['max_flow_mm3_s']:.0f} mm³/s highest"),
+                (
+                    "extruder flow",
+                    f"{proc['mean_flow_mm3_s']:.0f} mm³/s mean, {proc['max_flow_mm3_s']:.0f} mm³/s highest",
+                ),
                 ("screw speed", f"{proc['min_rpm']:.1f} .. {proc['max_rpm']:.1f} rpm over {proc['segments']} segments"),
+                ("barrel zones", ", ".join(f"{c:g}" for c in job["extruder"]["zone_temps_c"]) + " °C (feed .. nozzle)"),
                 ("screw model", proc["screw"]),
             ]
-    prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", str(steps))]
+    place_rows = [
+        (
+            "T_base_part",
+            ", ".join(f"{x:.3f}" for x in v) + " (x, y, z mm; Rz, Ry, Rx deg)",
+            "where the part frame sits",
+        ),
+        ("chosen by", placement.how, ""),
+    ]
+    for k, (name, unit, meaning) in PLACEMENT_METRICS.items():
+        if k in placement.scores:
+            place_rows.append((name, f"{placement.scores[k]:.4g} {unit}".strip(), meaning))
+    prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", f"{steps:,}")]
     prog_rows += [(Path(f).name, "G-code") for f in programs if f.endswith(".gcode")]
 
     def figure(title: str, name: str) -> str:  # a section for a picture the run may not have made
@@ -141,14 +245,22 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
 
     items = "".join(f"<li>{html.escape(w)}</li>" for w in warnings)
     warn_html = f"<ul>{items}</ul>" if warnings else "<p>none</p>"
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>robohm report: {html.escape(job.name)}</title>
-<style>{_STYLE}</style></head><body>
-<h1>{html.escape(job.name)} <span class="{"ok" if ok else "bad"}">{status}</span></h1>
+    effective = "".join(
+        f"<tr><th>[{s}] {html.escape(k)}</th><td>{html.escape('not set' if x is None else toml_value(x))}"
+        f"{' (auto)' if auto else ''}</td></tr>"
+        for s, k, x, auto in effective_values(job)
+    )
+    links = "".join(f'<li><a href="{html.escape(f)}">{html.escape(f)}</a></li>' for f in files)
+    viewer = '<p><a href="viewer.html">open the interactive 3D view of the cell (viewer.html)</a></p>'
+    cell_img = _img(root / "figures/cell.png", "the part in the cell") if (root / "figures/cell.png").exists() else ""
+    body = f"""<h1>{html.escape(job.name)} <span class="{"ok" if ok else "bad"}">{status}</span></h1>
 <p>{html.escape(job["job"]["description"])}</p>
-{_table(summary)}
-{("<h2>Process</h2>" + _table(process_rows)) if process_rows else ""}
-<h2>Placement</h2>{_table(place_rows)}{place_img}
+{_metrics(key)}
+{cell_img}{viewer if "viewer.html" in files else ""}
+<h2>Warnings</h2>{warn_html}
+<h2>Process settings</h2>{_table(process_rows)}
+<h2>Placement</h2>{_metrics(place_rows)}
+{figure("Placement search", "figures/placement_map.png")}
 {figure("Build plan", "figures/plan.png")}
 <h2>Toolpath</h2>{_img(root / "figures/toolpath.png")}
 {figure("Track width check", "figures/track_widths.png")}
@@ -156,10 +268,11 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
 {figure("Surface compensation", "figures/compensation.png")}
 <h2>Programs</h2>{_table(prog_rows)}
 <h2>Verification</h2><pre>{html.escape(posted["report"])}</pre>
-<h2>Warnings</h2>{warn_html}
-<h2>Files</h2><ul>{"".join(f"<li>{html.escape(f)}</li>" for f in files)}</ul>
-</body></html>
-"""
+<h2>The effective job</h2><p>Every key with the value this run used (also in
+<a href="job.resolved.toml">job.resolved.toml</a>).</p><details><summary>show all keys</summary>
+<table>{effective}</table></details>
+<h2>Files</h2><ul>{links}</ul>"""
+    page = _page(f"robohm report: {job.name}", body, html.unescape(_TAGS.sub(" ", body)))
     out.write_text(page, encoding="utf-8")
     return out
 
@@ -167,15 +280,11 @@ def write_report(out: Path, job, mesh, layers, path, placement, posted: dict, fi
 def write_failure_report(out: Path, job, kind: str, message: str, problems: list[str]) -> Path:
     """out.failed/report.html: what failed and every problem, for a run that shipped nothing."""
     items = "".join(f"<li>{html.escape(p)}</li>" for p in problems)
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>robohm report: {html.escape(job.name)} ({html.escape(kind)})</title>
-<style>{_STYLE}</style></head><body>
-<h1>{html.escape(job.name)} <span class="bad">{html.escape(kind)}</span></h1>
+    body = f"""<h1>{html.escape(job.name)} <span class="bad">{html.escape(kind)}</span></h1>
 <p>{html.escape(job["job"]["description"])}</p>
 <p>Nothing was written to out/: the last good run (if any) is still there.</p>
 <pre>{html.escape(message)}</pre>
-<h2>Problems ({len(problems)})</h2><ol>{items}</ol>
-</body></html>
-"""
+<h2>Problems ({len(problems)})</h2><ol>{items}</ol>"""
+    page = _page(f"robohm report: {job.name} ({kind})", body, html.unescape(_TAGS.sub(" ", body)))
     out.write_text(page, encoding="utf-8")
     return out

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import json
 import re
-from contextlib import nullcontext
+import time
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -26,15 +28,18 @@ from pipeline import __version__
 from pipeline.cache import Cache, file_digest, stage_key
 from pipeline.inputs import read_cell, read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
+from pipeline.jobfile import resolved_text
 from pipeline.maps import placement_files, trackwidth_figure
 from pipeline.outputs import atomic_dir, folder_lock, remove_written
 from pipeline.planjob import write_plan_graph
 from pipeline.postjob import verify_shipped
 from pipeline.previews import layer_figure, overview_figure
 from pipeline.report import compensation_figure, joints_figure, write_failure_report, write_report
+from pipeline.scene import cell_figure, cell_glb, cell_scene
 from pipeline.stages import (
     cell_verify_settings,
     compensate_stage,
+    job_tools,
     layers_stage,
     main_tool,
     model_stage,
@@ -48,15 +53,18 @@ from pipeline.stages import (
     robot_frame_stage,
     toolpath_stage,
 )
+from pipeline.viewer import write_viewer
 from robot.evaluate import PAPER_ERROR_GROUPS, track_widths
 from robot.exceptions import InputError, NotVerifiedError, PlanningError, RobohmError, VerificationError
 from robot.model import load_robot
-from slicing.buildability import check_planar
+from slicing.buildability import check_planar, fill_notes
 from slicing.raster import raster_tracks, write_contour_points
+from slicing.toolpath import write_toolpath
 
 #: Standard gravity, m/s^2 (a tool's mass as the load the placement's deflection term carries).
 GRAVITY = 9.80665
 MANIFEST = "manifest.json"
+LOG = "robohm.log"
 CACHE_DIR = ".robohm-cache"
 #: File names the post stage may write under out/programs (NACHI programs and G-code).
 PROGRAM_FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,23}-A\.\d{3,4}|[a-z_]+\.gcode")
@@ -139,6 +147,8 @@ def _keys(job: Job, cell) -> dict[str, str]:
             "post": job["post"],
             "process": job["process"],
             "verify": job["verify"],
+            "extruder": job["extruder"],
+            "cnc": job["cnc"],
             "robot": _relative(job, {"r": robot})["r"],
             "name": job.name,
         },
@@ -151,12 +161,18 @@ def _keys(job: Job, cell) -> dict[str, str]:
 
 
 def run_job(
-    folder: str | Path, console: Console | None = None, use_cache: bool = True, verbose: bool = False
+    folder: str | Path,
+    console: Console | None = None,
+    use_cache: bool = True,
+    verbose: bool = False,
+    overrides: tuple[str, ...] = (),
 ) -> RunResult:
-    """Run one job folder; never raises a RobohmError (it becomes the result's code and message)."""
+    """Run one job folder (or its job.toml), with --set overrides SECTION.KEY=VALUE over job.toml;
+    never raises a RobohmError (it becomes the result's code and message)."""
     folder = Path(folder)
     try:
-        job = load_job(folder)
+        job = load_job(folder, overrides)
+        folder = job.folder
         for sub in (CACHE_DIR, "out"):
             if (folder / sub).is_symlink():
                 raise InputError(f"{folder / sub}: is a symbolic link; robohm does not write through links (remove it)")
@@ -206,13 +222,14 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
     out = job.folder / "out"
     if use_cache and (same := _up_to_date(out, keys["outputs"])) is not None:
         msg = f"{job.name}: up to date (nothing changed since the last run)"
-        return RunResult(job.name, 0, msg, files=[str(out / f) for f in same], up_to_date=True)
+        return RunResult(job.name, 0, msg, files=[str(out / f) for f in [*same, LOG]], up_to_date=True)
     steps = _Steps(Cache(job.folder / CACHE_DIR, enabled=use_cache), keys, console)
+    steps.note(f"robohm {__version__} job {job.name}" + (f" --set {' '.join(job.overrides)}" if job.overrides else ""))
     robot = load_robot(job["robot"]["model"])
     with steps.bar if steps.bar is not None else nullcontext():
         done = _compute(job, robot, cell, steps)
-    with atomic_dir(out, lock=False) as tmp:
-        names = _ship(tmp, job, robot, cell, done, steps.log, keys["outputs"])
+        with atomic_dir(out, lock=False) as tmp:
+            names = _ship(tmp, job, robot, cell, done, steps, keys["outputs"])
     if (job.folder / "out.failed").is_dir():
         remove_written(job.folder / "out.failed")  # a failure report older than this good run
     msg = f"{job.name}: {done.posted['report'].splitlines()[0]}"
@@ -221,8 +238,18 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
     )
 
 
+#: What each stage does, as its progress line says it.
+STAGE_LABELS = {
+    "model": "loading the model",
+    "placement": "placement search",
+    "place": "placing (and compensating) the path",
+    "post": "IK, programs and verification",
+}
+
+
 class _Steps:
-    """The run's stages through the cache, with a log line each and (on a console) progress bars."""
+    """The run's stages through the cache, with a timestamped log line each (and its time) and, on a
+    console, a progress line each."""
 
     def __init__(self, cache: Cache, keys: dict[str, str], console: Console | None):
         self.cache, self.keys = cache, keys
@@ -232,17 +259,37 @@ class _Steps:
             columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
             self.bar = Progress(*columns, console=Console(stderr=True), transient=True)
 
+    def note(self, text: str) -> None:
+        """A log line with the wall-clock time (UTC)."""
+        self.log.append(f"{datetime.now(timezone.utc):%Y-%m-%dT%H:%M:%SZ} {text}")
+
+    @contextmanager
+    def busy(self, label: str, logged: bool = True):
+        """A progress line (no count) while the work inside runs; its time goes to the log (if logged)."""
+        task = None if self.bar is None else self.bar.add_task(label, total=None)
+        t0 = time.perf_counter()
+        yield
+        if task is not None:
+            self.bar.update(task, total=1, completed=1)
+        if logged:
+            self.note(f"{label}: {time.perf_counter() - t0:.2f} s")
+
     def __call__(self, stage: str, kind: str, compute):
         """The stage's value from the cache, else computed (and stored)."""
         key = self.keys[stage]
         value = self.cache.get(stage, key, kind)
         if value is None:
-            value = compute()
+            t0 = time.perf_counter()
+            if stage in ("layers", "toolpath"):  # these two show their own count of layers
+                value = compute()
+            else:
+                with self.busy(STAGE_LABELS[stage], logged=False):
+                    value = compute()
             self.cache.put(stage, key, kind, value)
             damaged = " (its cache entry did not match its digest)" if stage in self.cache.damaged else ""
-            self.log.append(f"{stage}: computed ({key}){damaged}")
+            self.note(f"{stage}: computed in {time.perf_counter() - t0:.2f} s ({key}){damaged}")
         else:
-            self.log.append(f"{stage}: reused from the cache ({key})")
+            self.note(f"{stage}: reused from the cache ({key})")
         return value
 
     def progress(self, label: str):
@@ -286,6 +333,9 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
         )
         step.log += [f"buildability: {n}" for n in notes]
         path = step("toolpath", "toolpath", lambda: toolpath_stage(layers, process, limits, step.progress("toolpath")))
+        fill = fill_notes(layers, path)
+        notes += fill
+        step.log += [f"buildability: {n}" for n in fill]
     tool = main_tool(cell, process)
     held = robot.with_tool(tool.tcp)
 
@@ -319,36 +369,42 @@ def _report_fields(report) -> dict:
         "speed_ratio": report.max_speed_ratio,
         "path_error_mm": report.path_error_mm,
         "warnings": report.warnings,
+        "clearance_mm": float(report.min_clearance_mm) if np.isfinite(report.min_clearance_mm) else None,
+        "clearance_where": report.clearance_where,
     }
 
 
-def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, log: list[str], key: str) -> list[str]:
-    """Programs, their verification on the written bytes, every other output and the manifest, into tmp; the names."""
+def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key: str) -> list[str]:
+    """Programs, their verification on the written bytes, every other output and the manifest, into tmp; the names.
+    The manifest lists every file's digest but the log's (its lines carry the time of the run)."""
     names = _write_programs(tmp, done.posted)
     # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
     nachi = [tmp / n for n in names if not n.endswith(".gcode")]
-    report = verify_shipped(nachi, robot, done.placed, done.verify, f"{job.name}: the programs written for out/")
+    with steps.busy("verifying the programs as written"):
+        report = verify_shipped(nachi, robot, done.placed, done.verify, f"{job.name}: the programs written for out/")
     done.posted = {**done.posted, **_report_fields(report)}
     done.posted["warnings"] = [*done.notes, *done.posted["warnings"]]
-    log = [f"robohm {__version__} job {job.name}", *log] + [f"  {line}" for line in done.posted["report"].splitlines()]
-    names = _write_outputs(
-        tmp,
-        job,
-        done.mesh,
-        done.layers,
-        done.path,
-        done.placed,
-        done.placement,
-        done.posted,
-        robot,
-        log,
-        done.plan,
-        names,
-        cell,
-    )
-    names = sorted(names)
-    digests = {n: file_digest(tmp / n) for n in names}
-    manifest = {"key": key, "files": digests, "robohm": __version__}
+    steps.log += [f"  {line}" for line in done.posted["report"].splitlines()]
+    with steps.busy("writing the outputs, pictures, viewer and report"):
+        names = _write_outputs(
+            tmp,
+            job,
+            done.mesh,
+            done.layers,
+            done.path,
+            done.placed,
+            done.placement,
+            done.posted,
+            robot,
+            done.plan,
+            names,
+            cell,
+        )
+    steps.note("done")
+    (tmp / LOG).write_text("\n".join(steps.log) + "\n", encoding="utf-8")
+    names = sorted([*names, LOG])
+    digests = {n: file_digest(tmp / n) for n in names if n != LOG}
+    manifest = {"key": key, "files": digests, "log": LOG, "robohm": __version__}
     (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True), encoding="utf-8")
     return names
 
@@ -363,7 +419,6 @@ def _write_outputs(
     placement,
     posted,
     robot,
-    log: list[str],
     plan,
     programs: list[str],
     cell=None,
@@ -371,12 +426,9 @@ def _write_outputs(
     """Everything of out/ but the programs (already written: their names in `programs`); all names."""
 
     names = list(programs)
-    path.to_json(tmp / "toolpath_part.json")
-    placed.to_json(tmp / "toolpath_robot.json")
-    names += ["toolpath_part.json", "toolpath_robot.json"]
-    if job["outputs"]["csv"]:
-        placed.to_csv(tmp / "toolpath_robot.csv")
-        names.append("toolpath_robot.csv")
+    formats = [f for f in ("csv", "json") if job["outputs"][f]]
+    names += write_toolpath(path, tmp, "toolpath_part", formats)
+    names += write_toolpath(placed, tmp, "toolpath_robot", formats)
     p = job["process"]
     write_contour_points(
         tmp / "contour_points.txt",
@@ -413,11 +465,39 @@ def _write_outputs(
         names += _track_width_check(tmp, job, path, placement, robot)
     if plan is not None:
         names += write_plan_graph(plan, tmp, "figures/plan.png", title=job.name)
-    (tmp / "robohm.log").write_text("\n".join(log) + "\n", encoding="utf-8")
-    names.append("robohm.log")
-    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, names, cell)
+    (tmp / "job.resolved.toml").write_text(resolved_text(job), encoding="utf-8")
+    names.append("job.resolved.toml")
+    names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell)
+    tools = job_tools(cell, job["process"], job["model"]["multi_axis"])
+    listed = sorted([*names, "report.html", LOG])
+    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, listed, cell, tools)
     names.append("report.html")
     return names
+
+
+def _cell_views(tmp: Path, job: Job, mesh, placed, placement, posted, robot, cell) -> list[str]:
+    """The cell in 3D: figures/cell.png (the report's picture), viewer.html and cell.glb, from one scene."""
+    kind = job["process"]["kind"]
+    part = None
+    if kind != "ink":  # an ink job draws on a surface: there is no part to show
+        part = mesh.copy()
+        part.apply_transform(placement.T_base_part)
+    surface = read_surface(job["measurement"]) if "compensation" in placed.meta else None
+    status = "PASSED" if posted["ok"] else "FAILED"
+    scene = cell_scene(
+        f"{job.name}: {status}",
+        cell,
+        robot,
+        np.asarray(posted["q"]),
+        main_tool(cell, job["process"]),
+        part,
+        placed,
+        surface,
+    )
+    cell_figure(scene, tmp / "figures" / "cell.png")
+    write_viewer(scene, tmp / "viewer.html", note=f"robot frame, mm; {len(placed):,} path points, {kind} work.")
+    (tmp / "cell.glb").write_bytes(cell_glb(scene))
+    return ["figures/cell.png", "viewer.html", "cell.glb"]
 
 
 def _write_programs(tmp: Path, posted: dict) -> list[str]:

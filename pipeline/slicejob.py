@@ -28,28 +28,29 @@ from slicing.layers import Layer, slice_layers
 from slicing.parts import FORMATS, centre_on_base, load_model
 from slicing.raster import write_contour_points, zigzag_toolpath
 from slicing.text import text_model
-from slicing.toolpath import WORK_KINDS, Toolpath
+from slicing.toolpath import WORK_KINDS, Toolpath, write_toolpath
 
 
 @dataclass(frozen=True)
 class SliceSettings:
-    """Settings of a slicing run; lengths in mm, speeds in mm/s, angles in degrees."""
+    """Settings of a slicing run; lengths in mm, speeds in mm/s, angles in degrees (defaults: job.toml's)."""
 
-    layer: float = 0.2
-    track: float = 2.0
-    overlap: float = 0.3
-    angles: tuple[float, ...] = (0.0, 90.0)
-    perimeters: int = 0
+    layer: float = SCHEMA["process"]["layer_height_mm"].default
+    track: float = SCHEMA["process"]["track_width_mm"].default
+    overlap: float = SCHEMA["process"]["overlap"].default
+    angles: tuple[float, ...] = tuple(SCHEMA["process"]["angles_deg"].default)
+    perimeters: int = SCHEMA["process"]["perimeters"].default
     direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    clearance: float = 5.0
-    speed: float = 10.0
-    travel_speed: float = 50.0
-    kind: str = "deposit"
+    clearance: float = SCHEMA["process"]["clearance_mm"].default
+    speed: float = SCHEMA["process"]["speed_mm_s"].default
+    travel_speed: float = SCHEMA["process"]["travel_speed_mm_s"].default
+    kind: str = SCHEMA["process"]["kind"].default
     units: str | None = None
     font: str | None = None
-    height: float = 20.0
-    depth: float = 2.0
+    height: float = SCHEMA["model"]["height_mm"].default
+    depth: float = SCHEMA["model"]["depth_mm"].default
     preview: str = "none"
+    formats: tuple[str, ...] = ("npz",)  # the toolpath's files: npz always, csv and json on request
 
     def __post_init__(self) -> None:
         # the same ranges as the job.toml keys they stand for (one set of bounds)
@@ -165,8 +166,7 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
             settings.perimeters,
             meta=f"track {settings.track:g} mm; overlap {settings.overlap:g}",
         )
-        path.to_json(tmp / "toolpath.json")
-        path.to_csv(tmp / "toolpath.csv")
+        write_toolpath(path, tmp, "toolpath", settings.formats)
         (tmp / "layers.json").write_text(
             json.dumps(
                 {

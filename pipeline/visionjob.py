@@ -11,7 +11,7 @@ from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
 from pipeline.report import compensation_figure
 from robot.kinematics import fk
-from slicing.toolpath import load_toolpath
+from slicing.toolpath import load_toolpath, write_toolpath
 from vision.clouds import profiles_to_base
 from vision.compensate import compensate
 from vision.surface import GraphSurface
@@ -56,15 +56,16 @@ def surface_outputs(points: str, out_dir: str) -> tuple[list[Path], list[str]]:
     return [out / "surface.png", out / "surface_grid.csv"], lines
 
 
-def compensate_outputs(toolpath: str, surface: str, out_dir: str, tilt: bool, margin: float) -> tuple[list[Path], str]:
-    """The compensated toolpath (JSON + CSV), its offsets and their heat map."""
+def compensate_outputs(
+    toolpath: str, surface: str, out_dir: str, tilt: bool, margin: float, formats=("npz",)
+) -> tuple[list[Path], str]:
+    """The compensated toolpath (.npz, and CSV / JSON in `formats`), its offsets and their heat map."""
     path = load_toolpath(toolpath)
     s, _ = _surface(surface)
     new = compensate(path, s, tilt=tilt, margin_mm=margin)
     out = Path(out_dir)
     with atomic_dir(out) as tmp:
-        new.to_json(tmp / "toolpath_compensated.json")
-        new.to_csv(tmp / "toolpath_compensated.csv")
+        names = write_toolpath(new, tmp, "toolpath_compensated", formats) + ["offsets.csv", "compensation.png"]
         cv = new.points[:, 2] - path.points[:, 2]
         np.savetxt(
             tmp / "offsets.csv",
@@ -77,7 +78,7 @@ def compensate_outputs(toolpath: str, surface: str, out_dir: str, tilt: bool, ma
         compensation_figure(path, new, tmp / "compensation.png", title="compensation")
     c = new.meta["compensation"]
     return (
-        [out / n for n in ("toolpath_compensated.json", "toolpath_compensated.csv", "offsets.csv", "compensation.png")],
+        [out / n for n in names],
         f"{len(path)} points compensated: cv {c['min_mm']:.3f} .. {c['max_mm']:.3f} mm, mean {c['mean_mm']:.3f} mm",
     )
 

@@ -50,6 +50,14 @@ from robot.poses import interpolate_poses, pose_matrix, pose_vector
 from slicing.toolpath import DEPOSIT, MACHINE
 
 
+def hours_minutes(seconds: float) -> str:
+    """A duration as "H h MM min" (or "M min SS s" under an hour)."""
+    s = int(round(float(seconds)))
+    if s >= 3600:
+        return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    return f"{s // 60} min {s % 60:02d} s"
+
+
 @dataclass(frozen=True)
 class VerifySettings:
     """Verification limits: degrees, mm, and the allowed fraction of each joint's max speed."""
@@ -161,7 +169,7 @@ class VerifyReport:
         figures = [f"{self.moves} moves"]
         if np.isfinite(self.min_margin_deg):
             figures += [
-                f"about {self.duration_s / 60:.1f} min",
+                f"about {hours_minutes(self.duration_s)}",
                 f"smallest joint-limit margin {self.min_margin_deg:.2f} deg",
                 f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit",
             ]

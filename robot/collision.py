@@ -67,7 +67,7 @@ def _transform(T: np.ndarray) -> fcl.Transform:
     return fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 
-def _axis_frames(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def axis_frames(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Frames (N,4,4) centred between p and q (N,3) with z along q - p (any z where p = q)."""
     d = q - p
     length = np.linalg.norm(d, axis=1, keepdims=True)
@@ -161,7 +161,7 @@ class CellCollisions:
     @staticmethod
     def _link_frames(o: np.ndarray) -> np.ndarray:
         """Capsule frames (M,6,4,4) from DH frame origins (M,7,3)."""
-        return _axis_frames(o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3)).reshape(len(o), 6, 4, 4)
+        return axis_frames(o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3)).reshape(len(o), 6, 4, 4)
 
     def _near(self, o: np.ndarray, tools: np.ndarray, h: np.ndarray, op, built) -> np.ndarray:
         """(N,) configurations where some link (grown by the clearance) or the tool body's bounding

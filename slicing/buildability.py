@@ -16,6 +16,7 @@ import trimesh
 
 from robot.exceptions import PlanningError
 from slicing.layers import Layer
+from slicing.toolpath import Toolpath
 
 #: Overhanging area below this (mm^2) is treated as noise (chamfers, tessellation slivers).
 MIN_OVERHANG_MM2 = 25.0
@@ -88,3 +89,28 @@ def check_planar(
             f"({track_width:g} mm): those regions get no track"
         )
     return notes
+
+
+#: A layer whose beads fill less of its area than this is named in the report (thin walls, small features).
+MIN_FILL = 0.9
+
+
+def fill_notes(layers: Sequence[Layer], path: Toolpath) -> list[str]:
+    """A warning naming the layers whose beads (width x length of the work moves, Toolpath.width)
+    fill less than MIN_FILL of the layer's area: what the track width cannot reach is not built."""
+    if not len(path) or not np.isfinite(path.width).any():
+        return []
+    d = np.linalg.norm(np.diff(path.points, axis=0), axis=1)
+    filled = np.bincount(path.layer[1:], np.nan_to_num(path.width[1:]) * d, minlength=max(len(layers), 1))
+    area = np.array([layer.area for layer in layers])
+    index = np.array([layer.index for layer in layers])
+    frac = np.where(area > 0, filled[index] / np.maximum(area, 1e-12), 1.0)
+    low = np.flatnonzero(frac < MIN_FILL)
+    if not low.size:
+        return []
+    worst = int(low[np.argmin(frac[low])])
+    return [
+        f"{low.size} of {len(layers)} layers are filled less than {100 * MIN_FILL:.0f}% by the beads (worst: layer "
+        f"{index[worst]}, {100 * frac[worst]:.0f}% of its {area[worst]:,.0f} mm^2): features narrower than the track "
+        "are not built; use a narrower track or a larger part"
+    ]

@@ -200,6 +200,27 @@ def _load(font: str | None) -> _Font:
     return _Font(tt, f"{font or DEFAULT_FONT} ({path.name}#{index})", cmap, glyphset, _cap_height(tt, glyphset, cmap))
 
 
+def fonts_with(text: str) -> list[str]:
+    """The font aliases whose fonts have a glyph for every character of `text` (line breaks aside)."""
+    need = {ord(ch) for ch in text if ch != "\n"}
+    found = []
+    for alias in FONT_ALIASES:
+        try:
+            path, index = font_path(alias)
+            cmap = _open_font(str(path), index).getBestCmap() or {}
+        except InputError:  # an alias whose package is not installed
+            continue
+        if need <= cmap.keys():
+            found.append(alias)
+    return found
+
+
+def _font_hint(text: str, font: str | None) -> str:
+    """'; font "alias" has every character' for the first alias that covers the whole text, else ''."""
+    others = [a for a in fonts_with(text) if a != (font or DEFAULT_FONT)]
+    return f'; the font "{others[0]}" has every character of the text (font = "{others[0]}")' if others else ""
+
+
 def glyph_positions(
     text: str, font: str | None = None, spacing_units: float = 0.0, line_gap: float = 1.5
 ) -> list[GlyphPlacement]:
@@ -212,7 +233,9 @@ def glyph_positions(
         y = -row * line_gap * f.cap
         for ch in line:
             if ord(ch) not in f.cmap:
-                raise InputError(f"text: character '{ch}' (U+{ord(ch):04X}) is not in font {f.label}")
+                raise InputError(
+                    f"text: character '{ch}' (U+{ord(ch):04X}) is not in font {f.label}{_font_hint(text, font)}"
+                )
             glyph = f.cmap[ord(ch)]
             if prev is not None:
                 x += kern(prev, glyph)

@@ -1,4 +1,4 @@
-"""The Toolpath type: points (mm), tool axes, move kinds, layers and speeds, with CSV/JSON I/O.
+"""The Toolpath type: points (mm), tool axes, move kinds, layers and speeds, with NPZ/CSV/JSON I/O.
 
 Contiguous runs of one kind are segments. Transforms and I/O are vectorised over all points.
 """
@@ -21,6 +21,8 @@ KIND_NAMES = ("travel", "deposit", "machine", "ink")
 WORK_KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
 #: The cell tool a kind of work uses when the job does not name one.
 DEFAULT_TOOLS = {"deposit": "extruder", "ink": "ink", "machine": "spindle"}
+#: The format mark of a toolpath .npz (Toolpath.to_npz).
+NPZ_FORMAT = "robohm-toolpath/1"
 _CSV_HEADER = "x_mm,y_mm,z_mm,axis_x,axis_y,axis_z,layer,speed_mm_s,kind"
 _CSV_HEADER_WIDTH = _CSV_HEADER + ",width_mm"
 
@@ -224,6 +226,54 @@ class Toolpath:
             numbers[:, :3], numbers[:, 3:6], kinds, numbers[:, 6].astype(int), numbers[:, 7], frame=frame, width=width
         )
 
+    def to_npz(self, path: str | Path) -> None:
+        """Write the path as one binary .npz (numpy arrays, exact float64, no pickles; the meta as JSON)."""
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            format=np.asarray(NPZ_FORMAT),
+            points=self.points,
+            axis=self.axis,
+            kind=self.kind,
+            layer=self.layer,
+            speed=self.speed,
+            width=self.width,
+            frame=np.asarray(self.frame),
+            meta=np.asarray(json.dumps(self.meta, sort_keys=True)),
+        )
+        Path(path).write_bytes(buf.getbuffer())
+
+    @staticmethod
+    def from_npz(path: str | Path) -> "Toolpath":
+        """Read a path written by to_npz; errors name the file and the array."""
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"{path}: no such file")
+        if path.stat().st_size > _MAX_BYTES:
+            raise InputError(f"{path}: larger than {_MAX_BYTES // 2**20} MB")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                doc = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError) as exc:
+            raise InputError(f"{path}: not a readable .npz file ({exc})") from None
+        if str(doc.get("format", "")) != NPZ_FORMAT:
+            raise InputError(f"{path}: not a robohm toolpath (expected the array format = {NPZ_FORMAT!r})")
+        try:
+            return Toolpath(
+                doc["points"].astype(float).reshape(-1, 3),
+                doc["axis"].astype(float).reshape(-1, 3),
+                doc["kind"].astype(np.int8),
+                doc["layer"].astype(np.int32),
+                doc["speed"].astype(float),
+                frame=str(doc["frame"]),
+                meta=json.loads(str(doc["meta"])),
+                width=doc["width"].astype(float),
+            )
+        except KeyError as exc:
+            raise InputError(f"{path}: missing array {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{path}: malformed array ({exc})") from None
+
     def to_json(self, path: str | Path) -> None:
         """Write the path as JSON with one array a field (compact, exact to 1e-6 mm)."""
         doc = {
@@ -272,14 +322,34 @@ class Toolpath:
             raise InputError(f"{path}: malformed field ({exc})") from None
 
 
+#: The file formats a toolpath is written in: the binary .npz always, CSV and JSON on request.
+FORMATS = ("npz", "csv", "json")
+
+
+def write_toolpath(path: Toolpath, folder: str | Path, stem: str, formats=("npz",)) -> list[str]:
+    """Write `path` as folder/stem.npz (always) and .csv / .json when `formats` names them; the file names."""
+    folder = Path(folder)
+    unknown = sorted(set(formats) - set(FORMATS))
+    if unknown:
+        raise InputError(f"toolpath formats: {', '.join(unknown)} unknown (expected {', '.join(FORMATS)})")
+    names = []
+    for fmt, write in (("npz", path.to_npz), ("csv", path.to_csv), ("json", path.to_json)):
+        if fmt == "npz" or fmt in formats:
+            write(folder / f"{stem}.{fmt}")
+            names.append(f"{stem}.{fmt}")
+    return names
+
+
 def load_toolpath(path: str | Path) -> Toolpath:
-    """Read a Toolpath from .json or .csv."""
+    """Read a Toolpath from .npz, .json or .csv."""
     path = Path(path)
+    if path.suffix.lower() == ".npz":
+        return Toolpath.from_npz(path)
     if path.suffix.lower() == ".json":
         return Toolpath.from_json(path)
     if path.suffix.lower() == ".csv":
         return Toolpath.from_csv(path)
-    raise InputError(f"{path}: expected a toolpath .json or .csv file")
+    raise InputError(f"{path}: expected a toolpath .npz, .json or .csv file")
 
 
 _MAX_BYTES = 512 * 1024 * 1024

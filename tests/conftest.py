@@ -1,7 +1,10 @@
-"""Shared fixtures: the robots of the kinematics tests, given as DH rows; the fuzz counts in the summary."""
+"""Shared fixtures: the robots of the kinematics tests, given as DH rows; copies of the sample jobs;
+the fuzz counts in the summary."""
 
+import shutil
 import sys
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,6 +12,14 @@ import pytest
 from robot.model import load_robot, robot_from_dh
 
 ALPHA = [90, 0, 90, -90, 90, 0]
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+
+
+def copy_sample(name, tmp_path):
+    """A copy of samples/NAME under tmp_path, without its outputs and cache."""
+    dst = tmp_path / name
+    shutil.copytree(SAMPLES / name, dst, ignore=shutil.ignore_patterns("out", "out.failed", ".robohm-cache"))
+    return dst
 
 
 def abb_irb2400():

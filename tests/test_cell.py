@@ -204,7 +204,7 @@ def test_the_text_job_lands_on_the_build_plate(tmp_path):
     )
     r = run_job(job)
     assert r.code == 0, r.message
-    path = Toolpath.from_json(job / "out" / "toolpath_robot.json")
+    path = Toolpath.from_npz(job / "out" / "toolpath_robot.npz")
     work = path.points[path.kind != TRAVEL]
     layer_top = 2.0  # one layer of 2 mm: the tool works at its top
     assert np.allclose(work[:, 2], load_cell("paper_cell").table_top_z + layer_top, atol=1e-6)

@@ -35,9 +35,12 @@ def test_slice_text_writes_everything(tmp_path):
         "-o",
         str(out),
         "--quiet",
+        "--csv",
+        "--json",
     )
     assert r.returncode == 0, r.stderr
     for name in (
+        "toolpath.npz",
         "toolpath.json",
         "toolpath.csv",
         "contour_points.txt",
@@ -47,8 +50,12 @@ def test_slice_text_writes_everything(tmp_path):
         "layers/layer_0000.svg",
     ):
         assert (out / name).is_file(), name
-    path = load_toolpath(out / "toolpath.json")
+    path = load_toolpath(out / "toolpath.npz")
     assert (path.kind == INK).any()
+    for other in ("toolpath.json", "toolpath.csv"):  # the three formats hold the same path (to 1e-6 mm)
+        q = load_toolpath(out / other)
+        assert np.abs(q.points - path.points).max() <= 1e-6 and (q.kind == path.kind).all()
+        assert (q.layer == path.layer).all() and np.allclose(q.speed, path.speed, atol=1e-3)
     layers = read_contour_points(out / "contour_points.txt")
     assert len(layers) == 1 and len(layers[0][3]) > 50
     # every contour segment is a track of the path: ink moves cover the same length, plus links
@@ -61,9 +68,9 @@ def test_slice_is_byte_identical(tmp_path):
     outs = []
     for name in ("a", "b"):
         out = tmp_path / name
-        assert run("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet").returncode == 0
+        assert run("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet", "--csv").returncode == 0
         outs.append(out)
-    for f in ("toolpath.json", "toolpath.csv", "contour_points.txt", "overview.png"):
+    for f in ("toolpath.npz", "toolpath.csv", "contour_points.txt", "overview.png"):
         assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
 
 
@@ -76,8 +83,8 @@ def test_missing_model_file_is_one_line_exit_2(tmp_path):
 def test_failed_run_keeps_previous_output(tmp_path):
     out = tmp_path / "out"
     assert run("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet").returncode == 0
-    before = (out / "toolpath.json").read_bytes()
+    before = (out / "toolpath.npz").read_bytes()
     r = run("slice", "Hi", "--layer", "1", "--overlap", "1.5", "-o", str(out), "--quiet")
     assert r.returncode == 2 and "overlap" in r.stderr
-    assert (out / "toolpath.json").read_bytes() == before
+    assert (out / "toolpath.npz").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folders left behind

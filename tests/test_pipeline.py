@@ -1,6 +1,6 @@
 """`robohm run` end to end: the samples, the cache, atomic output, malformed jobs, batches."""
 
-import shutil
+import re
 import signal
 import subprocess
 import sys
@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import copy_sample
 from dask.distributed import LocalCluster
 
 from pipeline.job import reference_markdown
@@ -21,12 +22,6 @@ from vision.synthetic import marker_patches, render, stereo_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"
-
-
-def copy_sample(name, tmp_path):
-    dst = tmp_path / name
-    shutil.copytree(SAMPLES / name, dst, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
-    return dst
 
 
 def fixed_copy(name, tmp_path, transform="[0, -1600, 735, 0, 0, 0]"):
@@ -107,13 +102,23 @@ def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
 
 @pytest.mark.parametrize("name", ["zigzag-laser", "bearing-seat"])
 def test_outputs_are_byte_identical(tmp_path, name):
-    """The same job, in two folders, one run reusing nothing: the same bytes (keys and logs included)."""
+    """The same job, in two folders, one run reusing nothing: the same bytes (keys included), but for
+    the log's times (its lines without their timestamps and times are the same too)."""
     a, b = copy_sample(name, tmp_path / "a"), copy_sample(name, tmp_path / "b")
     assert run_job(a).code == 0 and run_job(b, use_cache=False).code == 0
     files = sorted(p.relative_to(a / "out") for p in (a / "out").rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(b / "out") for p in (b / "out").rglob("*") if p.is_file())
     for f in files:
-        assert (a / "out" / f).read_bytes() == (b / "out" / f).read_bytes(), f
+        if f.name != "robohm.log":
+            assert (a / "out" / f).read_bytes() == (b / "out" / f).read_bytes(), f
+
+    def untimed(job):  # the log without its timestamps, stage times and reused/computed words
+        text = (job / "out" / "robohm.log").read_text()
+        text = re.sub(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ ", "", text, flags=re.M)
+        return re.sub(r"(computed in \d+\.\d\d s|reused from the cache|: \d+\.\d\d s)", "", text)
+
+    assert untimed(a) == untimed(b)
+    assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ robohm ", (a / "out" / "robohm.log").read_text())
 
 
 def test_killed_run_leaves_previous_output_intact(tmp_path):
@@ -140,8 +145,9 @@ def test_killed_run_leaves_previous_output_intact(tmp_path):
     after = {p: p.read_bytes() for p in (job / "out").rglob("*") if p.is_file()}
     assert after == before
     # and the next run completes, reusing the stages the killed run had finished
+    left = sorted(p.name for p in (job / ".robohm-cache").iterdir())
     r = run_job(job)
-    assert r.code == 0 and "toolpath" in r.reused
+    assert r.code == 0 and "toolpath" in r.reused, (left, r.computed)
 
 
 @pytest.mark.parametrize(
@@ -240,7 +246,7 @@ def test_boeing_board_sample(tmp_path):
     r = run_job(job)
     assert r.code == 0, r.message
     out = job / "out"
-    placed = __import__("slicing.toolpath", fromlist=["load_toolpath"]).load_toolpath(out / "toolpath_robot.json")
+    placed = __import__("slicing.toolpath", fromlist=["load_toolpath"]).load_toolpath(out / "toolpath_robot.npz")
     c = placed.meta["compensation"]
     assert 10.0 < c["min_mm"] < c["max_mm"] < 25.0  # the board rises 737.5 .. 758.7 mm under the text
     # the pen follows the probed surface: every ink point sits on it (plus the text's depth offset of 0)

@@ -7,6 +7,7 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
 from robot.exceptions import InputError
+from slicing.buildability import fill_notes
 from slicing.crosssection import from_manifold, from_shapely
 from slicing.layers import slice_layers
 from slicing.parametric import block, block_toolpath
@@ -255,3 +256,15 @@ def test_void_density_paper_v():
 def test_bad_zigzag_arguments(kw, message):
     with pytest.raises(InputError, match=message):
         zigzag_toolpath(slice_layers(block((5, 5, 1)), 0.5), **kw)
+
+
+def test_fill_notes_name_the_layers_a_track_cannot_fill():
+    """Strokes narrower than the bead get no track: the report says how much of the layer is left."""
+    thin = slice_layers(text_model("robohm", height_mm=20.0, depth_mm=1.0), 1.0)
+    path = zigzag_toolpath(thin, 3.0, 0.3, (0.0,), clearance=5.0)
+    (note,) = fill_notes(thin, path)
+    d = np.linalg.norm(np.diff(path.points, axis=0), axis=1)
+    frac = float(np.dot(np.nan_to_num(path.width[1:]), d)) / thin[0].area  # an independent sum of the one layer
+    assert f"{100 * frac:.0f}% of its" in note and frac < 0.9
+    wide = slice_layers(text_model("robohm", height_mm=60.0, depth_mm=1.0), 1.0)
+    assert fill_notes(wide, zigzag_toolpath(wide, 3.0, 0.3, (0.0,), clearance=5.0)) == []

@@ -66,7 +66,7 @@ def test_bad_json_and_suffix(tmp_path):
     p.write_text('{"format": "something-else"}')
     with pytest.raises(InputError, match="not a robohm toolpath"):
         load_toolpath(p)
-    with pytest.raises(InputError, match="expected a toolpath .json or .csv"):
+    with pytest.raises(InputError, match="expected a toolpath .npz, .json or .csv"):
         load_toolpath(tmp_path / "x.gcode")
 
 

@@ -5,7 +5,7 @@ ROBOHM ?= robohm
 .PHONY: all clean
 all:
 	$(ROBOHM) run .
-	$(ROBOHM) post out/toolpath_robot.json -o motion-list --controller csv --tool laser --job zigzag-laser
+	$(ROBOHM) post out/toolpath_robot.npz -o motion-list --controller csv --tool laser --job zigzag-laser
 
 clean:
 	rm -rf out .robohm-cache motion-list

@@ -1,0 +1,74 @@
+"""A whole `robohm run` of a large part: wall time, peak memory and output sizes.
+
+Run: .venv/bin/python bench/large_job.py [--layer MM] [--track MM]
+The part is the 1280 x 144 x 133 mm block of issue #14 (the size of a real 1.5 MB STEP part),
+sliced so that the path has millions of points (default: about 2.9 M, as that part's path),
+placed at a fixed transform (the placement search is bench/maps.py's), every stage computed.
+The run goes in a child process, so that its peak resident memory (ru_maxrss) is its own.
+Target: peak memory under 1.5 GB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+JOB = """[model]
+block_mm = [1280, 144, 133]
+[process]
+kind = "deposit"
+tool = "laser"
+layer_height_mm = {layer}
+track_width_mm = {track}
+overlap = 0.3
+angles_deg = [90]
+speed_mm_s = 20
+travel_speed_mm_s = 100
+[placement]
+transform = [0, -1700, 735, 0, 0, 0]
+[limits]
+max_path_points = 10000000
+max_layers = 100000
+max_placement_evaluations = 10000000000
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--layer", type=float, default=0.5, help="layer height, mm (default 0.5: about 2.9 M points)")
+    ap.add_argument("--track", type=float, default=1.6, help="track width, mm (default 1.6)")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        job = Path(tmp) / "large"
+        job.mkdir()
+        (job / "job.toml").write_text(JOB.format(layer=args.layer, track=args.track))
+        robohm = Path(sys.executable).with_name("robohm")
+        t0 = time.perf_counter()
+        r = subprocess.run([str(robohm), "run", str(job), "--quiet"], capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        peak_gb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20  # KiB -> GiB
+        print(r.stdout.strip() or r.stderr.strip())
+        out = job / "out"
+        if out.is_dir():
+            sizes = sorted(
+                ((p.stat().st_size, p.relative_to(out)) for p in out.rglob("*") if p.is_file()), reverse=True
+            )
+            total = sum(s for s, _ in sizes)
+            print(f"outputs: {total / 2**20:.0f} MB in {len(sizes)} files; largest:")
+            for s, p in sizes[:6]:
+                print(f"  {s / 2**20:8.1f} MB  {p}")
+            log = (out / "robohm.log").read_text().splitlines()
+            print("stage times (robohm.log):")
+            for line in log:
+                if " in " in line or line.rstrip().endswith(" s"):
+                    print("  " + line.split(" ", 1)[1])
+        print(f"large job: {wall:.0f} s wall, peak memory {peak_gb:.2f} GB (target < 1.5 GB), exit {r.returncode}")
+
+
+if __name__ == "__main__":
+    main()

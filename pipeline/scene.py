@@ -1,0 +1,259 @@
+"""The cell as one scene in the robot base frame (mm): table, fixtures, keep-outs, the placed part,
+the robot's links and tool along the path, the toolpath by kind and the measured surface.
+
+The same scene feeds the interactive viewer (pipeline.viewer), the report's picture of the
+part in the cell (cell_figure) and out/cell.glb (cell_glb, for other viewers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+from pipeline.previews import plt, save_figure
+from robot.cell import Cell, Tool
+from robot.collision import axis_frames
+from robot.kinematics import fk, joint_origins
+from robot.model import RobotModel
+from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL, Toolpath
+
+#: Colour of each move kind (the viewer, the picture and the legend agree).
+KIND_COLOURS = {DEPOSIT: "#1f77b4", INK: "#222222", MACHINE: "#d62728", TRAVEL: "#ff9f1c"}
+#: Colours of the robot's links and of its tool's body.
+ROBOT_COLOUR, TOOL_COLOUR = "#f2a900", "#5a6b7b"
+#: Radius (mm) a link is drawn with when the robot file gives it none (a link that is not collision-checked).
+THIN_LINK_MM = 40.0
+#: Sides of the cylinders the links and the tool body are drawn with.
+_SIDES = 16
+#: At most this many path points in a drawn toolpath (whole layers are left out beyond it, evenly).
+MAX_DRAWN_POINTS = 150_000
+#: At most this many robot poses along the path (the viewer's animation frames).
+MAX_POSES = 90
+
+
+@dataclass(frozen=True)
+class SceneMesh:
+    """A triangle mesh of the scene: name, vertices (N,3) mm, faces (M,3), colour (#rrggbb), opacity."""
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    colour: str
+    opacity: float = 1.0
+
+
+@dataclass(frozen=True)
+class CellScene:
+    """Everything drawn: the fixed meshes, the robot at each pose (vertices (K,N,3) over one set of
+    faces), the path points drawn (robot frame) with their kinds and layers, the surface grid."""
+
+    title: str
+    meshes: list[SceneMesh]
+    robot_faces: np.ndarray
+    robot_poses: np.ndarray  # (K, N, 3) mm: the links and the tool body at K path points
+    robot_colours: np.ndarray  # (F,) #rrggbb of each robot face: the links', then the tool's
+    pose_index: np.ndarray  # (K,) the path point of each pose
+    tcp: np.ndarray  # (K, 3) mm: the TCP at each pose
+    path: Toolpath | None
+    drawn: np.ndarray  # indices of the path points drawn (whole layers)
+    surface: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # X, Y, Z grids mm
+    notes: list[str] = field(default_factory=list)
+
+
+def _cylinders(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closed cylinders from p to q (M,3) of radii r (M,): vertices (M*(2S+2),3), faces."""
+    t = 2 * np.pi * np.arange(_SIDES) / _SIDES
+    ring = np.column_stack([np.cos(t), np.sin(t)])
+    T = axis_frames(p, q)
+    length = np.linalg.norm(q - p, axis=1)
+    # template: bottom ring, top ring, bottom centre, top centre (unit radius, z -1/2 .. 1/2)
+    local = np.zeros((2 * _SIDES + 2, 3))
+    local[:_SIDES, :2] = local[_SIDES : 2 * _SIDES, :2] = ring
+    local[:_SIDES, 2], local[_SIDES : 2 * _SIDES, 2] = -0.5, 0.5
+    local[2 * _SIDES, 2], local[2 * _SIDES + 1, 2] = -0.5, 0.5
+    scaled = local[None] * np.stack([r, r, np.maximum(length, 1e-6)], axis=1)[:, None, :]
+    verts = np.einsum("mij,mkj->mki", T[:, :3, :3], scaled) + T[:, None, :3, 3]
+    k = np.arange(_SIDES)
+    k1 = (k + 1) % _SIDES
+    b, c = 2 * _SIDES, 2 * _SIDES + 1
+    faces = np.concatenate(
+        [
+            np.column_stack([k, k1, k + _SIDES]),
+            np.column_stack([k1, k1 + _SIDES, k + _SIDES]),
+            np.column_stack([np.full(_SIDES, b), k1, k]),
+            np.column_stack([np.full(_SIDES, c), k + _SIDES, k1 + _SIDES]),
+        ]
+    )
+    offsets = (np.arange(len(p)) * len(local))[:, None, None]
+    return verts.reshape(-1, 3), (faces[None] + offsets).reshape(-1, 3)
+
+
+def robot_bodies(robot: RobotModel, q: np.ndarray, tool: Tool | None) -> tuple[np.ndarray, np.ndarray]:
+    """The robot's links (cylinders between the DH frame origins, of its collision radii) and the
+    tool body at joint configurations q (K,6) deg: vertices (K,N,3) mm and one set of faces."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    o = joint_origins(robot, q)  # (K,7,3)
+    radius = np.full(6, THIN_LINK_MM) if robot.link_radius is None else np.asarray(robot.link_radius, dtype=float)
+    radius = np.where(radius > 0, radius, THIN_LINK_MM)
+    p, e, r = o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3), np.tile(radius, len(q))
+    if tool is not None:
+        flange = fk(robot.with_tool(np.eye(4)), q)
+        length = float(tool.body["length"])
+        b = tool.body
+        width = float(b["radius"]) if b["shape"] == "cylinder" else float(np.hypot(*b["size"]) / 2)
+        p = np.concatenate([p.reshape(len(q), 6, 3), flange[:, None, :3, 3]], axis=1).reshape(-1, 3)
+        tip = flange[:, :3, 3] + flange[:, :3, 2] * length
+        e = np.concatenate([e.reshape(len(q), 6, 3), tip[:, None]], axis=1).reshape(-1, 3)
+        r = np.concatenate([r.reshape(len(q), 6), np.full((len(q), 1), width)], axis=1).ravel()
+    v, f = _cylinders(p, e, r)
+    # pose k's bodies are vertices k*per .. (k+1)*per-1: the first pose's faces serve every pose
+    return v.reshape(len(q), -1, 3), f[: len(f) // len(q)]
+
+
+def _drawn_points(path: Toolpath) -> tuple[np.ndarray, list[str]]:
+    """The indices of the path points to draw: every point, or every n-th layer's beyond MAX_DRAWN_POINTS."""
+    if len(path) <= MAX_DRAWN_POINTS:
+        return np.arange(len(path)), []
+    layers = np.unique(path.layer)
+    step = int(np.ceil(len(path) / MAX_DRAWN_POINTS))
+    keep = np.isin(path.layer, layers[::step])
+    note = f"the path is drawn every {step}th layer ({keep.sum():,} of {len(path):,} points) to keep the view light"
+    return np.flatnonzero(keep), [note]
+
+
+def cell_scene(
+    title: str,
+    cell: Cell,
+    robot: RobotModel,
+    q: np.ndarray,
+    tool: Tool | None,
+    part: trimesh.Trimesh | None,
+    path: Toolpath | None,
+    surface=None,
+) -> CellScene:
+    """The scene of a job in the robot frame: the cell's solids, the placed part (robot frame), the
+    robot and tool at up to MAX_POSES of the joint configurations q (N,6) deg, the path (robot frame),
+    the measured surface (a GraphSurface, drawn over its domain)."""
+    meshes = [SceneMesh(cell.table.name, *_mesh_arrays(cell.table.geometry()), "#b0a48c", 1.0)]
+    meshes += [SceneMesh(s.name, *_mesh_arrays(s.geometry()), "#8c8c8c", 0.9) for s in cell.fixtures]
+    meshes += [SceneMesh(f"keep-out {s.name}", *_mesh_arrays(s.geometry()), "#e04040", 0.25) for s in cell.keepouts]
+    if part is not None and len(part.faces):
+        meshes.append(SceneMesh("part", *_mesh_arrays(part), "#7fb2e5", 0.45))
+    q = np.asarray(q, dtype=float).reshape(-1, 6)
+    pose_index = np.unique(np.linspace(0, len(q) - 1, min(len(q), MAX_POSES)).round().astype(int))
+    poses, faces = robot_bodies(robot, q[pose_index], tool)
+    colours = np.full(len(faces), ROBOT_COLOUR)
+    held = robot if tool is None else robot.with_tool(tool.tcp)
+    if tool is not None:
+        colours[6 * (len(faces) // 7) :] = TOOL_COLOUR  # seven bodies of equal face counts: the tool is the last
+    tcp = fk(held, q[pose_index])[:, :3, 3]
+    drawn, notes = (np.zeros(0, int), []) if path is None else _drawn_points(path)
+    grid = None
+    if surface is not None:
+        x0, x1, y0, y1 = surface.domain
+        X, Y = np.meshgrid(np.linspace(x0, x1, 41), np.linspace(y0, y1, 41))
+        grid = (X, Y, np.asarray(surface.height(X.ravel(), Y.ravel())).reshape(X.shape))
+    return CellScene(title, meshes, faces, poses, colours, pose_index, tcp, path, drawn, grid, notes)
+
+
+def _mesh_arrays(m: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64)
+
+
+def path_polylines(path: Toolpath, drawn: np.ndarray, kind: int, mask: np.ndarray | None = None) -> np.ndarray:
+    """The moves of one kind among the drawn points as one polyline array (P,3) mm with NaN rows
+    between runs (a move i-1 -> i has the kind of point i); mask narrows the points further."""
+    ok = np.zeros(len(path), dtype=bool)
+    ok[drawn] = True
+    m = ok & (path.kind == kind)
+    m[0] = False
+    m[1:] &= ok[:-1]
+    if mask is not None:
+        m &= mask
+    idx = np.flatnonzero(m)
+    if idx.size == 0:
+        return np.zeros((0, 3))
+    start = np.concatenate([[True], np.diff(idx) > 1])
+    # each run: its first move's start point, then the run's end points, then a NaN row
+    runs = np.cumsum(start) - 1
+    n_runs = int(runs[-1]) + 1
+    out = np.full((len(idx) + 2 * n_runs, 3), np.nan)
+    pos = np.arange(len(idx)) + 2 * runs + 1
+    out[pos] = path.points[idx]
+    firsts = np.flatnonzero(start)
+    out[firsts + 2 * runs[firsts]] = path.points[idx[firsts] - 1]
+    return out
+
+
+def cell_figure(scene: CellScene, out) -> None:
+    """The report's picture of the part in the cell (matplotlib, from the scene): the whole cell, and
+    the work zone around the path, with the robot and tool at the first path point and the work moves."""
+    fig = plt.figure(figsize=(12, 5.6), dpi=100)
+    robot0 = scene.robot_poses[0]
+    everything = np.concatenate([m.vertices for m in scene.meshes] + [robot0])
+    near = scene.path.points[scene.drawn] if scene.path is not None and len(scene.drawn) else robot0
+    zone = np.concatenate([near, scene.tcp[:1]])
+    for k, (title, pts, pad) in enumerate(
+        (("the cell", everything, 0.0), ("the work zone (path and first tool position)", zone, 150.0))
+    ):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        for m in scene.meshes:
+            ax.add_collection3d(_polys(m.vertices, m.faces, m.colour, min(1.0, m.opacity + 0.2)))
+        ax.add_collection3d(_polys(robot0, scene.robot_faces, scene.robot_colours, 1.0))
+        if scene.path is not None:
+            for kind in (DEPOSIT, INK, MACHINE):
+                line = path_polylines(scene.path, scene.drawn, kind)
+                if len(line):
+                    segs = np.stack([line[:-1], line[1:]], axis=1)
+                    segs = segs[np.isfinite(segs).all(axis=(1, 2))]
+                    ax.add_collection3d(Line3DCollection(segs, colors=KIND_COLOURS[kind], linewidths=0.6))
+        ax.scatter(*scene.tcp[0], color="#d62728", s=20, depthshade=False)
+        lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+        mid, span = (lo + hi) / 2, float(np.max(hi - lo)) / 2
+        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
+            setter(c - span, c + span)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=24, azim=-60)
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.set_title(title, fontsize=9)
+    fig.suptitle(f"{scene.title}: robot frame, robot and tool at the first path point (red: the TCP)", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out)
+
+
+def _polys(v: np.ndarray, f: np.ndarray, colour, alpha: float) -> Poly3DCollection:
+    """Faces f of vertices v in one colour or one a face (a dense part drawn with an even share of its faces)."""
+    if len(f) > 40_000:
+        keep = slice(None, None, int(np.ceil(len(f) / 40_000)))
+        f = f[keep]
+        colour = colour if isinstance(colour, str) else np.asarray(colour)[keep]
+    colours = colour if isinstance(colour, str) else list(colour)
+    return Poly3DCollection(v[f], facecolors=colours, edgecolors="none", alpha=alpha, linewidths=0)
+
+
+def cell_glb(scene: CellScene) -> bytes:
+    """The scene at the first path point as binary glTF (trimesh): the meshes, the robot and the
+    path's work moves as lines, for any glTF viewer. Units: mm (glTF's metres are not rescaled)."""
+    s = trimesh.Scene()
+    for m in [*scene.meshes, SceneMesh("robot", scene.robot_poses[0], scene.robot_faces, ROBOT_COLOUR)]:
+        mesh = trimesh.Trimesh(m.vertices, m.faces, process=False)
+        rgba = trimesh.visual.color.hex_to_rgba(m.colour)
+        rgba[3] = int(round(255 * m.opacity))
+        mesh.visual.face_colors = np.tile(rgba, (len(m.faces), 1))
+        s.add_geometry(mesh, node_name=m.name, geom_name=m.name)
+    if scene.path is not None:
+        for kind in (DEPOSIT, INK, MACHINE, TRAVEL):
+            line = path_polylines(scene.path, scene.drawn, kind)
+            if len(line) < 2:
+                continue
+            segs = np.stack([line[:-1], line[1:]], axis=1)
+            segs = segs[np.isfinite(segs).all(axis=(1, 2))]
+            p = trimesh.load_path(segs)
+            p.colors = np.tile(trimesh.visual.color.hex_to_rgba(KIND_COLOURS[kind]), (len(p.entities), 1))
+            s.add_geometry(p, node_name=f"path {KIND_NAMES[kind]}", geom_name=f"path {KIND_NAMES[kind]}")
+    return s.export(file_type="glb")
