@@ -1,10 +1,11 @@
-"""A whole `robohm run` of a large part: wall time, peak memory and output sizes.
+"""A large part through `robohm slice` (default) or a whole `robohm run`: wall time, peak memory, outputs.
 
-Run: .venv/bin/python bench/large_job.py [--layer MM] [--track MM]
-The part is the 1280 x 144 x 133 mm block of issue #14 (the size of a real 1.5 MB STEP part),
-sliced so that the path has millions of points (default: about 2.9 M, as that part's path),
-placed at a fixed transform (the placement search is bench/maps.py's), every stage computed.
-The run goes in a child process, so that its peak resident memory (ru_maxrss) is its own.
+Run: .venv/bin/python bench/large_job.py [--command slice|run] [--layer MM] [--track MM]
+The part is a 1280 x 144 x 133 mm block (the size of issue #14's real 1.5 MB STEP part), sliced
+so that the path has millions of points (default layer 0.2 mm, track 1 mm, rasters at 90 deg:
+about 2.4 M points, near that part's 2.9 M within the raster's edge-crossing limit). `run` places
+it at a fixed transform (the placement search is bench/maps.py's) and computes every stage. The
+command runs in a child process, so that its peak resident memory (ru_maxrss) is its own.
 Target: peak memory under 1.5 GB.
 """
 
@@ -17,6 +18,11 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+# bench/slicing.py is named like the package it measures: keep this folder off the import path
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import trimesh  # noqa: E402
 
 JOB = """[model]
 block_mm = [1280, 144, 133]
@@ -40,16 +46,23 @@ max_placement_evaluations = 10000000000
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--layer", type=float, default=0.5, help="layer height, mm (default 0.5: about 2.9 M points)")
-    ap.add_argument("--track", type=float, default=1.6, help="track width, mm (default 1.6)")
+    ap.add_argument("--command", choices=["slice", "run"], default="slice", help="what to run (default slice)")
+    ap.add_argument("--layer", type=float, default=0.2, help="layer height, mm (default 0.2: about 2.4 M points)")
+    ap.add_argument("--track", type=float, default=1.0, help="track width, mm (default 1.0)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         job = Path(tmp) / "large"
         job.mkdir()
         (job / "job.toml").write_text(JOB.format(layer=args.layer, track=args.track))
-        robohm = Path(sys.executable).with_name("robohm")
+        robohm = str(Path(sys.executable).with_name("robohm"))
+        if args.command == "slice":
+            trimesh.creation.box((1280, 144, 133)).export(job / "block.stl")
+            cmd = [robohm, "slice", str(job / "block.stl"), "-o", str(job / "out"), "--quiet"]
+            cmd += ["--layer", str(args.layer), "--track", str(args.track), "--angles", "90"]
+        else:
+            cmd = [robohm, "run", str(job), "--quiet"]
         t0 = time.perf_counter()
-        r = subprocess.run([str(robohm), "run", str(job), "--quiet"], capture_output=True, text=True)
+        r = subprocess.run(cmd, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         peak_gb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20  # KiB -> GiB
         print(r.stdout.strip() or r.stderr.strip())
@@ -62,12 +75,15 @@ def main() -> None:
             print(f"outputs: {total / 2**20:.0f} MB in {len(sizes)} files; largest:")
             for s, p in sizes[:6]:
                 print(f"  {s / 2**20:8.1f} MB  {p}")
-            log = (out / "robohm.log").read_text().splitlines()
-            print("stage times (robohm.log):")
-            for line in log:
-                if " in " in line or line.rstrip().endswith(" s"):
-                    print("  " + line.split(" ", 1)[1])
-        print(f"large job: {wall:.0f} s wall, peak memory {peak_gb:.2f} GB (target < 1.5 GB), exit {r.returncode}")
+            if (out / "robohm.log").is_file():
+                print("stage times (robohm.log):")
+                for line in (out / "robohm.log").read_text().splitlines():
+                    if " in " in line or line.rstrip().endswith(" s"):
+                        print("  " + line.split(" ", 1)[1])
+        print(
+            f"large {args.command}: {wall:.0f} s wall, peak memory {peak_gb:.2f} GB (target < 1.5 GB), "
+            f"exit {r.returncode}"
+        )
 
 
 if __name__ == "__main__":

@@ -123,6 +123,8 @@ class Problem:
 PASSED, FAILED, NOT_VERIFIED = "PASSED", "FAILED", "NOT VERIFIED"
 #: Configurations checked along each joint move (joint interpolation) for the singularity margins.
 JOINT_MOVE_SAMPLES = 17
+#: Cartesian moves of one run solved at once (with their interpolated samples).
+RUN_PIECE = 20_000
 
 
 @dataclass
@@ -383,14 +385,22 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     starts = np.flatnonzero(cart & (~np.concatenate([[False], cart[:-1]]) | switch))
     ends = np.append(starts[1:], len(cart))
     ends = np.array([a + int(np.argmin(np.append(cart[a:e], False))) for a, e in zip(starts, ends)], dtype=int)
-    branches_used = set()
-    for a, b in zip(starts, ends):
+    # a long run is solved in pieces (bounded memory): each piece starts from the configuration the
+    # one before ended in, so it keeps the run's posture and its joints' continuity
+    pieces = [
+        (r, a, min(a + RUN_PIECE, b)) for r, (a0, b) in enumerate(zip(starts, ends)) for a in range(a0, b, RUN_PIECE)
+    ]
+    branches_used, failed = set(), set()
+    for run, a, b in pieces:
+        if run in failed:
+            continue  # the run's first problem is reported; what follows it is not simulated
         mh = models[int(m.tool[a])]
         prev = m.q[a - 1] if a > 0 and np.isfinite(m.q[a - 1]).all() and m.tool[a - 1] == m.tool[a] else None
         qrun, fail = _solve_run(mh, m.tcp[a - 1] if prev is not None else None, prev, m.tcp[a:b], m.interp[a:b], s)
         if fail is not None:
             i, reason = fail
             m.problem(a + i, reason)
+            failed.add(run)
             continue
         m.q[a:b] = qrun[0]
         m.sing[a:b] = qrun[2]

@@ -23,6 +23,8 @@ from robot.model import RobotModel
 
 #: How many configurations of a check the smallest-clearance figure is measured on (evenly spread).
 CLEARANCE_SAMPLES = 400
+#: Configurations checked at once (bounds the memory of the link frames and bounding boxes).
+CHECK_CHUNK = 50_000
 
 
 @dataclass(frozen=True)
@@ -217,39 +219,47 @@ class CellCollisions:
         Without op the part is not checked."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
+        first = None
+        for a in range(0, len(q), CHECK_CHUNK):  # in chunks: the frames of millions of samples do not fit at once
+            part = slice(a, min(a + CHECK_CHUNK, len(q)))
+            first = self._first_hit(
+                q[part], h[part], None if op is None else op[part], None if built is None else built[part], a
+            )
+            if first is not None:
+                break
+        spread = np.unique(np.linspace(0, len(q) - 1, min(len(q), CLEARANCE_SAMPLES)).astype(int))
+        dist, at, to = self._smallest_clearance(joint_origins(self.model, q[spread]))
+        at = int(spread[at]) if at >= 0 else -1
+        return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
+
+    def _first_hit(self, q: np.ndarray, h: np.ndarray, op, built, offset: int) -> Collision | None:
+        """The first collision among configurations q (a chunk starting at index offset), or None."""
         origins, tools = self._poses(q, h)
         near = np.flatnonzero(self._near(origins, tools, h, op, built))
         frames = self._link_frames(origins[near])  # only where fcl is asked
-        links = dict(zip(near.tolist(), frames))
-        first = None
-        for n in near:
+        for n, links in zip(near.tolist(), frames):
             for i in self._links:
-                self._grown[i].setTransform(_transform(links[n][i]))
+                self._grown[i].setTransform(_transform(links[i]))
                 hit = self._hits(self._grown[i])
                 if hit is not None:  # inside the clearance: touching, or only too close?
-                    self._touch[i].setTransform(_transform(links[n][i]))
-                    first = Collision(n, f"link {i + 1}", hit, clearance=self._hits(self._touch[i]) is None)
-                    break
-            if first is None and int(h[n]) in self._tool_objects:
+                    self._touch[i].setTransform(_transform(links[i]))
+                    return Collision(offset + n, f"link {i + 1}", hit, clearance=self._hits(self._touch[i]) is None)
+            if int(h[n]) in self._tool_objects:
                 name, obj, _ = self._tool_objects[int(h[n])]
                 obj.setTransform(_transform(tools[n]))
                 hit = self._hits(obj)
                 if hit is not None:
-                    first = Collision(n, f"tool {name}", hit, clearance=False)
-            if first is None and op is not None and self._parts:
+                    return Collision(offset + n, f"tool {name}", hit, clearance=False)
+            if op is not None and self._parts:
                 objs = [(f"link {i + 1}", self._touch[i]) for i in self._links]
                 for i in self._links:
-                    self._touch[i].setTransform(_transform(links[n][i]))
+                    self._touch[i].setTransform(_transform(links[i]))
                 if int(h[n]) in self._tool_objects:
                     objs.append((f"tool {self._tool_objects[int(h[n])][0]}", self._tool_objects[int(h[n])][1]))
                 for part_name, obj in objs:
                     if self._hits_built_part(obj, int(op[n]), float(built[n])):
-                        first = Collision(n, part_name, "the part as built so far", clearance=False)
-                        break
-            if first is not None:
-                break
-        dist, at, to = self._smallest_clearance(origins)
-        return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
+                        return Collision(offset + n, part_name, "the part as built so far", clearance=False)
+        return None
 
     def _hits_built_part(self, obj, op: int, built: float) -> bool:
         """Does obj touch a piece finished before operation op, or the piece op works, as far as it
@@ -281,17 +291,16 @@ class CellCollisions:
         return self._clipped[key]
 
     def _smallest_clearance(self, origins: np.ndarray) -> tuple[float, int, str]:
-        """The smallest distance (mm) of a link from an obstacle, on up to CLEARANCE_SAMPLES configurations."""
+        """The smallest distance (mm) of a link from an obstacle over configurations given by their DH
+        frame origins (M,7,3): (distance, index into origins, obstacle name)."""
         best = (np.inf, -1, "")
         if not len(origins):
             return best
         req = fcl.DistanceRequest()
-        spread = np.unique(np.linspace(0, len(origins) - 1, min(len(origins), CLEARANCE_SAMPLES)).astype(int))
-        links = dict(zip(spread.tolist(), self._link_frames(origins[spread])))
-        for n in spread:
+        for n, links in enumerate(self._link_frames(origins)):
             for i in self._links:
                 obj = self._touch[i]
-                obj.setTransform(_transform(links[n][i]))
+                obj.setTransform(_transform(links[i]))
                 for name, obstacle in self._obstacles:
                     d = fcl.distance(obj, obstacle, req, fcl.DistanceResult())
                     if d < best[0]:

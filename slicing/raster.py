@@ -99,6 +99,8 @@ def scan_segments(
 
 
 _EDGE_CHUNK = 65536
+#: Sub-line crossings of one group of islands in _strip_areas (bounds its memory).
+_STRIP_CROSSINGS = 2_000_000
 #: Most scanline/edge crossings one group of polygons may produce (about 100 bytes each while scanning).
 MAX_CROSSINGS = 20_000_000
 #: Default limit on the points of one zigzag path (job.toml [limits] max_path_points).
@@ -358,10 +360,20 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     # Cavalieri: the area between two lines is the integral of the region's chord; midpoint rule on
     # _SUB lines a strip (exact for straight sides), one vectorised scan for every island at once
     q = grid.pitch / _SUB
-    sub, m, own = scan_segments(share, q, grid.angle, phase=0.5, offset=grid.offset - 0.5 * grid.pitch)
-    strip = np.clip(np.floor((m + 0.5) / _SUB).astype(np.int64), 0, n[own] - 1)
-    chord = np.linalg.norm(sub[:, 1] - sub[:, 0], axis=1) * q[own]
-    np.add.at(out, grid.base[own] + strip, chord)
+    # islands in groups of about _STRIP_CROSSINGS sub-line crossings (a line crosses each ring about
+    # twice): the sub-segments of a large part are summed group by group, never held all at once
+    est = (n + 2) * _SUB * 2 * (1 + shapely.get_num_interior_rings(share))
+    group = np.cumsum(est) // _STRIP_CROSSINGS
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(n)]])
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        own_ = slice(a, b)
+        sub, m, own = scan_segments(
+            share[own_], q[own_], grid.angle[own_], phase=0.5, offset=(grid.offset - 0.5 * grid.pitch)[own_]
+        )
+        own = own + a
+        strip = np.clip(np.floor((m + 0.5) / _SUB).astype(np.int64), 0, n[own] - 1)
+        chord = np.linalg.norm(sub[:, 1] - sub[:, 0], axis=1) * q[own]
+        np.add.at(out, grid.base[own] + strip, chord)
     half = 0.5 * grid.pitch[part]
     height[grid.base[part] + j] = np.where(j > 0, half, edge) + np.where(j < n[part] - 1, half, edge)
     return out, height
