@@ -114,9 +114,9 @@ def overview_figure(layers: Sequence[Layer], path: Toolpath, out: Path, title: s
     b.set_zlabel("z [mm]")
     lengths = path.length_by_kind()
     b.set_title(
-        f"{len(layers)} layers, {len(path)} points; "
-        f"work {lengths['deposit'] + lengths['ink'] + lengths['machine']:.0f} mm, "
-        f"travel {lengths['travel']:.0f} mm",
+        f"{len(layers)} layers, {len(path):,} points; "
+        f"work {(lengths['deposit'] + lengths['ink'] + lengths['machine']) / 1000:.2f} m, "
+        f"travel {lengths['travel'] / 1000:.2f} m",
         fontsize=9,
     )
     fig.suptitle(title, fontsize=10)

@@ -23,6 +23,7 @@ from rich.progress import (
 from pipeline.job import SCHEMA, check_number
 from pipeline.outputs import atomic_dir
 from pipeline.previews import layer_figure, overview_figure
+from postproc.verify import hours_minutes
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
 from slicing.parts import FORMATS, centre_on_base, load_model
@@ -95,9 +96,9 @@ class SliceResult:
         lengths = self.toolpath.length_by_kind()
         work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
         lines = [
-            f"{self.source}: {len(self.layers)} layers, {len(self.toolpath)} path points, "
-            f"{work:.1f} mm of work and {lengths['travel']:.1f} mm of travel, "
-            f"about {self.toolpath.duration_s() / 60:.1f} min at the set speeds",
+            f"{self.source}: {len(self.layers)} layers, {len(self.toolpath):,} path points, "
+            f"{work / 1000:.2f} m of work and {lengths['travel'] / 1000:.2f} m of travel, "
+            f"about {hours_minutes(self.toolpath.duration_s())} at the set speeds",
         ]
         lines += [f"  repaired: {r}" for r in self.repairs]
         lines += [f"  wrote {p}" for p in self.files]

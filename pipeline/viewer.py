@@ -159,10 +159,35 @@ def viewer_figure(scene: CellScene) -> go.Figure:
                     ),
                     dict(label="pause", method="animate", args=[[None], dict(mode="immediate")]),
                 ],
-            )
+            ),
+            dict(
+                type="buttons",
+                showactive=True,
+                x=0.01,
+                y=0.12,
+                xanchor="left",
+                yanchor="bottom",
+                buttons=[
+                    dict(label="whole cell", method="relayout", args=[_whole_cell()]),
+                    dict(label="work zone", method="relayout", args=[_work_zone(scene)]),
+                ],
+            ),
         ],
     )
     return fig
+
+
+def _whole_cell() -> dict:
+    return {f"scene.{a}axis.autorange": True for a in "xyz"} | {"scene.aspectmode": "data"}
+
+
+def _work_zone(scene: CellScene, pad: float = 150.0) -> dict:
+    """Axis ranges of a cube around the drawn path and the first TCP, pad mm beyond them."""
+    pts = scene.tcp[:1] if scene.path is None or not len(scene.drawn) else scene.path.points[scene.drawn]
+    lo, hi = np.minimum(pts.min(axis=0), scene.tcp[0]) - pad, np.maximum(pts.max(axis=0), scene.tcp[0]) + pad
+    mid, half = (lo + hi) / 2.0, float(np.max(hi - lo)) / 2.0
+    out = {f"scene.{a}axis.range": [float(m - half), float(m + half)] for a, m in zip("xyz", mid)}
+    return out | {"scene.aspectmode": "cube"}
 
 
 def _tcp_trace(p: np.ndarray) -> go.Scatter3d:

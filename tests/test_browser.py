@@ -138,6 +138,14 @@ def test_viewer_draws_the_cell_offline(boeing, browser, tmp_path):
     time.sleep(1.0)
     after = browser.evaluate("JSON.stringify(document.getElementById('robohm-cell').data.at(-1).x)")
     assert before != after
+    # the "work zone" button zooms onto the path: a cube around it, a few hundred mm wide
+    browser.evaluate(
+        "Array.from(document.querySelectorAll('.updatemenu-button')).find(b => b.textContent === 'work zone')"
+        ".dispatchEvent(new MouseEvent('click', {bubbles: true}))"
+    )
+    time.sleep(1.0)
+    zone = browser.evaluate("document.getElementById('robohm-cell').layout.scene.xaxis.range")
+    assert zone is not None and 100 < zone[1] - zone[0] < 3000
     assert browser.problems() == []
     browser.screenshot(tmp_path / "viewer.png")
     assert (tmp_path / "viewer.png").stat().st_size > 20_000  # a picture, not a blank page

@@ -145,9 +145,8 @@ def test_killed_run_leaves_previous_output_intact(tmp_path):
     after = {p: p.read_bytes() for p in (job / "out").rglob("*") if p.is_file()}
     assert after == before
     # and the next run completes, reusing the stages the killed run had finished
-    left = sorted(p.name for p in (job / ".robohm-cache").iterdir())
     r = run_job(job)
-    assert r.code == 0 and "toolpath" in r.reused, (left, r.computed)
+    assert r.code == 0 and "toolpath" in r.reused
 
 
 @pytest.mark.parametrize(
