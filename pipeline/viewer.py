@@ -144,37 +144,30 @@ def viewer_figure(scene: CellScene) -> go.Figure:
         height=820,
         sliders=sliders,
         updatemenus=[
-            dict(
-                type="buttons",
-                showactive=False,
-                x=0.01,
-                y=0.0,
-                xanchor="left",
-                yanchor="bottom",
-                buttons=[
-                    dict(
-                        label="play",
-                        method="animate",
-                        args=[None, dict(frame=dict(duration=120, redraw=True), fromcurrent=True)],
-                    ),
-                    dict(label="pause", method="animate", args=[[None], dict(mode="immediate")]),
-                ],
+            _buttons(
+                0.0,
+                False,
+                dict(
+                    label="play",
+                    method="animate",
+                    args=[None, dict(frame=dict(duration=120, redraw=True), fromcurrent=True)],
+                ),
+                dict(label="pause", method="animate", args=[[None], dict(mode="immediate")]),
             ),
-            dict(
-                type="buttons",
-                showactive=True,
-                x=0.01,
-                y=0.12,
-                xanchor="left",
-                yanchor="bottom",
-                buttons=[
-                    dict(label="whole cell", method="relayout", args=[_whole_cell()]),
-                    dict(label="work zone", method="relayout", args=[_work_zone(scene)]),
-                ],
+            _buttons(
+                0.12,
+                True,
+                dict(label="whole cell", method="relayout", args=[_whole_cell()]),
+                dict(label="work zone", method="relayout", args=[_work_zone(scene)]),
             ),
         ],
     )
     return fig
+
+
+def _buttons(y: float, active: bool, *buttons: dict) -> dict:
+    """A row of buttons at the left edge, y up from the bottom (a fraction of the plot's height)."""
+    return dict(type="buttons", showactive=active, x=0.01, y=y, xanchor="left", yanchor="bottom", buttons=list(buttons))
 
 
 def _whole_cell() -> dict:
