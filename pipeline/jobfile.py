@@ -8,7 +8,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from pipeline.job import SCHEMA, Job, Key, load_job
+from pipeline.job import MAX_INPUT_BYTES, SCHEMA, Job, Key, load_job
 from robot.exceptions import InputError
 
 #: The model an empty `robohm init` starts from: Paper I's test block, so the new job runs as it is.
@@ -74,6 +74,8 @@ def init_job(folder: str | Path, model: str | None = None, text: str | None = No
         src = Path(model)
         if not src.is_file():
             raise InputError(f"--model {model}: no such file")
+        if src.stat().st_size > MAX_INPUT_BYTES:
+            raise InputError(f"--model {model}: larger than {MAX_INPUT_BYTES // 2**20} MB")
         inside = folder / src.name
         if not (inside.exists() and inside.resolve() == src.resolve()):
             if inside.exists() and not force:

@@ -575,6 +575,11 @@ def inside_limits(model: RobotModel, Q: np.ndarray) -> np.ndarray:
     return inside
 
 
+#: Poses solved by one ik call of solve_path's branch search, or checked by one singularity_flags
+#: call (bounds their temporaries' memory).
+IK_CHUNK = 250_000
+
+
 def solve_path(
     model: RobotModel,
     T: np.ndarray,
@@ -618,9 +623,16 @@ def solve_path(
     best = None
     if n > 4096:
         cand = _probe_branches(model, T)
-        if 0 < len(cand) < 8:
-            Qc, exc = ik(model, T, limits=False, branches=cand)
-            best, _ = _branch_search(model, Qc, exc, cand, *args)
+        if 0 < len(cand) < 8:  # one candidate branch solved at a time: a dense path's memory stays bounded
+
+            def one(col: int):
+                Qb, exb = np.empty((n, 6)), np.empty(n, dtype=bool)
+                for a in range(0, n, IK_CHUNK):  # and in chunks of poses: ik's temporaries stay small
+                    Qa, exa = ik(model, T[a : a + IK_CHUNK], limits=False, branches=[cand[col]])
+                    Qb[a : a + IK_CHUNK], exb[a : a + IK_CHUNK] = Qa[:, 0], exa[:, 0]
+                return Qb, exb
+
+            best, _ = _branch_search(model, one, cand, *args)
     if best is None:  # the full computation, which also finds the precise reason of a failure
         Q, exists = ik(model, T, limits=False)
         any_branch = exists.any(axis=1)
@@ -631,7 +643,7 @@ def solve_path(
                 i,
                 _fmt_pose(T[i : i + 1]),
             )
-        best, failures = _branch_search(model, Q, exists, list(range(8)), *args)
+        best, failures = _branch_search(model, lambda col: (Q[:, col], exists[:, col]), list(range(8)), *args)
         if best is None:
             i, b_, why = max(failures, key=lambda f: (f[0], -f[1]))
             raise UnreachableError(
@@ -641,7 +653,7 @@ def solve_path(
                 _fmt_pose(T[i : i + 1]),
             )
     b, u = best
-    flags = singularity_flags(model, u.q, *singular)
+    flags = np.concatenate([singularity_flags(model, u.q[a : a + IK_CHUNK], *singular) for a in range(0, n, IK_CHUNK)])
     margin = np.minimum(u.q - model.joint_limits[:, 0], model.joint_limits[:, 1] - u.q).min(axis=1)
     return JointPath(q=u.q, branch=b, label=BRANCHES[b], flags=flags, margin=margin)
 
@@ -686,32 +698,32 @@ def _probe_branches(model: RobotModel, T: np.ndarray) -> list[int]:
 
 def _branch_search(
     model: RobotModel,
-    Q: np.ndarray,
-    exists: np.ndarray,
+    branch_q,
     ids: list[int],
     q_start,
     max_step_deg,
     joint_moves,
     min_margin_deg,
 ):
-    """solve_path's choice among the branches `ids` (columns of Q (N, len(ids), 6)).
+    """solve_path's choice among the branches `ids`; branch_q(col) gives the joints (N,6) and where
+    they exist (N,) of branch ids[col] (computed when asked: one branch in memory at a time).
 
     Returns (best as (branch, Unwrapped) or None, failures as (first failing index, branch, reason))."""
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
-    inside = inside_limits(model, Q)
     best, best_score, failures = None, np.inf, []
     for col, b in enumerate(ids):
-        ex = exists[:, col]
+        Qb, ex = branch_q(col)
         if not ex.all():
             failures.append((int(np.flatnonzero(~ex)[0]), b, "the branch does not exist there"))
             continue
-        if not inside[:, col].all():
-            i = int(np.flatnonzero(~inside[:, col])[0])
-            j = int(np.flatnonzero((Q[i, col] < lo - 1e-9) | (Q[i, col] > hi + 1e-9))[0])
-            failures.append((i, b, f"J{j + 1} = {Q[i, col, j]:.2f} deg is outside its limits {lo[j]:g}..{hi[j]:g}"))
+        inside = inside_limits(model, Qb)
+        if not inside.all():
+            i = int(np.flatnonzero(~inside)[0])
+            j = int(np.flatnonzero((Qb[i] < lo - 1e-9) | (Qb[i] > hi + 1e-9))[0])
+            failures.append((i, b, f"J{j + 1} = {Qb[i, j]:.2f} deg is outside its limits {lo[j]:g}..{hi[j]:g}"))
             continue
-        u = unwrap_in_limits(Q[:, col], lo, hi, max_step_deg, free_steps=joint_moves, ref=q_start)
-        why = _branch_failure(Q[:, col], u, lo, hi, min_margin_deg)
+        u = unwrap_in_limits(Qb, lo, hi, max_step_deg, free_steps=joint_moves, ref=q_start)
+        why = _branch_failure(Qb, u, lo, hi, min_margin_deg)
         if why is not None:
             failures.append((why[0], b, why[1]))
             continue

@@ -96,6 +96,9 @@ def test_set_overrides_a_key_and_is_cached_as_its_own_key(tmp_path):
     assert faster.code == 0 and "toolpath" in faster.computed and "model" in faster.reused
     resolved = (job / "out" / "job.resolved.toml").read_text()
     assert "speed_mm_s = 12.0" in resolved and "--set process.speed_mm_s=12" in resolved
+    (tmp_path / "again").mkdir()  # the effective job is itself a job.toml: the same values again
+    (tmp_path / "again" / "job.toml").write_text(resolved)
+    assert load_job(tmp_path / "again").values == load_job(job, ("process.speed_mm_s=12",)).values
     assert load_toolpath(job / "out" / "toolpath_part.npz").speed.max() == pytest.approx(50.0)  # travel
     again = run_job(job, overrides=("process.speed_mm_s=12",))
     assert again.up_to_date
