@@ -227,6 +227,8 @@ class CellCollisions:
             )
             if first is not None:
                 break
+        if not len(q):
+            return CollisionReport(None, np.inf, -1, "", 0)
         spread = np.unique(np.linspace(0, len(q) - 1, min(len(q), CLEARANCE_SAMPLES)).astype(int))
         dist, at, to = self._smallest_clearance(joint_origins(self.model, q[spread]))
         at = int(spread[at]) if at >= 0 else -1

@@ -130,6 +130,8 @@ def tool_frames(points: np.ndarray, axis: np.ndarray, x_ref=(1.0, 0.0, 0.0)) -> 
 
 #: Most interpolation samples one call may create (each is a 4x4 pose: 128 bytes).
 MAX_SAMPLES = 20_000_000
+#: Samples interpolated at once (bounds the temporaries of the slerp).
+_SAMPLE_CHUNK = 250_000
 
 
 def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None):
@@ -168,18 +170,18 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     poses = np.empty((total, 4, 4))
     tgt = np.cumsum(per) - 1
     poses[tgt] = T
-    if count.sum():
-        mv = np.repeat(np.arange(m - 1), count)
-        k = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count) + 1
-        t = k / (count[mv] + 1.0)
-        pos = T[mv, :3, 3] + t[:, None] * (T[mv + 1, :3, 3] - T[mv, :3, 3])
-        need = np.flatnonzero(count)  # slerp only the moves that get samples
-        Ra = Rotation.from_matrix(T[need, :3, :3])
-        rel = (Ra.inv() * Rotation.from_matrix(T[need + 1, :3, :3])).as_rotvec()
-        which = np.searchsorted(need, mv)
-        rot = Ra[which] * Rotation.from_rotvec(rel[which] * t[:, None])
-        idx = np.flatnonzero(~np.isin(np.arange(total), tgt))
-        poses[idx, :3, :3] = rot.as_matrix()
-        poses[idx, :3, 3] = pos
-        poses[idx, 3] = [0, 0, 0, 1]
+    mv = np.repeat(np.arange(m - 1), count)
+    k = np.arange(total_samples) - np.repeat(np.cumsum(count) - count, count) + 1
+    t = k / (count[mv] + 1.0)
+    need = np.flatnonzero(count)  # slerp only the moves that get samples
+    Ra = Rotation.from_matrix(T[need, :3, :3])
+    rel = (Ra.inv() * Rotation.from_matrix(T[need + 1, :3, :3])).as_rotvec()
+    idx = np.flatnonzero(~np.isin(np.arange(total), tgt))
+    for a in range(0, total_samples, _SAMPLE_CHUNK):  # in chunks: the temporaries of millions of samples stay small
+        c = slice(a, a + _SAMPLE_CHUNK)
+        mc, tc = mv[c], t[c][:, None]
+        which = np.searchsorted(need, mc)
+        poses[idx[c], :3, :3] = (Ra[which] * Rotation.from_rotvec(rel[which] * tc)).as_matrix()
+        poses[idx[c], :3, 3] = T[mc, :3, 3] + tc * (T[mc + 1, :3, 3] - T[mc, :3, 3])
+        poses[idx[c], 3] = [0, 0, 0, 1]
     return owner, poses

@@ -17,6 +17,7 @@ from postproc.motion import ToolUse
 from postproc.nachi import program_texts
 from postproc.nachi_parse import parse_program, scan_moves
 from postproc.verify import VerifySettings, built_heights, verify
+from robot import collision
 from robot.cell import load_cell
 from robot.collision import CellCollisions
 from robot.exceptions import InputError
@@ -298,3 +299,23 @@ def test_a_part_without_a_plan_is_not_verified(nachi):
     assert report.ok  # with the plan: checked, PASSED
     again = verify([scan_moves(t, n) for n, t in texts.items()], nachi, settings=VerifySettings(**checks))
     assert again.verdict == "NOT VERIFIED" and "no planned path" in str(again.unverified[0])
+
+
+def test_chunked_collision_check_finds_the_same_first_hit(nachi, monkeypatch):
+    """Configurations are checked in chunks (bounded memory): the first collision found, its index and
+    the smallest clearance are those of one check over all of them at once."""
+    cell = load_cell("paper_cell")
+    laser = cell.tool("laser")
+    held = nachi.with_tool(laser.tcp)
+    z = np.r_[np.linspace(900, 740, 9), 650.0, 700.0]  # the tenth pose drives the tool body into the plate
+    T = pose_matrix(
+        np.column_stack([np.zeros(11), np.full(11, -1600.0), z, np.zeros(11), np.zeros(11), np.full(11, 180.0)])
+    )
+    Q, ok = ik(held, T)
+    q = np.array([Q[i][np.argmax(ok[i])] for i in range(len(T))])
+    whole = CellCollisions(cell, nachi).check(q, np.full(len(q), laser.h))
+    monkeypatch.setattr(collision, "CHECK_CHUNK", 4)
+    chunked = CellCollisions(cell, nachi).check(q, np.full(len(q), laser.h))
+    assert whole.first is not None and whole.first.index == 9 and chunked.first == whole.first
+    assert chunked.checked == whole.checked == 10
+    assert (chunked.min_clearance_mm, chunked.min_clearance_at) == (whole.min_clearance_mm, whole.min_clearance_at)

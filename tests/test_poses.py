@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from robot import poses as poses_module
 from robot.exceptions import InputError
-from robot.poses import check_rigid, invert, pose_matrix, pose_vector
+from robot.poses import check_rigid, interpolate_poses, invert, pose_matrix, pose_vector
 
 
 def test_rotation_matches_scipy_intrinsic_zyx(rng):
@@ -57,3 +58,25 @@ def test_check_rigid_rejects_scaled_rotation():
     T[0, 0] = 2.0
     with pytest.raises(InputError, match="not a rigid transform"):
         check_rigid(T)
+
+
+def test_interpolated_samples_lie_on_the_moves_and_chunks_change_nothing(rng, monkeypatch):
+    """Samples of straight moves: on the segment between their targets, at most sample_mm and sample_deg
+    apart, orthonormal, the targets themselves kept; computed in small chunks, the same poses."""
+    T = pose_matrix(np.column_stack([rng.uniform(-300, 300, (12, 3)), rng.uniform(-90, 90, (12, 3))]))
+    owner, poses = interpolate_poses(T, 7.0, 3.0)
+    monkeypatch.setattr(poses_module, "_SAMPLE_CHUNK", 5)
+    owner_c, poses_c = interpolate_poses(T, 7.0, 3.0)
+    assert np.array_equal(owner, owner_c) and np.array_equal(poses, poses_c)
+    last = np.concatenate([owner[1:] != owner[:-1], [True]])
+    assert np.allclose(poses[last], T)  # every target, in order, ends its group
+    R = poses[:, :3, :3]
+    assert np.allclose(np.einsum("nji,njk->nik", R, R), np.eye(3), atol=1e-9)
+    step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
+    assert step.max() <= 7.0 + 1e-9
+    turn = np.degrees(np.arccos(np.clip((np.einsum("nij,nij->n", R[:-1], R[1:]) - 1) / 2, -1, 1)))
+    assert turn.max() <= 3.0 + 1e-6
+    a, b = T[owner[1:] - 1, :3, 3], T[owner[1:], :3, 3]  # each sample on its move's segment
+    p = poses[1:, :3, 3]
+    t = np.einsum("ij,ij->i", p - a, b - a) / np.einsum("ij,ij->i", b - a, b - a)
+    assert np.allclose(p, a + t[:, None] * (b - a), atol=1e-9) and t.min() > 0 and t.max() <= 1 + 1e-12
