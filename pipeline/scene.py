@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import open3d as o3d
 import trimesh
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
@@ -30,6 +31,8 @@ THIN_LINK_MM = 40.0
 _SIDES = 16
 #: At most this many path points in a drawn toolpath (whole layers are left out beyond it, evenly).
 MAX_DRAWN_POINTS = 150_000
+#: A part with more triangles than this is simplified for the view (the viewer page stays light).
+MAX_PART_FACES = 60_000
 #: At most this many robot poses along the path (the viewer's animation frames).
 MAX_POSES = 90
 
@@ -140,8 +143,13 @@ def cell_scene(
     meshes = [SceneMesh(cell.table.name, *_mesh_arrays(cell.table.geometry()), "#b0a48c", 1.0)]
     meshes += [SceneMesh(s.name, *_mesh_arrays(s.geometry()), "#8c8c8c", 0.9) for s in cell.fixtures]
     meshes += [SceneMesh(f"keep-out {s.name}", *_mesh_arrays(s.geometry()), "#e04040", 0.25) for s in cell.keepouts]
+    notes = []
     if part is not None and len(part.faces):
-        meshes.append(SceneMesh("part", *_mesh_arrays(part), "#7fb2e5", 0.45))
+        v, f = _mesh_arrays(part)
+        if len(f) > MAX_PART_FACES:  # a dense part: simplified for the view (quadric decimation, open3d)
+            v, f = _decimated(v, f, MAX_PART_FACES)
+            notes.append(f"the part is drawn with {len(f):,} of its {len(part.faces):,} triangles (simplified)")
+        meshes.append(SceneMesh("part", v, f, "#7fb2e5", 0.45))
     q = np.asarray(q, dtype=float).reshape(-1, 6)
     pose_index = np.unique(np.linspace(0, len(q) - 1, min(len(q), MAX_POSES)).round().astype(int))
     poses, faces = robot_bodies(robot, q[pose_index], tool)
@@ -150,13 +158,21 @@ def cell_scene(
     if tool is not None:
         colours[6 * (len(faces) // 7) :] = TOOL_COLOUR  # seven bodies of equal face counts: the tool is the last
     tcp = fk(held, q[pose_index])[:, :3, 3]
-    drawn, notes = (np.zeros(0, int), []) if path is None else _drawn_points(path)
+    drawn, more = (np.zeros(0, int), []) if path is None else _drawn_points(path)
+    notes += more
     grid = None
     if surface is not None:
         x0, x1, y0, y1 = surface.domain
         X, Y = np.meshgrid(np.linspace(x0, x1, 41), np.linspace(y0, y1, 41))
         grid = (X, Y, np.asarray(surface.height(X.ravel(), Y.ravel())).reshape(X.shape))
     return CellScene(title, meshes, faces, poses, colours, pose_index, tcp, path, drawn, grid, notes)
+
+
+def _decimated(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh simplified to about `target` triangles by open3d's quadric decimation (deterministic)."""
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f.astype(np.int32)))
+    out = mesh.simplify_quadric_decimation(target_number_of_triangles=int(target))
+    return np.asarray(out.vertices, dtype=float), np.asarray(out.triangles, dtype=np.int64)
 
 
 def _mesh_arrays(m: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
