@@ -96,7 +96,8 @@ class SliceResult:
         lengths = self.toolpath.length_by_kind()
         work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
         lines = [
-            f"{self.source}: {len(self.layers)} layers, {len(self.toolpath):,} path points, "
+            f"{self.source}: {len(self.layers)} layer{'s' * (len(self.layers) != 1)}, "
+            f"{len(self.toolpath):,} path points, "
             f"{work / 1000:.2f} m of work and {lengths['travel'] / 1000:.2f} m of travel, "
             f"about {hours_minutes(self.toolpath.duration_s())} at the set speeds",
         ]
