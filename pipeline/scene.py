@@ -215,24 +215,31 @@ def cell_figure(scene: CellScene, out) -> None:
     for k, (title, pts, pad) in enumerate(
         (("the cell", everything, 0.0), ("the work zone (path and first tool position)", zone, 150.0))
     ):
-        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        for m in scene.meshes:
-            ax.add_collection3d(_polys(m.vertices, m.faces, m.colour, min(1.0, m.opacity + 0.2)))
-        ax.add_collection3d(_polys(robot0, scene.robot_faces, scene.robot_colours, 1.0))
+        # the zoomed panel draws in a fixed order (plate, part, path, robot, TCP): the path stays on the plate
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d", computed_zorder=k == 0)
+        lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+        mid, span = (lo + hi) / 2, float(np.max(hi - lo)) / 2
+        # matplotlib does not clip 3D polygons to the axes: the zoomed panel draws only the faces
+        # inside its cube, and the build plate as its top face cut to the cube
+        box = (mid - span, mid + span) if k == 1 else None
+        if box is not None and scene.meshes:
+            _add(ax, _plate(scene.meshes[0], box), 0)
+        for m in scene.meshes[1:] if box is not None else scene.meshes:
+            _add(ax, _polys(m.vertices, m.faces, m.colour, min(1.0, m.opacity + 0.2), box), 1)
+        # in the zoomed panel the robot and tool are see-through: the path under the tool stays visible
+        _add(ax, _polys(robot0, scene.robot_faces, scene.robot_colours, 1.0 if box is None else 0.35, box), 3)
         if scene.path is not None:
             for kind in (DEPOSIT, INK, MACHINE):
                 line = path_polylines(scene.path, scene.drawn, kind)
                 if len(line):
                     segs = np.stack([line[:-1], line[1:]], axis=1)
                     segs = segs[np.isfinite(segs).all(axis=(1, 2))]
-                    ax.add_collection3d(Line3DCollection(segs, colors=KIND_COLOURS[kind], linewidths=0.6))
-        ax.scatter(*scene.tcp[0], color="#d62728", s=20, depthshade=False)
-        lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
-        mid, span = (lo + hi) / 2, float(np.max(hi - lo)) / 2
+                    _add(ax, Line3DCollection(segs, colors=KIND_COLOURS[kind], linewidths=0.6), 2)
+        ax.scatter(*scene.tcp[0], color="#d62728", s=20, depthshade=False, zorder=4)
         for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
             setter(c - span, c + span)
         ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=24, azim=-60)
+        ax.view_init(elev=24, azim=120)  # from behind the robot, looking along -y: the part's x and y read as drawn
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_zlabel("z [mm]")
@@ -242,8 +249,29 @@ def cell_figure(scene: CellScene, out) -> None:
     save_figure(fig, out)
 
 
-def _polys(v: np.ndarray, f: np.ndarray, colour, alpha: float) -> Poly3DCollection:
-    """Faces f of vertices v in one colour or one a face (a dense part drawn with an even share of its faces)."""
+def _add(ax, collection, zorder: int) -> None:
+    """Add a collection to a 3D axes at a drawing order (used where the axes do not sort by depth)."""
+    collection.set_zorder(zorder)
+    ax.add_collection3d(collection)
+
+
+def _plate(table: SceneMesh, box) -> Poly3DCollection:
+    """The table's top face cut to the x-y extent of box (lo, hi), as one polygon."""
+    top = float(table.vertices[:, 2].max())
+    x0, y0 = np.maximum(table.vertices[:, :2].min(axis=0), box[0][:2])
+    x1, y1 = np.minimum(table.vertices[:, :2].max(axis=0), box[1][:2])
+    quad = np.array([[[x0, y0, top], [x1, y0, top], [x1, y1, top], [x0, y1, top]]]) if x1 > x0 and y1 > y0 else []
+    return Poly3DCollection(quad, facecolors=table.colour, edgecolors="none", alpha=1.0)
+
+
+def _polys(v: np.ndarray, f: np.ndarray, colour, alpha: float, box=None) -> Poly3DCollection:
+    """Faces f of vertices v in one colour or one a face (a dense part drawn with an even share of its
+    faces); with box (lo, hi), only the faces whose centre lies inside it."""
+    if box is not None:
+        c = v[f].mean(axis=1)
+        inside = np.all((c >= box[0]) & (c <= box[1]), axis=1)
+        f = f[inside]
+        colour = colour if isinstance(colour, str) else np.asarray(colour)[inside]
     if len(f) > 40_000:
         keep = slice(None, None, int(np.ceil(len(f) / 40_000)))
         f = f[keep]
