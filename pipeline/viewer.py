@@ -1,8 +1,9 @@
 """out/viewer.html: the cell in 3D in one offline page (plotly, its JavaScript embedded).
 
 The robot moves along the path with the play button or the pose slider; the layer slider
-shows the part built up to a layer; the legend switches the table, the part, the surface and
-each kind of move on and off. Every length is in mm in the robot base frame.
+shows the part built up to a layer; "whole cell" and "work zone" frame the view; the legend
+switches the table, the part, the surface and each kind of move on and off. Every length is in
+mm in the robot base frame.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ MAX_LAYER_STEPS = 40
 DIV_ID = "robohm-cell"
 
 
-def _mesh_trace(name: str, v: np.ndarray, f: np.ndarray, colour: str, opacity: float) -> go.Mesh3d:
+def _mesh_trace(name: str, v: np.ndarray, f: np.ndarray, colour: str | None, opacity: float) -> go.Mesh3d:
+    """A triangle mesh (vertices mm, faces) in one colour (None: coloured per face afterwards)."""
     return go.Mesh3d(
         x=v[:, 0],
         y=v[:, 1],
