@@ -390,13 +390,15 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     pieces = [
         (r, a, min(a + RUN_PIECE, b)) for r, (a0, b) in enumerate(zip(starts, ends)) for a in range(a0, b, RUN_PIECE)
     ]
-    branches_used, failed = set(), set()
+    branches_used, failed, posture = set(), set(), {}
     for run, a, b in pieces:
         if run in failed:
             continue  # the run's first problem is reported; what follows it is not simulated
         mh = models[int(m.tool[a])]
         prev = m.q[a - 1] if a > 0 and np.isfinite(m.q[a - 1]).all() and m.tool[a - 1] == m.tool[a] else None
-        qrun, fail = _solve_run(mh, m.tcp[a - 1] if prev is not None else None, prev, m.tcp[a:b], m.interp[a:b], s)
+        # a later piece keeps the posture its run began in (not re-derived from the configuration)
+        T_prev = m.tcp[a - 1] if prev is not None else None
+        qrun, fail = _solve_run(mh, T_prev, prev, m.tcp[a:b], m.interp[a:b], s, posture.get(run))
         if fail is not None:
             i, reason = fail
             m.problem(a + i, reason)
@@ -407,6 +409,7 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         m.samples.append(qrun[3])
         m.sample_move.append(a + qrun[4])
         branches_used.add(qrun[1])
+        posture[run] = BRANCHES.index(qrun[1])
     report.branches = sorted(branches_used)
     ok_q = np.isfinite(m.q).all(axis=1)
     at_joint = np.flatnonzero(ok_q & m.is_joint)
@@ -527,8 +530,11 @@ def _check_singularities(
             )
 
 
-def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndarray, s: VerifySettings):
-    """Joint angles of a run of Cartesian moves in one posture, with interpolated samples.
+def _solve_run(
+    model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndarray, s: VerifySettings, branch: int | None = None
+):
+    """Joint angles of a run of Cartesian moves in one posture, with interpolated samples; branch:
+    the posture (an index of BRANCHES) when the run began in an earlier piece.
 
     Returns ((q (m,6), branch label), None) or (None, (index in run, reason)).
     """
@@ -540,7 +546,9 @@ def _solve_run(model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndar
     linear_pose = linear[owner]
     if T_prev is not None:
         owner = owner - 1  # -1: the start pose
-    if q_prev is not None:
+    if branch is not None:
+        b = branch
+    elif q_prev is not None:
         b = int(branch_of(model, q_prev[None])[0])
         if b < 0:
             return None, (0, "the configuration before this move matches no IK branch")

@@ -12,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import copy_sample
 
 from pipeline.cache import file_digest
 from pipeline.cli import main
@@ -158,8 +159,7 @@ def test_scan_whose_points_leave_too_few_on_one_surface(capsys, tmp_path):
 
 
 def test_probe_cut_in_a_job_is_refused_and_leaves_out_alone(capsys, tmp_path):
-    job = tmp_path / "boeing-board"
-    shutil.copytree(SAMPLES / "boeing-board", job, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
+    job = copy_sample("boeing-board", tmp_path)
     shutil.copy(BAD / "probe-last-value-cut.csv", job / "probe.csv")
     err = refused(capsys, 2, "point 36", "run", job)
     assert "mistyped or cut" in err and not (job / "out").exists()
@@ -451,8 +451,7 @@ def test_a_second_run_of_one_folder_is_refused_while_the_first_works(tmp_path):
 
 
 def test_ctrl_c_mid_run_is_interrupted_exit_130_and_out_unchanged(tmp_path):
-    job = tmp_path / "fpm-large"
-    shutil.copytree(SAMPLES / "fpm-large", job, ignore=shutil.ignore_patterns("out", ".robohm-cache"))
+    job = copy_sample("fpm-large", tmp_path)
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("[placement]\n", "[placement]\ntransform = [0, -1600, 735, 0, 0, 0]\n"))
     proc = subprocess.Popen(

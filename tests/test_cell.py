@@ -8,6 +8,7 @@ import fcl
 import numpy as np
 import pytest
 import trimesh
+from conftest import copy_sample
 from test_bad_inputs import TINY
 
 from pipeline.cli import main
@@ -214,8 +215,7 @@ def test_the_text_job_lands_on_the_build_plate(tmp_path):
 def test_bearing_seat_uses_a_tool_per_operation_with_a_change_between(tmp_path):
     out = ROOT / "samples" / "bearing-seat" / "out" / "programs"
     if not out.is_dir():  # make demo has not run here: run the sample
-        job = tmp_path / "bearing-seat"
-        shutil.copytree(ROOT / "samples" / "bearing-seat", job, ignore=shutil.ignore_patterns("out*", ".robohm-cache"))
+        job = copy_sample("bearing-seat", tmp_path)
         assert run_job(job).code == 0
         out = job / "out" / "programs"
     (program,) = sorted(out.glob("*-A.*"))
@@ -235,8 +235,7 @@ def test_bearing_seat_uses_a_tool_per_operation_with_a_change_between(tmp_path):
 
 
 def test_every_chunk_starts_with_a_joint_move_and_ends_with_outputs_off(tmp_path):
-    job = tmp_path / "fpm-large"
-    shutil.copytree(ROOT / "samples" / "fpm-large", job, ignore=shutil.ignore_patterns("out*", ".robohm-cache"))
+    job = copy_sample("fpm-large", tmp_path)
     r = run_job(job)
     assert r.code == 0, r.message
     programs = sorted((job / "out" / "programs").glob("*-A.*"))

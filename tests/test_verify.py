@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from postproc import verify as verify_module
 from postproc.nachi import NachiPost, write_program
 from postproc.nachi_parse import parse_program
 from postproc.verify import verify
@@ -128,3 +129,24 @@ def test_missing_chunk_is_reported(nachi, tmp_path):
     main = parse_program("' main\r\nCALLP 5\r\nEND\r\n", name="SC300F-01-A.004")
     report = verify([main], nachi)
     assert not report.ok and "calls program 5" in report.problems[0].reason
+
+
+def test_long_runs_verified_in_pieces_give_the_one_pass_result(nachi, good, monkeypatch):
+    """A long run of linear moves is solved in pieces (bounded memory); each piece keeps the posture the
+    run began in: the same joints, samples, verdict and figures as one pass, and a fault is still found."""
+    file, path = good
+    whole = verify([file], nachi, planned=path)
+    monkeypatch.setattr(verify_module, "RUN_PIECE", 7)
+    pieces = verify([file], nachi, planned=path)
+    assert whole.ok and pieces.ok and pieces.branches == whole.branches
+    assert (pieces.moves, pieces.min_margin_deg, pieces.max_speed_ratio) == (
+        whole.moves,
+        whole.min_margin_deg,
+        whole.max_speed_ratio,
+    )
+    assert pieces.path_error_mm == whole.path_error_mm and pieces.duration_s == whole.duration_s
+    assert pieces.min_singularity == whole.min_singularity  # the samples between the targets are the same
+    step = _move_steps(file)[40]  # a fault in a later piece is found, at its step
+    _edit(file, step, lambda s: _set_xyz(s, 9000.0))
+    bad = verify([file], nachi)
+    assert not bad.ok and bad.problems[0].step == step and "out of reach" in bad.problems[0].reason
