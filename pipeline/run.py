@@ -12,7 +12,9 @@ import time
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
+from functools import cache
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from rich.console import Console
@@ -313,6 +315,7 @@ class _Computed:
     posted: dict
     verify: object
     notes: list  # buildability warnings, for the report
+    surface: Callable[[], object]  # the measured surface (None without one), fitted when first asked
 
 
 def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
@@ -320,6 +323,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
     placed with the job's tool (its TCP and its mass as the load), programmed with each operation's
     tool, verified against the cell and the part."""
     model, process, limits, meas = job["model"], job["process"], job["limits"], job["measurement"]
+    surface = cache(lambda: read_surface(meas))  # fitted once: for the place stage and for the viewer
     mesh = step("model", "mesh", lambda: model_stage(model, read_part(model)))
     plan, notes = None, []
     if model["multi_axis"]:
@@ -344,9 +348,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
         return placement_stage(path, held, job["placement"], meas, limits, read_stereo(meas), cell, load)
 
     placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(choose())))
-    placed = step(
-        "place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement), read_surface(meas), meas)
-    )
+    placed = step("place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement), surface(), meas))
     vs = cell_verify_settings(job.values, cell, robot, *part_pieces(mesh, plan, placement, process["kind"]))
 
     def post():
@@ -356,7 +358,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
         extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist(), "process": summary}
         return {"files": files, **_report_fields(report), **extra}
 
-    return _Computed(mesh, plan, layers, path, placement, placed, step("post", "json", post), vs, notes)
+    return _Computed(mesh, plan, layers, path, placement, placed, step("post", "json", post), vs, notes, surface)
 
 
 def _report_fields(report) -> dict:
@@ -399,6 +401,7 @@ def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key:
             done.plan,
             names,
             cell,
+            done.surface,
         )
     steps.note("done")
     (tmp / LOG).write_text("\n".join(steps.log) + "\n", encoding="utf-8")
@@ -422,8 +425,10 @@ def _write_outputs(
     plan,
     programs: list[str],
     cell=None,
+    surface: Callable[[], object] = lambda: None,
 ) -> list[str]:
-    """Everything of out/ but the programs (already written: their names in `programs`); all names."""
+    """Everything of out/ but the programs (already written: their names in `programs`); all names.
+    surface: the measured surface (see _Computed), drawn under the compensated path."""
 
     names = list(programs)
     formats = [f for f in ("csv", "json") if job["outputs"][f]]
@@ -467,7 +472,7 @@ def _write_outputs(
         names += write_plan_graph(plan, tmp, "figures/plan.png", title=job.name)
     (tmp / "job.resolved.toml").write_text(resolved_text(job), encoding="utf-8")
     names.append("job.resolved.toml")
-    names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell)
+    names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface)
     tools = job_tools(cell, job["process"], job["model"]["multi_axis"])
     listed = sorted([*names, "report.html", LOG])
     write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, listed, cell, tools)
@@ -475,14 +480,14 @@ def _write_outputs(
     return names
 
 
-def _cell_views(tmp: Path, job: Job, mesh, placed, placement, posted, robot, cell) -> list[str]:
+def _cell_views(tmp: Path, job: Job, mesh, placed, placement, posted, robot, cell, surface) -> list[str]:
     """The cell in 3D: figures/cell.png (the report's picture), viewer.html and cell.glb, from one scene."""
     kind = job["process"]["kind"]
     part = None
     if kind != "ink":  # an ink job draws on a surface: there is no part to show
         part = mesh.copy()
         part.apply_transform(placement.T_base_part)
-    surface = read_surface(job["measurement"]) if "compensation" in placed.meta else None
+    surface = surface() if "compensation" in placed.meta else None
     status = "PASSED" if posted["ok"] else "FAILED"
     scene = cell_scene(
         f"{job.name}: {status}",
