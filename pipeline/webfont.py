@@ -10,7 +10,7 @@ import logging
 from fontTools import subset
 from fontTools.ttLib import TTFont
 
-from slicing.text import DEFAULT_FONT, FONT_ALIASES, font_path
+from slicing.text import DEFAULT_FONT, FONT_ALIASES, font_cmap, font_path
 
 logging.getLogger("fontTools.subset").setLevel(logging.ERROR)  # "FFTM NOT subset" and the like
 
@@ -42,8 +42,7 @@ def font_face_css(text: str, family: str = "robohm") -> str:
     for k, alias in enumerate(PAGE_FONTS):
         if not left or alias not in FONT_ALIASES:
             break
-        path, index = font_path(alias)
-        cmap = TTFont(str(path), fontNumber=index, lazy=True).getBestCmap() or {}
+        cmap = font_cmap(alias)
         chars = "".join(sorted(c for c in left if ord(c) in cmap))
         if not chars:
             continue

@@ -200,14 +200,19 @@ def _load(font: str | None) -> _Font:
     return _Font(tt, f"{font or DEFAULT_FONT} ({path.name}#{index})", cmap, glyphset, _cap_height(tt, glyphset, cmap))
 
 
+def font_cmap(font: str | None) -> dict:
+    """The character map (code point -> glyph name) of a font alias or file."""
+    path, index = font_path(font)
+    return _open_font(str(path), index).getBestCmap() or {}
+
+
 def fonts_with(text: str) -> list[str]:
     """The font aliases whose fonts have a glyph for every character of `text` (line breaks aside)."""
     need = {ord(ch) for ch in text if ch != "\n"}
     found = []
     for alias in FONT_ALIASES:
         try:
-            path, index = font_path(alias)
-            cmap = _open_font(str(path), index).getBestCmap() or {}
+            cmap = font_cmap(alias)
         except InputError:  # an alias whose package is not installed
             continue
         if need <= cmap.keys():
