@@ -7,6 +7,7 @@ errors; paths must stay inside the job folder; input files have size limits.
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import re
 import tomllib
@@ -582,6 +583,19 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
         ) + (f"#{idx}" if idx else "")
 
 
+def toml_value(v: Any) -> str:
+    """One TOML value: a bool, number, string (JSON escapes are TOML's too) or list of them."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if v != int(v) or abs(v) >= 1e16 else f"{v:.1f}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return json.dumps(str(v), ensure_ascii=False)
+
+
 def reference_markdown() -> str:
     """The job.toml reference page, generated from SCHEMA."""
     out = [
@@ -597,11 +611,7 @@ def reference_markdown() -> str:
             kind = key.kind if key.kind != "choice" else " / ".join(key.choices)
             if key.kind == "floats":
                 kind = f"{key.length} numbers" if key.length else "list of numbers"
-            default = (
-                "—"
-                if key.default is None
-                else f"`{key.default!r}`".replace("'", '"').replace("True", "true").replace("False", "false")
-            )
+            default = "—" if key.default is None else f"`{toml_value(key.default)}`"
             out.append(f"| `{k}` | {kind} | {key.unit or ''} | {default} | {key.doc} |")
         out.append("")
     return "\n".join(out)

@@ -3,29 +3,15 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 from typing import Any
 
-from pipeline.job import MAX_INPUT_BYTES, SCHEMA, Job, Key, load_job
+from pipeline.job import MAX_INPUT_BYTES, SCHEMA, Job, Key, load_job, toml_value
 from robot.exceptions import InputError
 
 #: The model an empty `robohm init` starts from: Paper I's test block, so the new job runs as it is.
 INIT_BLOCK_MM = [100.0, 50.0, 10.0]
-
-
-def toml_value(v: Any) -> str:
-    """One TOML value: a bool, number, string (JSON escapes are TOML's too) or list of them."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v) if v != int(v) or abs(v) >= 1e16 else f"{v:.1f}"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    return json.dumps(str(v), ensure_ascii=False)
 
 
 def _comment(key: Key) -> str:

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.jobfile import effective_values, toml_value
+from pipeline.job import toml_value
+from pipeline.jobfile import effective_values
 from pipeline.previews import plt, save_figure
 from pipeline.webfont import font_face_css, font_stack
 from postproc.verify import hours_minutes
