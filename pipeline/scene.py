@@ -33,6 +33,8 @@ _SIDES = 16
 MAX_DRAWN_POINTS = 150_000
 #: A part with more triangles than this is simplified for the view (the viewer page stays light).
 MAX_PART_FACES = 60_000
+#: How far (mm) the work zone reaches beyond the path and the first TCP.
+WORK_ZONE_PAD_MM = 150.0
 #: At most this many robot poses along the path (the viewer's animation frames).
 MAX_POSES = 90
 
@@ -209,19 +211,15 @@ def cell_figure(scene: CellScene, out) -> None:
     the work zone around the path, with the robot and tool at the first path point and the work moves."""
     fig = plt.figure(figsize=(12, 5.6), dpi=100)
     robot0 = scene.robot_poses[0]
-    everything = np.concatenate([m.vertices for m in scene.meshes] + [robot0])
-    near = scene.path.points[scene.drawn] if scene.path is not None and len(scene.drawn) else robot0
-    zone = np.concatenate([near, scene.tcp[:1]])
-    for k, (title, pts, pad) in enumerate(
-        (("the cell", everything, 0.0), ("the work zone (path and first tool position)", zone, 150.0))
+    whole = bounding_cube(np.concatenate([m.vertices for m in scene.meshes] + [robot0]))
+    for k, (title, cube) in enumerate(
+        (("the cell", whole), ("the work zone (path and first tool position)", work_zone(scene)))
     ):
         # the zoomed panel draws in a fixed order (plate, part, path, robot, TCP): the path stays on the plate
         ax = fig.add_subplot(1, 2, k + 1, projection="3d", computed_zorder=k == 0)
-        lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
-        mid, span = (lo + hi) / 2, float(np.max(hi - lo)) / 2
         # matplotlib does not clip 3D polygons to the axes: the zoomed panel draws only the faces
         # inside its cube, and the build plate as its top face cut to the cube
-        box = (mid - span, mid + span) if k == 1 else None
+        box = cube if k == 1 else None
         if box is not None and scene.meshes:
             _add(ax, _plate(scene.meshes[0], box), 0)
         for m in scene.meshes[1:] if box is not None else scene.meshes:
@@ -236,8 +234,8 @@ def cell_figure(scene: CellScene, out) -> None:
                     segs = segs[np.isfinite(segs).all(axis=(1, 2))]
                     _add(ax, Line3DCollection(segs, colors=KIND_COLOURS[kind], linewidths=0.6), 2)
         ax.scatter(*scene.tcp[0], color="#d62728", s=20, depthshade=False, zorder=4)
-        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
-            setter(c - span, c + span)
+        for setter, lo, hi in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), *cube):
+            setter(lo, hi)
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=24, azim=120)  # from behind the robot, looking along -y: the part's x and y read as drawn
         ax.set_xlabel("x [mm]")
@@ -247,6 +245,20 @@ def cell_figure(scene: CellScene, out) -> None:
     fig.suptitle(f"{scene.title}: robot frame, robot and tool at the first path point (red: the TCP)", fontsize=10)
     fig.tight_layout()
     save_figure(fig, out)
+
+
+def bounding_cube(points: np.ndarray, pad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) mm of the cube centred on the points' bounding box, its side the box's longest plus 2 pad."""
+    lo, hi = points.min(axis=0) - pad, points.max(axis=0) + pad
+    mid, half = (lo + hi) / 2.0, float(np.max(hi - lo)) / 2.0
+    return mid - half, mid + half
+
+
+def work_zone(scene: CellScene) -> tuple[np.ndarray, np.ndarray]:
+    """The cube (lo, hi) mm around the drawn path and the first TCP, WORK_ZONE_PAD_MM beyond them
+    (the report's zoomed panel and the viewer's "work zone" button)."""
+    near = scene.path.points[scene.drawn] if scene.path is not None and len(scene.drawn) else np.zeros((0, 3))
+    return bounding_cube(np.concatenate([near, scene.tcp[:1]]), WORK_ZONE_PAD_MM)
 
 
 def _add(ax, collection, zorder: int) -> None:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import plotly.graph_objects as go
 
-from pipeline.scene import KIND_COLOURS, CellScene, path_polylines
+from pipeline.scene import KIND_COLOURS, CellScene, path_polylines, work_zone
 from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL
 
 #: At most this many steps on the layer slider (layers are grouped evenly beyond it).
@@ -176,12 +176,10 @@ def _whole_cell() -> dict:
     return {f"scene.{a}axis.autorange": True for a in "xyz"} | {"scene.aspectmode": "data"}
 
 
-def _work_zone(scene: CellScene, pad: float = 150.0) -> dict:
-    """Axis ranges of a cube around the drawn path and the first TCP, pad mm beyond them."""
-    pts = scene.tcp[:1] if scene.path is None or not len(scene.drawn) else scene.path.points[scene.drawn]
-    lo, hi = np.minimum(pts.min(axis=0), scene.tcp[0]) - pad, np.maximum(pts.max(axis=0), scene.tcp[0]) + pad
-    mid, half = (lo + hi) / 2.0, float(np.max(hi - lo)) / 2.0
-    out = {f"scene.{a}axis.range": [float(m - half), float(m + half)] for a, m in zip("xyz", mid)}
+def _work_zone(scene: CellScene) -> dict:
+    """The scene's axis ranges of the work zone cube (pipeline.scene.work_zone)."""
+    lo, hi = work_zone(scene)
+    out = {f"scene.{a}axis.range": [float(x0), float(x1)] for a, x0, x1 in zip("xyz", lo, hi)}
     return out | {"scene.aspectmode": "cube"}
 
 
