@@ -19,9 +19,11 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 
 from robot.evaluate import (  # noqa: E402
+    METRICS,
     candidate_transforms,
     evaluate_placements,
     evaluate_placements_chunked,
+    paper_path,
     sensitivity_weights,
     zigzag_accuracy_study,
 )
@@ -36,14 +38,15 @@ def main() -> None:
     model = load_robot("nachi_sc300f02")
     sensitivity_weights(model)  # the Table 5.1 weights, computed once
     z = paper_zigzag()
-    zigzag_accuracy_study(model, z.points, z.axis)  # warm-up
-    t = time.perf_counter()
-    E = zigzag_accuracy_study(model, z.points, z.axis)
-    t_study = time.perf_counter() - t
-    print(
-        f"zigzag accuracy study, 45 positions x 12 angles x 160 points: {t_study:.3f} s (target < 1 s); "
-        f"best E {np.nanmin(E):.1f}"
-    )
+    zigzag_accuracy_study(model)  # warm-up
+    for metric in METRICS:
+        t = time.perf_counter()
+        E = zigzag_accuracy_study(model, metric=metric)
+        t_study = time.perf_counter() - t
+        print(
+            f"zigzag accuracy study ({metric}), 45 positions x 12 angles x {len(paper_path().points)} points: "
+            f"{t_study:.3f} s (target < 1 s); best E {np.nanmin(E):.1f}"
+        )
     n_cand = int(np.ceil(args.evaluations / len(z.points)))
     side = int(np.ceil((n_cand / 12) ** (1 / 3)))
     g = np.linspace(-1, 1, side)

@@ -6,10 +6,10 @@ path (hard). Among the feasible ones the score (lower is better) is
 
     score = w_acc * E / E_best + w_stiff * D / D_best + w_margin * M_best / M + w_sing * S_best / S
 
-with E the accuracy value (Paper I eq 37, robot.evaluate), D the largest TCP deflection
-under the load (mm, Paper II, robot.stiffness), M the smallest joint-limit margin (deg)
-and S the smallest Jacobian singular value along the path (lengths on a 1 m scale); each
-term is 1 for the candidate that is best at it.
+with E the accuracy value (Paper I eq 37, robot.evaluate; in the metric "physical" or
+"paper"), D the largest TCP deflection under the load (mm, Paper II, robot.stiffness), M the
+smallest joint-limit margin (deg) and S the smallest Jacobian singular value along the path
+(lengths on a 1 m scale); each term is 1 for the candidate that is best at it.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robot.evaluate import candidate_transforms, evaluate_placements
+from robot.evaluate import accuracy_weights, candidate_transforms, evaluate_placements
 from robot.exceptions import InputError, PlanningError
 from robot.kinematics import jacobian, solve_path
 from robot.model import RobotModel
@@ -45,10 +45,10 @@ class Placement:
     how: str = "search"
 
 
-def _criteria(model: RobotModel, points, axis, T, weights_acc, load, x_ref):
+def _criteria(model: RobotModel, points, axis, T, weights_acc, load, x_ref, moves):
     # no neighbouring-point jump test here: the search runs on a subsample of the path (long
     # straight moves in between); the chosen placement is solved on the sampled full path
-    E, sol = evaluate_placements(model, points, axis, T, weights_acc, x_ref, max_step_deg=None)
+    E, sol = evaluate_placements(model, points, axis, T, weights_acc, x_ref, max_step_deg=None, moves=moves)
     C, P = sol.q.shape[:2]
     D = np.full(C, np.nan)
     S = np.full(C, np.nan)
@@ -91,17 +91,21 @@ def best_placement(
     weights: dict | None = None,
     load=EXTRUDER_LOAD,
     refine: int = 2,
-    accuracy_weights=None,
+    metric: str = "physical",
+    moves: np.ndarray | None = None,
     x_ref=(1.0, 0.0, 0.0),
     top: int = 10,
     max_points: int = 400,
     max_evaluations: int = MAX_EVALUATIONS,
 ) -> Placement:
     """Search positions (mm) x rotations about z (deg) for the part-frame path points (P,3)
-    with tool axes (P,3) (default: up); see the module doc for the objective. Paths longer
-    than max_points are searched on that many evenly spaced points. A search of more than
-    max_evaluations pose evaluations (candidates x points) is refused before it starts."""
+    with tool axes (P,3) (default: up); see the module doc for the objective. metric: the
+    accuracy metric (robot.evaluate.METRICS); moves (P-1,): the moves it counts (default all;
+    robot.evaluate.counted_moves). Paths longer than max_points are searched on that many
+    evenly spaced points. A search of more than max_evaluations pose evaluations (candidates x
+    points) is refused before it starts."""
     w = dict(DEFAULT_WEIGHTS, **(weights or {}))
+    w_acc = accuracy_weights(model, metric)
     _check_search(region, step_mm, angles_deg, min(len(points), max_points), max_evaluations)
     full_pts = np.asarray(points, dtype=float).reshape(-1, 3)
     full_ax = (
@@ -109,9 +113,10 @@ def best_placement(
     )
     # long paths are searched on evenly spaced points (ends kept); the choice is solved in full
     keep = np.unique(np.linspace(0, len(full_pts) - 1, min(len(full_pts), max_points)).astype(int))
+    sub_moves = None if moves is None else _subsampled_moves(full_pts, np.asarray(moves, dtype=float), keep)
 
     def criteria(T):
-        return _criteria(model, full_pts[keep], full_ax[keep], T, accuracy_weights, load, x_ref)
+        return _criteria(model, full_pts[keep], full_ax[keep], T, w_acc, load, x_ref, sub_moves)
 
     grid = _grid_search(criteria, region, step_mm, np.asarray(angles_deg, dtype=float), w)
     rows = _refine(criteria, grid, region, step_mm, refine, w)
@@ -154,6 +159,7 @@ def best_placement(
             "position": [float(v) for v in p],
             "angle_deg": float(a),
             "weights": w,
+            "accuracy_metric": metric,
         }
         how = (
             f"search over {len(grid.positions)} positions x {len(grid.angles)} angles (step {step_mm:g} mm) "
@@ -161,6 +167,19 @@ def best_placement(
         )
         return Placement(Tb, scores, table, grid.maps, how)
     raise PlanningError("no candidate placement passes the path solver")
+
+
+def _subsampled_moves(points: np.ndarray, moves: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """The share (len(keep)-1,) of each subsampled move's path length that lies on counted moves."""
+    length = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cum_all = np.concatenate([[0.0], np.cumsum(length)])
+    cum_counted = np.concatenate([[0.0], np.cumsum(length * moves)])
+    total = np.diff(cum_all[keep])
+    counted = np.diff(cum_counted[keep])
+    # a zero-length stretch counts when its moves do
+    still = np.concatenate([[0.0], np.cumsum(moves)])
+    share_still = np.diff(still[keep]) / np.maximum(np.diff(keep), 1)
+    return np.where(total > 1e-12, counted / np.where(total > 1e-12, total, 1.0), share_still)
 
 
 def _check_search(region, step_mm: float, angles_deg, points: int, max_evaluations: int) -> None:

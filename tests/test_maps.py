@@ -84,9 +84,8 @@ def test_track_widths_of_a_45_degree_raster(nachi):
 
 
 def test_zigzag_study_shape_and_determinism(nachi):
-    z = paper_zigzag()
-    a = zigzag_accuracy_study(nachi, z.points, z.axis)
-    b = zigzag_accuracy_study(nachi, z.points, z.axis)
+    a = zigzag_accuracy_study(nachi)
+    b = zigzag_accuracy_study(nachi)
     assert a.shape == (45, 12) and np.array_equal(a, b) and np.isfinite(a).all()
     # a rotation by 180 deg runs the same tracks backwards: the same value (Table 7.1's pattern)
     assert np.allclose(a[:, :6], a[:, 6:], rtol=2e-3)
@@ -177,11 +176,10 @@ def test_fan_map_matches_single_fans(nachi):
 
 
 def test_accuracy_study_on_a_dask_cluster(nachi):
-    z = paper_zigzag()
-    serial = zigzag_accuracy_study(nachi, z.points, z.axis)
+    serial = zigzag_accuracy_study(nachi, metric="paper")
     with LocalCluster(
         n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
     ) as cluster:
         with DaskExecutor(cluster.scheduler_address) as ex:
-            distributed = zigzag_accuracy_study(nachi, z.points, z.axis, executor=ex)
+            distributed = zigzag_accuracy_study(nachi, metric="paper", executor=ex)
     assert np.array_equal(serial, distributed)
