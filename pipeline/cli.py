@@ -19,11 +19,13 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline import __version__
+from robot.evaluate import METRICS
 from robot.exceptions import INTERRUPTED, RobohmError
 from robot.jointpath import FLAG_NAMES
 from robot.kinematics import BRANCHES, fk, ik, singularity_flags
 from robot.model import load_robot
 from robot.poses import pose_matrix, pose_vector
+from vision.units import UNITS
 
 #: Commands served by this module alone (the kinematics); the others live in pipeline.commands, which
 #: loads trimesh, shapely, manifold3d, OpenCV, Open3D and matplotlib: it is imported only when needed.
@@ -85,6 +87,15 @@ def _command(sub, name: str, help: str, example: str, description: str | None = 
     )
     p.add_argument("--quiet", action="store_true", help="no progress display, only the results")
     return p
+
+
+def _units_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--units",
+        choices=list(UNITS),
+        default=None,
+        help="length unit of the points file (default {measurement.units})",
+    )
 
 
 def _output_arg(p: argparse.ArgumentParser, required: bool = True, what: str = "output folder") -> None:
@@ -309,6 +320,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="accuracy: run the study's chunks serially, in 2 processes or on Dask",
     )
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address")
+    p.add_argument(
+        "--metric",
+        choices=list(METRICS),
+        default=None,
+        help="accuracy: the zigzag study's metric (default {accuracy.metric}; paper = Paper I Table 7.1's form)",
+    )
 
     p = _command(
         sub,
@@ -330,6 +347,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--angles", type=_number, nargs="+", metavar="DEG", help="rotations about z (default {placement.angles_deg})"
     )
+    p.add_argument(
+        "--metric",
+        choices=list(METRICS),
+        default=None,
+        help="accuracy metric of the search (default: the job's [accuracy] metric, else {accuracy.metric})",
+    )
 
     p = _command(
         sub,
@@ -337,8 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
         "B-spline surface of a probe grid or scan (fit + plot)",
         "robohm surface samples/boeing-board/probe.csv -o board-surface",
     )
-    p.add_argument("points", metavar="PROBE_OR_SCAN", help="x, y, z rows (.csv/.xyz) or a .ply/.pcd scan, mm")
+    p.add_argument("points", metavar="PROBE_OR_SCAN", help="x, y, z rows (.csv/.xyz) or a .ply/.pcd scan")
     _output_arg(p)
+    _units_arg(p)
 
     p = _command(
         sub,
@@ -349,6 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("toolpath", metavar="PATH", help="toolpath .npz/.json/.csv in the robot frame")
     p.add_argument("surface", metavar="SURFACE", help="probe grid or scan the surface is fitted to")
     _output_arg(p)
+    _units_arg(p)
     p.add_argument("--tilt", action="store_true", help="also turn the tool axis to the surface normal")
     _formats_arg(p)
     p.add_argument(

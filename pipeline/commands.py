@@ -30,11 +30,12 @@ from postproc.nachi import NachiSettings
 from postproc.screw import HEAD_PRESSURE_PA, Screw
 from postproc.verify import VerifySettings
 from robot.cell import load_cell
+from robot.evaluate import counted_moves
 from robot.exceptions import InputError
 from robot.model import load_robot
 from robot.placement import best_placement
 from robot.poses import pose_vector
-from slicing.toolpath import load_toolpath
+from slicing.toolpath import TRAVEL, load_toolpath
 from vision.stereo import StereoCalibration, locate_part, read_marker_layout
 
 
@@ -132,7 +133,14 @@ def _cmd_map(args: argparse.Namespace, console: Console) -> int:
     model = load_robot(args.robot)
     executor = executor_for(args.executor, args.scheduler)
     with executor if executor is not None else nullcontext(), _status(args, console, f"computing the {args.kind} map"):
-        files, summary = write_map(args.kind, model, args.output, executor=executor, load=args.force)
+        files, summary = write_map(
+            args.kind,
+            model,
+            args.output,
+            executor=executor,
+            load=args.force,
+            metric=_default(args, "metric", "accuracy", "metric"),
+        )
     console.print(f"{args.kind}: {summary}")
     wrote(console, files)
     return 0
@@ -142,10 +150,12 @@ def _cmd_map(args: argparse.Namespace, console: Console) -> int:
 def _cmd_place(args: argparse.Namespace, console: Console) -> int:
     model = load_robot(args.robot)
     src = Path(args.source)
+    metric = _default(args, "metric", "accuracy", "metric")
     if src.is_dir():
         job = load_job(src)
         mesh = model_stage(job["model"], read_part(job["model"]))
         path = toolpath_stage(layers_stage(mesh, job["process"], job["limits"]), job["process"], job["limits"])
+        metric = args.metric or job["accuracy"]["metric"]
     else:
         path = load_toolpath(src)
         if path.frame != "part":
@@ -159,6 +169,8 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
             region=((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
             step_mm=_default(args, "step", "placement", "step_mm"),
             angles_deg=_default(args, "angles", "placement", "angles_deg"),
+            metric=metric,
+            moves=counted_moves(path.kind != TRAVEL, path.layer, metric),
         )
     with atomic_dir(args.output) as tmp:
         names = placement_files(pl, tmp)
@@ -175,7 +187,7 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
 @command("surface")
 def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
     with _status(args, console, "fitting the surface"):
-        files, lines = surface_outputs(args.points, args.output)
+        files, lines = surface_outputs(args.points, args.output, _default(args, "units", "measurement", "units"))
     for line in lines:
         console.print(line)
     wrote(console, files)
@@ -186,7 +198,13 @@ def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
 def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
     with _status(args, console, "compensating the path"):
         files, line = compensate_outputs(
-            args.toolpath, args.surface, args.output, args.tilt, args.margin, _formats(args)
+            args.toolpath,
+            args.surface,
+            args.output,
+            args.tilt,
+            args.margin,
+            _formats(args),
+            _default(args, "units", "measurement", "units"),
         )
     console.print(line)
     wrote(console, files)

@@ -61,7 +61,11 @@ def read_surface(measurement: dict) -> GraphSurface | None:
     """The [measurement] surface: the probe grid's or the scan's, checked as the job says; None without one."""
     m = measurement
     if m["probe_csv"] is not None:
-        return load_surface(m["probe_csv"], "probe", m["max_probe_deviation_mm"], m["probe_outliers"] == "warn")
+        return load_surface(
+            m["probe_csv"], "probe", m["max_probe_deviation_mm"], m["probe_outliers"] == "warn", units=m["units"]
+        )
     if m["scan"] is not None:
-        return load_surface(m["scan"], "scan", max_scan_outlier_fraction=m["max_scan_outlier_fraction"])
+        return load_surface(
+            m["scan"], "scan", max_scan_outlier_fraction=m["max_scan_outlier_fraction"], units=m["units"]
+        )
     return None

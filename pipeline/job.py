@@ -19,12 +19,14 @@ from pipeline.settings import BINDINGS, job_default
 from postproc.gcode import FIRMWARE
 from postproc.nachi_parse import MAX_IO
 from robot.cell import builtin_cells
+from robot.evaluate import METRICS
 from robot.exceptions import InputError
 from robot.model import builtin_robots
 from robot.placement import MAX_EVALUATIONS
 from slicing.layers import MAX_LAYERS
 from slicing.raster import MAX_PATH_POINTS, zero_void_overlap
 from slicing.text import FONT_ALIASES
+from vision.units import UNITS
 
 #: The default of a key bound to a postproc settings field (pipeline.settings.BINDINGS): that field's default.
 BOUND = ...
@@ -199,10 +201,34 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "floats", BOUND, "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0
         ),
     },
+    "accuracy": {
+        "metric": Key(
+            "choice",
+            "physical",
+            "",
+            "accuracy value of the placement search (Paper I eq 37): physical = mm-per-degree sensitivity "
+            "weights over every move; paper = the sensitivity ranks as weights over the work moves inside a "
+            "layer, the form that reproduces Paper I Table 7.1 (docs/fidelity.md)",
+            choices=METRICS,
+        ),
+    },
     "measurement": {
-        "probe_csv": Key("path", None, "", "probe grid (x, y, z rows, mm, robot frame) of the surface to work on"),
+        "probe_csv": Key(
+            "path", None, "", "probe grid (x, y, z rows in [measurement] units, robot frame) of the surface to work on"
+        ),
         "scan": Key(
-            "path", None, "", "scan of the surface (.xyz/.csv/.ply/.pcd, mm, robot frame), fitted by a smoothing spline"
+            "path",
+            None,
+            "",
+            "scan of the surface (.xyz/.csv/.ply/.pcd in [measurement] units, robot frame), fitted by a smoothing "
+            "spline",
+        ),
+        "units": Key(
+            "choice",
+            "mm",
+            "",
+            "length unit of the probe grid and scan files (read as mm from then on)",
+            choices=tuple(UNITS),
         ),
         "max_probe_deviation_mm": Key(
             "float",

@@ -16,27 +16,21 @@ from robot.error_model import joint_sensitivity
 from robot.evaluate import (
     PAPER_ERROR_GROUPS,
     ZIGZAG_ANGLES,
-    candidate_transforms,
-    cube_centres,
+    best_cell,
     direction_fan,
     fan_map,
     line_map,
-    solve_batch,
+    paper_cube_centres,
+    paper_path,
     track_width_monte_carlo,
     track_widths,
     zigzag_accuracy_study,
 )
 from robot.model import RobotModel
 from robot.placement import TABLE_COLUMNS
-from robot.poses import pose_matrix, tool_frames
-from robot.stiffness import (
-    EXTRUDER_LOAD,
-    cartesian_stiffness,
-    deflection,
-    stiffness_index,
-)
-from slicing.parametric import paper_zigzag
-from slicing.raster import raster_tracks
+from robot.poses import pose_matrix
+from robot.stiffness import EXTRUDER_LOAD
+from robot.stiffness_study import PAPER_II_ANGLES, stiffness_study
 
 
 def _csv(path: Path, header: list[str], rows) -> None:
@@ -78,25 +72,28 @@ def sensitivity_map(model: RobotModel, out: Path) -> tuple[list[str], str]:
     )
 
 
-def accuracy_maps(model: RobotModel, out: Path, executor=None) -> tuple[list[str], str]:
-    """Paper I Table 7.1 (zigzag study), Fig 6.2 (line map), Fig 6.6 (direction fan), Fig 6.7 (fans per patch)."""
-    summary = "; ".join([_zigzag_study(model, out, executor), _line_study(model, out), _direction_fan(model, out)])
+def accuracy_maps(model: RobotModel, out: Path, executor=None, metric: str = "physical") -> tuple[list[str], str]:
+    """Paper I Table 7.1 (zigzag study, in `metric`), Fig 6.2 (line map), Fig 6.6 (direction fan),
+    Fig 6.7 (fans per patch)."""
+    summary = "; ".join(
+        [_zigzag_study(model, out, executor, metric), _line_study(model, out), _direction_fan(model, out)]
+    )
     _patch_fans(model, out)
     names = ("zigzag_accuracy", "line_accuracy", "direction_fan", "patch_fans")
     return [f"{n}.{ext}" for n in names for ext in ("csv", "png")], summary
 
 
-def _zigzag_study(model: RobotModel, out: Path, executor) -> str:
-    """Table 7.1: the 10x10x1 mm zigzag at the 45 cube centres x 12 angles (CSV + picture); its summary."""
-    c = cube_centres()
-    z = paper_zigzag()
-    E = zigzag_accuracy_study(model, z.points, z.axis, executor=executor)
+def _zigzag_study(model: RobotModel, out: Path, executor, metric: str) -> str:
+    """Table 7.1: the 10x10x1 mm zigzag at the 45 cube centres (the table's numbering) x 12 angles
+    (CSV + picture); its summary."""
+    c = paper_cube_centres()
+    E = zigzag_accuracy_study(model, c, metric, executor=executor)
     _csv(
         out / "zigzag_accuracy.csv",
         ["position", "x", "y", "z", *[f"angle_{a:g}" for a in ZIGZAG_ANGLES]],
         [(i + 1, *c[i], *E[i]) for i in range(len(c))],
     )
-    i, j = np.unravel_index(np.nanargmin(E), E.shape)
+    i, j = best_cell(E)
     fig, axes = plt.subplots(3, 4, figsize=(13, 9), dpi=100, subplot_kw={"projection": "3d"})
     norm = (E - np.nanmin(E)) / max(np.nanmax(E) - np.nanmin(E), 1e-12)
     for k, ax in enumerate(axes.ravel()):
@@ -107,11 +104,15 @@ def _zigzag_study(model: RobotModel, out: Path, executor) -> str:
         ax.tick_params(labelsize=6)
     fig.colorbar(sc, ax=axes, shrink=0.6, label="normalised accuracy value (0 best)")
     fig.suptitle(
-        f"zigzag accuracy map (Paper I Table 7.1): best position {tuple(c[i])} mm at {ZIGZAG_ANGLES[j]:g} deg",
+        f"zigzag accuracy map (Paper I Table 7.1, {metric} metric): best No. {i + 1}, centre "
+        f"{tuple(float(v) for v in c[i])} mm at {ZIGZAG_ANGLES[j]:g} deg",
         fontsize=10,
     )
     save_figure(fig, out / "zigzag_accuracy.png")
-    return f"zigzag study best at {tuple(float(v) for v in c[i])} mm, {ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f})"
+    return (
+        f"zigzag study ({metric} metric) best No. {i + 1} at {tuple(float(v) for v in c[i])} mm, "
+        f"{ZIGZAG_ANGLES[j]:g} deg (E {E[i, j]:.1f})"
+    )
 
 
 def _line_study(model: RobotModel, out: Path) -> str:
@@ -191,32 +192,17 @@ def _patch_fans(model: RobotModel, out: Path) -> None:
 
 def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[list[str], str]:
     """Paper II: the 45-cube map of the 100x100x30 mm path at 6 angles, and the large path's angles."""
-    angles = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0)
-
-    def study(path, centres):
-        T = candidate_transforms(centres, angles)
-        world = np.einsum("cij,pjk->cpik", T, tool_frames(path.points, path.axis))
-        sol = solve_batch(model, world, max_step_deg=None)
-        C, P = sol.q.shape[:2]
-        E = np.full(C, np.nan)
-        D = np.full(C, np.nan)
-        ok = np.flatnonzero(sol.feasible)
-        if ok.size:
-            q = sol.q[ok].reshape(-1, 6)
-            E[ok] = stiffness_index(cartesian_stiffness(model, q)).reshape(len(ok), P).sum(axis=1)
-            D[ok] = np.linalg.norm(deflection(model, q, load)[:, :3], axis=1).reshape(len(ok), P).max(axis=1)
-        return E.reshape(len(centres), len(angles)), D.reshape(len(centres), len(angles))
-
-    small = paper_zigzag((100.0, 100.0, 30.0), 10.0, 20.0, 0.3)
-    c = cube_centres()
-    E, D = study(small, c)
+    angles = PAPER_II_ANGLES
+    c = paper_cube_centres()
+    small = stiffness_study(model, paper_path(100.0, 30.0, 10.0, 20.0, 0.3), c, angles, load)
+    E, D = small.E, small.deflection
     _csv(
         out / "stiffness_cubes.csv",
         ["position", "x", "y", "z", *[f"E_{a:g}" for a in angles], *[f"deflection_mm_{a:g}" for a in angles]],
         [(i + 1, *c[i], *E[i], *D[i]) for i in range(len(c))],
     )
-    large = paper_zigzag((800.0, 800.0, 500.0), 10.0, 20.0, 0.3)
-    El, Dl = study(large, np.array([[0.0, -1600.0, 800.0]]))
+    large = stiffness_study(model, paper_path(800.0, 500.0, 10.0, 20.0, 0.3), [[0.0, -1600.0, 800.0]], angles, load)
+    El, Dl = large.E, large.deflection
     _csv(out / "stiffness_large.csv", ["angle_deg", "E", "max_deflection_mm"], list(zip(angles, El[0], Dl[0])))
     spread = (np.nanmax(El) - np.nanmin(El)) / np.nanmax(El) if np.isfinite(El).any() else float("nan")
     fig = plt.figure(figsize=(12, 5), dpi=100)
@@ -237,7 +223,8 @@ def stiffness_maps(model: RobotModel, out: Path, load=EXTRUDER_LOAD) -> tuple[li
     save_figure(fig, out / "stiffness.png")
     i = int(np.nanargmax(E[:, 0]))
     summary = (
-        f"stiffest cube {tuple(float(v) for v in c[i])} mm; large path index spread over angles {100 * spread:.1f}%, "
+        f"stiffest cube No. {i + 1} {tuple(float(v) for v in c[i])} mm; "
+        f"large path index spread over angles {100 * spread:.1f}%, "
         f"largest deflection {np.nanmax(Dl):.2f} mm under {np.linalg.norm(load[:3]):.0f} N"
     )
     return ["stiffness_cubes.csv", "stiffness_large.csv", "stiffness.png"], summary
@@ -263,15 +250,16 @@ def trackwidth_figure(widths, nominal: float, path: Path, title: str) -> None:
 def trackwidth_map(
     model: RobotModel,
     out: Path,
-    at=(100.0, -1600.0, 1000.0, 0.0, 0.0, 0.0),
+    at=(0.0, -1700.0, 900.0, 90.0, 0.0, 0.0),
     sigma_deg=(0.02,) * 6,
     runs: int = 50,
     seed: int = 0,
 ) -> tuple[list[str], str]:
-    """Paper I Fig 7.7: track spacing with the three joint-error groups, and a Monte-Carlo run."""
+    """Paper I Fig 7.7: track spacing with the three joint-error groups, and a Monte-Carlo run, for
+    the paper's zigzag at its best cube (No. 39, which the paper calls [100, -1600, 1000]) at 90 deg."""
     T = pose_matrix(np.asarray(at, dtype=float))[0]
-    z = paper_zigzag()
-    tracks = raster_tracks(z)
+    z = paper_path()
+    tracks = (z.tracks, z.layer[z.tracks[:, 0]])
     widths = [track_widths(model, T, g, z, tracks) for g in PAPER_ERROR_GROUPS]
     frac = track_width_monte_carlo(model, T, sigma_deg, z, tracks, runs=runs, seed=seed)
     _csv(
@@ -303,13 +291,16 @@ MAPS = {
 }
 
 
-def write_map(kind: str, model: RobotModel, out_dir: str | Path, executor=None, load=None) -> tuple[list[Path], str]:
+def write_map(
+    kind: str, model: RobotModel, out_dir: str | Path, executor=None, load=None, metric: str = "physical"
+) -> tuple[list[Path], str]:
     """Compute map `kind` and write its CSV and PNG files into out_dir (atomically).
 
-    executor: chunks of the accuracy study run on it; load: the stiffness map's TCP wrench (N, N*m)."""
+    executor and metric: the accuracy study's (chunks run on the executor); load: the stiffness
+    map's TCP wrench (N, N*m)."""
     out_dir = Path(out_dir)
     kwargs = (
-        {"executor": executor}
+        {"executor": executor, "metric": metric}
         if kind == "accuracy"
         else ({"load": np.asarray(load, float)} if kind == "stiffness" and load is not None else {})
     )

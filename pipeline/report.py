@@ -33,6 +33,8 @@ _STYLE = (
     ".m{color:#555;font-size:90%}"
 )
 _TAGS = re.compile(r"<[^>]+>")
+#: The comparison of robohm's maps with the papers' tables (linked where the report shows a map).
+FIDELITY_DOC = Path(__file__).resolve().parents[1] / "docs" / "fidelity.md"
 
 
 def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") -> Path:
@@ -100,6 +102,12 @@ PLACEMENT_METRICS = {
         "accuracy value E",
         "deg x mm/deg",
         "joint travel weighted by Paper I Table 5.1's joint-error sensitivities, summed over the path; lower is better",
+    ),
+    "accuracy_paper": (
+        "accuracy value E (paper metric)",
+        "deg x rank",
+        "joint travel weighted by Paper I Table 5.1's sensitivity ranks, summed over the work moves inside the layers "
+        "(the form of Paper I Table 7.1); lower is better",
     ),
     "deflection_mm": (
         "largest TCP deflection",
@@ -235,8 +243,10 @@ def write_report(
         ),
         ("chosen by", placement.how, ""),
     ]
-    for k, (name, unit, meaning) in PLACEMENT_METRICS.items():
+    paper_metric = placement.scores.get("accuracy_metric") == "paper"
+    for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min"):
         if k in placement.scores:
+            name, unit, meaning = PLACEMENT_METRICS["accuracy_paper" if k == "accuracy" and paper_metric else k]
             place_rows.append((name, f"{placement.scores[k]:.4g} {unit}".strip(), meaning))
     prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", f"{steps:,}")]
     prog_rows += [(Path(f).name, "G-code") for f in programs if f.endswith(".gcode")]
@@ -253,6 +263,12 @@ def write_report(
     )
     links = "".join(f'<li><a href="{html.escape(f)}">{html.escape(f)}</a></li>' for f in files)
     viewer = '<p><a href="viewer.html">open the interactive 3D view of the cell (viewer.html)</a></p>'
+    fidelity = (
+        f"<p>How the accuracy and stiffness terms compare with the papers' own tables, and why they differ: "
+        f'<a href="{FIDELITY_DOC.as_uri()}">docs/fidelity.md</a>.</p>'
+        if (root / "figures/placement_map.png").exists()
+        else ""
+    )
     cell_img = _img(root / "figures/cell.png", "the part in the cell") if (root / "figures/cell.png").exists() else ""
     body = f"""<h1>{html.escape(job.name)} <span class="{"ok" if ok else "bad"}">{status}</span></h1>
 <p>{html.escape(job["job"]["description"])}</p>
@@ -261,7 +277,7 @@ def write_report(
 <h2>Warnings</h2>{warn_html}
 <h2>Process settings</h2>{_table(process_rows)}
 <h2>Placement</h2>{_metrics(place_rows)}
-{figure("Placement search", "figures/placement_map.png")}
+{figure("Placement search", "figures/placement_map.png")}{fidelity}
 {figure("Build plan", "figures/plan.png")}
 <h2>Toolpath</h2>{_img(root / "figures/toolpath.png")}
 {figure("Track width check", "figures/track_widths.png")}

@@ -120,6 +120,7 @@ def _keys(job: Job, cell) -> dict[str, str]:
         k["toolpath"],
         {
             "placement": job["placement"],
+            "accuracy": job["accuracy"],
             "robot": _relative(job, {"r": robot})["r"],
             "stereo": [meas["marker_dictionary"], meas["max_marker_residual_mm"]],
             "limits": job["limits"],
@@ -138,6 +139,7 @@ def _keys(job: Job, cell) -> dict[str, str]:
                 "max_probe_deviation_mm",
                 "probe_outliers",
                 "max_scan_outlier_fraction",
+                "units",
             )
         },
         surface_files,
@@ -345,7 +347,9 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
 
     def choose():
         load = tool.mass_kg * GRAVITY
-        return placement_stage(path, held, job["placement"], meas, limits, read_stereo(meas), cell, load)
+        return placement_stage(
+            path, held, job["placement"], meas, limits, read_stereo(meas), cell, load, job["accuracy"]["metric"]
+        )
 
     placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(choose())))
     placed = step("place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement), surface(), meas))

@@ -31,6 +31,7 @@ from postproc.screw import Melt, Screw
 from postproc.verify import VerifySettings
 from robot.cell import Cell, Tool
 from robot.collision import CellCollisions
+from robot.evaluate import counted_moves
 from robot.exceptions import InputError, PlanningError
 from robot.model import RobotModel
 from robot.placement import Placement, best_placement
@@ -121,12 +122,14 @@ def placement_stage(
     stereo: StereoInputs | None = None,
     cell: Cell | None = None,
     load_n: float = 2224.0,
+    metric: str = "physical",
 ) -> Placement:
     """The part's placement: where the stereo markers say it is, else the job's fixed transform,
     else the best of a search (robot.placement). On a cell's table ([placement] on = "table") the
     search runs over x, y and the rotation with the base on the build plate, and a located or fixed
     part must rest on the plate (or on the measured surface) within the cell's tolerance.
-    load_n: the downward load (N) for the deflection term when [placement] load_n does not say."""
+    load_n: the downward load (N) for the deflection term when [placement] load_n does not say;
+    metric: the search's accuracy metric ([accuracy] metric)."""
     on_table = cell is not None and placement["on"] == "table"
     if stereo is not None:
         found = _located(stereo, measurement)
@@ -135,7 +138,7 @@ def placement_stage(
         how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
         found = Placement(T, {}, [], {}, how)
     else:
-        found = _searched(path, robot, placement, limits, cell if on_table else None, load_n)
+        found = _searched(path, robot, placement, limits, cell if on_table else None, load_n, metric)
     if on_table:
         _check_on_table(found, path, cell, measurement)
     elif cell is not None:
@@ -150,7 +153,7 @@ def placement_stage(
 
 
 def _searched(
-    path: Toolpath, robot: RobotModel, placement: dict, limits: dict, cell: Cell | None, load_n: float
+    path: Toolpath, robot: RobotModel, placement: dict, limits: dict, cell: Cell | None, load_n: float, metric: str
 ) -> Placement:
     """The best placement of a search over the job's region (on a cell's table: its x, y inside the
     plate, z on the plate)."""
@@ -183,6 +186,8 @@ def _searched(
         load=np.array([0.0, 0.0, -load, 0.0, 0.0, 0.0]),
         x_ref=tuple(placement["x_ref"]),
         max_evaluations=limits["max_placement_evaluations"],
+        metric=metric,
+        moves=counted_moves(path.kind != TRAVEL, path.layer, metric),
     )
 
 

@@ -18,16 +18,17 @@ from vision.surface import GraphSurface
 from vision.surface_files import load_surface
 
 
-def _surface(path: str | Path) -> tuple[GraphSurface, list[str]]:
+def _surface(path: str | Path, units: str = "mm") -> tuple[GraphSurface, list[str]]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        s = load_surface(path)
+        s = load_surface(path, units=units)
     return s, [str(w.message) for w in caught]
 
 
-def surface_outputs(points: str, out_dir: str) -> tuple[list[Path], list[str]]:
-    """Fit, then write surface.png (surface + measured points) and surface_grid.csv (a 1 mm-ish grid)."""
-    s, notes = _surface(points)
+def surface_outputs(points: str, out_dir: str, units: str = "mm") -> tuple[list[Path], list[str]]:
+    """Fit the file's points (lengths in `units`), then write surface.png (surface + measured
+    points) and surface_grid.csv (an 81 x 81 grid, mm)."""
+    s, notes = _surface(points, units)
     x0, x1, y0, y1 = s.domain
     gx, gy = np.linspace(x0, x1, 81), np.linspace(y0, y1, 81)
     X, Y = np.meshgrid(gx, gy, indexing="ij")
@@ -57,11 +58,12 @@ def surface_outputs(points: str, out_dir: str) -> tuple[list[Path], list[str]]:
 
 
 def compensate_outputs(
-    toolpath: str, surface: str, out_dir: str, tilt: bool, margin: float, formats=("npz",)
+    toolpath: str, surface: str, out_dir: str, tilt: bool, margin: float, formats=("npz",), units: str = "mm"
 ) -> tuple[list[Path], str]:
-    """The compensated toolpath (.npz, and CSV / JSON in `formats`), its offsets and their heat map."""
+    """The compensated toolpath (.npz, and CSV / JSON in `formats`), its offsets and their heat map
+    (the surface file's lengths in `units`)."""
     path = load_toolpath(toolpath)
-    s, _ = _surface(surface)
+    s, _ = _surface(surface, units)
     new = compensate(path, s, tilt=tilt, margin_mm=margin)
     out = Path(out_dir)
     with atomic_dir(out) as tmp:

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,3 +94,14 @@ def test_post_and_verify_a_motion_list(tmp_path):
     (tmp_path / "cut.csv").write_text(text[: len(text) // 2])
     r = run("verify", str(tmp_path / "cut.csv"))
     assert r.returncode == 4 and "FAILED" in r.stdout, r.stdout + r.stderr
+
+
+def test_surface_units_option(tmp_path):
+    """`robohm surface --units`: the fail-closed sample's scan in metres is refused as mm (exit 2,
+    one line naming the unit that fits, nothing written) and fitted as metres."""
+    scan = str(Path(__file__).resolve().parents[1] / "samples" / "fail-closed" / "scan-in-metres.xyz")
+    r = run("surface", scan, "-o", str(tmp_path / "mm"))
+    assert r.returncode == 2 and '"m" (it would span' in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "mm").exists()
+    r = run("surface", scan, "--units", "m", "-o", str(tmp_path / "m"))
+    assert r.returncode == 0 and "z 749" in r.stdout and (tmp_path / "m" / "surface_grid.csv").exists()

@@ -30,6 +30,7 @@ from vision.surface import (
     fit_scan_surface,
     read_points,
 )
+from vision.surface_files import load_surface
 from vision.synthetic import chessboard_patch, marker_patches, render, stereo_rig
 
 TABLE_3_1 = "samples/boeing-board/probe.csv"
@@ -353,3 +354,27 @@ def test_profiles_through_fk(nachi):
     T = fk(nachi, q)
     expect = T[:, None, :3, 3] + prof[..., 1:2] * T[:, None, :3, 2]  # along the tool z
     assert np.allclose(pts, expect.reshape(-1, 3))
+
+
+def test_scan_units_metres_and_inches(tmp_path, rng):
+    """A 300 mm domed plate written in metres (open3d's PCD writer): read as mm it spans 0.4 mm and
+    is refused with the unit that fits; read as metres it is the plate, z 750..770 mm."""
+    x, y = rng.uniform(-0.15, 0.15, 500), rng.uniform(-1.85, -1.55, 500)
+    z = 0.75 + 0.02 * np.cos(np.pi * x / 0.3) * np.cos(np.pi * (y + 1.7) / 0.3)
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.column_stack([x, y, z])))
+    f = tmp_path / "plate_m.pcd"
+    o3d.io.write_point_cloud(str(f), pc)
+    with pytest.raises(InputError, match=r'plate_m.pcd: the points span 0.4\d* mm read as mm.*"m" \(it would span 4'):
+        load_surface(f)
+    s = load_surface(f, units="m")
+    assert np.isclose(float(s.height(0.0, -1700.0)), 770.0, atol=0.5)
+    assert np.isclose(float(s.height(140.0, -1560.0)), 750.0 + 20.0 * np.cos(np.pi * 140 / 300) ** 2, atol=0.5)
+    inch = tmp_path / "plate_in.xyz"
+    np.savetxt(inch, np.column_stack([x, y, z]) * 1000.0 / 25.4)
+    assert np.isclose(float(load_surface(inch, units="inch").height(0.0, -1700.0)), 770.0, atol=0.5)
+    with pytest.raises(InputError, match="measurement units: expected one of mm, m, inch"):
+        load_surface(f, units="cm")
+    too_big = tmp_path / "big.xyz"
+    np.savetxt(too_big, np.column_stack([x, y, z]) * 1e6)  # metres written as micrometres, read as mm
+    with pytest.raises(InputError, match="big.xyz: the points span .* m read as mm"):
+        load_surface(too_big)

@@ -1,4 +1,5 @@
-"""A measured surface from its file, in one place: probe grids and scans alike (mm, robot frame)."""
+"""A measured surface from its file, in one place: probe grids and scans alike (robot frame;
+the file's lengths in mm, m or inch, vision.units)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from vision.surface import (
     fit_scan_surface,
     read_points,
 )
+from vision.units import UNITS, in_mm
 
 #: How a file is taken: a probe grid, a scan, or by its content ("auto").
 ROLES = ("auto", "probe", "scan")
@@ -27,8 +29,9 @@ def load_surface(
     max_probe_deviation_mm: float | None = 5.0,
     warn_probe_outliers: bool = False,
     max_scan_outlier_fraction: float = 0.05,
+    units: str = "mm",
 ) -> GraphSurface:
-    """The surface of a probe-grid or scan file.
+    """The surface of a probe-grid or scan file whose lengths are in `units` (UNITS), in mm.
 
     role "probe": the exact bicubic interpolant of a complete grid (each point first checked
     against its neighbours, max_probe_deviation_mm); "scan": a smoothing fit of the cloud
@@ -38,10 +41,13 @@ def load_surface(
     """
     if role not in ROLES:
         raise InputError(f"surface role: expected one of {', '.join(ROLES)}, got {role!r}")
+    if units not in UNITS:
+        raise InputError(f"measurement units: expected one of {', '.join(UNITS)}, got {units!r}")
     p = Path(path)
     if role == "scan" or (role == "auto" and p.suffix.lower() in CLOUD_SUFFIXES):
-        return fit_scan_surface(read_cloud(p), max_outlier_fraction=max_scan_outlier_fraction)
-    pts = read_points(p)
+        cloud = in_mm(read_cloud(p), units, p)
+        return fit_scan_surface(cloud, max_outlier_fraction=max_scan_outlier_fraction)
+    pts = in_mm(read_points(p), units, p)
     try:
         return fit_probe_surface(pts, max_probe_deviation_mm, str(p), warn_probe_outliers)
     except ProbeOutlierError:

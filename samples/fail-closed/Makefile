@@ -4,6 +4,8 @@
 # - programs/with-branches: a robohm program with IF/GOTO lines added: robohm cannot simulate
 #   them, so the verdict is NOT VERIFIED, exit 5 (never PASSED).
 # - cut-probe: a job whose probe grid has one value cut short: refused before any motion, exit 2.
+# - scan-in-metres.xyz: a scan written in metres, read as mm it spans 0.4 mm: refused with the
+#   unit that fits (exit 2); with --units m it is the 300 mm plate it is.
 SHELL := /bin/bash
 ROBOHM ?= robohm
 
@@ -12,6 +14,8 @@ all:
 	@$(ROBOHM) verify programs/through-the-wrist/SC300F-01-A.001; test $$? -eq 4 && echo "== unsafe program refused as expected (exit 4)"
 	@$(ROBOHM) verify programs/with-branches/SC300F-01-A.001 | head -3; test $${PIPESTATUS[0]} -eq 5 && echo "== unsimulated program not verified as expected (exit 5)"
 	@$(ROBOHM) run cut-probe; test $$? -eq 2 && test ! -e cut-probe/out && echo "== damaged probe file refused as expected (exit 2), nothing written"
+	@rm -rf scan-surface; $(ROBOHM) surface scan-in-metres.xyz -o scan-surface; test $$? -eq 2 && test ! -e scan-surface && echo "== scan in the wrong unit refused as expected (exit 2)"
+	$(ROBOHM) surface scan-in-metres.xyz --units m -o scan-surface
 
 clean:
-	rm -rf cut-probe/out cut-probe/.robohm-cache
+	rm -rf cut-probe/out cut-probe/.robohm-cache scan-surface
