@@ -487,7 +487,7 @@ def test_fuzz_job_values(fuzz_job, changes):
     outside = {
         p: p.read_bytes()
         for p in fuzz_job.parent.rglob("*")
-        if p.is_file() and "out" not in p.parts and ".robohm-cache" not in p.parts
+        if p.is_file() and not {"out", "out.failed", ".robohm-cache"} & set(p.parts)  # the run's own outputs
     }
     before, _ = out_state(fuzz_job / "out")
     start = time.monotonic()
