@@ -356,6 +356,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _command(
         sub,
+        "identify-stiffness",
+        "joint stiffnesses from measured TCP displacements under known loads (robot TOML fragment)",
+        "robohm identify-stiffness measurements.csv --robot nachi_sc300f02 -o stiffness",
+    )
+    p.add_argument(
+        "measurements",
+        metavar="MEASUREMENTS_CSV",
+        help="rows q1..q6 (deg), fx fy fz (N), mx my mz (N*m), dx dy dz (mm) [, rx ry rz (mrad)] with a header",
+    )
+    _robot_arg(p)
+    _output_arg(p)
+    p.add_argument(
+        "--target",
+        type=_number,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="the measured point in the flange frame, mm (default: the robot's tool point)",
+    )
+
+    p = _command(
+        sub,
         "surface",
         "B-spline surface of a probe grid or scan (fit + plot)",
         "robohm surface samples/boeing-board/probe.csv -o board-surface",

@@ -24,6 +24,7 @@ from pipeline.planjob import plan_outputs
 from pipeline.postjob import post_toolpath, screw_outputs, verify_files
 from pipeline.slicejob import SliceSettings, run_slice
 from pipeline.stages import cell_checks, layers_stage, model_stage, toolpath_stage
+from pipeline.stiffnessjob import stiffness_outputs
 from pipeline.visionjob import compensate_outputs, surface_outputs
 from postproc.gcode import ExtruderSettings, MachiningSettings
 from postproc.nachi import NachiSettings
@@ -181,6 +182,21 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
         ", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min"))
     )
     wrote(console, [Path(args.output) / n for n in names])
+    return 0
+
+
+@command("identify-stiffness")
+def _cmd_identify_stiffness(args: argparse.Namespace, console: Console) -> int:
+    model = load_robot(args.robot)
+    if args.target is not None:
+        T = np.eye(4)
+        T[:3, 3] = args.target
+        model = model.with_tool(T)
+    with _status(args, console, "identifying the joint stiffnesses"):
+        files, lines = stiffness_outputs(model, args.measurements, args.output)
+    for line in lines:
+        console.print(line)
+    wrote(console, files)
     return 0
 
 

@@ -1,0 +1,166 @@
+"""The loaded arm (robot.deflection): torques, pre-compensation and stiffness identification,
+against a synthetic truth computed independently of the Jacobian code."""
+
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from pipeline.stiffnessjob import COLUMNS
+from robot.cell import load_cell
+from robot.deflection import (
+    gravity_model,
+    identify_stiffness,
+    load_torques,
+    loaded_joints,
+    measurement_plan,
+    precompensate,
+    regressor,
+    scaled_condition,
+)
+from robot.evaluate import candidate_transforms, paper_path
+from robot.kinematics import fk, solve_path
+from robot.model import load_robot
+from robot.poses import tool_frames
+
+#: A measurement target on a bracket off the J6 axis (so J6's deflection moves it), flange frame.
+TARGET = np.array([[1.0, 0, 0, 120.0], [0, 1.0, 0, 60.0], [0, 0, 1.0, 300.0], [0, 0, 0, 1.0]])
+
+
+def _gravity_torques_by_energy(model, q, mass_kg, h_deg=1e-5):
+    """tau_j = -dU/dq_j with U = m g z_com: central differences of the centre of mass's height by FK."""
+    tau = np.empty_like(q)
+    for j in range(6):  # six batched FK differences
+        d = np.zeros(6)
+        d[j] = h_deg
+        dz = (fk(model, q + d)[:, 2, 3] - fk(model, q - d)[:, 2, 3]) / (2 * np.radians(h_deg))
+        tau[:, j] = -mass_kg * 9.81 * dz
+    return tau
+
+
+def _settle(model, q_cmd, mass_kg, k_nmm):
+    """The loaded joints by the independent torque: iterate q = q_cmd + tau(q) / k to self-consistency."""
+    q = q_cmd.copy()
+    for _ in range(60):
+        q = q_cmd + np.degrees(_gravity_torques_by_energy(model, q, mass_kg) / k_nmm)
+    return q
+
+
+@pytest.fixture(scope="module")
+def fpm():
+    """The extruder on the arm: the tool model, the model at the tool's centre of mass (300 mm out
+    along the flange z), its 227 kg weight, and joints of a 600 x 600 x 300 mm zigzag."""
+    robot = load_robot("nachi_sc300f02")
+    tool = load_cell("paper_cell").tools["extruder"]
+    tool_model = robot.with_tool(tool.tcp)
+    load_model, wrench = gravity_model(robot, tool.mass_kg, [0.0, 0.0, 300.0])
+    path = paper_path(600.0, 300.0, 10.0, 20.0, 0.3)
+    T = candidate_transforms(np.array([[0.0, -1600.0, 900.0]]), [0.0])[0]
+    q = solve_path(tool_model, T @ tool_frames(path.points, path.axis)).q
+    return tool_model, load_model, wrench, tool.mass_kg, q
+
+
+def test_gravity_torques_are_the_potential_energys_gradient(fpm):
+    _, load_model, wrench, mass, q = fpm
+    tau = load_torques(load_model, q[::40], wrench)
+    assert np.allclose(tau, _gravity_torques_by_energy(load_model, q[::40], mass), rtol=1e-6, atol=1e-3)
+    assert np.abs(tau[:, 0]).max() < 1e-6 * np.abs(tau).max()  # J1's axis is vertical: weight cannot turn it
+
+
+def test_precompensated_targets_land_the_loaded_arm_on_the_plan(fpm):
+    tool_model, load_model, wrench, mass, q = fpm
+    k = np.asarray(load_model.joint_stiffness) * 1000.0
+    planned = fk(tool_model, q)[:, :3, 3]
+    sag = np.linalg.norm(fk(tool_model, _settle(load_model, q, mass, k))[:, :3, 3] - planned, axis=1)
+    landed = fk(tool_model, _settle(load_model, precompensate(load_model, q, wrench), mass, k))[:, :3, 3]
+    err = np.linalg.norm(landed - planned, axis=1)
+    print(
+        f"\n{len(q)} points: sag {sag.max():.2f} mm max, {np.sqrt(np.mean(sag**2)):.2f} RMS; "
+        f"compensated {err.max():.1e}"
+    )
+    assert sag.max() > 3.0  # 500 lb on the placeholder springs: millimetres
+    assert err.max() < 0.01
+    # and robohm's own loaded simulation agrees with the independent one
+    assert np.allclose(loaded_joints(load_model, q[::50], wrench), _settle(load_model, q[::50], mass, k), atol=1e-8)
+
+
+def _measurements(model, Q, W, noise_mm, seed):
+    """Measured TCP displacements (N, 3) mm: the self-consistent loaded pose minus the unloaded,
+    plus seeded noise."""
+    rng = np.random.default_rng(seed)
+    qa = np.concatenate([loaded_joints(model, Q[i : i + 1], W[i]) for i in range(len(Q))])
+    return fk(model, qa)[:, :3, 3] - fk(model, Q)[:, :3, 3] + rng.normal(0.0, noise_mm, (len(Q), 3))
+
+
+def test_identification_recovers_the_joint_stiffnesses():
+    model = load_robot("nachi_sc300f02").with_tool(TARGET)
+    wrench = np.array([1500.0, 1500.0, -2000.0, 4e5, 4e5, 4e5])  # N and N*mm: a weight on a lever
+    plan, plan_cond = measurement_plan(model, wrench, count=30)
+    rng = np.random.default_rng(5)
+    lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+    random_q = rng.uniform(lo, hi, (30, 6))
+    random_cond = scaled_condition(model, regressor(model, random_q, wrench))
+    print(f"\ncondition number: plan {plan_cond:.2f}, 30 random configurations {random_cond:.2f}")
+    assert plan_cond < random_cond
+    W = np.tile(wrench, (30, 1))
+    est = identify_stiffness(model, plan, W, _measurements(model, plan, W, 0.02, seed=2))
+    rel = est.k / model.joint_stiffness - 1.0
+    print("relative error", np.round(rel, 4), "95 % half-width", np.round(est.ci / est.k, 4), f"rms {est.rms:.4f}")
+    assert est.identified.all()
+    assert np.abs(rel).max() < 0.05
+    assert 0.015 < est.rms < 0.025  # the residuals are the noise
+
+
+def test_a_joint_the_data_cannot_excite_is_named_not_fitted():
+    """Vertical forces at a TCP on the J6 axis cannot turn J1 (vertical axis) or J6."""
+    model = load_robot("nachi_sc300f02")
+    rng = np.random.default_rng(0)
+    q = rng.uniform(model.joint_limits[:, 0], model.joint_limits[:, 1], (30, 6))
+    W = np.tile([0.0, 0.0, -2224.0, 0.0, 0.0, 0.0], (30, 1))
+    est = identify_stiffness(model, q, W, _measurements(model, q, W, 0.02, seed=1))
+    assert not est.identified[0] and not est.identified[5]
+    assert np.isnan(est.k[0]) and np.isnan(est.k[5])
+    assert est.identified[1]
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
+
+
+def test_identify_stiffness_cli(tmp_path):
+    """The CLI on 30 synthetic measurements: the fragment's stiffnesses within 5 %; bad files
+    (too few rows, NaN, a zero load, an unidentifiable joint) one clear line, exit 2, nothing written."""
+    model = load_robot("nachi_sc300f02").with_tool(TARGET)
+    wrench = np.array([1500.0, 1500.0, -2000.0, 4e5, 4e5, 4e5])
+    Q, _ = measurement_plan(model, wrench, count=30)
+    W = np.tile(wrench, (30, 1))
+    d = _measurements(model, Q, W, 0.02, seed=2)
+    rows = np.column_stack([Q, W[:, :3], W[:, 3:] / 1000.0, d])
+    good = tmp_path / "m.csv"
+    np.savetxt(good, rows, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.6f")
+    r = _cli("identify-stiffness", str(good), "--target", "120", "60", "300", "-o", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    toml = tomllib.loads((tmp_path / "out" / "stiffness.toml").read_text())
+    assert np.allclose(toml["joints"]["stiffness"], model.joint_stiffness, rtol=0.05)
+    lines = good.read_text().splitlines()
+    nan = lines[:3] + [lines[3].replace(lines[3].split(",")[12], "nan", 1)] + lines[4:]
+    zero = lines[:2] + [",".join(lines[2].split(",")[:6] + ["0"] * 6 + lines[2].split(",")[12:])] + lines[3:]
+    cases = {
+        "few": (lines[:5], "at least 8"),
+        "nan": (nan, "line 4: a value is not a finite number"),
+        "zero": (zero, "line 3: the load is zero"),
+    }
+    for name, (content, text) in cases.items():
+        f = tmp_path / f"{name}.csv"
+        f.write_text("\n".join(content) + "\n")
+        r = _cli("identify-stiffness", str(f), "-o", str(tmp_path / name))
+        assert r.returncode == 2 and text in r.stderr and len(r.stderr.strip().splitlines()) == 1, (name, r.stderr)
+        assert not (tmp_path / name).exists()
+    # vertical loads alone cannot turn J1 (its axis is vertical): it is named, not fitted
+    vertical = np.column_stack([Q, np.tile([0.0, 0.0, -2224.0, 0.0, 0.0, 0.0], (30, 1)), d])
+    f = tmp_path / "vertical.csv"
+    np.savetxt(f, vertical, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.6f")
+    r = _cli("identify-stiffness", str(f), "-o", str(tmp_path / "vertical"))
+    assert r.returncode == 2 and "cannot identify J1" in r.stderr
