@@ -200,6 +200,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "x_ref": Key(
             "floats", BOUND, "", "tool x axis reference (projected off the tool axis)", length=3, lo=-1.0, hi=1.0
         ),
+        "compensate_deflection": Key(
+            "bool",
+            BOUND,
+            "",
+            "program targets whose pose, bent by the tool's weight on the robot's joint stiffnesses, is the plan "
+            "(identify the stiffnesses first: robohm identify-stiffness)",
+        ),
     },
     "accuracy": {
         "metric": Key(
@@ -342,6 +349,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
         "allow_singularities": Key(
             "bool", BOUND, "", "points within the singularity margins are warnings, not failures"
+        ),
+        "max_loaded_error_mm": Key(
+            "float",
+            BOUND,
+            "mm",
+            "with compensate_deflection: the loaded TCP (re-simulated under the tool's weight) stays this close "
+            "to the plan",
+            lo=0.001,
+            hi=100.0,
         ),
     },
     "limits": {

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import html
 import re
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,10 @@ from pipeline.job import toml_value
 from pipeline.jobfile import effective_values
 from pipeline.previews import plt, save_figure
 from pipeline.webfont import font_face_css, font_stack
+from postproc.motion import point_tools
 from postproc.verify import hours_minutes
+from robot.deflection import gravity_model, loaded_joints, precompensate
+from robot.kinematics import fk
 from robot.model import RobotModel
 from robot.poses import pose_vector
 from slicing.toolpath import KIND_NAMES, TRAVEL
@@ -53,6 +57,60 @@ def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") 
     for ax in axes[1]:
         ax.set_xlabel("path point")
     fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out)
+    return out
+
+
+#: Points the sag figure simulates at most (an even subsample of longer paths).
+SAG_POINTS = 20_000
+
+
+def sag_profile(robot: RobotModel, q: np.ndarray, placed, tools: dict, compensated: bool):
+    """The TCP's distance (mm) from the plan under the tools' weights along the path, as the
+    programs stand and as the other choice would give: (point indices (n,), uncompensated (n,),
+    compensated (n,)). q: the programmed joints (pre-compensated when `compensated`)."""
+    idx = np.unique(np.linspace(0, len(q) - 1, min(len(q), SAG_POINTS)).astype(int))
+    code, distinct = point_tools(placed, tools)
+    plain = np.zeros(len(idx))
+    fixed = np.zeros(len(idx))
+    for k, use in enumerate(distinct):  # one batch per tool
+        rows = code[idx] == k
+        if not rows.any() or use.mass_kg <= 0:
+            continue
+        load_model, wrench = gravity_model(robot, use.mass_kg, use.com_mm)
+        tool_model = robot.with_tool(use.tcp)
+        q_cmd = q[idx[rows]]
+        # the joints the plan needs: the loaded pose of pre-compensated targets, else the targets
+        q_plan = loaded_joints(load_model, q_cmd, wrench) if compensated else q_cmd
+        target = fk(tool_model, q_plan)[:, :3, 3]
+        sagged = fk(tool_model, loaded_joints(load_model, q_plan, wrench))[:, :3, 3]
+        landed = fk(tool_model, loaded_joints(load_model, precompensate(load_model, q_plan, wrench), wrench))
+        plain[rows] = np.linalg.norm(sagged - target, axis=1)
+        fixed[rows] = np.linalg.norm(landed[:, :3, 3] - target, axis=1)
+    return idx, plain, fixed
+
+
+def sag_figure(robot: RobotModel, q: np.ndarray, placed, tools: dict, compensated: bool, out: Path, title: str = ""):
+    """Predicted TCP sag under the tools' weight along the path, without and with pre-compensation."""
+    idx, plain, fixed = sag_profile(robot, q, placed, tools, compensated)
+    fig, ax = plt.subplots(figsize=(9, 4.5), dpi=100)
+    mark = " (programmed)"
+    ax.plot(idx, plain, lw=0.8, color="tab:red", label="nominal targets" + ("" if compensated else mark))
+    ax.plot(idx, fixed, lw=1.2, color="tab:green", label="pre-compensated targets" + (mark if compensated else ""))
+    ax.set_xlabel("path point")
+    ax.set_ylabel("loaded TCP from the plan [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(
+        textwrap.fill(
+            f"{title}: the tool's weight on the joint springs sags the TCP up to {plain.max():.2f} mm "
+            f"(RMS {np.sqrt(np.mean(plain**2)):.2f}); pre-compensated {fixed.max():.1e} mm in the model, "
+            "plus the programs' rounding (see the verification)",
+            100,
+        ),
+        fontsize=9,
+    )
     fig.tight_layout()
     save_figure(fig, out)
     return out
@@ -282,6 +340,7 @@ def write_report(
 <h2>Toolpath</h2>{_img(root / "figures/toolpath.png")}
 {figure("Track width check", "figures/track_widths.png")}
 <h2>Joints along the path</h2>{_img(root / "figures/joints.png")}
+{figure("Sag under the tool's weight", "figures/sag.png")}
 {figure("Surface compensation", "figures/compensation.png")}
 <h2>Programs</h2>{_table(prog_rows)}
 <h2>Verification</h2><pre>{html.escape(posted["report"])}</pre>

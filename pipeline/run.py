@@ -36,7 +36,7 @@ from pipeline.outputs import atomic_dir, folder_lock, remove_written
 from pipeline.planjob import write_plan_graph
 from pipeline.postjob import verify_shipped
 from pipeline.previews import layer_figure, overview_figure
-from pipeline.report import compensation_figure, joints_figure, write_failure_report, write_report
+from pipeline.report import compensation_figure, joints_figure, sag_figure, write_failure_report, write_report
 from pipeline.scene import cell_figure, cell_glb, cell_scene
 from pipeline.stages import (
     cell_verify_settings,
@@ -460,6 +460,18 @@ def _write_outputs(
         title=f"{job.name}: joint angles, branch {posted['branch']}",
     )
     names += ["figures/toolpath.png", "figures/joints.png"]
+    tools = job_tools(cell, job["process"], job["model"]["multi_axis"])
+    if any(t.mass_kg > 0 for t in tools.values()):
+        sag_figure(
+            robot,
+            np.asarray(posted["q"]),
+            placed,
+            tools,
+            job["placement"]["compensate_deflection"],
+            figures / "sag.png",
+            title=job.name,
+        )
+        names.append("figures/sag.png")
     if "compensation" in placed.meta:
         flat = robot_frame_stage(path, placement)
         compensation_figure(flat, placed, figures / "compensation.png", title=f"{job.name}: surface compensation")
@@ -477,7 +489,6 @@ def _write_outputs(
     (tmp / "job.resolved.toml").write_text(resolved_text(job), encoding="utf-8")
     names.append("job.resolved.toml")
     names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface)
-    tools = job_tools(cell, job["process"], job["model"]["multi_axis"])
     listed = sorted([*names, "report.html", LOG])
     write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, listed, cell, tools)
     names.append("report.html")

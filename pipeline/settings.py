@@ -26,6 +26,7 @@ BINDINGS: dict[tuple[str, str], tuple[type, str, float]] = {
     ("post", "prime_s"): (MotionSettings, "prime_s", 1.0),
     ("post", "retract_s"): (MotionSettings, "retract_s", 1.0),
     ("placement", "x_ref"): (MotionSettings, "x_ref", 1.0),
+    ("placement", "compensate_deflection"): (MotionSettings, "compensate_deflection", 1.0),
     ("post", "extruder_ready_input"): (CellSignals, "extruder_ready", 1.0),
     ("extruder", "firmware"): (ExtruderSettings, "firmware", 1.0),
     ("extruder", "zone_temps_c"): (ExtruderSettings, "zone_temps", 1.0),
@@ -46,6 +47,7 @@ BINDINGS: dict[tuple[str, str], tuple[type, str, float]] = {
     ("verify", "min_shoulder_mm"): (VerifySettings, "min_shoulder_mm", 1.0),
     ("verify", "min_elbow_deg"): (VerifySettings, "min_elbow_deg", 1.0),
     ("verify", "allow_singularities"): (VerifySettings, "allow_singularities", 1.0),
+    ("verify", "max_loaded_error_mm"): (VerifySettings, "max_loaded_error_mm", 1.0),
 }
 
 

@@ -386,6 +386,11 @@ def provenance(job_name, job_hash, tools, T_base_part, summary, motion, siblings
     if T_base_part is not None:
         v = pose_vector(np.asarray(T_base_part))[0]
         lines.append(f"placement: part frame in the robot base at {' '.join(f'{x:.3f}' for x in v)}")
+    if motion.compensate_deflection:
+        loads = ", ".join(f"{t.name} {t.mass_kg:g} kg" for _, t in sorted((tools or {}).items()) if t.mass_kg > 0)
+        lines.append(
+            f"targets PRE-COMPENSATED for the tool weight ({loads or 'none'}) on the joint stiffnesses: above the plan"
+        )
     t = summary["duration_s"] + (motion.prime_s + motion.retract_s) * summary.get("segments", 0)
     lines.append(
         f"cycle time about {int(t // 3600)}:{int(t % 3600 // 60):02d} h:min (programmed speeds, no acceleration)"
@@ -420,7 +425,7 @@ def job_tools(cell: Cell, process: dict, multi_axis: bool) -> dict[int, ToolUse]
 
 def _tool_use(t: Tool) -> ToolUse:
     """A cell tool as the emitter takes it."""
-    return ToolUse(t.name, t.h, t.tcp, t.output)
+    return ToolUse(t.name, t.h, t.tcp, t.output, t.mass_kg, t.com_mm)
 
 
 def part_pieces(mesh: trimesh.Trimesh, plan, placement: Placement, kind: str) -> tuple[list, list]:
@@ -448,6 +453,7 @@ def cell_checks(cell: Cell, robot: RobotModel, parts: list | None = None, operat
     return {
         "tools": tuple(sorted(t.h for t in cell.tools.values())),
         "tool_tcp": cell.tool_tcps(),
+        "tool_load": cell.tool_loads(),
         "external_programs": (cell.tool_change.program,) if cell.tool_change.mode == "callp" else (),
         "tool_change_home": tuple(cell.tool_change.home_deg),
         "collisions": CellCollisions(cell, robot, parts, operations),
@@ -457,8 +463,13 @@ def cell_checks(cell: Cell, robot: RobotModel, parts: list | None = None, operat
 def cell_verify_settings(
     values: dict, cell: Cell, robot: RobotModel, parts: list | None = None, operations: list | None = None
 ) -> VerifySettings:
-    """The verifier's limits for a job ([verify]) in a cell (cell_checks)."""
-    return verify_settings(values, **cell_checks(cell, robot, parts, operations))
+    """The verifier's limits for a job ([verify]) in a cell (cell_checks), for targets pre-compensated
+    for the tool's weight when [placement] compensate_deflection says so."""
+    return verify_settings(
+        values,
+        **cell_checks(cell, robot, parts, operations),
+        compensated_deflection=values["placement"]["compensate_deflection"],
+    )
 
 
 def path_tools(cell: Cell, path: Toolpath, tool: str | None = None) -> dict[int, ToolUse]:

@@ -7,16 +7,17 @@ segments into moves, tool signals and dwells through the Post interface (postpro
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from postproc.post import Post
 from postproc.verify import VerifySettings
 from robot.cell import ToolChange
+from robot.deflection import gravity_model, precompensate
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
-from robot.kinematics import BRANCHES, solve_path
+from robot.kinematics import BRANCHES, fk, solve_path
 from robot.model import RobotModel
 from robot.poses import tool_frames
 from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL, Toolpath
@@ -44,16 +45,20 @@ class MotionSettings:
     x_ref: tuple[float, float, float] = (1.0, 0.0, 0.0)  # tool x is this, projected off the tool axis
     reorient_deg: float = 10.0  # travel moves turning the tool axis more than this are joint moves
     q_start: tuple[float, ...] | None = None  # joints (deg) the robot starts from: picks the IK branch
+    compensate_deflection: bool = False  # command targets whose loaded pose (the tool's weight) is the plan
 
 
 @dataclass(frozen=True, eq=False)
 class ToolUse:
-    """The tool a kind of work uses: name, controller tool number h (H=), flange -> TCP (4x4), enable output."""
+    """The tool a kind of work uses: name, controller tool number h (H=), flange -> TCP (4x4), enable
+    output, mass (kg) and centre of mass (mm, flange frame)."""
 
     name: str
     h: int
     tcp: np.ndarray
     output: int | None
+    mass_kg: float = 0.0
+    com_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def default_tools(model: RobotModel, h: int = 1, signals: CellSignals | None = None) -> dict[int, ToolUse]:
@@ -163,6 +168,22 @@ def plan_motion(
     joints = JointPath(q=q, branch=BRANCHES.index(labels[0]), label=labels[0], flags=flags, margin=margin)
     outputs = {k: t.output for k, t in tools.items()}
     return PlannedMotion(poses, turn, joints, code, distinct, change, outputs)
+
+
+def precompensate_motion(model: RobotModel, plan: PlannedMotion) -> PlannedMotion:
+    """The plan with every target moved so that the arm, bent by its tool's weight on the joint
+    springs (robot.deflection), lands on the planned pose: joints q_plan - K^-1 J^T W and their
+    poses, per tool (its mass at its centre of mass)."""
+    q = plan.joints.q.copy()
+    poses = plan.poses.copy()
+    for k, use in enumerate(plan.tools):  # one batch per tool
+        rows = plan.tool == k
+        if not rows.any() or use.mass_kg <= 0:
+            continue
+        load_model, wrench = gravity_model(model, use.mass_kg, use.com_mm)
+        q[rows] = precompensate(load_model, plan.joints.q[rows], wrench)
+        poses[rows] = fk(model.with_tool(use.tcp), q[rows])
+    return replace(plan, poses=poses, joints=replace(plan.joints, q=q))
 
 
 def emit_toolpath(

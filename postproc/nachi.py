@@ -21,6 +21,7 @@ from postproc.motion import (
     default_tools,
     emit_toolpath,
     plan_motion,
+    precompensate_motion,
 )
 from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
@@ -257,7 +258,11 @@ def program_texts(
     settings = settings or NachiSettings()
     vs = verify_settings or VerifySettings(tools=(settings.tool,))
     tools = tools or default_tools(model, settings.tool, signals)
+    motion = motion or MotionSettings()
     plan = plan_motion(model, path, motion, vs, tools, change)
+    if motion.compensate_deflection:
+        plan = precompensate_motion(model, plan)
+        vs = replace(vs, compensated_deflection=True)
     post = NachiPost(model, settings, verify_settings)
     emit_toolpath(post, path, plan, settings.job or "toolpath", motion, signals)
     texts = post.texts()

@@ -34,6 +34,7 @@ from postproc.nachi_parse import (
     read_program_text,
     scan_moves,
 )
+from robot.deflection import gravity_model, loaded_joints
 from robot.exceptions import InputError
 from robot.kinematics import (
     BRANCHES,
@@ -84,6 +85,12 @@ class VerifySettings:
     external_programs: tuple[int, ...] = ()
     tool_change_home: tuple[float, ...] | None = None  # joint moves there are tool changes, not points of the plan
     collisions: object = field(default=None, compare=False)
+    # the tools' weights: (mass kg, centre of mass mm in the flange frame) by tool number H; with a plan,
+    # the loaded arm (robot.deflection) is re-simulated. compensated_deflection: the targets were moved
+    # so that the loaded TCP is the plan, which it must then be within max_loaded_error_mm
+    tool_load: dict = field(default_factory=dict, compare=False)
+    compensated_deflection: bool = False
+    max_loaded_error_mm: float = 0.1
 
     def __post_init__(self) -> None:
         for name in (
@@ -97,6 +104,7 @@ class VerifySettings:
             "min_wrist_deg",
             "min_shoulder_mm",
             "min_elbow_deg",
+            "max_loaded_error_mm",
         ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
@@ -147,6 +155,11 @@ class VerifyReport:
     min_clearance_mm: float = float("nan")
     clearance_where: str = ""
     collision_checks: int = 0
+    #: the loaded arm on the plan (mm): the TCP's distance from it under the tools' weights as programmed
+    #: (loaded), and as it would be without pre-compensation (sag), each (max, RMS); None: not simulated
+    loaded_error_mm: tuple[float, float] | None = None
+    sag_mm: tuple[float, float] | None = None
+    compensated: bool = False
 
     @property
     def verdict(self) -> str:
@@ -175,8 +188,18 @@ class VerifyReport:
                 f"smallest joint-limit margin {self.min_margin_deg:.2f} deg",
                 f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit",
             ]
-        if self.path_error_mm is not None:
+        if self.path_error_mm is not None and self.compensated:
+            rms = f", RMS {self.loaded_error_mm[1]:.4f}" if self.loaded_error_mm is not None else ""
+            sag = f"{self.sag_mm[0]:.2f} mm, RMS {self.sag_mm[1]:.2f}" if self.sag_mm is not None else "?"
+            figures.append(
+                f"loaded TCP within {self.path_error_mm:.4f} mm{rms} of the plan (targets pre-compensated for the "
+                f"tool's weight, which would sag it up to {sag})"
+            )
+        elif self.path_error_mm is not None:
             figures.append(f"TCP within {self.path_error_mm:.4f} mm of the plan")
+            if self.sag_mm is not None and self.sag_mm[0] > 0:
+                sag = f"{self.sag_mm[0]:.2f} mm, RMS {self.sag_mm[1]:.2f}"
+                figures.append(f"the tool's weight sags it up to {sag} (not compensated)")
         if np.isfinite(self.min_clearance_mm):
             figures.append(f"smallest clearance {self.min_clearance_mm:.0f} mm ({self.clearance_where})")
         lines = [f"verification {head}: " + ", ".join(figures)]
@@ -301,12 +324,15 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     _check_commands(m, s)
     _solve_moves(model, m, s, report)
     _check_singularities(m.sing, s, m.problem, report.warnings, report)
+    loaded = _loaded_arm(model, m, s, report) if planned is not None and s.tool_load else None
+    # pre-compensated targets lie off the plan by the sag: the loaded TCP is what follows it
+    follows = loaded if s.compensated_deflection else None
     if s.collisions is not None:
-        _check_collisions(m, s, planned, report, tables[0].name)
+        _check_collisions(m, s, planned, report, tables[0].name, follows)
     _check_limits(model, m, s, report)
     _check_speeds(model, m, s, report)
     if planned is not None:
-        _check_plan(m, planned, s, report)
+        _check_plan(m, planned, s, report, follows)
     report.ok = not report.problems and not report.unverified
     return report
 
@@ -473,20 +499,52 @@ def _on_plan(m: _Moves, s: VerifySettings) -> np.ndarray:
     return keep
 
 
-def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport) -> None:
-    """The TCP targets on the planned path (a Toolpath or points (N,3) mm) within path_tolerance_mm."""
-    pts = m.tcp[:, :3, 3][_on_plan(m, s)]
+def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> np.ndarray:
+    """The loaded TCP positions (M,3) mm of the moves: the joints settled under each move's tool
+    weight (robot.deflection.loaded_joints); sets the report's sag (loaded minus unloaded TCP as
+    programmed, or, for pre-compensated targets, as the plan itself would sag)."""
+    out = np.full((len(m.q), 3), np.nan)
+    sag = np.full(len(m.q), np.nan)
+    ok = np.isfinite(m.q).all(axis=1)
+    for h in np.unique(m.tool[ok]):  # one batch per tool number
+        rows = ok & (m.tool == h)
+        mass, com = s.tool_load.get(int(h), (0.0, (0.0, 0.0, 0.0)))
+        tool_model = model.with_tool(s.tool_tcp.get(int(h), model.tool))
+        load_model, wrench = gravity_model(model, mass, com)
+        qa = loaded_joints(load_model, m.q[rows], wrench)
+        out[rows] = fk(tool_model, qa)[:, :3, 3]
+        # the sag of the pose the loaded arm reaches, were it commanded as it is
+        ref = qa if s.compensated_deflection else m.q[rows]
+        sagged = fk(tool_model, loaded_joints(load_model, ref, wrench))[:, :3, 3]
+        sag[rows] = np.linalg.norm(sagged - fk(tool_model, ref)[:, :3, 3], axis=1)
+    on = _on_plan(m, s) & ok
+    if on.any():
+        report.sag_mm = (float(np.max(sag[on])), float(np.sqrt(np.mean(sag[on] ** 2))))
+    report.compensated = s.compensated_deflection
+    return out
+
+
+def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loaded: np.ndarray | None = None) -> None:
+    """The TCP targets on the planned path (a Toolpath or points (N,3) mm) within path_tolerance_mm;
+    for pre-compensated targets the loaded TCP positions (M,3) within max_loaded_error_mm instead."""
+    tcp = m.tcp[:, :3, 3] if loaded is None else loaded
+    tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
+    on = np.flatnonzero(_on_plan(m, s))
+    pts = tcp[on]
     plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
     if len(pts) == len(plan):
         err = np.linalg.norm(pts - plan, axis=1)
     else:
         err = np.concatenate([cKDTree(plan).query(pts)[0], cKDTree(pts).query(plan)[0]])
     report.path_error_mm = float(err.max()) if err.size else 0.0
-    if report.path_error_mm > s.path_tolerance_mm:
-        i = int(np.argmax(err[: len(pts)])) if len(pts) == len(plan) else 0
+    if loaded is not None:
+        report.loaded_error_mm = (report.path_error_mm, float(np.sqrt(np.mean(err**2))) if err.size else 0.0)
+    if report.path_error_mm > tol:
+        i = int(np.argmax(err[: len(pts)])) if len(pts) == len(plan) and len(on) else 0
+        what = "TCP target" if loaded is None else "loaded TCP (pre-compensated for the tool's weight)"
         m.problem(
-            i,
-            f"TCP target is {report.path_error_mm:.4f} mm from the planned path (tolerance {s.path_tolerance_mm:g} mm)",
+            int(on[i]) if len(on) else 0,
+            f"{what} is {report.path_error_mm:.4f} mm from the planned path (tolerance {tol:g} mm)",
         )
 
 
@@ -615,10 +673,13 @@ def _is_target(owner: np.ndarray, k: int) -> bool:
     return k == len(owner) - 1 or owner[k + 1] != owner[k]
 
 
-def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyReport, program: str) -> None:
+def _check_collisions(
+    m: _Moves, s: VerifySettings, planned, report: VerifyReport, program: str, loaded: np.ndarray | None = None
+) -> None:
     """Robot links and the active tool against the cell, and the part as built, at every simulated
     configuration. With a part but no way to tell how much of it stands (no planned path, or
-    programs that do not follow it point for point) the verdict is NOT VERIFIED, never PASSED."""
+    programs that do not follow it point for point) the verdict is NOT VERIFIED, never PASSED.
+    loaded: the loaded TCP positions (M,3) of pre-compensated targets, matched to the plan instead."""
     if not m.samples:
         return
     q = np.concatenate(m.samples)
@@ -630,7 +691,9 @@ def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyRepor
         )
     if planned is not None and hasattr(planned, "layer"):
         on = _on_plan(m, s)
-        point = _plan_points(m.tcp[on], np.asarray(planned.points, dtype=float), s.path_tolerance_mm)
+        pos = m.tcp[on, :3, 3] if loaded is None else loaded[on]
+        tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
+        point = _plan_points(pos, np.asarray(planned.points, dtype=float), tol)
         if point is not None:
             op_p, built_p = built_heights(planned)
             # a move off the plan (a tool change at home) keeps the state of the move before it
@@ -661,12 +724,11 @@ def _check_collisions(m: _Moves, s: VerifySettings, planned, report: VerifyRepor
         m.problem(i, f"{c.robot_part} {what} {c.obstacle} {where}")
 
 
-def _plan_points(tcp: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
-    """The planned point (M,) each move reaches, when the moves follow the plan point for point
-    (a move that repeats the one before, as a chunk's opening joint move does, reaches the same
-    point; planned points closer than tol to the one before, a bead's tangent dot, count as one);
-    None otherwise."""
-    pos = tcp[:, :3, 3]
+def _plan_points(pos: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
+    """The planned point (M,) each move's TCP position pos (M,3) reaches, when the moves follow the
+    plan point for point (a move that repeats the one before, as a chunk's opening joint move does,
+    reaches the same point; planned points closer than tol to the one before, a bead's tangent dot,
+    count as one); None otherwise."""
     if not np.isfinite(pos).all():
         return None
     repeat = np.concatenate([[False], np.linalg.norm(np.diff(pos, axis=0), axis=1) <= tol])

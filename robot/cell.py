@@ -52,7 +52,8 @@ class Solid:
 class Tool:
     """A tool of the cell: name, kind (TOOL_KINDS), controller tool number h, TCP (4x4 flange ->
     TCP), mass (kg), enable output (None: none), body radius and length (mm along the tool z from
-    the flange; a cylinder), or body box size (x, y, length)."""
+    the flange; a cylinder), or body box size (x, y, length), and the centre of mass com_mm (3,)
+    in the flange frame (default: the body's middle, half its length along the flange z)."""
 
     name: str
     kind: str
@@ -61,6 +62,7 @@ class Tool:
     mass_kg: float
     output: int | None
     body: dict
+    com_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,10 @@ class Cell:
         """Flange -> TCP (4x4) by controller tool number."""
         return {t.h: t.tcp for t in self.tools.values()}
 
+    def tool_loads(self) -> dict[int, tuple[float, tuple[float, float, float]]]:
+        """(mass kg, centre of mass mm in the flange frame) by controller tool number."""
+        return {t.h: (t.mass_kg, t.com_mm) for t in self.tools.values()}
+
 
 def builtin_cells() -> list[str]:
     """Names of the cells shipped in robot/cells."""
@@ -159,7 +165,7 @@ _TOP = {
     "tool_change",
 }
 _SOLID = {"name", "shape", "xyz", "rzyx", "size", "radius", "height", "file"}
-_TOOL = {"name", "kind", "h", "xyz", "rzyx", "mass_kg", "output", "body"}
+_TOOL = {"name", "kind", "h", "xyz", "rzyx", "mass_kg", "com_mm", "output", "body"}
 _BODY = {"shape", "radius", "length", "size"}
 _CHANGE = {"mode", "confirm_input", "program", "home_deg"}
 
@@ -276,6 +282,11 @@ def _tool(table, where: str) -> Tool:
         spec["radius"] = _number(body, "radius", f"{where}.body", lo=1.0, hi=2000)
     else:
         spec["size"] = _numbers(body, "size", 2, f"{where}.body", lo=1.0, hi=5000)
+    com = (
+        tuple(_numbers(t, "com_mm", 3, where, lo=-5000.0, hi=5000.0))
+        if "com_mm" in t
+        else (0.0, 0.0, spec["length"] / 2.0)
+    )
     return Tool(
         name,
         kind,
@@ -284,6 +295,7 @@ def _tool(table, where: str) -> Tool:
         _number(t, "mass_kg", where, lo=0.0, hi=2000),
         _int(t, "output", where, 1, 2048, optional=True),
         spec,
+        tuple(float(v) for v in com),
     )
 
 

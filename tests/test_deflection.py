@@ -4,11 +4,16 @@ against a synthetic truth computed independently of the Jacobian code."""
 import subprocess
 import sys
 import tomllib
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from pipeline.stiffnessjob import COLUMNS
+from postproc.motion import MotionSettings, ToolUse, plan_motion
+from postproc.nachi import program_texts
+from postproc.nachi_parse import scan_moves
+from postproc.verify import VerifySettings, verify
 from robot.cell import load_cell
 from robot.deflection import (
     gravity_model,
@@ -20,10 +25,11 @@ from robot.deflection import (
     regressor,
     scaled_condition,
 )
-from robot.evaluate import candidate_transforms, paper_path
-from robot.kinematics import fk, solve_path
+from robot.kinematics import fk
 from robot.model import load_robot
-from robot.poses import tool_frames
+from robot.poses import pose_matrix
+from slicing.parametric import block_toolpath
+from slicing.toolpath import DEPOSIT
 
 #: A measurement target on a bracket off the J6 axis (so J6's deflection moves it), flange frame.
 TARGET = np.array([[1.0, 0, 0, 120.0], [0, 1.0, 0, 60.0], [0, 0, 1.0, 300.0], [0, 0, 0, 1.0]])
@@ -51,14 +57,16 @@ def _settle(model, q_cmd, mass_kg, k_nmm):
 @pytest.fixture(scope="module")
 def fpm():
     """The extruder on the arm: the tool model, the model at the tool's centre of mass (300 mm out
-    along the flange z), its 227 kg weight, and joints of a 600 x 600 x 300 mm zigzag."""
+    along the flange z), its 227 kg weight, and the joints of fpm-large's path (the 800 x 800 x
+    500 mm block on the plate at (0, -1600, 735))."""
     robot = load_robot("nachi_sc300f02")
     tool = load_cell("paper_cell").tools["extruder"]
     tool_model = robot.with_tool(tool.tcp)
     load_model, wrench = gravity_model(robot, tool.mass_kg, [0.0, 0.0, 300.0])
-    path = paper_path(600.0, 300.0, 10.0, 20.0, 0.3)
-    T = candidate_transforms(np.array([[0.0, -1600.0, 900.0]]), [0.0])[0]
-    q = solve_path(tool_model, T @ tool_frames(path.points, path.axis)).q
+    path = block_toolpath((800.0, 800.0, 500.0), 10.0, 20.0, 0.3, clearance=30.0)
+    placed = path.transformed(pose_matrix([0.0, -1600.0, 735.0, 0.0, 0.0, 0.0])[0], frame="base")
+    use = ToolUse("extruder", 1, tool.tcp, 11)
+    q = plan_motion(robot, placed, tools={DEPOSIT: use}).joints.q  # the joints the programs would command
     return tool_model, load_model, wrench, tool.mass_kg, q
 
 
@@ -164,3 +172,25 @@ def test_identify_stiffness_cli(tmp_path):
     np.savetxt(f, vertical, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.6f")
     r = _cli("identify-stiffness", str(f), "-o", str(tmp_path / "vertical"))
     assert r.returncode == 2 and "cannot identify J1" in r.stderr
+
+
+def test_verification_of_the_loaded_arm_fails_closed(fpm):
+    """Programs pre-compensated for the extruder pass with the loaded TCP on the plan; the same
+    path programmed nominally, but verified as pre-compensated, fails (its loaded TCP sags by mm)."""
+    tool_model, _, _, mass, _ = fpm
+    tcp = tool_model.tool
+    robot = load_robot("nachi_sc300f02")
+    path = block_toolpath((100.0, 100.0, 20.0), 10.0, 20.0, 0.3).transformed(
+        pose_matrix([0.0, -1600.0, 900.0, 0.0, 0.0, 0.0])[0], frame="base"
+    )
+    tools = {DEPOSIT: ToolUse("extruder", 1, tcp, 11, mass, (0.0, 0.0, 107.5))}
+    vs = VerifySettings(tools=(1,), tool_tcp={1: tcp}, tool_load={1: (mass, (0.0, 0.0, 107.5))})
+    texts, report, _ = program_texts(
+        robot, path, motion=MotionSettings(compensate_deflection=True), verify_settings=vs, tools=tools
+    )
+    assert report.compensated and report.loaded_error_mm[0] < 0.1 and report.sag_mm[0] > 3.0
+    nominal, plain, _ = program_texts(robot, path, verify_settings=vs, tools=tools)
+    assert not plain.compensated and plain.sag_mm[0] > 3.0 and plain.path_error_mm < 0.05
+    strict = replace(vs, compensated_deflection=True)
+    failed = verify([scan_moves(t, n) for n, t in nominal.items()], robot, planned=path, settings=strict)
+    assert failed.problems and "loaded TCP" in failed.problems[0].reason

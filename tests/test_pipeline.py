@@ -1,5 +1,6 @@
 """`robohm run` end to end: the samples, the cache, atomic output, malformed jobs, batches."""
 
+import json
 import re
 import signal
 import subprocess
@@ -12,11 +13,13 @@ import numpy as np
 import pytest
 from conftest import copy_sample
 from dask.distributed import LocalCluster
+from scipy.spatial import cKDTree
 
 from pipeline.job import reference_markdown
 from pipeline.run import run_job
-from postproc.nachi_parse import parse_program
+from postproc.nachi_parse import FRAMES, parse_program, scan_moves
 from robot.poses import pose_matrix
+from slicing.toolpath import load_toolpath
 from vision.surface import fit_probe_surface, read_points
 from vision.synthetic import marker_patches, render, stereo_rig
 
@@ -75,6 +78,33 @@ def test_fpm_large_sample(tmp_path):
     )
     waits = sum(1 for line in (out / "extruder.gcode").read_text().splitlines() if line.startswith("M226 P11 S1"))
     assert enables == waits > 0
+    # the 227 kg extruder's sag is reported, not compensated (compensate_deflection defaults to false)
+    log = (job / "out" / "robohm.log").read_text()
+    assert re.search(r"the tool's weight sags it up to [4-7]\.\d\d mm, RMS \d\.\d\d \(not compensated\)", log)
+
+
+def test_fpm_large_compensated_sample_lands_the_loaded_arm_on_the_plan(tmp_path):
+    """The sample with compensate_deflection: the programmed targets lie above the plan by the sag
+    (up to ~5.6 mm, never below it), the header says so, verification re-simulates the loaded arm
+    and finds it on the plan, and the report shows the sag figure. Its uncompensated twin reports
+    the sag it leaves."""
+    job = copy_sample("fpm-large-compensated", tmp_path)
+    r = run_job(job)
+    assert r.code == 0, r.message
+    out = job / "out"
+    text = (out / "robohm.log").read_text()
+    m = re.search(r"loaded TCP within (\d+\.\d+) mm, RMS [\d.]+ of the plan .* sag it up to (\d+\.\d+) mm", text)
+    assert m and float(m.group(1)) <= 0.1 and 4.0 < float(m.group(2)) < 8.0, text
+    chunk = (out / "programs" / "SC300F-01-A.101").read_text()
+    assert "PRE-COMPENSATED" in chunk
+    moves = scan_moves(chunk, "SC300F-01-A.101")
+    cartesian = np.array([FRAMES[f] != "joint" for f in moves.frame])
+    targets = moves.values[cartesian, :3]
+    plan = load_toolpath(out / "toolpath_robot.npz").points
+    gap = cKDTree(plan).query(targets)[0]
+    assert 2.0 < np.median(gap) < 8.0
+    assert "figures/sag.png" in json.loads((out / "manifest.json").read_text())["files"]
+    assert "Sag under the tool" in (out / "report.html").read_text()
 
 
 def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
