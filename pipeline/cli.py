@@ -89,6 +89,10 @@ def _command(sub, name: str, help: str, example: str, description: str | None = 
     return p
 
 
+def _metric_arg(p: argparse.ArgumentParser, text: str) -> None:
+    p.add_argument("--metric", choices=list(METRICS), default=None, help=text)
+
+
 def _units_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--units",
@@ -320,12 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="accuracy: run the study's chunks serially, in 2 processes or on Dask",
     )
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address")
-    p.add_argument(
-        "--metric",
-        choices=list(METRICS),
-        default=None,
-        help="accuracy: the zigzag study's metric (default {accuracy.metric}; paper = Paper I Table 7.1's form)",
-    )
+    _metric_arg(p, "accuracy: the zigzag study's metric (default {accuracy.metric}; paper = Paper I Table 7.1's form)")
 
     p = _command(
         sub,
@@ -347,12 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--angles", type=_number, nargs="+", metavar="DEG", help="rotations about z (default {placement.angles_deg})"
     )
-    p.add_argument(
-        "--metric",
-        choices=list(METRICS),
-        default=None,
-        help="accuracy metric of the search (default: the job's [accuracy] metric, else {accuracy.metric})",
-    )
+    _metric_arg(p, "accuracy metric of the search (default: the job's [accuracy] metric, else {accuracy.metric})")
 
     p = _command(
         sub,

@@ -365,21 +365,30 @@ def track_widths(
     tracks: ((K,2) point indices of each track's ends, (K,) its layer), in path order, as
     slicing.raster.raster_tracks gives them. The spacing is the distance between neighbouring
     tracks' midpoints, across the track direction."""
+    ends, pairs, world, q = _solved_tracks(model, T_base_part, path, tracks, x_ref)
+    actual = fk(model, q + np.asarray(joint_error_deg, dtype=float))[:, :3, 3]
+    return np.linalg.norm(_across(actual, ends, pairs), axis=1)
+
+
+def _solved_tracks(model: RobotModel, T_base_part, path, tracks, x_ref):
+    """(track ends (K,2), neighbouring track pairs (G,2), the placed tool frames (P,4,4), joints (P,6))."""
     ends, track_layer = (np.asarray(t) for t in tracks)
     pairs = _neighbour_tracks(
         np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float), ends, track_layer
     )
     world = np.asarray(T_base_part) @ tool_frames(path.points, path.axis, x_ref)
-    q = solve_path(model, world).q
-    actual = fk(model, q + np.asarray(joint_error_deg, dtype=float))[:, :3, 3]
+    return ends, pairs, world, solve_path(model, world).q
+
+
+def _across(positions: np.ndarray, ends: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """(G,3) mm: from each pair's first track midline to the second's, across the first's direction."""
     a, b = ends[:, 0], ends[:, 1]
-    mid = 0.5 * (actual[a] + actual[b])
-    u = actual[b] - actual[a]
+    mid = 0.5 * (positions[a] + positions[b])
+    u = positions[b] - positions[a]
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     first, second = pairs.T
     gap = mid[second] - mid[first]
-    across = gap - np.sum(gap * u[first], axis=1, keepdims=True) * u[first]
-    return np.linalg.norm(across, axis=1)
+    return gap - np.sum(gap * u[first], axis=1, keepdims=True) * u[first]
 
 
 def spacing_change_first_order(
@@ -393,20 +402,10 @@ def spacing_change_first_order(
     spacing; de/dn = (dJ_v/dq . dq/dn) dq with dq/dn = J^-1 [n, 0] (a move along n at fixed
     orientation), by a central difference of step_mm along n. A constant offset moves a small
     patch almost rigidly, so ds is of order s * |e| / reach."""
-    ends, track_layer = (np.asarray(t) for t in tracks)
-    pairs = _neighbour_tracks(
-        np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float), ends, track_layer
-    )
-    world = np.asarray(T_base_part) @ tool_frames(path.points, path.axis, x_ref)
-    q = solve_path(model, world).q
-    nominal = world[:, :3, 3]
+    ends, pairs, world, q = _solved_tracks(model, T_base_part, path, tracks, x_ref)
+    across = _across(world[:, :3, 3], ends, pairs)
     a, b = ends[:, 0], ends[:, 1]
-    mid = 0.5 * (nominal[a] + nominal[b])
-    u = nominal[b] - nominal[a]
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
     first, second = pairs.T
-    gap = mid[second] - mid[first]
-    across = gap - np.sum(gap * u[first], axis=1, keepdims=True) * u[first]
     s = np.linalg.norm(across, axis=1)
     n = across / s[:, None]
     # the gap's configuration: the mean of its four track ends (joint paths are smooth over a few mm)
