@@ -350,6 +350,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _command(
         sub,
+        "adapt",
+        "re-plan the layers after K from a scan of the part as built (out/adapt-K/)",
+        "robohm adapt samples/adaptive-wall --scan scan-3.ply --after-layer 3",
+    )
+    p.add_argument("job", metavar="JOB_DIR", help="a job folder that robohm run has planned (out/)")
+    p.add_argument(
+        "--scan", required=True, metavar="SCAN", help="the top of the part: .ply/.pcd/.xyz, robot base frame"
+    )
+    p.add_argument("--after-layer", required=True, type=int, metavar="K", help="the last layer built (0 = the first)")
+
+    p = _command(
+        sub,
         "identify-stiffness",
         "joint stiffnesses from measured TCP displacements under known loads (robot TOML fragment)",
         "robohm identify-stiffness measurements.csv --robot nachi_sc300f02 -o stiffness",

@@ -13,13 +13,14 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
+from pipeline.adaptjob import adapt_outputs
 from pipeline.batch import executor_for, run_jobs
 from pipeline.cli import command, wrote
 from pipeline.inputs import read_part
 from pipeline.job import SCHEMA, check_number, load_job, reference_markdown
 from pipeline.jobfile import init_job
 from pipeline.maps import placement_files, write_map
-from pipeline.outputs import atomic_dir
+from pipeline.outputs import atomic_dir, folder_lock
 from pipeline.planjob import plan_outputs
 from pipeline.postjob import post_toolpath, screw_outputs, verify_files
 from pipeline.slicejob import SliceSettings, run_slice
@@ -182,6 +183,18 @@ def _cmd_place(args: argparse.Namespace, console: Console) -> int:
         ", ".join(f"{k} {pl.scores[k]:.4g}" for k in ("accuracy", "deflection_mm", "margin_deg", "sigma_min"))
     )
     wrote(console, [Path(args.output) / n for n in names])
+    return 0
+
+
+@command("adapt")
+def _cmd_adapt(args: argparse.Namespace, console: Console) -> int:
+    job = load_job(Path(args.job))
+    # out/adapt-K/ sits in the job's out/: one writer of a job folder at a time
+    with folder_lock(job.folder), _status(args, console, f"re-planning the layers after layer {args.after_layer}"):
+        files, lines = adapt_outputs(job, args.scan, args.after_layer)
+    for line in lines:
+        console.print(line)
+    wrote(console, files)
     return 0
 
 

@@ -360,6 +360,39 @@ SCHEMA: dict[str, dict[str, Key]] = {
             hi=100.0,
         ),
     },
+    "adapt": {
+        "min_ratio": Key(
+            "float", BOUND, "", "robohm adapt: thinnest commanded layer, per nominal height", lo=0.1, hi=1.0
+        ),
+        "max_ratio": Key(
+            "float", BOUND, "", "robohm adapt: thickest commanded layer, per nominal height", lo=1.0, hi=3.0
+        ),
+        "converge_layers": Key(
+            "int",
+            BOUND,
+            "layers",
+            "the measured top error is taken out over this many layers",
+            lo=1,
+            hi=1000,
+        ),
+        "cell_mm": Key("float", BOUND, "mm", "height-map cell of the scanned top", lo=0.1, hi=1000.0),
+        "max_deviation_mm": Key(
+            "float",
+            BOUND,
+            "mm",
+            "a scan point this close to the planned top is on the part",
+            lo=0.01,
+            hi=1000.0,
+        ),
+        "min_fitness": Key(
+            "float",
+            BOUND,
+            "",
+            "refuse a scan with fewer of its points over the part on it (another frame?)",
+            lo=0.0,
+            hi=1.0,
+        ),
+    },
     "limits": {
         "max_layers": Key("int", MAX_LAYERS, "", "refuse a part that needs more layers", lo=1, hi=1000000),
         "max_path_points": Key(

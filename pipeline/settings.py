@@ -14,6 +14,7 @@ from postproc.gcode import ExtruderSettings, MachiningSettings
 from postproc.motion import CellSignals, MotionSettings
 from postproc.nachi import NachiSettings
 from postproc.verify import VerifySettings
+from vision.adapt import AdaptSettings
 
 #: (job.toml section, key) -> (settings class, field, field value per job value).
 BINDINGS: dict[tuple[str, str], tuple[type, str, float]] = {
@@ -48,6 +49,12 @@ BINDINGS: dict[tuple[str, str], tuple[type, str, float]] = {
     ("verify", "min_elbow_deg"): (VerifySettings, "min_elbow_deg", 1.0),
     ("verify", "allow_singularities"): (VerifySettings, "allow_singularities", 1.0),
     ("verify", "max_loaded_error_mm"): (VerifySettings, "max_loaded_error_mm", 1.0),
+    ("adapt", "min_ratio"): (AdaptSettings, "min_ratio", 1.0),
+    ("adapt", "max_ratio"): (AdaptSettings, "max_ratio", 1.0),
+    ("adapt", "converge_layers"): (AdaptSettings, "converge_layers", 1.0),
+    ("adapt", "cell_mm"): (AdaptSettings, "cell_mm", 1.0),
+    ("adapt", "max_deviation_mm"): (AdaptSettings, "max_deviation_mm", 1.0),
+    ("adapt", "min_fitness"): (AdaptSettings, "min_fitness", 1.0),
 }
 
 

@@ -284,7 +284,9 @@ def post_stage(
     ({file: text}, VerifyReport, JointPath, process summary dict).
     """
     post, process, ext, cnc = values["post"], values["process"], values["extruder"], values["cnc"]
-    tools = job_tools(cell, process, values["model"]["multi_axis"]) if cell is not None else None
+    # a path that machines (a multi-axis plan, or robohm adapt's face milling) does so with [process] machine_tool
+    machines = values["model"]["multi_axis"] or bool((path.kind == MACHINE).any())
+    tools = job_tools(cell, process, machines) if cell is not None else None
     screw = Screw.scaled(ext["screw_diameter_mm"])
     extruder = build(ExtruderSettings, values)
     deposit_tool = cell.tool(tools[DEPOSIT].name).kind if tools is not None and DEPOSIT in tools else "extruder"
@@ -414,8 +416,8 @@ def main_tool(cell: Cell, process: dict) -> Tool:
 
 
 def job_tools(cell: Cell, process: dict, multi_axis: bool) -> dict[int, ToolUse]:
-    """The tool of each kind of work in the job: its main kind on [process] tool; a multi-axis
-    job machines with [process] machine_tool."""
+    """The tool of each kind of work in the job: its main kind on [process] tool; a job that
+    machines (multi_axis) does so with [process] machine_tool."""
 
     tools = {WORK_KINDS[process["kind"]]: _tool_use(main_tool(cell, process))}
     if multi_axis:

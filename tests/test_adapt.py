@@ -1,0 +1,142 @@
+"""The closed loop (vision.adapt, robohm adapt) against a simulated build (vision.buildsim): the
+errors are those of the simulated part, never the planner's own prediction."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import copy_sample
+
+from pipeline.run import run_job
+from robot.poses import pose_matrix
+from slicing.parametric import block_toolpath
+from slicing.toolpath import MACHINE
+from vision.adapt import (
+    AdaptSettings,
+    HeightGrid,
+    footprint_grid,
+    layer_moves,
+    plan_layers,
+    top_height_map,
+)
+from vision.buildsim import deposit_layer, mill, nominal_material, scan_top
+
+H = 2.0
+
+
+def _low_half(x, y):
+    return np.where(x < 0.0, 0.3, 0.0)
+
+
+@pytest.fixture(scope="module")
+def wall():
+    """The adaptive-wall sample's plan: a 200 x 40 x 40 mm wall of 2 mm layers, 10 mm bead, on the plate."""
+    path = block_toolpath((200.0, 40.0, 40.0), H, 10.0, 0.3, clearance=10.0, deposit_speed=20.0, travel_speed=100.0)
+    placed = path.transformed(pose_matrix([0.0, -1600.0, 735.0, 0.0, 0.0, 0.0])[0], frame="base")
+    grid = footprint_grid(placed.points[layer_moves(placed, 0)], 5.0, 5.0)
+    top = [float(placed.points[layer_moves(placed, k)][:, 2].mean()) for k in range(20)]
+    return placed, grid, top
+
+
+def _build(wall, layers: int, adapt: bool, seed: int = 0):
+    """The simulated top error (nx, ny) mm after `layers` layers, re-planned after every layer or not."""
+    nominal, grid, top = wall
+    rng = np.random.default_rng(seed)
+    z = np.where(grid.inside, top[0] - H, np.nan)
+    path, previous = nominal, None
+    for k in range(layers):  # one re-plan per layer built
+        z = mill(z, grid, path, 5.0) if (path.kind[path.layer == k] == MACHINE).any() else z
+        z = deposit_layer(z, grid, path, k, H, _low_half, nominal_material(nominal, k, H))
+        if not adapt or k == layers - 1:
+            continue
+        z_scan, _ = top_height_map(scan_top(z, grid, 4, 0.02, rng), grid)
+        loss = np.zeros(z.shape) if previous is None else previous[1] - (z_scan - previous[0])
+        plan = plan_layers(nominal, grid, z_scan - top[k], z_scan, loss, np.arange(k + 1, 20), H, AdaptSettings())
+        path, previous = plan.path, (z_scan, plan.first_height)
+    return z - top[layers - 1]
+
+
+def test_the_loop_brings_a_biased_build_back_to_nominal(wall):
+    """A process 0.3 mm low per layer on half the wall: 3 mm off after 10 layers without the loop,
+    within 0.2 mm everywhere with robohm adapt after every layer."""
+    open_loop = _build(wall, 10, adapt=False)
+    closed = _build(wall, 10, adapt=True)
+    print(
+        f"\nafter 10 layers: open {np.nanmin(open_loop):+.3f}..{np.nanmax(open_loop):+.3f} mm, "
+        f"closed {np.nanmin(closed):+.3f}..{np.nanmax(closed):+.3f} mm"
+    )
+    assert np.nanmin(open_loop) <= -3.0 + 1e-9
+    assert np.nanmax(np.abs(closed)) <= 0.2
+
+
+def test_height_map_is_the_median_and_fills_gaps(rng):
+    inside = np.ones((10, 4), dtype=bool)
+    grid = HeightGrid(np.arange(11) * 5.0, np.arange(5) * 5.0, inside)
+    z = 700.0 + 0.1 * np.arange(10)[:, None] + np.zeros((10, 4))
+    cloud = scan_top(z, grid, 25, 0.02, rng)
+    cloud = cloud[~((cloud[:, 0] > 20) & (cloud[:, 0] < 25))]  # column 4 unscanned
+    cloud = np.vstack([cloud, [[2.0, 2.0, 900.0]]])  # one stray point: the median ignores it
+    got, coverage = top_height_map(cloud, grid)
+    assert coverage == pytest.approx(36 / 40)
+    seen = np.ones(10, dtype=bool)
+    seen[4] = False
+    assert np.abs(got[seen] - z[seen]).max() < 0.02
+    assert np.allclose(got[4], got[3]) or np.allclose(got[4], got[5])  # filled from a neighbour
+
+
+def test_a_top_too_high_for_the_window_is_face_milled_first(wall):
+    nominal, grid, top = wall
+    z_scan = np.where(grid.inside, top[3] + np.where(grid.inside, 0.0, 0.0), np.nan)
+    cx = 0.5 * (grid.x_edges[1:] + grid.x_edges[:-1])
+    z_scan = z_scan + np.where(cx[:, None] > 50.0, 12.0, -0.5)  # a lump: more than 16 layers x 0.6 mm can take
+    plan = plan_layers(
+        nominal, grid, z_scan - top[3], z_scan, np.zeros(z_scan.shape), np.arange(4, 20), H, AdaptSettings()
+    )
+    assert plan.face_z == pytest.approx(top[3] - 0.5)
+    assert np.nanmax(np.abs(plan.start_error + 0.5)) < 1e-9  # milled flat: 0.5 mm low everywhere
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
+
+
+def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path, wall):
+    job = copy_sample("adaptive-wall", tmp_path)
+    assert run_job(job).code == 0
+    nominal, grid, top = wall
+    z = deposit_layer(
+        np.where(grid.inside, top[0] - H, np.nan), grid, nominal, 0, H, _low_half, nominal_material(nominal, 0, H)
+    )
+    scan = scan_top(z, grid, 4, 0.02, np.random.default_rng(1))
+    good = tmp_path / "scan.xyz"
+    np.savetxt(good, scan)
+    r = _cli("adapt", str(job), "--scan", str(good), "--after-layer", "0")
+    assert r.returncode == 0, r.stderr
+    out = job / "out" / "adapt-0"
+    record = json.loads((out / "adapt.json").read_text())
+    assert record["layers"] == [1, 19] and record["error_mm"]["min"] < -0.25 and "PASSED" in record["verification"]
+    assert (out / "programs" / "SC300F-01-A.200").is_file() and (out / "figures" / "height_error.png").is_file()
+    cases = {
+        "elsewhere": (scan + [1000.0, 0.0, 0.0], "0", "covers 0 % of layer 0's top"),
+        "frame": (scan - [0.0, 0.0, 735.0], "0", "is the scan in the robot's base frame"),
+        "beyond": (scan, "25", "--after-layer 25: the plan's layers are 0..19"),
+    }
+    for name, (points, k, text) in cases.items():
+        f = tmp_path / f"{name}.xyz"
+        np.savetxt(f, points)
+        r = _cli("adapt", str(job), "--scan", str(f), "--after-layer", k)
+        assert r.returncode == 2 and text in r.stderr and len(r.stderr.strip().splitlines()) == 1, (name, r.stderr)
+        assert not (job / "out" / f"adapt-{k}").exists() or k == "0"
+    assert json.loads((out / "adapt.json").read_text()) == record  # the good step's output untouched
+    # a lump too high for the window: face milled first, with the cell's spindle, and verified
+    cx = 0.5 * (grid.x_edges[1:] + grid.x_edges[:-1])
+    lump = np.where(grid.inside, top[0] + np.where(cx[:, None] > 50.0, 12.0, -0.5), np.nan)
+    f = tmp_path / "lump.xyz"
+    np.savetxt(f, scan_top(lump, grid, 4, 0.02, np.random.default_rng(2)))
+    r = _cli("adapt", str(job), "--scan", str(f), "--after-layer", "0")
+    assert r.returncode == 0, r.stderr
+    milled = json.loads((out / "adapt.json").read_text())
+    assert milled["face_mill_z_mm"] == pytest.approx(top[0] - 0.5, abs=0.05) and milled["machining_moves"] > 0
+    assert "PASSED" in milled["verification"]
