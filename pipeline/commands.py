@@ -57,6 +57,14 @@ def _default(args: argparse.Namespace, name: str, section: str, key: str):
     return SCHEMA[section][key].default if v is None else v
 
 
+def _said(console: Console, lines: list[str], files) -> int:
+    """Print a command's summary lines and the files it wrote; its exit code (0)."""
+    for line in lines:
+        console.print(line)
+    wrote(console, files)
+    return 0
+
+
 @command("slice")
 def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
     given = _given(
@@ -192,10 +200,7 @@ def _cmd_adapt(args: argparse.Namespace, console: Console) -> int:
     # out/adapt-K/ sits in the job's out/: one writer of a job folder at a time
     with folder_lock(job.folder), _status(args, console, f"re-planning the layers after layer {args.after_layer}"):
         files, lines = adapt_outputs(job, args.scan, args.after_layer)
-    for line in lines:
-        console.print(line)
-    wrote(console, files)
-    return 0
+    return _said(console, lines, files)
 
 
 @command("identify-stiffness")
@@ -207,20 +212,14 @@ def _cmd_identify_stiffness(args: argparse.Namespace, console: Console) -> int:
         model = model.with_tool(T)
     with _status(args, console, "identifying the joint stiffnesses"):
         files, lines = stiffness_outputs(model, args.measurements, args.output)
-    for line in lines:
-        console.print(line)
-    wrote(console, files)
-    return 0
+    return _said(console, lines, files)
 
 
 @command("surface")
 def _cmd_surface(args: argparse.Namespace, console: Console) -> int:
     with _status(args, console, "fitting the surface"):
         files, lines = surface_outputs(args.points, args.output, _default(args, "units", "measurement", "units"))
-    for line in lines:
-        console.print(line)
-    wrote(console, files)
-    return 0
+    return _said(console, lines, files)
 
 
 @command("compensate")
