@@ -37,6 +37,11 @@ def adapt_outputs(job: Job, scan: str, after_layer: int, job_hash: str = "") -> 
         raise InputError(
             f"{folder}: no plan in out/ (toolpath_robot.npz, placement.json): run `robohm run {folder}` first"
         )
+    if job["model"]["multi_axis"] or job["process"]["kind"] != "deposit":
+        raise InputError(
+            f"{folder}: robohm adapt re-plans planar deposition jobs; this one is "
+            + ("multi-axis" if job["model"]["multi_axis"] else f"[process] kind = {job['process']['kind']!r}")
+        )
     nominal = load_toolpath(plan_file)
     h = float(job["process"]["layer_height_mm"])
     built = np.unique(nominal.layer[nominal.kind == DEPOSIT])

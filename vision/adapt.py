@@ -161,8 +161,6 @@ def cut_moves(path: Toolpath, layers: np.ndarray, step: float) -> tuple[Toolpath
     src = np.repeat(keep, n)
     nth = np.arange(len(src)) - np.repeat(np.cumsum(n) - n, n) + 1  # 1..n along its move
     pts = path.points[np.repeat(prev, n)] + (nth / np.repeat(n, n))[:, None] * np.repeat(seg, n, axis=0)
-    first = np.flatnonzero(np.concatenate([[True], np.diff(src) != 0]))  # a cut move's first piece
-    pts[first[src[first] == keep[0]]] = path.points[keep[0]]  # the path still starts where it did
     out = Toolpath(
         pts,
         path.axis[src],
@@ -241,6 +239,8 @@ def plan_layers(
         if j == 0:
             first_height[inside] = t[own]
     work = cut.kind == DEPOSIT
+    # a move's material is its width x the layer height; where the path gives no width, the nominal spacing's
+    width = np.where(np.isnan(cut.width), float(cut.meta.get("spacing_mm", np.nan)), cut.width)
     # a point between beads (a lift, a chain's first point) rises with the next bead
     idx = np.where(placed, np.arange(len(placed)), len(placed))
     nxt = np.minimum.accumulate(idx[::-1])[::-1]
@@ -255,6 +255,6 @@ def plan_layers(
         np.where(work, cut.speed / ratio, cut.speed),
         cut.frame,
         dict(cut.meta, adapted=True),
-        np.where(work, cut.width * ratio, cut.width),
+        np.where(work, width * ratio, cut.width),
     )
     return AdaptPlan(adapted, source, ratio, first_height, predicted, face_z, start)
