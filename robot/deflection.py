@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from robot.exceptions import InputError
-from robot.kinematics import fk, jacobian
+from robot.kinematics import jacobian
 from robot.model import RobotModel
 
 #: Standard gravity, m/s^2.
@@ -174,12 +174,3 @@ def measurement_plan(
         chosen.append(int(np.argmin(score)))
     A = regressor(model, Q[chosen], wrench)
     return Q[chosen], scaled_condition(model, A)
-
-
-def tcp_error(
-    tool_model: RobotModel, load_model: RobotModel, q_cmd: np.ndarray, q_plan: np.ndarray, wrench: np.ndarray
-) -> np.ndarray:
-    """Distance (N,) mm between the TCP (tool_model's) of the loaded arm commanded to q_cmd and
-    the planned TCP at q_plan; the wrench acts at load_model's TCP (gravity_model)."""
-    qa = loaded_joints(load_model, q_cmd, wrench)
-    return np.linalg.norm(fk(tool_model, qa)[:, :3, 3] - fk(tool_model, q_plan)[:, :3, 3], axis=1)

@@ -36,6 +36,7 @@ from robot.stiffness_study import (
     fit_joint_stiffness,
     index_of,
     mirror_partner,
+    rotational_share,
     stiffness_basis,
     stiffness_study,
 )
@@ -237,6 +238,9 @@ def test_paper_ii_mirror_symmetry_and_the_joint_stiffness_fit(nachi, paper_ii):
     print(f"robohm: {np.abs(E / E[mirror] - 1).max():.1e}; best No. {np.nanargmax(small.E[:, 0]) + 1}")
     assert paper_ratio.max() > 1.5
     assert np.allclose(E, E[mirror], rtol=1e-9)
+    share = rotational_share(np.stack([b for b in small.basis if b is not None]), nachi.joint_stiffness * 1000.0)
+    print(f"rotational block's share of the index: {share:.4f}")
+    assert share > 0.998  # eq 41 adds N*mm/rad entries to N/mm ones: the rotations dominate
     # the best cube: the paper's No. 31 or its mirror image No. 43 (a tie in robohm)
     assert np.isclose(np.nanmax(small.E), small.E[30].max(), rtol=1e-9)
     fit = fit_joint_stiffness(small.basis, paper_ii.ravel(), nachi.joint_stiffness)
