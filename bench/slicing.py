@@ -6,12 +6,19 @@ When Debian's cura-engine (CuraEngine) and its fdmprinter definitions are instal
 the same STL in the same run and the ratio is printed. The definitions come with Debian's
 `cura` package; without its GUI: `apt-get install cura-engine && apt-get download cura &&
 dpkg -x cura_*.deb /opt/cura`, or point ROBOHM_CURA_DEFINITIONS at the definitions folder.
+
+Equal work: CuraEngine runs its whole job (walls, infill, skin, G-code), but its -v log times
+the two steps that are the same work as robohm's slicing to polygons: "slice of mesh" (the
+triangle/plane intersections) and "slice make polygons" (segments joined into closed polygons).
+The comparison is robohm's slice_layers against the sum of those two, on two parts: the sphere
+with bores and a block with 36 bores.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import resource
 import shutil
 import subprocess
@@ -53,6 +60,19 @@ def part(triangles: int) -> m3.Manifold:
     return body
 
 
+def bored_block(triangles: int) -> m3.Manifold:
+    """A 300 x 300 x 60 mm block with 36 through bores of 20 mm: about `triangles` triangles."""
+    seg = max(16, int(triangles / (36 * 4)))  # each bore's wall: about 4 triangles per segment
+    body = m3.Manifold.cube([300.0, 300.0, 60.0]).translate([-150.0, -150.0, 0.0])
+    for i in range(6):
+        for j in range(6):
+            bore = m3.Manifold.cylinder(80.0, 10.0, circular_segments=seg).translate(
+                [-125 + 50 * i, -125 + 50 * j, -10]
+            )
+            body = body - bore
+    return body
+
+
 def timed(fn):
     t = time.perf_counter()
     out = fn()
@@ -63,7 +83,8 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def cura_seconds(stl: Path, layer: float) -> float | None:
+def cura_seconds(stl: Path, layer: float) -> tuple[float, float] | None:
+    """(the whole job's wall time, "slice of mesh" + "slice make polygons" from its -v log) in s."""
     exe = shutil.which("CuraEngine")
     definition = next((p for p in CURA_DEFINITIONS if p.is_file()), None)
     if exe is None or definition is None:
@@ -78,14 +99,18 @@ def cura_seconds(stl: Path, layer: float) -> float | None:
             "machine_height": 400,
             "center_object": "true",
         }
-        cmd = [exe, "slice", "-j", str(definition)]
+        cmd = [exe, "slice", "-v", "-j", str(definition)]
         for key, value in settings.items():
             cmd += ["-s", f"{key}={value}"]
         cmd += ["-l", str(stl), "-o", str(Path(tmp) / "out.gcode")]
         t = time.perf_counter()
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=definition.parent)
         dt = time.perf_counter() - t
-        return dt if r.returncode == 0 else None
+        if r.returncode != 0:
+            return None
+        log = r.stdout + r.stderr
+        steps = [float(m) for m in re.findall(r"slice (?:of mesh|make polygons) took ([0-9.]+) seconds", log)]
+        return (dt, sum(steps)) if len(steps) == 2 else None
 
 
 def main() -> None:
@@ -117,18 +142,32 @@ def main() -> None:
         f"{t_dense:.2f} s (target <= 2.5 s)"
     )
     print(f"peak memory: {peak_mb():.0f} MB (target < 2048 MB)")
+    for name, body in (("sphere with bores", man), ("block with 36 bores", bored_block(args.triangles))):
+        compare_with_cura(name, body, args.layers)
+
+
+def compare_with_cura(name: str, body: m3.Manifold, layers: int) -> None:
+    """robohm's slicing to polygons against CuraEngine's slice + make polygons, on the same STL."""
+    lo, hi = np.asarray(body.bounding_box()).reshape(2, 3)
+    h = (hi[2] - lo[2]) / layers
+    sliced, t_slice = timed(lambda: slice_layers(body, h))
     with tempfile.TemporaryDirectory() as tmp:
         stl = Path(tmp) / "part.stl"
-        from_manifold(man).export(stl)
-        t_cura = cura_seconds(stl, h)
-    if t_cura is None:
-        print("CuraEngine with fdmprinter definitions not installed: no peer figure (apt-get install cura-engine)")
-    else:
+        from_manifold(body).export(stl)
+        cura = cura_seconds(stl, h)
+    head = f"{name} ({body.num_tri():,} triangles, {len(sliced)} layers of {h:.3f} mm)"
+    if cura is None:
         print(
-            f"CuraEngine slice of the same STL (whole job to G-code, 1 mm infill): {t_cura:.2f} s; robohm slicing "
-            f"to polygons {t_slice:.2f} s = {t_slice / t_cura:.2f}x CuraEngine's time (target <= 0.5x); robohm "
-            f"slice + hatch + zigzag {t_slice + t_hatch + t_zz:.2f} s = {(t_slice + t_hatch + t_zz) / t_cura:.2f}x"
+            f"{head}: robohm slices to polygons in {t_slice:.2f} s; CuraEngine with fdmprinter definitions not "
+            "installed: no peer figure (apt-get install cura-engine; see the docstring)"
         )
+        return
+    whole, same = cura
+    print(
+        f"{head}: robohm slice to polygons {t_slice:.2f} s; CuraEngine slice of mesh + make polygons "
+        f"{same:.2f} s (the same work) = {t_slice / same:.2f}x CuraEngine (target <= 1.0x, stretch 0.5x); "
+        f"CuraEngine's whole job to G-code {whole:.2f} s (walls, infill, skin: more work)"
+    )
 
 
 if __name__ == "__main__":
