@@ -9,19 +9,21 @@ commanded to lay), so the next step measures what that layer really laid (the lo
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from pipeline.inputs import read_cell
+from pipeline.inputs import read_cell, read_part
 from pipeline.job import Job
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
 from pipeline.settings import build
-from pipeline.stages import cell_verify_settings, post_stage
+from pipeline.stages import cell_verify_settings, model_stage, part_pieces, post_stage
 from robot.exceptions import InputError
 from robot.model import load_robot
+from robot.placement import Placement
 from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath, load_toolpath, write_toolpath
 from vision.adapt import AdaptSettings, HeightGrid, footprint_grid, layer_moves, plan_layers, top_height_map
 from vision.clouds import read_cloud
@@ -66,10 +68,14 @@ def adapt_outputs(job: Job, scan: str, after_layer: int, job_hash: str = "") -> 
     if plan.face_z is not None:
         path = Toolpath.concatenate([_face_mill(grid, z_scan, plan.face_z, int(layers[0]), job), path])
     path = _entered_from_above(path, float(job["process"]["clearance_mm"]))
+    # the part already stands to its highest scanned point: the verifier checks the arm against it
+    path = replace(path, meta=dict(path.meta, built_height_mm=float(np.nanmax(z_scan))))
     robot = load_robot(job["robot"]["model"])
     cell = read_cell(job.values)
     T = np.asarray(json.loads((folder / "out" / "placement.json").read_text())["T_base_part"], dtype=float)
-    vs = cell_verify_settings(job.values, cell, robot)
+    mesh = model_stage(job["model"], read_part(job["model"]))
+    pieces = part_pieces(mesh, None, Placement(T, {}), job["process"]["kind"])
+    vs = cell_verify_settings(job.values, cell, robot, *pieces)
     files, report, _, _ = post_stage(path, robot, job.values, f"{job.name}-adapt-{k}", vs, cell, T, job_hash)
     record = _record(k, layers, grid, z_scan - z_plan, plan, coverage, fitness, loss, report.summary())
     record["machining_moves"] = int((path.kind == MACHINE).sum())

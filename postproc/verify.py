@@ -530,6 +530,10 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loa
     tcp = m.tcp[:, :3, 3] if loaded is None else loaded
     tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
     on = np.flatnonzero(_on_plan(m, s))
+    unsimulated = ~np.isfinite(tcp[on]).all(axis=1)
+    if unsimulated.any():  # a loaded pose that could not be simulated is no pose on the plan
+        m.problem(int(on[np.argmax(unsimulated)]), "the loaded arm could not be simulated at this move")
+        on = on[~unsimulated]
     pts = tcp[on]
     plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
     if len(pts) == len(plan):
@@ -745,10 +749,15 @@ def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
     """For each point of a robot-frame path: the operation it belongs to (N,) (path.meta
     "operation_first_layer" for a multi-axis plan, else 0) and how far along the point's tool axis
     that operation's piece stands before it (N,) mm: the highest work point of its earlier layers
-    for deposition (-inf in the first), +inf for machining (the piece is whole), -inf for ink."""
+    for deposition (-inf in the first), +inf for machining (the piece is whole), -inf for ink.
+
+    A path that starts on a part already built up to path.meta "built_height_mm" (robohm adapt's
+    re-planned layers) has its first operation stand that high from the start, and machines a
+    part that stands that high (not a whole piece)."""
     kind = np.asarray(path.kind)
     layer = np.asarray(path.layer)
     firsts = np.asarray(path.meta.get("operation_first_layer", [0]), dtype=int)
+    start = float(path.meta.get("built_height_mm", -np.inf))
     op = np.searchsorted(firsts, layer, side="right") - 1
     height = np.einsum("ij,ij->i", np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float))
     out = np.full(len(kind), -np.inf)
@@ -758,13 +767,19 @@ def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
         top = np.full(len(layers), -np.inf)
         np.maximum.at(top, np.searchsorted(layers, layer[dep]), height[dep])
         # within an operation: the best of its earlier layers; a new operation starts from nothing
+        # (the first from what already stands)
         op_of_layer = np.searchsorted(firsts, layers, side="right") - 1
         before = np.full(len(layers), -np.inf)
         for k in np.unique(op_of_layer):
             sel = np.flatnonzero(op_of_layer == k)
-            before[sel[1:]] = np.maximum.accumulate(top[sel])[:-1]
+            before[sel] = np.maximum.accumulate(
+                np.concatenate([[start if k == op_of_layer[0] else -np.inf], top[sel]])
+            )[:-1]
         out = before[np.searchsorted(layers, layer)]
-    machining = np.zeros(len(firsts), dtype=bool)
-    np.logical_or.at(machining, op[kind == MACHINE], True)
-    out[machining[op]] = np.inf
+    if np.isfinite(start):
+        out[kind == MACHINE] = start
+    else:
+        machining = np.zeros(len(firsts), dtype=bool)
+        np.logical_or.at(machining, op[kind == MACHINE], True)
+        out[machining[op]] = np.inf
     return op, out

@@ -10,9 +10,10 @@ import pytest
 from conftest import copy_sample
 
 from pipeline.run import run_job
+from postproc.verify import built_heights
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
-from slicing.toolpath import MACHINE
+from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
 from vision.adapt import (
     AdaptSettings,
     HeightGrid,
@@ -140,3 +141,19 @@ def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path
     milled = json.loads((out / "adapt.json").read_text())
     assert milled["face_mill_z_mm"] == pytest.approx(top[0] - 0.5, abs=0.05) and milled["machining_moves"] > 0
     assert "PASSED" in milled["verification"]
+
+
+def test_built_heights_of_a_path_on_a_part_already_standing():
+    """robohm adapt's layers start on the part as scanned: the first layer stands on
+    built_height_mm, later ones on the highest of what came before, machining on the scanned top."""
+    z = np.array([0.0, 10.0, 10.0, 12.0, 12.0, 14.0])
+    pts = np.column_stack([np.zeros(6), np.arange(6.0), z])
+    kind = np.array([TRAVEL, MACHINE, DEPOSIT, DEPOSIT, DEPOSIT, DEPOSIT])
+    layer = np.array([4, 4, 4, 5, 5, 6])
+    path = Toolpath(pts, np.tile([0.0, 0.0, 1.0], (6, 1)), kind, layer, np.ones(6), "base", {})
+    op, before = built_heights(path)
+    assert np.array_equal(op, np.zeros(6))
+    assert np.all(before == np.inf)  # without the meta: an operation that machines has its piece whole
+    stood = Toolpath(pts, path.axis, kind, layer, path.speed, "base", {"built_height_mm": 11.0})
+    _, before = built_heights(stood)
+    assert before.tolist() == [11.0, 11.0, 11.0, 11.0, 11.0, 12.0]
