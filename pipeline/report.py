@@ -21,8 +21,7 @@ from pipeline.previews import plt, save_figure
 from pipeline.webfont import font_face_css, font_stack
 from postproc.motion import point_tools
 from postproc.verify import hours_minutes
-from robot.deflection import gravity_model, loaded_joints, precompensate
-from robot.kinematics import fk
+from robot.deflection import ToolLoad
 from robot.model import RobotModel
 from robot.poses import pose_vector
 from slicing.toolpath import KIND_NAMES, TRAVEL
@@ -78,16 +77,13 @@ def sag_profile(robot: RobotModel, q: np.ndarray, placed, tools: dict, compensat
         rows = code[idx] == k
         if not rows.any() or use.mass_kg <= 0:
             continue
-        load_model, wrench = gravity_model(robot, use.mass_kg, use.com_mm)
-        tool_model = robot.with_tool(use.tcp)
+        load = ToolLoad.of(robot, use.tcp, use.mass_kg, use.com_mm)
         q_cmd = q[idx[rows]]
         # the joints the plan needs: the loaded pose of pre-compensated targets, else the targets
-        q_plan = loaded_joints(load_model, q_cmd, wrench) if compensated else q_cmd
-        target = fk(tool_model, q_plan)[:, :3, 3]
-        sagged = fk(tool_model, loaded_joints(load_model, q_plan, wrench))[:, :3, 3]
-        landed = fk(tool_model, loaded_joints(load_model, precompensate(load_model, q_plan, wrench), wrench))
-        plain[rows] = np.linalg.norm(sagged - target, axis=1)
-        fixed[rows] = np.linalg.norm(landed[:, :3, 3] - target, axis=1)
+        q_plan = load.loaded(q_cmd)[0] if compensated else q_cmd
+        target = load.tcp(q_plan)
+        plain[rows] = np.linalg.norm(load.loaded(q_plan)[1] - target, axis=1)
+        fixed[rows] = np.linalg.norm(load.loaded(load.precompensate(q_plan))[1] - target, axis=1)
     return idx, plain, fixed
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from postproc.post import Post
 from postproc.verify import VerifySettings
 from robot.cell import ToolChange
-from robot.deflection import gravity_model, precompensate
+from robot.deflection import ToolLoad
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
 from robot.kinematics import BRANCHES, fk, solve_path
@@ -180,9 +180,9 @@ def precompensate_motion(model: RobotModel, plan: PlannedMotion) -> PlannedMotio
         rows = plan.tool == k
         if not rows.any() or use.mass_kg <= 0:
             continue
-        load_model, wrench = gravity_model(model, use.mass_kg, use.com_mm)
-        q[rows] = precompensate(load_model, plan.joints.q[rows], wrench)
-        poses[rows] = fk(model.with_tool(use.tcp), q[rows])
+        load = ToolLoad.of(model, use.tcp, use.mass_kg, use.com_mm)
+        q[rows] = load.precompensate(plan.joints.q[rows])
+        poses[rows] = fk(load.tool_model, q[rows])
     return replace(plan, poses=poses, joints=replace(plan.joints, q=q))
 
 

@@ -34,7 +34,7 @@ from postproc.nachi_parse import (
     read_program_text,
     scan_moves,
 )
-from robot.deflection import gravity_model, loaded_joints
+from robot.deflection import ToolLoad
 from robot.exceptions import InputError
 from robot.kinematics import (
     BRANCHES,
@@ -509,14 +509,11 @@ def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyR
     for h in np.unique(m.tool[ok]):  # one batch per tool number
         rows = ok & (m.tool == h)
         mass, com = s.tool_load.get(int(h), (0.0, (0.0, 0.0, 0.0)))
-        tool_model = model.with_tool(s.tool_tcp.get(int(h), model.tool))
-        load_model, wrench = gravity_model(model, mass, com)
-        qa = loaded_joints(load_model, m.q[rows], wrench)
-        out[rows] = fk(tool_model, qa)[:, :3, 3]
-        # the sag of the pose the loaded arm reaches, were it commanded as it is
-        ref = qa if s.compensated_deflection else m.q[rows]
-        sagged = fk(tool_model, loaded_joints(load_model, ref, wrench))[:, :3, 3]
-        sag[rows] = np.linalg.norm(sagged - fk(tool_model, ref)[:, :3, 3], axis=1)
+        load = ToolLoad.of(model, s.tool_tcp.get(int(h), model.tool), mass, com)
+        qa, out[rows] = load.loaded(m.q[rows])
+        # the sag of the pose the loaded arm reaches (pre-compensated: the plan's), were it commanded as it is
+        sagged = load.loaded(qa)[1] if s.compensated_deflection else out[rows]
+        sag[rows] = np.linalg.norm(sagged - load.tcp(qa if s.compensated_deflection else m.q[rows]), axis=1)
     on = _on_plan(m, s) & ok
     if on.any():
         report.sag_mm = (float(np.max(sag[on])), float(np.sqrt(np.mean(sag[on] ** 2))))

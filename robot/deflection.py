@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from robot.exceptions import InputError
-from robot.kinematics import jacobian
+from robot.kinematics import fk, jacobian
 from robot.model import RobotModel
 
 #: Standard gravity, m/s^2.
@@ -71,6 +71,35 @@ def precompensate(model: RobotModel, q_plan: np.ndarray, wrench: np.ndarray) -> 
     """Commanded joints (N, 6) deg whose loaded pose is q_plan (N, 6) deg: q_plan - K^-1 tau(q_plan)."""
     q_plan = np.atleast_2d(np.asarray(q_plan, dtype=float))
     return q_plan - joint_deflection(model, q_plan, wrench)
+
+
+@dataclass(frozen=True)
+class ToolLoad:
+    """A tool hung on the arm: the model with the tool's TCP, the model whose TCP is the tool's
+    centre of mass, and the tool's weight there (N and N*mm, world frame)."""
+
+    tool_model: RobotModel
+    load_model: RobotModel
+    wrench: np.ndarray
+
+    @classmethod
+    def of(cls, model: RobotModel, tcp: np.ndarray, mass_kg: float, com_mm) -> "ToolLoad":
+        """The tool with flange -> TCP `tcp` (4x4), mass_kg at com_mm (3,) in the flange frame."""
+        load_model, wrench = gravity_model(model, mass_kg, com_mm)
+        return cls(model.with_tool(tcp), load_model, wrench)
+
+    def loaded(self, q_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The joints (N,6) deg commanded joints settle at under the weight, and their TCP positions (N,3) mm."""
+        qa = loaded_joints(self.load_model, q_cmd, self.wrench)
+        return qa, fk(self.tool_model, qa)[:, :3, 3]
+
+    def tcp(self, q: np.ndarray) -> np.ndarray:
+        """TCP positions (N,3) mm of joints q (N,6) deg, unloaded."""
+        return fk(self.tool_model, q)[:, :3, 3]
+
+    def precompensate(self, q_plan: np.ndarray) -> np.ndarray:
+        """Commanded joints (N,6) deg whose loaded pose is q_plan (see precompensate)."""
+        return precompensate(self.load_model, q_plan, self.wrench)
 
 
 @dataclass(frozen=True)
