@@ -74,17 +74,13 @@ class HeightGrid:
         return np.column_stack([X[self.inside], Y[self.inside]])
 
 
-def densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points (M,2) along the polyline xy (N,2) at most `step` mm apart (its vertices kept), and the
-    move (M,) each lies on (0..N-2; the last vertex counts to the last move)."""
-    seg = np.diff(xy, axis=0)
-    if len(seg) == 0:
-        return xy[:1].copy(), np.zeros(1, dtype=int)
-    n = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / step).astype(int))
-    start = np.repeat(np.arange(len(seg)), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    t = (np.arange(len(start)) - first) / n[start]  # fraction along its move
-    return np.vstack([xy[start] + t[:, None] * seg[start], xy[-1:]]), np.append(start, len(seg) - 1)
+def along(a: np.ndarray, b: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M,2) along segments a -> b (K,2) at most `step` mm apart, both ends included, and
+    the segment (M,) each lies on."""
+    n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step).astype(int)) + 1
+    owner = np.repeat(np.arange(len(a)), n)
+    t = (np.arange(len(owner)) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n)
+    return a[owner] + t[:, None] * (b - a)[owner], owner
 
 
 def footprint_grid(layer_points: np.ndarray, cell_mm: float, radius_mm: float) -> HeightGrid:
@@ -94,7 +90,8 @@ def footprint_grid(layer_points: np.ndarray, cell_mm: float, radius_mm: float) -
     lo, hi = xy.min(axis=0) - radius_mm, xy.max(axis=0) + radius_mm
     nx, ny = (max(1, int(np.ceil((hi[k] - lo[k]) / cell_mm))) for k in range(2))
     grid = HeightGrid(lo[0] + np.arange(nx + 1) * cell_mm, lo[1] + np.arange(ny + 1) * cell_mm, np.ones((nx, ny), bool))
-    d, _ = cKDTree(densify(xy, cell_mm / 2.0)[0]).query(grid.inside_centres())
+    line = along(xy[:-1], xy[1:], cell_mm / 2.0)[0] if len(xy) > 1 else xy
+    d, _ = cKDTree(line).query(grid.inside_centres())
     return HeightGrid(grid.x_edges, grid.y_edges, (d <= radius_mm).reshape(nx, ny))
 
 
@@ -109,11 +106,7 @@ def bead_cells(grid: HeightGrid, path: Toolpath, moves: np.ndarray) -> np.ndarra
     whose centreline is nearest (every bead fills the strip around its own track)."""
     if len(moves) == 0:
         raise InputError("adapt: the layer has no deposit moves")
-    a, b = path.points[moves - 1, :2], path.points[moves, :2]
-    n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (grid.cell_mm / 2.0)).astype(int)) + 1
-    owner = np.repeat(np.arange(len(moves)), n)  # n points a move, both ends included
-    t = (np.arange(len(owner)) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n)
-    pts = a[owner] + t[:, None] * (b - a)[owner]
+    pts, owner = along(path.points[moves - 1, :2], path.points[moves, :2], grid.cell_mm / 2.0)
     _, j = cKDTree(pts).query(grid.inside_centres())
     return owner[j]
 
@@ -148,9 +141,8 @@ def top_height_map(cloud: np.ndarray, grid: HeightGrid) -> tuple[np.ndarray, flo
     return np.where(grid.inside, out, np.nan), coverage
 
 
-def cut_moves(path: Toolpath, layers: np.ndarray, step: float) -> tuple[Toolpath, np.ndarray]:
-    """The path of `layers` with every deposit move cut into pieces no longer than `step` mm, and
-    for each new point the index of the original point its move leads to."""
+def cut_moves(path: Toolpath, layers: np.ndarray, step: float) -> Toolpath:
+    """The path of `layers` with every deposit move cut into pieces no longer than `step` mm."""
     keep = np.flatnonzero(np.isin(path.layer, layers))
     if not len(keep):
         raise InputError("adapt: the path has none of the layers to re-plan")
@@ -171,20 +163,18 @@ def cut_moves(path: Toolpath, layers: np.ndarray, step: float) -> tuple[Toolpath
         dict(path.meta),
         path.width[src],
     )
-    return out, src
+    return out
 
 
 @dataclass(frozen=True)
 class AdaptPlan:
-    """The re-planned layers: the path (pieces with their speed, width and height), for each of its
-    points the index of the original point its move leads to (source), the commanded
+    """The re-planned layers: the path (pieces with their speed, width and height), the commanded
     height per nominal (N,) of each of its points (1 off the deposit moves), the commanded height
     (nx, ny) mm the first re-planned layer lays on each cell, the predicted top error (nx, ny)
     after each re-planned layer (L, nx, ny), the face-milling height (None: no milling), and the
     error the plan starts from (nx, ny) after any milling."""
 
     path: Toolpath
-    source: np.ndarray
     ratio: np.ndarray
     first_height: np.ndarray
     predicted_error: np.ndarray
@@ -215,7 +205,7 @@ def plan_layers(
         e = e - (np.nan_to_num(z_scan[inside], nan=face_z) - face_z)  # milled flat at face_z
     start = np.full(inside.shape, np.nan)
     start[inside] = e
-    cut, source = cut_moves(path, layers, grid.cell_mm)
+    cut = cut_moves(path, layers, grid.cell_mm)
     ratio = np.ones(len(cut.points))
     rise = np.zeros(len(cut.points))
     placed = np.zeros(len(cut.points), dtype=bool)
@@ -257,4 +247,4 @@ def plan_layers(
         dict(cut.meta, adapted=True),
         np.where(work, width * ratio, cut.width),
     )
-    return AdaptPlan(adapted, source, ratio, first_height, predicted, face_z, start)
+    return AdaptPlan(adapted, ratio, first_height, predicted, face_z, start)
