@@ -1,4 +1,4 @@
-"""Planar layers of a solid, in any slicing direction, with manifold3d's slicer.
+"""Planar layers of a solid, in any slicing direction, all cut in one pass (slicing.sections).
 
 Each layer has a 2D frame (origin, u, v, normal): a 2D point (x, y) is the 3D point
 origin + x*u + y*v. The polygon is the solid's cross-section at the layer's mid-height;
@@ -8,7 +8,7 @@ origin + x*u + y*v. The polygon is the solid's cross-section at the layer's mid-
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Iterator
 
 import manifold3d as m3
 import numpy as np
@@ -17,6 +17,7 @@ from shapely.geometry import MultiPolygon
 
 from robot.exceptions import InputError
 from slicing.crosssection import to_manifold, to_shapely
+from slicing.sections import Sections
 
 #: Default limit on the layers of one slicing (job.toml [limits] max_layers).
 MAX_LAYERS = 20_000
@@ -69,12 +70,27 @@ def slice_layers(
     progress: Callable[[int, int], None] | None = None,
     max_layers: int = MAX_LAYERS,
 ) -> list[Layer]:
-    """Slice a closed solid into planar layers of `layer_height` mm along `direction`.
+    """Slice a closed solid into planar layers of `layer_height` mm along `direction` (iter_layers, as a list)."""
+    return list(iter_layers(mesh, layer_height, direction, first_layer, progress, max_layers))
+
+
+def iter_layers(
+    mesh: trimesh.Trimesh | m3.Manifold,
+    layer_height: float,
+    direction=(0.0, 0.0, 1.0),
+    first_layer: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    max_layers: int = MAX_LAYERS,
+) -> Iterator[Layer]:
+    """Planar layers of a closed solid, `layer_height` mm apart along `direction`, lowest first.
 
     The first cut is `first_layer` mm above the lowest point (default: half a layer, i.e.
     mid-layer cuts); layer k deposits up to top = first_layer + (k + 1/2) * layer_height.
     Empty cross-sections (e.g. above a gap) are kept as empty layers so indices stay heights.
-    More than max_layers layers is refused before any is cut.
+    More than max_layers layers is refused before any is cut. All layers are cut in one
+    vectorised pass over the triangles (slicing.sections), a run of layers at a time; a layer
+    whose rings cross (a self-intersecting mesh) is cut again by manifold3d, whose section is
+    the union of the overlapping regions.
     """
     if not (np.isfinite(layer_height) and layer_height > 0):
         raise InputError(f"layer height must be a positive number of mm, got {layer_height!r}")
@@ -85,9 +101,9 @@ def slice_layers(
     if man.is_empty():
         raise InputError("slice_layers: the solid is empty")
     F = layer_frame(direction)
-    local = man.transform(np.hstack([F, np.zeros((3, 1))]).tolist())  # world -> (u, v, n) coordinates
-    lo, hi = np.asarray(local.bounding_box()).reshape(2, 3)
-    zmin, zmax = float(lo[2]), float(hi[2])
+    m = man.to_mesh64()
+    local = np.asarray(m.vert_properties)[:, :3] @ F.T  # world -> (u, v, n) coordinates
+    zmin, zmax = float(local[:, 2].min()), float(local[:, 2].max())
     count = int(np.ceil((zmax - zmin - first) / layer_height - 1e-9))  # cuts strictly below the top
     if zmin + first >= zmax:
         raise InputError(
@@ -101,10 +117,15 @@ def slice_layers(
         )
     heights = zmin + first + layer_height * np.arange(count)
     origin = zmin * F[2]  # so that layer heights count from the part's lowest point
-    layers = []
-    for k, z in enumerate(heights):  # one C++ slice per layer: manifold3d has no batch slice
-        poly = to_shapely(local.slice(float(z)))
-        layers.append(Layer(k, float(z - zmin), float(z - zmin + 0.5 * layer_height), poly, origin, F[0], F[1], F[2]))
+    sections = Sections(local, np.asarray(m.tri_verts, dtype=np.int64), heights)
+    reference = None
+    for k0, polys, valid in sections.iter_polygons():
+        for k in range(k0, k0 + len(polys)):
+            poly, z = polys[k - k0], float(heights[k])
+            if not valid[k - k0]:
+                if reference is None:
+                    reference = man.transform(np.hstack([F, np.zeros((3, 1))]).tolist())
+                poly = to_shapely(reference.slice(z))
+            yield Layer(k, z - zmin, z - zmin + 0.5 * layer_height, poly, origin, F[0], F[1], F[2])
         if progress is not None:
-            progress(k + 1, count)
-    return layers
+            progress(k0 + len(polys), count)

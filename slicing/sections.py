@@ -1,0 +1,411 @@
+"""Planar sections of a closed, oriented triangle mesh at many heights in one vectorised pass.
+
+The mesh is given in the slicing frame (z along the slicing direction). A vertex is *below*
+plane k when its z is strictly less than the plane's height (a vertex on the plane counts as
+above: the section is the limit from just below, and every triangle is cut by a whole
+segment or not at all). Between two consecutive vertex heights every plane cuts the same
+triangles through the same edges, so the planes fall into *bands* of identical topology:
+the rings are found once per band and only their coordinates are computed per layer.
+
+A triangle cut by a plane has one vertex alone on its side; its segment runs between the
+two edges at that vertex, directed so that the solid lies on its left (outer boundaries
+run counter-clockwise, holes clockwise, seen from +z). The segment that leaves through an
+edge is followed by the segment that enters through the same edge in the neighbouring
+triangle: segments join into rings by the ids of the (edge, band) crossings at their ends,
+never by comparing coordinates. The rings are the cycles of that successor permutation,
+ordered by a ruling-set list ranking (rulers walk to the next ruler, then the rulers are
+ranked by pointer jumping), so no Python loop runs per segment.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+import shapely
+from shapely import GeometryType
+
+from robot.exceptions import InputError
+
+#: Band-crossings (segments of one band, counted once per band) handled in one topology pass.
+BAND_CHUNK = 1_000_000
+#: Ring vertices (over all layers) turned into polygons in one output chunk.
+VERTEX_CHUNK = 1_000_000
+#: Two triangles whose unit normals differ by less than this (sine of the angle, scaled by the
+#: sine of their tilt from the slicing plane) are coplanar: a ring vertex on the edge between
+#: them lies on the chord of its neighbours and is dropped (the two triangles of a wall quad cut
+#: its diagonal there).
+COPLANAR = 1e-12
+
+
+@dataclass(frozen=True)
+class _Edges:
+    """The mesh's undirected edges: id (T,3) of the edge from corner c to corner c+1, end points (E,2),
+    the two triangles on each edge (E,2)."""
+
+    of_corner: np.ndarray
+    ends: np.ndarray
+    faces: np.ndarray
+
+
+def mesh_edges(faces: np.ndarray, n_vertices: int) -> _Edges:
+    """Edge ids of a closed 2-manifold's triangles; InputError when an edge is not shared by exactly two."""
+    a = faces.reshape(-1)
+    b = faces[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(a, b) * np.int64(n_vertices) + np.maximum(a, b)
+    order = np.argsort(key)
+    ks = key[order]
+    # closed 2-manifold: every key occurs exactly twice, so sorted keys pair up as (0,1), (2,3), ...
+    if len(ks) % 2 or np.any(ks[0::2] != ks[1::2]) or np.any(ks[1:-1:2] == ks[2::2]):
+        raise InputError("the mesh is not a closed 2-manifold: an edge is not shared by exactly two triangles")
+    eid = np.empty(len(key), dtype=np.int64)
+    eid[order] = np.arange(len(key)) // 2
+    first = ks[0::2]
+    ends = np.column_stack([first // n_vertices, first % n_vertices])
+    return _Edges(eid.reshape(-1, 3), ends, (order // 3).reshape(-1, 2))
+
+
+def coplanar_edges(vertices: np.ndarray, faces: np.ndarray, edges: _Edges, which: np.ndarray) -> np.ndarray:
+    """(E,) True where the two triangles on an edge of `which` (edge ids) lie in one plane, facing the
+    same way (COPLANAR); False for the other edges.
+
+    With n1, n2 the triangles' (unnormalised) normals: |n1 x n2| <= COPLANAR |n1| |n2| sin(tilt),
+    squared so that no root is taken; tilt is n1's angle from the slicing axis (a nearly
+    horizontal face's cut lines turn with tiny bends, so it must be flatter to count)."""
+    out = np.zeros(len(edges.ends), dtype=bool)
+    if len(which) == 0:
+        return out
+
+    def normals(f: np.ndarray) -> np.ndarray:
+        p = vertices[faces[f]]  # (K,3,3)
+        return np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+
+    n1, n2 = normals(edges.faces[which, 0]), normals(edges.faces[which, 1])
+    sine2 = np.einsum("ij,ij->i", *(2 * [np.cross(n1, n2)]))
+    bound2 = (COPLANAR * COPLANAR) * np.einsum("ij,ij->i", n2, n2) * (n1[:, 0] ** 2 + n1[:, 1] ** 2)
+    out[which] = (np.einsum("ij,ij->i", n1, n2) > 0) & (sine2 <= bound2)
+    return out
+
+
+def _hash_bits(n: int) -> np.ndarray:
+    """Six well-mixed bits per index 0..n-1 (Fibonacci hashing): a deterministic sparse sample."""
+    with np.errstate(over="ignore"):
+        return (np.arange(n, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(58)
+
+
+def cycle_order(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cycles of a permutation, each in traversal order: (order (n,), ptr (C+1,)).
+
+    Cycle c is order[ptr[c]:ptr[c+1]], with order[i+1] = nxt[order[i]] inside it. Rulers (a
+    hashed 1/64 sample, then 1/8, then every node left, so every cycle gets one) walk forward
+    in lock step to the next ruler; the rulers' own cycles are ranked by pointer jumping.
+    """
+    n = len(nxt)
+    if n == 0:
+        return np.empty(0, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    bits = _hash_bits(n)
+    # mark: -1 until reached; then (ruler id << 32) + steps from that ruler (a ruler: its id, 0 steps)
+    mark = np.full(n, -1, dtype=np.int64)
+    rn = np.empty(n, dtype=np.int64)  # each ruler's next ruler along its cycle
+    gap = np.empty(n, dtype=np.int64)  # and the nodes from it to that one
+    count = 0
+    for mask in (63, 7, 0):
+        free = mark < 0
+        new = np.flatnonzero(free & ((bits & np.uint64(mask)) == 0))
+        if len(new) == 0:
+            continue
+        who = np.arange(count, count + len(new))
+        mark[new] = who << 32
+        cur, step = nxt[new], 1
+        while len(cur):  # every walker advances one node; it stops on reaching a ruler
+            m = mark[cur]
+            stop = m >= 0
+            rn[who[stop]], gap[who[stop]] = m[stop] >> 32, step
+            go = ~stop
+            cur, who = cur[go], who[go]
+            mark[cur] = (who << 32) + step
+            cur = nxt[cur]
+            step += 1
+        count += len(new)
+    rn, gap = rn[:count], gap[:count]
+    owner, offset = mark >> 32, mark & 0xFFFFFFFF
+    # each ruler's cycle head (its smallest ruler id), by min-propagation with pointer doubling
+    head, jump = np.arange(count), rn.copy()
+    while True:
+        lower = np.minimum(head, head[jump])
+        if np.array_equal(lower, head):
+            break
+        head, jump = lower, jump[jump]
+    # suffix sums of the gaps along each cycle cut just before its head (Wyllie's list ranking)
+    suffix = np.append(gap, 0)
+    jump = np.append(np.where(rn == head, count, rn), count)  # count: the sentinel end
+    while np.any(jump[:-1] != count):
+        suffix = suffix + suffix[jump]
+        jump = jump[jump]
+    suffix = suffix[:-1]
+    heads = np.flatnonzero(head == np.arange(count))
+    length = suffix[heads]
+    ptr = np.concatenate([[0], np.cumsum(length)])
+    cycle = np.searchsorted(heads, head)
+    position = length[cycle] - suffix  # steps from the head to each ruler
+    order = np.empty(n, dtype=np.int64)
+    order[(ptr[cycle] + position)[owner] + offset] = np.arange(n)
+    return order, ptr
+
+
+def _repeat_ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Concatenated ranges start[i] .. start[i] + count[i] - 1 (vectorised)."""
+    total = int(count.sum())
+    base = np.repeat(start - (np.cumsum(count) - count), count)
+    return base + np.arange(total)
+
+
+@dataclass(frozen=True)
+class _Lines:
+    """Ring vertices as points sliding along their mesh edges: at plane height z the vertex is
+    base + (z - z0) * slope (mm; slope is the edge's xy direction per mm of z)."""
+
+    base: np.ndarray  # (N,2)
+    z0: np.ndarray  # (N,)
+    slope: np.ndarray  # (N,2)
+
+    def __getitem__(self, idx) -> _Lines:
+        return _Lines(self.base[idx], self.z0[idx], self.slope[idx])
+
+    def __len__(self) -> int:
+        return len(self.z0)
+
+    def at(self, z: np.ndarray) -> np.ndarray:
+        """(N,2) the vertices at heights z (N,), mm."""
+        return self.base + (z - self.z0)[:, None] * self.slope
+
+
+@dataclass
+class _Band:
+    """The rings of a group of bands: their vertices (edge crossings) in ring order, and the layout
+    of each band's MultiPolygon (rings of a polygon together, outer ring first)."""
+
+    line: _Lines  # the mesh edge each ring vertex slides along, band by band, ring by ring
+    ring_ptr: np.ndarray  # (R+1,) ring vertex offsets into edge
+    ring_band: np.ndarray  # (R,) band of each ring (within the group, ascending)
+    poly_ptr: np.ndarray  # (P+1,) ring offsets of each polygon
+    band_poly_ptr: np.ndarray  # (B+1,) polygon offsets of each band
+    bad: np.ndarray  # (B,) bands whose rings do not nest (self-intersecting mesh): no layout
+
+
+class Sections:
+    """Sections of one mesh (slicing frame, mm) at ascending plane heights `z` (mm)."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, z: np.ndarray):
+        self.v = np.ascontiguousarray(vertices, dtype=float)
+        self.f = np.ascontiguousarray(faces, dtype=np.int64)
+        self.z = np.asarray(z, dtype=float)
+        self.edges = mesh_edges(self.f, len(self.v))
+        level = np.searchsorted(self.z, self.v[:, 2], side="right")  # planes at or below each vertex
+        # dropping the vertex on a coplanar edge pays where the edge is cut by several layers
+        span = np.abs(np.diff(level[self.edges.ends], axis=1))[:, 0]
+        self.flat = coplanar_edges(self.v, self.f, self.edges, np.flatnonzero(span >= 2))
+        # bands: runs of planes with no vertex height between them, by their first plane
+        self.band_start = np.unique(np.concatenate([[0], level[(level > 0) & (level < len(self.z))]]))
+        self.vband = np.searchsorted(self.band_start, level)  # a vertex is below band j iff j >= vband
+        self.band_of_layer = np.searchsorted(self.band_start, np.arange(len(self.z)), side="right") - 1
+        bt = self.vband[self.f]
+        lo = np.minimum(np.minimum(bt[:, 0], bt[:, 1]), bt[:, 2])
+        hi = np.maximum(np.maximum(bt[:, 0], bt[:, 1]), bt[:, 2])
+        mid = bt[:, 0] + bt[:, 1] + bt[:, 2] - lo - hi
+        rows = np.arange(len(self.f))
+        j_lo, j_hi = bt.argmin(axis=1), bt.argmax(axis=1)
+        e = self.edges.of_corner
+        # phase A, bands [lo, mid): the lowest vertex alone below; from the edge into it to the edge out
+        # phase B, bands [mid, hi): the highest vertex alone above; from the edge out of it to the edge in
+        # interleaved per triangle (A, B), so that neighbouring triangles' segments stay near in memory
+        self.seg_lo = np.column_stack([lo, mid]).reshape(-1)
+        self.seg_hi = np.column_stack([mid, hi]).reshape(-1)
+        self.seg_in = np.column_stack([e[rows, (j_lo + 2) % 3], e[rows, j_hi]]).reshape(-1)
+        self.seg_out = np.column_stack([e[rows, j_lo], e[rows, (j_hi + 2) % 3]]).reshape(-1)
+        eb = self.vband[self.edges.ends]
+        self.edge_lo, self.edge_hi = np.minimum(eb[:, 0], eb[:, 1]), np.maximum(eb[:, 0], eb[:, 1])
+
+    def band_groups(self) -> list[tuple[int, int]]:
+        """Consecutive bands in groups of about BAND_CHUNK crossings: [(first band, end band)]."""
+        nb = len(self.band_start)
+        # each triangle phase adds one crossing to every band of its range
+        per = np.bincount(self.seg_lo, minlength=nb + 1) - np.bincount(self.seg_hi, minlength=nb + 1)
+        total = np.cumsum(per)[:nb]
+        group = np.cumsum(total) // BAND_CHUNK
+        cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [nb]])
+        return list(zip(cuts[:-1].tolist(), cuts[1:].tolist()))
+
+    def rings(self, g0: int, g1: int) -> _Band:
+        """The rings of bands g0..g1-1, ordered and laid out as polygons."""
+        a, b = np.maximum(self.seg_lo, g0), np.minimum(self.seg_hi, g1)
+        count = np.maximum(b - a, 0)
+        phase = np.flatnonzero(count)
+        a, count = a[phase], count[phase]
+        band = _repeat_ranges(a, count)
+        phase = np.repeat(phase, count)
+        start, end = self.seg_in[phase], self.seg_out[phase]
+        # dense ids of the (edge, band) crossings: edge e is crossed in bands [elo, ehi)
+        elo, ehi = np.maximum(self.edge_lo, g0), np.minimum(self.edge_hi, g1)
+        ecount = np.maximum(ehi - elo, 0)
+        eoff = np.cumsum(ecount) - ecount
+        c_start = eoff[start] + band - elo[start]
+        c_end = eoff[end] + band - elo[end]
+        n = len(start)
+        if int(ecount.sum()) != n or np.any(np.bincount(c_start, minlength=n) != 1):
+            raise InputError("the mesh is not a closed, consistently oriented surface: a section does not close")
+        seg_of = np.empty(n, dtype=np.int64)
+        seg_of[c_start] = np.arange(n)
+        order, ptr = cycle_order(seg_of[c_end])
+        # rings band by band (stable: within a band in cycle order)
+        ring_band = band[order[ptr[:-1]]] - g0
+        by_band = np.argsort(ring_band, kind="stable")
+        length = np.diff(ptr)[by_band]
+        order = order[_repeat_ranges(ptr[:-1][by_band], length)]
+        ring_band = ring_band[by_band]
+        # ring vertices where two coplanar triangles meet lie on their neighbours' chord: dropped
+        edge = start[order]
+        ring_of = np.repeat(np.arange(len(length)), length)
+        keep = ~self.flat[edge]
+        kept = np.bincount(ring_of, keep, len(length)).astype(np.int64)
+        ring_ok = kept >= 3
+        keep &= ring_ok[ring_of]
+        ring_ptr = np.concatenate([[0], np.cumsum(kept[ring_ok])])
+        return self._layout(self.lines(edge[keep]), ring_ptr, ring_band[ring_ok], g0, g1)
+
+    def _band_layers(self, g0: int, g1: int) -> tuple[np.ndarray, np.ndarray]:
+        """First and last layer of each band g0..g1-1."""
+        first = self.band_start[g0:g1]
+        last = np.append(self.band_start[g0 + 1 : g1 + 1], len(self.z))[: g1 - g0] - 1
+        return first, last
+
+    def lines(self, edge: np.ndarray) -> _Lines:
+        """The crossing points of mesh edges `edge` (each crossed by a plane: never horizontal)."""
+        vu, vw = self.v[self.edges.ends[edge, 0]], self.v[self.edges.ends[edge, 1]]
+        d = vw - vu
+        return _Lines(vu[:, :2], vu[:, 2], d[:, :2] / d[:, 2:])
+
+    def _layout(self, line: _Lines, ring_ptr, ring_band, g0: int, g1: int) -> _Band:
+        """Group each band's rings into polygons by orientation (outer rings counter-clockwise) and
+        nesting (a hole belongs to the smallest outer ring around it), at the band's middle layer
+        (the topology is the same at every layer of a band)."""
+        first, last = self._band_layers(g0, g1)
+        nr = len(ring_band)
+        ring_of = np.repeat(np.arange(nr), np.diff(ring_ptr))
+        mid = ((first + last) // 2)[ring_band]
+        p = line.at(self.z[mid[ring_of]])
+        nxt = np.arange(1, len(line) + 1)
+        nxt[ring_ptr[1:] - 1] = ring_ptr[:-1]
+        area = 0.5 * np.bincount(ring_of, p[:, 0] * p[nxt, 1] - p[nxt, 0] * p[:, 1], nr)  # shoelace, signed
+        outer = area > 0
+        nb = g1 - g0
+        bad = np.zeros(nb, dtype=bool)
+        home = np.where(outer, np.arange(nr), -1)  # the outer ring each ring belongs to
+        holes = np.flatnonzero(~outer)
+        n_out = np.bincount(ring_band[outer], minlength=nb)
+        single = holes[n_out[ring_band[holes]] == 1]
+        if single.size:
+            outers = np.flatnonzero(outer)
+            home[single] = outers[np.searchsorted(ring_band[outers], ring_band[single])]
+        nested = holes[n_out[ring_band[holes]] > 1]
+        if nested.size:
+            home[nested] = self._container(p, ring_ptr, ring_band, outer, area, nested)
+        bad[ring_band[home < 0]] = True  # a hole with no outer ring around it: rings cross
+        # polygons: each outer ring, then its holes; bands in order
+        group_key = np.where(home >= 0, home, np.arange(nr))
+        ring_order = np.lexsort((np.arange(nr), ~outer, group_key, ring_band))
+        outer_sorted = outer[ring_order]
+        poly_of = np.cumsum(outer_sorted) - 1
+        valid = (poly_of >= 0) & ~bad[ring_band[ring_order]]
+        ring_order = ring_order[valid]
+        poly_of = poly_of[valid]
+        length = np.diff(ring_ptr)[ring_order]
+        line = line[_repeat_ranges(ring_ptr[:-1][ring_order], length)]
+        ring_band = ring_band[ring_order]
+        ring_ptr = np.concatenate([[0], np.cumsum(length)])
+        poly_start = np.flatnonzero(np.diff(np.concatenate([[-1], poly_of])) != 0)
+        poly_ptr = np.append(poly_start, len(ring_order))
+        poly_band = ring_band[poly_start]
+        band_poly_ptr = np.searchsorted(poly_band, np.arange(nb + 1))
+        return _Band(line, ring_ptr, ring_band, poly_ptr, band_poly_ptr, bad)
+
+    def _container(self, p, ring_ptr, ring_band, outer, area, holes) -> np.ndarray:
+        """For each hole ring, the smallest outer ring of its band that contains its first vertex (-1: none)."""
+        bands = np.unique(ring_band[holes])
+        cand = np.flatnonzero(outer & np.isin(ring_band, bands))
+        # the bands side by side (shifted along x by their rank) so that one tree holds them all
+        width = float(np.ptp(p[:, 0])) + 1.0
+        shift = np.searchsorted(bands, ring_band) * width
+        q = p + np.column_stack([shift[np.repeat(np.arange(len(ring_band)), np.diff(ring_ptr))], np.zeros(len(p))])
+        rings = shapely.linearrings(
+            q[_repeat_ranges(ring_ptr[cand], np.diff(ring_ptr)[cand])],
+            indices=np.repeat(np.arange(len(cand)), np.diff(ring_ptr)[cand]),
+        )
+        tree = shapely.STRtree(shapely.polygons(rings))
+        pts = shapely.points(q[ring_ptr[holes]])
+        hole_i, out_i = tree.query(pts, predicate="within")
+        found = np.full(len(holes), -1)
+        if len(hole_i):
+            pick = np.lexsort((area[cand[out_i]], hole_i))  # per hole, the smallest container first
+            hole_i, out_i = hole_i[pick], out_i[pick]
+            firsts = np.flatnonzero(np.diff(np.concatenate([[-1], hole_i])) != 0)
+            found[hole_i[firsts]] = cand[out_i[firsts]]
+        return found
+
+    def polygons(self, rings: _Band, g0: int, layers: np.ndarray) -> np.ndarray:
+        """MultiPolygons (one per layer index in `layers`, all in bands of `rings`), rings closed."""
+        band = self.band_of_layer[layers] - g0
+        nvert = np.diff(rings.ring_ptr) + 1  # closed rings repeat their first vertex
+        # each band's rings: r0[j] .. r1[j] - 1
+        r0 = rings.poly_ptr[rings.band_poly_ptr[:-1]]
+        r1 = rings.poly_ptr[rings.band_poly_ptr[1:]]
+        band_rings = r1 - r0
+        # every layer's rings, then every ring's vertices, as flat gathers
+        lr = _repeat_ranges(r0[band], band_rings[band])  # ring ids of each layer, layer by layer
+        layer_of_ring = np.repeat(layers, band_rings[band])
+        vi = _repeat_ranges(rings.ring_ptr[lr], nvert[lr])
+        closing = np.cumsum(nvert[lr]) - 1
+        vi[closing] = rings.ring_ptr[lr]
+        pts = rings.line[vi].at(np.repeat(self.z[layer_of_ring], nvert[lr]))
+        ring_offsets = np.concatenate([[0], np.cumsum(nvert[lr])])
+        # polygons of each layer: the band's polygon ring offsets, shifted by the layer's first ring
+        p0, p1 = rings.band_poly_ptr[band], rings.band_poly_ptr[band + 1]
+        pl = _repeat_ranges(p0, p1 - p0)
+        layer_ring0 = np.concatenate([[0], np.cumsum(band_rings[band])])[:-1]
+        first_ring = np.repeat(layer_ring0 - r0[band], p1 - p0)
+        poly_offsets = np.append(rings.poly_ptr[pl] + first_ring, len(lr))
+        multi_offsets = np.concatenate([[0], np.cumsum(p1 - p0)])
+        return shapely.from_ragged_array(GeometryType.MULTIPOLYGON, pts, (ring_offsets, poly_offsets, multi_offsets))
+
+    def iter_polygons(self) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+        """(first layer, MultiPolygons, valid flags) for consecutive runs of layers, all layers in order.
+
+        A layer is flagged invalid when its rings cross (a self-intersecting mesh): the caller
+        decides what to do with it (layers.py slices it again with manifold3d's union). The rings
+        of the next band groups are found on a second thread meanwhile (numpy releases the GIL)."""
+        groups = self.band_groups()
+        with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+            ahead = deque(pool.submit(self.rings, g0, g1) for g0, g1 in groups[:2])
+            for i, (g0, g1) in enumerate(groups):
+                rings = ahead.popleft().result()
+                if i + 2 < len(groups):
+                    ahead.append(pool.submit(self.rings, *groups[i + 2]))
+                yield from self._group_polygons(rings, g0, g1)
+
+    def _group_polygons(self, rings: _Band, g0: int, g1: int) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+        """iter_polygons for the layers of one band group, in chunks of about VERTEX_CHUNK vertices."""
+        first = int(self.band_start[g0])
+        end = int(self.band_start[g1]) if g1 < len(self.band_start) else len(self.z)
+        layers = np.arange(first, end)
+        band_v = np.bincount(rings.ring_band, np.diff(rings.ring_ptr) + 1, g1 - g0).astype(np.int64)
+        cost = np.cumsum(band_v[self.band_of_layer[layers] - g0] + 1)
+        cuts = np.concatenate([[0], np.flatnonzero(np.diff(cost // VERTEX_CHUNK)) + 1, [len(layers)]])
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            chunk = layers[a:b]
+            polys = self.polygons(rings, g0, chunk)
+            ok = ~rings.bad[self.band_of_layer[chunk] - g0] & shapely.is_valid(polys)
+            yield int(chunk[0]), polys, ok
