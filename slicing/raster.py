@@ -351,9 +351,10 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     out, height = np.zeros(grid.lines), np.zeros(grid.lines)
     if len(grid.parts) == 0:
         return out, height
-    share = shapely.intersection(
-        np.asarray(list(owned), dtype=object)[grid.layer], shapely.buffer(grid.parts, edge, join_style="mitre")
-    )
+    # the island's share, owned ∩ grown, is never built as a polygon: on every sub-line the chords of
+    # the two are scanned separately and their overlap measured in 1D (_common_chords)
+    regions = np.asarray(list(owned), dtype=object)[grid.layer]
+    grown = shapely.buffer(grid.parts, edge, join_style="mitre")
     n = grid.count
     part = np.repeat(np.arange(len(n)), n)
     j = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
@@ -362,21 +363,48 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     q = grid.pitch / _SUB
     # islands in groups of about _STRIP_CROSSINGS sub-line crossings (a line crosses each ring about
     # twice): the sub-segments of a large part are summed group by group, never held all at once
-    est = (n + 2) * _SUB * 2 * (1 + shapely.get_num_interior_rings(share))
+    est = (n + 2) * _SUB * 2 * (2 + shapely.get_num_interior_rings(regions) + shapely.get_num_interior_rings(grown))
     group = np.cumsum(est) // _STRIP_CROSSINGS
     cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(n)]])
     for a, b in zip(cuts[:-1], cuts[1:]):
         own_ = slice(a, b)
-        sub, m, own = scan_segments(
-            share[own_], q[own_], grid.angle[own_], phase=0.5, offset=(grid.offset - 0.5 * grid.pitch)[own_]
+        args = (q[own_], grid.angle[own_], 0.5, (grid.offset - 0.5 * grid.pitch)[own_])
+        m, own, length = _common_chords(
+            scan_segments(regions[own_], *args), scan_segments(grown[own_], *args), grid.angle[own_]
         )
         own = own + a
         strip = np.clip(np.floor((m + 0.5) / _SUB).astype(np.int64), 0, n[own] - 1)
-        chord = np.linalg.norm(sub[:, 1] - sub[:, 0], axis=1) * q[own]
-        np.add.at(out, grid.base[own] + strip, chord)
+        out += np.bincount(grid.base[own] + strip, length * q[own], minlength=len(out))
     half = 0.5 * grid.pitch[part]
     height[grid.base[part] + j] = np.where(j > 0, half, edge) + np.where(j < n[part] - 1, half, edge)
     return out, height
+
+
+def _common_chords(a, b, angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the chords of two scans (scan_segments of two regions on the same lines) overlap:
+    (line k, owner, overlap length mm) pieces, in 1D along each line (a sweep over the sorted
+    chord ends; each scan's chords on one line are disjoint, so coverage is 0 or 1)."""
+    angle = np.radians(np.asarray(angles_deg, dtype=float))
+    xs, ks, owns, da, db = [], [], [], [], []
+    for segs, k, own, which in (a + (0,), b + (1,)):
+        along = np.column_stack([np.cos(angle[own]), np.sin(angle[own])])
+        x0, x1 = np.einsum("ij,ij->i", segs[:, 0], along), np.einsum("ij,ij->i", segs[:, 1], along)
+        xs += [x0, x1]
+        ks += [k, k]
+        owns += [own, own]
+        step = np.ones(len(k), dtype=np.int8)
+        zero = np.zeros(len(k), dtype=np.int8)
+        da += [step, -step] if which == 0 else [zero, zero]
+        db += [zero, zero] if which == 0 else [step, -step]
+    x, k, own = np.concatenate(xs), np.concatenate(ks), np.concatenate(owns)
+    if len(x) == 0:
+        return k, own, x
+    key = (own - own.min()) * (int(k.max() - k.min()) + 1) + (k - k.min())
+    order = np.lexsort((x, key))
+    x, k, own, key = x[order], k[order], own[order], key[order]
+    both = (np.cumsum(np.concatenate(da)[order]) > 0) & (np.cumsum(np.concatenate(db)[order]) > 0)
+    piece = np.flatnonzero(both[:-1] & (key[1:] == key[:-1]))
+    return k[piece], own[piece], x[piece + 1] - x[piece]
 
 
 def read_contour_points(path: str | Path) -> list[tuple[int, float, float, np.ndarray]]:
