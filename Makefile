@@ -10,8 +10,9 @@ STAMP := $(VENV)/.robohm-installed
 # headless browser the test suite opens the report and the 3D viewer in.
 SYSTEM_PACKAGES := libegl1 libgl1 libx11-6 libusb-1.0-0 chromium
 SAMPLES := $(sort $(dir $(wildcard samples/*/Makefile)))
+CURA_DEFINITIONS := /opt/cura/usr/share/cura/resources/definitions
 
-.PHONY: demo test fuzz bench venv system-deps clean
+.PHONY: demo test fuzz bench bench-peers venv system-deps clean
 
 demo: $(STAMP)
 	@set -e; for s in $(SAMPLES); do \
@@ -27,8 +28,20 @@ test: $(STAMP)
 fuzz: $(STAMP)
 	ROBOHM_FUZZ_SCALE=20 $(BIN)/python -m pytest -q tests/test_fuzz.py -W ignore::UserWarning
 
-bench: $(STAMP)
+bench: $(STAMP) bench-peers
 	@set -e; for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b; done
+
+# CuraEngine (Debian cura-engine) and its fdmprinter definitions (from Debian's cura package, not
+# installed: only unpacked into /opt/cura) for bench/slicing.py's side-by-side figure; optional
+bench-peers:
+	@if command -v CuraEngine >/dev/null 2>&1 && [ -f $(CURA_DEFINITIONS)/fdmprinter.def.json ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing CuraEngine for bench/slicing.py"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq cura-engine && \
+	  d=$$(mktemp -d) && (cd $$d && apt-get download -qq cura) && dpkg -x $$d/cura_*.deb /opt/cura && rm -rf $$d \
+	  || echo "could not install CuraEngine: bench/slicing.py runs without the peer figure"; \
+	else echo "CuraEngine not installed (as root: apt-get install cura-engine; see bench/slicing.py):" \
+	  "bench/slicing.py runs without the peer figure"; fi
 
 venv: $(STAMP)
 

@@ -1,17 +1,21 @@
-"""Slicing throughput: a ~1M-triangle part sliced into 500 layers and hatched at 1 mm,
-then 1000 dense layers hatched in one batch; seconds per stage and peak memory.
+"""Slicing throughput against CuraEngine on equal work, then hatching and zigzag linking.
 
-Run: .venv/bin/python bench/slicing.py [--triangles 1000000] [--layers 500]
-When Debian's cura-engine (CuraEngine) and its fdmprinter definitions are installed, it slices
-the same STL in the same run and the ratio is printed. The definitions come with Debian's
-`cura` package; without its GUI: `apt-get install cura-engine && apt-get download cura &&
-dpkg -x cura_*.deb /opt/cura`, or point ROBOHM_CURA_DEFINITIONS at the definitions folder.
+Run: .venv/bin/python bench/slicing.py [--triangles 1000000] [--layers 500] [--repeat 3]
+When Debian's cura-engine (CuraEngine) and its fdmprinter definitions are installed (`make
+bench-peers` does it as root: `apt-get install cura-engine`, and the definitions unpacked from
+Debian's `cura` package into /opt/cura), it slices the same STL in the same run; or point
+ROBOHM_CURA_DEFINITIONS at the definitions folder.
 
 Equal work: CuraEngine runs its whole job (walls, infill, skin, G-code), but its -v log times
 the two steps that are the same work as robohm's slicing to polygons: "slice of mesh" (the
 triangle/plane intersections) and "slice make polygons" (segments joined into closed polygons).
-The comparison is robohm's slice_layers against the sum of those two, on two parts: the sphere
-with bores and a block with 36 bores.
+robohm's figure is iter_layers from the Manifold to the last layer's shapely MultiPolygon, on
+two parts: the sphere with bores and a block with 36 bores. The block's layers are released as
+they stream (its 500 layers hold about 125 M vertices: 2 GB if kept); the sphere's are kept.
+robohm's times are the best of --repeat runs (this VM's first touch of fresh memory is slow and
+uneven); CuraEngine runs once. Hatching is compared with shapely's intersection of the same scan
+lines; the zigzag figure is split into its insets (GEOS buffers), its material strips and the
+linking and ordering proper.
 """
 
 from __future__ import annotations
@@ -32,10 +36,18 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import manifold3d as m3  # noqa: E402
 import numpy as np  # noqa: E402
+import shapely  # noqa: E402
 
 from slicing.crosssection import from_manifold  # noqa: E402
-from slicing.layers import slice_layers  # noqa: E402
-from slicing.raster import scan_segments, zigzag_toolpath  # noqa: E402
+from slicing.layers import iter_layers, slice_layers  # noqa: E402
+from slicing.raster import (  # noqa: E402
+    _bands,
+    _strip_areas,
+    _track_segments,
+    scan_segments,
+    track_spacing,
+    zigzag_toolpath,
+)
 
 CURA_DEFINITIONS = [
     Path(p) / "fdmprinter.def.json"
@@ -113,53 +125,111 @@ def cura_seconds(stl: Path, layer: float) -> tuple[float, float] | None:
         return (dt, sum(steps)) if len(steps) == 2 else None
 
 
+def best(fn, repeat: int):
+    """(result of the last run, best wall time of `repeat` runs in s)."""
+    times = []
+    for _ in range(repeat):
+        out, t = timed(fn)
+        times.append(t)
+    return out, min(times)
+
+
+def shapely_hatch(polys, spacing: float, angles) -> int:
+    """The same scan lines cut by shapely's intersection (the reference for scan_segments): segments."""
+    lines = []
+    for poly, a in zip(polys, angles):
+        c, s = np.cos(np.radians(a)), np.sin(np.radians(a))
+        pts = shapely.get_coordinates(poly)
+        ys = pts @ np.array([-s, c])
+        xs = pts @ np.array([c, s])
+        k = np.arange(np.ceil(ys.min() / spacing - 0.5), np.floor(ys.max() / spacing - 0.5) + 1)
+        y = (k + 0.5) * spacing
+        x0, x1 = xs.min() - 1.0, xs.max() + 1.0
+        ends = np.stack(
+            [np.column_stack([c * x0 - s * y, s * x0 + c * y]), np.column_stack([c * x1 - s * y, s * x1 + c * y])], 1
+        )
+        lines.append(shapely.multilinestrings(shapely.linestrings(ends)) if len(y) else shapely.MultiLineString())
+    cut = shapely.intersection(np.asarray(lines, dtype=object), np.asarray(polys, dtype=object))
+    return int(shapely.get_num_geometries(shapely.get_parts(cut)).sum())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--triangles", type=int, default=1_000_000)
     ap.add_argument("--layers", type=int, default=500)
     ap.add_argument("--dense-layers", type=int, default=1000)
+    ap.add_argument("--repeat", type=int, default=3, help="robohm runs per figure, best taken (default 3)")
     args = ap.parse_args()
     man, t_build = timed(lambda: part(args.triangles))
-    print(f"part: {man.num_tri()} triangles, built in {t_build:.2f} s")
+    print(f"part: sphere with bores, {man.num_tri():,} triangles, built in {t_build:.2f} s")
+    block = bored_block(args.triangles)
+    block.num_tri()
+    for name, body in (("sphere with bores", man), ("block with 36 bores", block)):
+        compare_with_cura(name, body, args.layers, args.repeat, keep=body is man)
     lo, hi = np.asarray(man.bounding_box()).reshape(2, 3)
-    h = (hi[2] - lo[2]) / args.layers
-    layers, t_slice = timed(lambda: slice_layers(man, h))
-    print(f"slice {len(layers)} layers to polygons: {t_slice:.2f} s ({len(layers) / t_slice:.0f} layers/s)")
+    layers = slice_layers(man, (hi[2] - lo[2]) / args.layers)
     polys = [layer.polygon for layer in layers]
-    angles = [0.0, 90.0] * (len(polys) // 2 + 1)
-    (segs, _, _), t_hatch = timed(lambda: scan_segments(polys, 1.0, angles[: len(polys)]))
-    print(f"hatch at 1 mm: {len(segs)} segments in {t_hatch:.2f} s")
-    path, t_zz = timed(lambda: zigzag_toolpath(layers, 1.0 / 0.7, 0.3, (0, 90)))
-    print(f"zigzag toolpath (link + order): {len(path)} points in {t_zz:.2f} s")
+    angles = ([0.0, 90.0] * (len(polys) // 2 + 1))[: len(polys)]
+    (segs, _, _), t_hatch = best(lambda: scan_segments(polys, 1.0, angles), args.repeat)
+    ref, t_ref = timed(lambda: shapely_hatch(polys, 1.0, angles))
+    print(
+        f"hatch the sphere's {len(polys)} layers at 1 mm: {len(segs):,} segments in {t_hatch:.2f} s; shapely's "
+        f"intersection with the same lines {t_ref:.2f} s ({ref:,} segments) = {t_ref / t_hatch:.1f}x (target >= 4x)"
+    )
     # dense layers: the sphere's largest sections, repeated, each at its own angle
     big = sorted(polys, key=lambda p: -p.area)[:20]
     dense = [big[i % len(big)] for i in range(args.dense_layers)]
+    dense_angles = np.arange(args.dense_layers) * 7.0
     verts = sum(len(np.asarray(p.geoms[0].exterior.coords)) for p in dense if not p.is_empty)
-    (segs, _, _), t_dense = timed(lambda: scan_segments(dense, 1.0, np.arange(args.dense_layers) * 7.0))
+    (segs, _, _), t_dense = best(lambda: scan_segments(dense, 1.0, dense_angles), args.repeat)
+    ref, t_ref = timed(lambda: shapely_hatch(dense, 1.0, dense_angles))
     print(
-        f"hatch {args.dense_layers} dense layers ({verts / args.dense_layers:.0f} outer vertices each, "
-        f"{len(segs)} segments): "
-        f"{t_dense:.2f} s (target <= 2.5 s)"
+        f"hatch {args.dense_layers} dense layers ({verts / args.dense_layers:.0f} outer vertices each): "
+        f"{len(segs):,} segments in {t_dense:.2f} s; shapely {t_ref:.2f} s = {t_ref / t_dense:.1f}x (target >= 10x)"
     )
-    print(f"peak memory: {peak_mb():.0f} MB (target < 2048 MB)")
-    for name, body in (("sphere with bores", man), ("block with 36 bores", bored_block(args.triangles))):
-        compare_with_cura(name, body, args.layers)
+    zigzag(layers, args.repeat)
+    print(f"peak memory: {peak_mb():.0f} MB (target < 1024 MB)")
 
 
-def compare_with_cura(name: str, body: m3.Manifold, layers: int) -> None:
+def zigzag(layers, repeat: int) -> None:
+    """The whole zigzag_toolpath on the sphere's layers, and its parts: insets, material strips, linking."""
+    w, overlap = 1.0 / 0.7, 0.3
+    path, t_all = best(lambda: zigzag_toolpath(layers, w, overlap, (0, 90)), repeat)
+    spacing = track_spacing(w, overlap)
+    angles = ([0.0, 90.0] * (len(layers) // 2 + 1))[: len(layers)]
+    _, t_inset = best(lambda: _bands(layers, w, spacing, 0), repeat)
+    grid, *_ = _track_segments(layers, w, spacing, angles, 0)
+    owned = [layer.polygon for layer in layers]
+    _, t_strip = best(lambda: _strip_areas(grid, owned, 0.5 * w), repeat)
+    link = t_all - t_inset - t_strip
+    print(
+        f"zigzag toolpath: {len(path):,} points in {t_all:.2f} s = insets (GEOS buffers) {t_inset:.2f} s + "
+        f"material strips {t_strip:.2f} s + hatching, linking and ordering {link:.2f} s "
+        f"(the issue's figure before: 3.2 s for 383,470 points; target <= 1.07 s)"
+    )
+
+
+def compare_with_cura(name: str, body: m3.Manifold, layers: int, repeat: int, keep: bool) -> None:
     """robohm's slicing to polygons against CuraEngine's slice + make polygons, on the same STL."""
     lo, hi = np.asarray(body.bounding_box()).reshape(2, 3)
     h = (hi[2] - lo[2]) / layers
-    sliced, t_slice = timed(lambda: slice_layers(body, h))
+
+    def run():
+        if keep:
+            return slice_layers(body, h)
+        return sum(int(shapely.get_num_coordinates(layer.polygon)) for layer in iter_layers(body, h))
+
+    sliced, t_slice = best(run, repeat)
+    count = len(sliced) if keep else layers
     with tempfile.TemporaryDirectory() as tmp:
         stl = Path(tmp) / "part.stl"
         from_manifold(body).export(stl)
         cura = cura_seconds(stl, h)
-    head = f"{name} ({body.num_tri():,} triangles, {len(sliced)} layers of {h:.3f} mm)"
+    head = f"{name} ({body.num_tri():,} triangles, {count} layers of {h:.3f} mm)"
     if cura is None:
         print(
             f"{head}: robohm slices to polygons in {t_slice:.2f} s; CuraEngine with fdmprinter definitions not "
-            "installed: no peer figure (apt-get install cura-engine; see the docstring)"
+            "installed: no peer figure (make bench-peers; see the docstring)"
         )
         return
     whole, same = cura

@@ -15,6 +15,7 @@ run ends there and the tool travels, lifted by a clearance, to the nearest unvis
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -28,6 +29,8 @@ from shapely.geometry import MultiPolygon, Polygon
 
 from robot.exceptions import InputError
 from slicing.layers import Layer
+from slicing.linking import Chains, on_segments, order_tours, tour_points, zigzag_runs
+from slicing.ranges import concat_ranges
 from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
 
 
@@ -36,18 +39,19 @@ def track_spacing(track_width: float, overlap: float) -> float:
     return track_width * (1.0 - overlap)
 
 
-def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All ring edges of a batch of (Multi)Polygons, as views of consecutive coordinates.
 
-    Returns start (E,2), end (E,2), owner index (E,) and real (E,): False where the "edge"
-    joins the last point of one ring to the first of the next (rings are closed).
+    Returns start (E,2), end (E,2), owner index (E,), real (E,): False where the "edge"
+    joins the last point of one ring to the first of the next (rings are closed), and the
+    ring (E,) of each edge, numbered through the batch.
     """
     geoms = np.asarray(list(polygons), dtype=object)
     parts, owner = shapely.get_parts(geoms, return_index=True)
     rings, ring_part = shapely.get_rings(parts, return_index=True)
     coords, ring_of = shapely.get_coordinates(rings, return_index=True)
     real = ring_of[:-1] == ring_of[1:]
-    return coords[:-1], coords[1:], owner[ring_part[ring_of[:-1]]], real
+    return coords[:-1], coords[1:], owner[ring_part[ring_of[:-1]]], real, ring_of[:-1]
 
 
 def scan_segments(
@@ -56,14 +60,16 @@ def scan_segments(
     angles_deg: Sequence[float] | float = 0.0,
     phase: float = 0.5,
     offset=0.0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    with_rings: bool = False,
+) -> tuple[np.ndarray, ...]:
     """Contour-point segments of many polygons in one vectorised even-odd scanline.
 
     The planes are y = offset + (k + phase) * spacing in each polygon's frame rotated by its
     angle (spacing and offset in mm, one value or one per polygon). Returns segs (M,2,2) end
     points in each polygon's own 2D frame (ordered along the raster direction), line (M,) the
     integer plane index k, owner (M,) the polygon index. Segments are sorted by owner, then k,
-    then position along the line.
+    then position along the line. with_rings: also (M,2) the ring each end lies on (rings of one
+    polygon numbered alike in every call; compare them only between segments of one polygon).
     """
     n = len(polygons)
     spacing = np.broadcast_to(np.asarray(spacing, dtype=float), (n,))
@@ -71,9 +77,9 @@ def scan_segments(
     if not (np.isfinite(spacing).all() and (spacing > 0).all() and np.isfinite(offset).all()):
         raise InputError(f"track spacing must be a positive number of mm, got {spacing[~(spacing > 0)][:1]!r}")
     angles = np.broadcast_to(np.radians(np.asarray(angles_deg, dtype=float)), (n,))
-    empty = (np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
+    empty = (np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty((0, 2), int))
     if n == 0:
-        return empty
+        return empty if with_rings else empty[:3]
     geoms = np.asarray(list(polygons), dtype=object)
     # groups of whole polygons of about _EDGE_CHUNK vertices: every temporary then stays small
     # (in cache, reused from the heap) instead of streaming fresh gigabytes through memory
@@ -83,19 +89,16 @@ def scan_segments(
 
     def work(ab):
         a, b = int(ab[0]), int(ab[1])
-        p0, p1, owner, real = _polygon_edges(geoms[a:b])
+        p0, p1, owner, real, ring = _polygon_edges(geoms[a:b])
         if len(p0) == 0:
             return empty
-        segs, k, own = _scan_chunk(p0, p1, owner, real, angles[a:b], spacing[a:b], offset[a:b], phase)
-        return segs, k, own + a
+        segs, k, own, rings = _scan_chunk(p0, p1, owner, real, ring, angles[a:b], spacing[a:b], offset[a:b], phase)
+        return segs, k, own + a, rings
 
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:  # ufuncs release the GIL
         parts = list(pool.map(work, zip(bounds[:-1], bounds[1:])))
-    return (
-        np.concatenate([q[0] for q in parts]),
-        np.concatenate([q[1] for q in parts]),
-        np.concatenate([q[2] for q in parts]),
-    )
+    out = tuple(np.concatenate([q[i] for q in parts]) for i in range(4))
+    return out if with_rings else out[:3]
 
 
 _EDGE_CHUNK = 65536
@@ -112,6 +115,7 @@ def _scan_chunk(
     p1: np.ndarray,
     owner: np.ndarray,
     real: np.ndarray,
+    ring: np.ndarray,
     angles: np.ndarray,
     spacing: np.ndarray,
     offset: np.ndarray,
@@ -134,7 +138,7 @@ def _scan_chunk(
             f"{MAX_CROSSINGS:,}): the part is too large for this track width, or its units are wrong"
         )
     if total == 0:
-        return np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+        return np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty((0, 2), int)
     edge = np.repeat(np.arange(len(count)), count)
     k = lo[edge] + (np.arange(total) - np.repeat(np.cumsum(count) - count, count))
     y = (k + phase) * sp[edge]
@@ -143,17 +147,18 @@ def _scan_chunk(
     own = owner[edge]
     y = y + off[edge]
     order = np.lexsort((x, k, own))
-    x, k, own, y = x[order], k[order], own[order], y[order]
+    x, k, own, y, ring = x[order], k[order], own[order], y[order], ring[edge[order]]
     # even-odd: crossings pair up in order along each line of each polygon
     xa, xb = x[0::2], x[1::2]
     k2, own2, y2 = k[0::2], own[0::2], y[0::2]
     keep = xb - xa > 1e-9
     xa, xb, k2, own2, y2 = xa[keep], xb[keep], k2[keep], own2[keep], y2[keep]
+    rings = np.column_stack([ring[0::2][keep], ring[1::2][keep]])
     ca, sa = np.cos(angles[own2]), np.sin(angles[own2])
     segs = np.empty((len(xa), 2, 2))
     segs[:, 0, 0], segs[:, 0, 1] = ca * xa - sa * y2, sa * xa + ca * y2
     segs[:, 1, 0], segs[:, 1, 1] = ca * xb - sa * y2, sa * xb + ca * y2
-    return segs, k2, own2
+    return segs, k2, own2, rings
 
 
 def contour_points(polygon: Polygon | MultiPolygon, spacing: float, angle_deg: float = 0.0) -> np.ndarray:
@@ -235,8 +240,9 @@ def write_contour_points(
     """
     spacing = track_spacing(track_width, overlap)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    grid, segs, _, own = _track_segments(layers, track_width, spacing, angles, perimeters)
+    grid, segs, _, own, _ = _track_segments(layers, track_width, spacing, angles, perimeters)
     seg_layer = grid.layer[own]
+    starts = np.searchsorted(seg_layer, np.arange(len(layers) + 1))
     out = [
         "# robohm contour points v2",
         "# units: mm; coordinates in each layer's 2D frame (see the toolpath for 3D)",
@@ -244,7 +250,6 @@ def write_contour_points(
         f"# {meta}" if meta else "#",
         "# LAYER <index> <top_mm> <raster_angle_deg>, then: x_entry y_entry x_exit y_exit",
     ]
-    starts = np.searchsorted(seg_layer, np.arange(len(layers) + 1))
     for i, layer in enumerate(layers):
         out.append(f"LAYER {layer.index} {layer.top:.4f} {float(angles[i]):g}")
         block = segs[starts[i] : starts[i + 1]].reshape(-1, 4)
@@ -330,12 +335,15 @@ def _track_segments(
     layers: Sequence[Layer], track_width: float, spacing: float, angles: Sequence[float], perimeters: int
 ):
     """The raster tracks of the layers, as the path and the contour-point file both take them:
-    (TrackGrid, segs (M,2,2), line index k within its island (M,), island (M,)). The track
-    centres run in the outline inset by half a bead and the perimeters (_band)."""
-    centres = [_band(layer.polygon, track_width, spacing, perimeters) for layer in layers]
+    (TrackGrid, segs (M,2,2), line index k within its island (M,), island (M,), ring (M,2) of the
+    island's outline each end lies on). The track centres run in the outline inset by half a
+    bead and the perimeters (_band)."""
+    centres = _bands(layers, track_width, spacing, perimeters)
     grid = track_grid(centres, spacing, angles)
-    segs, k, own = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset)
-    return grid, segs, k, own
+    segs, k, own, rings = scan_segments(
+        grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset, with_rings=True
+    )
+    return grid, segs, k, own, rings
 
 
 def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndarray, np.ndarray]:
@@ -428,60 +436,6 @@ def read_contour_points(path: str | Path) -> list[tuple[int, float, float, np.nd
     return [(i, top, ang, np.asarray(rows, dtype=float).reshape(-1, 2, 2)) for i, top, ang, rows in result]
 
 
-def _link_runs(segs: np.ndarray, line: np.ndarray, start: np.ndarray, xs: np.ndarray) -> list[list[tuple[int, bool]]]:
-    """Greedy boustrophedon runs over one layer's segments.
-
-    xs: (M,2) positions of each segment's ends along the raster direction. Returns runs as
-    lists of (segment index, reversed?) visits; a run steps one line at a time (in the
-    direction it took at its start) to the overlapping unvisited segment whose entry is
-    nearest the previous exit.
-    """
-    m = len(segs)
-    used = np.zeros(m, dtype=bool)
-    by_line: dict[int, np.ndarray] = {}
-    bounds = np.flatnonzero(np.diff(line)) + 1
-    for idx in np.split(np.arange(m), bounds):
-        if len(idx):
-            by_line[int(line[idx[0]])] = idx
-    runs: list[list[tuple[int, bool]]] = []
-    pos = start
-    ends = segs.reshape(-1, 2)  # entry/exit points, 2 per segment
-    while not used.all():
-        # nearest unvisited segment end to the current position starts the next run
-        free = np.flatnonzero(~used)
-        d = np.linalg.norm(ends.reshape(m, 2, 2)[free] - pos, axis=2)
-        j = int(np.argmin(d.min(axis=1)))
-        seg, rev = int(free[j]), bool(d[j, 1] < d[j, 0])
-        run = [(seg, rev)]
-        used[seg] = True
-        step = 0  # +1 or -1 once the run knows which way it walks across the lines
-        while True:
-            nxt = None
-            for direction in (step,) if step else (1, -1):
-                cand = by_line.get(int(line[seg]) + direction)
-                if cand is None:
-                    continue
-                lo, hi = xs[seg]
-                cand = cand[~used[cand]]
-                cand = cand[(xs[cand, 1] >= lo) & (xs[cand, 0] <= hi)]
-                if len(cand):
-                    exit_x = lo if rev else hi
-                    # zigzag: the next segment runs the other way, entered at the end nearest our exit
-                    nxt = int(cand[np.argmin(np.abs((xs[cand, 1] if not rev else xs[cand, 0]) - exit_x))])
-                    step = direction
-                    break
-            if nxt is None:
-                break
-            rev = not rev
-            run.append((nxt, rev))
-            used[nxt] = True
-            seg = nxt
-        runs.append(run)
-        last, r = run[-1]
-        pos = segs[last, 0 if r else 1]
-    return runs
-
-
 def zigzag_toolpath(
     layers: Sequence[Layer],
     track_width: float,
@@ -512,48 +466,123 @@ def zigzag_toolpath(
     spacing = track_spacing(track_width, overlap)
     max_link = 3.0 * track_width if max_link is None else float(max_link)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    grid, segs, k, own = _track_segments(layers, track_width, spacing, angles, perimeters)
+    grid, segs, k, own, rings = _track_segments(layers, track_width, spacing, angles, perimeters)
     if 2 * len(segs) > max_points:
         raise InputError(
             f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
             "tracks or thicker layers, or raise [limits] max_path_points"
         )
     line, seg_layer = grid.base[own] + k, grid.layer[own]
-    starts = np.searchsorted(seg_layer, np.arange(len(layers) + 1))
     # the half-way lines between the planes decide whether a link stays inside (see _split_runs)
     mid, mk, mown = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
     mid_line = grid.base[mown] + mk  # the half-way line between lines k and k+1 has id k
-    mid_starts = np.searchsorted(grid.layer[mown], np.arange(len(layers) + 1))
-    owned = [_band(layer.polygon, track_width, spacing, perimeters - 0.5) for layer in layers]  # the outline if none
+    owned = _bands(layers, track_width, spacing, perimeters - 0.5)  # the outline if no perimeters
     strips = _strip_areas(grid, owned, 0.5 * (spacing if perimeters else track_width))
 
-    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (points, kinds, layer ids, widths)
-    pos2d = None
-    for i, layer in enumerate(layers):
-        loops = _perimeter_loops(layer.polygon, track_width, spacing, perimeters)
-        m = slice(mid_starts[i], mid_starts[i + 1])
-        raster = _raster_chains(
-            segs[starts[i] : starts[i + 1]],
-            line[starts[i] : starts[i + 1]],
-            mid[m],
-            mid_line[m],
-            angles[i],
-            pos2d,
-            max_link,
-            strips,
-            0.5 * track_width,
-        )
-        chains = loops + raster
-        if not chains:
-            continue
-        ordered = _order_chains(chains, pos2d)
-        pieces.append(_layer_points(layer, ordered, clearance, kind))
-        pos2d = ordered[-1][0][-1]
-        if progress is not None:
-            progress(i + 1, len(layers))
-    if not pieces:
+    # every layer at once: runs up the lines, cut into chains, then each layer's tour
+    a = np.radians(np.asarray(angles, dtype=float))
+    along = np.column_stack([np.cos(a), np.sin(a)])
+    xs = np.einsum("mij,mj->mi", segs, along[seg_layer])  # (M,2) track ends along the raster direction
+    mid_xs = np.einsum("mij,mj->mi", mid, along[grid.layer[mown]])
+    visit, rev, run = zigzag_runs(line, xs)
+    fwd, mir = _split_runs(
+        segs,
+        line,
+        xs,
+        (visit, rev, run),
+        seg_layer,
+        rings,
+        mid_xs,
+        mid_line,
+        max_link,
+        strips,
+        along[seg_layer],
+        0.5 * track_width,
+    )
+    chains = Chains.join([_perimeter_chains(layers, track_width, spacing, perimeters), _alternatives(*fwd, *mir)])
+    if len(chains.layer) == 0:
         raise InputError("zigzag: no layer has any area to fill at this track width")
-    return _assemble(pieces, layers, track_width, overlap, spacing, angles_deg, perimeters, deposit_speed, travel_speed)
+    seq, rev = order_tours(chains)
+    xy, width, visit = tour_points(chains, seq, rev)
+    if progress is not None:
+        progress(len(layers), len(layers))
+    points, kinds, layer_ids, width = _lifted(layers, chains.layer[seq], xy, width, visit, clearance, kind)
+    return _assemble(
+        [(points, kinds, layer_ids, width)],
+        layers,
+        track_width,
+        overlap,
+        spacing,
+        angles_deg,
+        perimeters,
+        deposit_speed,
+        travel_speed,
+    )
+
+
+def _alternatives(fwd: Chains, run_f: np.ndarray, mir: Chains, run_m: np.ndarray) -> Chains:
+    """Each run's chains zigzagged both ways (its first track walked along the raster direction, or
+    against it): a run that stays one chain either way offers both, and the tour walks the one whose
+    end is nearer; otherwise the way that cuts it into fewer chains (along on a tie)."""
+    n = int(max(run_f.max(initial=-1), run_m.max(initial=-1))) + 1
+    nf, nm = np.bincount(run_f, minlength=n), np.bincount(run_m, minlength=n)
+    both = (nf == 1) & (nm == 1)
+    mirror = ~both & (nm < nf)
+    kf = np.flatnonzero(both[run_f] | ~mirror[run_f])
+    km = np.flatnonzero(both[run_m] | mirror[run_m])
+    run = np.concatenate([run_f[kf], run_m[km]])
+    variant = np.concatenate([np.zeros(len(kf), int), np.ones(len(km), int)])
+    order = np.lexsort((variant, run))
+    chains = Chains.concat([fwd.take(kf), mir.take(km)]).take(order)
+    pair = both[run[order]]
+    alt = np.where(pair & (variant[order] == 0), 1, np.where(pair, -1, 0))
+    return dataclasses.replace(chains, alt=alt)
+
+
+def _lifted(
+    layers: Sequence[Layer],
+    chain_layer: np.ndarray,
+    xy: np.ndarray,
+    width: np.ndarray,
+    visit: np.ndarray,
+    clearance: float,
+    kind: int,
+):
+    """The path through the walked chains: each chain entered from `clearance` above its first point
+    and left upwards from its last; the moves in between are work of `kind`. chain_layer (C,) the
+    layer position of each walked chain, xy (P,2) / width (P,) / visit (P,) its points (tour_points).
+    Returns (points (N,3), kinds, layer ids, widths: the chains' work widths, 0 for the travel moves)."""
+    n = np.bincount(visit, minlength=len(chain_layer))
+    lifted = clearance > 0
+    per = n + 1 + int(lifted)  # lift above the start, the chain, lift above the end
+    first = np.concatenate([[0], np.cumsum(per)[:-1]])
+    total = int(per.sum())
+    tops = np.array([layer.top for layer in layers])
+    frame = {tuple(np.round(np.r_[layer.origin, layer.u, layer.v, layer.normal], 12)) for layer in layers}
+    if len(frame) > 1:
+        raise InputError("zigzag: the layers do not share one slicing frame (slice them in one call)")
+    chain_of = np.repeat(np.arange(len(n)), per)
+    xy_all = np.empty((total, 2))
+    kinds = np.full(total, kind, dtype=np.int8)
+    width_all = np.zeros(total)
+    body = concat_ranges(first + 1, n)
+    xy_all[body] = xy
+    width_all[body] = width
+    xy_all[first] = xy_all[first + 1]
+    height = tops[chain_layer][chain_of]
+    height[first] += clearance
+    kinds[first] = TRAVEL
+    kinds[first + 1] = TRAVEL  # down onto the first point
+    width_all[first + 1] = 0.0
+    if lifted:
+        last = first + per - 1
+        xy_all[last] = xy_all[last - 1]
+        height[last] += clearance
+        kinds[last] = TRAVEL
+    layer = layers[0]
+    pts = layer.origin + xy_all[:, :1] * layer.u + xy_all[:, 1:2] * layer.v + height[:, None] * layer.normal
+    index = np.array([layer.index for layer in layers], dtype=np.int32)
+    return pts, kinds, index[chain_layer][chain_of], width_all
 
 
 def _check_raster(track_width, overlap, angles_deg, perimeters, clearance, deposit_speed, travel_speed) -> None:
@@ -574,30 +603,6 @@ def _check_raster(track_width, overlap, angles_deg, perimeters, clearance, depos
             raise InputError(f"{name} must be a positive number of mm/s, got {v!r}")
     if not (np.isfinite(clearance) and clearance >= 0):
         raise InputError(f"clearance must be a number of mm >= 0, got {clearance!r}")
-
-
-def _raster_chains(
-    segs: np.ndarray,
-    line: np.ndarray,
-    mid: np.ndarray,
-    mid_line: np.ndarray,
-    angle_deg: float,
-    pos2d,
-    max_link: float,
-    area: tuple[np.ndarray, np.ndarray],
-    min_run: float = 0.0,
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """One layer's raster segments (M,2,2) linked into zigzag chains, each ((K,2) layer coordinates,
-    (K,) widths of the moves into them), starting at the end nearest pos2d (where the previous
-    layer ended); mid: the half-way lines; area: each line's strip area (_strip_areas); a lone
-    track shorter than min_run mm is left out (_split_runs)."""
-    if not len(segs):
-        return []
-    a = np.radians(angle_deg)
-    along = np.array([np.cos(a), np.sin(a)])
-    xs = segs @ along  # (M,2) positions along the raster direction
-    runs = _link_runs(segs, line, pos2d if pos2d is not None else segs[0, 0], xs)
-    return _split_runs(segs, line, xs, runs, mid @ along, mid_line, max_link, area, along, min_run)
 
 
 def _assemble(
@@ -647,39 +652,40 @@ def raster_tracks(path: Toolpath, tol_deg: float = 0.5) -> tuple[np.ndarray, np.
     return np.column_stack([end - 1, end]), path.layer[end]
 
 
-def _layer_points(layer: Layer, chains: list[tuple[np.ndarray, np.ndarray]], clearance: float, kind: int):
-    """One layer's path: each chain entered from `clearance` above its first point and left
-    upwards from its last; the moves in between are work of `kind`. Returns (points, kinds,
-    layer ids, widths: the chains' work widths, 0 for the travel moves)."""
-    n = np.array([len(c) for c, _ in chains])
-    lifted = clearance > 0
-    per = n + 1 + int(lifted)  # lift above the start, the chain, lift above the end
-    first = np.concatenate([[0], np.cumsum(per)[:-1]])
-    total = int(per.sum())
-    xy = np.empty((total, 2))
-    height = np.full(total, layer.top)
-    kinds = np.full(total, kind, dtype=np.int8)
-    width = np.zeros(total)
-    body = np.concatenate([np.arange(f + 1, f + 1 + k) for f, k in zip(first, n)])
-    xy[body] = np.concatenate([c for c, _ in chains])
-    width[body] = np.concatenate([w for _, w in chains])
-    xy[first] = xy[first + 1]
-    height[first] += clearance
-    kinds[first] = TRAVEL
-    kinds[first + 1] = TRAVEL  # down onto the first point
-    width[first + 1] = 0.0
-    if lifted:
-        last = first + per - 1
-        xy[last] = xy[last - 1]
-        height[last] += clearance
-        kinds[last] = TRAVEL
-    pts = layer.origin + xy[:, :1] * layer.u + xy[:, 1:2] * layer.v + height[:, None] * layer.normal
-    return pts, kinds, np.full(total, layer.index, dtype=np.int32), width
-
-
 def _band(polygon, track_width: float, spacing: float, j: float):
     """The polygon inset to the centre line of perimeter j (j may be fractional: half-way between two)."""
     return polygon.buffer(-(track_width / 2.0 + j * spacing)) if j > -0.5 else polygon
+
+
+def _bands(layers: Sequence[Layer], track_width: float, spacing: float, j: float) -> np.ndarray:
+    """_band of every layer's polygon: one vectorised GEOS call on each of two threads (it releases the GIL)."""
+    polys = np.asarray([layer.polygon for layer in layers], dtype=object)
+    if j <= -0.5 or len(polys) == 0:
+        return polys
+    d = -(track_width / 2.0 + j * spacing)
+    halves = np.array_split(polys, 2)
+    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        return np.concatenate(list(pool.map(lambda p: shapely.buffer(p, d), halves)))
+
+
+def _perimeter_chains(layers: Sequence[Layer], track_width: float, spacing: float, perimeters: int) -> Chains:
+    """The perimeter loops of every layer as closed chains (_perimeter_loops)."""
+    loops = [
+        (i, c, w)
+        for i, layer in enumerate(layers)
+        for c, w in _perimeter_loops(layer.polygon, track_width, spacing, perimeters)
+    ]
+    if not loops:
+        return Chains.join([])
+    length = np.array([len(c) for _, c, _ in loops])
+    return Chains(
+        np.vstack([c for _, c, _ in loops]),
+        np.concatenate([w for _, _, w in loops]),
+        np.concatenate([[0], np.cumsum(length)]),
+        np.array([i for i, _, _ in loops], dtype=np.int64),
+        np.ones(len(loops), dtype=bool),
+        np.zeros(len(loops), dtype=np.int64),
+    )
 
 
 def _perimeter_loops(
@@ -709,15 +715,19 @@ def _split_runs(
     segs: np.ndarray,
     line: np.ndarray,
     xs: np.ndarray,
-    runs: list[list[tuple[int, bool]]],
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray],
+    seg_layer: np.ndarray,
+    end_ring: np.ndarray,
     mid_xs: np.ndarray,
     mid_line: np.ndarray,
     max_link: float,
     area: tuple[np.ndarray, np.ndarray],
     along: np.ndarray,
     min_run: float = 0.0,
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Points and move widths of each run, cut where a link would leave the region or be longer
+) -> list[tuple[Chains, np.ndarray]]:
+    """Points and move widths of each run (and the run of each resulting chain), zigzagged both ways
+    (its first track along the raster direction, and against it: the two variants share their dots
+    and so their material), cut where a link would leave the region or be longer
     than max_link. A lone track shorter than min_run mm (a line grazing an island's tip, down to a
     single point) is a dot no extruder can lay at the path's speed: it is left out, and its strip's
     material is laid by the next line in, whose beads widen a little over their length (an island
@@ -729,12 +739,44 @@ def _split_runs(
     strip (area, height) from _strip_areas, shared out to the moves as below; the width of a
     move is its share over its length. Vectorised over all links of the layer.
     """
-    idx = np.array([s for run in runs for s, _ in run])
-    rev = np.array([r for run in runs for _, r in run])
-    run_id = np.repeat(np.arange(len(runs)), [len(run) for run in runs])
+    idx, rev, run_id = runs
+    track = np.linalg.norm(segs[idx, 1] - segs[idx, 0], axis=1)
+    oks = [_worked_links(segs, line, xs, idx, r, run_id, end_ring, mid_xs, mid_line, max_link) for r in (rev, ~rev)]
+    # Each line's strip: its tracks fill their length x the strip's height (spacing between two
+    # neighbours, half a spacing and the free bead half at the outer lines); the rest of the strip
+    # lies past the tracks' ends and is filled at each end by the worked link that turns there
+    # (a link runs along the outline: the bead's own width) or, at a run's end, by the track.
+    lone = np.ones(len(idx), dtype=bool)  # a run of a single track, either way
+    for ok in oks:
+        lone &= ~ok & ~np.append(ok[1:], False)
+    dot = np.flatnonzero(lone & (track < min_run))
+    others = np.setdiff1d(np.arange(len(idx)), dot)
+    rest = np.unique(line[idx[others]])  # the lines with a track that stays
+    # a dot's line whose other tracks are all dots hands its strip to the neighbouring line of its
+    # island (line ids of different islands are 2 apart), the one above if both have tracks
+    lone_line = np.unique(line[idx[dot]])
+    lone_line = lone_line[~np.isin(lone_line, rest)]
+    near = np.where(
+        np.isin(lone_line + 1, rest), lone_line + 1, np.where(np.isin(lone_line - 1, rest), lone_line - 1, -1)
+    )
+    extra_from, extra_to = lone_line[near >= 0], near[near >= 0]
+    drop = dot[np.isin(line[idx[dot]], rest) | np.isin(line[idx[dot]], extra_from)]
+    stretch = np.setdiff1d(dot, drop)  # an island of one dot: drawn out along its line to min_run
+    keep = np.ones(len(idx), dtype=bool)
+    keep[drop] = False  # left out; a lone track's neighbours in the visit order start runs
+    return [
+        _run_chains(
+            segs, line, idx, r, run_id, ok, keep, stretch, extra_from, extra_to, seg_layer, area, along, min_run
+        )
+        for r, ok in zip((rev, ~rev), oks)
+    ]
+
+
+def _worked_links(segs, line, xs, idx, rev, run_id, end_ring, mid_xs, mid_line, max_link) -> np.ndarray:
+    """ok (M,): the link from visit j-1 into visit j is worked (_split_runs)."""
     entry = np.where(rev[:, None], segs[idx, 1], segs[idx, 0])
     exit_ = np.where(rev[:, None], segs[idx, 0], segs[idx, 1])
-    ok = np.zeros(len(idx), dtype=bool)  # ok[j]: the link from visit j-1 into visit j is worked
+    ok = np.zeros(len(idx), dtype=bool)
     inner = np.flatnonzero(run_id[1:] == run_id[:-1]) + 1
     if inner.size and len(mid_line):
         short = np.linalg.norm(entry[inner] - exit_[inner - 1], axis=1) <= max_link + 1e-9
@@ -742,45 +784,36 @@ def _split_runs(
         x_entry = np.where(rev[inner], xs[idx[inner], 1], xs[idx[inner], 0])
         x_mid = 0.5 * (x_exit + x_entry)
         m = np.minimum(line[idx[inner]], line[idx[inner - 1]])  # the half-way line between k and k+1 is k
-        ok[inner] = short & _on_segments(mid_line, mid_xs, m, x_mid)
-    # Each line's strip: its tracks fill their length x the strip's height (spacing between two
-    # neighbours, half a spacing and the free bead half at the outer lines); the rest of the strip
-    # lies past the tracks' ends and is filled at each end by the worked link that turns there
-    # (a link runs along the outline: the bead's own width) or, at a run's end, by the track.
+        ok[inner] = short & on_segments(mid_line, mid_xs, m, x_mid)
+        # a link from one ring of the island's outline to another (the outer one to a hole's) passes
+        # between them beside the half-way line's crossing, through the hole's tip: not worked
+        ring_exit = np.where(rev[inner - 1], end_ring[idx[inner - 1], 0], end_ring[idx[inner - 1], 1])
+        ring_entry = np.where(rev[inner], end_ring[idx[inner], 1], end_ring[idx[inner], 0])
+        ok[inner] &= ring_exit == ring_entry
+    return ok
+
+
+def _run_chains(
+    segs, line, idx, rev, run_id, ok, keep, stretch, extra_from, extra_to, seg_layer, area, along, min_run
+) -> tuple[Chains, np.ndarray]:
+    """One variant's chains and their runs (_split_runs): visits `keep`, the dots `stretch` drawn out."""
+    entry = np.where(rev[:, None], segs[idx, 1], segs[idx, 0])
+    exit_ = np.where(rev[:, None], segs[idx, 0], segs[idx, 1])
     track = np.linalg.norm(exit_ - entry, axis=1)
-    cuts = np.flatnonzero(~ok)
-    lone = cuts[np.diff(np.append(cuts, len(idx))) == 1]  # runs of a single track
-    dot = lone[track[lone] < min_run]
-    others = np.setdiff1d(np.arange(len(idx)), dot)
-    rest = np.unique(line[idx[others]])  # the lines with a track that stays
-    extra_of = {}  # a dot's line -> the neighbouring line of its island that takes its strip
-    for k in np.unique(line[idx[dot]]):
-        if k in rest:
-            continue  # the line's other tracks take its whole strip
-        near = [n for n in (k + 1, k - 1) if n in rest]  # islands' line ids are 2 apart
-        if near:
-            extra_of[int(k)] = int(near[0])
-    drop = dot[np.isin(line[idx[dot]], rest) | np.isin(line[idx[dot]], list(extra_of))]
-    stretch = np.setdiff1d(dot, drop)  # an island of one dot: drawn out along its line to min_run
     if stretch.size:
         centre = 0.5 * (entry[stretch] + exit_[stretch])
         sign = np.where(rev[stretch], -1.0, 1.0)[:, None]
-        entry[stretch] = centre - sign * (0.5 * min_run) * along
-        exit_[stretch] = centre + sign * (0.5 * min_run) * along
+        entry[stretch] = centre - sign * (0.5 * min_run) * along[idx[stretch]]
+        exit_[stretch] = centre + sign * (0.5 * min_run) * along[idx[stretch]]
         track[stretch] = min_run
-    if drop.size:  # left out; ok stays right: a lone track's neighbours in the visit order start runs
-        keep = np.ones(len(idx), dtype=bool)
-        keep[drop] = False
-        idx, rev, ok, entry, exit_, track = idx[keep], rev[keep], ok[keep], entry[keep], exit_[keep], track[keep]
-        cuts = np.flatnonzero(~ok)
+    idx, ok, entry, exit_, track, run_id = idx[keep], ok[keep], entry[keep], exit_[keep], track[keep], run_id[keep]
+    cuts = np.flatnonzero(~ok)
     link = np.zeros(len(idx))
     link[1:] = np.linalg.norm(entry[1:] - exit_[:-1], axis=1)
     ids, local = np.unique(line[idx], return_inverse=True)
     strip, height = area[0][ids], area[1][ids]
     # a dot's strip (the cap of an island's tip) goes to the next line in, spread along its tracks
-    extra = np.zeros(len(ids))
-    for k, n in extra_of.items():
-        extra[np.searchsorted(ids, n)] += area[0][k]
+    extra = np.bincount(np.searchsorted(ids, extra_to), area[0][extra_from], len(ids))
     line_len = np.bincount(local, track, len(ids))
     base = track * (height[local] + extra[local] / np.maximum(line_len[local], 1e-12))
     strip = strip + extra
@@ -793,55 +826,11 @@ def _split_runs(
     into = np.zeros(len(idx))
     into[1:] = end[local[1:]] + end[local[:-1]]
     link_w = np.where(ok, into / np.maximum(link, 1e-12), 0.0)
-    out = []
-    for a, b in zip(cuts, np.append(cuts[1:], len(idx))):
-        pts = np.empty((2 * (b - a), 2))
-        pts[0::2], pts[1::2] = entry[a:b], exit_[a:b]
-        w = np.empty(2 * (b - a))
-        w[0::2], w[1::2] = link_w[a:b], track_w[a:b]
-        w[0] = 0.0  # the move onto the run's first point is travel
-        out.append((pts, w))
-    return out
-
-
-def _on_segments(
-    line: np.ndarray, xs: np.ndarray, q_line: np.ndarray, q_x: np.ndarray, tol: float = 1e-7
-) -> np.ndarray:
-    """For queries (line, x): does x fall in one of that line's intervals xs (M,2)? Vectorised."""
-    if len(line) == 0:
-        return np.zeros(len(q_line), dtype=bool)
-    lo = np.minimum(xs[:, 0], xs[:, 1])
-    hi = np.maximum(xs[:, 0], xs[:, 1])
-    order = np.lexsort((lo, line))
-    lo, hi, line = lo[order], hi[order], line[order]
-    # one sorted key per interval, line-major: the candidate is the last interval of the
-    # query's line that starts at or before x (intervals of one line are disjoint)
-    span = 4.0 * (max(np.abs(lo).max(), np.abs(hi).max(), np.abs(q_x).max()) + 1.0)
-    base = line.min()
-    j = np.searchsorted((line - base) * span + lo, (q_line - base) * span + q_x + tol, side="right") - 1
-    jj = np.clip(j, 0, len(lo) - 1)
-    return (j >= 0) & (line[jj] == q_line) & (lo[jj] <= q_x + tol) & (hi[jj] >= q_x - tol)
-
-
-def _order_chains(chains: list[tuple[np.ndarray, np.ndarray]], pos) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Nearest-neighbour order of chains ((K,2) points, (K,) widths of the moves into them; each
-    may be reversed) starting from pos."""
-    if pos is None:
-        pos = chains[0][0][0]
-    left = list(range(len(chains)))
-    heads = np.array([c[0] for c, _ in chains])
-    tails = np.array([c[-1] for c, _ in chains])
-    closed = np.array([len(c) > 2 for c, _ in chains]) & (np.abs(heads - tails).max(axis=1) < 1e-9)
-    out = []
-    while left:
-        li = np.array(left)
-        dh = np.linalg.norm(heads[li] - pos, axis=1)
-        dt = np.where(closed[li], np.inf, np.linalg.norm(tails[li] - pos, axis=1))
-        j = int(np.argmin(np.minimum(dh, dt)))
-        c, w = chains[li[j]]
-        if dt[j] < dh[j]:  # reversed: move i of the reversed chain is move K - i of the original
-            c, w = c[::-1], np.concatenate([[0.0], w[1:][::-1]])
-        out.append((c, w))
-        pos = c[-1]
-        left.pop(j)
-    return out
+    pts = np.empty((2 * len(idx), 2))
+    pts[0::2], pts[1::2] = entry, exit_
+    w = np.empty(2 * len(idx))
+    w[0::2], w[1::2] = link_w, track_w
+    w[2 * cuts] = 0.0  # the move onto a chain's first point is travel
+    ptr = np.append(2 * cuts, 2 * len(idx))
+    chains = Chains(pts, w, ptr, seg_layer[idx[cuts]], np.zeros(len(cuts), dtype=bool), np.zeros(len(cuts), int))
+    return chains, run_id[cuts]

@@ -30,6 +30,7 @@ import shapely
 from shapely import GeometryType
 
 from robot.exceptions import InputError
+from slicing.ranges import concat_ranges
 
 #: Band-crossings (segments of one band, counted once per band) handled in one topology pass.
 BAND_CHUNK = 1_000_000
@@ -157,13 +158,6 @@ def cycle_order(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, ptr
 
 
-def _repeat_ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Concatenated ranges start[i] .. start[i] + count[i] - 1 (vectorised)."""
-    total = int(count.sum())
-    base = np.repeat(start - (np.cumsum(count) - count), count)
-    return base + np.arange(total)
-
-
 @dataclass(frozen=True)
 class _Lines:
     """Ring vertices as points sliding along their mesh edges: at plane height z the vertex is
@@ -246,7 +240,7 @@ class Sections:
         count = np.maximum(b - a, 0)
         phase = np.flatnonzero(count)
         a, count = a[phase], count[phase]
-        band = _repeat_ranges(a, count)
+        band = concat_ranges(a, count)
         phase = np.repeat(phase, count)
         start, end = self.seg_in[phase], self.seg_out[phase]
         # dense ids of the (edge, band) crossings: edge e is crossed in bands [elo, ehi)
@@ -265,7 +259,7 @@ class Sections:
         ring_band = band[order[ptr[:-1]]] - g0
         by_band = np.argsort(ring_band, kind="stable")
         length = np.diff(ptr)[by_band]
-        order = order[_repeat_ranges(ptr[:-1][by_band], length)]
+        order = order[concat_ranges(ptr[:-1][by_band], length)]
         ring_band = ring_band[by_band]
         # ring vertices where two coplanar triangles meet lie on their neighbours' chord: dropped
         edge = start[order]
@@ -324,7 +318,7 @@ class Sections:
         ring_order = ring_order[valid]
         poly_of = poly_of[valid]
         length = np.diff(ring_ptr)[ring_order]
-        line = line[_repeat_ranges(ring_ptr[:-1][ring_order], length)]
+        line = line[concat_ranges(ring_ptr[:-1][ring_order], length)]
         ring_band = ring_band[ring_order]
         ring_ptr = np.concatenate([[0], np.cumsum(length)])
         poly_start = np.flatnonzero(np.diff(np.concatenate([[-1], poly_of])) != 0)
@@ -342,7 +336,7 @@ class Sections:
         shift = np.searchsorted(bands, ring_band) * width
         q = p + np.column_stack([shift[np.repeat(np.arange(len(ring_band)), np.diff(ring_ptr))], np.zeros(len(p))])
         rings = shapely.linearrings(
-            q[_repeat_ranges(ring_ptr[cand], np.diff(ring_ptr)[cand])],
+            q[concat_ranges(ring_ptr[cand], np.diff(ring_ptr)[cand])],
             indices=np.repeat(np.arange(len(cand)), np.diff(ring_ptr)[cand]),
         )
         tree = shapely.STRtree(shapely.polygons(rings))
@@ -365,16 +359,16 @@ class Sections:
         r1 = rings.poly_ptr[rings.band_poly_ptr[1:]]
         band_rings = r1 - r0
         # every layer's rings, then every ring's vertices, as flat gathers
-        lr = _repeat_ranges(r0[band], band_rings[band])  # ring ids of each layer, layer by layer
+        lr = concat_ranges(r0[band], band_rings[band])  # ring ids of each layer, layer by layer
         layer_of_ring = np.repeat(layers, band_rings[band])
-        vi = _repeat_ranges(rings.ring_ptr[lr], nvert[lr])
+        vi = concat_ranges(rings.ring_ptr[lr], nvert[lr])
         closing = np.cumsum(nvert[lr]) - 1
         vi[closing] = rings.ring_ptr[lr]
         pts = rings.line[vi].at(np.repeat(self.z[layer_of_ring], nvert[lr]))
         ring_offsets = np.concatenate([[0], np.cumsum(nvert[lr])])
         # polygons of each layer: the band's polygon ring offsets, shifted by the layer's first ring
         p0, p1 = rings.band_poly_ptr[band], rings.band_poly_ptr[band + 1]
-        pl = _repeat_ranges(p0, p1 - p0)
+        pl = concat_ranges(p0, p1 - p0)
         layer_ring0 = np.concatenate([[0], np.cumsum(band_rings[band])])[:-1]
         first_ring = np.repeat(layer_ring0 - r0[band], p1 - p0)
         poly_offsets = np.append(rings.poly_ptr[pl] + first_ring, len(lr))
