@@ -27,7 +27,7 @@ from postproc.verify import hours_minutes
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
 from slicing.parts import FORMATS, centre_on_base, load_model
-from slicing.raster import write_contour_points, zigzag_toolpath
+from slicing.raster import track_segments, write_contour_points, zigzag_toolpath
 from slicing.text import text_model
 from slicing.toolpath import WORK_KINDS, Toolpath, write_toolpath
 
@@ -143,6 +143,7 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
             progress=(lambda k, n: bar.update(task, completed=k, total=n)) if bar else None,
         )
         task2 = bar.add_task("toolpath", total=len(layers)) if bar else None
+        tracks = track_segments(layers, settings.track, settings.overlap, settings.angles, settings.perimeters)
         path = zigzag_toolpath(
             layers,
             settings.track,
@@ -154,6 +155,7 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
             settings.travel_speed,
             WORK_KINDS[settings.kind],
             progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None,
+            tracks=tracks,
         )
     result = SliceResult(source, layers, path, repairs=repairs)
     out_dir = Path(out_dir)
@@ -167,6 +169,7 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
             settings.angles,
             settings.perimeters,
             meta=f"track {settings.track:g} mm; overlap {settings.overlap:g}",
+            tracks=tracks,
         )
         write_toolpath(path, tmp, "toolpath", settings.formats)
         (tmp / "layers.json").write_text(

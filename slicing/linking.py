@@ -82,7 +82,8 @@ def zigzag_runs(line: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarra
     pred[best_up[linked]] = linked
     root, depth = path_ranks(pred)
     visit = np.lexsort((depth, root))
-    _, run = np.unique(root[visit], return_inverse=True)
+    r = root[visit]
+    run = np.cumsum(np.r_[True, r[1:] != r[:-1]]) - 1
     return visit, depth[visit] % 2 == 1, run
 
 
@@ -139,6 +140,8 @@ class Chains:
     def join(parts: list[Chains]) -> Chains:
         """The chain sets, ordered by layer (stable: each set's order kept, alternatives side by side)."""
         chains = Chains.concat(parts)
+        if np.all(np.diff(chains.layer) >= 0):
+            return chains
         return chains.take(np.argsort(chains.layer, kind="stable"))
 
     def take(self, which: np.ndarray) -> Chains:
@@ -159,7 +162,8 @@ def order_tours(chains: Chains) -> tuple[np.ndarray, np.ndarray]:
     other = logical + chains.alt[logical]  # the alternative, or the chain itself
     ends = [chains.points[chains.ptr[:-1]], chains.points[chains.ptr[1:] - 1]]
     layer = chains.layer[logical]
-    layers, first, count = np.unique(layer, return_index=True, return_counts=True)
+    first = np.flatnonzero(np.r_[True, layer[1:] != layer[:-1]])  # chains come sorted by layer
+    count = np.diff(np.r_[first, len(layer)])
     n = len(logical)
     seq = np.empty(n, dtype=np.int64)
     rev = np.zeros(n, dtype=bool)

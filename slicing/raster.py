@@ -16,7 +16,6 @@ run ends there and the tool travels, lifted by a clearance, to the nearest unvis
 from __future__ import annotations
 
 import dataclasses
-import io
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -81,10 +80,15 @@ def scan_segments(
     if n == 0:
         return empty if with_rings else empty[:3]
     geoms = np.asarray(list(polygons), dtype=object)
-    # groups of whole polygons of about _EDGE_CHUNK vertices: every temporary then stays small
-    # (in cache, reused from the heap) instead of streaming fresh gigabytes through memory
-    sizes = shapely.get_num_coordinates(geoms)
-    group = np.cumsum(sizes) // _EDGE_CHUNK
+    # groups of whole polygons of about _EDGE_CHUNK vertices or line crossings (at most twice a ring's
+    # count of lines across its bounds): every temporary then stays small (in cache, reused from the
+    # heap) instead of streaming fresh gigabytes through memory
+    parts, owner = shapely.get_parts(geoms, return_index=True)
+    rings = np.bincount(owner, 1 + shapely.get_num_interior_rings(parts), n)
+    box = shapely.bounds(geoms)
+    across = np.nan_to_num(np.hypot(box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]))
+    sizes = np.maximum(shapely.get_num_coordinates(geoms), 2 * rings * (across / spacing + 1))
+    group = (np.cumsum(sizes) // _EDGE_CHUNK).astype(np.int64)
     bounds = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [n]])
 
     def work(ab):
@@ -229,6 +233,7 @@ def write_contour_points(
     angles_deg: Sequence[float],
     perimeters: int = 0,
     meta: str = "",
+    tracks: RasterTracks | None = None,
 ) -> None:
     """Write the contour points of the layers' raster tracks in robohm's plain text format (like
     the paper's BOEING.txt): the planes of zigzag_toolpath's tracks (layer i at angles_deg[i %
@@ -240,7 +245,7 @@ def write_contour_points(
     """
     spacing = track_spacing(track_width, overlap)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    grid, segs, _, own, _ = _track_segments(layers, track_width, spacing, angles, perimeters)
+    grid, segs, _, own, _ = _tracks_for(tracks, layers, track_width, overlap, angles, perimeters)
     seg_layer = grid.layer[own]
     starts = np.searchsorted(seg_layer, np.arange(len(layers) + 1))
     out = [
@@ -250,13 +255,12 @@ def write_contour_points(
         f"# {meta}" if meta else "#",
         "# LAYER <index> <top_mm> <raster_angle_deg>, then: x_entry y_entry x_exit y_exit",
     ]
+    row = "%.4f %.4f %.4f %.4f"
     for i, layer in enumerate(layers):
         out.append(f"LAYER {layer.index} {layer.top:.4f} {float(angles[i]):g}")
-        block = segs[starts[i] : starts[i + 1]].reshape(-1, 4)
-        if len(block):
-            buf = io.StringIO()
-            np.savetxt(buf, block, fmt="%.4f", delimiter=" ")
-            out.append(buf.getvalue().rstrip("\n"))
+        block = segs[starts[i] : starts[i + 1]].reshape(-1)
+        if len(block):  # one %-format a layer: the text np.savetxt(fmt="%.4f") writes, a row at a time
+            out.append("\n".join([row] * (len(block) // 4)) % tuple(block.tolist()))
     Path(path).write_text("\n".join(out) + "\n", encoding="ascii")
 
 
@@ -331,6 +335,34 @@ def track_grid(centres: Sequence, spacing: float, angles_deg: Sequence[float]) -
     return TrackGrid(parts, layer, angle, offset, pitch, count, base, extent)
 
 
+@dataclass(frozen=True)
+class RasterTracks:
+    """The raster tracks of a batch of layers, as the path and the contour-point file both take
+    them (track_segments): the settings they were cut for, and _track_segments' arrays."""
+
+    layers: tuple  # held, so that the layers' identities in key cannot be reused
+    key: tuple
+    arrays: tuple
+
+
+def track_segments(
+    layers: Sequence[Layer], track_width: float, overlap: float, angles_deg: Sequence[float], perimeters: int = 0
+) -> RasterTracks:
+    """The layers' raster tracks, cut once for zigzag_toolpath and write_contour_points (tracks=)."""
+    spacing = track_spacing(track_width, overlap)
+    angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
+    key = (tuple(id(layer) for layer in layers), float(track_width), float(overlap), tuple(angles), int(perimeters))
+    return RasterTracks(tuple(layers), key, _track_segments(layers, track_width, spacing, angles, perimeters))
+
+
+def _tracks_for(tracks, layers, track_width, overlap, angles, perimeters):
+    """_track_segments' arrays: from `tracks` when they were cut for these layers and settings."""
+    key = (tuple(id(layer) for layer in layers), float(track_width), float(overlap), tuple(angles), int(perimeters))
+    if tracks is not None and tracks.key == key:
+        return tracks.arrays
+    return _track_segments(layers, track_width, track_spacing(track_width, overlap), angles, perimeters)
+
+
 def _track_segments(
     layers: Sequence[Layer], track_width: float, spacing: float, angles: Sequence[float], perimeters: int
 ):
@@ -366,12 +398,26 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     n = grid.count
     part = np.repeat(np.arange(len(n)), n)
     j = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    # Cavalieri: the area between two lines is the integral of the region's chord; midpoint rule on
-    # _SUB lines a strip (exact for straight sides), one vectorised scan for every island at once
+    # Cavalieri: the area between two lines is the integral of the region's chord. Where no vertex of
+    # either region lies inside a strip, the chord is linear across it and its middle line (the
+    # track's own) gives the area exactly; the other strips (and the outer ones, open outwards) take
+    # the midpoint rule on _SUB sub-lines, scanned on the regions clipped to them
+    curved = _curved_strips(grid, regions, grown)
+    m, own, length = _common_chords(
+        scan_segments(regions, grid.pitch, grid.angle, 0.0, grid.offset),
+        scan_segments(grown, grid.pitch, grid.angle, 0.0, grid.offset),
+        grid.angle,
+    )
+    inside = (m >= 0) & (m < n[own])
+    line = grid.base[own] + m
+    flat = inside & ~curved[np.where(inside, line, 0)]
+    out += np.bincount(line[flat], length[flat] * grid.pitch[own[flat]], minlength=len(out))
+    regions, grown = _clip_to_strips(grid, curved, regions, grown)
     q = grid.pitch / _SUB
     # islands in groups of about _STRIP_CROSSINGS sub-line crossings (a line crosses each ring about
     # twice): the sub-segments of a large part are summed group by group, never held all at once
-    est = (n + 2) * _SUB * 2 * (2 + shapely.get_num_interior_rings(regions) + shapely.get_num_interior_rings(grown))
+    sub_lines = np.bincount(part, curved[grid.base[part] + j], len(n)) * _SUB + 2 * _SUB
+    est = sub_lines * 2 * (2 + shapely.get_num_interior_rings(regions) + shapely.get_num_interior_rings(grown))
     group = np.cumsum(est) // _STRIP_CROSSINGS
     cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(n)]])
     for a, b in zip(cuts[:-1], cuts[1:]):
@@ -381,11 +427,59 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
             scan_segments(regions[own_], *args), scan_segments(grown[own_], *args), grid.angle[own_]
         )
         own = own + a
-        strip = np.clip(np.floor((m + 0.5) / _SUB).astype(np.int64), 0, n[own] - 1)
-        out += np.bincount(grid.base[own] + strip, length * q[own], minlength=len(out))
+        strip = grid.base[own] + np.clip(np.floor((m + 0.5) / _SUB).astype(np.int64), 0, n[own] - 1)
+        fine = curved[strip]
+        out += np.bincount(strip[fine], length[fine] * q[own[fine]], minlength=len(out))
     half = 0.5 * grid.pitch[part]
     height[grid.base[part] + j] = np.where(j > 0, half, edge) + np.where(j < n[part] - 1, half, edge)
     return out, height
+
+
+def _curved_strips(grid: TrackGrid, regions: np.ndarray, grown: np.ndarray) -> np.ndarray:
+    """(grid.lines,) True for the strips whose chord may bend: a vertex of the island's region or
+    of its grown outline lies in it (strip j spans lines j -+ half a pitch), and the outer ones."""
+    curved = np.zeros(grid.lines, dtype=bool)
+    for geoms in (regions, grown):
+        xy, owner = shapely.get_coordinates(geoms, return_index=True)
+        a = np.radians(grid.angle[owner])
+        y = -np.sin(a) * xy[:, 0] + np.cos(a) * xy[:, 1]
+        s = np.floor((y - grid.offset[owner]) / grid.pitch[owner] + 0.5).astype(np.int64)
+        curved[grid.base[owner] + np.clip(s, 0, grid.count[owner] - 1)] = True
+    curved[grid.base] = True
+    curved[grid.base + grid.count - 1] = True
+    return curved
+
+
+def _clip_to_strips(grid: TrackGrid, curved: np.ndarray, regions: np.ndarray, grown: np.ndarray):
+    """The regions and grown outlines cut to their islands' curved strips (as boxes in the rotated
+    frame, consecutive strips merged); an island mostly curved is kept whole (cutting costs more)."""
+    n = grid.count
+    part = np.repeat(np.arange(len(n)), n)
+    j = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+    bent = curved[grid.base[part] + j]
+    clip = np.flatnonzero(np.bincount(part, bent, len(n)) <= 0.5 * n)
+    if len(clip) == 0:
+        return regions, grown
+    on = bent & np.isin(part, clip)
+    # runs of consecutive curved strips of one island: [first, last]
+    starts = on & ~np.r_[False, on[:-1] & (part[1:] == part[:-1])]
+    ends = on & ~np.r_[on[1:] & (part[1:] == part[:-1]), False]
+    isl, s0, s1 = part[starts], j[starts], j[ends]
+    big = 10.0 * (np.abs(grid.extent).max() + 1.0)
+    lo = np.where(s0 == 0, -big, grid.offset[isl] + (s0 - 0.5) * grid.pitch[isl])
+    hi = np.where(s1 == n[isl] - 1, big, grid.offset[isl] + (s1 + 0.5) * grid.pitch[isl])
+    x0, x1 = grid.extent[isl, 0] - big, grid.extent[isl, 1] + big
+    a = np.radians(grid.angle[isl])
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    bx = np.stack([x0, x1, x1, x0], axis=1)
+    by = np.stack([lo, lo, hi, hi], axis=1)
+    boxes = shapely.polygons(np.stack([c * bx - s * by, s * bx + c * by], axis=-1))
+    keep, which = np.unique(isl, return_inverse=True)
+    bands = shapely.multipolygons(boxes, indices=which)  # one per island cut, in island order
+    regions, grown = regions.copy(), grown.copy()
+    regions[keep] = shapely.intersection(regions[keep], bands)
+    grown[keep] = shapely.intersection(grown[keep], bands)
+    return regions, grown
 
 
 def _common_chords(a, b, angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -449,6 +543,7 @@ def zigzag_toolpath(
     max_link: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     max_points: int = MAX_PATH_POINTS,
+    tracks: RasterTracks | None = None,
 ) -> Toolpath:
     """Deposition path over `layers`: optional perimeters, then the zigzag raster (part frame).
 
@@ -460,13 +555,14 @@ def zigzag_toolpath(
     its height. Moves between runs lift by `clearance` mm along the layer normal. A link
     between neighbouring tracks is worked (not travelled) when it stays inside and is at most
     max_link mm long (default 3 track widths). Speeds in mm/s. The tool axis is the layer
-    normal. A path estimated beyond max_points points is refused.
+    normal. A path estimated beyond max_points points is refused. tracks: track_segments() of the
+    same layers and settings, to cut them once for this and write_contour_points.
     """
     _check_raster(track_width, overlap, angles_deg, perimeters, clearance, deposit_speed, travel_speed)
     spacing = track_spacing(track_width, overlap)
     max_link = 3.0 * track_width if max_link is None else float(max_link)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    grid, segs, k, own, rings = _track_segments(layers, track_width, spacing, angles, perimeters)
+    grid, segs, k, own, rings = _tracks_for(tracks, layers, track_width, overlap, angles, perimeters)
     if 2 * len(segs) > max_points:
         raise InputError(
             f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
@@ -750,17 +846,17 @@ def _split_runs(
     for ok in oks:
         lone &= ~ok & ~np.append(ok[1:], False)
     dot = np.flatnonzero(lone & (track < min_run))
-    others = np.setdiff1d(np.arange(len(idx)), dot)
-    rest = np.unique(line[idx[others]])  # the lines with a track that stays
+    stays = np.zeros(int(line.max()) + 3, dtype=bool)  # stays[k + 1]: line k has a track that stays
+    others = np.ones(len(idx), dtype=bool)
+    others[dot] = False
+    stays[line[idx[others]] + 1] = True
     # a dot's line whose other tracks are all dots hands its strip to the neighbouring line of its
     # island (line ids of different islands are 2 apart), the one above if both have tracks
     lone_line = np.unique(line[idx[dot]])
-    lone_line = lone_line[~np.isin(lone_line, rest)]
-    near = np.where(
-        np.isin(lone_line + 1, rest), lone_line + 1, np.where(np.isin(lone_line - 1, rest), lone_line - 1, -1)
-    )
+    lone_line = lone_line[~stays[lone_line + 1]]
+    near = np.where(stays[lone_line + 2], lone_line + 1, np.where(stays[lone_line], lone_line - 1, -1))
     extra_from, extra_to = lone_line[near >= 0], near[near >= 0]
-    drop = dot[np.isin(line[idx[dot]], rest) | np.isin(line[idx[dot]], extra_from)]
+    drop = dot[stays[line[idx[dot]] + 1] | np.isin(line[idx[dot]], extra_from)]
     stretch = np.setdiff1d(dot, drop)  # an island of one dot: drawn out along its line to min_run
     keep = np.ones(len(idx), dtype=bool)
     keep[drop] = False  # left out; a lone track's neighbours in the visit order start runs
@@ -810,7 +906,9 @@ def _run_chains(
     cuts = np.flatnonzero(~ok)
     link = np.zeros(len(idx))
     link[1:] = np.linalg.norm(entry[1:] - exit_[:-1], axis=1)
-    ids, local = np.unique(line[idx], return_inverse=True)
+    present = np.zeros(int(line.max()) + 1, dtype=bool)
+    present[line[idx]] = True
+    ids, local = np.flatnonzero(present), (np.cumsum(present) - 1)[line[idx]]
     strip, height = area[0][ids], area[1][ids]
     # a dot's strip (the cap of an island's tip) goes to the next line in, spread along its tracks
     extra = np.bincount(np.searchsorted(ids, extra_to), area[0][extra_from], len(ids))
