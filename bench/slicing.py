@@ -13,14 +13,15 @@ robohm's figure is iter_layers from the Manifold to the last layer's shapely Mul
 two parts: the sphere with bores and a block with 36 bores. The block's layers are released as
 they stream (its 500 layers hold about 125 M vertices: 2 GB if kept); the sphere's are kept.
 robohm's times are the best of --repeat runs (this VM's first touch of fresh memory is slow and
-uneven); CuraEngine runs once. Hatching is compared with shapely's intersection of the same scan
-lines; the zigzag figure is split into its insets (GEOS buffers), its material strips and the
-linking and ordering proper.
+uneven), CuraEngine's the best of --cura-repeat (default 1: its whole job takes minutes).
+Hatching is compared with shapely's intersection of the same scan lines; the zigzag figure is
+split into its insets (GEOS buffers), its material strips and the linking and ordering proper.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import re
 import resource
@@ -37,8 +38,9 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import manifold3d as m3  # noqa: E402
 import numpy as np  # noqa: E402
 import shapely  # noqa: E402
+import trimesh  # noqa: E402
 
-from slicing.crosssection import from_manifold  # noqa: E402
+from slicing.crosssection import from_manifold, to_manifold  # noqa: E402
 from slicing.layers import iter_layers, slice_layers  # noqa: E402
 from slicing.raster import (  # noqa: E402
     _bands,
@@ -159,13 +161,22 @@ def main() -> None:
     ap.add_argument("--layers", type=int, default=500)
     ap.add_argument("--dense-layers", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=3, help="robohm runs per figure, best taken (default 3)")
+    ap.add_argument("--cura-repeat", type=int, default=1, help="CuraEngine runs per part, best taken (default 1)")
     args = ap.parse_args()
-    man, t_build = timed(lambda: part(args.triangles))
-    print(f"part: sphere with bores, {man.num_tri():,} triangles, built in {t_build:.2f} s")
-    block = bored_block(args.triangles)
-    block.num_tri()
-    for name, body in (("sphere with bores", man), ("block with 36 bores", block)):
-        compare_with_cura(name, body, args.layers, args.repeat, keep=body is man)
+    with tempfile.TemporaryDirectory() as tmp:
+        parts = {}
+        for name, build in (("sphere with bores", part), ("block with 36 bores", bored_block)):
+            stl = Path(tmp) / f"{build.__name__}.stl"
+            # built by manifold3d's booleans in a child process: their gigabyte of temporaries is not
+            # robohm's, and stays out of this process's peak memory
+            child = multiprocessing.get_context("fork").Process(target=export_stl, args=(build, args.triangles, stl))
+            child.start()
+            child.join()
+            parts[name] = stl
+        for name, stl in parts.items():
+            body = compare_with_cura(name, stl, args.layers, args.repeat, args.cura_repeat, name.startswith("sphere"))
+            if name.startswith("sphere"):
+                man = body
     lo, hi = np.asarray(man.bounding_box()).reshape(2, 3)
     layers = slice_layers(man, (hi[2] - lo[2]) / args.layers)
     polys = [layer.polygon for layer in layers]
@@ -188,7 +199,7 @@ def main() -> None:
         f"{len(segs):,} segments in {t_dense:.2f} s; shapely {t_ref:.2f} s = {t_ref / t_dense:.1f}x (target >= 10x)"
     )
     zigzag(layers, args.repeat)
-    print(f"peak memory: {peak_mb():.0f} MB (target < 1024 MB)")
+    print(f"peak memory: {peak_mb():.0f} MB (target < 1024 MB; the parts are built in a child process)")
 
 
 def zigzag(layers, repeat: int) -> None:
@@ -209,8 +220,14 @@ def zigzag(layers, repeat: int) -> None:
     )
 
 
-def compare_with_cura(name: str, body: m3.Manifold, layers: int, repeat: int, keep: bool) -> None:
-    """robohm's slicing to polygons against CuraEngine's slice + make polygons, on the same STL."""
+def export_stl(build, triangles: int, path: Path) -> None:
+    """Build a bench part and write it as STL (run in a child process)."""
+    from_manifold(build(triangles)).export(path)
+
+
+def compare_with_cura(name: str, stl: Path, layers: int, repeat: int, cura_repeat: int, keep: bool) -> m3.Manifold:
+    """robohm's slicing to polygons against CuraEngine's slice + make polygons, on the same STL; the part."""
+    body = to_manifold(trimesh.load(stl), str(stl))
     lo, hi = np.asarray(body.bounding_box()).reshape(2, 3)
     h = (hi[2] - lo[2]) / layers
 
@@ -221,23 +238,22 @@ def compare_with_cura(name: str, body: m3.Manifold, layers: int, repeat: int, ke
 
     sliced, t_slice = best(run, repeat)
     count = len(sliced) if keep else layers
-    with tempfile.TemporaryDirectory() as tmp:
-        stl = Path(tmp) / "part.stl"
-        from_manifold(body).export(stl)
-        cura = cura_seconds(stl, h)
+    runs = [cura_seconds(stl, h) for _ in range(cura_repeat)]
+    cura = None if None in runs else (min(r[0] for r in runs), min(r[1] for r in runs))
     head = f"{name} ({body.num_tri():,} triangles, {count} layers of {h:.3f} mm)"
     if cura is None:
         print(
             f"{head}: robohm slices to polygons in {t_slice:.2f} s; CuraEngine with fdmprinter definitions not "
             "installed: no peer figure (make bench-peers; see the docstring)"
         )
-        return
+        return body
     whole, same = cura
     print(
         f"{head}: robohm slice to polygons {t_slice:.2f} s; CuraEngine slice of mesh + make polygons "
         f"{same:.2f} s (the same work) = {t_slice / same:.2f}x CuraEngine (target <= 1.0x, stretch 0.5x); "
         f"CuraEngine's whole job to G-code {whole:.2f} s (walls, infill, skin: more work)"
     )
+    return body
 
 
 if __name__ == "__main__":
