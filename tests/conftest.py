@@ -15,6 +15,14 @@ ALPHA = [90, 0, 90, -90, 90, 0]
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
+def shuffled_groups(lengths, rnd) -> list[list[int]]:
+    """The ids 0..sum(lengths)-1 shuffled by `rnd` and cut into groups of the given lengths."""
+    ids = list(range(sum(lengths)))
+    rnd.shuffle(ids)
+    starts = np.cumsum([0] + list(lengths))
+    return [ids[a:b] for a, b in zip(starts[:-1], starts[1:])]
+
+
 def copy_sample(name, tmp_path):
     """A copy of samples/NAME under tmp_path, without its outputs and cache."""
     dst = tmp_path / name

@@ -2,6 +2,7 @@
 
 import numpy as np
 import shapely
+from conftest import shuffled_groups
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -36,17 +37,12 @@ def test_runs_around_a_hole_visit_every_track_once_stepping_to_an_overlapping_tr
 @given(st.lists(st.integers(1, 40), min_size=1, max_size=30), st.randoms(use_true_random=False))
 def test_path_ranks_give_each_node_its_head_and_depth(lengths, rnd):
     n = sum(lengths)
-    ids = list(range(n))
-    rnd.shuffle(ids)
     pred = np.full(n, -1)
     head_ref, depth_ref = np.empty(n, int), np.empty(n, int)
-    at = 0
-    for m in lengths:
-        path = ids[at : at + m]
+    for path in shuffled_groups(lengths, rnd):
         for d, node in enumerate(path):
             pred[node] = path[d - 1] if d else -1
             head_ref[node], depth_ref[node] = path[0], d
-        at += m
     head, depth = path_ranks(pred)
     assert np.array_equal(head, head_ref) and np.array_equal(depth, depth_ref)
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import shapely
 import trimesh
+from conftest import shuffled_groups
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -143,14 +144,9 @@ def test_iter_layers_streams_the_same_layers_with_progress():
 @given(st.lists(st.integers(1, 300), min_size=1, max_size=40), st.randoms(use_true_random=False))
 def test_cycle_order_walks_every_cycle_of_a_permutation(lengths, rnd):
     n = sum(lengths)
-    labels = list(range(n))
-    rnd.shuffle(labels)
     nxt = np.empty(n, dtype=np.int64)
-    at = 0
-    for m in lengths:  # a cycle through m shuffled nodes
-        cyc = labels[at : at + m]
+    for cyc in shuffled_groups(lengths, rnd):  # a cycle through each group of shuffled nodes
         nxt[cyc] = np.roll(cyc, -1)
-        at += m
     order, ptr = cycle_order(nxt)
     assert sorted(order.tolist()) == list(range(n))
     assert sorted(np.diff(ptr).tolist()) == sorted(lengths)
