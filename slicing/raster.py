@@ -7,10 +7,11 @@ y = (k + 1/2) * spacing for integer k (one global grid, so every layer with the 
 puts its tracks at the same places). The intersection is an even-odd scanline over all
 polygon edges of all layers at once.
 
-Zigzag linking joins the segments of each connected run into a boustrophedon path: a
-segment's exit is linked to the nearest overlapping segment on the next line, the link is
-deposited when it stays inside the layer and is at most one track width long, otherwise the
-run ends there and the tool travels, lifted by a clearance, to the nearest unvisited run.
+Zigzag linking (slicing.linking, every layer at once) joins the tracks of each run into a
+boustrophedon path: a track is linked to its best-overlapping track on the next line, the link
+is deposited when it stays inside the island (its midpoint on the half-way line's own chord, its
+ends on one ring of the outline) and is at most max_link long; otherwise the chain ends there
+and the tool travels, lifted by a clearance, to the next chain of the layer's tour.
 """
 
 from __future__ import annotations
@@ -833,7 +834,7 @@ def _split_runs(
     midpoint; it stays inside the region when that crossing lies on one of the half-way
     line's own contour segments (mid_xs, mid_line: the scan at phase 1/2). area: each line's
     strip (area, height) from _strip_areas, shared out to the moves as below; the width of a
-    move is its share over its length. Vectorised over all links of the layer.
+    move is its share over its length. Vectorised over all links of every layer.
     """
     idx, rev, run_id = runs
     track = np.linalg.norm(segs[idx, 1] - segs[idx, 0], axis=1)
