@@ -250,7 +250,13 @@ class Sections:
         c_start = eoff[start] + band - elo[start]
         c_end = eoff[end] + band - elo[end]
         n = len(start)
-        if int(ecount.sum()) != n or np.any(np.bincount(c_start, minlength=n) != 1):
+        # every crossing starts one segment and ends one: then the successors are a permutation (whose
+        # cycles are the rings: cycle_order ends on it), else the mesh is open or misoriented
+        if (
+            int(ecount.sum()) != n
+            or np.any(np.bincount(c_start, minlength=n) != 1)
+            or np.any(np.bincount(c_end, minlength=n) != 1)
+        ):
             raise InputError("the mesh is not a closed, consistently oriented surface: a section does not close")
         seg_of = np.empty(n, dtype=np.int64)
         seg_of[c_start] = np.arange(n)
