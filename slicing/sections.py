@@ -108,6 +108,8 @@ def cycle_order(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = len(nxt)
     if n == 0:
         return np.empty(0, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    if nxt.min() < 0 or nxt.max() >= n or np.any(np.bincount(nxt, minlength=n) != 1):
+        raise ValueError("cycle_order: nxt is not a permutation (a walk could not end)")
     bits = _hash_bits(n)
     # mark: -1 until reached; then (ruler id << 32) + steps from that ruler (a ruler: its id, 0 steps)
     mark = np.full(n, -1, dtype=np.int64)
