@@ -24,11 +24,10 @@ from slicing.ranges import concat_ranges
 _ORDER_BATCH = 2_000_000
 
 
-def _line_keys(line: np.ndarray, *xs: np.ndarray) -> tuple[list[np.ndarray], float, int]:
-    """Sortable float keys line-major, then position along the line (positions much smaller than the span)."""
-    span = 4.0 * (max(float(np.abs(x).max()) for x in xs) + 1.0)
-    base = line.min()
-    return [(line - base) * span + x for x in xs], span, base
+def _line_span(line: np.ndarray, *xs: np.ndarray) -> tuple[float, int]:
+    """(span, base) of sortable float keys (line - base) * span + x: line-major, then position x along
+    the line (every |x| is below a quarter of the span)."""
+    return 4.0 * (max(float(np.abs(x).max()) for x in xs) + 1.0), line.min()
 
 
 def path_ranks(pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,7 +57,8 @@ def zigzag_runs(line: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarra
         e = np.empty(0, dtype=np.int64)
         return e, e.astype(bool), e
     lo, hi = xs[:, 0], xs[:, 1]
-    (key_lo, key_hi), span, base = _line_keys(line, lo, hi)
+    span, base = _line_span(line, lo, hi)
+    key_lo, key_hi = (line - base) * span + lo, (line - base) * span + hi
     # the tracks on line + 1 that overlap track s are a contiguous block: [first, last)
     up = (line + 1 - base) * span
     first = np.searchsorted(key_hi, up + lo, side="left")
@@ -97,8 +97,7 @@ def on_segments(line: np.ndarray, xs: np.ndarray, q_line: np.ndarray, q_x: np.nd
     lo, hi, line = lo[order], hi[order], line[order]
     # one sorted key per interval, line-major: the candidate is the last interval of the
     # query's line that starts at or before x (intervals of one line are disjoint)
-    span = 4.0 * (max(np.abs(lo).max(), np.abs(hi).max(), np.abs(q_x).max()) + 1.0)
-    base = line.min()
+    span, base = _line_span(line, lo, hi, q_x)
     j = np.searchsorted((line - base) * span + lo, (q_line - base) * span + q_x + tol, side="right") - 1
     jj = np.clip(j, 0, len(lo) - 1)
     return (j >= 0) & (line[jj] == q_line) & (lo[jj] <= q_x + tol) & (hi[jj] >= q_x - tol)

@@ -293,6 +293,10 @@ class TrackGrid:
     base: np.ndarray
     extent: np.ndarray  # (P,4) xmin, xmax, ymin, ymax in the rotated frame, mm
 
+    def line_index(self) -> tuple[np.ndarray, np.ndarray]:
+        """(island (L,), line j within it (L,)) of every raster line, island by island."""
+        return np.repeat(np.arange(len(self.count)), self.count), concat_ranges(np.zeros(len(self.count)), self.count)
+
     @property
     def lines(self) -> int:
         """Number of global line ids (an upper bound on the ids used)."""
@@ -352,14 +356,18 @@ def track_segments(
     """The layers' raster tracks, cut once for zigzag_toolpath and write_contour_points (tracks=)."""
     spacing = track_spacing(track_width, overlap)
     angles = [float(angles_deg[i % len(angles_deg)]) for i in range(len(layers))]
-    key = (tuple(id(layer) for layer in layers), float(track_width), float(overlap), tuple(angles), int(perimeters))
+    key = _tracks_key(layers, track_width, overlap, angles, perimeters)
     return RasterTracks(tuple(layers), key, _track_segments(layers, track_width, spacing, angles, perimeters))
+
+
+def _tracks_key(layers, track_width, overlap, angles, perimeters) -> tuple:
+    """What a RasterTracks was cut for: these very layers (by identity) and the settings."""
+    return tuple(id(layer) for layer in layers), float(track_width), float(overlap), tuple(angles), int(perimeters)
 
 
 def _tracks_for(tracks, layers, track_width, overlap, angles, perimeters):
     """_track_segments' arrays: from `tracks` when they were cut for these layers and settings."""
-    key = (tuple(id(layer) for layer in layers), float(track_width), float(overlap), tuple(angles), int(perimeters))
-    if tracks is not None and tracks.key == key:
+    if tracks is not None and tracks.key == _tracks_key(layers, track_width, overlap, angles, perimeters):
         return tracks.arrays
     return _track_segments(layers, track_width, track_spacing(track_width, overlap), angles, perimeters)
 
@@ -397,8 +405,7 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     regions = np.asarray(list(owned), dtype=object)[grid.layer]
     grown = shapely.buffer(grid.parts, edge, join_style="mitre")
     n = grid.count
-    part = np.repeat(np.arange(len(n)), n)
-    j = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+    part, j = grid.line_index()
     # Cavalieri: the area between two lines is the integral of the region's chord. Where no vertex of
     # either region lies inside a strip, the chord is linear across it and its middle line (the
     # track's own) gives the area exactly; the other strips (and the outer ones, open outwards) take
@@ -413,11 +420,12 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     line = grid.base[own] + m
     flat = inside & ~curved[np.where(inside, line, 0)]
     out += np.bincount(line[flat], length[flat] * grid.pitch[own[flat]], minlength=len(out))
-    regions, grown = _clip_to_strips(grid, curved, regions, grown)
+    bent = curved[grid.base[part] + j]
+    regions, grown = _clip_to_strips(grid, part, j, bent, regions, grown)
     q = grid.pitch / _SUB
     # islands in groups of about _STRIP_CROSSINGS sub-line crossings (a line crosses each ring about
     # twice): the sub-segments of a large part are summed group by group, never held all at once
-    sub_lines = np.bincount(part, curved[grid.base[part] + j], len(n)) * _SUB + 2 * _SUB
+    sub_lines = np.bincount(part, bent, len(n)) * _SUB + 2 * _SUB
     est = sub_lines * 2 * (2 + shapely.get_num_interior_rings(regions) + shapely.get_num_interior_rings(grown))
     group = np.cumsum(est) // _STRIP_CROSSINGS
     cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(n)]])
@@ -451,13 +459,11 @@ def _curved_strips(grid: TrackGrid, regions: np.ndarray, grown: np.ndarray) -> n
     return curved
 
 
-def _clip_to_strips(grid: TrackGrid, curved: np.ndarray, regions: np.ndarray, grown: np.ndarray):
-    """The regions and grown outlines cut to their islands' curved strips (as boxes in the rotated
-    frame, consecutive strips merged); an island mostly curved is kept whole (cutting costs more)."""
+def _clip_to_strips(grid: TrackGrid, part, j, bent, regions: np.ndarray, grown: np.ndarray):
+    """The regions and grown outlines cut to their islands' curved strips (bent, per line of
+    grid.line_index(): part, j), as boxes in the rotated frame, consecutive strips merged; an island
+    mostly curved is kept whole (cutting costs more)."""
     n = grid.count
-    part = np.repeat(np.arange(len(n)), n)
-    j = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    bent = curved[grid.base[part] + j]
     clip = np.flatnonzero(np.bincount(part, bent, len(n)) <= 0.5 * n)
     if len(clip) == 0:
         return regions, grown
