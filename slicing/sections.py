@@ -162,22 +162,23 @@ def cycle_order(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class _Lines:
-    """Ring vertices as points sliding along their mesh edges: at plane height z the vertex is
-    base + (z - z0) * slope (mm; slope is the edge's xy direction per mm of z)."""
+    """The mesh edges that planes cross, as lines in z: at plane height z, crossing k is the
+    point base[k] + (z - z0[k]) * slope[k] (mm; slope is the edge's xy direction per mm of z)."""
 
-    base: np.ndarray  # (N,2)
-    z0: np.ndarray  # (N,)
-    slope: np.ndarray  # (N,2)
+    base: np.ndarray  # (K,2)
+    z0: np.ndarray  # (K,)
+    slope: np.ndarray  # (K,2)
 
-    def __getitem__(self, idx) -> _Lines:
-        return _Lines(self.base[idx], self.z0[idx], self.slope[idx])
+    def take(self, k: np.ndarray) -> _Lines:
+        """The lines of crossings k, in that order."""
+        return _Lines(self.base[k], self.z0[k], self.slope[k])
 
-    def __len__(self) -> int:
-        return len(self.z0)
-
-    def at(self, z: np.ndarray) -> np.ndarray:
-        """(N,2) the vertices at heights z (N,), mm."""
-        return self.base + (z - self.z0)[:, None] * self.slope
+    def at(self, k: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """(N,2) the points of crossings k (N,) at heights z (N,), mm."""
+        out = self.slope[k]
+        out *= (z - self.z0[k])[:, None]
+        out += self.base[k]
+        return out
 
 
 @dataclass
@@ -185,8 +186,9 @@ class _Band:
     """The rings of a group of bands: their vertices (edge crossings) in ring order, and the layout
     of each band's MultiPolygon (rings of a polygon together, outer ring first)."""
 
-    line: _Lines  # the mesh edge each ring vertex slides along, band by band, ring by ring
-    ring_ptr: np.ndarray  # (R+1,) ring vertex offsets into edge
+    mid_xy: np.ndarray  # (V,2) the ring vertices at their band's middle layer (mm), ring by ring
+    line: _Lines | None  # (V) the edge each ring vertex slides along (None: every band has one layer)
+    ring_ptr: np.ndarray  # (R+1,) ring vertex offsets into vertex
     ring_band: np.ndarray  # (R,) band of each ring (within the group, ascending)
     poly_ptr: np.ndarray  # (P+1,) ring offsets of each polygon
     band_poly_ptr: np.ndarray  # (B+1,) polygon offsets of each band
@@ -208,6 +210,7 @@ class Sections:
         # bands: runs of planes with no vertex height between them, by their first plane
         self.band_start = np.unique(np.concatenate([[0], level[(level > 0) & (level < len(self.z))]]))
         self.vband = np.searchsorted(self.band_start, level)  # a vertex is below band j iff j >= vband
+        self.band_size = np.diff(np.append(self.band_start, len(self.z)))  # layers in each band
         self.band_of_layer = np.searchsorted(self.band_start, np.arange(len(self.z)), side="right") - 1
         bt = self.vband[self.f]
         lo = np.minimum(np.minimum(bt[:, 0], bt[:, 1]), bt[:, 2])
@@ -225,6 +228,13 @@ class Sections:
         self.seg_out = np.column_stack([e[rows, j_lo], e[rows, (j_hi + 2) % 3]]).reshape(-1)
         eb = self.vband[self.edges.ends]
         self.edge_lo, self.edge_hi = np.minimum(eb[:, 0], eb[:, 1]), np.maximum(eb[:, 0], eb[:, 1])
+        # the edges crossed by a plane (their ends in different bands: never horizontal), as lines in z
+        crossed = np.flatnonzero(self.edge_lo < self.edge_hi)
+        self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int64)
+        self.crossing[crossed] = np.arange(len(crossed))
+        vu, vw = self.v[self.edges.ends[crossed, 0]], self.v[self.edges.ends[crossed, 1]]
+        d = vw - vu
+        self.lines = _Lines(np.ascontiguousarray(vu[:, :2]), vu[:, 2].copy(), d[:, :2] / d[:, 2:])
 
     def band_groups(self) -> list[tuple[int, int]]:
         """Consecutive bands in groups of about BAND_CHUNK crossings: [(first band, end band)]."""
@@ -277,30 +287,20 @@ class Sections:
         ring_ok = kept >= 3
         keep &= ring_ok[ring_of]
         ring_ptr = np.concatenate([[0], np.cumsum(kept[ring_ok])])
-        return self._layout(self.lines(edge[keep]), ring_ptr, ring_band[ring_ok], g0, g1)
+        return self._layout(self.crossing[edge[keep]], ring_ptr, ring_band[ring_ok], g0, g1)
 
-    def _band_layers(self, g0: int, g1: int) -> tuple[np.ndarray, np.ndarray]:
-        """First and last layer of each band g0..g1-1."""
-        first = self.band_start[g0:g1]
-        last = np.append(self.band_start[g0 + 1 : g1 + 1], len(self.z))[: g1 - g0] - 1
-        return first, last
+    def _band_mid(self, g0: int, g1: int) -> np.ndarray:
+        """The middle layer of each band g0..g1-1 (the band's rings are laid out there)."""
+        return self.band_start[g0:g1] + (self.band_size[g0:g1] - 1) // 2
 
-    def lines(self, edge: np.ndarray) -> _Lines:
-        """The crossing points of mesh edges `edge` (each crossed by a plane: never horizontal)."""
-        vu, vw = self.v[self.edges.ends[edge, 0]], self.v[self.edges.ends[edge, 1]]
-        d = vw - vu
-        return _Lines(vu[:, :2], vu[:, 2], d[:, :2] / d[:, 2:])
-
-    def _layout(self, line: _Lines, ring_ptr, ring_band, g0: int, g1: int) -> _Band:
+    def _layout(self, vertex: np.ndarray, ring_ptr, ring_band, g0: int, g1: int) -> _Band:
         """Group each band's rings into polygons by orientation (outer rings counter-clockwise) and
         nesting (a hole belongs to the smallest outer ring around it), at the band's middle layer
         (the topology is the same at every layer of a band)."""
-        first, last = self._band_layers(g0, g1)
         nr = len(ring_band)
         ring_of = np.repeat(np.arange(nr), np.diff(ring_ptr))
-        mid = ((first + last) // 2)[ring_band]
-        p = line.at(self.z[mid[ring_of]])
-        nxt = np.arange(1, len(line) + 1)
+        p = self.lines.at(vertex, self.z[self._band_mid(g0, g1)[ring_band][ring_of]])
+        nxt = np.arange(1, len(vertex) + 1)
         nxt[ring_ptr[1:] - 1] = ring_ptr[:-1]
         area = 0.5 * np.bincount(ring_of, p[:, 0] * p[nxt, 1] - p[nxt, 0] * p[:, 1], nr)  # shoelace, signed
         outer = area > 0
@@ -326,14 +326,17 @@ class Sections:
         ring_order = ring_order[valid]
         poly_of = poly_of[valid]
         length = np.diff(ring_ptr)[ring_order]
-        line = line[concat_ranges(ring_ptr[:-1][ring_order], length)]
+        pick = concat_ranges(ring_ptr[:-1][ring_order], length)
+        vertex, p = vertex[pick], p[pick]
+        # bands of several layers: the lines in ring order, so that each layer reads them in sequence
+        line = self.lines.take(vertex) if np.any(self.band_size[g0:g1] > 1) else None
         ring_band = ring_band[ring_order]
         ring_ptr = np.concatenate([[0], np.cumsum(length)])
         poly_start = np.flatnonzero(np.diff(np.concatenate([[-1], poly_of])) != 0)
         poly_ptr = np.append(poly_start, len(ring_order))
         poly_band = ring_band[poly_start]
         band_poly_ptr = np.searchsorted(poly_band, np.arange(nb + 1))
-        return _Band(line, ring_ptr, ring_band, poly_ptr, band_poly_ptr, bad)
+        return _Band(p, line, ring_ptr, ring_band, poly_ptr, band_poly_ptr, bad)
 
     def _container(self, p, ring_ptr, ring_band, outer, area, holes) -> np.ndarray:
         """For each hole ring, the smallest outer ring of its band that contains its first vertex (-1: none)."""
@@ -372,7 +375,14 @@ class Sections:
         vi = concat_ranges(rings.ring_ptr[lr], nvert[lr])
         closing = np.cumsum(nvert[lr]) - 1
         vi[closing] = rings.ring_ptr[lr]
-        pts = rings.line[vi].at(np.repeat(self.z[layer_of_ring], nvert[lr]))
+        # a band's middle layer reuses the coordinates its rings were laid out with
+        mid_layer = layers == self._band_mid(g0, g0 + len(rings.bad))[band]
+        at_mid = np.repeat(np.repeat(mid_layer, band_rings[band]), nvert[lr])
+        if at_mid.all():
+            pts = rings.mid_xy[vi]
+        else:
+            pts = rings.line.at(vi, np.repeat(self.z[layer_of_ring], nvert[lr]))
+            pts[at_mid] = rings.mid_xy[vi[at_mid]]
         ring_offsets = np.concatenate([[0], np.cumsum(nvert[lr])])
         # polygons of each layer: the band's polygon ring offsets, shifted by the layer's first ring
         p0, p1 = rings.band_poly_ptr[band], rings.band_poly_ptr[band + 1]
