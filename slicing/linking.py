@@ -179,22 +179,7 @@ def order_tours(chains: Chains) -> tuple[np.ndarray, np.ndarray]:
         valid = np.arange(r) < count[batch][:, None]
         slot = first[batch][:, None] + np.where(valid, np.arange(r), 0)  # (B, r) logical chain positions
         cand = np.stack([logical[slot], other[slot]], axis=-1)  # (B, r, 2) chain ids
-        head, tail = ends[0][cand], ends[1][cand]  # (B, r, 2, 2)
-        loop = chains.closed[cand]
-        free = valid.copy()
-        pos = head[:, 0, 0]
-        rows = np.arange(len(batch))
-        picked = np.empty((len(batch), r), dtype=np.int64)
-        back = np.zeros((len(batch), r), dtype=bool)
-        for step in range(r):  # lock step: every layer of the batch takes its next chain
-            dh = np.hypot(*np.moveaxis(head - pos[:, None, None], -1, 0))
-            dt = np.where(loop, np.inf, np.hypot(*np.moveaxis(tail - pos[:, None, None], -1, 0)))
-            d = np.where(free[:, :, None, None], np.stack([dh, dt], axis=-1), np.inf).reshape(len(batch), -1)
-            j = np.argmin(d, axis=1)  # over (slot, variant, end)
-            k, variant, b = j // 4, (j // 2) % 2, (j % 2).astype(bool)
-            picked[:, step], back[:, step] = cand[rows, k, variant], b
-            free[rows, k] = False
-            pos = np.where(b[:, None], head[rows, k, variant], tail[rows, k, variant])
+        picked, back = _lock_step(cand, valid, ends, chains.closed)
         for row, li in enumerate(batch):
             m = int(count[li])
             seq[first[li] : first[li] + m] = picked[row, :m]
@@ -218,6 +203,50 @@ def order_tours(chains: Chains) -> tuple[np.ndarray, np.ndarray]:
         last = seq[b - 1]
         prev = ends[0][last] if rev[b - 1] else ends[1][last]
     return seq, rev
+
+
+def _lock_step(cand: np.ndarray, valid: np.ndarray, ends: list, closed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest-neighbour tours of a batch of layers in lock step, each from its first chain's head:
+    (picked (B, r) chain ids in tour order, back (B, r) walked from their tail). cand (B, r, 2) are
+    the layers' chains and their alternatives, valid (B, r) the slots in use; a loop (closed) is
+    entered at its head only. Squared distances; ties go to the first (slot, variant, end)."""
+    nb, r = valid.shape
+    rows = np.arange(nb)
+    head, tail = ends[0][cand], ends[1][cand]  # (B, r, 2, 2): slot, variant, xy
+    pos = head[:, 0, 0]
+    # every candidate end as (slot, variant, end) columns; a taken, unused or loop-tail end is at inf
+    xy = np.stack([head, tail], axis=3).reshape(nb, 4 * r, 2)
+    off = np.repeat(~valid, 4, axis=1) | np.stack([np.zeros_like(closed[cand]), closed[cand]], axis=-1).reshape(nb, -1)
+    x, y = np.where(off, np.inf, xy[..., 0]), np.where(off, np.inf, xy[..., 1])
+    slots = np.broadcast_to(np.arange(r), (nb, r))  # the batch's slot of each column group
+    left = valid.sum(axis=1)
+    picked = np.empty((nb, r), dtype=np.int64)
+    back = np.zeros((nb, r), dtype=bool)
+    four = np.arange(4)
+    for step in range(r):
+        width = x.shape[1] // 4
+        if width >= 32 and int(left.max()) <= width // 2:  # half the columns are taken: drop them
+            # a slot is free while its first column (head of the first variant) is finite; free ones
+            # keep their order, so ties still go to the first
+            keep = np.argsort(np.isinf(x[:, ::4]), axis=1, kind="stable")[:, : width // 2]
+            cols = (4 * keep[:, :, None] + four).reshape(nb, -1)
+            x, y = np.take_along_axis(x, cols, 1), np.take_along_axis(y, cols, 1)
+            slots = np.take_along_axis(slots, keep, 1)
+        d = x - pos[:, :1]
+        d *= d
+        e = y - pos[:, 1:]
+        e *= e
+        d += e
+        j = np.argmin(d, axis=1)
+        col, variant, b = j // 4, (j // 2) % 2, (j % 2).astype(bool)
+        k = slots[rows, col]
+        picked[:, step], back[:, step] = cand[rows, k, variant], b
+        cols = 4 * col[:, None] + four
+        x[rows[:, None], cols] = np.inf
+        y[rows[:, None], cols] = np.inf
+        left -= 1
+        pos = np.where(b[:, None], head[rows, k, variant], tail[rows, k, variant])
+    return picked, back
 
 
 def tour_points(chains: Chains, seq: np.ndarray, rev: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
