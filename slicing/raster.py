@@ -39,19 +39,18 @@ def track_spacing(track_width: float, overlap: float) -> float:
     return track_width * (1.0 - overlap)
 
 
-def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """All ring edges of a batch of (Multi)Polygons, as views of consecutive coordinates.
-
-    Returns start (E,2), end (E,2), owner index (E,), real (E,): False where the "edge"
-    joins the last point of one ring to the first of the next (rings are closed), and the
-    ring (E,) of each edge, numbered through the batch.
+def _polygon_edges(polygons: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All ring vertices of a batch of (Multi)Polygons, one after the other: edge i runs from vertex i
+    to vertex i+1. Returns coords (V,2), owner index (V,) of each vertex, real (V-1,): False where the
+    "edge" joins the last point of one ring to the first of the next (rings are closed), and the
+    ring (V-1,) of each edge, numbered through the batch.
     """
     geoms = np.asarray(list(polygons), dtype=object)
     parts, owner = shapely.get_parts(geoms, return_index=True)
     rings, ring_part = shapely.get_rings(parts, return_index=True)
     coords, ring_of = shapely.get_coordinates(rings, return_index=True)
     real = ring_of[:-1] == ring_of[1:]
-    return coords[:-1], coords[1:], owner[ring_part[ring_of[:-1]]], real, ring_of[:-1]
+    return coords, owner[ring_part[ring_of]], real, ring_of[:-1]
 
 
 def scan_segments(
@@ -94,10 +93,10 @@ def scan_segments(
 
     def work(ab):
         a, b = int(ab[0]), int(ab[1])
-        p0, p1, owner, real, ring = _polygon_edges(geoms[a:b])
-        if len(p0) == 0:
+        coords, owner, real, ring = _polygon_edges(geoms[a:b])
+        if len(coords) < 2:
             return empty
-        segs, k, own, rings = _scan_chunk(p0, p1, owner, real, ring, angles[a:b], spacing[a:b], offset[a:b], phase)
+        segs, k, own, rings = _scan_chunk(coords, owner, real, ring, angles[a:b], spacing[a:b], offset[a:b], phase)
         return segs, k, own + a, rings
 
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:  # ufuncs release the GIL
@@ -116,8 +115,7 @@ MAX_PATH_POINTS = 5_000_000
 
 
 def _scan_chunk(
-    p0: np.ndarray,
-    p1: np.ndarray,
+    coords: np.ndarray,
     owner: np.ndarray,
     real: np.ndarray,
     ring: np.ndarray,
@@ -126,12 +124,14 @@ def _scan_chunk(
     offset: np.ndarray,
     phase: float,
 ):
-    """scan_segments for a run of edges of whole polygons."""
-    # rotate by -angle so that the planes are the lines y = offset + (k + phase) * spacing
-    c, s = np.cos(angles[owner]), np.sin(angles[owner])
-    sp, off = spacing[owner], offset[owner]
-    x0, y0 = c * p0[:, 0] + s * p0[:, 1], -s * p0[:, 0] + c * p0[:, 1] - off
-    x1, y1 = c * p1[:, 0] + s * p1[:, 1], -s * p1[:, 0] + c * p1[:, 1] - off
+    """scan_segments for the ring vertices of a run of whole polygons (_polygon_edges)."""
+    # rotate by -angle so that the planes are the lines y = offset + (k + phase) * spacing: every vertex
+    # once for y (an edge's ends are vertices i and i+1), x only where an edge crosses a line
+    cos, sin = np.cos(angles), np.sin(angles)
+    c, s = cos[owner], sin[owner]
+    yv = c * coords[:, 1] - s * coords[:, 0] - offset[owner]
+    sp = spacing[owner[:-1]]
+    y0, y1 = yv[:-1], yv[1:]
     # half-open rule: an edge crosses line y when min(y0, y1) <= y < max(y0, y1)
     lo = np.ceil(np.minimum(y0, y1) / sp - phase).astype(np.int64)
     hi = np.ceil(np.maximum(y0, y1) / sp - phase).astype(np.int64)
@@ -148,9 +148,12 @@ def _scan_chunk(
     k = lo[edge] + (np.arange(total) - np.repeat(np.cumsum(count) - count, count))
     y = (k + phase) * sp[edge]
     t = (y - y0[edge]) / (y1[edge] - y0[edge])
-    x = x0[edge] + t * (x1[edge] - x0[edge])
     own = owner[edge]
-    y = y + off[edge]
+    ce, se = c[edge], s[edge]
+    x0 = ce * coords[edge, 0] + se * coords[edge, 1]
+    x1 = ce * coords[edge + 1, 0] + se * coords[edge + 1, 1]
+    x = x0 + t * (x1 - x0)
+    y = y + offset[own]
     order = np.lexsort((x, k, own))
     x, k, own, y, ring = x[order], k[order], own[order], y[order], ring[edge[order]]
     # even-odd: crossings pair up in order along each line of each polygon
@@ -159,7 +162,7 @@ def _scan_chunk(
     keep = xb - xa > 1e-9
     xa, xb, k2, own2, y2 = xa[keep], xb[keep], k2[keep], own2[keep], y2[keep]
     rings = np.column_stack([ring[0::2][keep], ring[1::2][keep]])
-    ca, sa = np.cos(angles[own2]), np.sin(angles[own2])
+    ca, sa = cos[own2], sin[own2]
     segs = np.empty((len(xa), 2, 2))
     segs[:, 0, 0], segs[:, 0, 1] = ca * xa - sa * y2, sa * xa + ca * y2
     segs[:, 1, 0], segs[:, 1, 1] = ca * xb - sa * y2, sa * xb + ca * y2
@@ -319,25 +322,42 @@ def track_grid(centres: Sequence, spacing: float, angles_deg: Sequence[float]) -
     if len(parts) == 0:
         z = np.empty(0)
         return TrackGrid(parts, layer, angle, z, z, z.astype(int), z.astype(int), np.empty((0, 4)))
-    xy, owner = shapely.get_coordinates(parts, return_index=True)
-    a = np.radians(angle[owner])
-    xr = np.cos(a) * xy[:, 0] + np.sin(a) * xy[:, 1]
-    yr = -np.sin(a) * xy[:, 0] + np.cos(a) * xy[:, 1]
-    first = np.searchsorted(owner, np.arange(len(parts)))
-    extent = np.column_stack(
-        [
-            np.minimum.reduceat(xr, first),
-            np.maximum.reduceat(xr, first),
-            np.minimum.reduceat(yr, first),
-            np.maximum.reduceat(yr, first),
-        ]
-    )
+    extent = _rotated_extents(parts, angle)
     span = extent[:, 3] - extent[:, 2] - 2.0 * _EDGE_EPS
     count = np.where(span > 0, np.floor(span / spacing + 0.5) + 1, 1).astype(np.int64)
     pitch = np.where(count > 1, span / np.maximum(count - 1, 1), spacing)
     offset = np.where(count > 1, extent[:, 2] + _EDGE_EPS, 0.5 * (extent[:, 2] + extent[:, 3]))
     base = np.cumsum(count + 2) - (count + 2)
     return TrackGrid(parts, layer, angle, offset, pitch, count, base, extent)
+
+
+def _rotated_extents(parts: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(P,4) xmin, xmax, ymin, ymax of each polygon in its frame rotated by its angle (deg), mm."""
+    extent = np.empty((len(parts), 4))
+    # a quarter turn of the bounding box is exact: (x, y) -> (y, -x); the other angles rotate every vertex
+    quarter = np.mod(angle, 90.0) == 0.0
+    q = np.flatnonzero(quarter)
+    if len(q):
+        x0, y0, x1, y1 = shapely.bounds(parts[q]).T
+        boxes = np.stack([[x0, x1, y0, y1], [y0, y1, -x1, -x0], [-x1, -x0, -y1, -y0], [-y1, -y0, x0, x1]])
+        turn = (np.mod(angle[q], 360.0) // 90).astype(np.int64)
+        extent[q] = boxes[turn, :, np.arange(len(q))]
+    rest = np.flatnonzero(~quarter)
+    if len(rest):
+        xy, owner = shapely.get_coordinates(parts[rest], return_index=True)
+        a = np.radians(angle[rest][owner])
+        xr = np.cos(a) * xy[:, 0] + np.sin(a) * xy[:, 1]
+        yr = -np.sin(a) * xy[:, 0] + np.cos(a) * xy[:, 1]
+        first = np.searchsorted(owner, np.arange(len(rest)))
+        extent[rest] = np.column_stack(
+            [
+                np.minimum.reduceat(xr, first),
+                np.maximum.reduceat(xr, first),
+                np.minimum.reduceat(yr, first),
+                np.maximum.reduceat(yr, first),
+            ]
+        )
+    return extent
 
 
 @dataclass(frozen=True)

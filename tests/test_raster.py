@@ -12,6 +12,7 @@ from slicing.crosssection import from_manifold, from_shapely
 from slicing.layers import slice_layers
 from slicing.parametric import block, block_toolpath
 from slicing.raster import (
+    _rotated_extents,
     contour_points,
     raster_tracks,
     read_contour_points,
@@ -268,3 +269,15 @@ def test_fill_notes_name_the_layers_a_track_cannot_fill():
     assert f"{100 * frac:.0f}% of its" in note and frac < 0.9
     wide = slice_layers(text_model("robohm", height_mm=60.0, depth_mm=1.0), 1.0)
     assert fill_notes(wide, zigzag_toolpath(wide, 3.0, 0.3, (0.0,), clearance=5.0)) == []
+
+
+def test_rotated_extents_equal_the_rotated_vertices_bounds():
+    """Quarter turns come from the bounding box, other angles from every vertex: both equal the
+    extremes of the vertices rotated by the angle."""
+    rng = np.random.default_rng(1)
+    polys = np.array([shapely.MultiPoint(rng.uniform(-50, 50, (6, 2))).convex_hull for _ in range(64)], dtype=object)
+    angles = rng.choice([0.0, 90.0, 180.0, 270.0, -90.0, 450.0, 30.0, 45.0, 123.4], len(polys))
+    for poly, a, row in zip(polys, angles, _rotated_extents(polys, angles)):
+        xy, t = shapely.get_coordinates(poly), np.radians(a)
+        xr, yr = xy @ [np.cos(t), np.sin(t)], xy @ [-np.sin(t), np.cos(t)]
+        assert np.allclose(row, [xr.min(), xr.max(), yr.min(), yr.max()], rtol=0, atol=1e-12)
