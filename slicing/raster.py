@@ -423,7 +423,7 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     # the island's share, owned ∩ grown, is never built as a polygon: on every sub-line the chords of
     # the two are scanned separately and their overlap measured in 1D (_common_chords)
     regions = np.asarray(list(owned), dtype=object)[grid.layer]
-    grown = shapely.buffer(grid.parts, edge, join_style="mitre")
+    grown = _buffered(grid.parts, edge, join_style="mitre")
     n = grid.count
     part, j = grid.line_index()
     # Cavalieri: the area between two lines is the integral of the region's chord. Where no vertex of
@@ -468,10 +468,11 @@ def _curved_strips(grid: TrackGrid, regions: np.ndarray, grown: np.ndarray) -> n
     """(grid.lines,) True for the strips whose chord may bend: a vertex of the island's region or
     of its grown outline lies in it (strip j spans lines j -+ half a pitch), and the outer ones."""
     curved = np.zeros(grid.lines, dtype=bool)
+    a = np.radians(grid.angle)
+    cos, sin = np.cos(a), np.sin(a)
     for geoms in (regions, grown):
         xy, owner = shapely.get_coordinates(geoms, return_index=True)
-        a = np.radians(grid.angle[owner])
-        y = -np.sin(a) * xy[:, 0] + np.cos(a) * xy[:, 1]
+        y = cos[owner] * xy[:, 1] - sin[owner] * xy[:, 0]
         s = np.floor((y - grid.offset[owner]) / grid.pitch[owner] + 0.5).astype(np.int64)
         curved[grid.base[owner] + np.clip(s, 0, grid.count[owner] - 1)] = True
     curved[grid.base] = True
@@ -517,19 +518,21 @@ def _common_chords(a, b, angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray
     xs, ks, owns, da, db = [], [], [], [], []
     for segs, k, own, which in (a + (0,), b + (1,)):
         along = np.column_stack([np.cos(angle[own]), np.sin(angle[own])])
-        x0, x1 = np.einsum("ij,ij->i", segs[:, 0], along), np.einsum("ij,ij->i", segs[:, 1], along)
-        xs += [x0, x1]
-        ks += [k, k]
-        owns += [own, own]
-        step = np.ones(len(k), dtype=np.int8)
-        zero = np.zeros(len(k), dtype=np.int8)
-        da += [step, -step] if which == 0 else [zero, zero]
-        db += [zero, zero] if which == 0 else [step, -step]
+        # each chord's two ends in turn: a scan comes sorted by owner, line and position, so its ends
+        # are one sorted run
+        xs.append(np.einsum("mij,mj->mi", segs, along).reshape(-1))
+        ks.append(np.repeat(k, 2))
+        owns.append(np.repeat(own, 2))
+        step = np.tile(np.array([1, -1], dtype=np.int8), len(k))
+        zero = np.zeros(2 * len(k), dtype=np.int8)
+        da.append(step if which == 0 else zero)
+        db.append(zero if which == 0 else step)
     x, k, own = np.concatenate(xs), np.concatenate(ks), np.concatenate(owns)
     if len(x) == 0:
         return k, own, x
     key = (own - own.min()) * (int(k.max() - k.min()) + 1) + (k - k.min())
-    order = np.lexsort((x, key))
+    # (line, position) as one complex number, compared lexicographically: the stable sort merges the two runs
+    order = np.argsort(key + 1j * x, kind="stable")
     x, k, own, key = x[order], k[order], own[order], key[order]
     both = (np.cumsum(np.concatenate(da)[order]) > 0) & (np.cumsum(np.concatenate(db)[order]) > 0)
     piece = np.flatnonzero(both[:-1] & (key[1:] == key[:-1]))
@@ -781,14 +784,24 @@ def _band(polygon, track_width: float, spacing: float, j: float):
 
 
 def _bands(layers: Sequence[Layer], track_width: float, spacing: float, j: float) -> np.ndarray:
-    """_band of every layer's polygon: one vectorised GEOS call on each of two threads (it releases the GIL)."""
+    """_band of every layer's polygon (_buffered)."""
     polys = np.asarray([layer.polygon for layer in layers], dtype=object)
     if j <= -0.5 or len(polys) == 0:
         return polys
-    d = -(track_width / 2.0 + j * spacing)
-    halves = np.array_split(polys, 2)
+    return _buffered(polys, -(track_width / 2.0 + j * spacing))
+
+
+def _buffered(geoms: np.ndarray, distance: float, **style) -> np.ndarray:
+    """shapely.buffer of every geometry by `distance` mm, one vectorised GEOS call on each of two
+    threads (it releases the GIL); halves of about equal vertex counts."""
+    if len(geoms) < 2:
+        return shapely.buffer(geoms, distance, **style)
+    work = np.cumsum(shapely.get_num_coordinates(geoms))
+    cut = int(np.searchsorted(work, 0.5 * work[-1])) + 1
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-        return np.concatenate(list(pool.map(lambda p: shapely.buffer(p, d), halves)))
+        return np.concatenate(
+            list(pool.map(lambda p: shapely.buffer(p, distance, **style), (geoms[:cut], geoms[cut:])))
+        )
 
 
 def _perimeter_chains(layers: Sequence[Layer], track_width: float, spacing: float, perimeters: int) -> Chains:
