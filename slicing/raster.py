@@ -154,7 +154,9 @@ def _scan_chunk(
     x1 = ce * coords[edge + 1, 0] + se * coords[edge + 1, 1]
     x = x0 + t * (x1 - x0)
     y = y + offset[own]
-    order = np.lexsort((x, k, own))
+    kmin = int(k.min())
+    key = own * (int(k.max()) - kmin + 1) + (k - kmin)
+    order = np.argsort(key + 1j * x, kind="stable")  # by owner, line, then x (complex: lexicographic)
     x, k, own, y, ring = x[order], k[order], own[order], y[order], ring[edge[order]]
     # even-odd: crossings pair up in order along each line of each polygon
     xa, xb = x[0::2], x[1::2]
