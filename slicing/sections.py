@@ -199,26 +199,29 @@ class Sections:
     """Sections of one mesh (slicing frame, mm) at ascending plane heights `z` (mm)."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, z: np.ndarray):
-        self.v = np.ascontiguousarray(vertices, dtype=float)
-        self.f = np.ascontiguousarray(faces, dtype=np.int64)
+        v = np.ascontiguousarray(vertices, dtype=float)
+        f = np.ascontiguousarray(faces, dtype=np.int64)
+        if 3 * len(f) >= 2**31:
+            raise InputError(f"the mesh has {len(f):,} triangles: too many to slice (limit {2**31 // 3 - 1:,})")
         self.z = np.asarray(z, dtype=float)
-        self.edges = mesh_edges(self.f, len(self.v))
-        level = np.searchsorted(self.z, self.v[:, 2], side="right")  # planes at or below each vertex
+        edges = mesh_edges(f, len(v))
+        level = np.searchsorted(self.z, v[:, 2], side="right")  # planes at or below each vertex
         # dropping the vertex on a coplanar edge pays where the edge is cut by several layers
-        span = np.abs(np.diff(level[self.edges.ends], axis=1))[:, 0]
-        self.flat = coplanar_edges(self.v, self.f, self.edges, np.flatnonzero(span >= 2))
+        span = np.abs(np.diff(level[edges.ends], axis=1))[:, 0]
+        self.flat = coplanar_edges(v, f, edges, np.flatnonzero(span >= 2))
         # bands: runs of planes with no vertex height between them, by their first plane
         self.band_start = np.unique(np.concatenate([[0], level[(level > 0) & (level < len(self.z))]]))
-        self.vband = np.searchsorted(self.band_start, level)  # a vertex is below band j iff j >= vband
+        vband = np.searchsorted(self.band_start, level).astype(np.int32)  # a vertex is below band j iff j >= vband
         self.band_size = np.diff(np.append(self.band_start, len(self.z)))  # layers in each band
         self.band_of_layer = np.searchsorted(self.band_start, np.arange(len(self.z)), side="right") - 1
-        bt = self.vband[self.f]
+        bt = vband[f]
         lo = np.minimum(np.minimum(bt[:, 0], bt[:, 1]), bt[:, 2])
         hi = np.maximum(np.maximum(bt[:, 0], bt[:, 1]), bt[:, 2])
         mid = bt[:, 0] + bt[:, 1] + bt[:, 2] - lo - hi
-        rows = np.arange(len(self.f))
+        rows = np.arange(len(f))
         j_lo, j_hi = bt.argmin(axis=1), bt.argmax(axis=1)
-        e = self.edges.of_corner
+        e = edges.of_corner.astype(np.int32)
+        # the per-segment and per-edge indices are kept as int32 (half the memory).
         # phase A, bands [lo, mid): the lowest vertex alone below; from the edge into it to the edge out
         # phase B, bands [mid, hi): the highest vertex alone above; from the edge out of it to the edge in
         # interleaved per triangle (A, B), so that neighbouring triangles' segments stay near in memory
@@ -226,13 +229,13 @@ class Sections:
         self.seg_hi = np.column_stack([mid, hi]).reshape(-1)
         self.seg_in = np.column_stack([e[rows, (j_lo + 2) % 3], e[rows, j_hi]]).reshape(-1)
         self.seg_out = np.column_stack([e[rows, j_lo], e[rows, (j_hi + 2) % 3]]).reshape(-1)
-        eb = self.vband[self.edges.ends]
+        eb = vband[edges.ends]
         self.edge_lo, self.edge_hi = np.minimum(eb[:, 0], eb[:, 1]), np.maximum(eb[:, 0], eb[:, 1])
         # the edges crossed by a plane (their ends in different bands: never horizontal), as lines in z
         crossed = np.flatnonzero(self.edge_lo < self.edge_hi)
-        self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int64)
+        self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int32)
         self.crossing[crossed] = np.arange(len(crossed))
-        vu, vw = self.v[self.edges.ends[crossed, 0]], self.v[self.edges.ends[crossed, 1]]
+        vu, vw = v[edges.ends[crossed, 0]], v[edges.ends[crossed, 1]]
         d = vw - vu
         self.lines = _Lines(np.ascontiguousarray(vu[:, :2]), vu[:, 2].copy(), d[:, :2] / d[:, 2:])
 
