@@ -15,7 +15,7 @@ they stream (its 500 layers hold about 125 M vertices: 2 GB if kept); the sphere
 robohm's times are the best of --repeat runs (this VM's first touch of fresh memory is slow and
 uneven), CuraEngine's the best of --cura-repeat (default 1: its whole job takes minutes).
 Hatching is compared with shapely's intersection of the same scan lines; the zigzag figure is
-split into its insets (GEOS buffers), its material strips and the linking and ordering proper.
+split into its insets (GEOS buffers), its hatching, its material strips and the linking proper.
 """
 
 from __future__ import annotations
@@ -45,8 +45,8 @@ from slicing.layers import iter_layers, slice_layers  # noqa: E402
 from slicing.raster import (  # noqa: E402
     _bands,
     _strip_areas,
-    _track_segments,
     scan_segments,
+    track_grid,
     track_spacing,
     zigzag_toolpath,
 )
@@ -128,9 +128,11 @@ def cura_seconds(stl: Path, layer: float) -> tuple[float, float] | None:
 
 
 def best(fn, repeat: int):
-    """(result of the last run, best wall time of `repeat` runs in s)."""
-    times = []
+    """(result of the last run, best wall time of `repeat` runs in s); each run's result is released
+    before the next starts, so that two are never held at once."""
+    times, out = [], None
     for _ in range(repeat):
+        out = None
         out, t = timed(fn)
         times.append(t)
     return out, min(times)
@@ -165,7 +167,8 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         parts = {}
-        for name, build in (("sphere with bores", part), ("block with 36 bores", bored_block)):
+        # the block first: its Manifold is released before the sphere's, kept for hatching, is loaded
+        for name, build in (("block with 36 bores", bored_block), ("sphere with bores", part)):
             stl = Path(tmp) / f"{build.__name__}.stl"
             # built by manifold3d's booleans in a child process: their gigabyte of temporaries is not
             # robohm's, and stays out of this process's peak memory
@@ -174,9 +177,8 @@ def main() -> None:
             child.join()
             parts[name] = stl
         for name, stl in parts.items():
-            body = compare_with_cura(name, stl, args.layers, args.repeat, args.cura_repeat, name.startswith("sphere"))
-            if name.startswith("sphere"):
-                man = body
+            man = None  # the block's Manifold is released before the sphere is loaded
+            man = compare_with_cura(name, stl, args.layers, args.repeat, args.cura_repeat, name.startswith("sphere"))
     lo, hi = np.asarray(man.bounding_box()).reshape(2, 3)
     layers = slice_layers(man, (hi[2] - lo[2]) / args.layers)
     polys = [layer.polygon for layer in layers]
@@ -203,20 +205,31 @@ def main() -> None:
 
 
 def zigzag(layers, repeat: int) -> None:
-    """The whole zigzag_toolpath on the sphere's layers, and its parts: insets, material strips, linking."""
+    """The whole zigzag_toolpath on the sphere's layers, and its parts: insets, hatching, material
+    strips, and linking (runs, chains, tours, the path: the rest)."""
     w, overlap = 1.0 / 0.7, 0.3
     path, t_all = best(lambda: zigzag_toolpath(layers, w, overlap, (0, 90)), repeat)
+    n_points = len(path)
+    path = None
     spacing = track_spacing(w, overlap)
     angles = ([0.0, 90.0] * (len(layers) // 2 + 1))[: len(layers)]
-    _, t_inset = best(lambda: _bands(layers, w, spacing, 0), repeat)
-    grid, *_ = _track_segments(layers, w, spacing, angles, 0)
+    centres, t_inset = best(lambda: _bands(layers, w, spacing, 0), repeat)
+
+    def hatch():  # as zigzag_toolpath cuts them: the track lines (with their rings) and the half-way lines
+        grid = track_grid(centres, spacing, angles)
+        scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset, with_rings=True)
+        scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
+        return grid
+
+    grid, t_hatch = best(hatch, repeat)
     owned = [layer.polygon for layer in layers]
     _, t_strip = best(lambda: _strip_areas(grid, owned, 0.5 * w), repeat)
-    link = t_all - t_inset - t_strip
+    link = t_all - t_inset - t_hatch - t_strip
     print(
-        f"zigzag toolpath: {len(path):,} points in {t_all:.2f} s = insets (GEOS buffers) {t_inset:.2f} s + "
-        f"material strips {t_strip:.2f} s + hatching, linking and ordering {link:.2f} s "
-        f"(the issue's figure before: 3.2 s for 383,470 points; target <= 1.07 s)"
+        f"zigzag toolpath: {n_points:,} points in {t_all:.2f} s = insets (GEOS buffers) {t_inset:.2f} s + "
+        f"hatching (track grid, track and half-way lines) {t_hatch:.2f} s + material strips {t_strip:.2f} s + "
+        f"linking (runs, chains, tours, path) {link:.2f} s (the issue's linking before: 3.2 s for 383,470 points; "
+        "target <= 1.07 s)"
     )
 
 
