@@ -188,7 +188,7 @@ class _Band:
 
     mid_xy: np.ndarray  # (V,2) the ring vertices at their band's middle layer (mm), ring by ring
     line: _Lines | None  # (V) the edge each ring vertex slides along (None: every band has one layer)
-    ring_ptr: np.ndarray  # (R+1,) ring vertex offsets into vertex
+    ring_ptr: np.ndarray  # (R+1,) ring vertex offsets into mid_xy (and line)
     ring_band: np.ndarray  # (R,) band of each ring (within the group, ascending)
     poly_ptr: np.ndarray  # (P+1,) ring offsets of each polygon
     band_poly_ptr: np.ndarray  # (B+1,) polygon offsets of each band
