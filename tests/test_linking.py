@@ -1,6 +1,7 @@
 """The vectorised zigzag linking and ordering (slicing.linking) against plain-Python references."""
 
 import numpy as np
+import pytest
 import shapely
 from conftest import shuffled_groups
 from hypothesis import given, settings
@@ -62,13 +63,14 @@ def _random_chains(rng, n_chains, layers=1):
     return chains.take(order)
 
 
-def test_first_layer_tour_is_the_nearest_neighbour_tour():
+@pytest.mark.parametrize("n", [25, 150])  # 150: the lock step also drops its taken columns on the way
+def test_first_layer_tour_is_the_nearest_neighbour_tour(n):
     rng = np.random.default_rng(4)
-    chains = _random_chains(rng, 25)
+    chains = _random_chains(rng, n)
     seq, rev = order_tours(chains)
     heads, tails = chains.points[chains.ptr[:-1]], chains.points[chains.ptr[1:] - 1]
     # the reference greedy: from the first chain's head, always the nearest free end
-    left, pos, ref = list(range(25)), heads[0], []
+    left, pos, ref = list(range(n)), heads[0], []
     while left:
         d = [min(np.hypot(*(heads[c] - pos)), np.hypot(*(tails[c] - pos))) for c in left]
         c = left.pop(int(np.argmin(d)))
