@@ -962,9 +962,15 @@ def _run_chains(
     end = np.maximum(strip - filled, 0.0) / (2.0 * np.bincount(local, minlength=len(ids)))  # each track end's share
     linked_in = ok
     linked_out = np.append(ok[1:], False)
-    track_w = (base + end[local] * (2 - linked_in.astype(int) - linked_out.astype(int))) / np.maximum(track, 1e-12)
+    # a track shorter than min_run at a chain's end (a line grazing the island's tip, linked on one side)
+    # cannot lay its free end's share on its own length (the flow would be unbounded): the link lays it
+    hand = (track < min_run) & (linked_in != linked_out)
+    free_ends = 2 - linked_in.astype(int) - linked_out.astype(int) - hand.astype(int)
+    track_w = (base + end[local] * free_ends) / np.maximum(track, 1e-12)
     into = np.zeros(len(idx))
     into[1:] = end[local[1:]] + end[local[:-1]]
+    into += np.where(hand & linked_in, end[local], 0.0)
+    into[1:] += np.where(hand & linked_out, end[local], 0.0)[:-1]
     link_w = np.where(ok, into / np.maximum(link, 1e-12), 0.0)
     pts = np.empty((2 * len(idx), 2))
     pts[0::2], pts[1::2] = entry, exit_

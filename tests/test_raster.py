@@ -281,3 +281,18 @@ def test_rotated_extents_equal_the_rotated_vertices_bounds():
         xy, t = shapely.get_coordinates(poly), np.radians(a)
         xr, yr = xy @ [np.cos(t), np.sin(t)], xy @ [-np.sin(t), np.cos(t)]
         assert np.allclose(row, [xr.min(), xr.max(), yr.min(), yr.max()], rtol=0, atol=1e-12)
+
+
+def test_a_track_grazing_a_corner_at_a_runs_end_lays_no_unbounded_flow():
+    """A diamond's outer raster lines graze its corners: their tracks are dots, linked to the next line
+    at one end only. The dot cannot lay its free end's share of the strip on its own length (that flow
+    is unbounded); the link does, and the layer still gets its area's material."""
+    diamond = shapely.Polygon([(0, -20), (20, 0), (0, 20), (-20, 0)])
+    layers = slice_layers(from_manifold(m3.Manifold.extrude(from_shapely(diamond), 2.0)), 2.0)
+    w = 4.0
+    path = zigzag_toolpath(layers, w, 0.3, (0.0,), clearance=5.0)
+    d = np.linalg.norm(np.diff(path.points, axis=0), axis=1)
+    work = path.kind[1:] == DEPOSIT
+    assert np.nanmax(path.width[1:][work]) < 3.0 * w
+    filled = float(np.dot(np.nan_to_num(path.width[1:][work]), d[work]))
+    assert abs(filled - layers[0].polygon.area) < 0.01 * layers[0].polygon.area
