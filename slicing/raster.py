@@ -60,6 +60,7 @@ def scan_segments(
     phase: float = 0.5,
     offset=0.0,
     with_rings: bool = False,
+    along: bool = False,
 ) -> tuple[np.ndarray, ...]:
     """Contour-point segments of many polygons in one vectorised even-odd scanline.
 
@@ -69,6 +70,7 @@ def scan_segments(
     integer plane index k, owner (M,) the polygon index. Segments are sorted by owner, then k,
     then position along the line. with_rings: also (M,2) the ring each end lies on (rings of one
     polygon numbered alike in every call; compare them only between segments of one polygon).
+    along: segs are instead (M,2) the two ends' positions along their line (mm, in the rotated frame).
     """
     n = len(polygons)
     spacing = np.broadcast_to(np.asarray(spacing, dtype=float), (n,))
@@ -76,7 +78,12 @@ def scan_segments(
     if not (np.isfinite(spacing).all() and (spacing > 0).all() and np.isfinite(offset).all()):
         raise InputError(f"track spacing must be a positive number of mm, got {spacing[~(spacing > 0)][:1]!r}")
     angles = np.broadcast_to(np.radians(np.asarray(angles_deg, dtype=float)), (n,))
-    empty = (np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty((0, 2), int))
+    empty = (
+        np.empty((0, 2) if along else (0, 2, 2)),
+        np.empty(0, dtype=np.int64),
+        np.empty(0, dtype=np.int64),
+        np.empty((0, 2), int),
+    )
     if n == 0:
         return empty if with_rings else empty[:3]
     geoms = np.asarray(list(polygons), dtype=object)
@@ -96,7 +103,9 @@ def scan_segments(
         coords, owner, real, ring = _polygon_edges(geoms[a:b])
         if len(coords) < 2:
             return empty
-        segs, k, own, rings = _scan_chunk(coords, owner, real, ring, angles[a:b], spacing[a:b], offset[a:b], phase)
+        segs, k, own, rings = _scan_chunk(
+            coords, owner, real, ring, angles[a:b], spacing[a:b], offset[a:b], phase, along
+        )
         return segs, k, own + a, rings
 
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:  # ufuncs release the GIL
@@ -123,6 +132,7 @@ def _scan_chunk(
     spacing: np.ndarray,
     offset: np.ndarray,
     phase: float,
+    along: bool = False,
 ):
     """scan_segments for the ring vertices of a run of whole polygons (_polygon_edges)."""
     # rotate by -angle so that the planes are the lines y = offset + (k + phase) * spacing: every vertex
@@ -143,7 +153,8 @@ def _scan_chunk(
             f"{MAX_CROSSINGS:,}): the part is too large for this track width, or its units are wrong"
         )
     if total == 0:
-        return np.empty((0, 2, 2)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty((0, 2), int)
+        z = np.empty(0, dtype=np.int64)
+        return np.empty((0, 2) if along else (0, 2, 2)), z, z, np.empty((0, 2), int)
     edge = np.repeat(np.arange(len(count)), count)
     k = lo[edge] + (np.arange(total) - np.repeat(np.cumsum(count) - count, count))
     y = (k + phase) * sp[edge]
@@ -164,6 +175,8 @@ def _scan_chunk(
     keep = xb - xa > 1e-9
     xa, xb, k2, own2, y2 = xa[keep], xb[keep], k2[keep], own2[keep], y2[keep]
     rings = np.column_stack([ring[0::2][keep], ring[1::2][keep]])
+    if along:
+        return np.column_stack([xa, xb]), k2, own2, rings
     ca, sa = cos[own2], sin[own2]
     segs = np.empty((len(xa), 2, 2))
     segs[:, 0, 0], segs[:, 0, 1] = ca * xa - sa * y2, sa * xa + ca * y2
@@ -434,9 +447,8 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
     # the midpoint rule on _SUB sub-lines, scanned on the regions clipped to them
     curved = _curved_strips(grid, regions, grown)
     m, own, length = _common_chords(
-        scan_segments(regions, grid.pitch, grid.angle, 0.0, grid.offset),
-        scan_segments(grown, grid.pitch, grid.angle, 0.0, grid.offset),
-        grid.angle,
+        scan_segments(regions, grid.pitch, grid.angle, 0.0, grid.offset, along=True),
+        scan_segments(grown, grid.pitch, grid.angle, 0.0, grid.offset, along=True),
     )
     inside = (m >= 0) & (m < n[own])
     line = grid.base[own] + m
@@ -455,7 +467,7 @@ def _strip_areas(grid: TrackGrid, owned: Sequence, edge: float) -> tuple[np.ndar
         own_ = slice(a, b)
         args = (q[own_], grid.angle[own_], 0.5, (grid.offset - 0.5 * grid.pitch)[own_])
         m, own, length = _common_chords(
-            scan_segments(regions[own_], *args), scan_segments(grown[own_], *args), grid.angle[own_]
+            scan_segments(regions[own_], *args, along=True), scan_segments(grown[own_], *args, along=True)
         )
         own = own + a
         strip = grid.base[own] + np.clip(np.floor((m + 0.5) / _SUB).astype(np.int64), 0, n[own] - 1)
@@ -512,17 +524,15 @@ def _clip_to_strips(grid: TrackGrid, part, j, bent, regions: np.ndarray, grown: 
     return regions, grown
 
 
-def _common_chords(a, b, angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where the chords of two scans (scan_segments of two regions on the same lines) overlap:
-    (line k, owner, overlap length mm) pieces, in 1D along each line (a sweep over the sorted
+def _common_chords(a, b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the chords of two scans (scan_segments(..., along=True) of two regions on the same lines)
+    overlap: (line k, owner, overlap length mm) pieces, in 1D along each line (a sweep over the sorted
     chord ends; each scan's chords on one line are disjoint, so coverage is 0 or 1)."""
-    angle = np.radians(np.asarray(angles_deg, dtype=float))
     xs, ks, owns, da, db = [], [], [], [], []
-    for segs, k, own, which in (a + (0,), b + (1,)):
-        along = np.column_stack([np.cos(angle[own]), np.sin(angle[own])])
+    for ends, k, own, which in (a + (0,), b + (1,)):
         # each chord's two ends in turn: a scan comes sorted by owner, line and position, so its ends
         # are one sorted run
-        xs.append(np.einsum("mij,mj->mi", segs, along).reshape(-1))
+        xs.append(ends.reshape(-1))
         ks.append(np.repeat(k, 2))
         owns.append(np.repeat(own, 2))
         step = np.tile(np.array([1, -1], dtype=np.int8), len(k))
