@@ -296,3 +296,17 @@ def test_a_track_grazing_a_corner_at_a_runs_end_lays_no_unbounded_flow():
     assert np.nanmax(path.width[1:][work]) < 3.0 * w
     filled = float(np.dot(np.nan_to_num(path.width[1:][work]), d[work]))
     assert abs(filled - layers[0].polygon.area) < 0.01 * layers[0].polygon.area
+
+
+def test_scan_along_gives_the_segments_ends_along_their_lines():
+    """scan_segments(along=True): each chord's ends as positions along its raster line, the same
+    chords as the 2D segments projected onto the raster direction."""
+    polys = [plate_with_holes(), OUTLINES["disc"], shapely.box(-3, -2, 9, 4)]
+    angles = [0.0, 37.0, 90.0]
+    segs, k, own = scan_segments(polys, 1.3, angles)
+    ends, k2, own2 = scan_segments(polys, 1.3, angles, along=True)
+    a = np.radians(np.asarray(angles))[own]
+    direction = np.column_stack([np.cos(a), np.sin(a)])
+    assert np.array_equal(k, k2) and np.array_equal(own, own2)
+    assert np.allclose(np.einsum("mij,mj->mi", segs, direction), ends, rtol=0, atol=1e-9)
+    assert np.all(ends[:, 1] > ends[:, 0])
