@@ -360,9 +360,10 @@ def _rotated_extents(parts: np.ndarray, angle: np.ndarray) -> np.ndarray:
     rest = np.flatnonzero(~quarter)
     if len(rest):
         xy, owner = shapely.get_coordinates(parts[rest], return_index=True)
-        a = np.radians(angle[rest][owner])
-        xr = np.cos(a) * xy[:, 0] + np.sin(a) * xy[:, 1]
-        yr = -np.sin(a) * xy[:, 0] + np.cos(a) * xy[:, 1]
+        a = np.radians(angle[rest])
+        c, s = np.cos(a)[owner], np.sin(a)[owner]  # the cosines per polygon, as the scan takes them
+        xr = c * xy[:, 0] + s * xy[:, 1]
+        yr = c * xy[:, 1] - s * xy[:, 0]
         first = np.searchsorted(owner, np.arange(len(rest)))
         extent[rest] = np.column_stack(
             [
