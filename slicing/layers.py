@@ -117,7 +117,7 @@ def iter_layers(
         )
     heights = zmin + first + layer_height * np.arange(count)
     origin = zmin * F[2]  # so that layer heights count from the part's lowest point
-    sections = Sections(local, np.asarray(m.tri_verts, dtype=np.int64), heights)
+    sections = Sections(local, np.asarray(m.tri_verts), heights)
     reference = None
     for k0, polys, valid in sections.iter_polygons():
         for k in range(k0, k0 + len(polys)):

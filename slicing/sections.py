@@ -54,20 +54,22 @@ class _Edges:
 
 
 def mesh_edges(faces: np.ndarray, n_vertices: int) -> _Edges:
-    """Edge ids of a closed 2-manifold's triangles; InputError when an edge is not shared by exactly two."""
+    """Edge ids of a closed 2-manifold's triangles (int32); InputError when an edge is not shared by exactly two."""
     a = faces.reshape(-1)
     b = faces[:, [1, 2, 0]].reshape(-1)
-    key = np.minimum(a, b) * np.int64(n_vertices) + np.maximum(a, b)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo.astype(np.int64) * n_vertices + hi
     order = np.argsort(key)
     ks = key[order]
     # closed 2-manifold: every key occurs exactly twice, so sorted keys pair up as (0,1), (2,3), ...
     if len(ks) % 2 or np.any(ks[0::2] != ks[1::2]) or np.any(ks[1:-1:2] == ks[2::2]):
         raise InputError("the mesh is not a closed 2-manifold: an edge is not shared by exactly two triangles")
-    eid = np.empty(len(key), dtype=np.int64)
-    eid[order] = np.arange(len(key)) // 2
-    first = ks[0::2]
-    ends = np.column_stack([first // n_vertices, first % n_vertices])
-    return _Edges(eid.reshape(-1, 3), ends, (order // 3).reshape(-1, 2))
+    del key, ks
+    eid = np.empty(len(order), dtype=np.int32)
+    eid[order] = np.arange(len(order), dtype=np.int32) >> 1
+    first = order[0::2]
+    ends = np.column_stack([lo[first], hi[first]])
+    return _Edges(eid.reshape(-1, 3), ends, (order // 3).astype(np.int32).reshape(-1, 2))
 
 
 def coplanar_edges(vertices: np.ndarray, faces: np.ndarray, edges: _Edges, which: np.ndarray) -> np.ndarray:
@@ -200,44 +202,57 @@ class Sections:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, z: np.ndarray):
         v = np.ascontiguousarray(vertices, dtype=float)
-        f = np.ascontiguousarray(faces, dtype=np.int64)
-        if 3 * len(f) >= 2**31:
-            raise InputError(f"the mesh has {len(f):,} triangles: too many to slice (limit {2**31 // 3 - 1:,})")
+        if 3 * len(faces) >= 2**31 or len(v) >= 2**31:
+            raise InputError(
+                f"the mesh has {len(faces):,} triangles and {len(v):,} vertices: too many to slice "
+                f"(limit {2**31 // 3 - 1:,} triangles)"
+            )
+        f = np.ascontiguousarray(faces, dtype=np.int32)  # the per-triangle, segment and edge indices: int32
         self.z = np.asarray(z, dtype=float)
-        edges = mesh_edges(f, len(v))
-        level = np.searchsorted(self.z, v[:, 2], side="right")  # planes at or below each vertex
-        # dropping the vertex on a coplanar edge pays where the edge is cut by several layers
+        with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+            # the edges (a sort) on the second thread while this one finds the bands and the phases' ranges
+            edges_job = pool.submit(mesh_edges, f, len(v))
+            level = np.searchsorted(self.z, v[:, 2], side="right")  # planes at or below each vertex
+            # bands: runs of planes with no vertex height between them, by their first plane
+            self.band_start = np.unique(np.concatenate([[0], level[(level > 0) & (level < len(self.z))]]))
+            vband = np.searchsorted(self.band_start, level).astype(np.int32)  # vertex below band j iff j >= vband
+            self.band_size = np.diff(np.append(self.band_start, len(self.z)))  # layers in each band
+            self.band_of_layer = np.searchsorted(self.band_start, np.arange(len(self.z)), side="right") - 1
+            bt = vband[f]
+            lo = np.minimum(np.minimum(bt[:, 0], bt[:, 1]), bt[:, 2])
+            hi = np.maximum(np.maximum(bt[:, 0], bt[:, 1]), bt[:, 2])
+            mid = bt[:, 0] + bt[:, 1] + bt[:, 2] - lo - hi
+            # phase A, bands [lo, mid): the lowest vertex alone below; from the edge into it to the edge out
+            # phase B, bands [mid, hi): the highest vertex alone above; from the edge out of it to the edge in
+            # interleaved per triangle (A, B), so that neighbouring triangles' segments stay near in memory
+            self.seg_lo = np.column_stack([lo, mid]).reshape(-1)
+            self.seg_hi = np.column_stack([mid, hi]).reshape(-1)
+            corner = np.arange(0, 3 * len(f), 3, dtype=np.int32)  # flat index of each triangle's corner 0
+            j_lo, j_hi = bt.argmin(axis=1).astype(np.int32), bt.argmax(axis=1).astype(np.int32)
+            del bt, lo, hi, mid
+            edges = edges_job.result()
+            # dropping the vertex on a coplanar edge pays where the edge is cut by several layers
+            flat_job = pool.submit(self._flat, v, f, edges, level)
+            e = edges.of_corner.reshape(-1)
+            self.seg_in = np.column_stack([e[corner + (j_lo + 2) % 3], e[corner + j_hi]]).reshape(-1)
+            self.seg_out = np.column_stack([e[corner + j_lo], e[corner + (j_hi + 2) % 3]]).reshape(-1)
+            del j_lo, j_hi, corner, e
+            eb = vband[edges.ends]
+            self.edge_lo, self.edge_hi = np.minimum(eb[:, 0], eb[:, 1]), np.maximum(eb[:, 0], eb[:, 1])
+            # the edges crossed by a plane (their ends in different bands: never horizontal), as lines in z
+            crossed = np.flatnonzero(self.edge_lo < self.edge_hi)
+            self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int32)
+            self.crossing[crossed] = np.arange(len(crossed), dtype=np.int32)
+            vu, vw = v[edges.ends[crossed, 0]], v[edges.ends[crossed, 1]]
+            vw -= vu
+            self.lines = _Lines(np.ascontiguousarray(vu[:, :2]), vu[:, 2].copy(), vw[:, :2] / vw[:, 2:])
+            self.flat = flat_job.result()
+
+    @staticmethod
+    def _flat(v: np.ndarray, f: np.ndarray, edges: _Edges, level: np.ndarray) -> np.ndarray:
+        """coplanar_edges of the edges that two or more planes cut (where dropping their vertices pays)."""
         span = np.abs(np.diff(level[edges.ends], axis=1))[:, 0]
-        self.flat = coplanar_edges(v, f, edges, np.flatnonzero(span >= 2))
-        # bands: runs of planes with no vertex height between them, by their first plane
-        self.band_start = np.unique(np.concatenate([[0], level[(level > 0) & (level < len(self.z))]]))
-        vband = np.searchsorted(self.band_start, level).astype(np.int32)  # a vertex is below band j iff j >= vband
-        self.band_size = np.diff(np.append(self.band_start, len(self.z)))  # layers in each band
-        self.band_of_layer = np.searchsorted(self.band_start, np.arange(len(self.z)), side="right") - 1
-        bt = vband[f]
-        lo = np.minimum(np.minimum(bt[:, 0], bt[:, 1]), bt[:, 2])
-        hi = np.maximum(np.maximum(bt[:, 0], bt[:, 1]), bt[:, 2])
-        mid = bt[:, 0] + bt[:, 1] + bt[:, 2] - lo - hi
-        rows = np.arange(len(f))
-        j_lo, j_hi = bt.argmin(axis=1), bt.argmax(axis=1)
-        e = edges.of_corner.astype(np.int32)
-        # the per-segment and per-edge indices are kept as int32 (half the memory).
-        # phase A, bands [lo, mid): the lowest vertex alone below; from the edge into it to the edge out
-        # phase B, bands [mid, hi): the highest vertex alone above; from the edge out of it to the edge in
-        # interleaved per triangle (A, B), so that neighbouring triangles' segments stay near in memory
-        self.seg_lo = np.column_stack([lo, mid]).reshape(-1)
-        self.seg_hi = np.column_stack([mid, hi]).reshape(-1)
-        self.seg_in = np.column_stack([e[rows, (j_lo + 2) % 3], e[rows, j_hi]]).reshape(-1)
-        self.seg_out = np.column_stack([e[rows, j_lo], e[rows, (j_hi + 2) % 3]]).reshape(-1)
-        eb = vband[edges.ends]
-        self.edge_lo, self.edge_hi = np.minimum(eb[:, 0], eb[:, 1]), np.maximum(eb[:, 0], eb[:, 1])
-        # the edges crossed by a plane (their ends in different bands: never horizontal), as lines in z
-        crossed = np.flatnonzero(self.edge_lo < self.edge_hi)
-        self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int32)
-        self.crossing[crossed] = np.arange(len(crossed))
-        vu, vw = v[edges.ends[crossed, 0]], v[edges.ends[crossed, 1]]
-        d = vw - vu
-        self.lines = _Lines(np.ascontiguousarray(vu[:, :2]), vu[:, 2].copy(), d[:, :2] / d[:, 2:])
+        return coplanar_edges(v, f, edges, np.flatnonzero(span >= 2))
 
     def band_groups(self) -> list[tuple[int, int]]:
         """Consecutive bands in groups of about BAND_CHUNK crossings: [(first band, end band)]."""
@@ -249,21 +264,39 @@ class Sections:
         cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [nb]])
         return list(zip(cuts[:-1].tolist(), cuts[1:].tolist()))
 
-    def rings(self, g0: int, g1: int) -> _Band:
-        """The rings of bands g0..g1-1, ordered and laid out as polygons."""
-        a, b = np.maximum(self.seg_lo, g0), np.minimum(self.seg_hi, g1)
-        count = np.maximum(b - a, 0)
-        phase = np.flatnonzero(count)
-        a, count = a[phase], count[phase]
+    def _members(self, groups: list[tuple[int, int]]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """For each band group: (the triangle phases, the mesh edges) whose band ranges meet it, so that
+        a group's pass reads only its own (a phase or edge spanning several groups is listed in each)."""
+        group_of_band = np.repeat(np.arange(len(groups), dtype=np.int32), [g1 - g0 for g0, g1 in groups])
+        out = []
+        for lo, hi in ((self.seg_lo, self.seg_hi), (self.edge_lo, self.edge_hi)):
+            item = np.flatnonzero(lo < hi).astype(np.int32)
+            g_lo, g_hi = group_of_band[lo[item]], group_of_band[hi[item] - 1]
+            count = g_hi - g_lo + 1
+            group = concat_ranges(g_lo, count).astype(np.int16 if len(groups) < 2**15 else np.int32)  # radix sort
+            item = np.repeat(item, count)
+            order = np.argsort(group, kind="stable")
+            ptr = np.searchsorted(group[order], np.arange(len(groups) + 1))
+            item = item[order]
+            out.append([item[i:j] for i, j in zip(ptr[:-1], ptr[1:])])
+        return list(zip(*out))
+
+    def rings(self, g0: int, g1: int, phase: np.ndarray, edge: np.ndarray) -> _Band:
+        """The rings of bands g0..g1-1, ordered and laid out as polygons; `phase` and `edge` are the
+        triangle phases and mesh edges whose band ranges meet g0..g1-1 (_members)."""
+        a = np.maximum(self.seg_lo[phase], g0)
+        count = np.minimum(self.seg_hi[phase], g1) - a
         band = concat_ranges(a, count)
         phase = np.repeat(phase, count)
         start, end = self.seg_in[phase], self.seg_out[phase]
-        # dense ids of the (edge, band) crossings: edge e is crossed in bands [elo, ehi)
-        elo, ehi = np.maximum(self.edge_lo, g0), np.minimum(self.edge_hi, g1)
-        ecount = np.maximum(ehi - elo, 0)
-        eoff = np.cumsum(ecount) - ecount
-        c_start = eoff[start] + band - elo[start]
-        c_end = eoff[end] + band - elo[end]
+        # dense ids of the (edge, band) crossings: edge e is crossed in bands [elo, ehi); an edge outside
+        # the group (never, by construction) would read 0 and its crossings collide: refused below
+        elo = np.maximum(self.edge_lo[edge], g0)
+        ecount = np.minimum(self.edge_hi[edge], g1) - elo
+        first = np.zeros(len(self.edge_lo), dtype=np.int64)  # crossing id of edge e in band b: first[e] + b
+        first[edge] = np.cumsum(ecount) - ecount - elo
+        c_start = first[start] + band
+        c_end = first[end] + band
         n = len(start)
         # every crossing starts one segment and ends one: then the successors are a permutation (whose
         # cycles are the rings: cycle_order ends on it), else the mesh is open or misoriented
@@ -403,12 +436,13 @@ class Sections:
         decides what to do with it (layers.py slices it again with manifold3d's union). The rings
         of the next band groups are found on a second thread meanwhile (numpy releases the GIL)."""
         groups = self.band_groups()
+        members = self._members(groups)
         with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-            ahead = deque(pool.submit(self.rings, g0, g1) for g0, g1 in groups[:2])
+            ahead = deque(pool.submit(self.rings, *groups[i], *members[i]) for i in range(min(2, len(groups))))
             for i, (g0, g1) in enumerate(groups):
                 rings = ahead.popleft().result()
                 if i + 2 < len(groups):
-                    ahead.append(pool.submit(self.rings, *groups[i + 2]))
+                    ahead.append(pool.submit(self.rings, *groups[i + 2], *members[i + 2]))
                 yield from self._group_polygons(rings, g0, g1)
 
     def _group_polygons(self, rings: _Band, g0: int, g1: int) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robot.exceptions import InputError
+from slicing import sections
 from slicing.crosssection import to_manifold, to_shapely
 from slicing.layers import iter_layers, layer_frame, slice_layers
 from slicing.parts import load_model
@@ -77,6 +78,20 @@ def test_bored_block_matches_manifold3d_and_drops_the_wall_quads_diagonals():
         assert len(poly.exterior.coords) - 1 == 4
         # each bore an n-gon: the cuts of its quads' diagonals lie on the chords and are dropped
         assert [len(r.coords) - 1 for r in poly.interiors] == [n] * 9
+
+
+def test_many_band_groups_match_manifold3d(monkeypatch):
+    # groups of ~400 crossings: the bores' wall edges and triangles span every group, the sphere's one or two
+    monkeypatch.setattr(sections, "BAND_CHUNK", 400)
+    block = m3.Manifold.cube([60.0, 60.0, 20.0]) - m3.Manifold.cylinder(40.0, 9.0, circular_segments=40).translate(
+        [30, 30, -10]
+    )
+    solid = block + sphere_with_bores(48).scale([0.25, 0.25, 0.25]).translate([30, 30, 30])
+    m = solid.to_mesh64()
+    v, f = np.asarray(m.vert_properties)[:, :3], np.asarray(m.tri_verts)
+    z = np.arange(0.35, 55.0, 0.7)
+    assert len(Sections(v, f, z).band_groups()) >= 10
+    assert_same_sections(solid, 0.7)
 
 
 def test_text_and_its_counters_match_manifold3d():
