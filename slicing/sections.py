@@ -108,10 +108,16 @@ def cycle_order(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     in lock step to the next ruler; the rulers' own cycles are ranked by pointer jumping.
     """
     n = len(nxt)
+    if n and (nxt.min() < 0 or nxt.max() >= n or np.any(np.bincount(nxt, minlength=n) != 1)):
+        raise ValueError("cycle_order: nxt is not a permutation (a walk could not end)")
+    return _cycles(nxt)
+
+
+def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cycle_order of a checked permutation."""
+    n = len(nxt)
     if n == 0:
         return np.empty(0, dtype=np.int64), np.zeros(1, dtype=np.int64)
-    if nxt.min() < 0 or nxt.max() >= n or np.any(np.bincount(nxt, minlength=n) != 1):
-        raise ValueError("cycle_order: nxt is not a permutation (a walk could not end)")
     bits = _hash_bits(n)
     # mark: -1 until reached; then (ruler id << 32) + steps from that ruler (a ruler: its id, 0 steps)
     mark = np.full(n, -1, dtype=np.int64)
@@ -188,9 +194,9 @@ class _Band:
     """The rings of a group of bands: their vertices (edge crossings) in ring order, and the layout
     of each band's MultiPolygon (rings of a polygon together, outer ring first)."""
 
-    mid_xy: np.ndarray  # (V,2) the ring vertices at their band's middle layer (mm), ring by ring
+    mid_xy: np.ndarray  # (V,2) the ring vertices at their band's middle layer (mm), ring by ring, closed
     line: _Lines | None  # (V) the edge each ring vertex slides along (None: every band has one layer)
-    ring_ptr: np.ndarray  # (R+1,) ring vertex offsets into mid_xy (and line)
+    ring_ptr: np.ndarray  # (R+1,) ring vertex offsets into mid_xy (and line); each ring repeats its first
     ring_band: np.ndarray  # (R,) band of each ring (within the group, ascending)
     poly_ptr: np.ndarray  # (P+1,) ring offsets of each polygon
     band_poly_ptr: np.ndarray  # (B+1,) polygon offsets of each band
@@ -299,7 +305,7 @@ class Sections:
         c_end = first[end] + band
         n = len(start)
         # every crossing starts one segment and ends one: then the successors are a permutation (whose
-        # cycles are the rings: cycle_order ends on it), else the mesh is open or misoriented
+        # cycles are the rings: their walk ends), else the mesh is open or misoriented
         if (
             int(ecount.sum()) != n
             or np.any(np.bincount(c_start, minlength=n) != 1)
@@ -308,7 +314,7 @@ class Sections:
             raise InputError("the mesh is not a closed, consistently oriented surface: a section does not close")
         seg_of = np.empty(n, dtype=np.int64)
         seg_of[c_start] = np.arange(n)
-        order, ptr = cycle_order(seg_of[c_end])
+        order, ptr = _cycles(seg_of[c_end])
         # rings band by band (stable: within a band in cycle order)
         ring_band = band[order[ptr[:-1]]] - g0
         by_band = np.argsort(ring_band, kind="stable")
@@ -334,11 +340,14 @@ class Sections:
         nesting (a hole belongs to the smallest outer ring around it), at the band's middle layer
         (the topology is the same at every layer of a band)."""
         nr = len(ring_band)
-        ring_of = np.repeat(np.arange(nr), np.diff(ring_ptr))
-        p = self.lines.at(vertex, self.z[self._band_mid(g0, g1)[ring_band][ring_of]])
-        nxt = np.arange(1, len(vertex) + 1)
-        nxt[ring_ptr[1:] - 1] = ring_ptr[:-1]
-        area = 0.5 * np.bincount(ring_of, p[:, 0] * p[nxt, 1] - p[nxt, 0] * p[:, 1], nr)  # shoelace, signed
+        p = self.lines.at(vertex, np.repeat(self.z[self._band_mid(g0, g1)[ring_band]], np.diff(ring_ptr)))
+        # shoelace, signed: the sum of x_i y_i+1 - x_i+1 y_i along each ring (its last vertex's next: its first)
+        x, y = p[:, 0], p[:, 1]
+        cross = np.empty(len(p))
+        cross[:-1] = x[:-1] * y[1:] - x[1:] * y[:-1]
+        last, first = ring_ptr[1:] - 1, ring_ptr[:-1]
+        cross[last] = x[last] * y[first] - x[first] * y[last]
+        area = 0.5 * np.add.reduceat(cross, first) if nr else np.zeros(0)
         outer = area > 0
         nb = g1 - g0
         bad = np.zeros(nb, dtype=bool)
@@ -361,8 +370,10 @@ class Sections:
         valid = (poly_of >= 0) & ~bad[ring_band[ring_order]]
         ring_order = ring_order[valid]
         poly_of = poly_of[valid]
-        length = np.diff(ring_ptr)[ring_order]
-        pick = concat_ranges(ring_ptr[:-1][ring_order], length)
+        length = np.diff(ring_ptr)[ring_order] + 1  # closed: the first vertex again
+        start = ring_ptr[:-1][ring_order]
+        pick = concat_ranges(start, length)
+        pick[np.cumsum(length) - 1] = start
         vertex, p = vertex[pick], p[pick]
         # bands of several layers: the lines in ring order, so that each layer reads them in sequence
         line = self.lines.take(vertex) if np.any(self.band_size[g0:g1] > 1) else None
@@ -400,24 +411,25 @@ class Sections:
     def polygons(self, rings: _Band, g0: int, layers: np.ndarray) -> np.ndarray:
         """MultiPolygons (one per layer index in `layers`, all in bands of `rings`), rings closed."""
         band = self.band_of_layer[layers] - g0
-        nvert = np.diff(rings.ring_ptr) + 1  # closed rings repeat their first vertex
+        nvert = np.diff(rings.ring_ptr)
         # each band's rings: r0[j] .. r1[j] - 1
         r0 = rings.poly_ptr[rings.band_poly_ptr[:-1]]
         r1 = rings.poly_ptr[rings.band_poly_ptr[1:]]
         band_rings = r1 - r0
         # every layer's rings, then every ring's vertices, as flat gathers
         lr = concat_ranges(r0[band], band_rings[band])  # ring ids of each layer, layer by layer
-        layer_of_ring = np.repeat(layers, band_rings[band])
-        vi = concat_ranges(rings.ring_ptr[lr], nvert[lr])
-        closing = np.cumsum(nvert[lr]) - 1
-        vi[closing] = rings.ring_ptr[lr]
         # a band's middle layer reuses the coordinates its rings were laid out with
         mid_layer = layers == self._band_mid(g0, g0 + len(rings.bad))[band]
-        at_mid = np.repeat(np.repeat(mid_layer, band_rings[band]), nvert[lr])
-        if at_mid.all():
-            pts = rings.mid_xy[vi]
+        if len(lr) == 0:
+            pts = rings.mid_xy[:0]
+        elif mid_layer.all() and lr[-1] - lr[0] == len(lr) - 1:  # consecutive rings (one layer per band): a view
+            pts = rings.mid_xy[rings.ring_ptr[lr[0]] : rings.ring_ptr[lr[-1] + 1]]
+        elif mid_layer.all():
+            pts = rings.mid_xy[concat_ranges(rings.ring_ptr[lr], nvert[lr])]
         else:
-            pts = rings.line.at(vi, np.repeat(self.z[layer_of_ring], nvert[lr]))
+            vi = concat_ranges(rings.ring_ptr[lr], nvert[lr])
+            pts = rings.line.at(vi, np.repeat(self.z[np.repeat(layers, band_rings[band])], nvert[lr]))
+            at_mid = np.repeat(np.repeat(mid_layer, band_rings[band]), nvert[lr])
             pts[at_mid] = rings.mid_xy[vi[at_mid]]
         ring_offsets = np.concatenate([[0], np.cumsum(nvert[lr])])
         # polygons of each layer: the band's polygon ring offsets, shifted by the layer's first ring
@@ -450,7 +462,7 @@ class Sections:
         first = int(self.band_start[g0])
         end = int(self.band_start[g1]) if g1 < len(self.band_start) else len(self.z)
         layers = np.arange(first, end)
-        band_v = np.bincount(rings.ring_band, np.diff(rings.ring_ptr) + 1, g1 - g0).astype(np.int64)
+        band_v = np.bincount(rings.ring_band, np.diff(rings.ring_ptr), g1 - g0).astype(np.int64)
         cost = np.cumsum(band_v[self.band_of_layer[layers] - g0] + 1)
         cuts = np.concatenate([[0], np.flatnonzero(np.diff(cost // VERTEX_CHUNK)) + 1, [len(layers)]])
         for a, b in zip(cuts[:-1], cuts[1:]):
