@@ -168,6 +168,21 @@ def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, ptr
 
 
+def _group_lists(lo: np.ndarray, hi: np.ndarray, groups: list[tuple[int, int]]) -> list[np.ndarray]:
+    """For each band group (first band, end band): the items (int32) whose band ranges [lo, hi) meet it,
+    ascending; an item spanning several groups is listed in each, an empty range in none."""
+    group_of_band = np.repeat(np.arange(len(groups), dtype=np.int32), [g1 - g0 for g0, g1 in groups])
+    item = np.flatnonzero(lo < hi).astype(np.int32)
+    g_lo, g_hi = group_of_band[lo[item]], group_of_band[hi[item] - 1]
+    count = g_hi - g_lo + 1
+    group = concat_ranges(g_lo, count).astype(np.int16 if len(groups) < 2**15 else np.int32)  # radix sort
+    item = np.repeat(item, count)
+    order = np.argsort(group, kind="stable")
+    ptr = np.searchsorted(group[order], np.arange(len(groups) + 1))
+    item = item[order]
+    return [item[i:j] for i, j in zip(ptr[:-1], ptr[1:])]
+
+
 @dataclass(frozen=True)
 class _Lines:
     """The mesh edges that planes cross, as lines in z: at plane height z, crossing k is the
@@ -236,6 +251,8 @@ class Sections:
             corner = np.arange(0, 3 * len(f), 3, dtype=np.int32)  # flat index of each triangle's corner 0
             j_lo, j_hi = bt.argmin(axis=1).astype(np.int32), bt.argmax(axis=1).astype(np.int32)
             del bt, lo, hi, mid
+            self.groups = self.band_groups()
+            phases = _group_lists(self.seg_lo, self.seg_hi, self.groups)
             edges = edges_job.result()
             # dropping the vertex on a coplanar edge pays where the edge is cut by several layers
             flat_job = pool.submit(self._flat, v, f, edges, level)
@@ -245,6 +262,7 @@ class Sections:
             del j_lo, j_hi, corner, e
             eb = vband[edges.ends]
             self.edge_lo, self.edge_hi = np.minimum(eb[:, 0], eb[:, 1]), np.maximum(eb[:, 0], eb[:, 1])
+            edges_job = pool.submit(_group_lists, self.edge_lo, self.edge_hi, self.groups)
             # the edges crossed by a plane (their ends in different bands: never horizontal), as lines in z
             crossed = np.flatnonzero(self.edge_lo < self.edge_hi)
             self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int32)
@@ -253,6 +271,8 @@ class Sections:
             vw -= vu
             self.lines = _Lines(np.ascontiguousarray(vu[:, :2]), vu[:, 2].copy(), vw[:, :2] / vw[:, 2:])
             self.flat = flat_job.result()
+            # each band group's triangle phases and mesh edges (so that its pass reads only its own)
+            self.members = list(zip(phases, edges_job.result()))
 
     @staticmethod
     def _flat(v: np.ndarray, f: np.ndarray, edges: _Edges, level: np.ndarray) -> np.ndarray:
@@ -270,26 +290,9 @@ class Sections:
         cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [nb]])
         return list(zip(cuts[:-1].tolist(), cuts[1:].tolist()))
 
-    def _members(self, groups: list[tuple[int, int]]) -> list[tuple[np.ndarray, np.ndarray]]:
-        """For each band group: (the triangle phases, the mesh edges) whose band ranges meet it, so that
-        a group's pass reads only its own (a phase or edge spanning several groups is listed in each)."""
-        group_of_band = np.repeat(np.arange(len(groups), dtype=np.int32), [g1 - g0 for g0, g1 in groups])
-        out = []
-        for lo, hi in ((self.seg_lo, self.seg_hi), (self.edge_lo, self.edge_hi)):
-            item = np.flatnonzero(lo < hi).astype(np.int32)
-            g_lo, g_hi = group_of_band[lo[item]], group_of_band[hi[item] - 1]
-            count = g_hi - g_lo + 1
-            group = concat_ranges(g_lo, count).astype(np.int16 if len(groups) < 2**15 else np.int32)  # radix sort
-            item = np.repeat(item, count)
-            order = np.argsort(group, kind="stable")
-            ptr = np.searchsorted(group[order], np.arange(len(groups) + 1))
-            item = item[order]
-            out.append([item[i:j] for i, j in zip(ptr[:-1], ptr[1:])])
-        return list(zip(*out))
-
     def rings(self, g0: int, g1: int, phase: np.ndarray, edge: np.ndarray) -> _Band:
         """The rings of bands g0..g1-1, ordered and laid out as polygons; `phase` and `edge` are the
-        triangle phases and mesh edges whose band ranges meet g0..g1-1 (_members)."""
+        triangle phases and mesh edges whose band ranges meet g0..g1-1 (self.members)."""
         a = np.maximum(self.seg_lo[phase], g0)
         count = np.minimum(self.seg_hi[phase], g1) - a
         band = concat_ranges(a, count)
@@ -447,8 +450,7 @@ class Sections:
         A layer is flagged invalid when its rings cross (a self-intersecting mesh): the caller
         decides what to do with it (layers.py slices it again with manifold3d's union). The rings
         of the next band groups are found on a second thread meanwhile (numpy releases the GIL)."""
-        groups = self.band_groups()
-        members = self._members(groups)
+        groups, members = self.groups, self.members
         with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
             ahead = deque(pool.submit(self.rings, *groups[i], *members[i]) for i in range(min(2, len(groups))))
             for i, (g0, g1) in enumerate(groups):
