@@ -181,6 +181,7 @@ def main() -> None:
             man = compare_with_cura(name, stl, args.layers, args.repeat, args.cura_repeat, name.startswith("sphere"))
     lo, hi = np.asarray(man.bounding_box()).reshape(2, 3)
     layers = slice_layers(man, (hi[2] - lo[2]) / args.layers)
+    man = None  # the sphere's Manifold (about 260 MB) is not needed past its slicing: released before hatching
     polys = [layer.polygon for layer in layers]
     angles = ([0.0, 90.0] * (len(polys) // 2 + 1))[: len(polys)]
     (segs, _, _), t_hatch = best(lambda: scan_segments(polys, 1.0, angles), args.repeat)
