@@ -30,6 +30,14 @@ from vision.units import UNITS
 #: Commands served by this module alone (the kinematics); the others live in pipeline.commands, which
 #: loads trimesh, shapely, manifold3d, OpenCV, Open3D and matplotlib: it is imported only when needed.
 LIGHT_COMMANDS = ("ik", "fk")
+#: Commands whose handler lives in a lighter module of its own (the others: pipeline.commands).
+COMMAND_MODULES = {"slice": "pipeline.slicecmd"}
+
+
+def command_module(name: str) -> str | None:
+    """The module that registers command `name`'s handler (None: this one)."""
+    return None if name in LIGHT_COMMANDS else COMMAND_MODULES.get(name, "pipeline.commands")
+
 
 _COMMANDS: dict[str, Callable[[argparse.Namespace, Console], int]] = {}
 
@@ -572,8 +580,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     console = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
 
     def work() -> int:
-        if args.command not in LIGHT_COMMANDS:
-            importlib.import_module("pipeline.commands")  # registers the other handlers
+        module = command_module(args.command)
+        if module is not None:
+            importlib.import_module(module)  # registers the command's handler
         return _COMMANDS[args.command](args, console)
 
     return guarded(args.command, work)

@@ -16,6 +16,7 @@ from rich.console import Console
 from pipeline.adaptjob import adapt_outputs
 from pipeline.batch import executor_for, run_jobs
 from pipeline.cli import command, wrote
+from pipeline.cmdargs import given_options, toolpath_formats
 from pipeline.inputs import read_part
 from pipeline.job import SCHEMA, check_number, load_job, reference_markdown
 from pipeline.jobfile import init_job
@@ -23,7 +24,6 @@ from pipeline.maps import placement_files, write_map
 from pipeline.outputs import atomic_dir, folder_lock
 from pipeline.planjob import plan_outputs
 from pipeline.postjob import post_toolpath, screw_outputs, verify_files
-from pipeline.slicejob import SliceSettings, run_slice
 from pipeline.stages import cell_checks, layers_stage, model_stage, toolpath_stage
 from pipeline.stiffnessjob import stiffness_outputs
 from pipeline.visionjob import compensate_outputs, surface_outputs
@@ -41,16 +41,6 @@ from slicing.toolpath import TRAVEL, load_toolpath
 from vision.stereo import StereoCalibration, locate_part, read_marker_layout
 
 
-def _given(args: argparse.Namespace, **names: str) -> dict:
-    """{field: args.<name>} for the options given on the command line (the others keep job.toml's default)."""
-    return {f: getattr(args, a) for f, a in names.items() if getattr(args, a) is not None}
-
-
-def _formats(args: argparse.Namespace) -> tuple[str, ...]:
-    """The toolpath file formats asked for: npz, and csv / json with --csv / --json."""
-    return ("npz",) + (("csv",) if args.csv else ()) + (("json",) if args.json else ())
-
-
 def _default(args: argparse.Namespace, name: str, section: str, key: str):
     """An option's value, or job.toml's default of the key it stands for."""
     v = getattr(args, name)
@@ -62,36 +52,6 @@ def _said(console: Console, lines: list[str], files) -> int:
     for line in lines:
         console.print(line)
     wrote(console, files)
-    return 0
-
-
-@command("slice")
-def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
-    given = _given(
-        args,
-        layer="layer",
-        track="track",
-        overlap="overlap",
-        perimeters="perimeters",
-        clearance="clearance",
-        speed="speed",
-        travel_speed="travel_speed",
-        kind="kind",
-        height="height",
-        depth="depth",
-    )
-    if args.angles is not None:
-        given["angles"] = tuple(args.angles)
-    settings = SliceSettings(
-        **given,
-        direction=tuple(args.direction),
-        units=args.units,
-        font=args.font,
-        preview=args.preview,
-        formats=_formats(args),
-    )
-    result = run_slice(args.source, settings, args.output, console=None if args.quiet else console)
-    console.print(result.summary())
     return 0
 
 
@@ -231,7 +191,7 @@ def _cmd_compensate(args: argparse.Namespace, console: Console) -> int:
             args.output,
             args.tilt,
             args.margin,
-            _formats(args),
+            toolpath_formats(args),
             _default(args, "units", "measurement", "units"),
         )
     console.print(line)
@@ -271,7 +231,7 @@ def _cmd_plan(args: argparse.Namespace, console: Console) -> int:
             values["track_width_mm"],
             values["overlap"],
             args.units,
-            _formats(args),
+            toolpath_formats(args),
         )
     console.print(
         f"{len(plan.subparts)} subparts, {plan.switches} deposit/machine switches, order: "
@@ -320,7 +280,7 @@ def _cmd_screw(args: argparse.Namespace, console: Console) -> int:
         raise InputError("screw: the output folder is missing: give -o OUT")
     screw = Screw.scaled(_default(args, "diameter", "extruder", "screw_diameter_mm"))
     machining = MachiningSettings(
-        mode=args.mode, **_given(args, tool_diameter="tool_diameter", depth_per_pass="depth_per_pass")
+        mode=args.mode, **given_options(args, tool_diameter="tool_diameter", depth_per_pass="depth_per_pass")
     )
     files = screw_outputs(out, screw, machining, ExtruderSettings())
     console.print(

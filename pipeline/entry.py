@@ -22,10 +22,10 @@ if _DEFERRING:
 
 from robot.exceptions import INTERRUPTED  # noqa: E402
 
-#: Arguments that need only the kinematics (numpy); every other command loads the heavy libraries up front.
+#: Arguments that need only the kinematics (numpy); every other command loads its libraries up front
+#: (pipeline.cli.command_module: most from pipeline.commands, which brings in trimesh, shapely,
+#: manifold3d, OpenCV, Open3D and matplotlib).
 LIGHT = {"fk", "ik", "-h", "--help", "--version"}
-#: The module of the other commands: its imports bring in trimesh, shapely, manifold3d, OpenCV, Open3D, matplotlib.
-HEAVY = "pipeline.commands"
 
 
 def main() -> int:
@@ -34,7 +34,7 @@ def main() -> int:
         from pipeline import cli  # noqa: PLC0415 (after SIGINT is deferred, and before it is restored)
 
         if len(sys.argv) > 1 and sys.argv[1] not in LIGHT:
-            importlib.import_module(HEAVY)
+            importlib.import_module(cli.command_module(sys.argv[1]) or "pipeline.commands")
     finally:
         if _DEFERRING:
             signal.signal(signal.SIGINT, signal.default_int_handler)
