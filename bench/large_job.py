@@ -6,7 +6,7 @@ so that the path has millions of points (default layer 0.2 mm, track 1 mm, raste
 about 2.4 M points, near that part's 2.9 M within the raster's edge-crossing limit). `run` places
 it at a fixed transform (the placement search is bench/maps.py's) and computes every stage. The
 command runs in a child process, so that its peak resident memory (ru_maxrss) is its own.
-Target: peak memory under 1.5 GB.
+Targets (issue #17, for slice): under 15 s and 1.5 GB peak.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def main() -> None:
                     if " in " in line or line.rstrip().endswith(" s"):
                         print("  " + line.split(" ", 1)[1])
         print(
-            f"large {args.command}: {wall:.0f} s wall, peak memory {peak_gb:.2f} GB (target < 1.5 GB), "
+            f"large {args.command}: {wall:.1f} s wall (target < 15 s), peak memory {peak_gb:.2f} GB (target < 1.5 GB), "
             f"exit {r.returncode}"
         )
 
