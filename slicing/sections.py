@@ -131,14 +131,15 @@ def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             continue
         who = np.arange(count, count + len(new))
         mark[new] = who << 32
-        cur, step = nxt[new], 1
+        cur, step, tag = nxt[new], 1, who << 32
         while len(cur):  # every walker advances one node; it stops on reaching a ruler
             m = mark[cur]
             stop = m >= 0
-            rn[who[stop]], gap[who[stop]] = m[stop] >> 32, step
-            go = ~stop
-            cur, who = cur[go], who[go]
-            mark[cur] = (who << 32) + step
+            if stop.any():  # (the long walks' last steps mostly stop none: no compaction then)
+                rn[who[stop]], gap[who[stop]] = m[stop] >> 32, step
+                go = ~stop
+                cur, who, tag = cur[go], who[go], tag[go]
+            mark[cur] = tag + step
             cur = nxt[cur]
             step += 1
         count += len(new)
