@@ -97,7 +97,7 @@ def coplanar_edges(vertices: np.ndarray, faces: np.ndarray, edges: _Edges, which
 def _hash_bits(n: int) -> np.ndarray:
     """Six well-mixed bits per index 0..n-1 (Fibonacci hashing): a deterministic sparse sample."""
     with np.errstate(over="ignore"):
-        return (np.arange(n, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(58)
+        return ((np.arange(n, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(58)).astype(np.uint8)
 
 
 def cycle_order(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +126,7 @@ def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     count = 0
     for mask in (63, 7, 0):
         free = mark < 0
-        new = np.flatnonzero(free & ((bits & np.uint64(mask)) == 0))
+        new = np.flatnonzero(free & ((bits & np.uint8(mask)) == 0))
         if len(new) == 0:
             continue
         who = np.arange(count, count + len(new))
@@ -318,7 +318,10 @@ class Sections:
             raise InputError("the mesh is not a closed, consistently oriented surface: a section does not close")
         seg_of = np.empty(n, dtype=np.int64)
         seg_of[c_start] = np.arange(n)
-        order, ptr = _cycles(seg_of[c_end])
+        nxt = seg_of[c_end]
+        del a, count, phase, end, first, c_start, c_end, seg_of  # freed before the walk's own arrays
+        order, ptr = _cycles(nxt)
+        del nxt
         # rings band by band (stable: within a band in cycle order)
         ring_band = band[order[ptr[:-1]]] - g0
         by_band = np.argsort(ring_band, kind="stable")
