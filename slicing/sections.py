@@ -330,8 +330,10 @@ class Sections:
         ring_band = ring_band[by_band]
         # ring vertices where two coplanar triangles meet lie on their neighbours' chord: dropped
         edge = start[order]
-        ring_of = np.repeat(np.arange(len(length)), length)
         keep = ~self.flat[edge]
+        if keep.all() and length.min(initial=3) >= 3:  # nothing to drop (every group of a curved part)
+            return self._layout(self.crossing[edge], np.concatenate([[0], np.cumsum(length)]), ring_band, g0, g1)
+        ring_of = np.repeat(np.arange(len(length)), length)
         kept = np.bincount(ring_of, keep, len(length)).astype(np.int64)
         ring_ok = kept >= 3
         keep &= ring_ok[ring_of]
@@ -381,9 +383,9 @@ class Sections:
         start = ring_ptr[:-1][ring_order]
         pick = concat_ranges(start, length)
         pick[np.cumsum(length) - 1] = start
-        vertex, p = vertex[pick], p[pick]
+        p = p[pick]
         # bands of several layers: the lines in ring order, so that each layer reads them in sequence
-        line = self.lines.take(vertex) if np.any(self.band_size[g0:g1] > 1) else None
+        line = self.lines.take(vertex[pick]) if np.any(self.band_size[g0:g1] > 1) else None
         ring_band = ring_band[ring_order]
         ring_ptr = np.concatenate([[0], np.cumsum(length)])
         poly_start = np.flatnonzero(np.diff(np.concatenate([[-1], poly_of])) != 0)
