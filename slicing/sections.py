@@ -330,10 +330,8 @@ class Sections:
         ring_band = ring_band[by_band]
         # ring vertices where two coplanar triangles meet lie on their neighbours' chord: dropped
         edge = start[order]
-        keep = ~self.flat[edge]
-        if keep.all() and length.min(initial=3) >= 3:  # nothing to drop (every group of a curved part)
-            return self._layout(self.crossing[edge], np.concatenate([[0], np.cumsum(length)]), ring_band, g0, g1)
         ring_of = np.repeat(np.arange(len(length)), length)
+        keep = ~self.flat[edge]
         kept = np.bincount(ring_of, keep, len(length)).astype(np.int64)
         ring_ok = kept >= 3
         keep &= ring_ok[ring_of]
