@@ -165,9 +165,7 @@ def _scan_chunk(
     x1 = ce * coords[edge + 1, 0] + se * coords[edge + 1, 1]
     x = x0 + t * (x1 - x0)
     y = y + offset[own]
-    kmin = int(k.min())
-    key = own * (int(k.max()) - kmin + 1) + (k - kmin)
-    order = np.argsort(key + 1j * x, kind="stable")  # by owner, line, then x (complex: lexicographic)
+    order, _ = _line_major(own, k, x)
     x, k, own, y, ring = x[order], k[order], own[order], y[order], ring[edge[order]]
     # even-odd: crossings pair up in order along each line of each polygon
     xa, xb = x[0::2], x[1::2]
@@ -525,6 +523,14 @@ def _clip_to_strips(grid: TrackGrid, part, j, bent, regions: np.ndarray, grown: 
     return regions, grown
 
 
+def _line_major(own: np.ndarray, k: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(order, key): the stable order of points by owner, then line k, then position x along the
+    line, and each point's dense (owner, line) key. One complex number key + 1j * x per point, which
+    numpy compares lexicographically."""
+    key = (own - own.min()) * (int(k.max() - k.min()) + 1) + (k - k.min())
+    return np.argsort(key + 1j * x, kind="stable"), key
+
+
 def _common_chords(a, b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where the chords of two scans (scan_segments(..., along=True) of two regions on the same lines)
     overlap: (line k, owner, overlap length mm) pieces, in 1D along each line (a sweep over the sorted
@@ -543,9 +549,7 @@ def _common_chords(a, b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     x, k, own = np.concatenate(xs), np.concatenate(ks), np.concatenate(owns)
     if len(x) == 0:
         return k, own, x
-    key = (own - own.min()) * (int(k.max() - k.min()) + 1) + (k - k.min())
-    # (line, position) as one complex number, compared lexicographically: the stable sort merges the two runs
-    order = np.argsort(key + 1j * x, kind="stable")
+    order, key = _line_major(own, k, x)  # the stable sort merges the two scans' sorted runs
     x, k, own, key = x[order], k[order], own[order], key[order]
     both = (np.cumsum(np.concatenate(da)[order]) > 0) & (np.cumsum(np.concatenate(db)[order]) > 0)
     piece = np.flatnonzero(both[:-1] & (key[1:] == key[:-1]))
