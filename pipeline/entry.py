@@ -33,8 +33,8 @@ def main() -> int:
     try:
         from pipeline import cli  # noqa: PLC0415 (after SIGINT is deferred, and before it is restored)
 
-        if len(sys.argv) > 1 and sys.argv[1] not in LIGHT:
-            importlib.import_module(cli.command_module(sys.argv[1]) or "pipeline.commands")
+        if len(sys.argv) > 1 and sys.argv[1] not in LIGHT and (module := cli.command_module(sys.argv[1])):
+            importlib.import_module(module)
     finally:
         if _DEFERRING:
             signal.signal(signal.SIGINT, signal.default_int_handler)
