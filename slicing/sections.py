@@ -30,7 +30,7 @@ import shapely
 from shapely import GeometryType
 
 from robot.exceptions import InputError
-from slicing.ranges import concat_ranges
+from slicing.ranges import concat_ranges, take_points
 
 #: Band-crossings (segments of one band, counted once per band) handled in one topology pass.
 BAND_CHUNK = 1_000_000
@@ -59,8 +59,14 @@ def mesh_edges(faces: np.ndarray, n_vertices: int) -> _Edges:
     b = faces[:, [1, 2, 0]].reshape(-1)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     key = lo.astype(np.int64) * n_vertices + hi
-    order = np.argsort(key)
-    ks = key[order]
+    shift = max(len(a) - 1, 1).bit_length()
+    if (n_vertices * n_vertices) << shift < 2**63:  # the half-edge index packed below the key: one value sort
+        ks = np.sort((key << shift) | np.arange(len(a)))
+        order = ks & ((1 << shift) - 1)
+        ks >>= shift
+    else:  # (the two half-edges of an edge in either order: coplanar_edges reads its faces symmetrically)
+        order = np.argsort(key)
+        ks = key[order]
     # closed 2-manifold: every key occurs exactly twice, so sorted keys pair up as (0,1), (2,3), ...
     if len(ks) % 2 or np.any(ks[0::2] != ks[1::2]) or np.any(ks[1:-1:2] == ks[2::2]):
         raise InputError("the mesh is not a closed 2-manifold: an edge is not shared by exactly two triangles")
@@ -77,8 +83,8 @@ def coplanar_edges(vertices: np.ndarray, faces: np.ndarray, edges: _Edges, which
     same way (COPLANAR); False for the other edges.
 
     With n1, n2 the triangles' (unnormalised) normals: |n1 x n2| <= COPLANAR |n1| |n2| sin(tilt),
-    squared so that no root is taken; tilt is n1's angle from the slicing axis (a nearly
-    horizontal face's cut lines turn with tiny bends, so it must be flatter to count)."""
+    squared so that no root is taken; tilt is the smaller of the normals' angles from the slicing
+    axis (a nearly horizontal face's cut lines turn with tiny bends, so it must be flatter to count)."""
     out = np.zeros(len(edges.ends), dtype=bool)
     if len(which) == 0:
         return out
@@ -89,7 +95,9 @@ def coplanar_edges(vertices: np.ndarray, faces: np.ndarray, edges: _Edges, which
 
     n1, n2 = normals(edges.faces[which, 0]), normals(edges.faces[which, 1])
     sine2 = np.einsum("ij,ij->i", *(2 * [np.cross(n1, n2)]))
-    bound2 = (COPLANAR * COPLANAR) * np.einsum("ij,ij->i", n2, n2) * (n1[:, 0] ** 2 + n1[:, 1] ** 2)
+    tilt12 = np.einsum("ij,ij->i", n2, n2) * (n1[:, 0] ** 2 + n1[:, 1] ** 2)  # |n1|^2 |n2|^2 sin^2(tilt of n1)
+    tilt21 = np.einsum("ij,ij->i", n1, n1) * (n2[:, 0] ** 2 + n2[:, 1] ** 2)
+    bound2 = (COPLANAR * COPLANAR) * np.minimum(tilt12, tilt21)
     out[which] = (np.einsum("ij,ij->i", n1, n2) > 0) & (sine2 <= bound2)
     return out
 
@@ -195,13 +203,13 @@ class _Lines:
 
     def take(self, k: np.ndarray) -> _Lines:
         """The lines of crossings k, in that order."""
-        return _Lines(self.base[k], self.z0[k], self.slope[k])
+        return _Lines(take_points(self.base, k), np.take(self.z0, k), take_points(self.slope, k))
 
     def at(self, k: np.ndarray, z: np.ndarray) -> np.ndarray:
         """(N,2) the points of crossings k (N,) at heights z (N,), mm."""
-        out = self.slope[k]
-        out *= (z - self.z0[k])[:, None]
-        out += self.base[k]
+        out = take_points(self.slope, k)
+        out *= (z - np.take(self.z0, k))[:, None]
+        out += take_points(self.base, k)
         return out
 
 
@@ -268,9 +276,13 @@ class Sections:
             crossed = np.flatnonzero(self.edge_lo < self.edge_hi)
             self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int32)
             self.crossing[crossed] = np.arange(len(crossed), dtype=np.int32)
-            vu, vw = v[edges.ends[crossed, 0]], v[edges.ends[crossed, 1]]
-            vw -= vu
-            self.lines = _Lines(np.ascontiguousarray(vu[:, :2]), vu[:, 2].copy(), vw[:, :2] / vw[:, 2:])
+            a, b = edges.ends[crossed, 0], edges.ends[crossed, 1]
+            xy, vz = np.ascontiguousarray(v[:, :2]), v[:, 2]
+            base = take_points(xy, a)
+            slope = take_points(xy, b)
+            slope -= base
+            slope /= (np.take(vz, b) - np.take(vz, a))[:, None]
+            self.lines = _Lines(base, np.take(vz, a), slope)
             self.flat = flat_job.result()
             # each band group's triangle phases and mesh edges (so that its pass reads only its own)
             self.members = list(zip(phases, edges_job.result()))
@@ -381,7 +393,7 @@ class Sections:
         start = ring_ptr[:-1][ring_order]
         pick = concat_ranges(start, length)
         pick[np.cumsum(length) - 1] = start
-        p = p[pick]
+        p = take_points(p, pick)
         # bands of several layers: the lines in ring order, so that each layer reads them in sequence
         line = self.lines.take(vertex[pick]) if np.any(self.band_size[g0:g1] > 1) else None
         ring_band = ring_band[ring_order]
@@ -401,7 +413,7 @@ class Sections:
         shift = np.searchsorted(bands, ring_band) * width
         q = p + np.column_stack([shift[np.repeat(np.arange(len(ring_band)), np.diff(ring_ptr))], np.zeros(len(p))])
         rings = shapely.linearrings(
-            q[concat_ranges(ring_ptr[cand], np.diff(ring_ptr)[cand])],
+            take_points(q, concat_ranges(ring_ptr[cand], np.diff(ring_ptr)[cand])),
             indices=np.repeat(np.arange(len(cand)), np.diff(ring_ptr)[cand]),
         )
         tree = shapely.STRtree(shapely.polygons(rings))
@@ -432,12 +444,12 @@ class Sections:
         elif mid_layer.all() and lr[-1] - lr[0] == len(lr) - 1:  # consecutive rings (one layer per band): a view
             pts = rings.mid_xy[rings.ring_ptr[lr[0]] : rings.ring_ptr[lr[-1] + 1]]
         elif mid_layer.all():
-            pts = rings.mid_xy[concat_ranges(rings.ring_ptr[lr], nvert[lr])]
+            pts = take_points(rings.mid_xy, concat_ranges(rings.ring_ptr[lr], nvert[lr]))
         else:
             vi = concat_ranges(rings.ring_ptr[lr], nvert[lr])
             pts = rings.line.at(vi, np.repeat(self.z[np.repeat(layers, band_rings[band])], nvert[lr]))
             at_mid = np.repeat(np.repeat(mid_layer, band_rings[band]), nvert[lr])
-            pts[at_mid] = rings.mid_xy[vi[at_mid]]
+            pts[at_mid] = take_points(rings.mid_xy, vi[at_mid])
         ring_offsets = np.concatenate([[0], np.cumsum(nvert[lr])])
         # polygons of each layer: the band's polygon ring offsets, shifted by the layer's first ring
         p0, p1 = rings.band_poly_ptr[band], rings.band_poly_ptr[band + 1]

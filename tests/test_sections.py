@@ -16,7 +16,8 @@ from slicing import sections
 from slicing.crosssection import to_manifold, to_shapely
 from slicing.layers import iter_layers, layer_frame, slice_layers
 from slicing.parts import load_model
-from slicing.sections import Sections, cycle_order
+from slicing.ranges import take_points
+from slicing.sections import Sections, cycle_order, mesh_edges
 from slicing.text import text_model
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -168,3 +169,31 @@ def test_cycle_order_walks_every_cycle_of_a_permutation(lengths, rnd):
     for a, b in zip(ptr[:-1], ptr[1:]):
         ring = order[a:b]
         assert np.array_equal(nxt[ring], np.roll(ring, -1))
+
+
+@pytest.mark.parametrize("n_vertices", [None, 2**31 - 1])  # the packed-key sort, and the argsort when keys are too wide
+def test_mesh_edges_match_trimesh_adjacency(n_vertices):
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    f = np.asarray(mesh.faces, dtype=np.int32)
+    edges = mesh_edges(f, n_vertices or len(mesh.vertices))
+    ends = {tuple(e) for e in edges.ends.tolist()}
+    assert len(ends) == len(edges.ends) == len(mesh.edges_unique)
+    assert ends == {tuple(e) for e in np.sort(mesh.edges_unique, axis=1).tolist()}
+    # corner c of triangle t starts edge of_corner[t, c], to corner c + 1
+    corner_ends = np.sort(np.stack([f, np.roll(f, -1, axis=1)], axis=-1), axis=-1)
+    assert np.array_equal(edges.ends[edges.of_corner], corner_ends)
+    # the two faces on each edge: trimesh's face adjacency, keyed by the shared edge
+    pairs = {
+        tuple(e): set(p)
+        for e, p in zip(np.sort(mesh.face_adjacency_edges, axis=1).tolist(), mesh.face_adjacency.tolist())
+    }
+    assert all(pairs[tuple(e)] == set(p) for e, p in zip(edges.ends.tolist(), edges.faces.tolist()))
+
+
+def test_take_points_gathers_rows_like_fancy_indexing():
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(1000, 2)) * 1e3
+    index = rng.integers(-1000, 1000, 5000)
+    assert np.array_equal(take_points(points, index), points[index])
+    half = index[(index >= -500) & (index < 500)]  # a strided input is copied first
+    assert np.array_equal(take_points(points[::2], half), points[::2][half])
