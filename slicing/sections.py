@@ -244,8 +244,12 @@ class Sections:
             edges_job = pool.submit(mesh_edges, f, len(v))
             level = np.searchsorted(self.z, v[:, 2], side="right")  # planes at or below each vertex
             # bands: runs of planes with no vertex height between them, by their first plane
-            self.band_start = np.unique(np.concatenate([[0], level[(level > 0) & (level < len(self.z))]]))
-            vband = np.searchsorted(self.band_start, level).astype(np.int32)  # vertex below band j iff j >= vband
+            starts = np.zeros(len(self.z) + 1, dtype=bool)
+            starts[level] = True
+            starts[0], starts[-1] = True, False
+            self.band_start = np.flatnonzero(starts)
+            # vertex below band j iff j >= vband: the bands that start below the vertex's level
+            vband = np.concatenate([[0], np.cumsum(starts[:-1], dtype=np.int32)])[level]
             self.band_size = np.diff(np.append(self.band_start, len(self.z)))  # layers in each band
             self.band_of_layer = np.searchsorted(self.band_start, np.arange(len(self.z)), side="right") - 1
             bt = vband[f]
