@@ -30,7 +30,7 @@ import shapely
 from shapely import GeometryType
 
 from robot.exceptions import InputError
-from slicing.ranges import concat_ranges, take_points
+from slicing.ranges import concat_ranges
 
 #: Band-crossings (segments of one band, counted once per band) handled in one topology pass.
 BAND_CHUNK = 1_000_000
@@ -90,7 +90,7 @@ def coplanar_edges(vertices: np.ndarray, faces: np.ndarray, edges: _Edges, which
         return out
 
     def normals(f: np.ndarray) -> np.ndarray:
-        p = vertices[faces[f]]  # (K,3,3)
+        p = np.take(vertices, np.take(faces, f, axis=0), axis=0)  # (K,3,3) (np.take: a flat gather per row)
         return np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
 
     n1, n2 = normals(edges.faces[which, 0]), normals(edges.faces[which, 1])
@@ -203,13 +203,13 @@ class _Lines:
 
     def take(self, k: np.ndarray) -> _Lines:
         """The lines of crossings k, in that order."""
-        return _Lines(take_points(self.base, k), np.take(self.z0, k), take_points(self.slope, k))
+        return _Lines(np.take(self.base, k, axis=0), np.take(self.z0, k), np.take(self.slope, k, axis=0))
 
     def at(self, k: np.ndarray, z: np.ndarray) -> np.ndarray:
         """(N,2) the points of crossings k (N,) at heights z (N,), mm."""
-        out = take_points(self.slope, k)
+        out = np.take(self.slope, k, axis=0)
         out *= (z - np.take(self.z0, k))[:, None]
-        out += take_points(self.base, k)
+        out += np.take(self.base, k, axis=0)
         return out
 
 
@@ -280,13 +280,9 @@ class Sections:
             crossed = np.flatnonzero(self.edge_lo < self.edge_hi)
             self.crossing = np.full(len(self.edge_lo), -1, dtype=np.int32)
             self.crossing[crossed] = np.arange(len(crossed), dtype=np.int32)
-            a, b = edges.ends[crossed, 0], edges.ends[crossed, 1]
-            xy, vz = np.ascontiguousarray(v[:, :2]), v[:, 2]
-            base = take_points(xy, a)
-            slope = take_points(xy, b)
-            slope -= base
-            slope /= (np.take(vz, b) - np.take(vz, a))[:, None]
-            self.lines = _Lines(base, np.take(vz, a), slope)
+            vu, vw = np.take(v, edges.ends[crossed, 0], axis=0), np.take(v, edges.ends[crossed, 1], axis=0)
+            vw -= vu
+            self.lines = _Lines(np.ascontiguousarray(vu[:, :2]), vu[:, 2].copy(), vw[:, :2] / vw[:, 2:])
             self.flat = flat_job.result()
             # each band group's triangle phases and mesh edges (so that its pass reads only its own)
             self.members = list(zip(phases, edges_job.result()))
@@ -294,7 +290,8 @@ class Sections:
     @staticmethod
     def _flat(v: np.ndarray, f: np.ndarray, edges: _Edges, level: np.ndarray) -> np.ndarray:
         """coplanar_edges of the edges that two or more planes cut (where dropping their vertices pays)."""
-        span = np.abs(np.diff(level[edges.ends], axis=1))[:, 0]
+        ends = np.take(level, edges.ends)
+        span = np.abs(ends[:, 1] - ends[:, 0])
         return coplanar_edges(v, f, edges, np.flatnonzero(span >= 2))
 
     def band_groups(self) -> list[tuple[int, int]]:
@@ -397,7 +394,7 @@ class Sections:
         start = ring_ptr[:-1][ring_order]
         pick = concat_ranges(start, length)
         pick[np.cumsum(length) - 1] = start
-        p = take_points(p, pick)
+        p = np.take(p, pick, axis=0)
         # bands of several layers: the lines in ring order, so that each layer reads them in sequence
         line = self.lines.take(vertex[pick]) if np.any(self.band_size[g0:g1] > 1) else None
         ring_band = ring_band[ring_order]
@@ -417,7 +414,7 @@ class Sections:
         shift = np.searchsorted(bands, ring_band) * width
         q = p + np.column_stack([shift[np.repeat(np.arange(len(ring_band)), np.diff(ring_ptr))], np.zeros(len(p))])
         rings = shapely.linearrings(
-            take_points(q, concat_ranges(ring_ptr[cand], np.diff(ring_ptr)[cand])),
+            np.take(q, concat_ranges(ring_ptr[cand], np.diff(ring_ptr)[cand]), axis=0),
             indices=np.repeat(np.arange(len(cand)), np.diff(ring_ptr)[cand]),
         )
         tree = shapely.STRtree(shapely.polygons(rings))
@@ -448,12 +445,12 @@ class Sections:
         elif mid_layer.all() and lr[-1] - lr[0] == len(lr) - 1:  # consecutive rings (one layer per band): a view
             pts = rings.mid_xy[rings.ring_ptr[lr[0]] : rings.ring_ptr[lr[-1] + 1]]
         elif mid_layer.all():
-            pts = take_points(rings.mid_xy, concat_ranges(rings.ring_ptr[lr], nvert[lr]))
+            pts = np.take(rings.mid_xy, concat_ranges(rings.ring_ptr[lr], nvert[lr]), axis=0)
         else:
             vi = concat_ranges(rings.ring_ptr[lr], nvert[lr])
             pts = rings.line.at(vi, np.repeat(self.z[np.repeat(layers, band_rings[band])], nvert[lr]))
             at_mid = np.repeat(np.repeat(mid_layer, band_rings[band]), nvert[lr])
-            pts[at_mid] = take_points(rings.mid_xy, vi[at_mid])
+            pts[at_mid] = np.take(rings.mid_xy, vi[at_mid], axis=0)
         ring_offsets = np.concatenate([[0], np.cumsum(nvert[lr])])
         # polygons of each layer: the band's polygon ring offsets, shifted by the layer's first ring
         p0, p1 = rings.band_poly_ptr[band], rings.band_poly_ptr[band + 1]

@@ -16,7 +16,6 @@ from slicing import sections
 from slicing.crosssection import to_manifold, to_shapely
 from slicing.layers import iter_layers, layer_frame, slice_layers
 from slicing.parts import load_model
-from slicing.ranges import take_points
 from slicing.sections import Sections, cycle_order, mesh_edges
 from slicing.text import text_model
 
@@ -188,12 +187,3 @@ def test_mesh_edges_match_trimesh_adjacency(n_vertices):
         for e, p in zip(np.sort(mesh.face_adjacency_edges, axis=1).tolist(), mesh.face_adjacency.tolist())
     }
     assert all(pairs[tuple(e)] == set(p) for e, p in zip(edges.ends.tolist(), edges.faces.tolist()))
-
-
-def test_take_points_gathers_rows_like_fancy_indexing():
-    rng = np.random.default_rng(3)
-    points = rng.normal(size=(1000, 2)) * 1e3
-    index = rng.integers(-1000, 1000, 5000)
-    assert np.array_equal(take_points(points, index), points[index])
-    half = index[(index >= -500) & (index < 500)]  # a strided input is copied first
-    assert np.array_equal(take_points(points[::2], half), points[::2][half])
