@@ -58,10 +58,14 @@ def mesh_edges(faces: np.ndarray, n_vertices: int) -> _Edges:
     a = faces.reshape(-1)
     b = faces[:, [1, 2, 0]].reshape(-1)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    key = lo.astype(np.int64) * n_vertices + hi
+    key = lo.astype(np.int64)
+    key *= n_vertices
+    key += hi
     shift = max(len(a) - 1, 1).bit_length()
     if (n_vertices * n_vertices) << shift < 2**63:  # the half-edge index packed below the key: one value sort
-        ks = np.sort((key << shift) | np.arange(len(a)))
+        key <<= shift
+        key |= np.arange(len(a))
+        ks = np.sort(key)
         order = ks & ((1 << shift) - 1)
         ks >>= shift
     else:  # (the two half-edges of an edge in either order: coplanar_edges reads its faces symmetrically)
