@@ -256,18 +256,20 @@ class Sections:
             vband = np.concatenate([[0], np.cumsum(starts[:-1], dtype=np.int32)])[level]
             self.band_size = np.diff(np.append(self.band_start, len(self.z)))  # layers in each band
             self.band_of_layer = np.searchsorted(self.band_start, np.arange(len(self.z)), side="right") - 1
-            bt = vband[f]
-            lo = np.minimum(np.minimum(bt[:, 0], bt[:, 1]), bt[:, 2])
-            hi = np.maximum(np.maximum(bt[:, 0], bt[:, 1]), bt[:, 2])
-            mid = bt[:, 0] + bt[:, 1] + bt[:, 2] - lo - hi
+            b0, b1, b2 = (vband[f[:, c]] for c in range(3))
+            lo01, hi01 = np.minimum(b0, b1), np.maximum(b0, b1)
+            lo, hi = np.minimum(lo01, b2), np.maximum(hi01, b2)
+            mid = b0 + b1 + b2 - lo - hi
+            # the corners of the lowest and the highest vertex (the first of equals, as argmin and argmax)
+            j_lo = np.where(b2 < lo01, 2, b1 < b0).astype(np.int32)
+            j_hi = np.where(b2 > hi01, 2, b1 > b0).astype(np.int32)
             # phase A, bands [lo, mid): the lowest vertex alone below; from the edge into it to the edge out
             # phase B, bands [mid, hi): the highest vertex alone above; from the edge out of it to the edge in
             # interleaved per triangle (A, B), so that neighbouring triangles' segments stay near in memory
             self.seg_lo = np.column_stack([lo, mid]).reshape(-1)
             self.seg_hi = np.column_stack([mid, hi]).reshape(-1)
             corner = np.arange(0, 3 * len(f), 3, dtype=np.int32)  # flat index of each triangle's corner 0
-            j_lo, j_hi = bt.argmin(axis=1).astype(np.int32), bt.argmax(axis=1).astype(np.int32)
-            del bt, lo, hi, mid
+            del b0, b1, b2, lo01, hi01, lo, hi, mid
             self.groups = self.band_groups()
             phases = _group_lists(self.seg_lo, self.seg_hi, self.groups)
             edges = edges_job.result()
