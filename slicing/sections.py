@@ -112,20 +112,21 @@ def _hash_bits(n: int) -> np.ndarray:
         return ((np.arange(n, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(58)).astype(np.uint8)
 
 
-def cycle_order(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cycle_order(nxt: np.ndarray, key: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The cycles of a permutation, each in traversal order: (order (n,), ptr (C+1,)).
 
     Cycle c is order[ptr[c]:ptr[c+1]], with order[i+1] = nxt[order[i]] inside it. Rulers (a
     hashed 1/64 sample, then 1/8, then every node left, so every cycle gets one) walk forward
-    in lock step to the next ruler; the rulers' own cycles are ranked by pointer jumping.
+    in lock step to the next ruler; the rulers' own cycles are ranked by pointer jumping. With
+    `key` (n,) the cycles come in ascending key of their first node (ties in the order without).
     """
     n = len(nxt)
     if n and (nxt.min() < 0 or nxt.max() >= n or np.any(np.bincount(nxt, minlength=n) != 1)):
         raise ValueError("cycle_order: nxt is not a permutation (a walk could not end)")
-    return _cycles(nxt)
+    return _cycles(nxt, key)
 
 
-def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _cycles(nxt: np.ndarray, key: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """cycle_order of a checked permutation."""
     n = len(nxt)
     if n == 0:
@@ -135,6 +136,7 @@ def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mark = np.full(n, -1, dtype=np.int64)
     rn = np.empty(n, dtype=np.int64)  # each ruler's next ruler along its cycle
     gap = np.empty(n, dtype=np.int64)  # and the nodes from it to that one
+    node = np.empty(n, dtype=np.int64)  # each ruler's node
     count = 0
     for mask in (63, 7, 0):
         free = mark < 0
@@ -142,6 +144,7 @@ def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if len(new) == 0:
             continue
         who = np.arange(count, count + len(new))
+        node[who] = new
         mark[new] = who << 32
         cur, step, tag = nxt[new], 1, who << 32
         while len(cur):  # every walker advances one node; it stops on reaching a ruler
@@ -172,9 +175,15 @@ def _cycles(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         jump = jump[jump]
     suffix = suffix[:-1]
     heads = np.flatnonzero(head == np.arange(count))
+    cycle = np.searchsorted(heads, head)  # each ruler's cycle, in head order
+    if key is not None:  # the cycles by their head node's key, stably
+        by_key = np.argsort(key[node[heads]], kind="stable")
+        heads = heads[by_key]
+        rank = np.empty_like(by_key)
+        rank[by_key] = np.arange(len(by_key))
+        cycle = rank[cycle]
     length = suffix[heads]
     ptr = np.concatenate([[0], np.cumsum(length)])
-    cycle = np.searchsorted(heads, head)
     position = length[cycle] - suffix  # steps from the head to each ruler
     order = np.empty(n, dtype=np.int64)
     order[(ptr[cycle] + position)[owner] + offset] = np.arange(n)
@@ -327,33 +336,33 @@ class Sections:
         c_start = first[start] + band
         c_end = first[end] + band
         n = len(start)
-        # every crossing starts one segment and ends one: then the successors are a permutation (whose
-        # cycles are the rings: their walk ends), else the mesh is open or misoriented
-        if (
-            int(ecount.sum()) != n
-            or np.any(np.bincount(c_start, minlength=n) != 1)
-            or np.any(np.bincount(c_end, minlength=n) != 1)
-        ):
+        # every crossing starts one segment and ends one (the ids are in [0, n) when the counts agree):
+        # then the successors are a permutation (whose cycles are the rings: their walk ends), and
+        # conversely; else the mesh is open or misoriented
+        seg_of = np.full(n, -1, dtype=np.int64)
+        closed = int(ecount.sum()) == n
+        try:
+            seg_of[c_start] = np.arange(n)
+            nxt = seg_of[c_end]
+        except IndexError:  # (an edge outside the group: never, by construction)
+            closed = False
+        if closed and n:
+            seen = np.zeros(n, dtype=bool)
+            seen[nxt] = True
+            closed = nxt.min() >= 0 and bool(seen.all())  # (-1: a crossing that no segment starts)
+        if not closed:
             raise InputError("the mesh is not a closed, consistently oriented surface: a section does not close")
-        seg_of = np.empty(n, dtype=np.int64)
-        seg_of[c_start] = np.arange(n)
-        nxt = seg_of[c_end]
         del a, count, phase, end, first, c_start, c_end, seg_of  # freed before the walk's own arrays
-        order, ptr = _cycles(nxt)
+        order, ptr = _cycles(nxt, band)  # rings band by band (within a band in cycle order)
         del nxt
-        # rings band by band (stable: within a band in cycle order)
         ring_band = band[order[ptr[:-1]]] - g0
-        by_band = np.argsort(ring_band, kind="stable")
-        length = np.diff(ptr)[by_band]
-        order = order[concat_ranges(ptr[:-1][by_band], length)]
-        ring_band = ring_band[by_band]
+        length = np.diff(ptr)
         # ring vertices where two coplanar triangles meet lie on their neighbours' chord: dropped
         edge = start[order]
-        ring_of = np.repeat(np.arange(len(length)), length)
         keep = ~self.flat[edge]
-        kept = np.bincount(ring_of, keep, len(length)).astype(np.int64)
+        kept = np.add.reduceat(keep, ptr[:-1], dtype=np.int64) if n else length
         ring_ok = kept >= 3
-        keep &= ring_ok[ring_of]
+        keep &= np.repeat(ring_ok, length)
         ring_ptr = np.concatenate([[0], np.cumsum(kept[ring_ok])])
         return self._layout(self.crossing[edge[keep]], ring_ptr, ring_band[ring_ok], g0, g1)
 

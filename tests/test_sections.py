@@ -168,6 +168,12 @@ def test_cycle_order_walks_every_cycle_of_a_permutation(lengths, rnd):
     for a, b in zip(ptr[:-1], ptr[1:]):
         ring = order[a:b]
         assert np.array_equal(nxt[ring], np.roll(ring, -1))
+    # keyed: the same cycles from the same first nodes, sorted by the first node's key (ties as unkeyed)
+    key = np.array([rnd.randrange(4) for _ in range(n)])
+    keyed, kptr = cycle_order(nxt, key)
+    cycles = [order[a:b].tolist() for a, b in zip(ptr[:-1], ptr[1:])]
+    expect = sorted(cycles, key=lambda c: key[c[0]])  # (sorted is stable)
+    assert [keyed[a:b].tolist() for a, b in zip(kptr[:-1], kptr[1:])] == expect
 
 
 @pytest.mark.parametrize("n_vertices", [None, 2**31 - 1])  # the packed-key sort, and the argsort when keys are too wide
