@@ -15,7 +15,8 @@ they stream (its 500 layers hold about 125 M vertices: 2 GB if kept); the sphere
 robohm's times are the best of --repeat runs (this VM's first touch of fresh memory is slow and
 uneven), CuraEngine's the best of --cura-repeat (default 1: its whole job takes minutes).
 Hatching is compared with shapely's intersection of the same scan lines; the zigzag figure is
-split into its insets (GEOS buffers), its hatching, its material strips and the linking proper.
+split into its insets (GEOS buffers), its hatching, its material strips and the linking proper,
+each timed on its own from the previous one's output.
 """
 
 from __future__ import annotations
@@ -44,12 +45,14 @@ from slicing.crosssection import from_manifold, to_manifold  # noqa: E402
 from slicing.layers import iter_layers, slice_layers  # noqa: E402
 from slicing.raster import (  # noqa: E402
     _bands,
+    _linked,
     _strip_areas,
     scan_segments,
     track_grid,
     track_spacing,
     zigzag_toolpath,
 )
+from slicing.toolpath import DEPOSIT  # noqa: E402
 
 CURA_DEFINITIONS = [
     Path(p) / "fdmprinter.def.json"
@@ -218,19 +221,23 @@ def zigzag(layers, repeat: int) -> None:
 
     def hatch():  # as zigzag_toolpath cuts them: the track lines (with their rings) and the half-way lines
         grid = track_grid(centres, spacing, angles)
-        scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset, with_rings=True)
-        scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
-        return grid
+        tracks = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.0, offset=grid.offset, with_rings=True)
+        mid = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
+        return grid, tracks, mid
 
-    grid, t_hatch = best(hatch, repeat)
+    (grid, tracks, mid), t_hatch = best(hatch, repeat)
     owned = [layer.polygon for layer in layers]
-    _, t_strip = best(lambda: _strip_areas(grid, owned, 0.5 * w), repeat)
-    link = t_all - t_inset - t_hatch - t_strip
+    strips, t_strip = best(lambda: _strip_areas(grid, owned, 0.5 * w), repeat)
+    # zigzag_toolpath's defaults: links up to 3 track widths worked, 5 mm clearance
+    lifted, t_link = best(
+        lambda: _linked(layers, angles, grid, tracks, mid, strips, w, spacing, 0, 3.0 * w, 5.0, DEPOSIT), repeat
+    )
+    assert len(lifted[0]) == n_points, "the bench's linking is not zigzag_toolpath's"
     print(
-        f"zigzag toolpath: {n_points:,} points in {t_all:.2f} s = insets (GEOS buffers) {t_inset:.2f} s + "
-        f"hatching (track grid, track and half-way lines) {t_hatch:.2f} s + material strips {t_strip:.2f} s + "
-        f"linking (runs, chains, tours, path) {link:.2f} s (the issue's linking before: 3.2 s for 383,470 points; "
-        "target <= 1.07 s)"
+        f"zigzag toolpath: {n_points:,} points in {t_all:.2f} s; its parts: insets (GEOS buffers) {t_inset:.2f} s, "
+        f"hatching (track grid, track and half-way lines) {t_hatch:.2f} s, material strips {t_strip:.2f} s, "
+        f"linking (runs, chains, tours, lifted path) {t_link:.2f} s (the issue's linking before: 3.2 s for "
+        "383,470 points; target <= 1.07 s)"
     )
 
 

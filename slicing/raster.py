@@ -615,14 +615,61 @@ def zigzag_toolpath(
             f"the zigzag path would have about {2 * len(segs):,} points (limit {max_points:,}): use wider "
             "tracks or thicker layers, or raise [limits] max_path_points"
         )
-    line, seg_layer = grid.base[own] + k, grid.layer[own]
     # the half-way lines between the planes decide whether a link stays inside (see _split_runs)
-    mid, mk, mown = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
-    mid_line = grid.base[mown] + mk  # the half-way line between lines k and k+1 has id k
+    mid = scan_segments(grid.parts, grid.pitch, grid.angle, phase=0.5, offset=grid.offset)
     owned = _bands(layers, track_width, spacing, perimeters - 0.5)  # the outline if no perimeters
     strips = _strip_areas(grid, owned, 0.5 * (spacing if perimeters else track_width))
+    points, kinds, layer_ids, width = _linked(
+        layers,
+        angles,
+        grid,
+        (segs, k, own, rings),
+        mid,
+        strips,
+        track_width,
+        spacing,
+        perimeters,
+        max_link,
+        clearance,
+        kind,
+    )
+    if progress is not None:
+        progress(len(layers), len(layers))
+    return _assemble(
+        [(points, kinds, layer_ids, width)],
+        layers,
+        track_width,
+        overlap,
+        spacing,
+        angles_deg,
+        perimeters,
+        deposit_speed,
+        travel_speed,
+    )
 
-    # every layer at once: runs up the lines, cut into chains, then each layer's tour
+
+def _linked(
+    layers: Sequence[Layer],
+    angles: Sequence[float],
+    grid: TrackGrid,
+    tracks: tuple,
+    mid: tuple,
+    strips: tuple,
+    track_width: float,
+    spacing: float,
+    perimeters: int,
+    max_link: float,
+    clearance: float,
+    kind: int,
+):
+    """zigzag_toolpath's linking, every layer at once: the tracks' runs up the lines, cut into chains
+    (the perimeters' first), each layer's tour through them, and the tour's points lifted between
+    chains (_lifted's arrays). tracks: _track_segments' (segs, k, own, rings); mid: scan_segments of
+    the half-way lines; strips: _strip_areas. Lengths in mm, angles in degrees (one per layer)."""
+    segs, k, own, rings = tracks
+    mid, mk, mown = mid
+    line, seg_layer = grid.base[own] + k, grid.layer[own]
+    mid_line = grid.base[mown] + mk  # the half-way line between lines k and k+1 has id k
     a = np.radians(np.asarray(angles, dtype=float))
     along = np.column_stack([np.cos(a), np.sin(a)])
     xs = np.einsum("mij,mj->mi", segs, along[seg_layer])  # (M,2) track ends along the raster direction
@@ -647,20 +694,7 @@ def zigzag_toolpath(
         raise InputError("zigzag: no layer has any area to fill at this track width")
     seq, rev = order_tours(chains)
     xy, width, visit = tour_points(chains, seq, rev)
-    if progress is not None:
-        progress(len(layers), len(layers))
-    points, kinds, layer_ids, width = _lifted(layers, chains.layer[seq], xy, width, visit, clearance, kind)
-    return _assemble(
-        [(points, kinds, layer_ids, width)],
-        layers,
-        track_width,
-        overlap,
-        spacing,
-        angles_deg,
-        perimeters,
-        deposit_speed,
-        travel_speed,
-    )
+    return _lifted(layers, chains.layer[seq], xy, width, visit, clearance, kind)
 
 
 def _alternatives(fwd: Chains, run_f: np.ndarray, mir: Chains, run_m: np.ndarray) -> Chains:
