@@ -209,8 +209,8 @@ def main() -> None:
 
 
 def zigzag(layers, repeat: int) -> None:
-    """The whole zigzag_toolpath on the sphere's layers, and its parts: insets, hatching, material
-    strips, and linking (runs, chains, tours, the path: the rest)."""
+    """The whole zigzag_toolpath on the sphere's layers, and its parts, each timed on its own: insets,
+    hatching, material strips, and linking (runs, chains, tours, the lifted path)."""
     w, overlap = 1.0 / 0.7, 0.3
     path, t_all = best(lambda: zigzag_toolpath(layers, w, overlap, (0, 90)), repeat)
     n_points = len(path)

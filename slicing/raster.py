@@ -653,7 +653,7 @@ def _linked(
     angles: Sequence[float],
     grid: TrackGrid,
     tracks: tuple,
-    mid: tuple,
+    midway: tuple,
     strips: tuple,
     track_width: float,
     spacing: float,
@@ -661,13 +661,13 @@ def _linked(
     max_link: float,
     clearance: float,
     kind: int,
-):
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """zigzag_toolpath's linking, every layer at once: the tracks' runs up the lines, cut into chains
     (the perimeters' first), each layer's tour through them, and the tour's points lifted between
-    chains (_lifted's arrays). tracks: _track_segments' (segs, k, own, rings); mid: scan_segments of
-    the half-way lines; strips: _strip_areas. Lengths in mm, angles in degrees (one per layer)."""
+    chains (_lifted's arrays). tracks: _track_segments' (segs, k, own, rings); midway: scan_segments
+    of the half-way lines; strips: _strip_areas. Lengths in mm, angles in degrees (one per layer)."""
     segs, k, own, rings = tracks
-    mid, mk, mown = mid
+    mid, mk, mown = midway
     line, seg_layer = grid.base[own] + k, grid.layer[own]
     mid_line = grid.base[mown] + mk  # the half-way line between lines k and k+1 has id k
     a = np.radians(np.asarray(angles, dtype=float))
