@@ -22,10 +22,10 @@ if _DEFERRING:
 
 from robot.exceptions import INTERRUPTED  # noqa: E402
 
-#: Arguments that need only the kinematics (numpy); every other command loads its libraries up front
-#: (pipeline.cli.command_module: most from pipeline.commands, which brings in trimesh, shapely,
-#: manifold3d, OpenCV, Open3D and matplotlib).
-LIGHT = {"fk", "ik", "-h", "--help", "--version"}
+#: Arguments that name no command: nothing to load. A command loads its module up front
+#: (pipeline.cli.command_module: none for the kinematics, most from pipeline.commands, which brings
+#: in trimesh, shapely, manifold3d, OpenCV, Open3D and matplotlib).
+NO_COMMAND = {"-h", "--help", "--version"}
 
 
 def main() -> int:
@@ -33,7 +33,7 @@ def main() -> int:
     try:
         from pipeline import cli  # noqa: PLC0415 (after SIGINT is deferred, and before it is restored)
 
-        if len(sys.argv) > 1 and sys.argv[1] not in LIGHT and (module := cli.command_module(sys.argv[1])):
+        if len(sys.argv) > 1 and sys.argv[1] not in NO_COMMAND and (module := cli.command_module(sys.argv[1])):
             importlib.import_module(module)
     finally:
         if _DEFERRING:
