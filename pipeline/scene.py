@@ -96,26 +96,27 @@ def _cylinders(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np.ndarray,
     return verts.reshape(-1, 3), (faces[None] + offsets).reshape(-1, 3)
 
 
-def robot_bodies(robot: RobotModel, q: np.ndarray, tool: Tool | None) -> tuple[np.ndarray, np.ndarray]:
+def robot_bodies(robot: RobotModel, q: np.ndarray, tool: Tool | None) -> tuple[np.ndarray, np.ndarray, int]:
     """The robot's links (cylinders between the DH frame origins, of its collision radii) and the
-    tool body at joint configurations q (K,6) deg: vertices (K,N,3) mm and one set of faces."""
+    tool's body solids (flange to TCP) at joint configurations q (K,6) deg: vertices (K,N,3) mm, one
+    set of faces, and the index of the first tool face (the links' faces come first)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     o = joint_origins(robot, q)  # (K,7,3)
     radius = np.full(6, THIN_LINK_MM) if robot.link_radius is None else np.asarray(robot.link_radius, dtype=float)
     radius = np.where(radius > 0, radius, THIN_LINK_MM)
-    p, e, r = o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3), np.tile(radius, len(q))
+    v, f = _cylinders(o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3), np.tile(radius, len(q)))
+    # pose k's links are vertices k*per .. (k+1)*per-1: the first pose's faces serve every pose
+    v = v.reshape(len(q), -1, 3)
+    f = f[: len(f) // len(q)]
+    tool_from = len(f)
     if tool is not None:
+        solids = [s.mesh_in_flange() for s in tool.body]
+        body = trimesh.util.concatenate(solids)
         flange = fk(robot.with_tool(np.eye(4)), q)
-        length = float(tool.body["length"])
-        b = tool.body
-        width = float(b["radius"]) if b["shape"] == "cylinder" else float(np.hypot(*b["size"]) / 2)
-        p = np.concatenate([p.reshape(len(q), 6, 3), flange[:, None, :3, 3]], axis=1).reshape(-1, 3)
-        tip = flange[:, :3, 3] + flange[:, :3, 2] * length
-        e = np.concatenate([e.reshape(len(q), 6, 3), tip[:, None]], axis=1).reshape(-1, 3)
-        r = np.concatenate([r.reshape(len(q), 6), np.full((len(q), 1), width)], axis=1).ravel()
-    v, f = _cylinders(p, e, r)
-    # pose k's bodies are vertices k*per .. (k+1)*per-1: the first pose's faces serve every pose
-    return v.reshape(len(q), -1, 3), f[: len(f) // len(q)]
+        tv = np.einsum("kij,nj->kni", flange[:, :3, :3], np.asarray(body.vertices)) + flange[:, None, :3, 3]
+        f = np.concatenate([f, np.asarray(body.faces) + v.shape[1]])
+        v = np.concatenate([v, tv], axis=1)
+    return v, f, tool_from
 
 
 def _drawn_points(path: Toolpath) -> tuple[np.ndarray, list[str]]:
@@ -154,11 +155,10 @@ def cell_scene(
         meshes.append(SceneMesh("part", v, f, "#7fb2e5", 0.45))
     q = np.asarray(q, dtype=float).reshape(-1, 6)
     pose_index = np.unique(np.linspace(0, len(q) - 1, min(len(q), MAX_POSES)).round().astype(int))
-    poses, faces = robot_bodies(robot, q[pose_index], tool)
+    poses, faces, tool_from = robot_bodies(robot, q[pose_index], tool)
     colours = np.full(len(faces), ROBOT_COLOUR)
     held = robot if tool is None else robot.with_tool(tool.tcp)
-    if tool is not None:
-        colours[6 * (len(faces) // 7) :] = TOOL_COLOUR  # seven bodies of equal face counts: the tool is the last
+    colours[tool_from:] = TOOL_COLOUR
     tcp = fk(held, q[pose_index])[:, :3, 3]
     drawn, more = (np.zeros(0, int), []) if path is None else _drawn_points(path)
     notes += more

@@ -2,8 +2,10 @@
 
 Lengths in mm, angles in degrees (R = Rz·Ry·Rx), masses in kg. The table is a box whose top face
 is the build plate. Each tool has the controller's tool number `h` (the programs' H=), its TCP
-(flange -> TCP), mass, enable output and a body (a cylinder or box along the tool's z from the
-flange) for collision checks. Values the source does not give are listed in `provisional`,
+(flange -> TCP), mass, enable output and a body: solids from the flange to the TCP, its working
+end among them (robot.toolbody). The file is checked whole when it loads (tool numbers and enable
+outputs unique, inputs in range, bodies reaching their TCPs; the home pose against a robot's
+limits by check_cell_for_robot). Values the source does not give are listed in `provisional`,
 and a run's report repeats every provisional value it used. See robot/cells/paper_cell.toml.
 """
 
@@ -16,14 +18,15 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from robot.cellfields import mesh_file, name_of, number, numbers, pose, table_keys, whole
 from robot.exceptions import InputError
-from robot.poses import pose_matrix
+from robot.model import RobotModel
+from robot.toolbody import BodySolid, body_from_toml, body_volume
 
 CELLS_DIR = Path(__file__).parent / "cells"
 TOOL_KINDS = ("extruder", "laser", "ink", "spindle", "probe", "scanner")
 SHAPES = ("box", "cylinder", "mesh")
 MAX_CELL_BYTES = 1024 * 1024
-MAX_MESH_BYTES = 64 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -51,9 +54,9 @@ class Solid:
 @dataclass(frozen=True)
 class Tool:
     """A tool of the cell: name, kind (TOOL_KINDS), controller tool number h, TCP (4x4 flange ->
-    TCP), mass (kg), enable output (None: none), body radius and length (mm along the tool z from
-    the flange; a cylinder), or body box size (x, y, length), and the centre of mass com_mm (3,)
-    in the flange frame (default: the body's middle, half its length along the flange z)."""
+    TCP), mass (kg), enable output (None: none), body (solids in the flange frame from the flange
+    to the TCP, the working end among them: robot.toolbody) and the centre of mass com_mm (3,) in
+    the flange frame (default: the body's centroid)."""
 
     name: str
     kind: str
@@ -61,8 +64,13 @@ class Tool:
     tcp: np.ndarray
     mass_kg: float
     output: int | None
-    body: dict
+    body: tuple[BodySolid, ...]
     com_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def working_end(self) -> tuple[BodySolid, ...]:
+        """The solids that may touch what the tool works on (nozzle, pen tip, cutter flutes)."""
+        return tuple(s for s in self.body if s.working)
 
 
 @dataclass(frozen=True)
@@ -144,13 +152,28 @@ def load_cell(name_or_path: str | Path) -> Cell:
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: invalid TOML: {exc}") from None
     cell = cell_from_mapping(data, str(path), path.parent)
+    entries = [e for kind in ("fixture", "keepout") for e in data.get(kind, [])]
+    for tool in data.get("tool", []):
+        body = tool.get("body", [])
+        entries += [body] if isinstance(body, dict) else body
     meshes = [
         (path.parent / str(e.get("file"))).resolve()
-        for kind in ("fixture", "keepout")
-        for e in data.get(kind, [])
+        for e in entries
         if isinstance(e, dict) and e.get("shape") == "mesh"
     ]
     return replace(cell, files=(path, *meshes))
+
+
+def check_cell_for_robot(cell: Cell, robot: RobotModel) -> None:
+    """InputError naming the cell file and key where the cell does not fit the robot: the tool
+    change's home pose must lie inside the joint limits (checked whether or not a program changes tools)."""
+    lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    home = np.asarray(cell.tool_change.home_deg, dtype=float)
+    for j in np.flatnonzero((home < lo) | (home > hi)):
+        raise InputError(
+            f"{cell.source}: [tool_change] home_deg J{j + 1} = {home[j]:g} deg lies outside {robot.name}'s "
+            f"limits {lo[j]:g}..{hi[j]:g} deg: the tool change would drive the arm past its limit"
+        )
 
 
 _TOP = {
@@ -166,143 +189,54 @@ _TOP = {
 }
 _SOLID = {"name", "shape", "xyz", "rzyx", "size", "radius", "height", "file"}
 _TOOL = {"name", "kind", "h", "xyz", "rzyx", "mass_kg", "com_mm", "output", "body"}
-_BODY = {"shape", "radius", "length", "size"}
 _CHANGE = {"mode", "confirm_input", "program", "home_deg"}
 
 
-def _keys(table, allowed: set[str], where: str) -> dict:
-    if not isinstance(table, dict):
-        raise InputError(f"{where}: expected a table")
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise InputError(f"{where}: unknown key '{unknown[0]}' (expected one of: {', '.join(sorted(allowed))})")
-    return table
-
-
-def _number(table: dict, key: str, where: str, default=None, lo: float = -1e6, hi: float = 1e6) -> float:
-    if key not in table:
-        if default is None:
-            raise InputError(f"{where}: missing key '{key}'")
-        return default
-    v = table[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or not lo <= v <= hi:
-        raise InputError(f"{where}: {key} = {v!r}: expected a number in {lo:g}..{hi:g}")
-    return float(v)
-
-
-def _numbers(table: dict, key: str, n: int, where: str, default=None, lo: float = -1e6, hi: float = 1e6):
-    if key not in table:
-        if default is None:
-            raise InputError(f"{where}: missing key '{key}'")
-        return tuple(default)
-    v = table[key]
-    ok = isinstance(v, list) and len(v) == n
-    ok = ok and all(not isinstance(x, bool) and isinstance(x, (int, float)) and np.isfinite(x) for x in v)
-    if not ok or not all(lo <= x <= hi for x in v):
-        raise InputError(f"{where}: {key} = {v!r}: expected {n} numbers in {lo:g}..{hi:g}")
-    return tuple(float(x) for x in v)
-
-
-def _int(table: dict, key: str, where: str, lo: int, hi: int, default: int | None = None, optional: bool = False):
-    if key not in table:
-        if optional or default is not None:
-            return default
-        raise InputError(f"{where}: missing key '{key}'")
-    v = table[key]
-    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise InputError(f"{where}: {key} = {v!r}: expected a whole number in {lo}..{hi}")
-    return v
-
-
-def _name(table: dict, where: str) -> str:
-    v = table.get("name")
-    if not isinstance(v, str) or not v.strip() or len(v) > 64:
-        raise InputError(f"{where}: name must be a non-empty string of at most 64 characters, got {v!r}")
-    return v
-
-
-def _pose(table: dict, where: str) -> np.ndarray:
-    xyz = _numbers(table, "xyz", 3, where, default=(0.0, 0.0, 0.0), lo=-20000, hi=20000)
-    rzyx = _numbers(table, "rzyx", 3, where, default=(0.0, 0.0, 0.0), lo=-360, hi=360)
-    return pose_matrix(np.array(xyz + rzyx))[0]
-
-
 def _solid(table, where: str, folder: Path, default_name: str | None = None) -> Solid:
-    t = _keys(table, _SOLID, where)
-    name = _name(t, where) if "name" in t or default_name is None else default_name
+    t = table_keys(table, _SOLID, where)
+    name = name_of(t, where) if "name" in t or default_name is None else default_name
     shape = t.get("shape", "box")
     if shape not in SHAPES:
         raise InputError(f"{where}: shape = {shape!r}: expected one of {', '.join(SHAPES)}")
-    T = _pose(t, where)
+    T = pose(t, where)
     if shape == "box":
-        return Solid(name, shape, T, _numbers(t, "size", 3, where, lo=0.1, hi=20000))
+        return Solid(name, shape, T, numbers(t, "size", 3, where, lo=0.1, hi=20000))
     if shape == "cylinder":
         return Solid(
             name,
             shape,
             T,
-            (_number(t, "radius", where, lo=0.1, hi=10000), _number(t, "height", where, lo=0.1, hi=20000)),
+            (number(t, "radius", where, lo=0.1, hi=10000), number(t, "height", where, lo=0.1, hi=20000)),
         )
-    return Solid(name, shape, T, (), _mesh_file(t, where, folder))
+    return Solid(name, shape, T, (), mesh_file(t, where, folder))
 
 
-def _mesh_file(t: dict, where: str, folder: Path) -> trimesh.Trimesh:
-    rel = t.get("file")
-    if not isinstance(rel, str) or not rel:
-        raise InputError(f'{where}: a mesh solid needs file = "<mesh file next to the cell file>"')
-    path = (folder / rel).resolve()
-    if not path.is_relative_to(folder.resolve()):
-        raise InputError(f"{where}: file {rel!r} is outside the cell file's folder")
-    if not path.is_file():
-        raise InputError(f"{where}: file {rel!r}: no such file")
-    if path.stat().st_size > MAX_MESH_BYTES:
-        raise InputError(f"{where}: file {rel!r} is larger than {MAX_MESH_BYTES // 2**20} MB")
-    try:
-        mesh = trimesh.load_mesh(path, process=True)
-    except Exception as exc:  # trimesh raises many kinds for damaged files
-        raise InputError(f"{where}: file {rel!r}: cannot read the mesh ({type(exc).__name__}: {exc})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or not mesh.is_watertight:
-        raise InputError(f"{where}: file {rel!r} is not a closed mesh (collision bodies must be closed)")
-    return mesh
-
-
-def _tool(table, where: str) -> Tool:
-    t = _keys(table, _TOOL, where)
-    name = _name(t, where)
+def _tool(table, where: str, folder: Path) -> Tool:
+    t = table_keys(table, _TOOL, where)
+    name = name_of(t, where)
     kind = t.get("kind")
     if kind not in TOOL_KINDS:
         raise InputError(f"{where}: kind = {kind!r}: expected one of {', '.join(TOOL_KINDS)}")
-    h = _int(t, "h", where, 1, 999)
-    body = _keys(t.get("body", {}), _BODY, f"{where}.body")
-    shape = body.get("shape", "cylinder")
-    if shape not in ("cylinder", "box"):
-        raise InputError(f"{where}.body: shape = {shape!r}: expected cylinder or box")
-    spec = {"shape": shape, "length": _number(body, "length", f"{where}.body", lo=1.0, hi=5000)}
-    if shape == "cylinder":
-        spec["radius"] = _number(body, "radius", f"{where}.body", lo=1.0, hi=2000)
-    else:
-        spec["size"] = _numbers(body, "size", 2, f"{where}.body", lo=1.0, hi=5000)
-    com = (
-        tuple(_numbers(t, "com_mm", 3, where, lo=-5000.0, hi=5000.0))
-        if "com_mm" in t
-        else (0.0, 0.0, spec["length"] / 2.0)
-    )
+    h = whole(t, "h", where, 1, 999)
+    tcp = pose(t, where)
+    body = body_from_toml(t.get("body"), name, tcp, where, folder)
+    com = numbers(t, "com_mm", 3, where, lo=-5000.0, hi=5000.0) if "com_mm" in t else tuple(body_volume(body)[1])
     return Tool(
         name,
         kind,
         h,
-        _pose(t, where),
-        _number(t, "mass_kg", where, lo=0.0, hi=2000),
-        _int(t, "output", where, 1, 2048, optional=True),
-        spec,
+        tcp,
+        number(t, "mass_kg", where, lo=0.0, hi=2000),
+        whole(t, "output", where, 1, 2048, optional=True),
+        body,
         tuple(float(v) for v in com),
     )
 
 
 def cell_from_mapping(data: dict, where: str = "<memory>", folder: Path = Path(".")) -> Cell:
     """Build and validate a Cell from a parsed cell TOML mapping (see robot/cells/paper_cell.toml)."""
-    _keys(data, _TOP, where)
-    name = _name(data, where)
+    table_keys(data, _TOP, where)
+    name = name_of(data, where)
     if "table" not in data:
         raise InputError(f"{where}: missing [table] (the build plate)")
     table = _solid(data["table"], f"{where}: [table]", folder, default_name="table")
@@ -319,7 +253,7 @@ def cell_from_mapping(data: dict, where: str = "<memory>", folder: Path = Path("
         raise InputError(f"{where}: the cell needs at least one [[tool]]")
     tools: dict[str, Tool] = {}
     for k, e in enumerate(entries):
-        tool = _tool(e, f"{where}: [[tool]] {k + 1}")
+        tool = _tool(e, f"{where}: [[tool]] {k + 1}", folder)
         if tool.name in tools:
             raise InputError(f"{where}: two tools are called {tool.name!r}")
         same = [t.name for t in tools.values() if t.h == tool.h]
@@ -328,16 +262,22 @@ def cell_from_mapping(data: dict, where: str = "<memory>", folder: Path = Path("
                 f"{where}: tools {same[0]!r} and {tool.name!r} both have h = {tool.h} (tool numbers "
                 "must differ: the controller tells tools apart by H=)"
             )
+        wired = [t.name for t in tools.values() if tool.output is not None and t.output == tool.output]
+        if wired:
+            raise InputError(
+                f"{where}: tools {wired[0]!r} and {tool.name!r} both switch on output {tool.output} (each tool "
+                "needs its own enable output: switching one on would switch the other on too)"
+            )
         tools[tool.name] = tool
-    change = _keys(data.get("tool_change", {}), _CHANGE, f"{where}: [tool_change]")
+    change = table_keys(data.get("tool_change", {}), _CHANGE, f"{where}: [tool_change]")
     mode = change.get("mode", "pause")
     if mode not in ("pause", "callp"):
         raise InputError(f"{where}: [tool_change] mode = {mode!r}: expected pause or callp")
     tc = ToolChange(
         mode,
-        _int(change, "confirm_input", f"{where}: [tool_change]", 1, 2048, default=20),
-        _int(change, "program", f"{where}: [tool_change]", 0, 9999, optional=True),
-        _numbers(change, "home_deg", 6, f"{where}: [tool_change]", default=ToolChange.home_deg, lo=-360, hi=360),
+        whole(change, "confirm_input", f"{where}: [tool_change]", 1, 2048, default=20),
+        whole(change, "program", f"{where}: [tool_change]", 0, 9999, optional=True),
+        numbers(change, "home_deg", 6, f"{where}: [tool_change]", default=ToolChange.home_deg, lo=-360, hi=360),
     )
     if mode == "callp" and tc.program is None:
         raise InputError(f'{where}: [tool_change] mode = "callp" needs program = <the tool-change program number>')
@@ -353,6 +293,6 @@ def cell_from_mapping(data: dict, where: str = "<memory>", folder: Path = Path("
         tools,
         tc,
         tuple(prov),
-        _number(data, "min_clearance_mm", where, default=20.0, lo=0.0, hi=1000),
-        _number(data, "plate_tolerance_mm", where, default=5.0, lo=0.0, hi=100),
+        number(data, "min_clearance_mm", where, default=20.0, lo=0.0, hi=1000),
+        number(data, "plate_tolerance_mm", where, default=5.0, lo=0.0, hi=100),
     )

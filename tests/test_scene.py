@@ -13,18 +13,24 @@ from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
 def test_robot_bodies_run_between_the_dh_origins_and_along_the_tool(nachi, rng):
     tool = load_cell("paper_cell").tool("extruder")
     q = rng.uniform(-60, 60, (3, 6))
-    v, f = robot_bodies(nachi, q, tool)
-    per = 2 * _SIDES + 2  # each body: two rings and two cap centres (the last two vertices)
-    centres = v.reshape(3, 7, per, 3)[:, :, 2 * _SIDES :]  # (K, 7 bodies, bottom/top, 3)
+    v, f, tool_from = robot_bodies(nachi, q, tool)
+    per = 2 * _SIDES + 2  # each link: two rings and two cap centres (the last two vertices)
+    links = v[:, : 6 * per].reshape(3, 6, per, 3)
+    centres = links[:, :, 2 * _SIDES :]  # (K, 6 links, bottom/top, 3)
     o = joint_origins(nachi, q)
-    assert np.allclose(centres[:, :6, 0], o[:, :-1], atol=1e-6) and np.allclose(centres[:, :6, 1], o[:, 1:], atol=1e-6)
+    assert np.allclose(centres[:, :, 0], o[:, :-1], atol=1e-6) and np.allclose(centres[:, :, 1], o[:, 1:], atol=1e-6)
+    # the tool's body reaches from the flange to the TCP: its far end along the tool's z is the TCP
     flange = fk(nachi.with_tool(np.eye(4)), q)
-    tip = flange[:, :3, 3] + flange[:, :3, 2] * tool.body["length"]
-    assert np.allclose(centres[:, 6, 0], flange[:, :3, 3], atol=1e-6) and np.allclose(centres[:, 6, 1], tip, atol=1e-6)
+    tcp = fk(nachi.with_tool(tool.tcp), q)[:, :3, 3]
+    body = v[:, 6 * per :] - flange[:, None, :3, 3]
+    along = np.einsum("kni,ki->kn", body, flange[:, :3, 2])
+    assert np.allclose(along.min(axis=1), 0.0, atol=1e-6)
+    assert np.allclose(along.max(axis=1), np.einsum("ki,ki->k", tcp - flange[:, :3, 3], flange[:, :3, 2]), atol=1e-6)
+    assert tool_from == 6 * 4 * _SIDES and f[tool_from:].min() >= 6 * per  # the links' faces, then the tool's
     # each ring point is the body's radius from its axis (a link without a collision radius drawn thin)
     length = np.linalg.norm(o[:, 1:] - o[:, :-1], axis=2)
     real = length[0] > 1e-6  # the spherical wrist's zero-length link has no axis
-    ring = v.reshape(3, 7, per, 3)[:, :6, :_SIDES][:, real]
+    ring = links[:, :, :_SIDES][:, real]
     axis = (o[:, 1:] - o[:, :-1])[:, real] / length[:, real, None]
     rel = ring - o[:, :-1][:, real, None]
     radial = rel - np.einsum("kbsi,kbi->kbs", rel, axis)[..., None] * axis[:, :, None]
