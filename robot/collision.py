@@ -1,40 +1,82 @@
 """Collision checks of the robot and its tool against the cell and the part as built (python-fcl).
 
 The robot's links are capsules between consecutive DH frame origins (RobotModel.link_radius,
-mm); the active tool's body is a cylinder or box along the tool's z from the flange (robot.cell).
+mm); the active tool is its body's solids, from the flange to the TCP (robot.toolbody).
 Obstacles are the cell's table, fixtures and keep-out zones, and optionally the part. A link
 must keep `clearance` mm from every obstacle (its capsule is tested grown by that much: the
-Minkowski sum of a capsule and a ball is a capsule); the tool body only must not touch them.
-The part counts only below the height built so far (a contact above it is material not yet
-deposited). Batches of joint configurations go through FK at once; the narrow phase is fcl's.
+Minkowski sum of a capsule and a ball is a capsule) and must not touch the part as built; the
+tool touches nothing, with one exception: during work, the working end may touch what it works
+on (ContactRules): the build plate under a first layer and a surface it draws on (pressed at most
+touch_mm), the part as built under the bead being laid (at most one bead deep), the stock the
+cutter removes. The part counts only as far as it is built (a contact above that is material
+not yet deposited). Batches of joint configurations go through FK at once, a numpy box test
+picks the pairs that may meet, and fcl's narrow phase decides (with the depth of a contact).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import fcl
+import manifold3d
 import numpy as np
 import trimesh
 
 from robot.cell import Cell, Solid
 from robot.kinematics import fk, joint_origins
 from robot.model import RobotModel
+from robot.poses import invert
 
 #: How many configurations of a check the smallest-clearance figure is measured on (evenly spread).
 CLEARANCE_SAMPLES = 400
 #: Configurations checked at once (bounds the memory of the link frames and bounding boxes).
-CHECK_CHUNK = 50_000
+CHECK_CHUNK = 20_000
+#: What the working end is doing at a configuration (the verifier maps the work kinds onto these).
+NO_WORK, BEAD, SURFACE, STOCK = 0, 1, 2, 3
+#: What each kind of cell tool does with its working end while its enable output is on.
+TOOL_WORK = {"extruder": BEAD, "laser": BEAD, "ink": SURFACE, "spindle": STOCK, "probe": SURFACE, "scanner": NO_WORK}
+#: Largest number of contacts fcl reports for one pair (the depth is the deepest of them).
+_CONTACTS = 64
+#: A tool's depth in an obstacle is how far it must back off along its axis to clear it, to this (mm).
+RETRACT_TOLERANCE_MM = 0.001
+#: Boxes are widened by this much (mm): fcl's and numpy's arithmetic differ in the last bits.
+_PAD = 1e-3
+
+
+@dataclass(frozen=True)
+class ContactRules:
+    """How far (mm) the working end may reach into what it works on: touch_mm into the build plate
+    under a first layer or a surface it draws on; bead_mm into the part as built while depositing
+    (the bead being laid; the part as built is cut flat at the highest point of its earlier
+    layers); stock_mm below the surface a cutter finishes, besides the material above the TCP."""
+
+    touch_mm: float = 0.05
+    bead_mm: float = 0.0
+    stock_mm: float = 0.0
 
 
 @dataclass(frozen=True)
 class Collision:
-    """The first collision found: index of the configuration, what of the robot and what it hits."""
+    """The first collision found: index of the configuration, what of the robot ("link 4",
+    "extruder nozzle") and what it hits; clearance True: inside the links' clearance only, at
+    distance_mm; False: touching, depth_mm deep."""
 
     index: int
     robot_part: str
     obstacle: str
-    clearance: bool  # True: inside the required clearance only; False: touching
+    clearance: bool
+    depth_mm: float = 0.0
+    distance_mm: float = 0.0
+
+    def describe(self, clearance_mm: float) -> str:
+        """'link 4 comes within 12.3 mm of table (clearance 20 mm)' or 'extruder nozzle reaches 1.0 mm into table'."""
+        if self.clearance:
+            return (
+                f"{self.robot_part} comes within {self.distance_mm:.1f} mm of {self.obstacle} "
+                f"(the links keep {clearance_mm:g} mm)"
+            )
+        return f"{self.robot_part} collides with {self.obstacle} ({self.depth_mm:.2f} mm deep)"
 
 
 @dataclass(frozen=True)
@@ -57,6 +99,20 @@ def _fcl_geometry(solid: Solid):
     return _bvh(solid.mesh)
 
 
+def solid_box(solid: Solid) -> np.ndarray:
+    """The axis-aligned box (2,3) of a cell solid, exact for boxes and cylinders (robot base frame)."""
+    R, c = solid.T[:3, :3], solid.T[:3, 3]
+    if solid.shape == "box":
+        half = np.abs(R) @ (np.asarray(solid.size, dtype=float) / 2.0)
+    elif solid.shape == "cylinder":
+        r, h = solid.size
+        z = R[:, 2]
+        half = r * np.sqrt(np.clip(1.0 - z * z, 0.0, 1.0)) + np.abs(z) * h / 2.0
+    else:
+        return solid.geometry().bounds.astype(float)
+    return np.stack([c - half, c + half])
+
+
 def _bvh(mesh: trimesh.Trimesh):
     model = fcl.BVHModel()
     model.beginModel(len(mesh.vertices), len(mesh.faces))
@@ -67,6 +123,69 @@ def _bvh(mesh: trimesh.Trimesh):
 
 def _transform(T: np.ndarray) -> fcl.Transform:
     return fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+def _depth(a, b) -> float | None:
+    """None when fcl objects a and b do not touch, else the depth (mm) of their deepest contact."""
+    res = fcl.CollisionResult()
+    if not fcl.collide(a, b, fcl.CollisionRequest(num_max_contacts=_CONTACTS, enable_contact=True), res):
+        return None
+    return max((float(c.penetration_depth) for c in res.contacts), default=0.0)
+
+
+def _touches(a, b) -> bool:
+    return bool(fcl.collide(a, b, fcl.CollisionRequest(), fcl.CollisionResult()))
+
+
+#: A ray from a point to here (mm, a skewed direction: no edge or vertex of a mesh lies on it by design)
+#: crosses a closed mesh's surface an odd number of times when the point is inside.
+_FAR = np.array([0.6180339887, 0.3819660113, 0.6875725839]) * 1e7
+
+
+def _manifold(mesh: trimesh.Trimesh):
+    """The closed mesh as a manifold3d solid (for inside tests), or None when it is not a manifold."""
+    m = manifold3d.Manifold(
+        manifold3d.Mesh(
+            np.ascontiguousarray(mesh.vertices, dtype=np.float32), np.ascontiguousarray(mesh.faces, dtype=np.uint32)
+        )
+    )
+    return None if m.status() != manifold3d.Error.NoError or m.is_empty() else m
+
+
+def _inside(solid, point: np.ndarray) -> bool:
+    """Is the point (3,) mm inside the manifold3d solid (None: no solid)? (ray parity)"""
+    if solid is None:
+        return False
+    p = np.asarray(point, dtype=float)
+    return len(solid.ray_cast(p.tolist(), (p + _FAR).tolist())) % 2 == 1
+
+
+def _retract(touching: Callable[[np.ndarray], bool], T: np.ndarray, back: np.ndarray) -> float | None:
+    """How far (mm, to RETRACT_TOLERANCE_MM) a body placed at T (4x4) must move along the unit direction
+    `back` to stop touching (touching(T') says whether it touches when placed at T'); None when it
+    does not touch where it is."""
+    if not touching(T):
+        return None
+    moved = T.copy()
+
+    def clear(d: float) -> bool:
+        moved[:3, 3] = T[:3, 3] + d * back
+        return not touching(moved)
+
+    if clear(RETRACT_TOLERANCE_MM):  # a touch within the tolerance: the surfaces meet, nothing is inside
+        touching(T)
+        return None
+
+    lo, hi = 0.0, 1.0
+    while not clear(hi):
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e5:
+            return np.inf
+    while hi - lo > RETRACT_TOLERANCE_MM:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if clear(mid) else (mid, hi)
+    touching(T)  # leave the body where it was
+    return hi
 
 
 def axis_frames(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -83,8 +202,26 @@ def axis_frames(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return T
 
 
+def _meets(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Do boxes a (N,K,2,3) and b (N or 1,M,2,3) overlap: (N,K,M)."""
+    return np.all((a[:, :, None, 0] <= b[:, None, :, 1]) & (a[:, :, None, 1] >= b[:, None, :, 0]), axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class _ToolSolid:
+    """A tool body's solid as the checker uses it: its label, fcl object, the offset of fcl's
+    geometry from the solid's frame, the solid and whether it is the working end."""
+
+    label: str
+    obj: object
+    offset: np.ndarray
+    solid: object
+    working: bool
+    probe: np.ndarray  # (3,) a point inside the solid, in fcl's geometry frame (for inside tests)
+
+
 class CellCollisions:
-    """Collision queries of one robot in one cell (and, if given, a placed part mesh in the robot frame)."""
+    """Collision queries of one robot in one cell (and, if given, a placed part in the robot frame)."""
 
     def __init__(
         self,
@@ -93,137 +230,120 @@ class CellCollisions:
         parts: list[tuple[trimesh.Trimesh, np.ndarray]] | None = None,
         operations: list[tuple[str, int]] | None = None,
         clearance: float | None = None,
+        rules: ContactRules | None = None,
     ):
         """parts: the placed part's pieces (robot frame) with their build directions (3,) (one piece
         along +z for a planar job; the subparts of a multi-axis plan); operations: the (kind, piece)
-        order they are made in (default: each piece deposited in turn)."""
+        order they are made in (default: each piece deposited in turn); rules: what the working end
+        may touch while it works."""
         self.cell, self.model = cell, model
+        self.rules = rules or ContactRules()
         self.clearance = cell.min_clearance_mm if clearance is None else float(clearance)
-        flange = model.with_tool(np.eye(4))
-        self._flange = flange
+        self._flange = model.with_tool(np.eye(4))
         radius = np.zeros(6) if model.link_radius is None else np.asarray(model.link_radius, dtype=float)
         o = joint_origins(model, np.zeros((1, 6)))[0]
         length = np.linalg.norm(np.diff(o, axis=0), axis=1)  # constant along a DH chain
         self._links = [i for i in range(6) if radius[i] > 0]
-        self._link_geoms = {
-            i: (fcl.Capsule(radius[i] + self.clearance, length[i]), fcl.Capsule(radius[i], length[i]))
-            for i in self._links
-        }
+        self._grown = {i: fcl.CollisionObject(fcl.Capsule(radius[i] + self.clearance, length[i])) for i in self._links}
+        self._touch = {i: fcl.CollisionObject(fcl.Capsule(radius[i], length[i])) for i in self._links}
+        self._radius = radius
         self._obstacles = [(s.name, fcl.CollisionObject(_fcl_geometry(s), _transform(s.T))) for s in cell.obstacles]
+        # fcl tests a mesh as its surface: a body wholly inside a mesh solid is found by a ray test
+        self._obstacle_solids = [_manifold(s.geometry()) if s.shape == "mesh" else None for s in cell.obstacles]
+        self._table = 0  # cell.obstacles starts with the table: the build plate
+        boxes = np.array([solid_box(s) for s in cell.obstacles]).reshape(-1, 2, 3)
+        self._obstacle_boxes = np.stack([boxes[:, 0] - _PAD, boxes[:, 1] + _PAD], axis=1)
         self._meshes = [m for m, _ in parts or []]
         self._parts = [(fcl.CollisionObject(_bvh(m), fcl.Transform()), np.asarray(d, float)) for m, d in parts or []]
+        self._piece_boxes = np.array([m.bounds for m in self._meshes]).reshape(-1, 2, 3)
+        self._piece_solids = [_manifold(m) for m in self._meshes]
         self._clipped: dict[tuple[int, float], object] = {}
         self._ops = list(operations) if operations is not None else [("deposit", j) for j in range(len(self._parts))]
         # the pieces finished before each operation starts (deposited by an earlier operation)
         self._done = [{j for kind, j in self._ops[:k] if kind == "deposit"} for k in range(len(self._ops))]
-        self._tools = {}
+        self._tools: dict[int, list[_ToolSolid]] = {}
+        self._tcp: dict[int, np.ndarray] = {}
         for tool in cell.tools.values():
-            b = tool.body
-            geom = (
-                fcl.Cylinder(b["radius"], b["length"]) if b["shape"] == "cylinder" else fcl.Box(*b["size"], b["length"])
-            )
-            self._tools[tool.h] = (tool.name, geom, b["length"])
-        # broad phase in numpy: the obstacles' and pieces' bounding boxes, the link and tool extents
-        self._radius = radius
-        self._length = length
-        # (padded: a meshed cylinder's box can be a sliver smaller than the true cylinder fcl tests)
-        boxes = np.array([s.geometry().bounds for s in cell.obstacles]).reshape(-1, 2, 3)
-        pad = 1.0 + 0.01 * (boxes[:, 1] - boxes[:, 0]).max(axis=1, initial=0.0)[:, None]
-        self._obstacle_boxes = np.stack([boxes[:, 0] - pad, boxes[:, 1] + pad], axis=1)
-        self._piece_boxes = np.array([m.bounds for m in self._meshes]).reshape(-1, 2, 3)
-        self._tool_cylinder = {t.h: t.body["shape"] == "cylinder" for t in cell.tools.values()}
-        self._tool_reach = {
-            t.h: float(t.body["radius"] if t.body["shape"] == "cylinder" else np.hypot(*t.body["size"]) / 2)
-            for t in cell.tools.values()
-        }
-
-        self._env = fcl.DynamicAABBTreeCollisionManager()
-        self._env.registerObjects([obj for _, obj in self._obstacles])
-        self._env.setup()
-        self._grown = {i: fcl.CollisionObject(self._link_geoms[i][0]) for i in self._links}
-        self._touch = {i: fcl.CollisionObject(self._link_geoms[i][1]) for i in self._links}
-        self._tool_objects = {
-            h: (name, fcl.CollisionObject(geom), length) for h, (name, geom, length) in self._tools.items()
-        }
+            solids = []
+            for s in tool.body:
+                geom, offset = s.fcl_geometry()
+                probe = invert(offset)[:3] @ np.append(s.inner_point(), 1.0)
+                obj = fcl.CollisionObject(geom)
+                solids.append(_ToolSolid(f"{tool.name} {s.name}", obj, offset, s, s.working, probe))
+            self._tools[tool.h] = solids
+            self._tcp[tool.h] = tool.tcp
 
     @property
     def has_part(self) -> bool:
         """Were pieces of a part given (so that collisions with the part as built are expected)?"""
         return bool(self._parts)
 
-    def _poses(self, q: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """DH frame origins (N,7,3) (link i runs from origin i to i+1) and tool body frames (N,4,4)
-        of configurations q (N,6)."""
-        o = joint_origins(self.model, q)
-        tool = fk(self._flange, q)
-        length = np.array([self._tools[int(k)][2] if int(k) in self._tools else 0.0 for k in h])
-        tool[:, :3, 3] += tool[:, :3, 2] * (length[:, None] / 2.0)  # the body runs from the flange along the tool's z
-        return o, tool
+    def tool_parts(self, h: int) -> list[str]:
+        """The labels of tool h's solids ("extruder barrel", "extruder nozzle")."""
+        return [t.label for t in self._tools.get(int(h), [])]
 
-    @staticmethod
-    def _link_frames(o: np.ndarray) -> np.ndarray:
-        """Capsule frames (M,6,4,4) from DH frame origins (M,7,3)."""
-        return axis_frames(o[:, :-1].reshape(-1, 3), o[:, 1:].reshape(-1, 3)).reshape(len(o), 6, 4, 4)
-
-    def _near(self, o: np.ndarray, tools: np.ndarray, h: np.ndarray, op, built) -> np.ndarray:
-        """(N,) configurations where some link (grown by the clearance) or the tool body's bounding
-        box meets an obstacle's or a piece's (as built): only those go to fcl."""
-        boxes = []  # (N, K, 2, 3): the robot's parts' boxes per configuration
+    # -- the broad phase ------------------------------------------------------------------------
+    def _link_boxes(self, o: np.ndarray) -> np.ndarray:
+        """(N,L,2,3) boxes of the links' capsules grown by the clearance, from DH origins (N,7,3)."""
+        boxes = []
         for i in self._links:
             r = self._radius[i] + self.clearance
             boxes.append(np.stack([np.minimum(o[:, i], o[:, i + 1]) - r, np.maximum(o[:, i], o[:, i + 1]) + r], axis=1))
-        lengths = np.array([self._tools[int(k)][2] if int(k) in self._tools else 0.0 for k in h])
-        c, z = tools[:, :3, 3], tools[:, :3, 2]
-        # a cylinder's box: its axis' ends widened by r sqrt(1 - z_k^2) along axis k; a box body: its half diagonal
-        cyl = np.array([self._tool_cylinder.get(int(k), True) for k in h])
-        r = np.array([self._tool_reach.get(int(k), 0.0) for k in h])[:, None]
-        reach = np.where(cyl[:, None], r * np.sqrt(np.clip(1.0 - z * z, 0.0, 1.0)), r)
-        ends = np.stack([c - z * lengths[:, None] / 2, c + z * lengths[:, None] / 2], axis=1)
-        boxes.append(np.stack([ends.min(axis=1) - reach, ends.max(axis=1) + reach], axis=1))
-        robot = np.stack(boxes, axis=1)  # (N, K, 2, 3)
+        return np.stack(boxes, axis=1) if boxes else np.zeros((len(o), 0, 2, 3))
 
-        def meets(others: np.ndarray) -> np.ndarray:  # others (N or 1, M, 2, 3)
-            lo, hi = robot[:, :, None, 0], robot[:, :, None, 1]
-            o_lo, o_hi = others[:, None, :, 0], others[:, None, :, 1]
-            return np.all((lo <= o_hi) & (hi >= o_lo), axis=-1).any(axis=(1, 2))
+    def _tool_boxes(self, flange: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, int]:
+        """(N,S,2,3) boxes of the active tool's solids (S: the most solids of any tool; empty boxes
+        where a tool has fewer) at flange poses (N,4,4), and S."""
+        most = max((len(v) for v in self._tools.values()), default=0)
+        out = np.empty((len(flange), most, 2, 3))
+        out[:, :, 0], out[:, :, 1] = np.inf, -np.inf
+        for k in np.unique(h).tolist():
+            rows = np.flatnonzero(h == k)
+            for s, ts in enumerate(self._tools.get(int(k), [])):
+                out[rows, s] = ts.solid.boxes(flange[rows] @ ts.solid.T)
+                out[rows, s, 0] -= _PAD
+                out[rows, s, 1] += _PAD
+        return out, most
 
-        near = meets(self._obstacle_boxes[None]) if len(self._obstacle_boxes) else np.zeros(len(o), bool)
-        if op is not None and len(self._piece_boxes):
-            pieces = np.broadcast_to(self._piece_boxes, (len(o), *self._piece_boxes.shape)).copy()
-            current = np.array([self._ops[int(k)][1] for k in op])
-            for j, (_, d) in enumerate(self._parts):
-                mine = current == j
-                if np.allclose(np.abs(d), [0, 0, 1]) and d[2] > 0:  # built up along +z: its box ends where built
-                    top = np.where(mine, np.minimum(pieces[:, j, 1, 2], built), pieces[:, j, 1, 2])
-                    pieces[:, j, 1, 2] = top
-                started = np.array([j in self._done[int(k)] for k in op]) | (mine & (built > -np.inf))
-                pieces[~started, j] = [[np.inf] * 3, [-np.inf] * 3]  # not begun: an empty box
-            near |= meets(pieces)
-        return near
+    def _pieces_built(self, n: int, op, built) -> np.ndarray:
+        """(N,J,2,3) boxes of the part's pieces as built at each configuration (empty: not begun)."""
+        pieces = np.broadcast_to(self._piece_boxes, (n, *self._piece_boxes.shape)).copy()
+        current = np.array([self._ops[int(k)][1] for k in op])
+        for j, (_, d) in enumerate(self._parts):
+            mine = current == j
+            if np.allclose(np.abs(d), [0, 0, 1]) and d[2] > 0:  # built up along +z: its box ends where built
+                pieces[:, j, 1, 2] = np.where(mine, np.minimum(pieces[:, j, 1, 2], built), pieces[:, j, 1, 2])
+            started = np.array([j in self._done[int(k)] for k in op]) | (mine & (built > -np.inf))
+            pieces[~started, j] = [[np.inf] * 3, [-np.inf] * 3]
+        return pieces
 
-    def _hits(self, obj) -> str | None:
-        """The name of the first obstacle obj touches, or None (broad phase first)."""
-        data = fcl.CollisionData()
-        self._env.collide(obj, data, fcl.defaultCollisionCallback)
-        if not data.result.is_collision:
-            return None
-        req = fcl.CollisionRequest()
-        return next((name for name, o in self._obstacles if fcl.collide(obj, o, req, fcl.CollisionResult())), "?")
-
+    # -- the checks -----------------------------------------------------------------------------
     def check(
-        self, q: np.ndarray, h: np.ndarray, op: np.ndarray | None = None, built: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        h: np.ndarray,
+        op: np.ndarray | None = None,
+        built: np.ndarray | None = None,
+        work: np.ndarray | None = None,
     ) -> CollisionReport:
         """Check configurations q (N,6) deg with tool numbers h (N,). op (N,): the operation each
         configuration belongs to, built (N,) mm: how far along its piece's build direction that piece
         stands (-inf: nothing yet, +inf: all of it); the pieces of earlier operations are whole.
-        Without op the part is not checked."""
+        Without op the part is not checked. work (N,): what the working end does (NO_WORK, BEAD,
+        SURFACE, STOCK; default NO_WORK: nothing may touch)."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
+        work = np.zeros(len(q), np.int8) if work is None else np.broadcast_to(np.asarray(work), (len(q),))
         first = None
         for a in range(0, len(q), CHECK_CHUNK):  # in chunks: the frames of millions of samples do not fit at once
             part = slice(a, min(a + CHECK_CHUNK, len(q)))
             first = self._first_hit(
-                q[part], h[part], None if op is None else op[part], None if built is None else built[part], a
+                q[part],
+                h[part],
+                None if op is None else np.asarray(op)[part],
+                None if built is None else np.asarray(built, dtype=float)[part],
+                work[part],
+                a,
             )
             if first is not None:
                 break
@@ -234,50 +354,139 @@ class CellCollisions:
         at = int(spread[at]) if at >= 0 else -1
         return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
 
-    def _first_hit(self, q: np.ndarray, h: np.ndarray, op, built, offset: int) -> Collision | None:
+    def _first_hit(self, q, h, op, built, work, offset: int) -> Collision | None:
         """The first collision among configurations q (a chunk starting at index offset), or None."""
-        origins, tools = self._poses(q, h)
-        near = np.flatnonzero(self._near(origins, tools, h, op, built))
-        frames = self._link_frames(origins[near])  # only where fcl is asked
-        for n, links in zip(near.tolist(), frames):
-            for i in self._links:
-                self._grown[i].setTransform(_transform(links[i]))
-                hit = self._hits(self._grown[i])
-                if hit is not None:  # inside the clearance: touching, or only too close?
-                    self._touch[i].setTransform(_transform(links[i]))
-                    return Collision(offset + n, f"link {i + 1}", hit, clearance=self._hits(self._touch[i]) is None)
-            if int(h[n]) in self._tool_objects:
-                name, obj, _ = self._tool_objects[int(h[n])]
-                obj.setTransform(_transform(tools[n]))
-                hit = self._hits(obj)
-                if hit is not None:
-                    return Collision(offset + n, f"tool {name}", hit, clearance=False)
-            if op is not None and self._parts:
-                objs = [(f"link {i + 1}", self._touch[i]) for i in self._links]
-                for i in self._links:
-                    self._touch[i].setTransform(_transform(links[i]))
-                if int(h[n]) in self._tool_objects:
-                    objs.append((f"tool {self._tool_objects[int(h[n])][0]}", self._tool_objects[int(h[n])][1]))
-                for part_name, obj in objs:
-                    if self._hits_built_part(obj, int(op[n]), float(built[n])):
-                        return Collision(offset + n, part_name, "the part as built so far", clearance=False)
+        o = joint_origins(self.model, q)
+        flange = fk(self._flange, q)
+        links = self._link_boxes(o)
+        tools, _ = self._tool_boxes(flange, h)
+        hits = [_meets(links, self._obstacle_boxes[None]), _meets(tools, self._obstacle_boxes[None])]
+        if op is not None and self._parts:
+            pieces = self._pieces_built(len(q), op, built)
+            hits += [_meets(links, pieces), _meets(tools, pieces)]
+        near = np.flatnonzero(np.any([x.any(axis=(1, 2)) for x in hits], axis=0))
+        frames = {}
+        for n in near.tolist():
+            c = self._narrow(n, o, flange, h, op, built, work, hits, frames)
+            if c is not None:
+                return Collision(offset + n, *c)
         return None
 
-    def _hits_built_part(self, obj, op: int, built: float) -> bool:
-        """Does obj touch a piece finished before operation op, or the piece op works, as far as it
-        is built (cut at `built` along its build direction)?"""
+    def _narrow(self, n, o, flange, h, op, built, work, hits, frames):
+        """fcl on configuration n's pairs that the boxes let through: (part, obstacle, clearance, depth,
+        distance) of the first violation, or None."""
+        link_obs, tool_obs = hits[0][n], hits[1][n]
+        link_frames = None
+        if link_obs.any() or (len(hits) > 2 and hits[2][n].any()):
+            link_frames = axis_frames(o[n, :-1], o[n, 1:])
+        for li, i in enumerate(self._links):
+            for m in np.flatnonzero(link_obs[li]).tolist():
+                name, obstacle = self._obstacles[m]
+                centre = link_frames[i][:3, 3]
+                self._grown[i].setTransform(_transform(link_frames[i]))
+                if not (_touches(self._grown[i], obstacle) or _inside(self._obstacle_solids[m], centre)):
+                    continue
+                self._touch[i].setTransform(_transform(link_frames[i]))
+                if _touches(self._touch[i], obstacle) or _inside(self._obstacle_solids[m], centre):
+                    depth = _depth(self._touch[i], obstacle) or 0.0
+                    return f"link {i + 1}", name, False, depth, 0.0
+                d = fcl.distance(self._touch[i], obstacle, fcl.DistanceRequest(), fcl.DistanceResult())
+                return f"link {i + 1}", name, True, 0.0, float(d)
+        solids = self._tools.get(int(h[n]), [])
+        poses = [flange[n] @ ts.solid.T @ ts.offset for ts in solids]
+        back = -(flange[n] @ self._tcp.get(int(h[n]), np.eye(4)))[:3, 2]  # backing off along the tool's axis
+        for s, ts in enumerate(solids):
+            for m in np.flatnonzero(tool_obs[s]).tolist():
+                name, obstacle = self._obstacles[m]
+                depth = _retract(self._touching(ts, obstacle, self._obstacle_solids[m]), poses[s], back)
+                if depth is None or depth <= self._allowed_on_cell(ts, m, n, work, built):
+                    continue
+                return ts.label, name, False, depth, 0.0
+        if len(hits) <= 2:
+            return None
+        link_parts, tool_parts = hits[2][n], hits[3][n]
+        for li, i in enumerate(self._links):
+            if link_parts[li].any():
+                self._touch[i].setTransform(_transform(link_frames[i]))
+                depth = self._into_built(self._touch[i], np.zeros(3), int(op[n]), float(built[n]), link_frames[i])
+                if depth is not None:
+                    return f"link {i + 1}", "the part as built so far", False, depth, 0.0
+        for s, ts in enumerate(solids):
+            if tool_parts[s].any():
+                depth = self._into_built(ts.obj, ts.probe, int(op[n]), float(built[n]), poses[s], back)
+                if depth is not None and depth > self._allowed_on_part(ts, n, h, flange, op, built, work):
+                    return ts.label, "the part as built so far", False, depth, 0.0
+        return None
+
+    @staticmethod
+    def _touching(ts: _ToolSolid, other, solid, cut: tuple[np.ndarray, float] | None = None):
+        """touching(T): does tool solid ts placed at T (4x4, fcl's frame) touch `other` (an fcl object)
+        or lie inside `solid` (its manifold3d solid; cut (d, h): only where x . d <= h counts)?"""
+
+        def touching(T: np.ndarray) -> bool:
+            ts.obj.setTransform(_transform(T))
+            if _touches(ts.obj, other):
+                return True
+            p = T[:3, :3] @ ts.probe + T[:3, 3]
+            return (cut is None or p @ cut[0] <= cut[1]) and _inside(solid, p)
+
+        return touching
+
+    def _allowed_on_cell(self, ts: _ToolSolid, m: int, n: int, work, built) -> float:
+        """How deep (mm) tool solid ts may reach into cell obstacle m at configuration n: only the working
+        end, only into the build plate, only under a first layer or a drawn surface."""
+        if not ts.working or m != self._table:
+            return -np.inf
+        first_layer = built is None or not built[n] > -np.inf
+        if work[n] == SURFACE or (work[n] == BEAD and first_layer):
+            return self.rules.touch_mm
+        return -np.inf
+
+    def _allowed_on_part(self, ts: _ToolSolid, n: int, h, flange, op, built, work) -> float:
+        """How deep (mm) tool solid ts may reach into the part as built at configuration n."""
+        if not ts.working or work[n] == NO_WORK:
+            return -np.inf
+        r = self.rules
+        if work[n] == BEAD:
+            return r.bead_mm + r.touch_mm
+        if work[n] == STOCK:
+            _, j = self._ops[int(op[n])]
+            d = self._parts[j][1]
+            tcp = (flange[n] @ self._tcp[int(h[n])])[:3, 3]
+            above = max(0.0, float(built[n]) - float(tcp @ d)) if np.isfinite(built[n]) else 0.0
+            return above + r.stock_mm + r.touch_mm
+        return r.touch_mm
+
+    def _into_built(self, obj, probe, op: int, built: float, T: np.ndarray, back=None) -> float | None:
+        """How deep (mm) obj (placed at T, fcl's frame; probe: a point inside it there) reaches into a
+        piece finished before operation op, or into the piece op works as far as it is built (cut at
+        `built` along its build direction): with `back` (a tool solid), how far it must back off along
+        it to clear the piece; without (a link), fcl's contact depth. None: no contact."""
         kind, current = self._ops[op]
-        req = fcl.CollisionRequest()
-        for j, (piece, _) in enumerate(self._parts):
+        deepest = None
+        obj.setTransform(_transform(T))
+        p = T[:3, :3] @ probe + T[:3, 3]
+        for j, (piece, d) in enumerate(self._parts):
             whole = j in self._done[op] or (j == current and built == np.inf)
             if not whole and (j != current or not built > -np.inf):
                 continue
-            if not fcl.collide(obj, piece, req, fcl.CollisionResult()):
-                continue  # clear of the whole piece: clear of any part of it
+            within = _inside(self._piece_solids[j], p)
+            if not within and not _touches(obj, piece):
+                continue  # clear of the whole piece, and not inside it: clear of any part of it
+            inside = within and (whole or p @ d <= built)
             target = piece if whole else self._built_piece(j, built)
-            if target is not None and fcl.collide(obj, target, req, fcl.CollisionResult()):
-                return True
-        return False
+            if target is None:
+                continue
+            if back is None:
+                depth = _depth(obj, target) if not inside else 0.0
+                depth = 0.0 if depth is None and inside else depth
+            else:
+                ts = _ToolSolid("", obj, np.eye(4), None, False, probe)
+                cut = None if whole else (d, built)
+                depth = _retract(self._touching(ts, target, self._piece_solids[j], cut), T, back)
+            if depth is not None and (deepest is None or depth > deepest):
+                deepest = depth
+        return deepest
 
     def _built_piece(self, j: int, built: float):
         """Piece j cut at `built` mm along its build direction (the side already deposited), as an
@@ -299,7 +508,8 @@ class CellCollisions:
         if not len(origins):
             return best
         req = fcl.DistanceRequest()
-        for n, links in enumerate(self._link_frames(origins)):
+        for n, (a, b) in enumerate(zip(origins[:, :-1], origins[:, 1:])):
+            links = axis_frames(a, b)
             for i in self._links:
                 obj = self._touch[i]
                 obj.setTransform(_transform(links[i]))
@@ -308,3 +518,44 @@ class CellCollisions:
                     if d < best[0]:
                         best = (float(d), int(n), name)
         return best
+
+    # -- the tool alone along a path --------------------------------------------------------------
+    def tool_sweep(self, start: np.ndarray, end: np.ndarray, h: int, step_mm: float = 2.0) -> dict[str, np.ndarray]:
+        """Which straight TCP moves from poses start to end (N,4,4 each, robot frame; the tool keeps
+        start's orientation, end's is checked at the end) carry tool h's body into which fixture or
+        keep-out (not the table): {obstacle name: (N,) bool}, for the obstacles some move touches."""
+        start = np.asarray(start, dtype=float).reshape(-1, 4, 4)
+        end = np.asarray(end, dtype=float).reshape(-1, 4, 4)
+        out: dict[str, np.ndarray] = {}
+        chosen = list(range(1, len(self._obstacles)))
+        if not chosen or not len(start):
+            return out
+        inv = invert(self._tcp[int(h)])
+        solids = self._tools[int(h)]
+        hh = np.full(len(start), int(h))
+        b0, _ = self._tool_boxes(start @ inv, hh)
+        b1, _ = self._tool_boxes(end @ inv, hh)
+        swept = np.stack([np.minimum(b0[:, :, 0], b1[:, :, 0]), np.maximum(b0[:, :, 1], b1[:, :, 1])], axis=2)
+        meet = _meets(swept, self._obstacle_boxes[None, chosen])  # (N, S, M')
+        for n, mk in sorted({(int(n), int(mk)) for n, _, mk in zip(*np.nonzero(meet))}):
+            name, obstacle = self._obstacles[chosen[mk]]
+            if name in out and out[name][n]:
+                continue
+            d = end[n, :3, 3] - start[n, :3, 3]
+            k = max(2, int(np.ceil(np.linalg.norm(d) / step_mm)) + 1)
+            poses = np.repeat(start[n][None], k, axis=0)
+            poses[:, :3, 3] += np.linspace(0.0, 1.0, k)[:, None] * d
+            poses[-1] = end[n]
+            flange = poses @ inv
+            solid = self._obstacle_solids[chosen[mk]]
+            hit = False
+            for f in flange:
+                for ts in solids:
+                    if self._touching(ts, obstacle, solid)(f @ ts.solid.T @ ts.offset):
+                        hit = True
+                        break
+                if hit:
+                    break
+            if hit:
+                out.setdefault(name, np.zeros(len(start), dtype=bool))[n] = True
+        return out

@@ -118,19 +118,24 @@ def test_link_capsules_match_trimesh_distances(nachi, rng):
 
 
 def test_tool_body_and_part_as_built(nachi):
-    """The tool body hits the plate when the TCP goes well below it; the part counts only as far as it is built."""
+    """The tool reaches the TCP: its nozzle hits the plate 1 mm under it (1 mm deep), its head when the TCP
+    goes well below; the part counts only as far as it is built."""
     cell = load_cell("paper_cell")
     laser = cell.tool("laser")
     held = nachi.with_tool(laser.tcp)
-    T = pose_matrix(np.array([[0, -1600, 736, 0, 0, 180], [0, -1600, 650, 0, 0, 180]]))  # the body ends 60 mm up
+    z = [736, 734, 650]  # 1 mm above the plate (z 735), 1 mm under it, and 85 mm under it
+    T = pose_matrix(np.array([[0, -1600, zi, 0, 0, 180] for zi in z]))
     Q, ok = ik(held, T)
-    q = np.array([Q[i][np.argmax(ok[i])] for i in range(2)])
+    q = np.array([Q[i][np.argmax(ok[i])] for i in range(len(z))])
     assert np.allclose(fk(held, q)[:, :3, 3], T[:, :3, 3], atol=1e-6)
     cc = CellCollisions(cell, replace(nachi, link_radius=None))  # the tool alone
     assert cc.check(q[:1], np.array([laser.h])).first is None
-    hit = cc.check(q[1:], np.array([laser.h])).first
-    assert hit is not None and hit.robot_part == "tool laser" and hit.obstacle == "table"
-    # a 200 mm tall block under the TCP: nothing built yet -> clear; built to 100 mm -> the tool body dips into it
+    hit = cc.check(q[1:2], np.array([laser.h])).first
+    assert hit is not None and (hit.robot_part, hit.obstacle) == ("laser nozzle", "table")
+    assert 0 <= hit.depth_mm - 1.0 <= collision.RETRACT_TOLERANCE_MM and not hit.clearance
+    deep = cc.check(q[2:], np.array([laser.h])).first  # the head's end (60 mm up the tool) is 25 mm under the plate
+    assert deep is not None and deep.robot_part == "laser head" and 0 <= deep.depth_mm - 25.0 <= 1e-3
+    # a 200 mm tall block under the TCP: nothing built yet -> clear; built to 100 mm -> the tool dips into it
     part = block((300, 300, 200))
     part.apply_transform(pose_matrix([0, -1600, 735, 0, 0, 0])[0])
     T2 = pose_matrix(np.array([[0, -1600, 735 + 120, 0, 0, 180]]))
@@ -138,9 +143,12 @@ def test_tool_body_and_part_as_built(nachi):
     q2 = Q2[0][np.argmax(ok2[0])][None]
     cc = CellCollisions(cell, nachi, [(part, np.array([0.0, 0.0, 1.0]))])
     assert cc.check(q2, np.array([laser.h]), np.array([0]), np.array([-np.inf])).first is None
-    assert cc.check(q2, np.array([laser.h]), np.array([0]), np.array([735 + 60.0])).first is None  # body above
-    built = cc.check(q2, np.array([laser.h]), np.array([0]), np.array([735 + 200.0])).first
-    assert built is not None and built.obstacle == "the part as built so far"
+    assert cc.check(q2, np.array([laser.h]), np.array([0]), np.array([735 + 110.0])).first is None  # 10 mm under
+    built = cc.check(q2, np.array([laser.h]), np.array([0]), np.array([735 + 140.0])).first
+    assert built is not None and built.obstacle == "the part as built so far" and built.robot_part == "laser nozzle"
+    assert 0 <= built.depth_mm - 20.0 <= 1e-3  # the nozzle's tip 20 mm inside the part as built, along its axis
+    whole = cc.check(q2, np.array([laser.h]), np.array([0]), np.array([735 + 200.0])).first
+    assert whole is not None and whole.robot_part == "laser head" and 0 <= whole.depth_mm - 20.0 <= 1e-3
 
 
 def test_built_heights_of_a_layered_path():
@@ -160,8 +168,8 @@ def test_built_heights_of_a_layered_path():
 def test_a_fixture_across_the_path_fails_and_passes_when_moved(capsys, tmp_path):
     clamp = '\n[[fixture]]\nname = "clamp"\nxyz = [0, -1600, 1000]\nsize = [150, 150, 150]\n'
     job = job_with_cell(tmp_path, PAPER_CELL + clamp)
-    code, _, err = cli(capsys, "run", job)
-    assert code == 4 and "collides with clamp" in err and ("link" in err or "tool" in err)
+    code, _, err = cli(capsys, "run", job)  # the clamp stands where the tool works: a planning failure
+    assert code == 3 and "runs into 'clamp'" in err and "layer" in err
     assert "clamp" in (job / "out.failed" / "problems.txt").read_text() and not (job / "out").exists()
     (job / "cell.toml").write_text(PAPER_CELL + clamp.replace("[0, -1600, 1000]", "[600, -1300, 800]"))
     code, out, err = cli(capsys, "run", job)
