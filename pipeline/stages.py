@@ -16,6 +16,7 @@ import trimesh
 from pipeline import __version__
 from pipeline.inputs import StereoInputs
 from pipeline.settings import build, verify_settings
+from postproc.fixtures import check_fixtures
 from postproc.gcode import (
     ExtruderSettings,
     MachiningSettings,
@@ -27,12 +28,14 @@ from postproc.gcode import (
 )
 from postproc.motion import CellSignals, MotionSettings, ToolUse
 from postproc.nachi import NachiSettings, program_name, program_texts
+from postproc.placecheck import motion_fault
 from postproc.screw import Melt, Screw
+from postproc.travel import lift_travels
 from postproc.verify import VerifySettings
-from robot.cell import Cell, Tool
-from robot.collision import CellCollisions
+from robot.cell import Cell, Tool, check_cell_for_robot
+from robot.collision import TOOL_WORK, CellCollisions, ContactRules
 from robot.evaluate import counted_moves
-from robot.exceptions import InputError, PlanningError
+from robot.exceptions import InputError, PlanningError, RobohmError
 from robot.model import RobotModel
 from robot.placement import Placement, best_placement
 from robot.poses import pose_matrix, pose_vector
@@ -97,9 +100,10 @@ def multiaxis_toolpath_stage(plan, process: dict) -> Toolpath:
 
 
 def toolpath_stage(layers: list[Layer], process: dict, limits: dict, progress=None) -> Toolpath:
-    """The zigzag work path in the part frame (at most limits["max_path_points"] points)."""
+    """The zigzag work path in the part frame (at most limits["max_path_points"] points); a machining job
+    mills its layers from the top down (each pass takes the layer under the one before)."""
     return zigzag_toolpath(
-        layers,
+        layers[::-1] if process["kind"] == "machine" else layers,
         process["track_width_mm"],
         process["overlap"],
         process["angles_deg"],
@@ -123,9 +127,11 @@ def placement_stage(
     cell: Cell | None = None,
     load_n: float = 2224.0,
     metric: str = "physical",
+    accept=None,
 ) -> Placement:
     """The part's placement: where the stereo markers say it is, else the job's fixed transform,
-    else the best of a search (robot.placement). On a cell's table ([placement] on = "table") the
+    else the best of a search (robot.placement) among the candidates accept(T_base_part) finds sound
+    (placement_check). On a cell's table ([placement] on = "table") the
     search runs over x, y and the rotation with the base on the build plate, and a located or fixed
     part must rest on the plate (or on the measured surface) within the cell's tolerance.
     load_n: the downward load (N) for the deflection term when [placement] load_n does not say;
@@ -138,9 +144,11 @@ def placement_stage(
         how = "fixed transform [x, y, z, Rz, Ry, Rx] = " + ", ".join(f"{v:g}" for v in placement["transform"])
         found = Placement(T, {}, [], {}, how)
     else:
-        found = _searched(path, robot, placement, limits, cell if on_table else None, load_n, metric)
+        found = _searched(path, robot, placement, limits, cell if on_table else None, load_n, metric, accept)
     if on_table:
         _check_on_table(found, path, cell, measurement)
+        if stereo is not None and measurement["probe_csv"] is None and measurement["scan"] is None:
+            found = _rested(found, cell)
     elif cell is not None:
         found = Placement(
             found.T_base_part,
@@ -153,7 +161,14 @@ def placement_stage(
 
 
 def _searched(
-    path: Toolpath, robot: RobotModel, placement: dict, limits: dict, cell: Cell | None, load_n: float, metric: str
+    path: Toolpath,
+    robot: RobotModel,
+    placement: dict,
+    limits: dict,
+    cell: Cell | None,
+    load_n: float,
+    metric: str,
+    accept=None,
 ) -> Placement:
     """The best placement of a search over the job's region (on a cell's table: its x, y inside the
     plate, z on the plate)."""
@@ -188,6 +203,7 @@ def _searched(
         max_evaluations=limits["max_placement_evaluations"],
         metric=metric,
         moves=counted_moves(path.kind != TRAVEL, path.layer, metric),
+        accept=accept,
     )
 
 
@@ -215,6 +231,22 @@ def _check_on_table(found: Placement, path: Toolpath, cell: Cell, measurement: d
             f"path point {i} at ({pts[i, 0]:.1f}, {pts[i, 1]:.1f}) mm lies off the build plate of {cell.name} "
             f"(x {x0:g}..{x1:g}, y {y0:g}..{y1:g} mm)"
         )
+
+
+def _rested(found: Placement, cell: Cell) -> Placement:
+    """A located part that stands on the build plate rests on it: its base at the plate's height, level,
+    turned about z as the markers say (their height and tilt errors would drive the first layer's tool
+    into the plate or lift it off)."""
+    T = np.asarray(found.T_base_part, dtype=float)
+    yaw = np.degrees(np.arctan2(T[1, 0], T[0, 0]))
+    tilt = np.degrees(np.arccos(np.clip(T[2, 2], -1.0, 1.0)))
+    rest = pose_matrix([T[0, 3], T[1, 3], cell.table_top_z, yaw, 0.0, 0.0])[0]
+    dz = T[2, 3] - cell.table_top_z
+    how = (
+        f"{found.how}; its base set on the plate at z {cell.table_top_z:g} mm, level (the markers put it "
+        f"{abs(dz):.2f} mm {'above' if dz > 0 else 'below'} and {tilt:.2f} deg off level)"
+    )
+    return Placement(rest, found.scores, found.table, found.maps, how)
 
 
 def _located(stereo: StereoInputs, measurement: dict) -> Placement:
@@ -263,6 +295,43 @@ def compensate_stage(path: Toolpath, surface: GraphSurface | None, measurement: 
     if surface is None:
         return path
     return compensate(path, surface, tilt=measurement["tilt_to_normal"], margin_mm=measurement["surface_margin_mm"])
+
+
+def placement_check(path: Toolpath, robot: RobotModel, cell: Cell, values: dict, mesh, plan, surface=None):
+    """accept(T_base_part) for the placement search: None when the part placed there (its path bent onto
+    the measured surface, checked against the fixtures, its travels lifted) moves clear of the cell on a
+    subsample of every layer and every joint move (postproc.placecheck), else why not."""
+    process, meas = values["process"], values["measurement"]
+    machines = values["model"]["multi_axis"] or bool((path.kind == MACHINE).any())
+    tools = job_tools(cell, process, machines)
+    motion = build(MotionSettings, values)
+
+    def accept(T: np.ndarray) -> str | None:
+        candidate = Placement(T, {}, [], {}, "candidate")
+        pieces, operations = part_pieces(mesh, plan, candidate, process["kind"])
+        vs = cell_verify_settings(values, cell, robot, pieces, operations)
+        try:
+            bent = compensate_stage(robot_frame_stage(path, candidate), surface, meas)
+            placed = clear_stage(bent, cell, values, pieces, vs.collisions)
+        except RobohmError as exc:
+            return str(exc)
+        return motion_fault(robot, placed, tools, cell.tool_change, motion, vs, vs.collisions)
+
+    return accept
+
+
+def clear_stage(path: Toolpath, cell: Cell, values: dict, pieces: list, collisions: CellCollisions) -> Toolpath:
+    """The robot-frame path checked against the cell's fixtures and keep-outs (PlanningError when one
+    cuts the part or lies in the tool's way along the work: postproc.fixtures) and with its travels
+    lifted over what stands ([process] travel_clearance_mm: postproc.travel)."""
+    process = values["process"]
+    machines = values["model"]["multi_axis"] or bool((path.kind == MACHINE).any())
+    uses = job_tools(cell, process, machines)
+    check_fixtures(path, pieces, cell, collisions, {k: u.h for k, u in uses.items()})
+    lifted, count = lift_travels(
+        path, cell, {k: cell.tool(u.name) for k, u in uses.items()}, process["travel_clearance_mm"]
+    )
+    return lifted
 
 
 def post_stage(
@@ -448,18 +517,36 @@ def part_pieces(mesh: trimesh.Trimesh, plan, placement: Placement, kind: str) ->
     return pieces, [(op, i) for op, i in plan.order]
 
 
-def cell_checks(cell: Cell, robot: RobotModel, parts: list | None = None, operations: list | None = None) -> dict:
-    """VerifySettings fields for a cell: its tool numbers and TCPs, its tool-change program and home
-    pose, and collision queries against the cell and the placed part's pieces (robot frame, with
-    their build directions; see robot.collision.CellCollisions)."""
+def cell_checks(
+    cell: Cell,
+    robot: RobotModel,
+    parts: list | None = None,
+    operations: list | None = None,
+    rules: ContactRules | None = None,
+) -> dict:
+    """VerifySettings fields for a cell (checked against the robot first: robot.cell.check_cell_for_robot):
+    its tool numbers, TCPs, loads, enable outputs and kinds of work, its tool change (home pose, confirm
+    input or program), and collision queries against the cell and the placed part's pieces (robot
+    frame, with their build directions; see robot.collision.CellCollisions) under the contact rules."""
+    check_cell_for_robot(cell, robot)
+    change = cell.tool_change
     return {
         "tools": tuple(sorted(t.h for t in cell.tools.values())),
         "tool_tcp": cell.tool_tcps(),
         "tool_load": cell.tool_loads(),
-        "external_programs": (cell.tool_change.program,) if cell.tool_change.mode == "callp" else (),
-        "tool_change_home": tuple(cell.tool_change.home_deg),
-        "collisions": CellCollisions(cell, robot, parts, operations),
+        "external_programs": (change.program,) if change.mode == "callp" else (),
+        "tool_change_home": tuple(change.home_deg),
+        "tool_change_mode": change.mode,
+        "tool_change_input": change.confirm_input,
+        "tool_outputs": {t.h: t.output for t in cell.tools.values()},
+        "tool_work": {t.h: TOOL_WORK[t.kind] for t in cell.tools.values()},
+        "collisions": CellCollisions(cell, robot, parts, operations, rules=rules),
     }
+
+
+def contact_rules(values: dict) -> ContactRules:
+    """What the working end may touch in a job: one bead ([process] layer_height_mm) into the part as built."""
+    return ContactRules(bead_mm=float(values["process"]["layer_height_mm"]))
 
 
 def cell_verify_settings(
@@ -469,7 +556,7 @@ def cell_verify_settings(
     for the tool's weight when [placement] compensate_deflection says so."""
     return verify_settings(
         values,
-        **cell_checks(cell, robot, parts, operations),
+        **cell_checks(cell, robot, parts, operations, contact_rules(values)),
         compensated_deflection=values["placement"]["compensate_deflection"],
     )
 

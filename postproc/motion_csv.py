@@ -26,7 +26,16 @@ from postproc.motion import (
     emit_toolpath,
     plan_motion,
 )
-from postproc.nachi_parse import FRAMES, INTERPS, MAX_IO, MAX_PROGRAM_BYTES, MoveTable
+from postproc.nachi_parse import (
+    EVENT_CALL,
+    EVENT_OUTPUT,
+    EVENT_WAIT,
+    FRAMES,
+    INTERPS,
+    MAX_IO,
+    MAX_PROGRAM_BYTES,
+    MoveTable,
+)
 from postproc.post import Post, comment_text, target_values
 from postproc.verify import VerifyReport, VerifySettings, verify
 from robot.cell import ToolChange
@@ -126,6 +135,7 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
         text, name = str(source), name or FILE_NAME
     values, frame, interp, speed, pct, tool, lines = [], [], [], [], [], [], []
     call_before, call_target, call_lines = [], [], []
+    events = []  # (moves before, kind, port, value)
     problems: list[tuple[int, int, str]] = []
     ended = False
     for k, raw in enumerate(text.split("\n"), start=1):
@@ -146,6 +156,9 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
             call_before.append(len(values))
             call_target.append(int(f[1]))
             call_lines.append(k)
+            events.append((len(values), EVENT_CALL, int(f[1]), 1))
+        elif f[0] in ("do", "wait"):
+            events.append((len(values), EVENT_OUTPUT if f[0] == "do" else EVENT_WAIT, int(f[1]), int(f[2])))
         elif f[0] == "move":
             fr, ip = _INTERP[f[1]]
             values.append([float(v) for v in f[2:8]])
@@ -158,6 +171,7 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
     if not ended:
         problems.append((len(text.split("\n")), 0, "no end line: the list is cut short"))
     n = len(values)
+    ev = np.asarray(events, dtype=np.int64).reshape(-1, 4)
     return MoveTable(
         name,
         text,
@@ -174,6 +188,10 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
         [],
         np.asarray(lines, dtype=np.int64),
         np.asarray(call_lines, dtype=np.int64),
+        ev[:, 0],
+        ev[:, 1].astype(np.int8),
+        ev[:, 2],
+        ev[:, 3],
     )
 
 

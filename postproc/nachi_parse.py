@@ -218,6 +218,8 @@ def _strip_trailing_comment(line: str) -> tuple[str, str, str]:
 
 MAX_IO = 2048
 MAX_DELAY_S = 600.0
+#: Kinds of the signal and call events a MoveTable lists (MoveTable.events).
+EVENT_OUTPUT, EVENT_WAIT, EVENT_CALL = 0, 1, 2
 FRAMES = ("M1X", "M1W", "M1J")
 INTERPS = ("P", "L", "C1", "C2")
 
@@ -312,6 +314,19 @@ class MoveTable:
     #: 1-based line of each move, for programs of other formats (NACHI programs: found on demand)
     move_lines: np.ndarray | None = None
     call_lines: np.ndarray | None = None
+    #: the signals and calls in text order: moves before each (E,), kind (EVENT_OUTPUT, EVENT_WAIT,
+    #: EVENT_CALL), output / input / program number (E,) and value (E,: 1 on, 0 off); None: calls only
+    event_before: np.ndarray | None = None
+    event_kind: np.ndarray | None = None
+    event_port: np.ndarray | None = None
+    event_value: np.ndarray | None = None
+
+    def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(before, kind, port, value) of the program's signals and calls in text order (see the fields)."""
+        if self.event_before is not None:
+            return self.event_before, self.event_kind, self.event_port, self.event_value
+        n = len(self.call_before)
+        return self.call_before, np.full(n, EVENT_CALL, np.int8), self.call_target, np.ones(n, np.int64)
 
     def _line_of_offset(self, offset: int) -> tuple[int, int]:
         """(1-based line, program step) of the line holding character `offset`."""
@@ -373,25 +388,32 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         others.pop()  # the empty match after the last newline is not a line
     if len(moves) + len(others) != _line_count(text):
         return None  # a MOVEX line of another shape
-    calls, targets, ends = [], [], 0
-    for o in others:
+    ends = 0
+    events = []  # (other-line index, text offset, kind, port, value)
+    for j, o in enumerate(others):
         line = o.group(0)
         if _NOTE_LINE.match(line):
             continue
         if m := _SETM_LINE.match(line):
             if not (1 <= int(m.group(1)) <= MAX_IO and m.group(2) in ("0", "1")):
                 return None
-        elif m := _SET_LINE.match(line) or _WAIT_LINE.match(line):
+            events.append((j, o.start(), EVENT_OUTPUT, int(m.group(1)), int(m.group(2))))
+        elif m := _SET_LINE.match(line):
             if not 1 <= int(m.group(2)) <= MAX_IO:
                 return None
+            events.append((j, o.start(), EVENT_OUTPUT, int(m.group(2)), int(m.group(1).upper() == "SET")))
+        elif m := _WAIT_LINE.match(line):
+            if not 1 <= int(m.group(2)) <= MAX_IO:
+                return None
+            events.append((j, o.start(), EVENT_WAIT, int(m.group(2)), int(m.group(1).upper() == "WAITI")))
         elif m := _DELAY_LINE.match(line):
             if not 0.0 <= float(m.group(1)) <= MAX_DELAY_S:
                 return None
         elif m := _CALL_LINE.match(line):
-            targets.append(int(m.group(1) or m.group(2)))
-            calls.append(o.start())
-            if targets[-1] > 9999:
+            target = int(m.group(1) or m.group(2))
+            if target > 9999:
                 return None
+            events.append((j, o.start(), EVENT_CALL, target, 1))
         elif _END_LINE.match(line):
             ends += 1
         else:
@@ -408,7 +430,15 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     pct = np.array(cols[4], dtype="<U1") == "R"
     if np.any(speed <= 0) or np.any(pct & (speed > 100.0)):
         return None
-    move_starts = [mm.start() for mm in _STRICT_MOVE.finditer(text)] if calls else []
+    # an event on line L (0-based), the j-th of the lines that are not moves, follows L - j moves
+    before, line, at = [], 0, 0
+    for j, offset, *_ in events:
+        line += text.count("\n", at, offset)
+        at = offset
+        before.append(line - j)
+    ev = np.array([e[2:] for e in events], dtype=np.int64).reshape(-1, 3)
+    before = np.asarray(before, dtype=np.int64)
+    calls = ev[:, 0] == EVENT_CALL
     interp = np.array(cols[2], dtype="<U2")
     return MoveTable(
         name=name,
@@ -420,8 +450,12 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         pct=pct,
         tool=np.array(cols[6], dtype=np.int64),
         variable=np.zeros(m, dtype=bool),
-        call_before=np.searchsorted(np.asarray(move_starts, dtype=np.int64), np.asarray(calls, dtype=np.int64)),
-        call_target=np.array(targets, dtype=np.int64),
+        call_before=before[calls],
+        call_target=ev[calls, 1],
+        event_before=before,
+        event_kind=ev[:, 0].astype(np.int8),
+        event_port=ev[:, 1],
+        event_value=ev[:, 2],
     )
 
 
@@ -483,6 +517,7 @@ def _scan_lines(text: str, name: str) -> MoveTable:
     unverified: list[tuple[int, int, str]] = []
     rows, frames, interps, speeds, pct, tools, variable = [], [], [], [], [], [], []
     call_before, call_target = [], []
+    events = []  # (moves before, kind, port, value)
     step = 0
     ended = False
     lines = text.split("\n")
@@ -531,12 +566,16 @@ def _scan_lines(text: str, name: str) -> MoveTable:
                 problems.append((no, step, f"output O{port} outside the controller's O1..O{MAX_IO}"))
             if value not in (0, 1):
                 problems.append((no, step, f"SETM O{port},{value}: the value of a digital output is 0 or 1"))
+            events.append((len(rows), EVENT_OUTPUT, port, int(value != 0)))
             continue
         if m := _SET_LINE.match(line) or _WAIT_LINE.match(line):
             port = int(m.group(2))
+            output = m.group(1).upper().endswith("SET")
             if not 1 <= port <= MAX_IO:
-                kind = "output O" if m.group(1).endswith("SET") else "input I"
+                kind = "output O" if output else "input I"
                 problems.append((no, step, f"{kind}{port} outside the controller's 1..{MAX_IO}"))
+            on = m.group(1).upper() in ("SET", "WAITI")
+            events.append((len(rows), EVENT_OUTPUT if output else EVENT_WAIT, port, int(on)))
             continue
         if m := _DELAY_LINE.match(line):
             if not 0.0 <= float(m.group(1)) <= MAX_DELAY_S:
@@ -548,6 +587,7 @@ def _scan_lines(text: str, name: str) -> MoveTable:
                 problems.append((no, step, f"CALLP {target}: program numbers are 0..9999"))
             call_before.append(len(rows))
             call_target.append(target)
+            events.append((len(rows), EVENT_CALL, target, 1))
             continue
         if _END_LINE.match(line):
             ended = True
@@ -567,6 +607,7 @@ def _scan_lines(text: str, name: str) -> MoveTable:
     if not ended:
         problems.append((len(lines), step, "no END line (a NACHI program ends with END)"))
     m = len(rows)
+    ev = np.array(events, dtype=np.int64).reshape(-1, 4)
     return MoveTable(
         name=name,
         text=text,
@@ -581,4 +622,8 @@ def _scan_lines(text: str, name: str) -> MoveTable:
         call_target=np.array(call_target, dtype=np.int64),
         problems=problems,
         unverified=unverified,
+        event_before=ev[:, 0],
+        event_kind=ev[:, 1].astype(np.int8),
+        event_port=ev[:, 2],
+        event_value=ev[:, 3],
     )

@@ -27,6 +27,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from postproc.nachi_parse import (
+    EVENT_CALL,
+    EVENT_OUTPUT,
+    EVENT_WAIT,
     FRAMES,
     INTERPS,
     MoveTable,
@@ -34,6 +37,7 @@ from postproc.nachi_parse import (
     read_program_text,
     scan_moves,
 )
+from robot.collision import BEAD, NO_WORK, STOCK, SURFACE
 from robot.deflection import ToolLoad
 from robot.exceptions import InputError
 from robot.kinematics import (
@@ -48,7 +52,7 @@ from robot.kinematics import (
 )
 from robot.model import RobotModel
 from robot.poses import interpolate_poses, pose_matrix, pose_vector
-from slicing.toolpath import DEPOSIT, MACHINE
+from slicing.toolpath import DEPOSIT, INK, MACHINE
 
 
 def hours_minutes(seconds: float) -> str:
@@ -84,7 +88,14 @@ class VerifySettings:
     tool_tcp: dict = field(default_factory=dict, compare=False)
     external_programs: tuple[int, ...] = ()
     tool_change_home: tuple[float, ...] | None = None  # joint moves there are tool changes, not points of the plan
+    # the tool change's confirm: the operator's input (mode "pause") or the cell's program (mode "callp")
+    tool_change_mode: str = "pause"
+    tool_change_input: int | None = None
     collisions: object = field(default=None, compare=False)
+    # the cell's tools: each tool number's enable output, and what its working end does while it is on
+    # (robot.collision's NO_WORK, BEAD, SURFACE, STOCK)
+    tool_outputs: dict = field(default_factory=dict, compare=False)
+    tool_work: dict = field(default_factory=dict, compare=False)
     # the tools' weights: (mass kg, centre of mass mm in the flange frame) by tool number H; with a plan,
     # the loaded arm (robot.deflection) is re-simulated. compensated_deflection: the targets were moved
     # so that the loaded TCP is the plan, which it must then be within max_loaded_error_mm
@@ -229,10 +240,12 @@ def _number(name: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def _sequence(tables: list[MoveTable], problems: list[Problem], external=()) -> list[tuple[int, np.ndarray]]:
-    """(table index, move indices) runs in execution order: from each program nobody calls,
-    its CALLP targets expanded in place. A call cycle, a call deeper than 8, a missing target
-    and a program no main program reaches are problems."""
+def _sequence(tables: list[MoveTable], problems: list[Problem], external=()):
+    """The programs in execution order: (table index, move indices) runs, from each program nobody
+    calls, its CALLP targets expanded in place; and the signal events on the way, each (moves before
+    it, table index, kind, port or program, value) with kind as MoveTable.events (a call of the
+    cell's own program stays an EVENT_CALL event). A call cycle, a call deeper than 8, a missing
+    target and a program no main program reaches are problems."""
     by_number: dict[int, int] = {}
     for k, t in enumerate(tables):
         num = _number(t.name)
@@ -243,28 +256,41 @@ def _sequence(tables: list[MoveTable], problems: list[Problem], external=()) -> 
     called = {int(c) for t in tables for c in t.call_target}
     roots = [k for k, t in enumerate(tables) if _number(t.name) not in called]
     out: list[tuple[int, np.ndarray]] = []
+    events: list[tuple[int, int, int, int, int]] = []
     reached: set[int] = set()
+    count = [0]
+
+    def emit(k: int, a: int, b: int) -> None:
+        out.append((k, np.arange(a, b)))
+        count[0] += b - a
 
     def walk(k: int, stack: tuple[int, ...]) -> None:
         t = tables[k]
         reached.add(k)
-        start = 0
-        for c, (cut, target) in enumerate(zip(t.call_before.tolist(), t.call_target.tolist())):
-            out.append((k, np.arange(start, cut)))
+        start, call = 0, -1
+        for cut, kind, port, value in zip(*(a.tolist() for a in t.events())):
+            emit(k, start, cut)
             start = cut
-            line, step = t.call_line_step(c)
+            if kind != EVENT_CALL:
+                events.append((count[0], k, kind, port, value))
+                continue
+            call += 1
+            target = port
             if target in external and target not in by_number:
+                events.append((count[0], k, kind, target, value))
                 continue  # the cell's own program (the tool change): it returns where it started
             if target not in by_number:
-                problems.append(Problem(t.name, line, step, f"calls program {target}, which was not given"))
+                problems.append(
+                    Problem(t.name, *t.call_line_step(call), f"calls program {target}, which was not given")
+                )
             elif by_number[target] in stack + (k,):
                 chain = " -> ".join(tables[i].name for i in stack + (k, by_number[target]))
-                problems.append(Problem(t.name, line, step, f"CALLP cycle: {chain}"))
+                problems.append(Problem(t.name, *t.call_line_step(call), f"CALLP cycle: {chain}"))
             elif len(stack) >= 8:
-                problems.append(Problem(t.name, line, step, "CALLP nesting deeper than 8"))
+                problems.append(Problem(t.name, *t.call_line_step(call), "CALLP nesting deeper than 8"))
             else:
                 walk(by_number[target], stack + (k,))
-        out.append((k, np.arange(start, len(t.values))))
+        emit(k, start, len(t.values))
 
     for k in roots:
         walk(k, ())
@@ -275,7 +301,7 @@ def _sequence(tables: list[MoveTable], problems: list[Problem], external=()) -> 
                     t.name, 0, 0, "no main program reaches this program (it only calls itself or sits in a CALLP cycle)"
                 )
             )
-    return out
+    return out, events
 
 
 @dataclass
@@ -299,6 +325,11 @@ class _Moves:
     samples: list = field(init=False, default_factory=list)
     sample_move: list = field(init=False, default_factory=list)
     where: Callable[[int], str] = field(init=False, default=None)
+    #: which program (table index) each move comes from, and its index there
+    owner: np.ndarray = field(init=False, default=None)
+    index: np.ndarray = field(init=False, default=None)
+    #: the signal events in execution order: (moves before, table, kind, port, value) rows (E,5)
+    events: np.ndarray = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         n = len(self.values)
@@ -322,6 +353,7 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
         report.unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
         return report
     _check_commands(m, s)
+    _check_program_rules(m, tables, s)
     _solve_moves(model, m, s, report)
     _check_singularities(m.sing, s, m.problem, report.warnings, report)
     loaded = _loaded_arm(model, m, s, report) if planned is not None and s.tool_load else None
@@ -339,7 +371,8 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
 
 def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Moves | None:
     """The moves of all tables in execution order (CALLPs expanded), or None when there are none."""
-    runs = [(k, idx) for k, idx in _sequence(tables, report.problems, external) if len(idx)]
+    runs, events = _sequence(tables, report.problems, external)
+    runs = [(k, idx) for k, idx in runs if len(idx)]
     if not runs:
         return None
     owner = np.concatenate([np.full(len(idx), k) for k, idx in runs])
@@ -369,6 +402,8 @@ def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Move
         problem,
     )
     m.where = where
+    m.owner, m.index = owner, index
+    m.events = np.array(events, dtype=np.int64).reshape(-1, 5)
     if m.is_var.any():
         report.warnings.append(f"{int(m.is_var.sum())} moves are not simulated (see the lines not verified)")
     return m
@@ -382,6 +417,74 @@ def _check_commands(m: _Moves, s: VerifySettings) -> None:
     too_fast = np.flatnonzero(~m.is_var & ~m.pct & (m.speed > s.max_tcp_speed_mm_s))
     for i in too_fast[:5]:
         m.problem(int(i), f"S={m.speed[i]:g} mm/s is above the robot's TCP speed limit {s.max_tcp_speed_mm_s:g} mm/s")
+
+
+def _check_program_rules(m: _Moves, tables: list[MoveTable], s: VerifySettings) -> None:
+    """robohm's own rules, on any program: each program (a chunk too) opens with a joint move; C1 is
+    followed by C2 (and C2 follows a C1); the tool number changes only through the cell's tool change
+    (a joint move to its home pose, then the confirm input or a CALLP of its program), with every
+    enable output off."""
+    first = np.flatnonzero(m.index == 0)
+    for i in first[m.interp[first] != "P"].tolist():
+        m.problem(
+            i,
+            f"{tables[int(m.owner[i])].name} opens with a {m.interp[i]} move: the robot would leave wherever it "
+            "stands on that line; a program, and each chunk, must open with a joint move (P)",
+        )
+    nxt = np.append(m.interp[1:], "")
+    same = np.append((m.owner[1:] == m.owner[:-1]) & (m.index[1:] == m.index[:-1] + 1), False)
+    called = np.zeros(len(m.interp), dtype=bool)  # a CALLP between move i and i+1
+    calls = m.events[m.events[:, 2] == EVENT_CALL, 0]
+    called[calls[(calls > 0) & (calls < len(called))] - 1] = True
+    for i in np.flatnonzero((m.interp == "C1") & ~((nxt == "C2") & same & ~called))[:5].tolist():
+        m.problem(i, "a C1 (circle via point) must be followed by its C2 (the circle's end) on the next move")
+    prev = np.concatenate([[""], m.interp[:-1]])
+    for i in np.flatnonzero((m.interp == "C2") & ~((prev == "C1") & np.append(False, same[:-1])))[:5].tolist():
+        m.problem(i, "a C2 (circle end point) must follow its C1 (the circle's via point)")
+    switch = np.flatnonzero(np.concatenate([[False], m.tool[1:] != m.tool[:-1]]) & ~m.is_var)
+    switch = switch[~m.is_var[switch - 1]]
+    for i in switch[:5].tolist():
+        what = f"the tool changes from H={int(m.tool[i - 1])} to H={int(m.tool[i])}"
+        if s.tool_change_home is None:
+            m.problem(i, f"{what}, but no tool change is defined (verify with the cell: --cell)")
+            continue
+        home = np.asarray(s.tool_change_home, dtype=float)
+        if not (m.is_joint[i - 1] and np.all(np.abs(m.values[i - 1] - home) < 1e-3)):
+            m.problem(i, f"{what} away from the tool change's home pose ({', '.join(f'{v:g}' for v in home)} deg)")
+            continue
+        here = m.events[m.events[:, 0] == i]
+        if s.tool_change_mode == "callp":
+            ok = np.any((here[:, 2] == EVENT_CALL) & np.isin(here[:, 3], s.external_programs))
+            need = f"CALLP {', '.join(map(str, s.external_programs))} (the cell's tool-change program)"
+        else:
+            ok = np.any((here[:, 2] == EVENT_WAIT) & (here[:, 3] == s.tool_change_input) & (here[:, 4] == 1))
+            need = f"the operator's confirm, WAITI I{s.tool_change_input}"
+        if not ok:
+            m.problem(i, f"{what} at the home pose without {need} between the two moves")
+        on = [f"O{o}" for o in _outputs_on(m, i)]
+        if on:
+            m.problem(i, f"{what} with {', '.join(on)} on (every enable output must be off for a tool change)")
+
+
+def _output_states(m: _Moves, ports) -> dict[int, np.ndarray]:
+    """Each output port's state (M,) bool at each move: the value of its last SETM before the move."""
+    out = {}
+    ev = m.events[m.events[:, 2] == EVENT_OUTPUT]
+    moves = np.arange(len(m.values))
+    for port in sorted(set(ports)):
+        e = ev[ev[:, 3] == port]
+        last = np.searchsorted(e[:, 0], moves, side="right") - 1
+        out[port] = np.where(last >= 0, e[np.maximum(last, 0), 4] if len(e) else 0, 0).astype(bool)
+    return out
+
+
+def _outputs_on(m: _Moves, i: int) -> list[int]:
+    """The output ports that are on at move i (set on by an earlier SETM and not off since)."""
+    ev = m.events[(m.events[:, 2] == EVENT_OUTPUT) & (m.events[:, 0] <= i)]
+    state: dict[int, int] = {}
+    for port, value in ev[:, 3:5].tolist():
+        state[port] = value
+    return sorted(p for p, v in state.items() if v)
 
 
 def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
@@ -712,7 +815,13 @@ def _check_collisions(
                     "follow the planned path point for point",
                 )
             )
-    r = s.collisions.check(q, m.tool[move], None if built is None else op, built)
+    work = _work_codes(m, s, planned, at)
+    # a move's target is where the next move's work starts: it counts as that work
+    sample_work = work[move]
+    target = np.append(move[1:] != move[:-1], True)
+    ahead = np.minimum(move + 1, len(work) - 1)
+    sample_work[target] = np.where(sample_work[target] == NO_WORK, work[ahead[target]], sample_work[target])
+    r = s.collisions.check(q, m.tool[move], None if built is None else op, built, sample_work)
     report.collision_checks = r.checked
     if np.isfinite(r.min_clearance_mm):
         report.min_clearance_mm = r.min_clearance_mm
@@ -720,9 +829,41 @@ def _check_collisions(
     if r.first is not None:
         c = r.first
         i = int(move[c.index])
-        what = f"comes within {s.collisions.clearance:g} mm of" if c.clearance else "collides with"
+        doing = "while working" if work[i] else ("in a tool change" if _at_home(m, s, i) else "while travelling")
         where = f"on the way to path point {int(at[i])}" if at is not None else f"on the way to move {i + 1}"
-        m.problem(i, f"{c.robot_part} {what} {c.obstacle} {where}")
+        m.problem(i, f"{c.describe(s.collisions.clearance)} {where} ({doing})")
+
+
+#: The working end's contact rule (robot.collision) for each kind of work of a planned path.
+WORK_CONTACT = {DEPOSIT: BEAD, INK: SURFACE, MACHINE: STOCK}
+
+
+def _work_codes(m: _Moves, s: VerifySettings, planned, at: np.ndarray | None) -> np.ndarray:
+    """What the working end does during each move (M,) (robot.collision's NO_WORK, BEAD, SURFACE,
+    STOCK): the planned kind of the point it goes to (when the moves follow the plan), and only while
+    its tool's enable output is on (when the cell names one); without a plan, the tool's own work
+    while its output is on."""
+    n = len(m.values)
+    states = _output_states(m, [o for o in s.tool_outputs.values() if o is not None])
+    on = np.zeros(n, dtype=bool)
+    has_output = np.zeros(n, dtype=bool)
+    for h, port in s.tool_outputs.items():
+        rows = m.tool == h
+        if port is not None:
+            on[rows] = states[port][rows]
+            has_output[rows] = True
+    if at is not None:
+        kinds = np.asarray(planned.kind)[at]
+        code = np.select([kinds == k for k in WORK_CONTACT], list(WORK_CONTACT.values()), NO_WORK)
+        return np.where(~has_output | on, code, NO_WORK).astype(np.int8)
+    work = np.array([s.tool_work.get(int(h), NO_WORK) for h in m.tool.tolist()], dtype=np.int8)
+    return np.where(on, work, NO_WORK).astype(np.int8)
+
+
+def _at_home(m: _Moves, s: VerifySettings, i: int) -> bool:
+    """Is move i the tool change's joint move to its home pose?"""
+    home = s.tool_change_home
+    return home is not None and bool(m.is_joint[i] and np.all(np.abs(m.values[i] - np.asarray(home)) < 1e-3))
 
 
 def _plan_points(pos: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
@@ -746,11 +887,14 @@ def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
     """For each point of a robot-frame path: the operation it belongs to (N,) (path.meta
     "operation_first_layer" for a multi-axis plan, else 0) and how far along the point's tool axis
     that operation's piece stands before it (N,) mm: the highest work point of its earlier layers
-    for deposition (-inf in the first), +inf for machining (the piece is whole), -inf for ink.
+    for deposition (-inf in the first), +inf for machining a piece the path deposited (it is whole),
+    for milling a piece the path did not deposit (a machining job: passes from the top down) the
+    lowest pass before (+inf for the first), -inf for ink.
 
     A path that starts on a part already built up to path.meta "built_height_mm" (robohm adapt's
     re-planned layers) has its first operation stand that high from the start, and machines a
-    part that stands that high (not a whole piece)."""
+    part that stands that high (not a whole piece); deposition after such machining (a face mill)
+    starts from the lowest cut."""
     kind = np.asarray(path.kind)
     layer = np.asarray(path.layer)
     firsts = np.asarray(path.meta.get("operation_first_layer", [0]), dtype=int)
@@ -759,6 +903,11 @@ def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
     height = np.einsum("ij,ij->i", np.asarray(path.points, dtype=float), np.asarray(path.axis, dtype=float))
     out = np.full(len(kind), -np.inf)
     dep = kind == DEPOSIT
+    laid_on = start
+    if np.isfinite(start) and dep.any():
+        milled = np.flatnonzero(kind[: np.argmax(dep)] == MACHINE)
+        if len(milled):  # faced before the first bead: the layers start on the lowest cut
+            laid_on = min(start, float(height[milled].min()))
     if dep.any():
         layers = np.unique(layer)
         top = np.full(len(layers), -np.inf)
@@ -770,7 +919,7 @@ def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
         for k in np.unique(op_of_layer):
             sel = np.flatnonzero(op_of_layer == k)
             before[sel] = np.maximum.accumulate(
-                np.concatenate([[start if k == op_of_layer[0] else -np.inf], top[sel]])
+                np.concatenate([[laid_on if k == op_of_layer[0] else -np.inf], top[sel]])
             )[:-1]
         out = before[np.searchsorted(layers, layer)]
     if np.isfinite(start):
@@ -779,4 +928,25 @@ def built_heights(path) -> tuple[np.ndarray, np.ndarray]:
         machining = np.zeros(len(firsts), dtype=bool)
         np.logical_or.at(machining, op[kind == MACHINE], True)
         out[machining[op]] = np.inf
+        ops = path.meta.get("operations")
+        for k in np.flatnonzero(machining).tolist():
+            laid = dep.any() if ops is None else any(o[0] == "deposit" and o[1] == ops[k][1] for o in ops[:k])
+            if not laid:  # the stock stands whole, then milled down pass by pass
+                _milled(out, op == k, kind == MACHINE, layer, height)
     return op, out
+
+
+def _milled(out: np.ndarray, mine: np.ndarray, cut: np.ndarray, layer: np.ndarray, height: np.ndarray) -> None:
+    """Into out, for the points of one operation (mine) that mills a standing piece layer by layer: how
+    high the piece stands before each layer's pass (the lowest cut of the passes before, in path order;
+    +inf before the first)."""
+    idx = np.flatnonzero(mine)
+    layers, first, where = np.unique(layer[idx], return_index=True, return_inverse=True)
+    level = np.full(len(layers), np.inf)
+    cuts = cut[idx]
+    np.minimum.at(level, where.ravel()[cuts], height[idx][cuts])
+    order = np.argsort(first, kind="stable")  # the layers in the order the path cuts them
+    standing = np.concatenate([[np.inf], np.minimum.accumulate(level[order])[:-1]])
+    before = np.empty(len(layers))
+    before[order] = standing
+    out[idx] = before[where.ravel()]
