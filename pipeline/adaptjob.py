@@ -20,7 +20,7 @@ from pipeline.job import Job
 from pipeline.outputs import atomic_dir
 from pipeline.previews import plt, save_figure
 from pipeline.settings import build
-from pipeline.stages import cell_verify_settings, model_stage, part_pieces, post_stage
+from pipeline.stages import cell_verify_settings, clear_stage, model_stage, part_pieces, post_stage
 from robot.exceptions import InputError
 from robot.model import load_robot
 from robot.placement import Placement
@@ -76,6 +76,7 @@ def adapt_outputs(job: Job, scan: str, after_layer: int, job_hash: str = "") -> 
     mesh = model_stage(job["model"], read_part(job["model"]))
     pieces = part_pieces(mesh, None, Placement(T, {}), job["process"]["kind"])
     vs = cell_verify_settings(job.values, cell, robot, *pieces)
+    path = clear_stage(path, cell, job.values, pieces[0], vs.collisions)
     files, report, _, _ = post_stage(path, robot, job.values, f"{job.name}-adapt-{k}", vs, cell, T, job_hash)
     record = _record(k, layers, grid, z_scan - z_plan, plan, coverage, fitness, loss, report.summary())
     record["machining_moves"] = int((path.kind == MACHINE).sum())

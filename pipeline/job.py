@@ -93,7 +93,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "process": {
         "kind": Key(
-            "choice", "deposit", "", "what the tool does along the path", choices=("deposit", "ink", "machine")
+            "choice",
+            "deposit",
+            "",
+            "what the tool does along the path (machine: the part's volume milled away from its top, layer by layer)",
+            choices=("deposit", "ink", "machine"),
         ),
         "tool": Key(
             "str",
@@ -137,6 +141,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "speed_mm_s": Key("float", 10.0, "mm/s", "TCP speed while working", lo=0.01, hi=2000.0),
         "travel_speed_mm_s": Key("float", 50.0, "mm/s", "TCP speed of travel moves", lo=0.01, hi=2000.0),
         "clearance_mm": Key("float", 5.0, "mm", "lift for travel moves between runs", lo=0.0, hi=1000.0),
+        "travel_clearance_mm": Key(
+            "float",
+            5.0,
+            "mm",
+            "a travel between islands, layers or subparts passes at least this far above the part as built and "
+            "the cell's fixtures and keep-outs (lifted over them where the straight move would not)",
+            lo=0.0,
+            hi=1000.0,
+        ),
     },
     "robot": {
         "model": Key("str", "nachi_sc300f02", "", "built-in robot name, or a robot TOML file in the job folder"),

@@ -40,6 +40,7 @@ from pipeline.report import compensation_figure, joints_figure, sag_figure, writ
 from pipeline.scene import cell_figure, cell_glb, cell_scene
 from pipeline.stages import (
     cell_verify_settings,
+    clear_stage,
     compensate_stage,
     job_tools,
     layers_stage,
@@ -47,6 +48,7 @@ from pipeline.stages import (
     model_stage,
     multiaxis_toolpath_stage,
     part_pieces,
+    placement_check,
     placement_from_dict,
     placement_stage,
     placement_to_dict,
@@ -124,6 +126,7 @@ def _keys(job: Job, cell) -> dict[str, str]:
             "robot": _relative(job, {"r": robot})["r"],
             "stereo": [meas["marker_dictionary"], meas["max_marker_residual_mm"]],
             "limits": job["limits"],
+            "verify": job["verify"],  # the candidates are checked with the verifier's limits and collisions
         },
         robot_files + meas_files,
     )
@@ -347,13 +350,20 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
 
     def choose():
         load = tool.mass_kg * GRAVITY
+        accept = placement_check(path, robot, cell, job.values, mesh, plan, surface())
         return placement_stage(
-            path, held, job["placement"], meas, limits, read_stereo(meas), cell, load, job["accuracy"]["metric"]
+            path, held, job["placement"], meas, limits, read_stereo(meas), cell, load, job["accuracy"]["metric"], accept
         )
 
     placement = placement_from_dict(step("placement", "json", lambda: placement_to_dict(choose())))
-    placed = step("place", "toolpath", lambda: compensate_stage(robot_frame_stage(path, placement), surface(), meas))
-    vs = cell_verify_settings(job.values, cell, robot, *part_pieces(mesh, plan, placement, process["kind"]))
+    pieces, operations = part_pieces(mesh, plan, placement, process["kind"])
+    vs = cell_verify_settings(job.values, cell, robot, pieces, operations)
+
+    def place():
+        bent = compensate_stage(robot_frame_stage(path, placement), surface(), meas)
+        return clear_stage(bent, cell, job.values, pieces, vs.collisions)
+
+    placed = step("place", "toolpath", place)
 
     def post():
         files, report, jp, summary = post_stage(

@@ -15,6 +15,7 @@ smallest joint-limit margin (deg) and S the smallest Jacobian singular value alo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -30,6 +31,8 @@ DEFAULT_WEIGHTS = {"accuracy": 1.0, "stiffness": 1.0, "margin": 0.25, "singulari
 
 #: Default limit on the pose evaluations of one placement search (job.toml [limits]).
 MAX_EVALUATIONS = 200_000_000
+#: At most this many candidates of a search are checked for collisions (best score first).
+MAX_ACCEPT_CHECKS = 24
 #: Columns of Placement.table, in the order placement_candidates.csv writes them.
 TABLE_COLUMNS = ("x", "y", "z", "angle_deg", "score", "accuracy", "deflection_mm", "margin_deg", "sigma_min")
 
@@ -97,13 +100,17 @@ def best_placement(
     top: int = 10,
     max_points: int = 400,
     max_evaluations: int = MAX_EVALUATIONS,
+    accept: Callable[[np.ndarray], str | None] | None = None,
+    max_accept_checks: int = MAX_ACCEPT_CHECKS,
 ) -> Placement:
     """Search positions (mm) x rotations about z (deg) for the part-frame path points (P,3)
     with tool axes (P,3) (default: up); see the module doc for the objective. metric: the
     accuracy metric (robot.evaluate.METRICS); moves (P-1,): the moves it counts (default all;
     robot.evaluate.counted_moves). Paths longer than max_points are searched on that many
     evenly spaced points. A search of more than max_evaluations pose evaluations (candidates x
-    points) is refused before it starts."""
+    points) is refused before it starts. accept(T_base_part): None when the candidate is sound,
+    else what is wrong with it (a collision): the best sound candidate is chosen, at most
+    max_accept_checks of them are asked, and PlanningError names the best one and its fault."""
     w = dict(DEFAULT_WEIGHTS, **(weights or {}))
     w_acc = accuracy_weights(model, metric)
     _check_search(region, step_mm, angles_deg, min(len(points), max_points), max_evaluations)
@@ -121,14 +128,19 @@ def best_placement(
     grid = _grid_search(criteria, region, step_mm, np.asarray(angles_deg, dtype=float), w)
     rows = _refine(criteria, grid, region, step_mm, refine, w)
     order = _ranked(rows)
-    for i in order:  # the chosen pose set must pass the real path solver
+    refused: list[tuple[np.ndarray, float, str]] = []
+    for i in order:  # the chosen pose set must pass the real path solver, and accept()
         sc, p, a, e, d, m, s_ = rows[i]
-        if not np.isfinite(sc):
+        if not np.isfinite(sc) or len(refused) >= max_accept_checks:
             break
         Tb = candidate_transforms(p[None], [a])[0]
         try:
             solve_path(model, Tb @ tool_frames(full_pts, full_ax, x_ref), sample_mm=10.0)
         except PlanningError:
+            continue
+        fault = accept(Tb) if accept is not None else None
+        if fault is not None:
+            refused.append((p, a, fault))
             continue
         table = [
             dict(
@@ -165,7 +177,19 @@ def best_placement(
             f"search over {len(grid.positions)} positions x {len(grid.angles)} angles (step {step_mm:g} mm) "
             f"+ {refine} refinements: best at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm, {a:g} deg"
         )
+        if refused:
+            how += f" ({len(refused)} better-scored candidate{'s' * (len(refused) > 1)} refused: {refused[0][2]})"
+            scores["refused"] = [
+                {"position": [float(v) for v in r[0]], "angle_deg": float(r[1]), "why": r[2]} for r in refused
+            ]
         return Placement(Tb, scores, table, grid.maps, how)
+    if refused:
+        p, a, fault = refused[0]
+        raise PlanningError(
+            f"no placement in the search region is clear of the cell: the best candidate, at ({p[0]:.1f}, "
+            f"{p[1]:.1f}, {p[2]:.1f}) mm and {a:g} deg, {fault} ({len(refused)} candidates tried, each refused): "
+            "widen [placement] region or angles_deg, raise the part (a riser as the build plate), or move the fixture"
+        )
     raise PlanningError("no candidate placement passes the path solver")
 
 
