@@ -31,7 +31,7 @@ from robot.exceptions import InputError
 from slicing.layers import Layer
 from slicing.linking import Chains, on_segments, order_tours, tour_points, zigzag_runs
 from slicing.ranges import concat_ranges
-from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath
+from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
 
 
 def track_spacing(track_width: float, overlap: float) -> float:
@@ -726,7 +726,8 @@ def _lifted(
     kind: int,
 ):
     """The path through the walked chains: each chain entered from `clearance` above its first point
-    and left upwards from its last; the moves in between are work of `kind`. chain_layer (C,) the
+    and left upwards from its last (for machining the plunge and the way back out are cuts, the spindle
+    running; travel otherwise); the moves in between are work of `kind`. chain_layer (C,) the
     layer position of each walked chain, xy (P,2) / width (P,) / visit (P,) its points (tour_points).
     Returns (points (N,3), kinds, layer ids, widths: the chains' work widths, 0 for the travel moves)."""
     n = np.bincount(visit, minlength=len(chain_layer))
@@ -749,13 +750,14 @@ def _lifted(
     height = tops[chain_layer][chain_of]
     height[first] += clearance
     kinds[first] = TRAVEL
-    kinds[first + 1] = TRAVEL  # down onto the first point
+    # down onto the first point: a cutter plunges into its stock with the spindle on (a cut), a nozzle travels
+    kinds[first + 1] = kind if kind == MACHINE else TRAVEL
     width_all[first + 1] = 0.0
     if lifted:
         last = first + per - 1
         xy_all[last] = xy_all[last - 1]
         height[last] += clearance
-        kinds[last] = TRAVEL
+        kinds[last] = kind if kind == MACHINE else TRAVEL  # a cutter backs out of its cut with the spindle on
     layer = layers[0]
     pts = layer.origin + xy_all[:, :1] * layer.u + xy_all[:, 1:2] * layer.v + height[:, None] * layer.normal
     index = np.array([layer.index for layer in layers], dtype=np.int32)

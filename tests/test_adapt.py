@@ -156,4 +156,7 @@ def test_built_heights_of_a_path_on_a_part_already_standing():
     assert np.all(before == np.inf)  # without the meta: an operation that machines has its piece whole
     stood = Toolpath(pts, path.axis, kind, layer, path.speed, "base", {"built_height_mm": 11.0})
     _, before = built_heights(stood)
-    assert before.tolist() == [11.0, 11.0, 11.0, 11.0, 11.0, 12.0]
+    # the face cut at 10 comes first: the stock stands at 11 for it, the layers after it start on the cut
+    assert before.tolist() == [10.0, 11.0, 10.0, 10.0, 10.0, 12.0]
+    unmilled = Toolpath(pts[2:], path.axis[2:], kind[2:], layer[2:], path.speed[2:], "base", {"built_height_mm": 11.0})
+    assert built_heights(unmilled)[1].tolist() == [11.0, 11.0, 11.0, 12.0]

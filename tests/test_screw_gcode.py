@@ -250,20 +250,21 @@ def test_machining_gcode_holds_only_the_machining_segments():
     tilted = mach.transformed(pose_matrix([0, 0, 0, 0, 30, 0])[0])
     path = Toolpath.concatenate([dep, mach, tilted])
     lines = gcode(cnc_gcode(path, spindle_rpm=6000, header=("robohm test",)))
-    pos, cuts = None, []
+    pos, cuts, plunges = None, [], []
     for ln in lines:
         if ln.command in (("G", 0), ("G", 1)):
             new = np.array([ln.params.get(k, pos[i] if pos is not None else np.nan) for i, k in enumerate("XYZ")])
             if ln.command == ("G", 1):
-                cuts.append((pos, new, ln.params.get("F")))
+                # the G-code's own plunge from its safe height to the segment's start, or one of the path's moves
+                (plunges if "plunge" in (ln.comment or "") else cuts).append((pos, new, ln.params.get("F")))
             pos = new
-    wanted = [
+    wanted = [  # the path's machining moves: each segment's plunge from its lift, then its cuts
         (path.points[i - 1], path.points[i])
         for i in range(1, len(path))
         if path.kind[i] == MACHINE and path.axis[i, 2] > 0.99
     ]
-    plunges = [c for c in cuts if np.allclose(c[0][:2], c[1][:2]) and c[0][2] > c[1][2]]
-    moves = [c for c in cuts if not any(c is p for p in plunges)]
+    moves = cuts
+    assert all(np.allclose(c[0][:2], c[1][:2]) and c[0][2] >= c[1][2] for c in plunges)
     assert len(moves) == len(wanted) and len(plunges) == sum(1 for k, a, b in mach.segments() if k == MACHINE)
     for (a, b, f), (pa, pb) in zip(moves, wanted):
         assert np.allclose(a, pa, atol=1e-4) and np.allclose(b, pb, atol=1e-4) and abs(f - 300.0) < 1e-9

@@ -66,7 +66,8 @@ def machining_passes(
                 zs = z_cut[a:b, k] if k % 2 == 0 else z_cut[a:b, k][::-1]
                 seg = np.column_stack([xs, np.full(len(xs), ys[k]), zs])
                 pts.append(np.vstack([[seg[0, 0], seg[0, 1], safe], seg, [seg[-1, 0], seg[-1, 1], safe]]))
-                kinds.append(np.concatenate([[TRAVEL, TRAVEL], np.full(len(seg) - 1, MACHINE), [TRAVEL]]))
+                # over the run, the plunge into the stock, the run and the way back up: cuts (the spindle runs)
+                kinds.append(np.concatenate([[TRAVEL, MACHINE], np.full(len(seg) - 1, MACHINE), [MACHINE]]))
     p = np.vstack(pts)
     kind = np.concatenate(kinds).astype(np.int8)
     speed = np.where(kind == TRAVEL, rapid, feed)
