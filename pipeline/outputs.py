@@ -47,6 +47,21 @@ def _listed(folder: Path) -> set[str] | None:
     return None
 
 
+def _written(folder: Path) -> set[str] | None:
+    """The files robohm wrote in folder: those its marker lists, and those of every folder inside it that
+    holds a marker of its own (robohm adapt's out/adapt-K); None if folder has no marker."""
+    listed = _listed(folder)
+    if listed is None:
+        return None
+    for marker in folder.rglob(MARKER):
+        inner = marker.parent
+        if inner == folder or marker.is_symlink() or any(p.is_symlink() for p in inner.relative_to(folder).parents):
+            continue
+        rel = inner.relative_to(folder).as_posix()
+        listed |= {f"{rel}/{f}" for f in (_listed(inner) or set())}
+    return listed
+
+
 def _present(folder: Path) -> set[str]:
     return {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() or p.is_symlink()}
 
@@ -61,7 +76,7 @@ def check_replaceable(target: Path) -> None:
         raise InputError(f"{target}: exists and is not a folder")
     if not any(target.iterdir()):
         return
-    listed = _listed(target)
+    listed = _written(target)
     if listed is None:
         raise InputError(
             f"{target}: exists, is not empty and was not written by robohm; choose another output "
@@ -80,7 +95,7 @@ def check_replaceable(target: Path) -> None:
 
 def remove_written(folder: Path) -> bool:
     """Delete the files robohm's marker lists in folder, then the folders left empty; True if folder is gone."""
-    listed = _listed(folder) or set()
+    listed = _written(folder) or set()
     for rel in sorted(listed, key=lambda r: -r.count("/")):
         p = folder / rel
         if p.is_symlink() or p.is_file():
