@@ -1,14 +1,17 @@
-"""Collision checking throughput: fpm-large's verified program against paper_cell (target: < 2 s added).
+"""Collision checking throughput: fpm-large's verified program against paper_cell, the whole arm and the
+whole tool (barrel and nozzle) at every simulated sample (goal: at most 1.5x the time before the tools
+reached their TCPs; the figure to compare is "with collisions").
 
-Run: .venv/bin/python bench/collisions.py
+Run: .venv/bin/python bench/collisions.py [--runs 3]
 Plans the sample job samples/fpm-large (800 x 800 x 500 mm, the 500 lb extruder), writes its
-programs, then verifies them twice: without the cell's collision queries and with them (robot
-links and the tool against the table, and the part as built so far). Prints the time each takes,
-the configurations checked and the checks per second.
+programs, then verifies them, best of --runs: without the cell's collision queries and with them
+(robot links and the tool against the table, and the part as built so far). Prints the time each
+takes, the configurations checked and the checks per second.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from dataclasses import replace
@@ -37,7 +40,20 @@ from robot.model import load_robot  # noqa: E402
 JOB = Path(__file__).resolve().parents[1] / "samples" / "fpm-large"
 
 
+def best(runs: int, work) -> tuple[float, object]:
+    """The shortest wall time (s) of `runs` calls of work(), and its last result."""
+    times, out = [], None
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = work()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3, help="timed runs of each verification (best is printed)")
+    args = ap.parse_args()
     job = load_job(JOB)
     cell = read_cell(job.values)
     robot = load_robot(job["robot"]["model"])
@@ -49,20 +65,16 @@ def main() -> None:
     )
     placed = robot_frame_stage(path, placement)
     vs = cell_verify_settings(job.values, cell, robot, *part_pieces(mesh, None, placement, job["process"]["kind"]))
-    files, _, _ = post_stage(placed, robot, job.values, job.name, vs, cell)
+    files = post_stage(placed, robot, job.values, job.name, vs, cell)[0]
     tables = [scan_moves(text, name) for name, text in files.items() if not name.endswith(".gcode")]
     plain = replace(vs, collisions=None)
     verify(tables, robot, planned=placed, settings=plain)  # warm-up
-    t = time.perf_counter()
-    verify(tables, robot, planned=placed, settings=plain)
-    t_plain = time.perf_counter() - t
-    t = time.perf_counter()
-    report = verify(tables, robot, planned=placed, settings=vs)
-    t_cell = time.perf_counter() - t
+    t_plain, _ = best(args.runs, lambda: verify(tables, robot, planned=placed, settings=plain))
+    t_cell, report = best(args.runs, lambda: verify(tables, robot, planned=placed, settings=vs))
     added = t_cell - t_plain
     print(f"fpm-large: {report.moves} moves, {report.collision_checks:,} configurations checked against {cell.name}")
     print(
-        f"verify without collisions {t_plain:.2f} s, with {t_cell:.2f} s: {added:.2f} s added (target < 2 s), "
+        f"verify without collisions {t_plain:.2f} s, with {t_cell:.2f} s (best of {args.runs}): {added:.2f} s added, "
         f"{report.collision_checks / max(added, 1e-9):,.0f} checks/s; {report.summary().splitlines()[0]}"
     )
 
