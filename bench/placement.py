@@ -3,10 +3,10 @@ search without it).
 
 Run: .venv/bin/python bench/placement.py [--runs 3]
 Each sample's path is searched over its [placement] region on its cell's build plate (bearing-seat's
-stereo location left out: its search runs over the riser), best of --runs, first without asking the
-candidates for collisions, then with robohm's check (the planned motion on a subsample of every layer
-against the cell and the part as built: pipeline.stages.placement_check). Prints both times, their
-ratio and the chosen placement.
+stereo location left out: its search runs over the riser, at 90 deg on a 10 mm grid), best of --runs,
+first without asking the candidates for collisions, then with robohm's check (the planned motion on
+a subsample of every layer against the cell and the part as built: pipeline.stages.placement_check).
+Prints both times, their ratio and the chosen placement.
 """
 
 from __future__ import annotations
@@ -22,15 +22,21 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 from pipeline import stages  # noqa: E402
 from pipeline.inputs import read_cell, read_part  # noqa: E402
 from pipeline.job import load_job  # noqa: E402
+from robot.exceptions import RobohmError  # noqa: E402
 from robot.model import load_robot  # noqa: E402
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 GRAVITY = 9.80665
 
 
+#: Overrides of a sample's [placement] for the bench: the bearing seat's riser is cut to its footprint at
+#: 90 deg (its stereo markers place it there), so its search runs at that angle on a fine grid.
+OVERRIDES = {"bearing-seat": ("placement.angles_deg=[90]", "placement.step_mm=10")}
+
+
 def prepared(name: str):
     """(job, robot, cell, mesh, plan, path) of a sample, its path in the part frame."""
-    job = load_job(SAMPLES / name)
+    job = load_job(SAMPLES / name, OVERRIDES.get(name, ()))
     cell = read_cell(job.values)
     robot = load_robot(job["robot"]["model"])
     mesh = stages.model_stage(job["model"], read_part(job["model"]))
@@ -44,20 +50,25 @@ def prepared(name: str):
     return job, robot, cell, mesh, plan, path
 
 
-def search(job, robot, cell, path, accept):
+def search(job, robot, cell, path, accept) -> str:
+    """The search's outcome in a line: how it chose, or why it found nothing."""
     tool = stages.main_tool(cell, job["process"])
-    return stages.placement_stage(
-        path,
-        robot.with_tool(tool.tcp),
-        job["placement"],
-        job["measurement"],
-        job["limits"],
-        None,
-        cell,
-        tool.mass_kg * GRAVITY,
-        job["accuracy"]["metric"],
-        *([accept] if accept is not None else []),
-    )
+    try:
+        found = stages.placement_stage(
+            path,
+            robot.with_tool(tool.tcp),
+            job["placement"],
+            job["measurement"],
+            job["limits"],
+            None,
+            cell,
+            tool.mass_kg * GRAVITY,
+            job["accuracy"]["metric"],
+            *([accept] if accept is not None else []),
+        )
+    except RobohmError as exc:  # a search (without collision rejection) may choose a spot off the plate
+        return f"refused: {exc}"
+    return found.how
 
 
 def main() -> None:
@@ -83,7 +94,7 @@ def main() -> None:
         line = f"{name}: {len(path):,} path points; search without collision rejection {figures['without'][0]:.2f} s"
         if "with" in figures:
             t, found = figures["with"]
-            line += f", with {t:.2f} s ({t / figures['without'][0]:.2f}x; goal <= 2x): {found.how}"
+            line += f", with {t:.2f} s ({t / figures['without'][0]:.2f}x; goal <= 2x): {found}"
         print(line + f" (best of {args.runs})")
 
 

@@ -204,7 +204,19 @@ def _searched(
         metric=metric,
         moves=counted_moves(path.kind != TRAVEL, path.layer, metric),
         accept=accept,
+        footprint=_footprint(path, cell) if cell is not None else None,
     )
+
+
+def _footprint(path: Toolpath, cell: Cell) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """The work points on the build plate (within two layers or the plate tolerance of the base; up to
+    400 of them, part frame) and the plate's extent widened by its tolerance: what _check_on_table asks."""
+    layer = float(path.meta.get("layer_height_mm", 1.0) or 1.0)
+    low = np.flatnonzero((path.kind != TRAVEL) & (path.points[:, 2] <= max(2.0 * layer, cell.plate_tolerance_mm)))
+    low = low[np.unique(np.linspace(0, len(low) - 1, min(len(low), 400)).astype(int))] if len(low) else low
+    x0, x1, y0, y1 = cell.table_xy
+    e = cell.plate_tolerance_mm
+    return path.points[low], (x0 - e, x1 + e, y0 - e, y1 + e)
 
 
 def _check_on_table(found: Placement, path: Toolpath, cell: Cell, measurement: dict) -> None:
@@ -298,9 +310,10 @@ def compensate_stage(path: Toolpath, surface: GraphSurface | None, measurement: 
 
 
 def placement_check(path: Toolpath, robot: RobotModel, cell: Cell, values: dict, mesh, plan, surface=None):
-    """accept(T_base_part) for the placement search: None when the part placed there (its path bent onto
-    the measured surface, checked against the fixtures, its travels lifted) moves clear of the cell on a
-    subsample of every layer and every joint move (postproc.placecheck), else why not."""
+    """accept(T_base_part) for the placement search: None when the part placed there lies on the build
+    plate and (its path bent onto the measured surface, checked against the fixtures, its travels
+    lifted) moves clear of the cell on a subsample of every layer and every joint move
+    (postproc.placecheck), else why not."""
     process, meas = values["process"], values["measurement"]
     machines = values["model"]["multi_axis"] or bool((path.kind == MACHINE).any())
     tools = job_tools(cell, process, machines)
@@ -311,11 +324,12 @@ def placement_check(path: Toolpath, robot: RobotModel, cell: Cell, values: dict,
         pieces, operations = part_pieces(mesh, plan, candidate, process["kind"])
         vs = cell_verify_settings(values, cell, robot, pieces, operations)
         try:
+            _check_on_table(candidate, path, cell, meas)
             bent = compensate_stage(robot_frame_stage(path, candidate), surface, meas)
             placed = clear_stage(bent, cell, values, pieces, vs.collisions)
         except RobohmError as exc:
             return str(exc)
-        return motion_fault(robot, placed, tools, cell.tool_change, motion, vs, vs.collisions)
+        return motion_fault(robot, placed, tools, cell.tool_change, motion, vs, vs.collisions)  # may raise
 
     return accept
 

@@ -50,7 +50,8 @@ def motion_fault(
     per_layer: int = PER_LAYER,
 ) -> str | None:
     """None when the robot-frame path's planned motion is clear of the cell (see the module doc), else
-    what goes wrong, in one phrase ("link 4 collides with table (3.20 mm deep) at path point 812")."""
+    what goes wrong, in one phrase ("link 4 collides with table (3.20 mm deep) at path point 812").
+    PlanningError when the tool meets the part as built at a point of the path: no placement helps."""
     try:
         plan = plan_motion(robot, path, motion, verify, tools, change)
     except PlanningError as exc:
@@ -60,12 +61,32 @@ def motion_fault(
     op, built = built_heights(path)
     code = np.select([path.kind == k for k in WORK_CONTACT], list(WORK_CONTACT.values()), NO_WORK).astype(np.int8)
     sub = layer_subsample(np.asarray(path.layer), per_layer)
-    turns = np.flatnonzero(plan.joint_move[1:]) + 1  # joint moves: the joints interpolated into point i
+    # joint moves: the joints interpolated into point i, by way of the home pose where the tool changes
+    turns = np.flatnonzero(plan.joint_move[1:]) + 1
+    change = plan.tool[turns] != plan.tool[turns - 1]
+    start, end, tool = q[turns - 1].copy(), q[turns].copy(), h[turns].copy()
+    if change.any() and plan.change is not None:
+        home = np.asarray(plan.change.home_deg, dtype=float)
+        c = turns[change]
+        start[change] = home  # home -> the new tool's first point; and the old tool's way home:
+        start = np.concatenate([start, q[c - 1]])
+        end = np.concatenate([end, np.broadcast_to(home, (len(c), 6))])
+        tool = np.concatenate([tool, h[c - 1]])
+        turns = np.concatenate([turns, c - 1])
     t = np.linspace(0.0, 1.0, JOINT_MOVE_SAMPLES)[None, :, None]
-    swing = (q[turns - 1][:, None] + t * (q[turns] - q[turns - 1])[:, None]).reshape(-1, 6)
+    swing = (start[:, None] + t * (end - start)[:, None]).reshape(-1, 6)
     at = np.concatenate([sub, np.repeat(turns, JOINT_MOVE_SAMPLES)])
     work = np.concatenate([code[sub], np.full(len(swing), NO_WORK, np.int8)])
-    r = collisions.check(np.concatenate([q[sub], swing]), h[at], op[at], built[at], work)
+    hh = np.concatenate([h[sub], np.repeat(tool, JOINT_MOVE_SAMPLES)])
+    r = collisions.check(np.concatenate([q[sub], swing]), hh, op[at], built[at], work, smallest=False)
     if r.first is None:
         return None
-    return f"{r.first.describe(collisions.clearance)} at path point {int(at[r.first.index])}"
+    c, point = r.first, int(at[r.first.index])
+    if c.obstacle == "the part as built so far" and not c.robot_part.startswith("link") and r.first.index < len(sub):
+        # the tool against the part along the path: the part and its path move together, no placement helps
+        raise PlanningError(
+            f"the path drives the {c.robot_part} {c.depth_mm:.2f} mm into the part as built at path point {point} "
+            f"(layer {int(path.layer[point])}) wherever the part is placed: the build plan or the [process] "
+            "settings (layer height, track width, clearance_mm) must change"
+        )
+    return f"{c.describe(collisions.clearance)} at path point {point}"

@@ -325,12 +325,14 @@ class CellCollisions:
         op: np.ndarray | None = None,
         built: np.ndarray | None = None,
         work: np.ndarray | None = None,
+        smallest: bool = True,
     ) -> CollisionReport:
         """Check configurations q (N,6) deg with tool numbers h (N,). op (N,): the operation each
         configuration belongs to, built (N,) mm: how far along its piece's build direction that piece
         stands (-inf: nothing yet, +inf: all of it); the pieces of earlier operations are whole.
         Without op the part is not checked. work (N,): what the working end does (NO_WORK, BEAD,
-        SURFACE, STOCK; default NO_WORK: nothing may touch)."""
+        SURFACE, STOCK; default NO_WORK: nothing may touch). smallest=False leaves out the smallest
+        clearance figure (inf)."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
         work = np.zeros(len(q), np.int8) if work is None else np.broadcast_to(np.asarray(work), (len(q),))
@@ -347,8 +349,8 @@ class CellCollisions:
             )
             if first is not None:
                 break
-        if not len(q):
-            return CollisionReport(None, np.inf, -1, "", 0)
+        if not len(q) or not smallest:
+            return CollisionReport(first, np.inf, -1, "", len(q) if first is None else first.index + 1)
         spread = np.unique(np.linspace(0, len(q) - 1, min(len(q), CLEARANCE_SAMPLES)).astype(int))
         dist, at, to = self._smallest_clearance(joint_origins(self.model, q[spread]))
         at = int(spread[at]) if at >= 0 else -1
@@ -365,14 +367,13 @@ class CellCollisions:
             pieces = self._pieces_built(len(q), op, built)
             hits += [_meets(links, pieces), _meets(tools, pieces)]
         near = np.flatnonzero(np.any([x.any(axis=(1, 2)) for x in hits], axis=0))
-        frames = {}
         for n in near.tolist():
-            c = self._narrow(n, o, flange, h, op, built, work, hits, frames)
+            c = self._narrow(n, o, flange, h, op, built, work, hits)
             if c is not None:
                 return Collision(offset + n, *c)
         return None
 
-    def _narrow(self, n, o, flange, h, op, built, work, hits, frames):
+    def _narrow(self, n, o, flange, h, op, built, work, hits):
         """fcl on configuration n's pairs that the boxes let through: (part, obstacle, clearance, depth,
         distance) of the first violation, or None."""
         link_obs, tool_obs = hits[0][n], hits[1][n]

@@ -102,6 +102,7 @@ def best_placement(
     max_evaluations: int = MAX_EVALUATIONS,
     accept: Callable[[np.ndarray], str | None] | None = None,
     max_accept_checks: int = MAX_ACCEPT_CHECKS,
+    footprint: tuple[np.ndarray, tuple[float, float, float, float]] | None = None,
 ) -> Placement:
     """Search positions (mm) x rotations about z (deg) for the part-frame path points (P,3)
     with tool axes (P,3) (default: up); see the module doc for the objective. metric: the
@@ -110,7 +111,9 @@ def best_placement(
     evenly spaced points. A search of more than max_evaluations pose evaluations (candidates x
     points) is refused before it starts. accept(T_base_part): None when the candidate is sound,
     else what is wrong with it (a collision): the best sound candidate is chosen, at most
-    max_accept_checks of them are asked, and PlanningError names the best one and its fault."""
+    max_accept_checks of them are asked, and PlanningError names the best one and its fault.
+    footprint (points (K,3) in the part frame, (x0, x1, y0, y1) mm): only candidates that put every one
+    of those points inside that box (the build plate) are feasible."""
     w = dict(DEFAULT_WEIGHTS, **(weights or {}))
     w_acc = accuracy_weights(model, metric)
     _check_search(region, step_mm, angles_deg, min(len(points), max_points), max_evaluations)
@@ -123,7 +126,13 @@ def best_placement(
     sub_moves = None if moves is None else _subsampled_moves(full_pts, np.asarray(moves, dtype=float), keep)
 
     def criteria(T):
-        return _criteria(model, full_pts[keep], full_ax[keep], T, w_acc, load, x_ref, sub_moves)
+        E, D, M, S, feasible = _criteria(model, full_pts[keep], full_ax[keep], T, w_acc, load, x_ref, sub_moves)
+        if footprint is not None:  # the part's first layers must lie over the build plate
+            pts, (x0, x1, y0, y1) = footprint
+            xy = np.einsum("cij,kj->cki", T[:, :2, :3], pts) + T[:, None, :2, 3]
+            feasible = feasible & np.all((xy[..., 0] >= x0) & (xy[..., 0] <= x1), axis=1)
+            feasible &= np.all((xy[..., 1] >= y0) & (xy[..., 1] <= y1), axis=1)
+        return E, D, M, S, feasible
 
     grid = _grid_search(criteria, region, step_mm, np.asarray(angles_deg, dtype=float), w)
     rows = _refine(criteria, grid, region, step_mm, refine, w)
@@ -134,14 +143,16 @@ def best_placement(
         if not np.isfinite(sc) or len(refused) >= max_accept_checks:
             break
         Tb = candidate_transforms(p[None], [a])[0]
-        try:
-            solve_path(model, Tb @ tool_frames(full_pts, full_ax, x_ref), sample_mm=10.0)
-        except PlanningError:
-            continue
-        fault = accept(Tb) if accept is not None else None
-        if fault is not None:
-            refused.append((p, a, fault))
-            continue
+        if accept is None:
+            try:
+                solve_path(model, Tb @ tool_frames(full_pts, full_ax, x_ref), sample_mm=10.0)
+            except PlanningError:
+                continue
+        else:  # accept plans the whole motion itself (each operation on its tool): its verdict decides
+            fault = accept(Tb)
+            if fault is not None:
+                refused.append((p, a, fault))
+                continue
         table = [
             dict(
                 zip(

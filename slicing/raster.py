@@ -674,24 +674,31 @@ def _linked(
     along = np.column_stack([np.cos(a), np.sin(a)])
     xs = np.einsum("mij,mj->mi", segs, along[seg_layer])  # (M,2) track ends along the raster direction
     mid_xs = np.einsum("mij,mj->mi", mid, along[grid.layer[mown]])
-    visit, rev, run = zigzag_runs(line, xs)
-    fwd, mir = _split_runs(
-        segs,
-        line,
-        xs,
-        (visit, rev, run),
-        seg_layer,
-        rings,
-        mid_xs,
-        mid_line,
-        max_link,
-        strips,
-        along[seg_layer],
-        0.5 * track_width,
-    )
-    chains = Chains.join([_perimeter_chains(layers, track_width, spacing, perimeters), _alternatives(*fwd, *mir)])
+    perimeter = _perimeter_chains(layers, track_width, spacing, perimeters)
+    raster = []
+    if len(segs):  # a layer narrower than one track has no raster, perhaps only perimeters
+        visit, rev, run = zigzag_runs(line, xs)
+        fwd, mir = _split_runs(
+            segs,
+            line,
+            xs,
+            (visit, rev, run),
+            seg_layer,
+            rings,
+            mid_xs,
+            mid_line,
+            max_link,
+            strips,
+            along[seg_layer],
+            0.5 * track_width,
+        )
+        raster = [_alternatives(*fwd, *mir)]
+    chains = Chains.join([perimeter, *raster])
     if len(chains.layer) == 0:
-        raise InputError("zigzag: no layer has any area to fill at this track width")
+        raise InputError(
+            f"zigzag: no layer has any area to fill at a track width of {track_width:g} mm (every layer is "
+            "narrower than one track): use narrower tracks"
+        )
     seq, rev = order_tours(chains)
     xy, width, visit = tour_points(chains, seq, rev)
     return _lifted(layers, chains.layer[seq], xy, width, visit, clearance, kind)

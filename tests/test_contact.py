@@ -422,5 +422,6 @@ def test_an_l_bracket_is_planned_multi_axis_and_placed_or_refused_with_the_reaso
     assert code in (0, 3), err
     if code == 0:
         assert "PASSED" in out
-    else:
-        assert "no placement" in err and ("collides" in err or "comes within" in err), err
+    else:  # refused: no placement clear of the cell, or a path that meets the part wherever it stands
+        clear = "no placement in the search region" in err and ("collides" in err or "comes within" in err)
+        assert clear or "wherever the part is placed" in err, err

@@ -310,3 +310,15 @@ def test_scan_along_gives_the_segments_ends_along_their_lines():
     assert np.array_equal(k, k2) and np.array_equal(own, own2)
     assert np.allclose(np.einsum("mij,mj->mi", segs, direction), ends, rtol=0, atol=1e-9)
     assert np.all(ends[:, 1] > ends[:, 0])
+
+
+def test_a_layer_narrower_than_one_track_is_refused_or_filled_by_its_perimeter():
+    """A 10 mm square at a 10 mm track holds no track at all: one clear refusal, not a crash. At 6 mm
+    with one perimeter the perimeter fits (inset 3 mm: a 4 mm square) and no raster does: the path is
+    the perimeter alone, each layer's loop inside the square."""
+    layers = slice_layers(block((10, 10, 1)), 0.5)
+    with pytest.raises(InputError, match="no layer has any area to fill at a track width of 10 mm"):
+        zigzag_toolpath(layers, 10.0, 0.3, (0.0, 90.0), 0)
+    path = zigzag_toolpath(layers, 6.0, 0.3, (0.0, 90.0), 1)
+    work = path.points[path.kind == DEPOSIT]
+    assert len(work) and np.allclose(np.abs(work[:, :2]).max(axis=0), 2.0)  # the loop at +-(5 - 3) mm
