@@ -19,7 +19,8 @@ import numpy as np  # noqa: E402
 
 from robot.poses import pose_matrix  # noqa: E402
 from slicing.parametric import block_toolpath  # noqa: E402
-from vision.adapt import AdaptSettings, footprint_grid, layer_moves, plan_layers, top_height_map  # noqa: E402
+from vision.adapt import footprint_grid, layer_moves, plan_layers, top_height_map  # noqa: E402
+from vision.adapt_settings import AdaptSettings
 
 
 def main() -> None:

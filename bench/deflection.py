@@ -19,8 +19,9 @@ import numpy as np  # noqa: E402
 from robot.cell import load_cell  # noqa: E402
 from robot.deflection import gravity_model, loaded_joints, precompensate  # noqa: E402
 from robot.evaluate import candidate_transforms, paper_path  # noqa: E402
-from robot.kinematics import fk, solve_path  # noqa: E402
+from robot.kinematics import fk  # noqa: E402
 from robot.model import load_robot  # noqa: E402
+from robot.pathsolve import solve_path
 from robot.poses import tool_frames  # noqa: E402
 
 

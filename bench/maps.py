@@ -18,8 +18,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from robot.evaluate import (  # noqa: E402
-    METRICS,
+from robot.choices import METRICS
+from robot.evaluate import (
     candidate_transforms,
     evaluate_placements,
     evaluate_placements_chunked,

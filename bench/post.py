@@ -19,7 +19,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from postproc.nachi import NachiSettings, write_program
+from postproc.nachi import write_program
+from postproc.settings import NachiSettings
 from postproc.verify import verify
 from robot.model import load_robot
 from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath

@@ -41,17 +41,10 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 import trimesh  # noqa: E402
 
+from slicing.bead import track_spacing
 from slicing.crosssection import from_manifold, to_manifold  # noqa: E402
 from slicing.layers import iter_layers, slice_layers  # noqa: E402
-from slicing.raster import (  # noqa: E402
-    _bands,
-    _linked,
-    _strip_areas,
-    scan_segments,
-    track_grid,
-    track_spacing,
-    zigzag_toolpath,
-)
+from slicing.raster import _bands, _linked, _strip_areas, scan_segments, track_grid, zigzag_toolpath
 from slicing.toolpath import DEPOSIT  # noqa: E402
 
 CURA_DEFINITIONS = [

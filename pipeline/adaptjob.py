@@ -18,14 +18,15 @@ from scipy.spatial import cKDTree
 from pipeline.inputs import read_cell, read_part
 from pipeline.job import Job
 from pipeline.outputs import atomic_dir
-from pipeline.previews import plt, save_figure
+from pipeline.report.previews import plt, save_figure
 from pipeline.settings import build
 from pipeline.stages import cell_verify_settings, clear_stage, model_stage, part_pieces, post_stage
 from robot.exceptions import InputError
 from robot.model import load_robot
 from robot.placement import Placement
 from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath, load_toolpath, write_toolpath
-from vision.adapt import AdaptSettings, HeightGrid, footprint_grid, layer_moves, plan_layers, top_height_map
+from vision.adapt import HeightGrid, footprint_grid, layer_moves, plan_layers, top_height_map
+from vision.adapt_settings import AdaptSettings
 from vision.clouds import read_cloud
 from vision.scanpath import machining_passes
 from vision.units import in_mm

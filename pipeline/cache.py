@@ -12,7 +12,6 @@ import hashlib
 import io
 import json
 import re
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -20,33 +19,24 @@ import numpy as np
 import shapely
 import trimesh
 
+from pipeline.digests import code_version, file_digest
 from robot.exceptions import InputError
 from slicing.layers import Layer
 from slicing.toolpath import Toolpath
 
-PACKAGES = ("robot", "slicing", "vision", "postproc", "pipeline")
 
-
-@lru_cache(maxsize=1)
-def code_version() -> str:
-    """Hash of robohm's own source files (so a code change invalidates cached results)."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for pkg in PACKAGES:
-        for f in sorted((root / pkg).rglob("*.py")):
-            h.update(f.relative_to(root).as_posix().encode())
-            h.update(f.read_bytes())
-        for f in sorted((root / pkg).rglob("*.toml")):
-            h.update(f.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def file_digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+def content_key(name: str, *parts) -> str:
+    """A key of the content of values (arrays by their dtype, shape and bytes; anything else by its
+    JSON or repr) and the code version: the same inputs give the same key."""
+    h = hashlib.sha256(f"{name}|{code_version()}".encode())
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            a = np.ascontiguousarray(part)
+            h.update(f"|{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+        else:
+            h.update(b"|" + json.dumps(part, sort_keys=True, default=repr).encode())
+    return h.hexdigest()[:24]
 
 
 def stage_key(stage: str, upstream: str | None, settings: Any, files: list[Path] = ()) -> str:
@@ -63,7 +53,9 @@ def stage_key(stage: str, upstream: str | None, settings: Any, files: list[Path]
 
 #: Entries kept per stage (the newest): the job's own and a few --set variants.
 KEEP = 3
-_ENTRY = re.compile(r"(?P<stage>[a-z]+)-[0-9a-f]{24}\.(npz|json)(\.sha256)?(\.tmp)?")
+_ENTRY = re.compile(r"(?P<stage>[a-z][a-z0-9_]*)-[0-9a-f]{24}\.(npz|json|bin)(\.sha256)?(\.tmp)?")
+#: The file extension of each kind of entry (the others are npz).
+_EXT = {"json": "json", "bytes": "bin"}
 
 
 class Cache:
@@ -90,10 +82,11 @@ class Cache:
     def _path(self, stage: str, key: str, ext: str) -> Path:
         return self.folder / f"{stage}-{key}.{ext}"
 
-    def get(self, stage: str, key: str, kind: str):
+    def get(self, stage: str, key: str, kind: str, record: bool = True):
+        """The entry's value, or None (absent, damaged or the cache off); record: count it in hits."""
         if not self.enabled:
             return None
-        p = self._path(stage, key, "json" if kind == "json" else "npz")
+        p = self._path(stage, key, _EXT.get(kind, "npz"))
         digest = p.with_name(p.name + ".sha256")
         if not p.is_file() or p.is_symlink():
             return None
@@ -105,7 +98,8 @@ class Cache:
         except Exception:  # a damaged cache entry is recomputed, never trusted
             self.damaged.append(stage)
             return None
-        self.hits.append(stage)
+        if record:
+            self.hits.append(stage)
         return value
 
     def _prune(self, stage: str) -> None:
@@ -126,14 +120,16 @@ class Cache:
         for old in stale:
             old.unlink(missing_ok=True)
 
-    def put(self, stage: str, key: str, kind: str, value) -> None:
-        self.misses.append(stage)
+    def put(self, stage: str, key: str, kind: str, value, record: bool = True) -> None:
+        """Store the value under the key (record: count it in misses, the stages computed)."""
+        if record:
+            self.misses.append(stage)
         if not self.enabled:
             return
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
             self._prune(stage)
-            p = self._path(stage, key, "json" if kind == "json" else "npz")
+            p = self._path(stage, key, _EXT.get(kind, "npz"))
             tmp = p.with_suffix(p.suffix + ".tmp")
             _SAVE[kind](tmp, value)
             digest = file_digest(tmp)
@@ -232,6 +228,7 @@ def _load_json(path: Path):
 
 
 _SAVE = {
+    "bytes": lambda path, data: path.write_bytes(data),
     "mesh": _save_mesh,
     "layers": _save_layers,
     "toolpath": _save_toolpath,
@@ -239,6 +236,7 @@ _SAVE = {
     "arrays": _save_arrays,
 }
 _LOAD = {
+    "bytes": lambda path: path.read_bytes(),
     "mesh": _load_mesh,
     "layers": _load_layers,
     "toolpath": _load_toolpath,

@@ -16,17 +16,16 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.settings import BINDINGS, job_default
-from postproc.gcode import FIRMWARE
 from postproc.nachi_parse import MAX_IO
-from robot.cell import builtin_cells
-from robot.evaluate import METRICS
+from postproc.settings import FIRMWARE
+from robot.cells import builtin_cells
+from robot.choices import METRICS, UNITS
+from robot.evaluate import MAX_EVALUATIONS
 from robot.exceptions import InputError
 from robot.model import builtin_robots
-from robot.placement import MAX_EVALUATIONS
-from slicing.layers import MAX_LAYERS
-from slicing.raster import MAX_PATH_POINTS, zero_void_overlap
-from slicing.text import FONT_ALIASES
-from vision.units import UNITS
+from slicing.bead import zero_void_overlap
+from slicing.fonts import FONT_ALIASES
+from slicing.limits import MAX_LAYERS, MAX_PATH_POINTS
 
 #: The default of a key bound to a postproc settings field (pipeline.settings.BINDINGS): that field's default.
 BOUND = ...

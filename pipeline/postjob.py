@@ -9,19 +9,15 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.outputs import atomic_dir
-from pipeline.previews import plt, save_figure
+from pipeline.report.previews import plt, save_figure
 from pipeline.stages import cell_checks, path_tools
-from postproc.gcode import (
-    ExtruderSettings,
-    MachiningSettings,
-    extruder_gcode,
-    screw_machining_gcode,
-)
+from postproc.gcode import extruder_gcode, screw_machining_gcode
 from postproc.motion_csv import motion_csv_texts, read_motion_csv
-from postproc.nachi import NachiSettings, program_texts, raise_unless_passed
+from postproc.nachi import program_texts, raise_unless_passed
 from postproc.post import write_texts
 from postproc.screw import Melt, Screw
-from postproc.verify import VerifyReport, VerifySettings, verify
+from postproc.settings import ExtruderSettings, MachiningSettings, NachiSettings, VerifySettings
+from postproc.verify import VerifyReport, verify
 from robot.cell import Cell
 from robot.exceptions import InputError
 from robot.model import RobotModel

@@ -30,19 +30,14 @@ from pipeline import __version__
 from pipeline.cache import Cache, file_digest, stage_key
 from pipeline.inputs import read_cell, read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
-from pipeline.jobfile import resolved_text
-from pipeline.maps import placement_files, trackwidth_figure
 from pipeline.outputs import atomic_dir, folder_lock, remove_written
-from pipeline.planjob import write_plan_graph
 from pipeline.postjob import verify_shipped
-from pipeline.previews import layer_figure, overview_figure
-from pipeline.report import compensation_figure, joints_figure, sag_figure, write_failure_report, write_report
-from pipeline.scene import cell_figure, cell_glb, cell_scene
+from pipeline.report.page import write_failure_report
+from pipeline.ship import Pictures, write_outputs
 from pipeline.stages import (
     cell_verify_settings,
     clear_stage,
     compensate_stage,
-    job_tools,
     layers_stage,
     main_tool,
     model_stage,
@@ -57,18 +52,13 @@ from pipeline.stages import (
     robot_frame_stage,
     toolpath_stage,
 )
-from pipeline.viewer import write_viewer
-from robot.evaluate import PAPER_ERROR_GROUPS, track_widths
+from pipeline.uptodate import LOG, MANIFEST, quick_record
 from robot.exceptions import InputError, NotVerifiedError, PlanningError, RobohmError, VerificationError
 from robot.model import load_robot
 from slicing.buildability import check_planar, fill_notes
-from slicing.raster import raster_tracks, write_contour_points
-from slicing.toolpath import write_toolpath
 
 #: Standard gravity, m/s^2 (a tool's mass as the load the placement's deflection term carries).
 GRAVITY = 9.80665
-MANIFEST = "manifest.json"
-LOG = "robohm.log"
 CACHE_DIR = ".robohm-cache"
 #: File names the post stage may write under out/programs (NACHI programs and G-code).
 PROGRAM_FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,23}-A\.\d{3,4}|[a-z_]+\.gcode")
@@ -100,7 +90,8 @@ def _relative(job: Job, section: dict) -> dict:
     return out
 
 
-def _keys(job: Job, cell) -> dict[str, str]:
+def _keys(job: Job, cell) -> tuple[dict[str, str], list[Path]]:
+    """Each stage's cache key, and every input file the keys hash (for the manifest's quick record)."""
     m = job["model"]
     files = [m["file"]] if m["file"] is not None else []
     font = m["font"].split("#")[0]
@@ -164,7 +155,7 @@ def _keys(job: Job, cell) -> dict[str, str]:
     k["outputs"] = stage_key(
         "outputs", k["post"], {"outputs": job["outputs"], "description": job["job"]["description"]}
     )
-    return k
+    return k, [*files, *robot_files, *meas_files, *surface_files]
 
 
 def run_job(
@@ -225,7 +216,7 @@ def _up_to_date(out: Path, key: str) -> list[str] | None:
 
 def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> RunResult:
     cell = read_cell(job.values)
-    keys = _keys(job, cell)
+    keys, inputs = _keys(job, cell)
     out = job.folder / "out"
     if use_cache and (same := _up_to_date(out, keys["outputs"])) is not None:
         msg = f"{job.name}: up to date (nothing changed since the last run)"
@@ -236,7 +227,7 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
     with steps.bar if steps.bar is not None else nullcontext():
         done = _compute(job, robot, cell, steps)
         with atomic_dir(out, lock=False) as tmp:
-            names = _ship(tmp, job, robot, cell, done, steps, keys["outputs"])
+            names = _ship(tmp, job, robot, cell, done, steps, keys["outputs"], inputs)
     if (job.folder / "out.failed").is_dir():
         remove_written(job.folder / "out.failed")  # a failure report older than this good run
     msg = f"{job.name}: {done.posted['report'].splitlines()[0]}"
@@ -390,7 +381,7 @@ def _report_fields(report) -> dict:
     }
 
 
-def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key: str) -> list[str]:
+def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key: str, inputs: list[Path]) -> list[str]:
     """Programs, their verification on the written bytes, every other output and the manifest, into tmp; the names.
     The manifest lists every file's digest but the log's (its lines carry the time of the run)."""
     names = _write_programs(tmp, done.posted)
@@ -402,7 +393,8 @@ def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key:
     done.posted["warnings"] = [*done.notes, *done.posted["warnings"]]
     steps.log += [f"  {line}" for line in done.posted["report"].splitlines()]
     with steps.busy("writing the outputs, pictures, viewer and report"):
-        names = _write_outputs(
+        pictures = Pictures(steps.cache)
+        names = write_outputs(
             tmp,
             job,
             done.mesh,
@@ -416,118 +408,18 @@ def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key:
             names,
             cell,
             done.surface,
+            pictures,
         )
+    if pictures.reused:
+        steps.note(f"pictures reused from the cache (unchanged inputs): {', '.join(pictures.reused)}")
     steps.note("done")
     (tmp / LOG).write_text("\n".join(steps.log) + "\n", encoding="utf-8")
     names = sorted([*names, LOG])
     digests = {n: file_digest(tmp / n) for n in names if n != LOG}
-    manifest = {"key": key, "files": digests, "log": LOG, "robohm": __version__}
+    manifest = {"key": key, "files": digests, "log": LOG, "robohm": __version__, "job": job.name}
+    manifest["quick"] = quick_record(job.folder, job.overrides, inputs)
     (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True), encoding="utf-8")
     return names
-
-
-def _write_outputs(
-    tmp: Path,
-    job: Job,
-    mesh,
-    layers,
-    path,
-    placed,
-    placement,
-    posted,
-    robot,
-    plan,
-    programs: list[str],
-    cell=None,
-    surface: Callable[[], object] = lambda: None,
-) -> list[str]:
-    """Everything of out/ but the programs (already written: their names in `programs`); all names.
-    surface: the measured surface (see _Computed), drawn under the compensated path."""
-
-    names = list(programs)
-    formats = [f for f in ("csv", "json") if job["outputs"][f]]
-    names += write_toolpath(path, tmp, "toolpath_part", formats)
-    names += write_toolpath(placed, tmp, "toolpath_robot", formats)
-    p = job["process"]
-    write_contour_points(
-        tmp / "contour_points.txt",
-        layers,
-        p["track_width_mm"],
-        p["overlap"],
-        p["angles_deg"],
-        p["perimeters"],
-        meta=f"track {p['track_width_mm']:g} mm; overlap {p['overlap']:g}",
-    )
-    names.append("contour_points.txt")
-    figures = tmp / "figures"
-    figures.mkdir()
-    names += placement_files(placement, tmp, figures="figures")
-    overview_figure(layers, path, figures / "toolpath.png", title=job.name)
-    joints_figure(
-        np.asarray(posted["q"]),
-        robot,
-        figures / "joints.png",
-        title=f"{job.name}: joint angles, branch {posted['branch']}",
-    )
-    names += ["figures/toolpath.png", "figures/joints.png"]
-    tools = job_tools(cell, job["process"], job["model"]["multi_axis"])
-    if any(t.mass_kg > 0 for t in tools.values()):
-        sag_figure(
-            robot,
-            np.asarray(posted["q"]),
-            placed,
-            tools,
-            job["placement"]["compensate_deflection"],
-            figures / "sag.png",
-            title=job.name,
-        )
-        names.append("figures/sag.png")
-    if "compensation" in placed.meta:
-        flat = robot_frame_stage(path, placement)
-        compensation_figure(flat, placed, figures / "compensation.png", title=f"{job.name}: surface compensation")
-        names.append("figures/compensation.png")
-    if job["outputs"]["layer_previews"] != "none":
-        (figures / "layers").mkdir()
-        for layer in layers:
-            f = f"figures/layers/layer_{layer.index:04d}.{job['outputs']['layer_previews']}"
-            layer_figure(layer, path, tmp / f)
-            names.append(f)
-    if job["outputs"]["track_width_check"] and job["model"]["block_mm"] is not None:
-        names += _track_width_check(tmp, job, path, placement, robot)
-    if plan is not None:
-        names += write_plan_graph(plan, tmp, "figures/plan.png", title=job.name)
-    (tmp / "job.resolved.toml").write_text(resolved_text(job), encoding="utf-8")
-    names.append("job.resolved.toml")
-    names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface)
-    listed = sorted([*names, "report.html", LOG])
-    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, listed, cell, tools)
-    names.append("report.html")
-    return names
-
-
-def _cell_views(tmp: Path, job: Job, mesh, placed, placement, posted, robot, cell, surface) -> list[str]:
-    """The cell in 3D: figures/cell.png (the report's picture), viewer.html and cell.glb, from one scene."""
-    kind = job["process"]["kind"]
-    part = None
-    if kind != "ink":  # an ink job draws on a surface: there is no part to show
-        part = mesh.copy()
-        part.apply_transform(placement.T_base_part)
-    surface = surface() if "compensation" in placed.meta else None
-    status = "PASSED" if posted["ok"] else "FAILED"
-    scene = cell_scene(
-        f"{job.name}: {status}",
-        cell,
-        robot,
-        np.asarray(posted["q"]),
-        main_tool(cell, job["process"]),
-        part,
-        placed,
-        surface,
-    )
-    cell_figure(scene, tmp / "figures" / "cell.png")
-    write_viewer(scene, tmp / "viewer.html", note=f"robot frame, mm; {len(placed):,} path points, {kind} work.")
-    (tmp / "cell.glb").write_bytes(cell_glb(scene))
-    return ["figures/cell.png", "viewer.html", "cell.glb"]
 
 
 def _write_programs(tmp: Path, posted: dict) -> list[str]:
@@ -541,26 +433,3 @@ def _write_programs(tmp: Path, posted: dict) -> list[str]:
         (programs / name).write_bytes(text.encode("ascii"))
         names.append(f"programs/{name}")
     return names
-
-
-def _track_width_check(tmp: Path, job: Job, path, placement, robot) -> list[str]:
-    """Paper I Fig 7.7 for the job's own block path at its placement: CSV, picture, summary line."""
-
-    tracks = raster_tracks(path)
-    # the planned spacing of each gap: the tracks' own spacing (evened out over each layer), no joint error
-    planned = track_widths(robot, placement.T_base_part, np.zeros(6), path, tracks)
-    nominal = float(np.median(planned)) if len(planned) else 0.0
-    widths = [track_widths(robot, placement.T_base_part, g, path, tracks) for g in PAPER_ERROR_GROUPS]
-    rows = ["gap," + ",".join(f"group_{k + 1}_mm" for k in range(3))]
-    rows += [f"{i + 1}," + ",".join(f"{w[i]:.6f}" for w in widths) for i in range(len(widths[0]))]
-    (tmp / "track_widths.csv").write_text("\n".join(rows) + "\n", encoding="ascii")
-    inside = [float(np.mean(np.abs(w - planned) <= 0.1 * planned)) for w in widths]
-    trackwidth_figure(
-        widths,
-        nominal,
-        tmp / "figures" / "track_widths.png",
-        "track spacing with Paper I's joint-error groups: "
-        + ", ".join(f"{100 * f:.0f}%" for f in inside)
-        + f" within {nominal:g} mm +-10%",
-    )
-    return ["track_widths.csv", "figures/track_widths.png"]

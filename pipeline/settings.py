@@ -10,11 +10,15 @@ from __future__ import annotations
 from dataclasses import MISSING, fields
 from typing import Any, Mapping
 
-from postproc.gcode import ExtruderSettings, MachiningSettings
-from postproc.motion import CellSignals, MotionSettings
-from postproc.nachi import NachiSettings
-from postproc.verify import VerifySettings
-from vision.adapt import AdaptSettings
+from postproc.settings import (
+    CellSignals,
+    ExtruderSettings,
+    MachiningSettings,
+    MotionSettings,
+    NachiSettings,
+    VerifySettings,
+)
+from vision.adapt_settings import AdaptSettings
 
 #: (job.toml section, key) -> (settings class, field, field value per job value).
 BINDINGS: dict[tuple[str, str], tuple[type, str, float]] = {

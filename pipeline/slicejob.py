@@ -22,14 +22,13 @@ from rich.progress import (
 
 from pipeline.job import SCHEMA, check_number
 from pipeline.outputs import atomic_dir
-from pipeline.previews import layer_figure, overview_figure
-from postproc.verify import hours_minutes
+from pipeline.report.previews import layer_figure, overview_figure
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
 from slicing.parts import FORMATS, centre_on_base, load_model
 from slicing.raster import track_segments, write_contour_points, zigzag_toolpath
 from slicing.text import text_model
-from slicing.toolpath import WORK_KINDS, Toolpath, write_toolpath
+from slicing.toolpath import WORK_KINDS, Toolpath, hours_minutes, write_toolpath
 
 
 @dataclass(frozen=True)

@@ -17,21 +17,20 @@ from pipeline import __version__
 from pipeline.inputs import StereoInputs
 from pipeline.settings import build, verify_settings
 from postproc.fixtures import check_fixtures
-from postproc.gcode import (
-    ExtruderSettings,
-    MachiningSettings,
-    cnc_gcode,
-    deposit_segments,
-    deposit_totals,
-    extruder_gcode,
-    screw_machining_gcode,
-)
-from postproc.motion import CellSignals, MotionSettings, ToolUse
-from postproc.nachi import NachiSettings, program_name, program_texts
+from postproc.gcode import cnc_gcode, deposit_segments, deposit_totals, extruder_gcode, screw_machining_gcode
+from postproc.motion import ToolUse
+from postproc.nachi import program_name, program_texts
 from postproc.placecheck import motion_fault
 from postproc.screw import Melt, Screw
+from postproc.settings import (
+    CellSignals,
+    ExtruderSettings,
+    MachiningSettings,
+    MotionSettings,
+    NachiSettings,
+    VerifySettings,
+)
 from postproc.travel import lift_travels
-from postproc.verify import VerifySettings
 from robot.cell import Cell, Tool, check_cell_for_robot
 from robot.collision import TOOL_WORK, CellCollisions, ContactRules
 from robot.evaluate import counted_moves
@@ -39,11 +38,12 @@ from robot.exceptions import InputError, PlanningError, RobohmError
 from robot.model import RobotModel
 from robot.placement import Placement, best_placement
 from robot.poses import pose_matrix, pose_vector
+from slicing.bead import bead_voids, track_spacing
 from slicing.layers import Layer, slice_layers
 from slicing.multiaxis import plan_toolpath
 from slicing.parametric import block
 from slicing.parts import centre_on_base
-from slicing.raster import bead_voids, track_spacing, zigzag_toolpath
+from slicing.raster import zigzag_toolpath
 from slicing.sequence import build_plan
 from slicing.text import text_model
 from slicing.toolpath import DEFAULT_TOOLS, DEPOSIT, KIND_NAMES, MACHINE, TRAVEL, WORK_KINDS, Toolpath

@@ -14,59 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from postproc.post import comment_text
-from postproc.screw import HEAD_PRESSURE_PA, Melt, Screw
+from postproc.screw import Melt, Screw
+from postproc.settings import FIRMWARE, ExtruderSettings, MachiningSettings
 from robot.exceptions import InputError, PlanningError
 from slicing.toolpath import DEPOSIT, MACHINE, Toolpath
-
-#: Extruder controller dialects: what the handshake and drive commands are, and what each does there.
-FIRMWARE = {
-    "marlin": {
-        "wait_for": "M226 P{pin} S{state}",
-        "commands": (
-            "M226 P<pin> S<state>: Marlin's G-code initiated pause, the queue waits until the input pin reads state",
-            "M3 S<rpm> / M4 S<rpm> / M5: Marlin's spindle (SPINDLE_FEATURE, CUTTER_POWER_UNIT RPM): screw "
-            "forward, reverse, stop",
-            "M104/M109 S<degC> T<zone>: set / wait for a barrel zone's temperature (the zones as hotends)",
-            "G1 E<mm3> F<mm3/min> (volumetric mode, M83 relative E, E in mm^3 of melt)",
-        ),
-    },
-}
-
-
-@dataclass(frozen=True)
-class ExtruderSettings:
-    """Screw-extruder controller settings. Temperatures in deg C per barrel zone (feed,
-    transition, metering, nozzle), pressure in Pa, times in s. `firmware` names the dialect
-    (FIRMWARE); `wait_for` overrides its wait-for-input command, with {pin} and {state}."""
-
-    zone_temps: tuple[float, ...] = (160.0, 190.0, 215.0, 220.0)
-    mode: str = "spindle"  # "spindle": M3 S<rpm> / M5; "volumetric": E = mm^3 of melt
-    head_pressure: float = HEAD_PRESSURE_PA
-    enable_pin: int = 11  # controller input wired to the robot's extruder enable output
-    firmware: str = "marlin"
-    wait_for: str | None = None
-    max_rpm: float = 300.0
-    prime_s: float = 0.0  # dwell after starting the screw (the robot program dwells too)
-    retract_s: float = 0.3  # suck-back: the screw reversed this long after each segment (0: none)
-
-    def __post_init__(self) -> None:
-        if self.firmware not in FIRMWARE:
-            raise InputError(
-                f"extruder firmware {self.firmware!r}: robohm writes the dialect of {', '.join(sorted(FIRMWARE))}"
-            )
-        if self.mode not in ("spindle", "volumetric"):
-            raise InputError(f"extruder mode must be 'spindle' or 'volumetric', got {self.mode!r}")
-        if not self.zone_temps or any(not (0 < t < 450) for t in self.zone_temps):
-            raise InputError(f"barrel zone temperatures must be in (0, 450) deg C, got {self.zone_temps}")
-        if self.wait_for is not None and ("{pin}" not in self.wait_for or "{state}" not in self.wait_for):
-            raise InputError("extruder wait_for must contain {pin} and {state}")
-        if not (np.isfinite(self.max_rpm) and 0 < self.max_rpm <= 2000):
-            raise InputError(f"extruder max_rpm must be in (0, 2000] rpm, got {self.max_rpm!r}")
-
-    @property
-    def wait_command(self) -> str:
-        """The wait-for-input command with {pin} and {state}."""
-        return self.wait_for or FIRMWARE[self.firmware]["wait_for"]
 
 
 @dataclass(frozen=True)
@@ -215,45 +166,6 @@ def extruder_gcode(
             lines.append(f"{wait(0)}")
     lines += ["M5", *(f"M104 S0 T{z}" for z in range(len(s.zone_temps))), "; end", ""]
     return "\n".join(lines)
-
-
-@dataclass(frozen=True)
-class MachiningSettings:
-    """Screw machining: mode "wrap" (rotary A axis: G1 X A Z, inverse-time feed G93 if asked)
-    or "helical" (thread milling, G2 with P turns about Z); mm, mm/min, rpm."""
-
-    mode: str = "wrap"
-    tool: int = 3
-    tool_diameter: float = 6.0
-    spindle_rpm: float = 3000.0
-    feed: float = 300.0  # mm/min roughing
-    finish_feed: float = 150.0
-    depth_per_pass: float = 2.5
-    finish_stock: float = 0.2
-    step_deg: float = 10.0  # wrap mode: A increment along the flight
-    stepover: float = 0.75  # axial step between passes, fraction of the cutter's cut width
-    safe_clearance: float = 5.0
-    inverse_time: bool = True
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("wrap", "helical"):
-            raise InputError(f"machining mode must be 'wrap' or 'helical', got {self.mode!r}")
-        ranges = {
-            "tool_diameter": (0.5, 100.0),
-            "spindle_rpm": (1.0, 60000.0),
-            "feed": (1.0, 20000.0),
-            "finish_feed": (1.0, 20000.0),
-            "depth_per_pass": (0.05, 50.0),
-            "step_deg": (0.1, 90.0),
-            "stepover": (0.05, 1.0),
-            "safe_clearance": (0.0, 500.0),
-        }
-        for name, (lo, hi) in ranges.items():
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and lo <= v <= hi):
-                raise InputError(f"machining {name} = {v!r}: expected a number in {lo:g}..{hi:g}")
-        if not 0 <= self.finish_stock < self.depth_per_pass:
-            raise InputError("finish_stock must be >= 0 and below depth_per_pass")
 
 
 def _levels(screw: Screw, s: MachiningSettings) -> list[tuple[str, float, float]]:

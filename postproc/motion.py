@@ -12,40 +12,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from postproc.post import Post
-from postproc.verify import VerifySettings
+from postproc.settings import CellSignals, MotionSettings, VerifySettings
 from robot.cell import ToolChange
 from robot.deflection import ToolLoad
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
-from robot.kinematics import BRANCHES, fk, solve_path
+from robot.kinematics import BRANCHES, fk
 from robot.model import RobotModel
+from robot.pathsolve import solve_path
 from robot.poses import tool_frames
 from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL, Toolpath
-
-
-@dataclass(frozen=True)
-class CellSignals:
-    """Which controller I/O means what in this cell (per-cell settings, not hard-coded)."""
-
-    extruder_enable: int = 11  # output: screw extruder runs while ON
-    ink_enable: int = 12  # output: ink valve
-    laser_enable: int = 13  # output: laser / spindle of the deposition head
-    spindle_enable: int = 14  # output: machining spindle
-    extruder_ready: int | None = None  # input the robot waits for before a deposit segment (None: no wait)
-
-
-@dataclass(frozen=True)
-class MotionSettings:
-    """How a Toolpath becomes motion: zones (mm), dwell times (s) and the tool's spin reference."""
-
-    work_zone_mm: float = 1.0  # blending inside work segments
-    travel_zone_mm: float = 10.0  # blending of travel moves
-    prime_s: float = 0.5  # dwell after switching the tool on, before the first work move
-    retract_s: float = 0.3  # dwell after switching it off
-    x_ref: tuple[float, float, float] = (1.0, 0.0, 0.0)  # tool x is this, projected off the tool axis
-    reorient_deg: float = 10.0  # travel moves turning the tool axis more than this are joint moves
-    q_start: tuple[float, ...] | None = None  # joints (deg) the robot starts from: picks the IK branch
-    compensate_deflection: bool = False  # command targets whose loaded pose (the tool's weight) is the plan
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,14 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.motion import (
-    CellSignals,
-    MotionSettings,
-    ToolUse,
-    default_tools,
-    emit_toolpath,
-    plan_motion,
-)
+from postproc.motion import ToolUse, default_tools, emit_toolpath, plan_motion
 from postproc.nachi_parse import (
     EVENT_CALL,
     EVENT_OUTPUT,
@@ -37,7 +30,8 @@ from postproc.nachi_parse import (
     MoveTable,
 )
 from postproc.post import Post, comment_text, target_values
-from postproc.verify import VerifyReport, VerifySettings, verify
+from postproc.settings import CellSignals, MotionSettings, VerifySettings
+from postproc.verify import VerifyReport, verify
 from robot.cell import ToolChange
 from robot.exceptions import InputError
 from robot.jointpath import JointPath

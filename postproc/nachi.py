@@ -9,59 +9,22 @@ re-simulated (postproc.verify) before anything is written: one that fails is nev
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from postproc.motion import (
-    CellSignals,
-    MotionSettings,
-    ToolUse,
-    default_tools,
-    emit_toolpath,
-    plan_motion,
-    precompensate_motion,
-)
+from postproc.motion import ToolUse, default_tools, emit_toolpath, plan_motion, precompensate_motion
 from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
-from postproc.verify import VerifySettings, verify
+from postproc.settings import CellSignals, MotionSettings, NachiSettings, VerifySettings
+from postproc.verify import verify
 from robot.cell import ToolChange
 from robot.exceptions import InputError, NotVerifiedError, VerificationError
 from robot.model import RobotModel
 from robot.poses import invert
 
 CRLF = "\r\n"
-
-
-@dataclass(frozen=True)
-class NachiSettings:
-    """Writer settings. Zones map to accuracy levels A=1..8 by `accuracy_mm` (the largest
-    zone each level allows); smoothing SM follows the level (SM = (A-1)//2)."""
-
-    number: int = 1
-    chunk_steps: int = 2000
-    callp_style: str = "plain"  # "plain": CALLP 2, "bracket": CALLP [002]
-    joint_speed_pct: float = 10.0  # R= of joint moves, percent of the maximum
-    accel: int = 0  # AC=
-    tool: int = 1  # H=
-    accuracy_mm: tuple[float, ...] = (0.1, 0.5, 1.0, 2.0, 5.0, 10.0, 25.0, 50.0)
-    conf_codes: dict = field(default_factory=dict)  # branch label -> CONF=dddd (UNCERTAIN digits)
-    job: str = ""
-    date: str | None = None  # only when the user asks: outputs are byte-identical by default
-    header: tuple[str, ...] = ()  # provenance lines (job hash, units, tools, placement, siblings) as comments
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.number <= 9999:
-            raise InputError(f"program number must be 0..9999, got {self.number}")
-        if self.chunk_steps < 10:
-            raise InputError(f"chunk_steps must be at least 10, got {self.chunk_steps}")
-        if self.callp_style not in ("plain", "bracket"):
-            raise InputError(f"callp_style must be 'plain' or 'bracket', got {self.callp_style!r}")
-        if not 0 < self.joint_speed_pct <= 100:
-            raise InputError(f"joint_speed_pct must be in (0, 100], got {self.joint_speed_pct}")
-        if len(self.accuracy_mm) != 8 or list(self.accuracy_mm) != sorted(self.accuracy_mm):
-            raise InputError("accuracy_mm must be 8 increasing zone sizes in mm (levels A=1..8)")
 
 
 def program_name(prefix: str, number: int) -> str:

@@ -370,42 +370,41 @@ def scan_moves(text: str, name: str = "<text>") -> MoveTable:
     return fast if fast is not None else _scan_lines(text, name)
 
 
-_OTHER_LINE = re.compile(r"^(?![ \t]*MOVEX[ \t])[^\r\n]*", re.M)  # every line that is not a MOVEX
-
-
 def _scan_fast(text: str, name: str) -> MoveTable | None:
     """The table of a program whose every line has a strict known shape and in-range values;
     None when any line needs the line-by-line reading.
 
-    Two regex passes over the text: the strict MOVEX lines (values captured), and every other
-    line, each of which (signals, dwells, calls, comments: few) is then checked on its own.
+    One regex pass over the text for the strict MOVEX lines (values captured); every other line
+    (signals, dwells, calls, comments: few) is then checked on its own.
     """
     if text.count("\r") != text.count("\r\n"):
         return None
     moves = _STRICT_MOVE.findall(text)
-    others = list(_OTHER_LINE.finditer(text))
-    if text.endswith("\n") and others and others[-1].start() == len(text):
-        others.pop()  # the empty match after the last newline is not a line
-    if len(moves) + len(others) != _line_count(text):
+    lines = text.split("\n")
+    if text.endswith("\n"):
+        lines.pop()  # nothing after the last newline: not a line
+    # every line that is not a MOVEX (and, from the count, no MOVEX of another shape or indented)
+    others = [(k, ln) for k, ln in enumerate(lines) if ln[:5] != "MOVEX"]
+    if len(moves) + len(others) != len(lines):
         return None  # a MOVEX line of another shape
     ends = 0
-    events = []  # (other-line index, text offset, kind, port, value)
-    for j, o in enumerate(others):
-        line = o.group(0)
+    # (moves before, kind, port, value): an event on line k, the j-th line that is not a move, follows k - j moves
+    events = []
+    for j, (k, line) in enumerate(others):
         if _NOTE_LINE.match(line):
             continue
         if m := _SETM_LINE.match(line):
             if not (1 <= int(m.group(1)) <= MAX_IO and m.group(2) in ("0", "1")):
                 return None
-            events.append((j, o.start(), EVENT_OUTPUT, int(m.group(1)), int(m.group(2))))
+            events.append((k - j, EVENT_OUTPUT, int(m.group(1)), int(m.group(2))))
         elif m := _SET_LINE.match(line):
             if not 1 <= int(m.group(2)) <= MAX_IO:
                 return None
-            events.append((j, o.start(), EVENT_OUTPUT, int(m.group(2)), int(m.group(1).upper() == "SET")))
+            events.append((k - j, EVENT_OUTPUT, int(m.group(2)), int(m.group(1).upper() == "SET")))
         elif m := _WAIT_LINE.match(line):
             if not 1 <= int(m.group(2)) <= MAX_IO:
                 return None
-            events.append((j, o.start(), EVENT_WAIT, int(m.group(2)), int(m.group(1).upper() == "WAITI")))
+            events.append((k - j, EVENT_WAIT, int(m.group(2)), int(m.group(1).upper() == "WAITI")))
         elif m := _DELAY_LINE.match(line):
             if not 0.0 <= float(m.group(1)) <= MAX_DELAY_S:
                 return None
@@ -413,7 +412,7 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
             target = int(m.group(1) or m.group(2))
             if target > 9999:
                 return None
-            events.append((j, o.start(), EVENT_CALL, target, 1))
+            events.append((k - j, EVENT_CALL, target, 1))
         elif _END_LINE.match(line):
             ends += 1
         else:
@@ -430,14 +429,9 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     pct = np.array(cols[4], dtype="<U1") == "R"
     if np.any(speed <= 0) or np.any(pct & (speed > 100.0)):
         return None
-    # an event on line L (0-based), the j-th of the lines that are not moves, follows L - j moves
-    before, line, at = [], 0, 0
-    for j, offset, *_ in events:
-        line += text.count("\n", at, offset)
-        at = offset
-        before.append(line - j)
-    ev = np.array([e[2:] for e in events], dtype=np.int64).reshape(-1, 3)
-    before = np.asarray(before, dtype=np.int64)
+    ev = np.array(events, dtype=np.int64).reshape(-1, 4)
+    before = ev[:, 0]
+    ev = ev[:, 1:]
     calls = ev[:, 0] == EVENT_CALL
     interp = np.array(cols[2], dtype="<U2")
     return MoveTable(

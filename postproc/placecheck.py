@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from postproc.motion import MotionSettings, ToolUse, plan_motion
-from postproc.verify import JOINT_MOVE_SAMPLES, WORK_CONTACT, VerifySettings, built_heights
+from postproc.motion import ToolUse, plan_motion
+from postproc.settings import MotionSettings, VerifySettings
+from postproc.verify import JOINT_MOVE_SAMPLES, WORK_CONTACT, built_heights
 from robot.cell import ToolChange
 from robot.collision import NO_WORK, CellCollisions
 from robot.exceptions import PlanningError

@@ -32,11 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from postproc.settings import HEAD_PRESSURE_PA
 from robot.exceptions import InputError, PlanningError
 
 INCH = 25.4
-#: Paper V §4.1: the extruder's usual working (head) pressure, Pa.
-HEAD_PRESSURE_PA = 20e6
 _ODD = np.arange(1, 200, 2, dtype=float)  # terms of the shape-factor series (converged to 1e-9)
 
 

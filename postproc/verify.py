@@ -37,9 +37,11 @@ from postproc.nachi_parse import (
     read_program_text,
     scan_moves,
 )
+from postproc.settings import VerifySettings
 from robot.collision import BEAD, NO_WORK, STOCK, SURFACE
 from robot.deflection import ToolLoad
 from robot.exceptions import InputError
+from robot.interpolation import interpolate_poses
 from robot.kinematics import (
     BRANCHES,
     branch_of,
@@ -51,79 +53,8 @@ from robot.kinematics import (
     wrist_centre_radius,
 )
 from robot.model import RobotModel
-from robot.poses import interpolate_poses, pose_matrix, pose_vector
-from slicing.toolpath import DEPOSIT, INK, MACHINE
-
-
-def hours_minutes(seconds: float) -> str:
-    """A duration as "H h MM min" (or "M min SS s" under an hour)."""
-    s = int(round(float(seconds)))
-    if s >= 3600:
-        return f"{s // 3600} h {s % 3600 // 60:02d} min"
-    return f"{s // 60} min {s % 60:02d} s"
-
-
-@dataclass(frozen=True)
-class VerifySettings:
-    """Verification limits: degrees, mm, and the allowed fraction of each joint's max speed."""
-
-    margin_deg: float = 0.5
-    max_step_deg: float = 30.0
-    sample_mm: float = 10.0
-    sample_deg: float = 5.0
-    # joint targets are printed to 0.001 deg: at this arm's 2.4 m reach that alone moves the TCP
-    # by up to ~0.04 mm; Cartesian targets are printed to 0.001 mm
-    path_tolerance_mm: float = 0.05
-    speed_fraction: float = 1.0
-    max_tcp_speed_mm_s: float = 2000.0  # S= above this is refused (a placeholder for the arm's rated TCP speed)
-    tools: tuple[int, ...] = (1,)  # the H= tool numbers the cell has
-    # singularity margins, on every target and interpolated sample: DH theta5 from 0/180 deg,
-    # wrist centre from the J1 axis, elbow from stretched/folded
-    min_wrist_deg: float = 5.0
-    min_shoulder_mm: float = 50.0
-    min_elbow_deg: float = 5.0
-    allow_singularities: bool = False  # True: singular points are warnings, not problems
-    # the cell: flange -> TCP (4x4) by tool number H (empty: the robot model's own tool for every H),
-    # programs a CALLP may name that belong to the cell (the tool change), and its collision queries
-    tool_tcp: dict = field(default_factory=dict, compare=False)
-    external_programs: tuple[int, ...] = ()
-    tool_change_home: tuple[float, ...] | None = None  # joint moves there are tool changes, not points of the plan
-    # the tool change's confirm: the operator's input (mode "pause") or the cell's program (mode "callp")
-    tool_change_mode: str = "pause"
-    tool_change_input: int | None = None
-    collisions: object = field(default=None, compare=False)
-    # the cell's tools: each tool number's enable output, and what its working end does while it is on
-    # (robot.collision's NO_WORK, BEAD, SURFACE, STOCK)
-    tool_outputs: dict = field(default_factory=dict, compare=False)
-    tool_work: dict = field(default_factory=dict, compare=False)
-    # the tools' weights: (mass kg, centre of mass mm in the flange frame) by tool number H; with a plan,
-    # the loaded arm (robot.deflection) is re-simulated. compensated_deflection: the targets were moved
-    # so that the loaded TCP is the plan, which it must then be within max_loaded_error_mm
-    tool_load: dict = field(default_factory=dict, compare=False)
-    compensated_deflection: bool = False
-    max_loaded_error_mm: float = 0.1
-
-    def __post_init__(self) -> None:
-        for name in (
-            "margin_deg",
-            "max_step_deg",
-            "sample_mm",
-            "sample_deg",
-            "path_tolerance_mm",
-            "speed_fraction",
-            "max_tcp_speed_mm_s",
-            "min_wrist_deg",
-            "min_shoulder_mm",
-            "min_elbow_deg",
-            "max_loaded_error_mm",
-        ):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
-                raise InputError(f"verification setting {name} = {v!r}: expected a finite number >= 0")
-        if self.sample_mm <= 0 or self.sample_deg <= 0 or self.max_step_deg <= 0:
-            raise InputError("verification settings sample_mm, sample_deg and max_step_deg must be above 0")
-        if not self.tools or not all(isinstance(h, int) and h >= 0 for h in self.tools):
-            raise InputError(f"verification setting tools = {self.tools!r}: expected tool numbers >= 0")
+from robot.poses import pose_matrix, pose_vector
+from slicing.toolpath import DEPOSIT, INK, MACHINE, hours_minutes
 
 
 @dataclass(frozen=True)

@@ -19,11 +19,11 @@ import numpy as np
 import trimesh
 
 from robot.cellfields import mesh_file, name_of, number, numbers, pose, table_keys, whole
+from robot.cells import CELLS_DIR, builtin_cells
 from robot.exceptions import InputError
 from robot.model import RobotModel
 from robot.toolbody import BodySolid, body_from_toml, body_volume
 
-CELLS_DIR = Path(__file__).parent / "cells"
 TOOL_KINDS = ("extruder", "laser", "ink", "spindle", "probe", "scanner")
 SHAPES = ("box", "cylinder", "mesh")
 MAX_CELL_BYTES = 1024 * 1024
@@ -130,11 +130,6 @@ class Cell:
     def tool_loads(self) -> dict[int, tuple[float, tuple[float, float, float]]]:
         """(mass kg, centre of mass mm in the flange frame) by controller tool number."""
         return {t.h: (t.mass_kg, t.com_mm) for t in self.tools.values()}
-
-
-def builtin_cells() -> list[str]:
-    """Names of the cells shipped in robot/cells."""
-    return sorted(p.stem for p in CELLS_DIR.glob("*.toml"))
 
 
 def load_cell(name_or_path: str | Path) -> Cell:

@@ -19,18 +19,17 @@ from typing import Callable
 
 import numpy as np
 
-from robot.evaluate import accuracy_weights, candidate_transforms, evaluate_placements
+from robot.evaluate import MAX_EVALUATIONS, accuracy_weights, candidate_transforms, evaluate_placements
 from robot.exceptions import InputError, PlanningError
-from robot.kinematics import jacobian, solve_path
+from robot.kinematics import jacobian
 from robot.model import RobotModel
+from robot.pathsolve import solve_path
 from robot.poses import tool_frames
 from robot.stiffness import EXTRUDER_LOAD, deflection
 
 DEFAULT_WEIGHTS = {"accuracy": 1.0, "stiffness": 1.0, "margin": 0.25, "singularity": 0.25}
 
 
-#: Default limit on the pose evaluations of one placement search (job.toml [limits]).
-MAX_EVALUATIONS = 200_000_000
 #: At most this many candidates of a search are checked for collisions (best score first).
 MAX_ACCEPT_CHECKS = 24
 #: Columns of Placement.table, in the order placement_candidates.csv writes them.

@@ -17,10 +17,8 @@ from shapely.geometry import MultiPolygon
 
 from robot.exceptions import InputError
 from slicing.crosssection import to_manifold, to_shapely
+from slicing.limits import MAX_LAYERS
 from slicing.sections import Sections
-
-#: Default limit on the layers of one slicing (job.toml [limits] max_layers).
-MAX_LAYERS = 20_000
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,10 @@ origin (the part frame: origin at the centre of the base face), the solid spans 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 import manifold3d as m3
-import matplotlib
 import numpy as np
 import trimesh
 from fontTools.pens.basePen import BasePen
@@ -25,40 +22,7 @@ from shapely.geometry import MultiPolygon
 
 from robot.exceptions import InputError, RobohmError
 from slicing.crosssection import from_manifold, to_shapely
-
-#: Short names for fonts robohm can find by itself; anything else is a font file path,
-#: optionally "path.ttc#N" for face N of a collection.
-FONT_ALIASES = {
-    "dejavu-sans": ("matplotlib", "DejaVuSans.ttf", 0),
-    "noto-sans-cjk-sc": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 2),
-    "noto-sans-cjk-jp": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 0),
-    "noto-sans-cjk-tc": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 3),
-    "noto-sans-cjk-kr": ("noto_cjk_sans_otc", "NotoSansCJK-Regular.ttc", 1),
-}
-DEFAULT_FONT = "dejavu-sans"
-
-
-def font_path(font: str | None) -> tuple[Path, int]:
-    """Resolve a font alias or 'path[#index]' to (file, face index)."""
-    font = font or DEFAULT_FONT
-    if font in FONT_ALIASES:
-        package, name, index = FONT_ALIASES[font]
-        if package == "matplotlib":
-            return Path(matplotlib.get_data_path()) / "fonts" / "ttf" / name, index
-        try:
-            mod = __import__(package)
-        except ImportError:
-            raise InputError(
-                f"font '{font}' needs the Python package {package} (pip install {package.replace('_', '-')})"
-            ) from None
-        return Path(os.path.dirname(mod.__file__)) / name, index
-    text, _, idx = font.partition("#")
-    if idx and not idx.isdigit():
-        raise InputError(f"font '{font}': the face index after '#' must be a whole number")
-    path = Path(text)
-    if not path.is_file():
-        raise InputError(f"font '{font}': no such file (or use one of: {', '.join(FONT_ALIASES)})")
-    return path, int(idx or 0)
+from slicing.fonts import DEFAULT_FONT, FONT_ALIASES, font_path
 
 
 def _font_key(font: str | None) -> tuple[str, int]:

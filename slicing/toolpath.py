@@ -27,6 +27,14 @@ _CSV_HEADER = "x_mm,y_mm,z_mm,axis_x,axis_y,axis_z,layer,speed_mm_s,kind"
 _CSV_HEADER_WIDTH = _CSV_HEADER + ",width_mm"
 
 
+def hours_minutes(seconds: float) -> str:
+    """A duration as "H h MM min" (or "M min SS s" under an hour)."""
+    s = int(round(float(seconds)))
+    if s >= 3600:
+        return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    return f"{s // 60} min {s % 60:02d} s"
+
+
 @dataclass(frozen=True)
 class Toolpath:
     """A tool path: ``points`` (N,3) mm, ``axis`` (N,3) unit tool axis (pointing from the

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.run import run_job
 from robot.model import load_robot, robot_from_dh
 
 ALPHA = [90, 0, 90, -90, 90, 0]
@@ -27,6 +28,31 @@ def copy_sample(name, tmp_path):
     """A copy of samples/NAME under tmp_path, without its outputs and cache."""
     dst = tmp_path / name
     shutil.copytree(SAMPLES / name, dst, ignore=shutil.ignore_patterns("out", "out.failed", ".robohm-cache"))
+    return dst
+
+
+@pytest.fixture(scope="session")
+def sample_run(tmp_path_factory):
+    """sample_run(NAME): a copy of samples/NAME after one `run_job`, made once per test session (per
+    pytest-xdist worker) and shared by every test that reads its out/: read it, never change it
+    (copy it with ran_copy first)."""
+    done = {}
+
+    def get(name):
+        if name not in done:
+            job = copy_sample(name, tmp_path_factory.mktemp("sample"))
+            result = run_job(job)
+            assert result.code == 0, result.message
+            done[name] = job
+        return done[name]
+
+    return get
+
+
+def ran_copy(folder, tmp_path):
+    """A copy of a job folder that has run (a sample_run): its inputs, out/ and cache, to change freely."""
+    dst = tmp_path / folder.name
+    shutil.copytree(folder, dst, symlinks=True)
     return dst
 
 

@@ -7,21 +7,14 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import copy_sample
+from conftest import ran_copy
 
-from pipeline.run import run_job
 from postproc.verify import built_heights
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
-from vision.adapt import (
-    AdaptSettings,
-    HeightGrid,
-    footprint_grid,
-    layer_moves,
-    plan_layers,
-    top_height_map,
-)
+from vision.adapt import HeightGrid, footprint_grid, layer_moves, plan_layers, top_height_map
+from vision.adapt_settings import AdaptSettings
 from vision.buildsim import deposit_layer, mill, nominal_material, scan_top
 
 H = 2.0
@@ -103,9 +96,8 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
 
 
-def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path, wall):
-    job = copy_sample("adaptive-wall", tmp_path)
-    assert run_job(job).code == 0
+def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path, wall, sample_run):
+    job = ran_copy(sample_run("adaptive-wall"), tmp_path)
     nominal, grid, top = wall
     z = deposit_layer(
         np.where(grid.inside, top[0] - H, np.nan), grid, nominal, 0, H, _low_half, nominal_material(nominal, 0, H)

@@ -21,8 +21,8 @@ from pipeline.outputs import folder_lock
 from pipeline.run import run_job
 from robot.exceptions import PlanningError
 from slicing import sequence
+from slicing.bead import void_density
 from slicing.parts import load_model
-from slicing.raster import void_density
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "data" / "bad"
@@ -124,7 +124,7 @@ def test_singularities_can_be_allowed_as_warnings(capsys):
 def test_verify_through_the_installed_entry_point_exit_codes():
     def run(case):
         return subprocess.run(
-            [sys.executable, "-m", "pipeline.entry", "verify", *sorted((BAD / "programs" / case).iterdir())],
+            [sys.executable, "-m", "pipeline.cli", "verify", *sorted((BAD / "programs" / case).iterdir())],
             capture_output=True,
             text=True,
         )
@@ -455,7 +455,7 @@ def test_ctrl_c_mid_run_is_interrupted_exit_130_and_out_unchanged(tmp_path):
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("[placement]\n", "[placement]\ntransform = [0, -1600, 735, 0, 0, 0]\n"))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pipeline.entry", "run", str(job), "--quiet"],
+        [sys.executable, "-m", "pipeline.cli", "run", str(job), "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

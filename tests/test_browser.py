@@ -14,9 +14,6 @@ from pathlib import Path
 import pytest
 import trimesh
 import websocket
-from conftest import copy_sample
-
-from pipeline.run import run_job
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -113,12 +110,9 @@ def browser(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def boeing(tmp_path_factory):
+def boeing(sample_run):
     """The BOEING board job (a probed surface, the compensated ink path on it), run once."""
-    job = copy_sample("boeing-board", tmp_path_factory.mktemp("browser"))
-    result = run_job(job)
-    assert result.code == 0, result.message
-    return job / "out"
+    return sample_run("boeing-board") / "out"
 
 
 def test_viewer_draws_the_cell_offline(boeing, browser, tmp_path):

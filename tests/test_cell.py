@@ -8,7 +8,6 @@ import fcl
 import numpy as np
 import pytest
 import trimesh
-from conftest import copy_sample
 from test_bad_inputs import TINY
 
 from pipeline.cli import main
@@ -17,7 +16,8 @@ from pipeline.stages import cell_checks
 from postproc.motion import ToolUse
 from postproc.nachi import program_texts
 from postproc.nachi_parse import parse_program, scan_moves
-from postproc.verify import VerifySettings, built_heights, verify
+from postproc.settings import VerifySettings
+from postproc.verify import built_heights, verify
 from robot import collision
 from robot.cell import load_cell
 from robot.collision import CellCollisions
@@ -220,12 +220,8 @@ def test_the_text_job_lands_on_the_build_plate(tmp_path):
     assert np.allclose(work[:, 2], load_cell("paper_cell").table_top_z + layer_top, atol=1e-6)
 
 
-def test_bearing_seat_uses_a_tool_per_operation_with_a_change_between(tmp_path):
-    out = ROOT / "samples" / "bearing-seat" / "out" / "programs"
-    if not out.is_dir():  # make demo has not run here: run the sample
-        job = copy_sample("bearing-seat", tmp_path)
-        assert run_job(job).code == 0
-        out = job / "out" / "programs"
+def test_bearing_seat_uses_a_tool_per_operation_with_a_change_between(sample_run):
+    out = sample_run("bearing-seat") / "out" / "programs"
     (program,) = sorted(out.glob("*-A.*"))
     prog = parse_program(program)
     tools, changes, last = [], 0, None
@@ -242,11 +238,8 @@ def test_bearing_seat_uses_a_tool_per_operation_with_a_change_between(tmp_path):
     assert set(tools) == {cell.tool("laser").h, cell.tool("spindle").h}
 
 
-def test_every_chunk_starts_with_a_joint_move_and_ends_with_outputs_off(tmp_path):
-    job = copy_sample("fpm-large", tmp_path)
-    r = run_job(job)
-    assert r.code == 0, r.message
-    programs = sorted((job / "out" / "programs").glob("*-A.*"))
+def test_every_chunk_starts_with_a_joint_move_and_ends_with_outputs_off(sample_run):
+    programs = sorted((sample_run("fpm-large") / "out" / "programs").glob("*-A.*"))
     main_prog, chunks = programs[0], programs[1:]
     assert len(chunks) > 1 and "layers" in main_prog.read_text()
     for f in chunks:

@@ -88,16 +88,3 @@ def test_failed_run_keeps_previous_output(tmp_path):
     assert r.returncode == 2 and "overlap" in r.stderr
     assert (out / "toolpath.npz").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folders left behind
-
-
-def test_slice_loads_only_what_slicing_needs():
-    # the console script imports a command's libraries before it runs: for slice, not OpenCV or Open3D
-    # (pipeline.commands brings those in, for the other commands)
-    code = (
-        "import sys\nsys.argv = ['robohm', 'slice', '--help']\nfrom pipeline import entry\n"
-        "try:\n    entry.main()\nexcept SystemExit:\n    pass\n"
-        "print('loaded:', ','.join(m for m in ('open3d', 'cv2', 'pipeline.commands') if m in sys.modules))"
-    )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert "--layer" in r.stdout  # the slice command's own help
-    assert r.stdout.strip().splitlines()[-1] == "loaded:"

@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from pipeline.cli import build_parser, main
+from pipeline.cli import main
+from pipeline.cli.parser import build_parser
 from pipeline.job import SCHEMA, load_job
 from pipeline.run import run_job
 from pipeline.slicejob import SliceSettings

@@ -19,10 +19,11 @@ from test_bad_inputs import TINY, cli
 
 from pipeline.run import run_job
 from pipeline.stages import cell_checks, path_tools
-from postproc.nachi import NachiSettings, program_texts
+from postproc.nachi import program_texts
 from postproc.nachi_parse import scan_moves
+from postproc.settings import NachiSettings, VerifySettings
 from postproc.travel import lift_travels
-from postproc.verify import VerifySettings, verify
+from postproc.verify import verify
 from robot import collision
 from robot.cell import cell_from_mapping, load_cell
 from robot.collision import BEAD, NO_WORK, CellCollisions

@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from pipeline.stiffnessjob import COLUMNS
-from postproc.motion import MotionSettings, ToolUse, plan_motion
+from postproc.motion import ToolUse, plan_motion
 from postproc.nachi import program_texts
 from postproc.nachi_parse import scan_moves
-from postproc.verify import VerifySettings, verify
+from postproc.settings import MotionSettings, VerifySettings
+from postproc.verify import verify
 from robot.cell import load_cell
 from robot.deflection import (
     gravity_model,

@@ -23,11 +23,10 @@ from robot.evaluate import (
     evaluate_placements,
     paper_cube_centres,
     paper_path,
-    spacing_change_first_order,
-    track_widths,
     zigzag_accuracy_study,
 )
-from robot.kinematics import fk, solve_path
+from robot.kinematics import fk
+from robot.pathsolve import solve_path
 from robot.placement import _subsampled_moves, best_placement
 from robot.poses import tool_frames
 from robot.stiffness import cartesian_stiffness, stiffness_index
@@ -40,6 +39,7 @@ from robot.stiffness_study import (
     stiffness_basis,
     stiffness_study,
 )
+from robot.trackwidth import spacing_change_first_order, track_widths
 from slicing.layers import slice_layers
 from slicing.parametric import block
 from slicing.raster import zigzag_toolpath

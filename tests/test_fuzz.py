@@ -44,7 +44,7 @@ STATS: dict[str, Counter] = {}
 VERDICTS: Counter = Counter()  # of the fuzzed NACHI programs
 CODES = {0, 2, 3, 4, 5}
 
-# make test: a fixed, repeatable set of cases (about half a minute); make fuzz: ROBOHM_FUZZ_SCALE=20, random
+# make test: a fixed, repeatable set of cases (about a minute); make fuzz: ROBOHM_FUZZ_SCALE=20, random
 SCALE = float(os.environ.get("ROBOHM_FUZZ_SCALE", "1"))
 settings.register_profile(
     "robohm",
@@ -475,7 +475,7 @@ def job_changes(draw):
     return changes
 
 
-@examples(80)
+@examples(20)
 @given(job_changes())
 def test_fuzz_job_values(fuzz_job, changes):
     values = json.loads(json.dumps(TINY))

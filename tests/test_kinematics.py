@@ -21,10 +21,10 @@ from robot.kinematics import (
     manipulability,
     min_singular_value,
     singularity_flags,
-    solve_path,
     unwrap_in_limits,
 )
 from robot.model import robot_from_dh
+from robot.pathsolve import solve_path
 from robot.poses import pose_matrix
 
 

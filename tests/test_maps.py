@@ -16,15 +16,15 @@ from robot.evaluate import (
     evaluate_placements,
     fan_map,
     sensitivity_weights,
-    track_width_monte_carlo,
-    track_widths,
     zigzag_accuracy_study,
 )
 from robot.exceptions import PlanningError
-from robot.kinematics import fk, jacobian, solve_path
+from robot.kinematics import fk, jacobian
+from robot.pathsolve import solve_path
 from robot.placement import best_placement
 from robot.poses import pose_matrix, tool_frames
 from robot.stiffness import cartesian_stiffness, compliance, deflection, stiffness_index
+from robot.trackwidth import track_width_monte_carlo, track_widths
 from slicing.parametric import block_toolpath, paper_zigzag
 from slicing.raster import raster_tracks
 

@@ -9,8 +9,9 @@ import pytest
 import trimesh
 from gcodeparser import parse_gcode_lines
 
-from postproc.gcode import ExtruderSettings, extruder_gcode
+from postproc.gcode import extruder_gcode
 from postproc.screw import Screw
+from postproc.settings import ExtruderSettings
 from slicing.layers import slice_layers
 from slicing.parametric import block
 from slicing.raster import zigzag_toolpath

@@ -7,7 +7,7 @@ from postproc.motion_csv import MotionCsvPost, motion_csv_texts, read_motion_csv
 from postproc.nachi import program_texts
 from postproc.nachi_parse import FRAMES, INTERPS, scan_moves
 from postproc.verify import verify
-from robot.kinematics import solve_path
+from robot.pathsolve import solve_path
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
 

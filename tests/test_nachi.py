@@ -5,11 +5,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from postproc.nachi import NachiPost, NachiSettings, program_name, write_program
+from postproc.nachi import NachiPost, program_name, write_program
 from postproc.nachi_parse import parse_program
+from postproc.settings import NachiSettings
 from postproc.verify import verify
 from robot.exceptions import InputError, VerificationError
-from robot.kinematics import fk, solve_path
+from robot.kinematics import fk
+from robot.pathsolve import solve_path
 from robot.poses import pose_matrix, pose_vector
 from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT

@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import copy_sample
+from conftest import copy_sample, ran_copy
 from dask.distributed import LocalCluster
 from scipy.spatial import cKDTree
 
@@ -39,11 +39,8 @@ def robohm(*args, **kw):
     return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True, **kw)
 
 
-def test_zigzag_laser_sample(tmp_path):
-    job = copy_sample("zigzag-laser", tmp_path)
-    r = run_job(job)
-    assert r.code == 0, r.message
-    out = job / "out"
+def test_zigzag_laser_sample(sample_run):
+    out = sample_run("zigzag-laser") / "out"
     progs = sorted((out / "programs").glob("SC300F-01-A.*"))
     assert [p.name for p in progs] == ["SC300F-01-A.010"]
     placement = __import__("json").loads((out / "placement.json").read_text())
@@ -59,10 +56,8 @@ def test_zigzag_laser_sample(tmp_path):
     assert "PASSED" in html and "data:image/png;base64," in html
 
 
-def test_fpm_large_sample(tmp_path):
-    job = copy_sample("fpm-large", tmp_path)
-    r = run_job(job)
-    assert r.code == 0, r.message
+def test_fpm_large_sample(sample_run):
+    job = sample_run("fpm-large")
     out = job / "out" / "programs"
     names = sorted(p.name for p in out.iterdir())
     assert "extruder.gcode" in names and "screw_machining.gcode" in names
@@ -83,15 +78,12 @@ def test_fpm_large_sample(tmp_path):
     assert re.search(r"the tool's weight sags it up to [4-7]\.\d\d mm, RMS \d\.\d\d \(not compensated\)", log)
 
 
-def test_fpm_large_compensated_sample_lands_the_loaded_arm_on_the_plan(tmp_path):
+def test_fpm_large_compensated_sample_lands_the_loaded_arm_on_the_plan(sample_run):
     """The sample with compensate_deflection: the programmed targets lie above the plan by the sag
     (up to ~5.6 mm, never below it), the header says so, verification re-simulates the loaded arm
     and finds it on the plan, and the report shows the sag figure. Its uncompensated twin reports
     the sag it leaves."""
-    job = copy_sample("fpm-large-compensated", tmp_path)
-    r = run_job(job)
-    assert r.code == 0, r.message
-    out = job / "out"
+    out = sample_run("fpm-large-compensated") / "out"
     text = (out / "robohm.log").read_text()
     m = re.search(r"loaded TCP within (\d+\.\d+) mm, RMS [\d.]+ of the plan .* sag it up to (\d+\.\d+) mm", text)
     assert m and float(m.group(1)) <= 0.1 and 4.0 < float(m.group(2)) < 8.0, text
@@ -131,11 +123,11 @@ def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["zigzag-laser", "bearing-seat"])
-def test_outputs_are_byte_identical(tmp_path, name):
+def test_outputs_are_byte_identical(tmp_path, sample_run, name):
     """The same job, in two folders, one run reusing nothing: the same bytes (keys included), but for
     the log's times (its lines without their timestamps and times are the same too)."""
-    a, b = copy_sample(name, tmp_path / "a"), copy_sample(name, tmp_path / "b")
-    assert run_job(a).code == 0 and run_job(b, use_cache=False).code == 0
+    a, b = sample_run(name), copy_sample(name, tmp_path / "b")
+    assert run_job(b, use_cache=False).code == 0
     files = sorted(p.relative_to(a / "out") for p in (a / "out").rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(b / "out") for p in (b / "out").rglob("*") if p.is_file())
     for f in files:
@@ -151,9 +143,8 @@ def test_outputs_are_byte_identical(tmp_path, name):
     assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ robohm ", (a / "out" / "robohm.log").read_text())
 
 
-def test_killed_run_leaves_previous_output_intact(tmp_path):
-    job = copy_sample("fpm-large", tmp_path)
-    assert run_job(job).code == 0
+def test_killed_run_leaves_previous_output_intact(tmp_path, sample_run):
+    job = ran_copy(sample_run("fpm-large"), tmp_path)
     before = {p: p.read_bytes() for p in (job / "out").rglob("*") if p.is_file()}
     old_paths = set((job / ".robohm-cache").glob("toolpath-*"))
     toml = job / "job.toml"
@@ -270,10 +261,8 @@ def test_job_reference_page_is_current():
     assert (ROOT / "docs" / "job-reference.md").read_text() == reference_markdown() + "\n"
 
 
-def test_boeing_board_sample(tmp_path):
-    job = copy_sample("boeing-board", tmp_path)
-    r = run_job(job)
-    assert r.code == 0, r.message
+def test_boeing_board_sample(sample_run):
+    job = sample_run("boeing-board")
     out = job / "out"
     placed = __import__("slicing.toolpath", fromlist=["load_toolpath"]).load_toolpath(out / "toolpath_robot.npz")
     c = placed.meta["compensation"]

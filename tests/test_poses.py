@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from robot import poses as poses_module
+from robot import interpolation as poses_module
 from robot.exceptions import InputError
-from robot.poses import check_rigid, interpolate_poses, invert, pose_matrix, pose_vector
+from robot.interpolation import interpolate_poses
+from robot.poses import check_rigid, invert, pose_matrix, pose_vector
 
 
 def test_rotation_matches_scipy_intrinsic_zyx(rng):

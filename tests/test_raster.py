@@ -7,6 +7,7 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
 from robot.exceptions import InputError
+from slicing.bead import spacing_for_void_density, void_density
 from slicing.buildability import fill_notes
 from slicing.crosssection import from_manifold, from_shapely
 from slicing.layers import slice_layers
@@ -17,8 +18,6 @@ from slicing.raster import (
     raster_tracks,
     read_contour_points,
     scan_segments,
-    spacing_for_void_density,
-    void_density,
     write_contour_points,
     zigzag_toolpath,
 )

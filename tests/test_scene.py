@@ -4,7 +4,7 @@ where FK puts them, the path's polylines move for move, a dense part simplified 
 import numpy as np
 import trimesh
 
-from pipeline.scene import _SIDES, MAX_PART_FACES, THIN_LINK_MM, cell_scene, path_polylines, robot_bodies
+from pipeline.report.scene import _SIDES, MAX_PART_FACES, THIN_LINK_MM, cell_scene, path_polylines, robot_bodies
 from robot.cell import load_cell
 from robot.kinematics import fk, joint_origins
 from slicing.toolpath import DEPOSIT, TRAVEL, Toolpath

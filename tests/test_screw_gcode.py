@@ -9,17 +9,11 @@ from scipy.optimize import brentq
 from scipy.sparse import diags_array, eye_array, kron
 from scipy.sparse.linalg import spsolve
 
-from postproc.gcode import (
-    ExtruderSettings,
-    MachiningSettings,
-    cnc_gcode,
-    deposit_segments,
-    extruder_gcode,
-    screw_machining_gcode,
-)
+from postproc.gcode import cnc_gcode, deposit_segments, extruder_gcode, screw_machining_gcode
 from postproc.nachi import write_program
 from postproc.nachi_parse import parse_program
 from postproc.screw import INCH, Melt, Screw, shape_factors
+from postproc.settings import ExtruderSettings, MachiningSettings
 from robot.exceptions import InputError, PlanningError
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath

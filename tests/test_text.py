@@ -6,7 +6,8 @@ import shapely
 import uharfbuzz as hb  # the test extra installs it: an independent shaper
 
 from robot.exceptions import InputError
-from slicing.text import _load, font_path, glyph_positions, text_model, text_outline
+from slicing.fonts import font_path
+from slicing.text import _load, glyph_positions, text_model, text_outline
 
 
 def test_text_solid_is_watertight_with_volume_area_times_depth():

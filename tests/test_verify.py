@@ -7,7 +7,8 @@ from postproc import verify as verify_module
 from postproc.nachi import NachiPost, write_program
 from postproc.nachi_parse import parse_program
 from postproc.verify import verify
-from robot.kinematics import fk, solve_path
+from robot.kinematics import fk
+from robot.pathsolve import solve_path
 from robot.poses import pose_matrix
 from slicing.parametric import block_toolpath
 

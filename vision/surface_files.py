@@ -6,6 +6,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+from robot.choices import UNITS
 from robot.exceptions import InputError
 from vision.clouds import read_cloud
 from vision.surface import (
@@ -16,7 +17,7 @@ from vision.surface import (
     fit_scan_surface,
     read_points,
 )
-from vision.units import UNITS, in_mm
+from vision.units import in_mm
 
 #: How a file is taken: a probe grid, a scan, or by its content ("auto").
 ROLES = ("auto", "probe", "scan")

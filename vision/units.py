@@ -10,10 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
+from robot.choices import UNITS
 from robot.exceptions import InputError
 
-#: Length units a measurement file may be in, and their size in mm.
-UNITS = {"mm": 1.0, "m": 1000.0, "inch": 25.4}
 #: The plausible size (bounding-box diagonal, mm) of a measured surface in a robot cell.
 MIN_EXTENT_MM, MAX_EXTENT_MM = 1.0, 20000.0
 

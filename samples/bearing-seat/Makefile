@@ -8,7 +8,7 @@ INPUTS := bearing_seat.step left.png right.png stereo.json markers.csv
 all: $(INPUTS)
 	$(ROBOHM) run .
 
-$(INPUTS): make_inputs.py
+$(INPUTS): | make_inputs.py  # made when missing (the committed ones are what it makes)
 	$(PYTHON) make_inputs.py
 
 inputs:

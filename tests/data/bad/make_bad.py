@@ -19,8 +19,8 @@ import trimesh
 from postproc.nachi import write_program
 from robot.model import load_robot
 from robot.poses import pose_matrix
+from slicing.fonts import font_path
 from slicing.parametric import block_toolpath
-from slicing.text import font_path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import plotly.graph_objects as go
 
-from pipeline.scene import KIND_COLOURS, CellScene, path_polylines, work_zone
+from pipeline.report.scene import KIND_COLOURS, CellScene, path_polylines, work_zone
 from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL
 
 #: At most this many steps on the layer slider (layers are grouped evenly beyond it).
@@ -177,7 +177,7 @@ def _whole_cell() -> dict:
 
 
 def _work_zone(scene: CellScene) -> dict:
-    """The scene's axis ranges of the work zone cube (pipeline.scene.work_zone)."""
+    """The scene's axis ranges of the work zone cube (pipeline.report.scene.work_zone)."""
     lo, hi = work_zone(scene)
     out = {f"scene.{a}axis.range": [float(x0), float(x1)] for a, x0, x1 in zip("xyz", lo, hi)}
     return out | {"scene.aspectmode": "cube"}

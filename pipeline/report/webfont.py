@@ -6,11 +6,13 @@ from __future__ import annotations
 import base64
 import io
 import logging
+from functools import lru_cache
 
 from fontTools import subset
 from fontTools.ttLib import TTFont
 
-from slicing.text import DEFAULT_FONT, FONT_ALIASES, font_cmap, font_path
+from slicing.fonts import DEFAULT_FONT, FONT_ALIASES, font_path
+from slicing.text import font_cmap
 
 logging.getLogger("fontTools.subset").setLevel(logging.ERROR)  # "FFTM NOT subset" and the like
 
@@ -18,8 +20,10 @@ logging.getLogger("fontTools.subset").setLevel(logging.ERROR)  # "FFTM NOT subse
 PAGE_FONTS = (DEFAULT_FONT, "noto-sans-cjk-sc")
 
 
+@lru_cache(maxsize=32)
 def _subset(alias: str, text: str) -> bytes:
-    """The glyphs of `text` from the font `alias` as an OpenType file (bytes), without hinting."""
+    """The glyphs of `text` from the font `alias` as an OpenType file (bytes), without hinting (kept for
+    the process: pages of one run, or of a batch of jobs, mostly use the same glyphs)."""
     path, index = font_path(alias)
     options = subset.Options()
     options.hinting = False

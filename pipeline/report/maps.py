@@ -10,8 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.outputs import atomic_dir
-from pipeline.previews import plt, save_figure
+from pipeline.report.previews import plt, save_figure
 from robot.error_model import joint_sensitivity
 from robot.evaluate import (
     PAPER_ERROR_GROUPS,
@@ -22,8 +21,6 @@ from robot.evaluate import (
     line_map,
     paper_cube_centres,
     paper_path,
-    track_width_monte_carlo,
-    track_widths,
     zigzag_accuracy_study,
 )
 from robot.model import RobotModel
@@ -31,6 +28,7 @@ from robot.placement import TABLE_COLUMNS
 from robot.poses import pose_matrix
 from robot.stiffness import EXTRUDER_LOAD
 from robot.stiffness_study import PAPER_II_ANGLES, stiffness_study
+from robot.trackwidth import track_width_monte_carlo, track_widths
 
 
 def _csv(path: Path, header: list[str], rows) -> None:
@@ -291,27 +289,10 @@ MAPS = {
 }
 
 
-def write_map(
-    kind: str, model: RobotModel, out_dir: str | Path, executor=None, load=None, metric: str = "physical"
-) -> tuple[list[Path], str]:
-    """Compute map `kind` and write its CSV and PNG files into out_dir (atomically).
-
-    executor and metric: the accuracy study's (chunks run on the executor); load: the stiffness
-    map's TCP wrench (N, N*m)."""
-    out_dir = Path(out_dir)
-    kwargs = (
-        {"executor": executor, "metric": metric}
-        if kind == "accuracy"
-        else ({"load": np.asarray(load, float)} if kind == "stiffness" and load is not None else {})
-    )
-    with atomic_dir(out_dir) as tmp:
-        names, summary = MAPS[kind](model, tmp, **kwargs)
-    return [out_dir / n for n in names], summary
-
-
-def placement_files(placement, out: Path, figures: str = "") -> list[str]:
+def placement_files(placement, out: Path, figures: str = "", map_figure: bool = True) -> list[str]:
     """placement.json, placement_candidates.csv and (under out/figures) placement_map.png for a
-    robot.placement.Placement; returns the names relative to out."""
+    robot.placement.Placement (the map only with map_figure; placement_figure draws it alone);
+    returns the names relative to out."""
     (out / "placement.json").write_text(
         json.dumps(
             {
@@ -329,15 +310,19 @@ def placement_files(placement, out: Path, figures: str = "") -> list[str]:
         keys = list(TABLE_COLUMNS)  # a fixed order: the cache's JSON sorts the rows' keys
         _csv(out / "placement_candidates.csv", keys, [[r[k] for k in keys] for r in placement.table])
         names.append("placement_candidates.csv")
-    m = placement.maps
-    if m:
-        pos, score = m["positions"], m["score"]
-        best = np.where(np.isfinite(score), score, np.inf).min(axis=1)
-        fig = _placement_figure(pos, score, best, placement)
+    if placement.maps and map_figure:
         picture = f"{figures}/placement_map.png" if figures else "placement_map.png"
-        save_figure(fig, out / picture)
+        placement_figure(placement, out / picture)
         names.append(picture)
     return names
+
+
+def placement_figure(placement, out: Path) -> Path:
+    """The placement search's scores as a picture (see _placement_figure)."""
+    pos, score = placement.maps["positions"], placement.maps["score"]
+    best = np.where(np.isfinite(score), score, np.inf).min(axis=1)
+    save_figure(_placement_figure(pos, score, best, placement), out)
+    return out
 
 
 def _placement_figure(pos: np.ndarray, score: np.ndarray, best: np.ndarray, placement):

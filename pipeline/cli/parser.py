@@ -1,7 +1,8 @@
-"""The `robohm` command line: one argparse parser, one subcommand per capability.
+"""robohm's argument parser: every command, its options and its --help, nothing else.
 
-Every RobohmError becomes one line on stderr and its exit code (2 bad input, 3 planning
-failure, 4 verification failure); anything else escaping is a bug.
+It imports only argparse and the few names its choices list; each command's handler lives in its
+own module of pipeline/cli (pipeline.cli.dispatch.HANDLERS), which the entry point imports
+for the one command it runs.
 """
 
 from __future__ import annotations
@@ -11,35 +12,9 @@ import importlib
 import math
 import re
 import sys
-import warnings
-from typing import Callable, Sequence
-
-import numpy as np
-from rich.console import Console
-from rich.table import Table
 
 from pipeline import __version__
-from robot.evaluate import METRICS
-from robot.exceptions import INTERRUPTED, RobohmError
-from robot.jointpath import FLAG_NAMES
-from robot.kinematics import BRANCHES, fk, ik, singularity_flags
-from robot.model import load_robot
-from robot.poses import pose_matrix, pose_vector
-from vision.units import UNITS
-
-#: Commands served by this module alone (the kinematics); the others live in pipeline.commands, which
-#: loads trimesh, shapely, manifold3d, OpenCV, Open3D and matplotlib: it is imported only when needed.
-LIGHT_COMMANDS = ("ik", "fk")
-#: Commands whose handler lives in a lighter module of its own (the others: pipeline.commands).
-COMMAND_MODULES = {"slice": "pipeline.slicecmd"}
-
-
-def command_module(name: str) -> str | None:
-    """The module that registers command `name`'s handler (None: this one)."""
-    return None if name in LIGHT_COMMANDS else COMMAND_MODULES.get(name, "pipeline.commands")
-
-
-_COMMANDS: dict[str, Callable[[argparse.Namespace, Console], int]] = {}
+from robot.choices import METRICS, UNITS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -509,122 +484,3 @@ def build_parser() -> argparse.ArgumentParser:
         help="roughing depth of cut, mm (default {post.screw_depth_per_pass_mm})",
     )
     return parser
-
-
-def wrote(console: Console, files) -> None:
-    """List the files a command wrote."""
-    for f in files:
-        console.print(f"  wrote {f}")
-
-
-def command(name: str):
-    """Register a subcommand handler."""
-
-    def deco(fn):
-        _COMMANDS[name] = fn
-        return fn
-
-    return deco
-
-
-@command("ik")
-def _cmd_ik(args: argparse.Namespace, console: Console) -> int:
-    model = load_robot(args.robot)
-    T = pose_matrix(np.array(args.pose))
-    q, exists = ik(model, T, limits=False)
-    _, valid = ik(model, T, limits=True)
-    table = Table(title=f"{model.name}: IK of ({', '.join(f'{v:g}' for v in args.pose)})")
-    table.add_column("#", justify="right")
-    table.add_column("branch")
-    for j in range(6):
-        table.add_column(f"J{j + 1} (deg)", justify="right")
-    table.add_column("notes")
-    shown = 0
-    for b in range(8):
-        if not exists[0, b] or (not valid[0, b] and not args.all):
-            continue
-        flags = int(singularity_flags(model, q[0, b])[0])
-        notes = [f"near {name} singularity" for bit, name in FLAG_NAMES.items() if flags & bit]
-        if not valid[0, b]:
-            notes.append("outside joint limits")
-        table.add_row(str(b), BRANCHES[b], *(f"{v:.3f}" for v in q[0, b]), ", ".join(notes))
-        shown += 1
-    if shown == 0:
-        reason = "out of reach" if not exists.any() else "reachable only outside the joint limits (try --all)"
-        sys.stderr.write(f"robohm ik: pose ({', '.join(f'{v:g}' for v in args.pose)}) is {reason} for {model.name}\n")
-        return 3
-    console.print(table)
-    return 0
-
-
-@command("fk")
-def _cmd_fk(args: argparse.Namespace, console: Console) -> int:
-    model = load_robot(args.robot)
-    q = np.array(args.joints)
-    lo, hi = model.joint_limits.T
-    outside = [f"J{j + 1}={q[j]:g} (limits {lo[j]:g}..{hi[j]:g})" for j in range(6) if not lo[j] <= q[j] <= hi[j]]
-    v = pose_vector(fk(model, q))[0]
-    console.print(f"{model.name}: TCP (x, y, z, Rz, Ry, Rx) = ({', '.join(f'{x:.3f}' for x in v)})  [mm, deg]")
-    if outside:
-        console.print(f"[yellow]warning:[/] outside the joint limits: {', '.join(outside)}")
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `robohm` console script; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not args.command:
-        parser.print_help()
-        return 2
-    console = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
-
-    def work() -> int:
-        module = command_module(args.command)
-        if module is not None:
-            importlib.import_module(module)  # registers the command's handler
-        return _COMMANDS[args.command](args, console)
-
-    return guarded(args.command, work)
-
-
-def guarded(command: str, work: Callable[[], int]) -> int:
-    """Run a command: every failure becomes one line on stderr and its exit code (see
-    robot.exceptions); an unexpected exception is reported as an internal error (exit 1).
-    Python warnings become "warning:" lines on stderr."""
-    warnings.showwarning = lambda message, category, *rest, **kw: sys.stderr.write(
-        f"robohm {command}: warning: {message}\n"
-    )
-    try:
-        return work()
-    except RobohmError as exc:
-        sys.stderr.write(f"robohm {command}: {exc}\n")
-        return exc.exit_code
-    except KeyboardInterrupt:
-        sys.stderr.write(f"robohm {command}: interrupted\n")
-        return INTERRUPTED
-    except RecursionError:
-        sys.stderr.write(f"robohm {command}: an input is nested too deeply to read\n")
-        return 2
-    except MemoryError:
-        sys.stderr.write(
-            f"robohm {command}: the job needs more memory than this machine has; lower a size, "
-            "count or resolution setting\n"
-        )
-        return 2
-    except OSError as exc:
-        where = f"{exc.filename}: " if exc.filename else ""
-        sys.stderr.write(f"robohm {command}: {where}{exc.strerror or exc}\n")
-        return 2
-    except Exception as exc:  # a bug: one line, not a traceback, and never a known failure's code
-        sys.stderr.write(
-            f"robohm {command}: internal error ({type(exc).__name__}: {exc}); please report it "
-            "with the input that caused it\n"
-        )
-        return 1
-
-
-if __name__ == "__main__":  # python -m pipeline.cli: run as the console script does (one pipeline.cli module)
-    from pipeline.entry import main as entry_main  # noqa: PLC0415 (entry imports this module by its name)
-
-    raise SystemExit(entry_main())

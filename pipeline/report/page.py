@@ -15,16 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.job import toml_value
-from pipeline.jobfile import effective_values
-from pipeline.previews import plt, save_figure
-from pipeline.webfont import font_face_css, font_stack
+from pipeline.report.previews import plt, save_figure
+from pipeline.report.webfont import font_face_css, font_stack
 from postproc.motion import point_tools
-from postproc.verify import hours_minutes
 from robot.deflection import ToolLoad
 from robot.model import RobotModel
 from robot.poses import pose_vector
-from slicing.toolpath import KIND_NAMES, TRAVEL
+from slicing.toolpath import KIND_NAMES, TRAVEL, hours_minutes
 
 _STYLE = (
     "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}\n"
@@ -37,7 +34,7 @@ _STYLE = (
 )
 _TAGS = re.compile(r"<[^>]+>")
 #: The comparison of robohm's maps with the papers' tables (linked where the report shows a map).
-FIDELITY_DOC = Path(__file__).resolve().parents[1] / "docs" / "fidelity.md"
+FIDELITY_DOC = Path(__file__).resolve().parents[2] / "docs" / "fidelity.md"
 
 
 def joints_figure(q: np.ndarray, robot: RobotModel, out: Path, title: str = "") -> Path:
@@ -191,11 +188,22 @@ def _page(title: str, body: str, text_for_fonts: str) -> str:
 
 
 def write_report(
-    out: Path, job, mesh, layers, path, placement, posted: dict, files: list[str], cell=None, tools=None
+    out: Path,
+    job,
+    mesh,
+    layers,
+    path,
+    placement,
+    posted: dict,
+    files: list[str],
+    cell=None,
+    tools=None,
+    settings: list[tuple[str, str, str, bool]] = (),
 ) -> Path:
     """Write report.html next to the other outputs (figures read from out's folder): the verdict and
     the key figures first, then the process, placement, pictures, programs, verification, the
-    effective job and the files; tools: the cell tool of each kind of work (pipeline.stages.job_tools)."""
+    effective job and the files; tools: the cell tool of each kind of work (pipeline.stages.job_tools);
+    settings: every key of the job as (section, key, its value as TOML text, set by "auto")."""
     root = out.parent
     lengths = path.length_by_kind()
     work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
@@ -311,9 +319,8 @@ def write_report(
     items = "".join(f"<li>{html.escape(w)}</li>" for w in warnings)
     warn_html = f"<ul>{items}</ul>" if warnings else "<p>none</p>"
     effective = "".join(
-        f"<tr><th>[{s}] {html.escape(k)}</th><td>{html.escape('not set' if x is None else toml_value(x))}"
-        f"{' (auto)' if auto else ''}</td></tr>"
-        for s, k, x, auto in effective_values(job)
+        f"<tr><th>[{s}] {html.escape(k)}</th><td>{html.escape(x)}{' (auto)' if auto else ''}</td></tr>"
+        for s, k, x, auto in settings
     )
     links = "".join(f'<li><a href="{html.escape(f)}">{html.escape(f)}</a></li>' for f in files)
     viewer = '<p><a href="viewer.html">open the interactive 3D view of the cell (viewer.html)</a></p>'

@@ -15,8 +15,8 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 from shapely.geometry import MultiPolygon  # noqa: E402
 
+from slicing.fonts import font_path
 from slicing.layers import Layer  # noqa: E402
-from slicing.text import font_path
 from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL, Toolpath  # noqa: E402
 
 

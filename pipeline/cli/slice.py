@@ -1,9 +1,5 @@
-"""The `robohm slice` command: a part (or a line of text) to layers, a toolpath and contour points.
-
-A module of its own so that the command loads only what slicing needs: not OpenCV, Open3D, the
-cell's verifier or the report (pipeline.commands, with the other commands, loads them all), which
-takes about a second and 150 MB at start-up.
-"""
+"""`robohm slice`: a part (or a line of text) to layers, a toolpath and contour points; it loads only what
+slicing needs (not OpenCV, Open3D, the cell's verifier or the report)."""
 
 from __future__ import annotations
 
@@ -11,13 +7,12 @@ import argparse
 
 from rich.console import Console
 
-from pipeline.cli import command
-from pipeline.cmdargs import given_options, toolpath_formats
+from pipeline.cli.options import given_options, toolpath_formats
 from pipeline.slicejob import SliceSettings, run_slice
 
 
-@command("slice")
-def _cmd_slice(args: argparse.Namespace, console: Console) -> int:
+def slice_model(args: argparse.Namespace, console: Console) -> int:
+    """Layers, contour points and the zigzag toolpath of a model or a text."""
     given = given_options(
         args,
         layer="layer",

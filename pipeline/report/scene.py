@@ -1,7 +1,7 @@
 """The cell as one scene in the robot base frame (mm): table, fixtures, keep-outs, the placed part,
 the robot's links and tool along the path, the toolpath by kind and the measured surface.
 
-The same scene feeds the interactive viewer (pipeline.viewer), the report's picture of the
+The same scene feeds the interactive viewer (pipeline.report.viewer), the report's picture of the
 part in the cell (cell_figure) and out/cell.glb (cell_glb, for other viewers).
 """
 
@@ -14,7 +14,7 @@ import open3d as o3d
 import trimesh
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-from pipeline.previews import plt, save_figure
+from pipeline.report.previews import plt, save_figure
 from robot.cell import Cell, Tool
 from robot.collision import axis_frames
 from robot.kinematics import fk, joint_origins

@@ -1,0 +1,5 @@
+"""python -m pipeline.cli: robohm, as the console script runs it."""
+
+from pipeline.cli.entry import main
+
+raise SystemExit(main())

@@ -1,0 +1,41 @@
+"""The `robohm` console script: a Ctrl-C during start-up waits until the imports are done.
+
+Some libraries import their optional parts inside `except BaseException` (trimesh does), which
+swallows a KeyboardInterrupt so that the command runs on as if nothing happened, and interrupting
+the initialisation of a native extension can crash the interpreter. So while robohm and the
+libraries of the command load, SIGINT is only recorded; the command then ends with
+"interrupted" and exit code 130. From then on pipeline.cli.dispatch turns Ctrl-C into the same.
+A caller that ignores SIGINT is respected.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+# as early as the entry module loads: only the interpreter's own start-up (~40 ms) comes before this
+_PENDING: list[int] = []
+_DEFERRING = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+if _DEFERRING:
+    signal.signal(signal.SIGINT, lambda signum, frame: _PENDING.append(signum))
+
+from robot.exceptions import INTERRUPTED  # noqa: E402
+
+
+def main() -> int:
+    """Entry point of the console script; returns the exit code."""
+    try:
+        from pipeline.cli import dispatch  # noqa: PLC0415 (after SIGINT is deferred, and before it is restored)
+
+        dispatch.preload(sys.argv[1:])  # the command's handler module, and what it imports
+    finally:
+        if _DEFERRING:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    if _PENDING:
+        sys.stderr.write("robohm: interrupted\n")
+        return INTERRUPTED
+    return dispatch.main()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

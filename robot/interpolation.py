@@ -1,0 +1,70 @@
+"""Poses sampled along straight moves: positions lerped, orientations slerped (scipy's Rotation).
+
+The verifier and the path solver sample each linear move this way, as the controller moves the TCP.
+Lengths in mm, angles in degrees.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from robot.exceptions import InputError
+
+#: Most interpolation samples one call may create (each is a 4x4 pose: 128 bytes).
+MAX_SAMPLES = 20_000_000
+#: Samples interpolated at once (bounds the temporaries of the slerp).
+_SAMPLE_CHUNK = 250_000
+
+
+def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None):
+    """Poses along a sequence of targets T (N,4,4): for each linear move (linear[k]: the move
+    into T[k]; default all) interior samples at most sample_mm / sample_deg apart (position
+    lerp, orientation slerp).
+
+    Returns owner (K,) (the target index each pose leads up to; the target itself comes last
+    in its group) and poses (K,4,4).
+    """
+    if linear is None:
+        linear = np.ones(len(T), dtype=bool)
+    m = len(T)
+    if m < 2:
+        return np.zeros(m, dtype=np.int64), T
+    if not np.all(np.isfinite(T)):
+        raise InputError("interpolate_poses: the poses hold non-finite values (NaN or inf)")
+    d = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+    # rotation angle between neighbours from the trace of Ra^T Rb (no Rotation objects per move)
+    tr = np.einsum("nij,nij->n", T[:-1, :3, :3], T[1:, :3, :3])
+    ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
+    count = np.where(linear[1:], np.ceil(np.maximum(d / sample_mm, ang / sample_deg)).astype(np.int64) - 1, 0)
+    count = np.maximum(count, 0)
+    total_samples = int(count.sum())
+    if total_samples > MAX_SAMPLES:
+        k = int(np.argmax(count))
+        raise InputError(
+            f"the straight moves would need {total_samples:,} interpolation samples (limit {MAX_SAMPLES:,}): "
+            f"move {k + 1} alone is {d[k]:.4g} mm long; check the path's sizes and clearances"
+        )
+    if not count.any():
+        return np.arange(m), T
+    per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target
+    owner = np.repeat(np.arange(m), per)
+    total = int(per.sum())
+    poses = np.empty((total, 4, 4))
+    tgt = np.cumsum(per) - 1
+    poses[tgt] = T
+    mv = np.repeat(np.arange(m - 1), count)
+    k = np.arange(total_samples) - np.repeat(np.cumsum(count) - count, count) + 1
+    t = k / (count[mv] + 1.0)
+    need = np.flatnonzero(count)  # slerp only the moves that get samples
+    Ra = Rotation.from_matrix(T[need, :3, :3])
+    rel = (Ra.inv() * Rotation.from_matrix(T[need + 1, :3, :3])).as_rotvec()
+    idx = np.flatnonzero(~np.isin(np.arange(total), tgt))
+    for a in range(0, total_samples, _SAMPLE_CHUNK):  # in chunks: the temporaries of millions of samples stay small
+        c = slice(a, a + _SAMPLE_CHUNK)
+        mc, tc = mv[c], t[c][:, None]
+        which = np.searchsorted(need, mc)
+        poses[idx[c], :3, :3] = (Ra[which] * Rotation.from_rotvec(rel[which] * tc)).as_matrix()
+        poses[idx[c], :3, 3] = T[mc, :3, 3] + tc * (T[mc + 1, :3, 3] - T[mc, :3, 3])
+        poses[idx[c], 3] = [0, 0, 0, 1]
+    return owner, poses
