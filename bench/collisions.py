@@ -20,12 +20,12 @@ from pathlib import Path
 # bench/slicing.py is named like the package it measures: keep this folder off the import path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
+from pipeline.celltools import main_tool
 from pipeline.inputs import read_cell, read_part  # noqa: E402
 from pipeline.job import load_job  # noqa: E402
-from pipeline.stages import (  # noqa: E402
+from pipeline.stages import (
     cell_verify_settings,
     layers_stage,
-    main_tool,
     model_stage,
     part_pieces,
     placement_stage,

@@ -19,7 +19,7 @@ from pathlib import Path
 # bench/slicing.py is named like the package it measures: keep this folder off the import path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
-from pipeline import stages  # noqa: E402
+from pipeline import celltools, stages  # noqa: E402
 from pipeline.inputs import read_cell, read_part  # noqa: E402
 from pipeline.job import load_job  # noqa: E402
 from robot.exceptions import RobohmError  # noqa: E402
@@ -52,7 +52,7 @@ def prepared(name: str):
 
 def search(job, robot, cell, path, accept) -> str:
     """The search's outcome in a line: how it chose, or why it found nothing."""
-    tool = stages.main_tool(cell, job["process"])
+    tool = celltools.main_tool(cell, job["process"])
     try:
         found = stages.placement_stage(
             path,

@@ -28,10 +28,10 @@ from rich.progress import (
 
 from pipeline import __version__
 from pipeline.cache import Cache, file_digest, stage_key
+from pipeline.celltools import main_tool
 from pipeline.inputs import read_cell, read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
 from pipeline.outputs import atomic_dir, folder_lock, remove_written
-from pipeline.postjob import verify_shipped
 from pipeline.report.page import write_failure_report
 from pipeline.ship import Pictures, write_outputs
 from pipeline.stages import (
@@ -39,7 +39,6 @@ from pipeline.stages import (
     clear_stage,
     compensate_stage,
     layers_stage,
-    main_tool,
     model_stage,
     multiaxis_toolpath_stage,
     part_pieces,
@@ -53,6 +52,7 @@ from pipeline.stages import (
     toolpath_stage,
 )
 from pipeline.uptodate import LOG, MANIFEST, quick_record
+from pipeline.verifyjob import verify_shipped
 from robot.exceptions import InputError, NotVerifiedError, PlanningError, RobohmError, VerificationError
 from robot.model import load_robot
 from slicing.buildability import check_planar, fill_notes

@@ -18,6 +18,7 @@ import numpy as np
 import shapely
 
 from pipeline.cache import Cache, content_key
+from pipeline.celltools import job_tools, main_tool
 from pipeline.job import Job, toml_value
 from pipeline.jobfile import effective_values, resolved_text
 from pipeline.planjob import write_plan_graph
@@ -26,7 +27,8 @@ from pipeline.report.page import compensation_figure, joints_figure, sag_figure,
 from pipeline.report.previews import layer_figure, overview_figure
 from pipeline.report.scene import CellScene, cell_figure, cell_glb, cell_scene
 from pipeline.report.viewer import write_viewer
-from pipeline.stages import job_tools, main_tool, robot_frame_stage
+from pipeline.report.webfont import subset_font
+from pipeline.stages import robot_frame_stage
 from pipeline.uptodate import LOG
 from robot.evaluate import PAPER_ERROR_GROUPS
 from robot.trackwidth import track_widths
@@ -47,27 +49,42 @@ class Pictures:
         self.drawn: list[str] = []
         self.reused: list[str] = []
 
-    def draw(self, stage: str, target: Path, draw: Callable[[Path], object], *inputs) -> None:
-        """Write the picture `stage` to target: drawn by draw(target), or the cached bytes of the same
-        inputs (a picture's stage name holds letters, digits and underscores)."""
+    def cached(self, stage: str, make: Callable[[], bytes], *inputs) -> bytes:
+        """The bytes of `stage` for these inputs: from the job's cache, from this process's latest, or
+        made by make() (and kept in both)."""
         key = content_key(stage, *inputs)
         entry = f"picture_{stage}"  # apart from the stages' own entries (a stage keeps its newest few)
         data = self.cache.get(entry, key, "bytes", record=False)
-        if data is None and self.cache.enabled and key in _RECENT:  # drawn for another job of this batch
+        if data is None and self.cache.enabled and key in _RECENT:  # made for another job of this batch
             data = _RECENT[key]
             self.cache.put(entry, key, "bytes", data, record=False)
         if data is not None:
-            target.write_bytes(data)
             self.reused.append(stage)
         else:
-            draw(target)
-            data = target.read_bytes()
+            data = make()
             self.cache.put(entry, key, "bytes", data, record=False)
             self.drawn.append(stage)
         _RECENT[key] = data
         _RECENT.move_to_end(key)
         while len(_RECENT) > RECENT_PICTURES:
             _RECENT.popitem(last=False)
+        return data
+
+    def draw(self, stage: str, target: Path, draw: Callable[[Path], object], *inputs) -> None:
+        """Write the picture `stage` to target: drawn by draw(target), or the cached bytes of the same
+        inputs (a picture's stage name holds letters, digits and underscores)."""
+
+        def make() -> bytes:
+            draw(target)
+            return target.read_bytes()
+
+        data = self.cached(stage, make, *inputs)
+        if not target.exists():
+            target.write_bytes(data)
+
+    def font(self, alias: str, chars: str) -> bytes:
+        """The report's font subset of `chars` from font `alias` (the web fonts' subsetter, cached)."""
+        return self.cached("font", lambda: subset_font(alias, chars), alias, chars)
 
 
 def _path_content(path: Toolpath) -> tuple:
@@ -206,7 +223,9 @@ def write_outputs(
     names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface, pictures)
     listed = sorted([*names, "report.html", LOG])
     settings = [(s, k, "not set" if x is None else toml_value(x), auto) for s, k, x, auto in effective_values(job)]
-    write_report(tmp / "report.html", job, mesh, layers, path, placement, posted, listed, cell, tools, settings)
+    write_report(
+        tmp / "report.html", job, mesh, layers, path, placement, posted, listed, cell, tools, settings, pictures.font
+    )
     names.append("report.html")
     return names
 

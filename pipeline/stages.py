@@ -14,11 +14,11 @@ import numpy as np
 import trimesh
 
 from pipeline import __version__
+from pipeline.celltools import cell_checks, contact_rules, job_tools
 from pipeline.inputs import StereoInputs
 from pipeline.settings import build, verify_settings
 from postproc.fixtures import check_fixtures
 from postproc.gcode import cnc_gcode, deposit_segments, deposit_totals, extruder_gcode, screw_machining_gcode
-from postproc.motion import ToolUse
 from postproc.nachi import program_name, program_texts
 from postproc.placecheck import motion_fault
 from postproc.screw import Melt, Screw
@@ -31,8 +31,8 @@ from postproc.settings import (
     VerifySettings,
 )
 from postproc.travel import lift_travels
-from robot.cell import Cell, Tool, check_cell_for_robot
-from robot.collision import TOOL_WORK, CellCollisions, ContactRules
+from robot.cell import Cell
+from robot.collision import CellCollisions
 from robot.evaluate import counted_moves
 from robot.exceptions import InputError, PlanningError, RobohmError
 from robot.model import RobotModel
@@ -46,7 +46,7 @@ from slicing.parts import centre_on_base
 from slicing.raster import zigzag_toolpath
 from slicing.sequence import build_plan
 from slicing.text import text_model
-from slicing.toolpath import DEFAULT_TOOLS, DEPOSIT, KIND_NAMES, MACHINE, TRAVEL, WORK_KINDS, Toolpath
+from slicing.toolpath import DEPOSIT, KIND_NAMES, MACHINE, TRAVEL, WORK_KINDS, Toolpath
 from vision.compensate import compensate
 from vision.stereo import locate_part
 from vision.surface import GraphSurface
@@ -493,26 +493,6 @@ def provenance(job_name, job_hash, tools, T_base_part, summary, motion, siblings
     return tuple(lines)
 
 
-def main_tool(cell: Cell, process: dict) -> Tool:
-    """The cell tool of the job's work ([process] tool, or the kind's default)."""
-    return cell.tool(process["tool"] or DEFAULT_TOOLS[process["kind"]])
-
-
-def job_tools(cell: Cell, process: dict, multi_axis: bool) -> dict[int, ToolUse]:
-    """The tool of each kind of work in the job: its main kind on [process] tool; a job that
-    machines (multi_axis) does so with [process] machine_tool."""
-
-    tools = {WORK_KINDS[process["kind"]]: _tool_use(main_tool(cell, process))}
-    if multi_axis:
-        tools[MACHINE] = _tool_use(cell.tool(process["machine_tool"]))
-    return tools
-
-
-def _tool_use(t: Tool) -> ToolUse:
-    """A cell tool as the emitter takes it."""
-    return ToolUse(t.name, t.h, t.tcp, t.output, t.mass_kg, t.com_mm)
-
-
 def part_pieces(mesh: trimesh.Trimesh, plan, placement: Placement, kind: str) -> tuple[list, list]:
     """The placed part as the verifier's collision pieces: (mesh, build direction) in the robot frame
     and the operations that make them (none for ink: nothing is built)."""
@@ -531,38 +511,6 @@ def part_pieces(mesh: trimesh.Trimesh, plan, placement: Placement, kind: str) ->
     return pieces, [(op, i) for op, i in plan.order]
 
 
-def cell_checks(
-    cell: Cell,
-    robot: RobotModel,
-    parts: list | None = None,
-    operations: list | None = None,
-    rules: ContactRules | None = None,
-) -> dict:
-    """VerifySettings fields for a cell (checked against the robot first: robot.cell.check_cell_for_robot):
-    its tool numbers, TCPs, loads, enable outputs and kinds of work, its tool change (home pose, confirm
-    input or program), and collision queries against the cell and the placed part's pieces (robot
-    frame, with their build directions; see robot.collision.CellCollisions) under the contact rules."""
-    check_cell_for_robot(cell, robot)
-    change = cell.tool_change
-    return {
-        "tools": tuple(sorted(t.h for t in cell.tools.values())),
-        "tool_tcp": cell.tool_tcps(),
-        "tool_load": cell.tool_loads(),
-        "external_programs": (change.program,) if change.mode == "callp" else (),
-        "tool_change_home": tuple(change.home_deg),
-        "tool_change_mode": change.mode,
-        "tool_change_input": change.confirm_input,
-        "tool_outputs": {t.h: t.output for t in cell.tools.values()},
-        "tool_work": {t.h: TOOL_WORK[t.kind] for t in cell.tools.values()},
-        "collisions": CellCollisions(cell, robot, parts, operations, rules=rules),
-    }
-
-
-def contact_rules(values: dict) -> ContactRules:
-    """What the working end may touch in a job: one bead ([process] layer_height_mm) into the part as built."""
-    return ContactRules(bead_mm=float(values["process"]["layer_height_mm"]))
-
-
 def cell_verify_settings(
     values: dict, cell: Cell, robot: RobotModel, parts: list | None = None, operations: list | None = None
 ) -> VerifySettings:
@@ -573,16 +521,3 @@ def cell_verify_settings(
         **cell_checks(cell, robot, parts, operations, contact_rules(values)),
         compensated_deflection=values["placement"]["compensate_deflection"],
     )
-
-
-def path_tools(cell: Cell, path: Toolpath, tool: str | None = None) -> dict[int, ToolUse]:
-    """The tool of each kind of work a path holds: `tool` for its one kind of work (when it has one),
-    else each kind's default cell tool (deposit -> extruder, ink -> ink, machine -> spindle)."""
-    names = {v: k for k, v in WORK_KINDS.items()}
-    kinds = sorted({int(k) for k in np.unique(path.kind) if k != TRAVEL})
-    if tool is not None and len(kinds) > 1:
-        raise InputError(f"the path holds {', '.join(names[k] for k in kinds)} work: name no single tool for it")
-    out = {}
-    for k in kinds:
-        out[k] = _tool_use(cell.tool(tool if tool is not None else DEFAULT_TOOLS[names[k]]))
-    return out

@@ -10,9 +10,9 @@ import pytest
 import trimesh
 from test_bad_inputs import TINY
 
+from pipeline.celltools import cell_checks
 from pipeline.cli import main
 from pipeline.run import run_job
-from pipeline.stages import cell_checks
 from postproc.motion import ToolUse
 from postproc.nachi import program_texts
 from postproc.nachi_parse import parse_program, scan_moves

@@ -17,8 +17,8 @@ import pytest
 import trimesh
 from test_bad_inputs import TINY, cli
 
+from pipeline.celltools import cell_checks, path_tools
 from pipeline.run import run_job
-from pipeline.stages import cell_checks, path_tools
 from postproc.nachi import program_texts
 from postproc.nachi_parse import scan_moves
 from postproc.settings import NachiSettings, VerifySettings

@@ -137,6 +137,7 @@ def test_outputs_are_byte_identical(tmp_path, sample_run, name):
     def untimed(job):  # the log without its timestamps, stage times and reused/computed words
         text = (job / "out" / "robohm.log").read_text()
         text = re.sub(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ ", "", text, flags=re.M)
+        text = re.sub(r"^pictures reused from the cache.*\n", "", text, flags=re.M)  # what the cache held
         return re.sub(r"(computed in \d+\.\d\d s|reused from the cache|: \d+\.\d\d s)", "", text)
 
     assert untimed(a) == untimed(b)

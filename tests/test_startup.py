@@ -37,6 +37,7 @@ def loaded(*argv: str) -> tuple[set[str], str]:
         (("fk", "--joints", "0", "90", "0", "0", "-90", "0"), {"numpy"}),
         (("slice", "--help"), {"numpy", "scipy", "trimesh", "fcl", "shapely", "matplotlib"}),  # trimesh loads fcl
         (("init", "--help"), {"numpy"}),
+        (("verify", "--help"), {"numpy", "scipy", "trimesh", "fcl", "shapely"}),  # the cell's bodies: trimesh
     ],
 )
 def test_a_command_loads_only_what_it_needs(argv, allowed):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.report.previews import plt, save_figure
-from pipeline.report.webfont import font_face_css, font_stack
+from pipeline.report.webfont import font_face_css, font_stack, subset_font
 from postproc.motion import point_tools
 from robot.deflection import ToolLoad
 from robot.model import RobotModel
@@ -174,9 +174,9 @@ PLACEMENT_METRICS = {
 }
 
 
-def _page(title: str, body: str, text_for_fonts: str) -> str:
+def _page(title: str, body: str, text_for_fonts: str, subset=subset_font) -> str:
     """A whole page: the style, the embedded font subsets of its text, the body."""
-    fonts = font_face_css(text_for_fonts + title)
+    fonts = font_face_css(text_for_fonts + title, subset=subset)
     style = _STYLE.replace("font-family:sans-serif", f"font-family:{font_stack()}")
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
@@ -199,11 +199,13 @@ def write_report(
     cell=None,
     tools=None,
     settings: list[tuple[str, str, str, bool]] = (),
+    subset=subset_font,
 ) -> Path:
     """Write report.html next to the other outputs (figures read from out's folder): the verdict and
     the key figures first, then the process, placement, pictures, programs, verification, the
     effective job and the files; tools: the cell tool of each kind of work (pipeline.stages.job_tools);
-    settings: every key of the job as (section, key, its value as TOML text, set by "auto")."""
+    settings: every key of the job as (section, key, its value as TOML text, set by "auto"); subset:
+    the web fonts' subsetter (pipeline.report.webfont.subset_font, or a cache of it)."""
     root = out.parent
     lengths = path.length_by_kind()
     work = lengths["deposit"] + lengths["ink"] + lengths["machine"]
@@ -351,7 +353,7 @@ def write_report(
 <a href="job.resolved.toml">job.resolved.toml</a>).</p><details><summary>show all keys</summary>
 <table>{effective}</table></details>
 <h2>Files</h2><ul>{links}</ul>"""
-    page = _page(f"robohm report: {job.name}", body, html.unescape(_TAGS.sub(" ", body)))
+    page = _page(f"robohm report: {job.name}", body, html.unescape(_TAGS.sub(" ", body)), subset)
     out.write_text(page, encoding="utf-8")
     return out
 

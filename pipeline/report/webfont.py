@@ -21,7 +21,7 @@ PAGE_FONTS = (DEFAULT_FONT, "noto-sans-cjk-sc")
 
 
 @lru_cache(maxsize=32)
-def _subset(alias: str, text: str) -> bytes:
+def subset_font(alias: str, text: str) -> bytes:
     """The glyphs of `text` from the font `alias` as an OpenType file (bytes), without hinting (kept for
     the process: pages of one run, or of a batch of jobs, mostly use the same glyphs)."""
     path, index = font_path(alias)
@@ -39,9 +39,10 @@ def _subset(alias: str, text: str) -> bytes:
     return buf.getvalue()
 
 
-def font_face_css(text: str, family: str = "robohm") -> str:
+def font_face_css(text: str, family: str = "robohm", subset=subset_font) -> str:
     """@font-face rules embedding, of each page font, the glyphs of `text` it has and no earlier
-    font had; the families are named family-0, family-1, ... (see font_stack)."""
+    font had; the families are named family-0, family-1, ... (see font_stack). subset(alias, chars):
+    the font file of those glyphs (bytes; default subset_font)."""
     rules, left = [], set(text) - {"\n", "\r", "\t"}
     for k, alias in enumerate(PAGE_FONTS):
         if not left or alias not in FONT_ALIASES:
@@ -50,7 +51,7 @@ def font_face_css(text: str, family: str = "robohm") -> str:
         chars = "".join(sorted(c for c in left if ord(c) in cmap))
         if not chars:
             continue
-        data = base64.b64encode(_subset(alias, chars)).decode("ascii")
+        data = base64.b64encode(subset(alias, chars)).decode("ascii")
         rules.append(
             f"@font-face{{font-family:'{family}-{k}';src:url(data:font/otf;base64,{data}) format('opentype')}}"
         )
