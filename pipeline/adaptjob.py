@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from pipeline.inputs import read_cell, read_part
 from pipeline.job import Job
 from pipeline.outputs import atomic_dir
-from pipeline.report.previews import plt, save_figure
+from pipeline.report.plotting import plt, save_figure
 from pipeline.settings import build
 from pipeline.stages import cell_verify_settings, clear_stage, model_stage, part_pieces, post_stage
 from robot.exceptions import InputError

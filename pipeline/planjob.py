@@ -7,7 +7,7 @@ from pathlib import Path
 import networkx as nx
 
 from pipeline.outputs import atomic_dir
-from pipeline.report.previews import plt, save_figure
+from pipeline.report.plotting import plt, save_figure
 from slicing.multiaxis import plan_toolpath
 from slicing.parts import load_model
 from slicing.sequence import BuildPlan, build_plan

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.outputs import atomic_dir
-from pipeline.report.previews import plt, save_figure
+from pipeline.report.plotting import plt, save_figure
 from postproc.gcode import extruder_gcode, screw_machining_gcode
 from postproc.screw import Melt, Screw
 from postproc.settings import ExtruderSettings, MachiningSettings

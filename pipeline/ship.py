@@ -22,8 +22,9 @@ from pipeline.celltools import job_tools, main_tool
 from pipeline.job import Job, toml_value
 from pipeline.jobfile import effective_values, resolved_text
 from pipeline.planjob import write_plan_graph
+from pipeline.report.figures import compensation_figure, joints_figure, sag_figure
 from pipeline.report.maps import placement_figure, placement_files, trackwidth_figure
-from pipeline.report.page import compensation_figure, joints_figure, sag_figure, write_report
+from pipeline.report.page import write_report
 from pipeline.report.previews import layer_figure, overview_figure
 from pipeline.report.scene import CellScene, cell_figure, cell_glb, cell_scene
 from pipeline.report.viewer import write_viewer

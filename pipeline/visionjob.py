@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.outputs import atomic_dir
-from pipeline.report.page import compensation_figure
-from pipeline.report.previews import plt, save_figure
+from pipeline.report.figures import compensation_figure
+from pipeline.report.plotting import plt, save_figure
 from robot.kinematics import fk
 from slicing.toolpath import load_toolpath, write_toolpath
 from vision.clouds import profiles_to_base

@@ -13,7 +13,6 @@ import numpy as np
 
 from postproc.post import Post
 from postproc.settings import CellSignals, MotionSettings, VerifySettings
-from robot.cell import ToolChange
 from robot.deflection import ToolLoad
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
@@ -21,6 +20,7 @@ from robot.kinematics import BRANCHES, fk
 from robot.model import RobotModel
 from robot.pathsolve import solve_path
 from robot.poses import tool_frames
+from robot.toolchange import ToolChange
 from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL, Toolpath
 
 

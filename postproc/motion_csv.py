@@ -32,11 +32,11 @@ from postproc.nachi_parse import (
 from postproc.post import Post, comment_text, target_values
 from postproc.settings import CellSignals, MotionSettings, VerifySettings
 from postproc.verify import VerifyReport, verify
-from robot.cell import ToolChange
 from robot.exceptions import InputError
 from robot.jointpath import JointPath
 from robot.model import RobotModel
 from robot.poses import invert
+from robot.toolchange import ToolChange
 
 FILE_NAME = "motion.csv"
 _INTERP = {"J": ("M1J", "P"), "L": ("M1X", "L"), "C1": ("M1X", "C1"), "C2": ("M1X", "C2")}

@@ -19,10 +19,10 @@ from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
 from postproc.settings import CellSignals, MotionSettings, NachiSettings, VerifySettings
 from postproc.verify import verify
-from robot.cell import ToolChange
 from robot.exceptions import InputError, NotVerifiedError, VerificationError
 from robot.model import RobotModel
 from robot.poses import invert
+from robot.toolchange import ToolChange
 
 CRLF = "\r\n"
 

@@ -15,10 +15,10 @@ import numpy as np
 from postproc.motion import ToolUse, plan_motion
 from postproc.settings import MotionSettings, VerifySettings
 from postproc.verify import JOINT_MOVE_SAMPLES, WORK_CONTACT, built_heights
-from robot.cell import ToolChange
 from robot.collision import NO_WORK, CellCollisions
 from robot.exceptions import PlanningError
 from robot.model import RobotModel
+from robot.toolchange import ToolChange
 from slicing.toolpath import Toolpath
 
 #: Path points checked per layer (evenly spread, the layer's first and last among them).

@@ -23,6 +23,7 @@ from robot.cells import CELLS_DIR, builtin_cells
 from robot.exceptions import InputError
 from robot.model import RobotModel
 from robot.toolbody import BodySolid, body_from_toml, body_volume
+from robot.toolchange import ToolChange
 
 TOOL_KINDS = ("extruder", "laser", "ink", "spindle", "probe", "scanner")
 SHAPES = ("box", "cylinder", "mesh")
@@ -71,18 +72,6 @@ class Tool:
     def working_end(self) -> tuple[BodySolid, ...]:
         """The solids that may touch what the tool works on (nozzle, pen tip, cutter flutes)."""
         return tuple(s for s in self.body if s.working)
-
-
-@dataclass(frozen=True)
-class ToolChange:
-    """How the programs change tools: "pause" (a joint move to home_deg, then wait for the operator's
-    confirm input) or "callp" (a joint move to home_deg, then CALLP the cell's tool-change program,
-    which must return to home_deg)."""
-
-    mode: str = "pause"
-    confirm_input: int = 20
-    program: int | None = None
-    home_deg: tuple[float, ...] = (0.0, 90.0, 0.0, 0.0, -90.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,10 @@
 """Shared fixtures: the robots of the kinematics tests, given as DH rows; copies of the sample jobs;
 the fuzz counts in the summary."""
 
+import fcntl
+import os
 import shutil
+import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
@@ -9,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.cli import main
 from pipeline.run import run_job
 from robot.model import load_robot, robot_from_dh
 
@@ -24,6 +28,27 @@ def shuffled_groups(lengths, rnd) -> list[list[int]]:
     return [ids[a:b] for a, b in zip(starts[:-1], starts[1:])]
 
 
+#: A job that runs in a second or two: a 10 x 10 x 1 mm block, two layers, laser-deposited at a fixed place.
+TINY = """[job]
+name = "tiny"
+[model]
+block_mm = [10, 10, 1]
+[process]
+layer_height_mm = 0.5
+track_width_mm = 2.0
+tool = "laser"
+[placement]
+transform = [0, -1600, 735, 0, 0, 0]
+"""
+
+
+def tiny_job(folder: Path) -> Path:
+    """A job folder holding the TINY job."""
+    folder.mkdir(parents=True)
+    (folder / "job.toml").write_text(TINY)
+    return folder
+
+
 def copy_sample(name, tmp_path):
     """A copy of samples/NAME under tmp_path, without its outputs and cache."""
     dst = tmp_path / name
@@ -33,20 +58,50 @@ def copy_sample(name, tmp_path):
 
 @pytest.fixture(scope="session")
 def sample_run(tmp_path_factory):
-    """sample_run(NAME): a copy of samples/NAME after one `run_job`, made once per test session (per
-    pytest-xdist worker) and shared by every test that reads its out/: read it, never change it
-    (copy it with ran_copy first)."""
-    done = {}
+    """sample_run(NAME): a copy of samples/NAME after one `run_job`, made once per test run (the
+    pytest-xdist workers share it: the first to ask runs it under a lock, the others wait and read)
+    and shared by every test that reads its out/: read it, never change it (copy it with ran_copy first)."""
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # the run's root, not a worker's
+    root = shared / "sample-runs"
+    root.mkdir(exist_ok=True)
 
     def get(name):
-        if name not in done:
-            job = copy_sample(name, tmp_path_factory.mktemp("sample"))
-            result = run_job(job)
-            assert result.code == 0, result.message
-            done[name] = job
-        return done[name]
+        job = root / name
+        with open(root / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            done = root / f"{name}.done"
+            if not done.exists():
+                shutil.rmtree(job, ignore_errors=True)
+                copy_sample(name, root)
+                result = run_job(job)
+                assert result.code == 0, result.message
+                done.write_text("ran\n")
+        return job
 
     return get
+
+
+def cli(capsys, *args) -> tuple[int, str, str]:
+    """Run robohm in-process (the parsed command line, as the console script runs it after its imports):
+    (exit code, stdout, stderr)."""
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exc:  # argparse: a usage error (2), --help (0)
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture
+def robohm(capsys):
+    """robohm(*ARGS): the command run in-process, as a subprocess.CompletedProcess (returncode, stdout, stderr)."""
+
+    def call(*args):
+        code, out, err = cli(capsys, *args)
+        return subprocess.CompletedProcess(["robohm", *map(str, args)], code, out, err)
+
+    return call
 
 
 def ran_copy(folder, tmp_path):

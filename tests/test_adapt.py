@@ -2,12 +2,10 @@
 errors are those of the simulated part, never the planner's own prediction."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from conftest import ran_copy
+from conftest import cli, ran_copy
 
 from postproc.verify import built_heights
 from robot.poses import pose_matrix
@@ -92,11 +90,7 @@ def test_a_top_too_high_for_the_window_is_face_milled_first(wall):
     assert np.nanmax(np.abs(plan.start_error + 0.5)) < 1e-9  # milled flat: 0.5 mm low everywhere
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
-
-
-def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path, wall, sample_run):
+def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path, capsys, wall, sample_run):
     job = ran_copy(sample_run("adaptive-wall"), tmp_path)
     nominal, grid, top = wall
     z = deposit_layer(
@@ -105,8 +99,8 @@ def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path
     scan = scan_top(z, grid, 4, 0.02, np.random.default_rng(1))
     good = tmp_path / "scan.xyz"
     np.savetxt(good, scan)
-    r = _cli("adapt", str(job), "--scan", str(good), "--after-layer", "0")
-    assert r.returncode == 0, r.stderr
+    code, _, err = cli(capsys, "adapt", job, "--scan", good, "--after-layer", "0")
+    assert code == 0, err
     out = job / "out" / "adapt-0"
     record = json.loads((out / "adapt.json").read_text())
     assert record["layers"] == [1, 19] and record["error_mm"]["min"] < -0.25 and "PASSED" in record["verification"]
@@ -119,8 +113,8 @@ def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path
     for name, (points, k, text) in cases.items():
         f = tmp_path / f"{name}.xyz"
         np.savetxt(f, points)
-        r = _cli("adapt", str(job), "--scan", str(f), "--after-layer", k)
-        assert r.returncode == 2 and text in r.stderr and len(r.stderr.strip().splitlines()) == 1, (name, r.stderr)
+        code, _, err = cli(capsys, "adapt", job, "--scan", f, "--after-layer", k)
+        assert code == 2 and text in err and len(err.strip().splitlines()) == 1, (name, err)
         assert not (job / "out" / f"adapt-{k}").exists() or k == "0"
     assert json.loads((out / "adapt.json").read_text()) == record  # the good step's output untouched
     # a lump too high for the window: face milled first, with the cell's spindle, and verified
@@ -128,8 +122,8 @@ def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path
     lump = np.where(grid.inside, top[0] + np.where(cx[:, None] > 50.0, 12.0, -0.5), np.nan)
     f = tmp_path / "lump.xyz"
     np.savetxt(f, scan_top(lump, grid, 4, 0.02, np.random.default_rng(2)))
-    r = _cli("adapt", str(job), "--scan", str(f), "--after-layer", "0")
-    assert r.returncode == 0, r.stderr
+    code, _, err = cli(capsys, "adapt", job, "--scan", f, "--after-layer", "0")
+    assert code == 0, err
     milled = json.loads((out / "adapt.json").read_text())
     assert milled["face_mill_z_mm"] == pytest.approx(top[0] - 0.5, abs=0.05) and milled["machining_moves"] > 0
     assert "PASSED" in milled["verification"]

@@ -12,10 +12,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import copy_sample
+from conftest import TINY, cli, copy_sample
 
 from pipeline.cache import file_digest
-from pipeline.cli import main
 from pipeline.job import load_job
 from pipeline.outputs import folder_lock
 from pipeline.run import run_job
@@ -27,25 +26,6 @@ from slicing.parts import load_model
 ROOT = Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "data" / "bad"
 SAMPLES = ROOT / "samples"
-
-TINY = """[job]
-name = "tiny"
-[model]
-block_mm = [10, 10, 1]
-[process]
-layer_height_mm = 0.5
-track_width_mm = 2.0
-tool = "laser"
-[placement]
-transform = [0, -1600, 735, 0, 0, 0]
-"""
-
-
-def cli(capsys, *args) -> tuple[int, str, str]:
-    """Run robohm in-process: (exit code, stdout, stderr)."""
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def refused(capsys, code: int, text: str, *args) -> str:

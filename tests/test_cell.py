@@ -8,10 +8,9 @@ import fcl
 import numpy as np
 import pytest
 import trimesh
-from test_bad_inputs import TINY
+from conftest import TINY, cli
 
 from pipeline.celltools import cell_checks
-from pipeline.cli import main
 from pipeline.run import run_job
 from postproc.motion import ToolUse
 from postproc.nachi import program_texts
@@ -39,12 +38,6 @@ def job_with_cell(tmp_path: Path, cell_text: str, job_text: str = TINY, name: st
     (job / "cell.toml").write_text(cell_text)
     (job / "job.toml").write_text(job_text + '[cell]\nfile = "cell.toml"\n')
     return job
-
-
-def cli(capsys, *args):
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 # ---- the cell file ----------------------------------------------------------------------------

@@ -14,6 +14,7 @@ from slicing.parametric import block_toolpath
 
 
 def run(*args):
+    """robohm in a fresh process, through its `python -m` entry."""
     return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
 
 
@@ -53,25 +54,25 @@ def test_ik_lists_branches_that_reproduce_the_pose(nachi, capsys):
         (["fk", "--joints", "0", "0", "0", "0", "0", "nan"], "not a finite number"),
     ],
 )
-def test_bad_input_one_line_exit_2(args, text):
-    r = run(*args)
+def test_bad_input_one_line_exit_2(args, text, robohm):
+    r = robohm(*args)
     assert r.returncode == 2
     assert text in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr
 
 
-def test_unreachable_pose_exit_3():
-    r = run("ik", "--pose", "9000", "0", "0", "0", "0", "0")
+def test_unreachable_pose_exit_3(robohm):
+    r = robohm("ik", "--pose", "9000", "0", "0", "0", "0", "0")
     assert r.returncode == 3 and "out of reach" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def test_post_and_verify_a_motion_list(tmp_path):
+def test_post_and_verify_a_motion_list(tmp_path, robohm):
     """robohm post --controller csv writes a verified motion list; robohm verify reads it back (PASSED,
     exit 0) and refuses a copy cut short (FAILED, exit 4)."""
     path = block_toolpath()
     path.to_json(tmp_path / "block.json")
-    r = run(
+    r = robohm(
         "post",
         str(tmp_path / "block.json"),
         "--at",
@@ -88,20 +89,20 @@ def test_post_and_verify_a_motion_list(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert {"extruder.gcode", "motion.csv", "verification.txt"} <= {p.name for p in (tmp_path / "out").iterdir()}
-    r = run("verify", str(tmp_path / "out" / "motion.csv"))
+    r = robohm("verify", str(tmp_path / "out" / "motion.csv"))
     assert r.returncode == 0 and "PASSED" in r.stdout, r.stdout + r.stderr
     text = (tmp_path / "out" / "motion.csv").read_text()
     (tmp_path / "cut.csv").write_text(text[: len(text) // 2])
-    r = run("verify", str(tmp_path / "cut.csv"))
+    r = robohm("verify", str(tmp_path / "cut.csv"))
     assert r.returncode == 4 and "FAILED" in r.stdout, r.stdout + r.stderr
 
 
-def test_surface_units_option(tmp_path):
+def test_surface_units_option(tmp_path, robohm):
     """`robohm surface --units`: the fail-closed sample's scan in metres is refused as mm (exit 2,
     one line naming the unit that fits, nothing written) and fitted as metres."""
     scan = str(Path(__file__).resolve().parents[1] / "samples" / "fail-closed" / "scan-in-metres.xyz")
-    r = run("surface", scan, "-o", str(tmp_path / "mm"))
+    r = robohm("surface", scan, "-o", str(tmp_path / "mm"))
     assert r.returncode == 2 and '"m" (it would span' in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "mm").exists()
-    r = run("surface", scan, "--units", "m", "-o", str(tmp_path / "m"))
+    r = robohm("surface", scan, "--units", "m", "-o", str(tmp_path / "m"))
     assert r.returncode == 0 and "z 749" in r.stdout and (tmp_path / "m" / "surface_grid.csv").exists()

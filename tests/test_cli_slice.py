@@ -9,13 +9,9 @@ from slicing.raster import read_contour_points
 from slicing.toolpath import INK, load_toolpath
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
-
-
-def test_slice_text_writes_everything(tmp_path):
+def test_slice_text_writes_everything(tmp_path, robohm):
     out = tmp_path / "out"
-    r = run(
+    r = robohm(
         "slice",
         "BOE\n激光",
         "--font",
@@ -64,27 +60,28 @@ def test_slice_text_writes_everything(tmp_path):
     assert seg_len <= ink + 1e-3 and ink < 1.5 * seg_len
 
 
-def test_slice_is_byte_identical(tmp_path):
-    outs = []
-    for name in ("a", "b"):
-        out = tmp_path / name
-        assert run("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet", "--csv").returncode == 0
-        outs.append(out)
+def test_slice_is_byte_identical(tmp_path, robohm):
+    """The same slice twice, in this process and in a fresh one (its own hash seed, no caches): the same bytes."""
+    args = ("slice", "Hi", "--layer", "1", "--quiet", "--csv", "-o")
+    outs = [tmp_path / "a", tmp_path / "b"]
+    assert robohm(*args, outs[0]).returncode == 0
+    fresh = subprocess.run([sys.executable, "-m", "pipeline.cli", *args, str(outs[1])], capture_output=True, text=True)
+    assert fresh.returncode == 0, fresh.stderr
     for f in ("toolpath.npz", "toolpath.csv", "contour_points.txt", "overview.png"):
         assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
 
 
-def test_missing_model_file_is_one_line_exit_2(tmp_path):
-    r = run("slice", str(tmp_path / "part.stl"), "-o", str(tmp_path / "out"))
+def test_missing_model_file_is_one_line_exit_2(tmp_path, robohm):
+    r = robohm("slice", str(tmp_path / "part.stl"), "-o", str(tmp_path / "out"))
     assert r.returncode == 2 and "part.stl: no such file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
 
 
-def test_failed_run_keeps_previous_output(tmp_path):
+def test_failed_run_keeps_previous_output(tmp_path, robohm):
     out = tmp_path / "out"
-    assert run("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet").returncode == 0
+    assert robohm("slice", "Hi", "--layer", "1", "-o", str(out), "--quiet").returncode == 0
     before = (out / "toolpath.npz").read_bytes()
-    r = run("slice", "Hi", "--layer", "1", "--overlap", "1.5", "-o", str(out), "--quiet")
+    r = robohm("slice", "Hi", "--layer", "1", "--overlap", "1.5", "-o", str(out), "--quiet")
     assert r.returncode == 2 and "overlap" in r.stderr
     assert (out / "toolpath.npz").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folders left behind

@@ -3,11 +3,10 @@
 
 import os
 import stat
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import tiny_job
 
 from pipeline.cli import main
 from pipeline.cli.parser import build_parser
@@ -71,6 +70,8 @@ def test_init_writes_every_key_at_its_default(tmp_path, capsys):
             assert f"\n{k} =" in text or f"\n# {k} =" in text, (section, k)
             if (section, k) != ("model", "block_mm"):
                 assert job[section][k] == key.default, (section, k)
+    ran = run_job(tmp_path / "job")  # the job init writes runs as it is
+    assert ran.code == 0, ran.message
     # a second init does not overwrite the job; --force does
     assert main(["init", str(tmp_path / "job")]) == 2
     assert "exists already" in capsys.readouterr().err
@@ -89,8 +90,7 @@ def test_init_with_a_model_copies_it_and_the_job_runs(tmp_path):
 
 
 def test_set_overrides_a_key_and_is_cached_as_its_own_key(tmp_path):
-    job = tmp_path / "job"
-    assert main(["init", str(job), "--quiet"]) == 0
+    job = tiny_job(tmp_path / "job")
     first = run_job(job)
     assert first.code == 0, first.message
     faster = run_job(job, overrides=("process.speed_mm_s=12",))
@@ -172,7 +172,7 @@ def test_outputs_get_the_usual_modes(tmp_path):
         assert mode == (0o755 if p.is_dir() else 0o644), (p, oct(mode))
 
 
-def test_toolpath_npz_round_trip_and_bad_files(tmp_path):
+def test_toolpath_npz_round_trip_and_bad_files(tmp_path, robohm):
     path = block_toolpath()
     path.to_npz(tmp_path / "t.npz")
     back = load_toolpath(tmp_path / "t.npz")
@@ -185,9 +185,5 @@ def test_toolpath_npz_round_trip_and_bad_files(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(InputError, match="other.npz: not a robohm toolpath"):
         load_toolpath(tmp_path / "other.npz")
-    r = subprocess.run(
-        [sys.executable, "-m", "pipeline.cli", "post", str(tmp_path / "bad.npz"), "-o", str(tmp_path / "p")],
-        capture_output=True,
-        text=True,
-    )
+    r = robohm("post", tmp_path / "bad.npz", "-o", tmp_path / "p")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "bad.npz" in r.stderr

@@ -1,8 +1,6 @@
 """The loaded arm (robot.deflection): torques, pre-compensation and stiffness identification,
 against a synthetic truth computed independently of the Jacobian code."""
 
-import subprocess
-import sys
 import tomllib
 from dataclasses import replace
 
@@ -134,11 +132,7 @@ def test_a_joint_the_data_cannot_excite_is_named_not_fitted():
     assert est.identified[1]
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True)
-
-
-def test_identify_stiffness_cli(tmp_path):
+def test_identify_stiffness_cli(tmp_path, robohm):
     """The CLI on 30 synthetic measurements: the fragment's stiffnesses within 5 %; bad files
     (too few rows, NaN, a zero load, an unidentifiable joint) one clear line, exit 2, nothing written."""
     model = load_robot("nachi_sc300f02").with_tool(TARGET)
@@ -149,7 +143,7 @@ def test_identify_stiffness_cli(tmp_path):
     rows = np.column_stack([Q, W[:, :3], W[:, 3:] / 1000.0, d])
     good = tmp_path / "m.csv"
     np.savetxt(good, rows, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.6f")
-    r = _cli("identify-stiffness", str(good), "--target", "120", "60", "300", "-o", str(tmp_path / "out"))
+    r = robohm("identify-stiffness", str(good), "--target", "120", "60", "300", "-o", str(tmp_path / "out"))
     assert r.returncode == 0, r.stderr
     toml = tomllib.loads((tmp_path / "out" / "stiffness.toml").read_text())
     assert np.allclose(toml["joints"]["stiffness"], model.joint_stiffness, rtol=0.05)
@@ -164,14 +158,14 @@ def test_identify_stiffness_cli(tmp_path):
     for name, (content, text) in cases.items():
         f = tmp_path / f"{name}.csv"
         f.write_text("\n".join(content) + "\n")
-        r = _cli("identify-stiffness", str(f), "-o", str(tmp_path / name))
+        r = robohm("identify-stiffness", str(f), "-o", str(tmp_path / name))
         assert r.returncode == 2 and text in r.stderr and len(r.stderr.strip().splitlines()) == 1, (name, r.stderr)
         assert not (tmp_path / name).exists()
     # vertical loads alone cannot turn J1 (its axis is vertical): it is named, not fitted
     vertical = np.column_stack([Q, np.tile([0.0, 0.0, -2224.0, 0.0, 0.0, 0.0], (30, 1)), d])
     f = tmp_path / "vertical.csv"
     np.savetxt(f, vertical, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.6f")
-    r = _cli("identify-stiffness", str(f), "-o", str(tmp_path / "vertical"))
+    r = robohm("identify-stiffness", str(f), "-o", str(tmp_path / "vertical"))
     assert r.returncode == 2 and "cannot identify J1" in r.stderr
 
 

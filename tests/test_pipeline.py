@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import copy_sample, ran_copy
+from conftest import cli, copy_sample, ran_copy, tiny_job
 from dask.distributed import LocalCluster
 from scipy.spatial import cKDTree
 
@@ -33,10 +33,6 @@ def fixed_copy(name, tmp_path, transform="[0, -1600, 735, 0, 0, 0]"):
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("[placement]\n", f"[placement]\ntransform = {transform}\n"))
     return job
-
-
-def robohm(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True, **kw)
 
 
 def test_zigzag_laser_sample(sample_run):
@@ -193,26 +189,26 @@ def test_killed_run_leaves_previous_output_intact(tmp_path, sample_run):
         ),
     ],
 )
-def test_malformed_job_one_line_exit_2(tmp_path, edit, message):
+def test_malformed_job_one_line_exit_2(tmp_path, capsys, edit, message):
     job = copy_sample("zigzag-laser", tmp_path)  # bad input is refused before any stage runs
     toml = job / "job.toml"
     toml.write_text(edit(toml.read_text()))
-    r = robohm("run", str(job), "--quiet")
-    assert r.returncode == 2, r.stderr
-    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    code, _, err = cli(capsys, "run", job, "--quiet")
+    assert code == 2, err
+    assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (job / "out").exists()
 
 
-def test_unreachable_placement_exit_3(tmp_path):
+def test_unreachable_placement_exit_3(tmp_path, capsys):
     """Off the build plate, out of reach when placed freely, and a search region with no reachable
     placement: each a planning failure (exit 3) in one line, with its reason."""
     job = fixed_copy("zigzag-laser", tmp_path, transform="[0, -5000, 735, 0, 0, 0]")
-    r = robohm("run", str(job), "--quiet")
-    assert r.returncode == 3 and "off the build plate" in r.stderr
+    code, _, err = cli(capsys, "run", job, "--quiet")
+    assert code == 3 and "off the build plate" in err
     toml = job / "job.toml"
     toml.write_text(toml.read_text().replace("[placement]\n", '[placement]\non = "free"\n'))
-    r = robohm("run", str(job), "--quiet")
-    assert r.returncode == 3 and "out of the robot's reach" in r.stderr
+    code, _, err = cli(capsys, "run", job, "--quiet")
+    assert code == 3 and "out of the robot's reach" in err
     job = copy_sample("zigzag-laser", tmp_path / "search")
     toml = job / "job.toml"
     toml.write_text(
@@ -220,31 +216,32 @@ def test_unreachable_placement_exit_3(tmp_path):
             "region = [-500, 500, -1800, -1200, 800, 1400]", 'region = [0, 0, -4000, -4000, 900, 900]\non = "free"'
         )
     )
-    r = robohm("run", str(job), "--quiet")
-    assert r.returncode == 3 and "no placement in the region" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    code, _, err = cli(capsys, "run", job, "--quiet")
+    assert code == 3 and "no placement in the region" in err and len(err.strip().splitlines()) == 1
     # a failed run shows every problem in out.failed/ and writes no out/
     failed = job / "out.failed"
     assert not (job / "out").exists() and "no placement in the region" in (failed / "problems.txt").read_text()
     assert "planning failed" in (failed / "report.html").read_text()
 
 
-def test_parallel_batch(tmp_path):
-    jobs = [fixed_copy("zigzag-laser", tmp_path / "a"), fixed_copy("zigzag-laser", tmp_path / "b")]
-    r = robohm("run", *map(str, jobs), "--jobs", "2", "--quiet")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.count("verification PASSED") == 2
+def test_parallel_batch(tmp_path, capsys):
+    jobs = [tiny_job(tmp_path / "a"), tiny_job(tmp_path / "b")]
+    code, out, err = cli(capsys, "run", *jobs, "--jobs", "2", "--quiet")
+    assert code == 0, err
+    assert out.count("verification PASSED") == 2 and all((j / "out" / "report.html").is_file() for j in jobs)
 
 
-def test_dask_executor_runs_jobs_and_refuses_without_a_scheduler(tmp_path):
-    r = robohm("run", str(fixed_copy("zigzag-laser", tmp_path / "x")), "--executor", "dask")
-    assert r.returncode == 2 and "--scheduler" in r.stderr
-    jobs = [fixed_copy("zigzag-laser", tmp_path / "a"), fixed_copy("zigzag-laser", tmp_path / "b")]
+def test_dask_executor_runs_jobs_and_refuses_without_a_scheduler(tmp_path, capsys):
+    code, _, err = cli(capsys, "run", tiny_job(tmp_path / "x"), "--executor", "dask")
+    assert code == 2 and "--scheduler" in err
+    jobs = [tiny_job(tmp_path / "a"), tiny_job(tmp_path / "b")]
     with LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
     ) as cluster:
-        r = robohm("run", *map(str, jobs), "--executor", "dask", "--scheduler", cluster.scheduler_address, "--quiet")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.count("verification PASSED") == 2 and all((j / "out" / "report.html").is_file() for j in jobs)
+        address = cluster.scheduler_address
+        code, out, err = cli(capsys, "run", *jobs, "--executor", "dask", "--scheduler", address, "--quiet")
+    assert code == 0, err
+    assert out.count("verification PASSED") == 2 and all((j / "out" / "report.html").is_file() for j in jobs)
 
 
 def test_machine_job_writes_cnc_gcode(tmp_path):

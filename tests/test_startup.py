@@ -6,10 +6,9 @@ import re
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-from conftest import ran_copy
+from conftest import ran_copy, tiny_job
 
 from pipeline.run import run_job
 
@@ -47,12 +46,7 @@ def test_a_command_loads_only_what_it_needs(argv, allowed):
 
 
 def test_an_up_to_date_run_answers_from_its_manifest(tmp_path):
-    job = tmp_path / "job"
-    shutil.copytree(
-        Path(__file__).resolve().parents[1] / "samples" / "zigzag-laser",
-        job,
-        ignore=shutil.ignore_patterns("out", ".robohm-cache"),
-    )
+    job = tiny_job(tmp_path / "job")
     assert run_job(job).code == 0
     modules, out = loaded("run", str(job))
     assert "up to date" in out and not modules & {"numpy", "trimesh", "matplotlib", "pipeline.run"}

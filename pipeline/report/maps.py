@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.report.previews import plt, save_figure
+from pipeline.report.plotting import plt, save_figure
 from robot.error_model import joint_sensitivity
 from robot.evaluate import (
     PAPER_ERROR_GROUPS,

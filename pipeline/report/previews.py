@@ -5,33 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib import font_manager
-from matplotlib.collections import LineCollection  # noqa: E402
+import numpy as np
+from matplotlib.collections import LineCollection
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
-from shapely.geometry import MultiPolygon  # noqa: E402
+from shapely.geometry import MultiPolygon
 
-from slicing.fonts import font_path
-from slicing.layers import Layer  # noqa: E402
-from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL, Toolpath  # noqa: E402
-
-
-def _register_cjk_fallback() -> None:
-    """Let titles show CJK text: add Noto Sans CJK (when installed) as a fallback font."""
-    try:
-        path, _ = font_path("noto-sans-cjk-sc")
-        font_manager.fontManager.addfont(str(path))
-        names = {f.name for f in font_manager.fontManager.ttflist if f.fname == str(path)}
-        plt.rcParams["font.family"] = ["DejaVu Sans", *sorted(names)]
-    except Exception:  # no CJK font: titles fall back to DejaVu Sans alone
-        pass
-
-
-_register_cjk_fallback()
+from pipeline.report.plotting import plt, save_figure
+from slicing.layers import Layer
+from slicing.toolpath import DEPOSIT, INK, MACHINE, TRAVEL, Toolpath
 
 _KIND_STYLE = {
     DEPOSIT: ("tab:blue", 1.2, "deposit"),
@@ -123,11 +104,3 @@ def overview_figure(layers: Sequence[Layer], path: Toolpath, out: Path, title: s
     fig.tight_layout()
     save_figure(fig, out)
     return out
-
-
-def save_figure(fig, out: Path) -> None:
-    out = Path(out)
-    # no version or date stamps: the same job gives byte-identical pictures
-    meta = {"Software": None} if out.suffix.lower() == ".png" else {"Date": None, "Creator": None}
-    fig.savefig(out, metadata=meta)
-    plt.close(fig)

@@ -14,7 +14,7 @@ import open3d as o3d
 import trimesh
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-from pipeline.report.previews import plt, save_figure
+from pipeline.report.plotting import plt, save_figure
 from robot.cell import Cell, Tool
 from robot.collision import axis_frames
 from robot.kinematics import fk, joint_origins

@@ -30,7 +30,7 @@ def subset_font(alias: str, text: str) -> bytes:
     options.desubroutinize = True
     options.name_IDs = ["*"]
     options.notdef_outline = True
-    font = TTFont(str(path), fontNumber=index, lazy=False, recalcTimestamp=False)
+    font = TTFont(str(path), fontNumber=index, lazy=True, recalcTimestamp=False)  # tables read as the subsetter asks
     sub = subset.Subsetter(options)
     sub.populate(text=text)
     sub.subset(font)
