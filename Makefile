@@ -14,10 +14,12 @@ CURA_DEFINITIONS := /opt/cura/usr/share/cura/resources/definitions
 
 .PHONY: demo test fuzz bench bench-peers venv system-deps clean
 
+# the samples two at a time (the machine's two cores), each one's output printed whole when it ends
 demo: $(STAMP)
-	@set -e; for s in $(SAMPLES); do \
-	  echo "== sample $$s"; $(MAKE) --no-print-directory -C $$s ROBOHM=$(CURDIR)/$(BIN)/robohm; \
-	done
+	@$(MAKE) --no-print-directory -j2 --output-sync=target $(SAMPLES:samples/%/=demo-%)
+
+demo-%: $(STAMP)
+	@echo "== sample samples/$*/"; $(MAKE) --no-print-directory -C samples/$* ROBOHM=$(CURDIR)/$(BIN)/robohm
 
 test: $(STAMP)
 	$(BIN)/ruff check .
