@@ -74,7 +74,7 @@ def post_seconds(runs: int, moves: int, cell: bool) -> float:
         f"path = dense_path({moves})\n"
         "vs = None\n"
         + (
-            "from pipeline.stages import cell_checks\nfrom robot.cell import load_cell\n"
+            "from pipeline.celltools import cell_checks\nfrom robot.cell import load_cell\n"
             "vs = VerifySettings(**cell_checks(load_cell('paper_cell'), model))\n"
             if cell
             else ""

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from postproc.decimal_text import decimal_pieces, text_rows
 from postproc.motion import ToolUse, default_tools, emit_toolpath, plan_motion, precompensate_motion
 from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
@@ -113,15 +114,20 @@ class NachiPost(Post):
         conf = self.settings.conf_codes.get(branch) if branch else None
         suffix = f", CONF={conf}" if conf else ""
         sp = np.round(np.asarray(speed, dtype=float), 1)
+        tail = f",H={self.tool},MS{suffix}"
+        pieces = [decimal_pieces(v[:, k], 3, "," if k < 5 else "),S=") for k in range(6)]
+        pieces.append(decimal_pieces(sp, 1, tail))
+        if all(p is not None for p in pieces):  # the text of every value by table look-up (exact)
+            levels = np.unique(lv)
+            prefix = np.array([self._prefix(int(a), "M1X", "L") for a in levels], dtype=object)
+            heads = prefix[np.searchsorted(levels, lv)]
+            self._body.extend(text_rows([heads, *(x for p in pieces for x in p)], len(lv)))
+            return
         rows = np.column_stack([v, sp])
         # runs of one accuracy level are formatted by one %-operation over the whole run
         cuts = np.flatnonzero(np.diff(lv)) + 1
         for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(lv)]])):
-            line = (
-                self._prefix(int(lv[a]), "M1X", "L")
-                + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f),S=%.1f"
-                + f",H={self.tool},MS{suffix}"
-            )
+            line = self._prefix(int(lv[a]), "M1X", "L") + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f),S=%.1f" + tail
             self._body.extend(("\n".join([line] * (b - a)) % tuple(rows[a:b].ravel().tolist())).split("\n"))
 
     def move_c(self, pose1, joints1, pose2, joints2) -> None:

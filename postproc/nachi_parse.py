@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -422,10 +423,15 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     m = len(moves)
     cols = list(zip(*moves)) if m else [()] * 7
     try:  # "1.2.3" or "." match the pattern but are not numbers: such a program takes the line-by-line reading
-        values = np.array(",".join(cols[3]).split(","), dtype=float).reshape(m, 6) if m else np.empty((0, 6))
+        with warnings.catch_warnings():  # numpy < 2.3 warns (and stops short) where later ones raise
+            warnings.simplefilter("error", DeprecationWarning)
+            values = np.fromstring(",".join(cols[3]), sep=",") if m else np.empty(0)
         speed = np.array(cols[5], dtype=float)
-    except ValueError:
+    except (ValueError, DeprecationWarning):
         return None
+    if values.size != 6 * m:
+        return None
+    values = values.reshape(m, 6)
     pct = np.array(cols[4], dtype="<U1") == "R"
     if np.any(speed <= 0) or np.any(pct & (speed > 100.0)):
         return None

@@ -75,6 +75,8 @@ PASSED, FAILED, NOT_VERIFIED = "PASSED", "FAILED", "NOT VERIFIED"
 JOINT_MOVE_SAMPLES = 17
 #: Cartesian moves of one run solved at once (with their interpolated samples).
 RUN_PIECE = 20_000
+#: The loaded arm's joints to 1e-6 deg (robot.deflection.loaded_joints): a few nm at the TCP, three Jacobians.
+SAG_TOL_DEG = 1e-6
 
 
 @dataclass
@@ -544,9 +546,9 @@ def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyR
         rows = ok & (m.tool == h)
         mass, com = s.tool_load.get(int(h), (0.0, (0.0, 0.0, 0.0)))
         load = ToolLoad.of(model, s.tool_tcp.get(int(h), model.tool), mass, com)
-        qa, out[rows] = load.loaded(m.q[rows])
+        qa, out[rows] = load.loaded(m.q[rows], SAG_TOL_DEG)
         # the sag of the pose the loaded arm reaches (pre-compensated: the plan's), were it commanded as it is
-        sagged = load.loaded(qa)[1] if s.compensated_deflection else out[rows]
+        sagged = load.loaded(qa, SAG_TOL_DEG)[1] if s.compensated_deflection else out[rows]
         sag[rows] = np.linalg.norm(sagged - load.tcp(qa if s.compensated_deflection else m.q[rows]), axis=1)
     on = _on_plan(m, s) & ok
     if on.any():

@@ -24,7 +24,7 @@ import numpy as np
 import trimesh
 
 from robot.cell import Cell, Solid
-from robot.kinematics import fk, joint_origins
+from robot.kinematics import fk_and_origins, joint_origins
 from robot.model import RobotModel
 from robot.poses import invert
 
@@ -285,11 +285,11 @@ class CellCollisions:
     # -- the broad phase ------------------------------------------------------------------------
     def _link_boxes(self, o: np.ndarray) -> np.ndarray:
         """(N,L,2,3) boxes of the links' capsules grown by the clearance, from DH origins (N,7,3)."""
-        boxes = []
-        for i in self._links:
-            r = self._radius[i] + self.clearance
-            boxes.append(np.stack([np.minimum(o[:, i], o[:, i + 1]) - r, np.maximum(o[:, i], o[:, i + 1]) + r], axis=1))
-        return np.stack(boxes, axis=1) if boxes else np.zeros((len(o), 0, 2, 3))
+        if not self._links:
+            return np.zeros((len(o), 0, 2, 3))
+        r = (self._radius[self._links] + self.clearance)[None, :, None]
+        a, b = o[:, self._links], o[:, [i + 1 for i in self._links]]
+        return np.stack([np.minimum(a, b) - r, np.maximum(a, b) + r], axis=2)
 
     def _tool_boxes(self, flange: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, int]:
         """(N,S,2,3) boxes of the active tool's solids (S: the most solids of any tool; empty boxes
@@ -298,11 +298,13 @@ class CellCollisions:
         out = np.empty((len(flange), most, 2, 3))
         out[:, :, 0], out[:, :, 1] = np.inf, -np.inf
         for k in np.unique(h).tolist():
-            rows = np.flatnonzero(h == k)
+            rows = slice(None) if np.all(h == k) else np.flatnonzero(h == k)
+            stacked = flange[rows].reshape(-1, 4)  # (N*4, 4): one matrix product per solid places them all
             for s, ts in enumerate(self._tools.get(int(k), [])):
-                out[rows, s] = ts.solid.boxes(flange[rows] @ ts.solid.T)
-                out[rows, s, 0] -= _PAD
-                out[rows, s, 1] += _PAD
+                box = ts.solid.boxes((stacked @ ts.solid.T).reshape(-1, 4, 4))
+                box[:, 0] -= _PAD
+                box[:, 1] += _PAD
+                out[rows, s] = box
         return out, most
 
     def _pieces_built(self, n: int, op, built) -> np.ndarray:
@@ -358,8 +360,7 @@ class CellCollisions:
 
     def _first_hit(self, q, h, op, built, work, offset: int) -> Collision | None:
         """The first collision among configurations q (a chunk starting at index offset), or None."""
-        o = joint_origins(self.model, q)
-        flange = fk(self._flange, q)
+        flange, o = fk_and_origins(self._flange, q)
         links = self._link_boxes(o)
         tools, _ = self._tool_boxes(flange, h)
         hits = [_meets(links, self._obstacle_boxes[None]), _meets(tools, self._obstacle_boxes[None])]
@@ -504,21 +505,36 @@ class CellCollisions:
 
     def _smallest_clearance(self, origins: np.ndarray) -> tuple[float, int, str]:
         """The smallest distance (mm) of a link from an obstacle over configurations given by their DH
-        frame origins (M,7,3): (distance, index into origins, obstacle name)."""
-        best = (np.inf, -1, "")
-        if not len(origins):
-            return best
+        frame origins (M,7,3): (distance, index into origins, obstacle name); of equal distances, the
+        first configuration's, then the first link's and obstacle's.
+
+        fcl measures only the pairs whose boxes' gap (a lower bound: each box holds its solid) is not
+        above the smallest distance found so far, in order of that gap."""
+        if not len(origins) or not self._links or not self._obstacles:
+            return np.inf, -1, ""
+        r = self._radius[self._links][None, :, None]
+        a, b = origins[:, self._links], origins[:, [i + 1 for i in self._links]]
+        lo, hi = np.minimum(a, b) - r, np.maximum(a, b) + r  # (M,L,3): a capsule's box
+        ob = self._obstacle_boxes  # (K,2,3)
+        gap = np.maximum(0.0, np.maximum(lo[:, :, None] - ob[None, None, :, 1], ob[None, None, :, 0] - hi[:, :, None]))
+        bound = np.linalg.norm(gap, axis=-1).ravel()  # (M*L*K,) in (configuration, link, obstacle) order
+        n_links, n_obs = len(self._links), len(self._obstacles)
         req = fcl.DistanceRequest()
-        for n, (a, b) in enumerate(zip(origins[:, :-1], origins[:, 1:])):
-            links = axis_frames(a, b)
-            for i in self._links:
-                obj = self._touch[i]
-                obj.setTransform(_transform(links[i]))
-                for name, obstacle in self._obstacles:
-                    d = fcl.distance(obj, obstacle, req, fcl.DistanceResult())
-                    if d < best[0]:
-                        best = (float(d), int(n), name)
-        return best
+        frames = axis_frames(origins[:, :-1].reshape(-1, 3), origins[:, 1:].reshape(-1, 3)).reshape(-1, 6, 4, 4)
+        found: list[tuple[float, int]] = []  # (distance, flat index)
+        best = np.inf
+        for flat in np.argsort(bound, kind="stable").tolist():
+            if bound[flat] > max(best, 0.0):
+                break  # every pair left is farther than the best
+            n, rest = divmod(flat, n_links * n_obs)
+            li, m = divmod(rest, n_obs)
+            obj = self._touch[self._links[li]]
+            obj.setTransform(_transform(frames[n, self._links[li]]))
+            d = float(fcl.distance(obj, self._obstacles[m][1], req, fcl.DistanceResult()))
+            found.append((d, flat))
+            best = min(best, d)
+        d, flat = min(found)
+        return d, flat // (n_links * n_obs), self._obstacles[flat % n_obs][0]
 
     # -- the tool alone along a path --------------------------------------------------------------
     def tool_sweep(self, start: np.ndarray, end: np.ndarray, h: int, step_mm: float = 2.0) -> dict[str, np.ndarray]:

@@ -53,7 +53,11 @@ def loaded_joints(
     model: RobotModel, q_cmd: np.ndarray, wrench: np.ndarray, tol_deg: float = 1e-10, max_iter: int = 50
 ) -> np.ndarray:
     """The loaded joints q_a (N, 6) deg that commanded joints q_cmd settle at: q_a = q_cmd +
-    K^-1 tau(q_a), by fixed-point iteration (a contraction while the deflection is small)."""
+    K^-1 tau(q_a), by fixed-point iteration (a contraction while the deflection is small).
+
+    It stops when no joint moves by tol_deg in an iteration; the error left is the contraction
+    factor (about 1e-3 for a stiff arm) times that: 1e-6 deg, nm at the TCP, takes three
+    iterations, the default five."""
     q_cmd = np.atleast_2d(np.asarray(q_cmd, dtype=float))
     qa = q_cmd.copy()
     for _ in range(max_iter):  # each iteration is one batched Jacobian over the whole path
@@ -88,9 +92,10 @@ class ToolLoad:
         load_model, wrench = gravity_model(model, mass_kg, com_mm)
         return cls(model.with_tool(tcp), load_model, wrench)
 
-    def loaded(self, q_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The joints (N,6) deg commanded joints settle at under the weight, and their TCP positions (N,3) mm."""
-        qa = loaded_joints(self.load_model, q_cmd, self.wrench)
+    def loaded(self, q_cmd: np.ndarray, tol_deg: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+        """The joints (N,6) deg commanded joints settle at under the weight (to tol_deg, see
+        loaded_joints), and their TCP positions (N,3) mm."""
+        qa = loaded_joints(self.load_model, q_cmd, self.wrench, tol_deg)
         return qa, fk(self.tool_model, qa)[:, :3, 3]
 
     def tcp(self, q: np.ndarray) -> np.ndarray:

@@ -197,6 +197,27 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
     return out
 
 
+def fk_and_origins(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """fk(model, q) (N,4,4) and joint_origins(model, q) (N,7,3), mm, from one walk of the chain."""
+    n, chain, theta = _chain_angles(model, q)
+    poses = np.zeros((n, 4, 4))
+    poses[:, 3, 3] = 1.0
+    out = np.empty((n, 7, 3))
+
+    def work(lo: int, hi: int) -> None:
+        th = theta[lo:hi].T
+        X, Y, Z, P, _, origins = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        o = poses[lo:hi]
+        for k in range(3):
+            o[:, k, 0], o[:, k, 1], o[:, k, 2], o[:, k, 3] = X[k], Y[k], Z[k], P[k]
+        for i, p in enumerate(origins):
+            for k in range(3):
+                out[lo:hi, i, k] = p[k]
+
+    _chunked(n, work)
+    return poses, out
+
+
 def joint_origins(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """DH frame origins (N,7,3) mm in the world frame for joints q (N,6) deg: o_0 (the base) .. o_6 (the flange)."""
     n, chain, theta = _chain_angles(model, q)

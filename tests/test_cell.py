@@ -82,32 +82,51 @@ def test_unknown_tool_name_is_bad_input(capsys, tmp_path):
 # ---- collision queries against a second library's view ------------------------------------------
 
 
+def _table_clearance(model, cell, q: np.ndarray) -> np.ndarray:
+    """The links' distance (N,) mm from the table box, measured independently of fcl: a point's distance
+    to an axis-aligned box, densely along each capsule's axis, less the capsule's radius."""
+    lo = cell.table.T[:3, 3] - np.asarray(cell.table.size) / 2
+    hi = cell.table.T[:3, 3] + np.asarray(cell.table.size) / 2
+    o = joint_origins(model, q)
+    best = np.full(len(q), np.inf)
+    t = np.linspace(0, 1, 400)[None, :, None]
+    for i in range(6):
+        if model.link_radius[i] <= 0:
+            continue
+        seg = o[:, i, None] + t * (o[:, i + 1, None] - o[:, i, None])  # (N,400,3)
+        d = np.linalg.norm(np.maximum(np.maximum(lo - seg, seg - hi), 0.0), axis=2).min(axis=1)
+        best = np.minimum(best, d - model.link_radius[i])
+    return best
+
+
 def test_link_capsules_match_trimesh_distances(nachi, rng):
     """The clearance the checker reports is the distance between the link capsules and the table,
-    measured independently: a point's distance to an axis-aligned box, along each capsule's axis."""
+    measured independently (_table_clearance)."""
     cell = load_cell("paper_cell")
     q = rng.uniform([-120, 40, -90, -90, -100, -90], [-60, 110, 0, 90, -20, 90], (6, 6))
     cc = CellCollisions(cell, nachi)
-    lo = cell.table.T[:3, 3] - np.asarray(cell.table.size) / 2
-    hi = cell.table.T[:3, 3] + np.asarray(cell.table.size) / 2
-    o = joint_origins(nachi, q)
     compared = 0
-    for n in range(len(q)):
+    for n, best in enumerate(_table_clearance(nachi, cell, q).tolist()):
         r = cc.check(q[n : n + 1], np.array([1]))
-        best = np.inf
-        for i in range(6):
-            rad = nachi.link_radius[i]
-            if rad <= 0:
-                continue
-            a, b = o[n, i], o[n, i + 1]
-            seg = a + np.linspace(0, 1, 400)[:, None] * (b - a)  # the capsule's axis, densely
-            d = np.linalg.norm(np.maximum(np.maximum(lo - seg, seg - hi), 0.0), axis=1)
-            best = min(best, float(d.min()) - rad)
         if best > 1.0:  # clear of the table: the checker's smallest clearance is that distance
             assert r.min_clearance_to == "table" and abs(r.min_clearance_mm - best) < 1.0
             assert r.first is None or r.first.clearance == (best < cell.min_clearance_mm)
             compared += 1
     assert compared >= 3
+
+
+def test_smallest_clearance_over_many_configurations(nachi, rng):
+    """Over a batch, the smallest clearance (fcl on the pairs the boxes cannot rule out) is the smallest
+    of the independent distances, found at its configuration."""
+    cell = load_cell("paper_cell")
+    q = rng.uniform([-100, 70, -40, -60, -90, -90], [-80, 100, -10, 60, -50, 90], (300, 6))
+    best = _table_clearance(nachi, cell, q)
+    clear = best > 1.0
+    assert clear.sum() > 100
+    q, best = q[clear], best[clear]
+    r = CellCollisions(cell, nachi, clearance=0.0).check(q, np.ones(len(q), int))
+    assert r.min_clearance_to == "table" and abs(r.min_clearance_mm - best.min()) < 1.0
+    assert best[r.min_clearance_at] - best.min() < 1.0
 
 
 def test_tool_body_and_part_as_built(nachi):

@@ -16,8 +16,10 @@ from robot.jointpath import (
 from robot.kinematics import (
     BRANCHES,
     fk,
+    fk_and_origins,
     ik,
     jacobian,
+    joint_origins,
     manipulability,
     min_singular_value,
     singularity_flags,
@@ -96,6 +98,21 @@ def test_fk_matches_paper_eq24(nachi, rng):
     py = S[:, 0] * reach + a1 * S[:, 0]
     pz = S[:, 1] * (d4 * S[:, 2] + a3 * C[:, 2]) + C[:, 1] * (a3 * S[:, 2] - d4 * C[:, 2]) + a2 * S[:, 1] + d1
     assert np.allclose(fk(flange, q)[:, :3, 3], np.column_stack([px, py, pz]), atol=1e-9)
+
+
+def test_fk_and_origins_in_one_walk(nachi, rng):
+    """The pose and the DH origins of one chain walk: the plain DH product's TCP, and the origins of
+    its partial products (o_6 the flange), for more configurations than one chunk."""
+    model = nachi.with_base(pose_matrix([100, -50, 20, 30, 5, -10])[0]).with_tool(
+        pose_matrix([10, 0, 150, 0, 45, 0])[0]
+    )
+    q = random_joints(model, rng, 50_000)
+    poses, origins = fk_and_origins(model, q)
+    assert np.allclose(poses[::997], dh_product(model, q[::997]), atol=1e-9)
+    flange = dh_product(model.with_tool(np.eye(4)), q[::997])
+    assert np.allclose(origins[::997, 6], flange[:, :3, 3], atol=1e-9)
+    assert np.allclose(origins[:, 0], model.base[:3, 3])
+    assert np.array_equal(origins, joint_origins(model, q)) and np.array_equal(poses, fk(model, q))
 
 
 def test_fk_single_configuration_shape(nachi):
