@@ -12,7 +12,8 @@ Rows:
   log: after an edit that leaves the motion as it was (the edit loop: [post] program_number): <= 1.5 s;
   a first run, nothing cached, is printed beside it
 - 100k MOVEX moves written and verified (write_program, which verifies the text before it writes):
-  <= 1.0 s; 1M moves with the paper cell's checks: <= 8 s (with --million)
+  <= 1.0 s; with the paper cell's checks (collisions, the loaded arm): <= 1.5 s (its speed before the
+  tool bodies and the sag check); 1M moves with the paper cell's checks: <= 8 s (with --million)
 """
 
 from __future__ import annotations
@@ -136,6 +137,7 @@ def main() -> None:
         row("outputs stage of a 10 mm part, after a [post] edit", min(edits), 1.5)
         row("outputs stage of a 10 mm part, first run (nothing cached)", first, None)
     row(f"{args.moves:,} MOVEX moves written and verified", post_seconds(args.runs, args.moves, False), 1.0)
+    row(f"{args.moves:,} MOVEX moves, with the paper cell's checks", post_seconds(args.runs, args.moves, True), 1.5)
     if args.million:
         row("1,000,000 MOVEX moves written and verified, paper cell", post_seconds(1, 1_000_000, True), 8.0)
 
