@@ -13,6 +13,7 @@ import trimesh
 
 from robot.exceptions import InputError
 from slicing.crosssection import to_manifold
+from slicing.seams import split_touching
 
 MAX_MODEL_BYTES = 1024 * 1024 * 1024  # 1 GiB
 MAX_EXTENT_MM = 50_000.0  # no robot cell is larger: a part beyond this has the wrong units
@@ -139,6 +140,15 @@ def repair(mesh: trimesh.Trimesh, what: str = "mesh", notes: list[str] | None = 
         notes.append(f"removed {n_f - len(mesh.faces)} degenerate or duplicate faces")
     if len(mesh.faces) == 0:
         raise InputError(f"{what}: no faces left after removing degenerate ones")
+    # a surface that touches itself along edges: None unless it does, cleanly
+    seam = None if mesh.is_watertight else split_touching(mesh.vertices, mesh.faces)
+    if seam is not None:
+        mesh = trimesh.Trimesh(seam.vertices, seam.faces, process=False)
+        notes.append(
+            f"split {seam.edges} edge{'s' if seam.edges != 1 else ''} where the surface touches itself "
+            f"({seam.added} vertices doubled): "
+            "one 2-manifold, same volume"
+        )
     if not mesh.is_watertight:
         before = _open_edges(mesh)
         trimesh.repair.fill_holes(mesh)

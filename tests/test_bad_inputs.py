@@ -226,8 +226,9 @@ def test_damaged_models_refused(name, text, capsys, tmp_path):
 
 
 def test_plan_of_touching_boxes_is_refused_at_once(capsys, tmp_path):
-    # it used to run for hours: 160 slab subparts, an exponential order search
-    refused(capsys, 2, "not a closed 2-manifold", "plan", BAD / "two-boxes-sharing-an-edge.stl", "-o", tmp_path / "p")
+    # it used to run for hours: 160 slab subparts, an exponential order search; the seam is split now, and
+    # the plan's subpart limit refuses it at once
+    refused(capsys, 3, "subparts (limit", "plan", BAD / "two-boxes-sharing-an-edge.stl", "-o", tmp_path / "p")
 
 
 def test_plan_search_is_bounded(monkeypatch):
