@@ -153,19 +153,24 @@ def _load_npz(path: Path) -> dict:
         return {k: z[k] for k in z.files}
 
 
+#: What a cached mesh keeps of its metadata: the repairs made, its file and its unit (slicing.parts).
+MESH_METADATA = ("robohm_repairs", "robohm_source", "robohm_unit_scale", "robohm_units")
+
+
 def _save_mesh(path: Path, mesh: trimesh.Trimesh) -> None:
     _save_npz(
         path,
         vertices=np.asarray(mesh.vertices),
         faces=np.asarray(mesh.faces),
-        notes=np.asarray(json.dumps(mesh.metadata.get("robohm_repairs", []))),
+        notes=np.asarray(json.dumps({k: v for k, v in mesh.metadata.items() if k in MESH_METADATA})),
     )
 
 
 def _load_mesh(path: Path) -> trimesh.Trimesh:
     z = _load_npz(path)
     mesh = trimesh.Trimesh(z["vertices"], z["faces"], process=False)
-    mesh.metadata["robohm_repairs"] = json.loads(str(z["notes"]))
+    notes = json.loads(str(z["notes"]))
+    mesh.metadata.update(notes if isinstance(notes, dict) else {"robohm_repairs": notes})
     return mesh
 
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,8 @@ def init_job(folder: str | Path, model: str | None = None, text: str | None = No
     if model is not None and text is not None:
         raise InputError("init: give --model or --text, not both")
     source: dict[str, Any] = {"block_mm": INIT_BLOCK_MM}
+    if folder.is_symlink():
+        raise InputError(f"{folder}: is a symbolic link (to {os.readlink(folder)}): give the job folder itself")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

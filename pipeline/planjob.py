@@ -9,7 +9,7 @@ import networkx as nx
 from pipeline.outputs import atomic_dir
 from pipeline.report.plotting import plt, save_figure
 from slicing.multiaxis import plan_toolpath
-from slicing.parts import load_model
+from slicing.parts import check_part_size, load_model
 from slicing.sequence import BuildPlan, build_plan
 from slicing.toolpath import write_toolpath
 
@@ -72,7 +72,9 @@ def plan_outputs(
     model_path: str, out_dir: str, layer: float, track: float, overlap: float, units=None, formats=("npz",)
 ):
     """`robohm plan`: build the plan of a model file and write its files into out_dir; (plan, paths)."""
-    plan = build_plan(load_model(model_path, units=units))
+    mesh = load_model(model_path, units=units)
+    check_part_size(mesh, layer, track)
+    plan = build_plan(mesh)
     out = Path(out_dir)
     with atomic_dir(out) as tmp:
         names = plan_files(plan, tmp, layer, track, overlap, formats)

@@ -42,6 +42,7 @@ from pipeline.stages import (
     model_stage,
     multiaxis_toolpath_stage,
     part_pieces,
+    part_size_check,
     placement_check,
     placement_from_dict,
     placement_stage,
@@ -321,6 +322,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
     model, process, limits, meas = job["model"], job["process"], job["limits"], job["measurement"]
     surface = cache(lambda: read_surface(meas))  # fitted once: for the place stage and for the viewer
     mesh = step("model", "mesh", lambda: model_stage(model, read_part(model)))
+    part_size_check(mesh, process)
     plan, notes = None, []
     if model["multi_axis"]:
         plan, mesh = plan_stage(mesh)  # quick on the parts it serves; not cached (plain arrays only)

@@ -25,7 +25,7 @@ from pipeline.outputs import atomic_dir
 from pipeline.report.previews import layer_figure, overview_figure
 from robot.exceptions import InputError
 from slicing.layers import Layer, slice_layers
-from slicing.parts import FORMATS, centre_on_base, load_model
+from slicing.parts import FORMATS, centre_on_base, check_part_size, load_model, looks_like_path
 from slicing.raster import track_segments, write_contour_points, zigzag_toolpath
 from slicing.text import text_model
 from slicing.toolpath import WORK_KINDS, Toolpath, hours_minutes, write_toolpath
@@ -51,6 +51,7 @@ class SliceSettings:
     depth: float = SCHEMA["model"]["depth_mm"].default
     preview: str = "none"
     formats: tuple[str, ...] = ("npz",)  # the toolpath's files: npz always, csv and json on request
+    text: bool = False  # the source is a text to write, even where it looks like a file name
 
     def __post_init__(self) -> None:
         # the same ranges as the job.toml keys they stand for (one set of bounds)
@@ -106,10 +107,14 @@ class SliceResult:
 
 
 def model_from_source(source: str, settings: SliceSettings):
-    """The part mesh (part frame) for a model path, or for a text when no such file exists."""
-    path = Path(source)
-    if path.is_file() or path.suffix.lower() in FORMATS:
+    """The part mesh (part frame) for a model path, or for a text: with settings.text, or when no such
+    file exists and the argument cannot be a path (slicing.parts.looks_like_path: such a name is refused)."""
+    path, text = Path(source), settings.text
+    if not text and not path.is_file() and looks_like_path(source):
+        raise InputError(f"{source}: no such file (to write it as a text, add --text)")
+    if not text and (path.is_file() or path.suffix.lower() in FORMATS):
         mesh = load_model(path, units=settings.units)
+        check_part_size(mesh, settings.layer, settings.track)
         return centre_on_base(mesh), list(mesh.metadata.get("robohm_repairs", []))
     return text_model(source, font=settings.font, height_mm=settings.height, depth_mm=settings.depth), []
 

@@ -42,7 +42,7 @@ from slicing.bead import bead_voids, track_spacing
 from slicing.layers import Layer, slice_layers
 from slicing.multiaxis import plan_toolpath
 from slicing.parametric import block
-from slicing.parts import centre_on_base
+from slicing.parts import centre_on_base, check_part_size
 from slicing.raster import zigzag_toolpath
 from slicing.sequence import build_plan
 from slicing.text import text_model
@@ -68,8 +68,13 @@ def model_stage(model: dict, part: trimesh.Trimesh | None) -> trimesh.Trimesh:
     if part is None:
         raise InputError("[model]: give file, text or block_mm")
     out = centre_on_base(part)
-    out.metadata["robohm_repairs"] = part.metadata.get("robohm_repairs", [])
+    out.metadata.update({k: v for k, v in part.metadata.items() if k.startswith("robohm_")})
     return out
+
+
+def part_size_check(mesh: trimesh.Trimesh, process: dict) -> None:
+    """A model file's part must hold two layers and two tracks (slicing.parts.check_part_size)."""
+    check_part_size(mesh, process["layer_height_mm"], process["track_width_mm"])
 
 
 def layers_stage(mesh: trimesh.Trimesh, process: dict, limits: dict, progress=None) -> list[Layer]:

@@ -6,6 +6,8 @@ What was repaired is listed in ``mesh.metadata["robohm_repairs"]``; what cannot 
 
 from __future__ import annotations
 
+import difflib
+import re
 from pathlib import Path
 
 import numpy as np
@@ -29,13 +31,15 @@ def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
     drops degenerate and duplicate faces, fixes winding and normals and fills small holes.
     """
     path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
     kind = FORMATS.get(path.suffix.lower())
     if kind is None:
         raise InputError(
             f"{path}: unsupported model format '{path.suffix}' (expected {', '.join(sorted(set(FORMATS)))})"
         )
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise InputError(f"{path}: not a file")
     size = path.stat().st_size
     if size == 0:
         raise InputError(f"{path}: the file is empty")
@@ -71,7 +75,62 @@ def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
     mesh = repair(mesh, str(path), repairs)
     mesh.metadata["robohm_repairs"] = repairs
     mesh.metadata["robohm_source"] = str(path)
+    mesh.metadata["robohm_unit_scale"] = scale
+    mesh.metadata["robohm_units"] = _unit_name(loaded, kind, units)
     return mesh
+
+
+#: Length units a model may have been drawn in, for the hint of check_part_size: (units = value, name, mm per unit).
+UNIT_HINTS = (("mm", "millimetres", 1.0), ("inch", "inches", 25.4), ("m", "metres", 1000.0))
+
+
+def check_part_size(mesh: trimesh.Trimesh, layer_mm: float, track_mm: float) -> None:
+    """Refuse a model file's part (mm) that is thinner than two layers or narrower than two tracks: its
+    units are likely wrong. The message names units = "inch" (or "m", "mm") with the size the part
+    would have. Parts not read from a file (text, block) are not checked."""
+    source = mesh.metadata.get("robohm_source")
+    if source is None:
+        return
+    ext = np.asarray(mesh.extents, dtype=float)
+    if ext[2] >= 2 * layer_mm and max(ext[0], ext[1]) >= 2 * track_mm:
+        return
+    why = (
+        f"thinner than two layers ({2 * layer_mm:g} mm)"
+        if ext[2] < 2 * layer_mm
+        else f"narrower than two tracks ({2 * track_mm:g} mm)"
+    )
+    scale = float(mesh.metadata.get("robohm_unit_scale", 1.0))  # mm per unit of the file as it was read
+    hints = []
+    for value, name, mm in UNIT_HINTS:
+        size = ext / scale * mm
+        if mm <= scale:
+            continue  # the part is too small: only a larger unit can be the right one
+        if size[2] >= 2 * layer_mm and max(size[0], size[1]) >= 2 * track_mm and size.max() <= MAX_EXTENT_MM:
+            hints.append(f'in {name}, units = "{value}" makes it {_size(size)} mm')
+    where = "[model] units in job.toml, --units for slice and plan"
+    hint = f" If it was drawn {'; if '.join(hints)} ({where})." if hints else ""
+    units = mesh.metadata.get("robohm_units") or "mm"
+    raise InputError(f"{source}: the part is {_size(ext)} mm (read as {units}), {why}: are its units right?{hint}")
+
+
+def _size(ext: np.ndarray) -> str:
+    return " x ".join(f"{e:.4g}" for e in ext)
+
+
+def _unit_name(loaded, kind: str, units: str | None) -> str:
+    """The length unit the file was read in (a name trimesh knows, or mm by convention)."""
+    return units or getattr(loaded, "units", None) or _DEFAULT_UNITS.get(kind) or "mm"
+
+
+def looks_like_path(arg: str) -> bool:
+    """Could `arg` be meant as a file name: a folder separator, or a suffix that is (or is one typo from)
+    a model format's? Such an argument that names no file is a mistake, not a text to write."""
+    if "/" in arg or "\\" in arg:
+        return True
+    suffix = Path(arg).suffix.lower()
+    if not re.fullmatch(r"\.[a-z0-9]{2,5}", suffix):
+        return False
+    return suffix in FORMATS or bool(difflib.get_close_matches(suffix, list(FORMATS), n=1, cutoff=0.7))
 
 
 def _check_obj_faces(path: Path) -> None:

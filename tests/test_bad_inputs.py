@@ -531,3 +531,48 @@ def test_overlap_auto_leaves_no_voids(capsys, tmp_path):
     p = load_job(job)["process"]
     assert abs(p["overlap"] - (1 - np.pi / 4)) < 1e-6 and p["overlap_auto"]
     assert abs(void_density(1.0, 0.25, gap=2.0 * (1 - p["overlap"]) - 2.0)) < 1e-5
+
+
+# ---- models in the wrong unit, typed names, init's inputs ---------------------------------------
+
+
+def test_a_model_in_inches_is_refused_with_the_unit_that_fits(capsys, tmp_path):
+    """A 60 mm part written in inches: every command that reads it names units = "inch" and the size."""
+    part = BAD / "part-60mm-in-inches.stl"
+    for args in (("slice", part, "-o", tmp_path / "s"), ("plan", part, "-o", tmp_path / "p")):
+        err = refused(capsys, 2, 'units = "inch" makes it 60 x 60 x 40 mm', *args)
+        assert "thinner than two layers" in err
+    job = tmp_path / "job"
+    refused(capsys, 2, 'units = "inch"', "init", job, "--model", part)
+    assert not job.exists()  # nothing half-written
+    job.mkdir()
+    shutil.copy(part, job / "part.stl")
+    (job / "job.toml").write_text('[model]\nfile = "part.stl"\n', encoding="utf-8")
+    refused(capsys, 2, 'units = "inch"', "run", job)
+    code, _, err = cli(capsys, "slice", part, "--units", "inch", "-o", tmp_path / "s")
+    assert code == 0, err
+
+
+def test_a_typed_model_name_is_no_such_file(capsys, tmp_path):
+    """One letter too many: a name with a folder or a near-model suffix is a missing file, not a text."""
+    for name in ("parts/part.stll", "part.stll", "part.STP"):
+        refused(capsys, 2, "no such file", "slice", name, "-o", tmp_path / "s")
+    refused(capsys, 2, "no such file", "plan", "parts/part.stll", "-o", tmp_path / "p")
+    assert not (tmp_path / "s").exists()
+    code, out, _ = cli(capsys, "slice", "part.stll", "--text", "-o", tmp_path / "s", "--quiet")
+    assert code == 0 and out.startswith("part.stll: ")
+    code, out, _ = cli(capsys, "slice", "Hello, world.", "-o", tmp_path / "t", "--quiet")
+    assert code == 0  # cannot be a file name: a text
+
+
+def test_init_checks_the_model_and_the_folder(capsys, tmp_path):
+    noise = tmp_path / "noise.stl"
+    noise.write_bytes(np.random.default_rng(3).bytes(3000))
+    refused(capsys, 2, "noise.stl", "init", tmp_path / "a", "--model", noise)
+    refused(capsys, 2, "unsupported model format", "init", tmp_path / "b", "--model", ROOT / "README.md")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (tmp_path / "link").symlink_to(elsewhere)
+    refused(capsys, 2, "symbolic link", "init", tmp_path / "link", "--text", "HI")
+    assert not any(elsewhere.iterdir())

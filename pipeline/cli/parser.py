@@ -180,9 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "source",
         metavar="MODEL_OR_TEXT",
-        help="a model file (STEP/STP/STL/OBJ/PLY/3MF/GLB) or, if no such file exists, a text to write",
+        help="a model file (STEP/STP/STL/OBJ/PLY/3MF/GLB) or a text to write (with --text, or when it cannot "
+        "be a file name: no folder separator, no model suffix)",
     )
     _output_arg(p)
+    p.add_argument("--text", action="store_true", help="write MODEL_OR_TEXT as 3D text even where it looks like a file")
     p.add_argument("--layer", type=_number, metavar="MM", help="layer height, mm (default {process.layer_height_mm})")
     p.add_argument("--track", type=_number, metavar="MM", help="track width, mm (default {process.track_width_mm})")
     p.add_argument("--overlap", type=_number, help="overlap between tracks, 0..0.9 (default {process.overlap})")

@@ -35,6 +35,7 @@ def slice_model(args: argparse.Namespace, console: Console) -> int:
         font=args.font,
         preview=args.preview,
         formats=toolpath_formats(args),
+        text=args.text,
     )
     result = run_slice(args.source, settings, args.output, console=None if args.quiet else console)
     console.print(result.summary())

@@ -125,6 +125,9 @@ def meshes() -> None:
     b = trimesh.creation.box((20.0, 20.0, 20.0))
     b.apply_translation((30.0, 30.0, 10.0))
     trimesh.util.concatenate([a, b]).export(HERE / "two-boxes-sharing-an-edge.stl")
+    inches = trimesh.creation.box(np.array([60.0, 60.0, 40.0]) / 25.4)  # a 60 mm part written in inches
+    inches.apply_translation((0.0, 0.0, 20.0 / 25.4))
+    inches.export(HERE / "part-60mm-in-inches.stl")
 
 
 def measurements() -> None:
