@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from postproc.fd_instructions import unsimulated
 from robot.exceptions import InputError
 
 MAX_PROGRAM_BYTES = 256 * 1024 * 1024
@@ -241,49 +242,6 @@ _NOTE_LINE = re.compile(r"^[ \t]*(?:'[^\r\n]*|REM(?:[ \t][^\r\n]*)?)?\r?$", re.M
 _ANY_MOVEX = re.compile(r"^[ \t]*MOVEX\b", re.I)
 #: Controller syntax that is valid NACHI but that robohm does not model: such a line makes the
 #: verdict "not verified" (program flow, variables, shifts, conveyor and force functions).
-UNMODELLED = frozenset(
-    {
-        "IF",
-        "ELSEIF",
-        "ELSE",
-        "ENDIF",
-        "SWITCH",
-        "CASE",
-        "DEFAULT",
-        "BREAK",
-        "ENDS",
-        "GOTO",
-        "GOSUB",
-        "RET",
-        "RETURN",
-        "FOR",
-        "NEXT",
-        "WHILE",
-        "ENDW",
-        "STOP",
-        "PAUSE",
-        "HALT",
-        "LETVI",
-        "LETVR",
-        "LETVF",
-        "LETVS",
-        "LETR",
-        "LETP",
-        "SHIFTR",
-        "SHIFTA",
-        "CNVSFTSYNC",
-        "CNVI",
-        "CNVSYNCI",
-        "GETFORCE",
-        "INH",
-        "CALLJ",
-        "WAIT",
-        "ONCALL",
-        "TIMER",
-        "MOVEJ",
-        "MOVEL",
-    }
-)
 _ASSIGN = re.compile(r"^[ \t]*[A-Z]\w*[!%$]?[ \t]*=")
 _LABEL = re.compile(r"^[ \t]*\*\w+")
 
@@ -592,16 +550,11 @@ def _scan_lines(text: str, name: str) -> MoveTable:
         if _END_LINE.match(line):
             ended = True
             continue
-        word = _first_word(line)
-        if word.upper() in UNMODELLED or _ASSIGN.match(line) or _LABEL.match(line):
-            unverified.append(
-                (
-                    no,
-                    step,
-                    f"'{line.strip()[:60]}' (program flow, variables or controller "
-                    "functions) is not simulated by robohm",
-                )
-            )
+        what = unsimulated(_first_word(line))
+        if what is None and (_ASSIGN.match(line) or _LABEL.match(line)):
+            what = "a variable set" if _ASSIGN.match(line) else "a label (program flow)"
+        if what is not None:
+            unverified.append((no, step, f"'{line.strip()[:60]}' ({what}) is not simulated by robohm"))
             continue
         problems.append((no, step, f"'{line.strip()[:60]}' is not a NACHI instruction robohm knows"))
     if not ended:

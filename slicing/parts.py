@@ -89,8 +89,8 @@ def check_part_size(mesh: trimesh.Trimesh, layer_mm: float, track_mm: float) -> 
     units are likely wrong. The message names units = "inch" (or "m", "mm") with the size the part
     would have. Parts not read from a file (text, block) are not checked."""
     source = mesh.metadata.get("robohm_source")
-    if source is None:
-        return
+    if source is None or "robohm_unit_scale" not in mesh.metadata:
+        return  # a text or a block: made in mm, as thin as asked
     ext = np.asarray(mesh.extents, dtype=float)
     if ext[2] >= 2 * layer_mm and max(ext[0], ext[1]) >= 2 * track_mm:
         return

@@ -576,3 +576,9 @@ def test_init_checks_the_model_and_the_folder(capsys, tmp_path):
     (tmp_path / "link").symlink_to(elsewhere)
     refused(capsys, 2, "symbolic link", "init", tmp_path / "link", "--text", "HI")
     assert not any(elsewhere.iterdir())
+
+
+def test_messages_quote_control_characters_escaped(capsys, tmp_path):
+    """A carriage return inside a quoted input shows as \\r: the message stays one line."""
+    code, _, err = cli(capsys, "init", tmp_path / "job", "--model", "part\r.stl")
+    assert code == 2 and "\r" not in err and "part\\r.stl: no such file" in err and len(err.splitlines()) == 1

@@ -1,9 +1,12 @@
 """Verification catches injected faults at the right step."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from postproc import verify as verify_module
+from postproc.fd_instructions import FD_UNSIMULATED
 from postproc.nachi import NachiPost, write_program
 from postproc.nachi_parse import parse_program
 from postproc.verify import verify
@@ -151,3 +154,35 @@ def test_long_runs_verified_in_pieces_give_the_one_pass_result(nachi, good, monk
     _edit(file, step, lambda s: _set_xyz(s, 9000.0))
     bad = verify([file], nachi)
     assert not bad.ok and bad.problems[0].step == step and "out of reach" in bad.problems[0].reason
+
+
+def _insert_line(file, text: str) -> None:
+    """A line inserted after the program's second line (its first move and what follows)."""
+    lines = file.read_bytes().decode("ascii").split("\r\n")
+    file.write_bytes("\r\n".join([*lines[:5], text, *lines[5:]]).encode("ascii"))
+
+
+def test_fd_instructions_robohm_does_not_simulate_are_not_verified(nachi, good):
+    """A real FD multitask instruction (FORKMCR) is NOT VERIFIED, named with what it does; a word that
+    is not FD at all stays a problem (FAILED)."""
+    file, path = good
+    _insert_line(file, "FORKMCR 71,26")
+    report = verify([file], nachi, planned=path)
+    assert not report.ok and not report.problems
+    assert any("FORKMCR 71,26" in u.reason and "multitask" in u.reason for u in report.unverified)
+    _insert_line(file, "FROBNICATE 3")
+    report = verify([file], nachi, planned=path)
+    assert any("FROBNICATE" in p.reason and "not a NACHI instruction" in p.reason for p in report.problems)
+
+
+def test_fd_list_sources_show_their_instructions():
+    """Every instruction the list says a real controller file holds is in that file."""
+    examples = Path(__file__).resolve().parent / "data" / "nachi-examples"
+    checked = 0
+    for word, (_, source) in FD_UNSIMULATED.items():
+        f = examples / source
+        if f.is_file():
+            words = {ln.split()[0] for ln in f.read_text(encoding="ascii").splitlines() if ln.split()}
+            assert word in words, (word, source)
+            checked += 1
+    assert checked >= 15

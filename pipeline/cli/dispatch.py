@@ -110,6 +110,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     return guarded(args.command, work)
 
 
+def say(line: str) -> None:
+    """Write one line on stderr: control characters of the inputs it quotes (a carriage return, a
+    newline) are shown escaped, so that the message stays one line and prints as it reads."""
+    sys.stderr.write("".join(c if c.isprintable() else repr(c)[1:-1] for c in line) + "\n")
+
+
 def guarded(command: str, work: Callable[[], int]) -> int:
     """Run a command: every failure becomes one line on stderr and its exit code (see
     robot.exceptions); an unexpected exception is reported as an internal error (exit 1).
@@ -120,7 +126,7 @@ def guarded(command: str, work: Callable[[], int]) -> int:
     try:
         return work()
     except RobohmError as exc:
-        sys.stderr.write(f"robohm {command}: {exc}\n")
+        say(f"robohm {command}: {exc}")
         return exc.exit_code
     except (KeyboardInterrupt, Interrupted):
         sys.stderr.write(f"robohm {command}: interrupted\n")
@@ -136,11 +142,11 @@ def guarded(command: str, work: Callable[[], int]) -> int:
         return 2
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
-        sys.stderr.write(f"robohm {command}: {where}{exc.strerror or exc}\n")
+        say(f"robohm {command}: {where}{exc.strerror or exc}")
         return 2
     except Exception as exc:  # a bug: one line, not a traceback, and never a known failure's code
-        sys.stderr.write(
+        say(
             f"robohm {command}: internal error ({type(exc).__name__}: {exc}); please report it "
-            "with the input that caused it\n"
+            "with the input that caused it"
         )
         return 1
