@@ -582,3 +582,22 @@ def test_messages_quote_control_characters_escaped(capsys, tmp_path):
     """A carriage return inside a quoted input shows as \\r: the message stays one line."""
     code, _, err = cli(capsys, "init", tmp_path / "job", "--model", "part\r.stl")
     assert code == 2 and "\r" not in err and "part\\r.stl: no such file" in err and len(err.splitlines()) == 1
+
+
+def test_locate_without_markers_cannot_locate(capsys, tmp_path):
+    """Images of the right size with no marker in them: the part cannot be located (exit 3, not 2)."""
+    seat = SAMPLES / "bearing-seat"
+    size = json.loads((seat / "stereo.json").read_text(encoding="utf-8"))["image_size"]
+    for side in ("left", "right"):
+        cv2.imwrite(str(tmp_path / f"{side}.png"), np.full((size[1], size[0]), 128, np.uint8))
+    err = refused(
+        capsys,
+        3,
+        "need at least 3",
+        "locate",
+        tmp_path / "left.png",
+        tmp_path / "right.png",
+        seat / "stereo.json",
+        seat / "markers.csv",
+    )
+    assert "markers [] seen" in err

@@ -283,8 +283,8 @@ def locate_part(
         )
     seen, quality = _located(left, right, calibration, dictionary)
     ids = [i for i in sorted(marker_layout) if i in seen]
-    if len(ids) < 3:
-        raise InputError(
+    if len(ids) < 3:  # the part cannot be located from these images (exit 3), however good the files are
+        raise LocationError(
             f"locate: markers {sorted(seen)} seen in both images, layout has {sorted(marker_layout)}; "
             "need at least 3 of the layout's markers in both images"
         )
