@@ -53,6 +53,7 @@ def post_toolpath(
     elif at is not None:
         raise InputError("the toolpath is already in the robot's frame: drop --at")
     out_dir = Path(out_dir)
+    path, short = path.without_short_work()
     tools = path_tools(cell, path, tool) if cell is not None else None
     change = cell.tool_change if cell is not None else None
     vs = VerifySettings(**cell_checks(cell, model)) if cell is not None else VerifySettings(tools=(settings.tool,))
@@ -75,6 +76,7 @@ def post_toolpath(
         # what ships is what was verified: the files as written, read back from disk
         shipped = files if controller == "nachi" else [read_motion_csv(f) for f in files]
         report = verify_shipped(shipped, model, path, vs, "the written programs")
+        report.warnings += short
         names = [f.name for f in files]
         extruding = tools is None or DEPOSIT not in tools or cell.tool(tools[DEPOSIT].name).kind == "extruder"
         if (path.kind == DEPOSIT).any() and extruding:  # a laser or ink tool deposits without the screw

@@ -338,6 +338,9 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
         fill = fill_notes(layers, path)
         notes += fill
         step.log += [f"buildability: {n}" for n in fill]
+    path, short = path.without_short_work()
+    notes += short
+    step.log += [f"buildability: {n}" for n in short]
     tool = main_tool(cell, process)
     held = robot.with_tool(tool.tcp)
 

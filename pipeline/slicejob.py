@@ -91,6 +91,7 @@ class SliceResult:
     toolpath: Toolpath
     files: list[Path] = field(default_factory=list)
     repairs: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
         lengths = self.toolpath.length_by_kind()
@@ -102,6 +103,7 @@ class SliceResult:
             f"about {hours_minutes(self.toolpath.duration_s())} at the set speeds",
         ]
         lines += [f"  repaired: {r}" for r in self.repairs]
+        lines += [f"  note: {n}" for n in self.notes]
         lines += [f"  wrote {p}" for p in self.files]
         return "\n".join(lines)
 
@@ -161,7 +163,8 @@ def run_slice(source: str, settings: SliceSettings, out_dir: str | Path, console
             progress=(lambda k, n: bar.update(task2, completed=k)) if bar else None,
             tracks=tracks,
         )
-    result = SliceResult(source, layers, path, repairs=repairs)
+    path, short = path.without_short_work()
+    result = SliceResult(source, layers, path, repairs=repairs, notes=short)
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         mesh.export(tmp / "model.stl")

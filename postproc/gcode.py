@@ -17,7 +17,7 @@ from postproc.post import comment_text
 from postproc.screw import Melt, Screw
 from postproc.settings import FIRMWARE, ExtruderSettings, MachiningSettings
 from robot.exceptions import InputError, PlanningError
-from slicing.toolpath import DEPOSIT, MACHINE, Toolpath
+from slicing.toolpath import DEPOSIT, MACHINE, MIN_WORK_MM, Toolpath
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,11 @@ def deposit_segments(
             continue
         a = max(a, 1)
         length = float(d[a:b].sum())
-        if length <= 0:
-            continue
+        if length < MIN_WORK_MM:  # the robot would still switch the screw on for it: the two would fall out of step
+            raise PlanningError(
+                f"deposit segment {len(out)} (path points {a}..{b - 1}) is {length:.3g} mm long, too short to lay "
+                "a bead (Toolpath.without_short_work drops such segments)"
+            )
         # a segment runs at one TCP speed: its time-weighted mean (robot-side speeds are constant)
         duration = float((d[a:b] / path.speed[a:b]).sum())
         speed = length / duration

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import io
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,8 @@ WORK_KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
 #: The cell tool a kind of work uses when the job does not name one.
 DEFAULT_TOOLS = {"deposit": "extruder", "ink": "ink", "machine": "spindle"}
 #: The format mark of a toolpath .npz (Toolpath.to_npz).
+#: A work segment shorter than this (mm) lays no bead: Toolpath.without_short_work makes it travel.
+MIN_WORK_MM = 0.05
 NPZ_FORMAT = "robohm-toolpath/1"
 _CSV_HEADER = "x_mm,y_mm,z_mm,axis_x,axis_y,axis_z,layer,speed_mm_s,kind"
 _CSV_HEADER_WIDTH = _CSV_HEADER + ",width_mm"
@@ -136,6 +138,31 @@ class Toolpath:
         starts = np.concatenate([[0], change])
         stops = np.concatenate([change, [len(self)]])
         return [(int(self.kind[s]), int(s), int(e)) for s, e in zip(starts, stops)]
+
+    def without_short_work(self, min_mm: float = MIN_WORK_MM) -> tuple["Toolpath", list[str]]:
+        """The path with every work segment shorter than min_mm mm turned into travel (a dab of
+        material at a point, or a move of no length that would carry a bead's width to infinity: the
+        robot would switch the tool on and off in place), and a note per kind of what was dropped."""
+        if len(self) < 2:
+            return self, []
+        d = np.concatenate([[0.0], np.linalg.norm(np.diff(self.points, axis=0), axis=1)])
+        kind = np.array(self.kind, copy=True)
+        dropped: dict[int, list[int]] = {}
+        for k, a, b in self.segments():
+            a1 = max(a, 1)
+            if k != TRAVEL and float(d[a1:b].sum()) < min_mm:
+                kind[a:b] = TRAVEL
+                dropped.setdefault(k, []).append(int(self.layer[a]))
+        if not dropped:
+            return self, []
+        notes = []
+        for k, layers in sorted(dropped.items()):
+            where = ", ".join(str(v) for v in sorted(set(layers))[:8]) + (", ..." if len(set(layers)) > 8 else "")
+            notes.append(
+                f"dropped {len(layers)} {KIND_NAMES[k]} segment{'s' * (len(layers) != 1)} shorter than {min_mm:g} mm "
+                f"(layer{'s' * (len(set(layers)) != 1)} {where}): too short to work, moved over as travel"
+            )
+        return replace(self, kind=kind), notes
 
     def length_by_kind(self) -> dict[str, float]:
         """Total move length (mm) per kind name, a move counted by the kind of its end point."""

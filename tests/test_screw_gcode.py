@@ -274,3 +274,44 @@ def test_bad_settings():
         ExtruderSettings(mode="turbo")
     with pytest.raises(InputError, match="finish_stock"):
         MachiningSettings(finish_stock=5.0, depth_per_pass=2.0)
+
+
+def _with_short_work(path: Toolpath) -> Toolpath:
+    """path followed by a deposit of no length (on the travel point before it) and one of 1e-7 mm that
+    carries a strip's material (width 5e7 mm: the flow of the issue's thin lip), each after a travel."""
+    end = path.points[-1] + [30.0, 0.0, 0.0]
+    pts = np.array([end, end, end + [0, 30.0, 0], end + [0, 30.0, 1e-7], end + [0, 60.0, 0], end + [30, 60.0, 0]])
+    kind = np.array([0, DEPOSIT, 0, DEPOSIT, 0, DEPOSIT])
+    tail = Toolpath(
+        pts,
+        np.tile([0.0, 0.0, 1.0], (6, 1)),
+        kind,
+        np.full(6, int(path.layer[-1])),
+        np.full(6, 20.0),
+        frame=path.frame,
+        width=np.array([np.nan, 2.0, np.nan, 5e7, np.nan, 2.0]),
+    )
+    return Toolpath.concatenate([path, tail])
+
+
+def test_short_work_is_dropped_and_the_screw_stays_in_step(nachi, tmp_path):
+    """Deposit segments of no length (or nearly none) become travel, with a note; the robot's enables
+    and the extruder's segments then count the same, and the flow stays what the beads need."""
+    path = _with_short_work(block_toolpath((20, 20, 2), 1.0, 2.0, 0.3))
+    placed = path.transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
+    with pytest.raises(PlanningError, match="too short to lay a bead"):
+        deposit_segments(placed, 2.0, 1.0, Screw(), ExtruderSettings())
+    clean, notes = placed.without_short_work()
+    assert notes == [
+        "dropped 2 deposit segments shorter than 0.05 mm (layer 1): too short to work, moved over as travel"
+    ]
+    assert (clean.kind == DEPOSIT).sum() == (placed.kind == DEPOSIT).sum() - 2 and (clean.kind[-1] == DEPOSIT)
+    segs = deposit_segments(clean, 2.0, 1.0, Screw(), ExtruderSettings())
+    prog = parse_program(write_program(nachi, clean, tmp_path, 1)[0])
+    enables = [i for i in prog.instructions if i.kind == "set_output" and i.port == 11 and i.value == 1]
+    lines = gcode(extruder_gcode(clean, 2.0, 1.0, segments=segs))
+    waits_on = [ln for ln in lines if ln.command == ("M", 226) and ln.params == {"P": 11, "S": 1}]
+    assert len(enables) == len(waits_on) == len(segs)
+    assert max(g.flow_mm3_s for g in segs) <= 1.0 * 3.0 * 20.0 + 1e-9  # layer x widest strip x speed
+    again, none = clean.without_short_work()
+    assert again is clean and none == []
