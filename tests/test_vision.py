@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import open3d as o3d
 import pytest
+import trimesh
 
 from pipeline.visionjob import scan_from_profiles
 from robot.exceptions import InputError
@@ -15,6 +16,7 @@ from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath
 from vision.clouds import CloudWarning, clean, icp, profiles_to_base, read_cloud
 from vision.compensate import compensate
 from vision.frames import FrameWarning, fit_rigid, four_point_transform
+from vision.scan_checks import check_fit_within_points, check_height_field
 from vision.scanpath import height_map, machining_passes
 from vision.stereo import (
     calibrate_stereo,
@@ -147,6 +149,69 @@ def test_scan_surface_smooths_noise_and_rejects_outliers(rng):
     gx, gy = np.meshgrid(np.linspace(20, 380, 30), np.linspace(20, 280, 30))
     assert np.abs(s.height(gx, gy) - f(gx, gy)).max() < 0.1
     assert np.std(s.residuals) < 0.07
+
+
+def _smooth(x, y):
+    return 740 + 3 * np.sin(x / 40) * np.cos(y / 50) + 2e-4 * x * y
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.02, 0.05])
+def test_scan_surface_accepts_exact_and_lightly_noisy_samples(noise, rng):
+    """An analytic smooth surface sampled on a grid, exactly and with scanner noise: no point is an
+    outlier, and the fit follows the surface to within the noise (plus what the knots cannot follow)."""
+    x, y = np.meshgrid(np.linspace(-100, 100, 60), np.linspace(-80, 80, 60))
+    z = _smooth(x, y) + (rng.normal(0, noise, x.shape) if noise else 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not even a warning about outliers
+        s = fit_scan_surface(np.column_stack([x.ravel(), y.ravel(), z.ravel()]))
+    assert s.outliers == 0
+    gx, gy = np.meshgrid(np.linspace(-90, 90, 25), np.linspace(-70, 70, 25))
+    assert np.abs(s.height(gx, gy) - _smooth(gx, gy)).max() < 0.05 + 3 * noise
+
+
+def test_scan_surface_of_robohms_own_probe_surface_is_accepted():
+    """The issue's false refusal: a probe grid's exact bicubic surface sampled 60 x 60, fitted as a scan."""
+    probe = fit_probe_surface(read_points(TABLE_3_1))
+    x0, x1, y0, y1 = probe.domain
+    x, y = np.meshgrid(np.linspace(x0, x1, 60), np.linspace(y0, y1, 60))
+    pts = np.column_stack([x.ravel(), y.ravel(), probe.height(x.ravel(), y.ravel())])
+    s = fit_scan_surface(pts)
+    assert s.outliers == 0 and np.abs(s.height(x.ravel(), y.ravel()) - pts[:, 2]).max() < 0.1
+
+
+def test_scan_surface_still_refuses_real_outliers(rng):
+    x, y = np.meshgrid(np.linspace(-100, 100, 50), np.linspace(-80, 80, 40))
+    p = np.column_stack([x.ravel(), y.ravel(), _smooth(x, y).ravel() + rng.normal(0, 0.02, x.size)])
+    spikes = rng.choice(len(p), 200, replace=False)  # 10 % of the points 2..8 mm off
+    p[spikes, 2] += rng.choice([-1.0, 1.0], 200) * rng.uniform(2, 8, 200)
+    with pytest.raises(InputError, match="lie off the fitted surface"):
+        fit_scan_surface(p)
+
+
+def test_a_closed_object_is_not_one_height_field(rng):
+    """397 points all round a 153 x 147 x 113 mm box (the issue's closed object): exit 2 naming where, not a
+    surface that swings over kilometres; a step (a block standing on the plate, seen from above) is one."""
+    box = trimesh.creation.box((153.0, 147.0, 113.0))
+    pts, _ = trimesh.sample.sample_surface(box, 397, seed=3)
+    with pytest.raises(InputError, match="not one surface z\\(x, y\\): near x="):
+        fit_scan_surface(pts)
+    x, y = np.meshgrid(np.linspace(-100, 100, 80), np.linspace(-80, 80, 64))
+    z = np.where((np.abs(x) < 40) & (np.abs(y) < 30), 50.0, 0.0)
+    check_height_field(np.column_stack([x.ravel(), y.ravel(), z.ravel()]))
+
+
+def test_a_fit_that_leaves_its_points_heights_is_refused():
+    """A fitted spline that swings past its points (here a stand-in that overshoots by 10 mm) is refused."""
+
+    class Swinging:
+        def ev(self, x, y):
+            return np.full(np.shape(x), 760.0)
+
+    x, y = np.meshgrid(np.linspace(0, 50, 20), np.linspace(0, 50, 20))
+    pts = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 740.0) + 0.01 * x.ravel()])
+    with pytest.raises(InputError, match="beyond its points' heights 740.0..740.5 mm"):
+        check_fit_within_points(Swinging(), pts)
+    check_fit_within_points(type("Flat", (), {"ev": lambda self, x, y: np.full(np.shape(x), 740.4)})(), pts)
 
 
 def test_parametric_surface_newton_inverts_a_warped_grid():

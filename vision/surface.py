@@ -20,6 +20,7 @@ from scipy.interpolate import LSQBivariateSpline, RectBivariateSpline
 from scipy.spatial import cKDTree
 
 from robot.exceptions import InputError
+from vision.scan_checks import check_fit_within_points, check_height_field
 
 
 class SurfaceWarning(UserWarning):
@@ -183,12 +184,16 @@ def fit_scan_surface(
     reject_sigma: float = 4.0,
     iterations: int = 3,
     max_outlier_fraction: float = 0.05,
+    min_reject_mm: float = 0.1,
 ) -> GraphSurface:
     """Least-squares smoothing bicubic spline z(x, y) of scattered scan points, with outlier rejection.
 
-    Interior knots are spaced `knot_spacing` mm (default: about 6 points per knot cell from the
-    point density); points further than reject_sigma robust standard deviations from the fit
-    are dropped and the fit repeated. Residual statistics stay on the surface.
+    The cloud must be one height field (vision.scan_checks). Interior knots are spaced
+    `knot_spacing` mm (default: about 6 points per knot cell from the point density); points
+    further than reject_sigma robust standard deviations from the fit, and further than
+    min_reject_mm (a scanner's noise, or what the knots cannot follow of an exact smooth
+    surface, is no outlier), are dropped and the fit repeated. The fit must stay within its
+    points' heights (vision.scan_checks). Residual statistics stay on the surface.
     """
     p = np.asarray(points, dtype=float).reshape(-1, 3)
     p = p[np.all(np.isfinite(p), axis=1)]
@@ -198,6 +203,7 @@ def fit_scan_surface(
     y0, y1 = p[:, 1].min(), p[:, 1].max()
     if x1 - x0 <= 0 or y1 - y0 <= 0:
         raise InputError("scan surface: the points span no area in x and y")
+    check_height_field(p, "scan surface")
     if knot_spacing is None:
         knot_spacing = float(np.sqrt((x1 - x0) * (y1 - y0) * 36.0 / len(p)))  # ~36 points per knot cell
     nx = int(np.clip((x1 - x0) / knot_spacing, 0, 40))
@@ -221,10 +227,11 @@ def fit_scan_surface(
                 raise InputError(f"scan surface: the points cannot carry a bicubic fit ({exc})") from None
         res = spline.ev(p[:, 0], p[:, 1]) - p[:, 2]
         mad = 1.4826 * np.median(np.abs(res[keep] - np.median(res[keep])))
-        new = np.abs(res) <= reject_sigma * max(mad, 1e-9)
+        new = np.abs(res) <= max(reject_sigma * mad, min_reject_mm)
         if np.array_equal(new, keep):
             break
         keep = new
+    check_fit_within_points(spline, p[keep])
     outliers = int((~keep).sum())
     if outliers > max_outlier_fraction * len(p):
         raise InputError(
