@@ -7,12 +7,18 @@ Plans the sample job samples/fpm-large (800 x 800 x 500 mm, the 500 lb extruder)
 programs, then verifies them, best of --runs: without the cell's collision queries and with them
 (robot links and the tool against the table, and the part as built so far). Prints the time each
 takes, the configurations checked and the checks per second.
+
+Then `robohm verify --cell` of a 32-move program in the paper cell with a 327,680-face fixture mesh
+(an icosphere beside the work), in a fresh process, best of --runs (goal: at most 5 s, start-up and
+the cell's loading included).
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -79,5 +85,47 @@ def main() -> None:
     )
 
 
+def big_fixture_seconds(runs: int) -> float:
+    """Best wall time (s) of robohm verify --cell with a 327,680-face fixture mesh (see the module note)."""
+    code = (
+        "import sys, trimesh\n"
+        "from pathlib import Path\n"
+        "from postproc.nachi import write_program\n"
+        "from robot.model import load_robot\n"
+        "from robot.poses import pose_matrix\n"
+        "from slicing.parametric import block_toolpath\n"
+        "out = Path(sys.argv[1])\n"
+        "trimesh.creation.icosphere(7, 80.0).export(out / 'ball.stl')\n"
+        "cell = (Path('robot/cells/paper_cell.toml')).read_text()\n"
+        'cell += \'\\n[[fixture]]\\nname = "ball"\\nshape = "mesh"\\nfile = "ball.stl"\\nxyz = [500, -1300, 900]\\n\'\n'
+        "(out / 'cell.toml').write_text(cell)\n"
+        "T = pose_matrix([0, -1600, 1000, 0, 0, 0])[0]\n"
+        "p = block_toolpath((10, 10, 1), 0.5, 2.0, 0.3).transformed(T, 'base')\n"
+        "write_program(load_robot('nachi_sc300f02'), p, out / 'prog', 1)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    robohm = Path(sys.executable).with_name("robohm")
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([sys.executable, "-c", code, tmp], check=True, cwd=root)
+        argv = [
+            str(robohm),
+            "verify",
+            str(Path(tmp) / "prog" / "SC300F-01-A.001"),
+            "--cell",
+            str(Path(tmp) / "cell.toml"),
+        ]
+        times = []
+        for _ in range(runs):
+            t = time.perf_counter()
+            subprocess.run(argv, check=True, capture_output=True)
+            times.append(time.perf_counter() - t)
+    return min(times)
+
+
 if __name__ == "__main__":
     main()
+    seconds = big_fixture_seconds(3)
+    print(
+        f"verify 32 moves with a 327,680-face fixture mesh: {seconds:.2f} s (goal <= 5 s): "
+        f"{'met' if seconds <= 5.0 else 'NOT MET'}"
+    )

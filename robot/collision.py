@@ -32,6 +32,9 @@ from robot.poses import invert
 CLEARANCE_SAMPLES = 400
 #: Configurations checked at once (bounds the memory of the link frames and bounding boxes).
 CHECK_CHUNK = 20_000
+#: A mesh obstacle of more faces is measured for the smallest clearance to its bounding box (a
+#: distance never larger than the true one), not triangle by triangle: fcl's distance to a large BVH is slow.
+BOX_FACES = 5_000
 #: What the working end is doing at a configuration (the verifier maps the work kinds onto these).
 NO_WORK, BEAD, SURFACE, STOCK = 0, 1, 2, 3
 #: What each kind of cell tool does with its working end while its enable output is on.
@@ -119,6 +122,45 @@ def _bvh(mesh: trimesh.Trimesh):
     model.addSubModel(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int32))
     model.endModel()
     return model
+
+
+def _box_around(mesh: trimesh.Trimesh) -> tuple[object, np.ndarray]:
+    """fcl's box of a mesh's bounding box in its own frame (it holds the mesh) and the box's pose (4x4)
+    in that frame."""
+    lo, hi = np.asarray(mesh.bounds, dtype=float)
+    pose = np.eye(4)
+    pose[:3, 3] = (lo + hi) / 2.0
+    return fcl.Box(*np.maximum(hi - lo, 1e-9)), pose
+
+
+class _Obstacles:
+    """The cell's obstacles as (name, fcl object); a mesh's BVH is built when first asked for (the
+    broad phase rarely lets a query reach a fixture, and a large mesh's tree takes seconds to build)."""
+
+    def __init__(self, solids):
+        self._solids = list(solids)
+        self._objects: list = [None] * len(self._solids)
+
+    def __len__(self) -> int:
+        return len(self._solids)
+
+    def __getitem__(self, m: int):
+        if self._objects[m] is None:
+            s = self._solids[m]
+            self._objects[m] = fcl.CollisionObject(_fcl_geometry(s), _transform(s.T))
+        return self._solids[m].name, self._objects[m]
+
+    def __iter__(self):
+        return (self[m] for m in range(len(self)))
+
+
+def _distance_target(solid: Solid, m: int, obstacles: _Obstacles):
+    """(name, fcl object) the smallest clearance to obstacle m is measured to: a mesh of more than
+    BOX_FACES faces by its bounding box (a distance never larger than the true one)."""
+    if solid.shape == "mesh" and len(solid.mesh.faces) > BOX_FACES:
+        box, pose = _box_around(solid.mesh)
+        return f"{solid.name}'s bounding box", fcl.CollisionObject(box, _transform(solid.T @ pose))
+    return obstacles[m]
 
 
 def _transform(T: np.ndarray) -> fcl.Transform:
@@ -247,7 +289,9 @@ class CellCollisions:
         self._grown = {i: fcl.CollisionObject(fcl.Capsule(radius[i] + self.clearance, length[i])) for i in self._links}
         self._touch = {i: fcl.CollisionObject(fcl.Capsule(radius[i], length[i])) for i in self._links}
         self._radius = radius
-        self._obstacles = [(s.name, fcl.CollisionObject(_fcl_geometry(s), _transform(s.T))) for s in cell.obstacles]
+        self._obstacles = _Obstacles(cell.obstacles)
+        # what the smallest clearance is measured to: the obstacle itself, or a large mesh's bounding box
+        self._distance_to = [_distance_target(s, m, self._obstacles) for m, s in enumerate(cell.obstacles)]
         # fcl tests a mesh as its surface: a body wholly inside a mesh solid is found by a ray test
         self._obstacle_solids = [_manifold(s.geometry()) if s.shape == "mesh" else None for s in cell.obstacles]
         self._table = 0  # cell.obstacles starts with the table: the build plate
@@ -530,11 +574,11 @@ class CellCollisions:
             li, m = divmod(rest, n_obs)
             obj = self._touch[self._links[li]]
             obj.setTransform(_transform(frames[n, self._links[li]]))
-            d = float(fcl.distance(obj, self._obstacles[m][1], req, fcl.DistanceResult()))
+            d = float(fcl.distance(obj, self._distance_to[m][1], req, fcl.DistanceResult()))
             found.append((d, flat))
             best = min(best, d)
         d, flat = min(found)
-        return d, flat // (n_links * n_obs), self._obstacles[flat % n_obs][0]
+        return d, flat // (n_links * n_obs), self._distance_to[flat % n_obs][0]
 
     # -- the tool alone along a path --------------------------------------------------------------
     def tool_sweep(self, start: np.ndarray, end: np.ndarray, h: int, step_mm: float = 2.0) -> dict[str, np.ndarray]:

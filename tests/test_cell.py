@@ -129,6 +129,38 @@ def test_smallest_clearance_over_many_configurations(nachi, rng):
     assert best[r.min_clearance_at] - best.min() < 1.0
 
 
+def test_a_large_fixture_mesh_is_checked_exactly_and_measured_by_its_box(nachi, tmp_path):
+    """A fixture mesh of 20,480 faces (more than BOX_FACES): a configuration whose arm passes through it is
+    a collision with it (the exact mesh, its tree built on demand); the smallest clearance is measured to
+    its bounding box, never more than the independent distance to the sphere it approximates."""
+    ball = trimesh.creation.icosphere(5, 100.0)
+    assert len(ball.faces) > collision.BOX_FACES
+    ball.export(tmp_path / "ball.stl")
+    q0 = np.array([-90.0, 80.0, -20.0, 0.0, -60.0, 0.0])
+    centre = joint_origins(nachi, q0[None])[0, 4]  # the wrist of q0
+    xyz = [round(float(v), 3) for v in centre]
+    (tmp_path / "cell.toml").write_text(
+        PAPER_CELL + f'\n[[fixture]]\nname = "ball"\nshape = "mesh"\nfile = "ball.stl"\nxyz = {xyz}\n'
+    )
+    cell = load_cell(tmp_path / "cell.toml")
+    cc = CellCollisions(cell, nachi, clearance=0.0)
+    hit = cc.check(q0[None], np.array([1])).first
+    assert hit is not None and hit.obstacle == "ball"
+    far = q0 + np.array([[60.0, 0, 0, 0, 0, 0], [75.0, 0, 0, 0, 0, 0], [90.0, 0, 0, 0, 0, 0]])
+    r = cc.check(far, np.ones(3, int))
+    o = joint_origins(nachi, far)
+    t = np.linspace(0, 1, 400)[None, :, None]
+    sphere = np.inf
+    for i in range(6):
+        if nachi.link_radius[i] > 0:
+            seg = o[:, i, None] + t * (o[:, i + 1, None] - o[:, i, None])
+            d = np.linalg.norm(seg - centre, axis=2).min() - 100.0 - nachi.link_radius[i]
+            sphere = min(sphere, d)
+    best = min(sphere, float(_table_clearance(nachi, cell, far).min()))
+    assert r.first is None and 0 < r.min_clearance_mm <= best + 1e-6
+    assert r.min_clearance_to in ("table", "ball's bounding box")
+
+
 def test_tool_body_and_part_as_built(nachi):
     """The tool reaches the TCP: its nozzle hits the plate 1 mm under it (1 mm deep), its head when the TCP
     goes well below; the part counts only as far as it is built."""
