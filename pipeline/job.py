@@ -554,10 +554,21 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     if not eq or not dot or not section or not key:
         raise InputError(f"--set {text!r}: expected SECTION.KEY=VALUE (e.g. process.layer_height_mm=0.5)")
     raw = raw.strip()
+    where = f"--set {name.strip()}"
+    control = next((c for c in raw if ord(c) < 32 or ord(c) == 127), None)
+    if control is not None:
+        raise InputError(
+            f"{where}: the value holds a control character ({control!r}); a line break in a text is written "
+            'as \\n inside quotes (e.g. model.text="AB\\nCD")'
+        )
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except tomllib.TOMLDecodeError as exc:
+        if raw[:1] in "\"'[{":  # meant as a TOML string, array or table: a typo, not a bare word
+            raise InputError(f"{where}: {raw[:60]!r} is not a TOML value ({exc})") from None
         value = raw  # a bare word: a font alias, a file name, a choice
+    except RecursionError:
+        raise InputError(f"{where}: the value is nested too deeply to read") from None
     return section, key.strip(), value
 
 
@@ -635,6 +646,12 @@ def _cross_checks(toml: Path, folder: Path, v: dict[str, dict[str, Any]]) -> Non
     if not (r[0] <= r[1] and r[2] <= r[3] and r[4] <= r[5]):
         raise InputError(
             f"{toml}: [placement] region = {r}: expected [xmin, xmax, ymin, ymax, zmin, zmax] with min <= max"
+        )
+    x_ref = v["placement"]["x_ref"]
+    if not sum(c * c for c in x_ref) > 1e-12:
+        raise InputError(
+            f"{toml}: [placement] x_ref = {list(x_ref)}: the tool's x reference must be a direction, not zero "
+            "(e.g. [1, 0, 0])"
         )
     p = v["process"]
     if p["overlap"] == "auto":  # the overlap whose beads leave no voids (Paper V eq 3)

@@ -19,6 +19,10 @@ from robot.model import RobotModel
 
 COLUMNS = ("q1", "q2", "q3", "q4", "q5", "q6", "fx", "fy", "fz", "mx", "my", "mz", "dx", "dy", "dz")
 ROTATIONS = ("rx", "ry", "rz")
+#: Largest load component accepted (N, or N*m): far beyond any arm's payload.
+MAX_LOAD = 1e6
+#: Largest displacement accepted (mm, or mrad): a deflection under load, not a move.
+MAX_DISPLACEMENT = 1e3
 #: Fewest measurements accepted: 24 equations (three a measurement) against six unknowns.
 MIN_ROWS = 8
 
@@ -38,7 +42,23 @@ def read_measurements(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndar
     missing = [c for c in COLUMNS if c not in header]
     if missing:
         raise InputError(f"{p}: the header lacks {', '.join(missing)} (expected {', '.join(COLUMNS)})")
-    rot = all(c in header for c in ROTATIONS)
+    unknown = [h for h in header if h not in COLUMNS + ROTATIONS]
+    if unknown:
+        raise InputError(
+            f"{p}: unknown column{'s' * (len(unknown) != 1)} {', '.join(unknown)} in the header "
+            f"(expected {', '.join(COLUMNS)}, and optionally all of {', '.join(ROTATIONS)})"
+        )
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise InputError(f"{p}: column{'s' * (len(twice) != 1)} {', '.join(twice)} given twice in the header")
+    some = [c for c in ROTATIONS if c in header]
+    if some and len(some) != len(ROTATIONS):
+        lack = [c for c in ROTATIONS if c not in header]
+        raise InputError(
+            f"{p}: the header has {', '.join(some)} but not {', '.join(lack)}: measured rotations come as "
+            f"all three of {', '.join(ROTATIONS)} (mrad), or none"
+        )
+    rot = bool(some)
     cols = [header.index(c) for c in COLUMNS + (ROTATIONS if rot else ())]
     data = []
     for n, row in enumerate(rows[1:], start=2):
@@ -50,10 +70,27 @@ def read_measurements(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndar
             raise InputError(f"{p}: line {n}: a value is not a finite number")
         if not np.any(v[6:12]):
             raise InputError(f"{p}: line {n}: the load is zero, so its displacement says nothing about stiffness")
+        big = np.flatnonzero(np.abs(v[6:12]) > MAX_LOAD)
+        if len(big):
+            name = COLUMNS[6 + int(big[0])]
+            raise InputError(
+                f"{p}: line {n}: {name} = {v[6 + int(big[0])]:g} is beyond {MAX_LOAD:g} "
+                f"({'N' if name.startswith('f') else 'N*m'}): no arm carries such a load (check the units)"
+            )
+        if np.any(np.abs(v[12:]) > MAX_DISPLACEMENT):
+            raise InputError(
+                f"{p}: line {n}: a displacement beyond {MAX_DISPLACEMENT:g} (mm, or mrad) is not a deflection "
+                "under load (check the units and the columns)"
+            )
         data.append(v)
     if len(data) < MIN_ROWS:
         raise InputError(f"{p}: {len(data)} measurements; at least {MIN_ROWS} are needed for six stiffnesses")
     a = np.array(data)
+    if not np.any(a[:, 12:]):
+        raise InputError(
+            f"{p}: every measured displacement is zero: the file records no deflection (were the dx, dy, dz "
+            "columns filled in?)"
+        )
     wrench = a[:, 6:12].copy()
     wrench[:, 3:] *= 1000.0  # N*m -> N*mm
     disp = a[:, 12:].copy()

@@ -114,6 +114,14 @@ def plan_motion(
         )
     tools = tools or default_tools(model)
     code, distinct = point_tools(path, tools)
+    z = np.asarray(path.axis, dtype=float)
+    ref = np.asarray(motion.x_ref, dtype=float)
+    across = np.linalg.norm(np.cross(z / np.linalg.norm(z, axis=1, keepdims=True), ref / np.linalg.norm(ref)), axis=1)
+    if len(path) and np.all(across < 1e-6):  # at no point does x_ref say how the tool turns about its axis
+        raise InputError(
+            f"[placement] x_ref = {list(motion.x_ref)} lies along the tool axis at every point: it cannot set the "
+            "tool's turn about its axis; give a direction across it (e.g. [1, 0, 0] for a vertical tool)"
+        )
     poses = tool_frames(path.points, path.axis, motion.x_ref)
     turn = np.zeros(len(path), dtype=bool)
     if len(path) > 1:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -22,6 +23,10 @@ WORK_KINDS = {"deposit": DEPOSIT, "ink": INK, "machine": MACHINE}
 #: The cell tool a kind of work uses when the job does not name one.
 DEFAULT_TOOLS = {"deposit": "extruder", "ink": "ink", "machine": "spindle"}
 #: The format mark of a toolpath .npz (Toolpath.to_npz).
+#: No toolpath coordinate lies further from the origin than this (mm): the largest cell's reach, with room.
+MAX_COORDINATE_MM = 100_000.0
+#: No toolpath speed is faster than this (mm/s).
+MAX_SPEED_MM_S = 100_000.0
 #: A work segment shorter than this (mm) lays no bead: Toolpath.without_short_work makes it travel.
 MIN_WORK_MM = 0.05
 NPZ_FORMAT = "robohm-toolpath/1"
@@ -73,6 +78,18 @@ class Toolpath:
             bad = ~np.isfinite(np.asarray(getattr(self, name), dtype=float).reshape(n, -1)).all(axis=1)
             if bad.any():
                 raise InputError(f"toolpath {name}: point {int(np.flatnonzero(bad)[0])} is not finite (NaN or inf)")
+        far = np.flatnonzero(np.abs(p).max(axis=1, initial=0.0) > MAX_COORDINATE_MM) if n else []
+        if len(far):
+            raise InputError(
+                f"toolpath points: point {int(far[0])} is at {p[far[0]].tolist()} mm, beyond "
+                f"+-{MAX_COORDINATE_MM:g} mm of any cell (are the units right?)"
+            )
+        fast = np.flatnonzero(np.asarray(self.speed, dtype=float) > MAX_SPEED_MM_S)
+        if len(fast):
+            raise InputError(
+                f"toolpath speed: point {int(fast[0])} asks {float(self.speed[fast[0]]):.4g} mm/s, beyond "
+                f"{MAX_SPEED_MM_S:g} mm/s (no robot moves that fast)"
+            )
         width = np.asarray(self.width, dtype=float)
         if np.any(np.isinf(width) | (width < 0)):
             bad = int(np.flatnonzero(np.isinf(width) | (width < 0))[0])
@@ -286,17 +303,29 @@ class Toolpath:
             raise InputError(f"{path}: no such file")
         if path.stat().st_size > _MAX_BYTES:
             raise InputError(f"{path}: larger than {_MAX_BYTES // 2**20} MB")
+        if not zipfile.is_zipfile(path):  # numpy would read it as a pickle and advise loading it unsafely
+            raise InputError(f"{path}: not a readable .npz file (not a zip archive: damaged, cut short or not .npz)")
         try:
             with np.load(path, allow_pickle=False) as z:
                 doc = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError) as exc:
+        except ValueError as exc:
+            if "pickle" in str(exc):  # numpy's advice (allow_pickle=True) would run code from the file
+                raise InputError(
+                    f"{path}: holds an array of Python objects, which robohm does not load (it could run code); "
+                    "a toolpath .npz holds plain numeric arrays (robohm slice writes one)"
+                ) from None
             raise InputError(f"{path}: not a readable .npz file ({exc})") from None
+        except (OSError, EOFError, zipfile.BadZipFile) as exc:
+            raise InputError(f"{path}: not a readable .npz file, damaged or cut short ({exc})") from None
         if str(doc.get("format", "")) != NPZ_FORMAT:
             raise InputError(f"{path}: not a robohm toolpath (expected the array format = {NPZ_FORMAT!r})")
+        for name in ("points", "axis"):
+            if name in doc and (doc[name].ndim != 2 or doc[name].shape[1:] != (3,)):
+                raise InputError(f"{path}: array {name!r} has shape {doc[name].shape}; expected (N, 3)")
         try:
             return Toolpath(
-                doc["points"].astype(float).reshape(-1, 3),
-                doc["axis"].astype(float).reshape(-1, 3),
+                doc["points"].astype(float),
+                doc["axis"].astype(float),
                 doc["kind"].astype(np.int8),
                 doc["layer"].astype(np.int32),
                 doc["speed"].astype(float),
@@ -341,9 +370,13 @@ class Toolpath:
         if not isinstance(doc, dict) or doc.get("format") != "robohm-toolpath/1":
             raise InputError(f'{path}: not a robohm toolpath (expected "format": "robohm-toolpath/1")')
         try:
+            for name in ("points", "axis"):
+                shape = np.shape(doc[name])
+                if len(shape) != 2 or shape[1:] != (3,):
+                    raise InputError(f"{path}: field {name!r} has shape {shape}; expected N rows of 3 numbers")
             return Toolpath(
-                np.asarray(doc["points"], dtype=float).reshape(-1, 3),
-                np.asarray(doc["axis"], dtype=float).reshape(-1, 3),
+                np.asarray(doc["points"], dtype=float),
+                np.asarray(doc["axis"], dtype=float),
                 np.asarray(doc["kind"], dtype=np.int8),
                 np.asarray(doc["layer"], dtype=np.int32),
                 np.asarray(doc["speed"], dtype=float),
@@ -376,15 +409,18 @@ def write_toolpath(path: Toolpath, folder: str | Path, stem: str, formats=("npz"
 
 
 def load_toolpath(path: str | Path) -> Toolpath:
-    """Read a Toolpath from .npz, .json or .csv."""
+    """Read a Toolpath from .npz, .json or .csv; every error names the file."""
     path = Path(path)
-    if path.suffix.lower() == ".npz":
-        return Toolpath.from_npz(path)
-    if path.suffix.lower() == ".json":
-        return Toolpath.from_json(path)
-    if path.suffix.lower() == ".csv":
-        return Toolpath.from_csv(path)
-    raise InputError(f"{path}: expected a toolpath .npz, .json or .csv file")
+    readers = {".npz": Toolpath.from_npz, ".json": Toolpath.from_json, ".csv": Toolpath.from_csv}
+    reader = readers.get(path.suffix.lower())
+    if reader is None:
+        raise InputError(f"{path}: expected a toolpath .npz, .json or .csv file")
+    try:
+        return reader(path)
+    except InputError as exc:
+        if str(exc).startswith(str(path)):
+            raise
+        raise InputError(f"{path}: {exc}") from None
 
 
 _MAX_BYTES = 512 * 1024 * 1024

@@ -150,10 +150,16 @@ def test_identify_stiffness_cli(tmp_path, robohm):
     lines = good.read_text().splitlines()
     nan = lines[:3] + [lines[3].replace(lines[3].split(",")[12], "nan", 1)] + lines[4:]
     zero = lines[:2] + [",".join(lines[2].split(",")[:6] + ["0"] * 6 + lines[2].split(",")[12:])] + lines[3:]
+    huge = lines[:2] + [",".join(lines[2].split(",")[:6] + ["1e308"] + lines[2].split(",")[7:])] + lines[3:]
+    still = [lines[0]] + [",".join(ln.split(",")[:12] + ["0", "0", "0"]) for ln in lines[1:]]
     cases = {
         "few": (lines[:5], "at least 8"),
         "nan": (nan, "line 4: a value is not a finite number"),
         "zero": (zero, "line 3: the load is zero"),
+        "huge": (huge, "line 3: fx = 1e+308 is beyond"),
+        "unknown": ([lines[0] + ",temp"] + [ln + ",21" for ln in lines[1:]], "unknown column temp"),
+        "rx-only": ([lines[0] + ",rx"] + [ln + ",0.1" for ln in lines[1:]], "has rx but not ry, rz"),
+        "still": (still, "every measured displacement is zero"),
     }
     for name, (content, text) in cases.items():
         f = tmp_path / f"{name}.csv"

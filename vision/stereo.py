@@ -17,6 +17,7 @@ import numpy as np
 
 from robot.exceptions import InputError, LocationError
 from vision.frames import fit_rigid
+from vision.native_messages import native_messages
 
 DICTIONARIES = {name: getattr(cv2.aruco, name) for name in dir(cv2.aruco) if name.startswith("DICT_")}
 
@@ -77,10 +78,18 @@ class StereoCalibration:
 
 
 def read_gray_image(path: str | Path) -> np.ndarray:
-    """An image file as a grey (H, W) uint8 array."""
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    """An image file as a grey (H, W) uint8 array; what the image library says of a damaged file is
+    part of the one error line."""
+    p = Path(path)
+    try:
+        data = np.frombuffer(p.read_bytes(), dtype=np.uint8)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the image ({exc.strerror or exc})") from None
+    with native_messages() as said:
+        img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
     if img is None:
-        raise InputError(f"{path}: cannot read the image")
+        why = f" ({'; '.join(said)[:200]})" if said else ""
+        raise InputError(f"{path}: cannot read the image{why}")
     return img
 
 

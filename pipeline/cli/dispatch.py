@@ -22,6 +22,8 @@ from rich.console import Console
 from pipeline.cli.parser import build_parser
 from robot.exceptions import INTERRUPTED, RobohmError
 
+#: robohm's own packages: their warnings are printed even when the command fails.
+ROBOHM_PACKAGES = ("robot", "slicing", "vision", "postproc", "pipeline")
 #: The handler of each command: "module:function".
 HANDLERS = {
     "ik": "pipeline.cli.kinematics:ik",
@@ -119,32 +121,48 @@ def say(line: str) -> None:
 def guarded(command: str, work: Callable[[], int]) -> int:
     """Run a command: every failure becomes one line on stderr and its exit code (see
     robot.exceptions); an unexpected exception is reported as an internal error (exit 1).
-    Python warnings become "warning:" lines on stderr."""
-    warnings.showwarning = lambda message, category, *rest, **kw: sys.stderr.write(
-        f"robohm {command}: warning: {message}\n"
-    )
+    Python warnings become "warning:" lines on stderr once the command ends; after a failure only
+    robohm's own are kept (a library's, numpy's overflow on the way to the refusal, are noise there)."""
+    said: list[tuple[str, type]] = []
+    warnings.showwarning = lambda message, category, *rest, **kw: said.append((str(message), category))
+
+    def warned(failed: bool) -> None:
+        # a failure is its one line: numpy's or another library's warnings on the way are dropped
+        for message, category in said:
+            if not failed or category.__module__.split(".")[0] in ROBOHM_PACKAGES:
+                say(f"robohm {command}: warning: {message}")
+        said.clear()
+
     try:
-        return work()
+        code = work()
+        warned(False)
+        return code
     except RobohmError as exc:
+        warned(True)
         say(f"robohm {command}: {exc}")
         return exc.exit_code
     except (KeyboardInterrupt, Interrupted):
+        warned(True)
         sys.stderr.write(f"robohm {command}: interrupted\n")
         return INTERRUPTED
     except RecursionError:
+        warned(True)
         sys.stderr.write(f"robohm {command}: an input is nested too deeply to read\n")
         return 2
     except MemoryError:
+        warned(True)
         sys.stderr.write(
             f"robohm {command}: the job needs more memory than this machine has; lower a size, "
             "count or resolution setting\n"
         )
         return 2
     except OSError as exc:
+        warned(True)
         where = f"{exc.filename}: " if exc.filename else ""
         say(f"robohm {command}: {where}{exc.strerror or exc}")
         return 2
     except Exception as exc:  # a bug: one line, not a traceback, and never a known failure's code
+        warned(True)
         say(
             f"robohm {command}: internal error ({type(exc).__name__}: {exc}); please report it "
             "with the input that caused it"

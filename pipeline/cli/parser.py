@@ -35,6 +35,14 @@ def _number(text: str) -> float:
     return value
 
 
+def _distance(text: str) -> float:
+    """A length that cannot be negative (mm)."""
+    value = _number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"'{text}' is negative; a distance is 0 or more (mm)")
+    return value
+
+
 _JOB_DEFAULT = re.compile(r"\{(\w+)\.(\w+)\}")
 
 
@@ -389,7 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tilt", action="store_true", help="also turn the tool axis to the surface normal")
     _formats_arg(p)
     p.add_argument(
-        "--margin", type=_number, default=0.0, metavar="MM", help="allowed distance beyond the measured area"
+        "--margin", type=_distance, default=0.0, metavar="MM", help="allowed distance beyond the measured area (>= 0)"
     )
 
     p = _command(
