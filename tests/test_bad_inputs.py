@@ -21,6 +21,7 @@ from pipeline.run import run_job
 from robot.exceptions import PlanningError
 from slicing import sequence
 from slicing.bead import void_density
+from slicing.parametric import block_toolpath
 from slicing.parts import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -601,3 +602,86 @@ def test_locate_without_markers_cannot_locate(capsys, tmp_path):
         seat / "markers.csv",
     )
     assert "markers [] seen" in err
+
+
+def test_set_values_with_control_characters_or_typos_name_the_key(capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    for value, text in (
+        ('model.text="AB\nCD"', "--set model.text: the value holds a control character"),
+        ('model.text="AB', "--set model.text: '\"AB' is not a TOML value"),
+        ("process.angles_deg=" + "[" * 500 + "]" * 500, "--set process.angles_deg: the value is nested too deeply"),
+    ):
+        refused(capsys, 2, text, "run", job, "--set", value)
+    assert not (job / "out").exists()
+
+
+def test_x_ref_must_turn_the_tool(capsys, tmp_path):
+    job = tiny_job(tmp_path)
+    refused(capsys, 2, "[placement] x_ref = [0.0, 0.0, 0.0]", "run", job, "--set", "placement.x_ref=[0,0,0]")
+    refused(capsys, 2, "lies along the tool axis at every point", "run", job, "--set", "placement.x_ref=[0,0,1]")
+
+
+def test_negative_margin_is_refused(capsys, tmp_path):
+    path = tmp_path / "t.npz"
+    block_toolpath().to_npz(path)
+    code, _, err = cli(
+        capsys, "compensate", path, SAMPLES / "boeing-board" / "probe.csv", "-o", tmp_path / "c", "--margin", "-10"
+    )
+    assert code == 2 and "'-10' is negative" in err and not (tmp_path / "c").exists()
+
+
+def _raw_npz(path: Path, path_arrays, **change) -> None:
+    """A toolpath .npz written array by array (robohm's own writer refuses what these tests need)."""
+    arrays = dict(
+        format=np.array("robohm-toolpath/1"),
+        points=path_arrays.points,
+        axis=path_arrays.axis,
+        kind=path_arrays.kind,
+        layer=path_arrays.layer,
+        speed=path_arrays.speed,
+        frame=np.array("part"),
+        meta=np.array("{}"),
+        width=path_arrays.width,
+    )
+    arrays.update(change)
+    np.savez(path, **arrays)
+
+
+def test_damaged_toolpath_files_are_one_line_naming_the_file(capsys, tmp_path):
+    good = block_toolpath()
+    far = good.points.copy()
+    far[3, 0] = 1e308
+    _raw_npz(tmp_path / "far.npz", good, points=far)
+    good.to_npz(tmp_path / "ok.npz")
+    data = (tmp_path / "ok.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    _raw_npz(tmp_path / "objects.npz", good, points=np.array([{"a": 1}], dtype=object))
+    _raw_npz(tmp_path / "column.npz", good, points=good.points[:, :, None])
+    for name, text in (
+        ("far.npz", "far.npz: toolpath points: point 3"),
+        ("cut.npz", "cut.npz: not a readable .npz file"),
+        ("objects.npz", "objects.npz: holds an array of Python objects"),
+        ("column.npz", "column.npz: array 'points' has shape"),
+    ):
+        at = ("--at", "0", "-1600", "900", "0", "0", "0")
+        err = refused(capsys, 2, text, "post", tmp_path / name, *at, "-o", tmp_path / "p")
+        assert "warning" not in err and "allow_pickle" not in err
+        refused(capsys, 2, text, "verify", BAD / "programs" / "ok" / "SC300F-01-A.001", "--toolpath", tmp_path / name)
+
+
+def test_an_image_librarys_complaint_is_part_of_the_one_line(capsys, tmp_path):
+    seat = SAMPLES / "bearing-seat"
+    data = bytearray((seat / "left.png").read_bytes())
+    data[100] ^= 0xFF  # a damaged scanline filter byte: libpng complains on stderr, from C
+    (tmp_path / "left.png").write_bytes(bytes(data))
+    err = refused(
+        capsys,
+        2,
+        "left.png: cannot read the image (libpng error",
+        "locate",
+        tmp_path / "left.png",
+        seat / "right.png",
+        seat / "stereo.json",
+        seat / "markers.csv",
+    )
+    assert err.count("libpng") == 1
