@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import difflib
 import re
+import tempfile
 from pathlib import Path
 
+import cascadio
 import numpy as np
 import trimesh
 
 from robot.exceptions import InputError
+from robot.native_messages import native_messages
 from slicing.crosssection import to_manifold
 from slicing.seams import split_touching
 
@@ -50,7 +53,11 @@ def load_model(path: str | Path, units: str | None = None) -> trimesh.Trimesh:
     try:
         # process=False: the raw vertices and faces, so that a NaN vertex or a bad index is an error
         # (trimesh's processing would drop such faces silently, cutting a corner off the part)
-        loaded = trimesh.load(str(path), file_type=kind, force=None, process=False)
+        loaded = (
+            _load_step(path) if kind == "step" else trimesh.load(str(path), file_type=kind, force=None, process=False)
+        )
+    except InputError:
+        raise
     except Exception as exc:  # the readers raise many types on malformed files
         raise InputError(f"{path}: cannot read the {kind.upper()} file ({type(exc).__name__}: {exc})") from None
     mesh = _as_single_mesh(loaded, path)
@@ -120,6 +127,19 @@ def _size(ext: np.ndarray) -> str:
 def _unit_name(loaded, kind: str, units: str | None) -> str:
     """The length unit the file was read in (a name trimesh knows, or mm by convention)."""
     return units or getattr(loaded, "units", None) or _DEFAULT_UNITS.get(kind) or "mm"
+
+
+def _load_step(path: Path):
+    """A STEP file as trimesh geometry (metres, as cascadio's GLB is), converted by OpenCASCADE
+    (cascadio); what OpenCASCADE prints of a file it cannot read becomes the error's reason."""
+    with tempfile.TemporaryDirectory() as tmp:
+        glb = Path(tmp) / "part.glb"
+        with native_messages((1, 2)) as said:
+            status = cascadio.step_to_glb(str(path), str(glb), merge_primitives=True)
+        if status != 0 or not glb.is_file() or glb.stat().st_size == 0:
+            why = "; ".join(said)[:200] or "no solid could be read from it"
+            raise InputError(f"{path}: cannot read the STEP file ({why})")
+        return trimesh.load(str(glb), file_type="glb", force=None, process=False, merge_primitives=True)
 
 
 def looks_like_path(arg: str) -> bool:

@@ -685,3 +685,14 @@ def test_an_image_librarys_complaint_is_part_of_the_one_line(capsys, tmp_path):
         seat / "markers.csv",
     )
     assert err.count("libpng") == 1
+
+
+def test_an_unreadable_step_names_the_file_and_opencascades_reason(capfd, tmp_path):
+    """A STEP cut short: one line naming the file and what OpenCASCADE says (not a temporary file), and
+    nothing OpenCASCADE prints on its own reaches the terminal (capfd: the process's file descriptors)."""
+    cut = tmp_path / "cut.step"
+    cut.write_bytes((SAMPLES / "bearing-seat" / "bearing_seat.step").read_bytes()[:3000])
+    code, out, err = cli(capfd, "slice", cut, "-o", tmp_path / "s")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert f"{cut}: cannot read the STEP file (" in err and "unexpected end of file" in err
+    assert ".glb" not in err and "\x1b" not in err

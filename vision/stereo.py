@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 
 from robot.exceptions import InputError, LocationError
+from robot.native_messages import native_messages
 from vision.frames import fit_rigid
-from vision.native_messages import native_messages
 
 DICTIONARIES = {name: getattr(cv2.aruco, name) for name in dir(cv2.aruco) if name.startswith("DICT_")}
 
