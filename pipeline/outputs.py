@@ -180,6 +180,12 @@ def atomic_dir(target: str | Path, lock: bool = True) -> Iterator[Path]:
             tmp.chmod(_umask_mode())
             files = sorted(_present(tmp))
             (tmp / MARKER).write_text(json.dumps({"files": files}, indent=0) + "\n", encoding="utf-8")
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if exc.filename or exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO):
+                raise
+            # a full disk names no file: name the folder being written, and say nothing of it was kept
+            raise InputError(f"{target}: cannot write the outputs ({exc.strerror}); nothing was written") from None
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise

@@ -1,7 +1,9 @@
 """Issue 13's case classes, each with its own small input under tests/data/bad/: a clear one-line
 refusal with the right exit code, no traceback, no false PASS, no file lost or written outside."""
 
+import errno
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -16,9 +18,9 @@ from conftest import TINY, cli, copy_sample
 
 from pipeline.cache import file_digest
 from pipeline.job import load_job
-from pipeline.outputs import folder_lock
+from pipeline.outputs import atomic_dir, folder_lock
 from pipeline.run import run_job
-from robot.exceptions import PlanningError
+from robot.exceptions import InputError, PlanningError
 from slicing import sequence
 from slicing.bead import void_density
 from slicing.parametric import block_toolpath
@@ -696,3 +698,14 @@ def test_an_unreadable_step_names_the_file_and_opencascades_reason(capfd, tmp_pa
     assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
     assert f"{cut}: cannot read the STEP file (" in err and "unexpected end of file" in err
     assert ".glb" not in err and "\x1b" not in err
+
+
+def test_a_full_disk_names_the_output_folder(tmp_path):
+    """A write that fails for want of space names no file: the error names the folder being written, and
+    nothing of it is left."""
+    target = tmp_path / "out"
+    with pytest.raises(InputError, match=f"{target}: cannot write the outputs \\(No space left on device\\)"):
+        with atomic_dir(target) as tmp:
+            (tmp / "a.txt").write_text("partly")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    assert not target.exists() and list(tmp_path.iterdir()) == []
