@@ -28,7 +28,7 @@ test: $(STAMP)
 
 # the fuzz suite with twenty times the cases of make test, drawn afresh each run
 fuzz: $(STAMP)
-	ROBOHM_FUZZ_SCALE=20 $(BIN)/python -m pytest -q tests/test_fuzz.py -W ignore::UserWarning
+	ROBOHM_FUZZ_SCALE=20 $(BIN)/python -m pytest -q tests/test_fuzz.py tests/test_fuzz_inputs.py -W ignore::UserWarning
 
 bench: $(STAMP) bench-peers
 	@set -e; for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b; done

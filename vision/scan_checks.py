@@ -2,12 +2,13 @@
 height field z(x, y), and a fit that stays within the heights of its own points.
 
 A closed object scanned all round (top and bottom), an undercut, or a cloud in the wrong unit
-is not one surface: its points stand at two heights over the same (x, y). The cloud is cut into
-square cells about three point spacings wide; in a cell of one surface, sorted heights climb in
-small steps (the slope times the spacing, and the noise), while two surfaces leave one jump
-between them. A cell whose largest jump exceeds max(GAP_MM, GAP_SLOPE x cell diagonal), with
-points on both sides over the same ground (not a step: a wall between a top and the plate leaves
-the two groups on either side of a line), stands at two heights. A fitted spline can also swing far past its points
+is not one surface: its points stand at two heights over the same (x, y). Around each point (a
+seeded sample of at most MAX_CENTRES) its NEIGHBOURS nearest points in (x, y) are sorted by height:
+on one surface the heights climb in steps of about one size (the slope times the spacing, and the
+noise), while two surfaces leave one jump between them. A place whose largest jump exceeds
+max(GAP_MM, GAP_RATIO x its other steps' mean), with points on both sides over the same ground (not a step: a wall
+between a top and the plate leaves the two groups on either side of a line), stands at two heights.
+A fitted spline can also swing far past its points
 (a cloud too sparse or too uneven for the knots): inside the cells that hold points, it may not
 leave the points' height range by more than max(OVERSHOOT_MM, OVERSHOOT_FRACTION x that range).
 mm throughout.
@@ -20,14 +21,18 @@ from scipy.spatial import cKDTree
 
 from robot.exceptions import InputError
 
-#: A jump in height (mm) within one cell that no single surface makes: at least this much ...
+#: A jump in height (mm) within one neighbourhood that no single surface makes: at least this much ...
 GAP_MM = 1.0
-#: ... and more than this slope over the cell's diagonal (about 63 degrees).
-GAP_SLOPE = 2.0
-#: Points each side of a jump before a cell counts as two heights (one stray point is an outlier).
-GAP_SIDE_POINTS = 2
-#: Cells at two heights before the cloud is refused: this many, or this fraction of the cells.
+#: ... and this many times the neighbourhood's other steps (the largest of 15 even steps is about 3 of them).
+GAP_RATIO = 8.0
+#: Points each side of a jump before a place counts as two heights (a few stray points are outliers).
+GAP_SIDE_POINTS = 4
+#: Places at two heights before the cloud is refused: this many, or this fraction of the places checked.
 GAP_CELLS, GAP_FRACTION = 3, 0.02
+#: The neighbourhood of a place: its nearest points in (x, y).
+NEIGHBOURS = 16
+#: Places checked at most (a seeded sample of the points beyond that).
+MAX_CENTRES = 4000
 #: How far (mm) a fit may leave its points' height range: this, or this fraction of the range.
 OVERSHOOT_MM, OVERSHOOT_FRACTION = 1.0, 0.25
 
@@ -45,49 +50,49 @@ def check_height_field(points: np.ndarray, what: str = "scan") -> None:
     """InputError when the cloud (N,3) mm stands at two heights over the same place (module note),
     naming where and the two heights."""
     p = np.asarray(points, dtype=float)
-    cell, size = _cells(p)
-    order = np.lexsort((p[:, 2], cell))
-    c, z = cell[order], p[order, 2]
-    starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
-    counts = np.diff(np.r_[starts, len(c)])
-    rank = np.arange(len(c)) - np.repeat(starts, counts)  # each point's place within its cell
-    gap = np.r_[np.diff(z), 0.0]
-    gap[np.r_[starts[1:] - 1, len(c) - 1]] = 0.0  # no jump from one cell's top to the next cell
-    below, above = rank + 1, np.repeat(counts, counts) - rank - 1
-    limit = max(GAP_MM, GAP_SLOPE * size * np.sqrt(2.0))
-    split = np.flatnonzero((gap > limit) & (below >= GAP_SIDE_POINTS) & (above >= GAP_SIDE_POINTS))
-    xy = p[order, :2]
-    two = [k for k in split.tolist() if _overlap(xy[starts_of(k, c, starts)], rank[k])]
-    cells = np.unique(c[two])
-    if len(cells) < max(GAP_CELLS, GAP_FRACTION * len(starts)):
+    k = min(NEIGHBOURS, len(p))
+    if k < 2 * GAP_SIDE_POINTS:
         return
-    k = max(two, key=lambda j: gap[j])
-    x, y = xy[c == c[k]].mean(axis=0)
+    centres = p
+    if len(p) > MAX_CENTRES:  # a seeded subsample: the same cloud is judged the same way every time
+        centres = p[np.random.default_rng(0).choice(len(p), MAX_CENTRES, replace=False)]
+    _, idx = cKDTree(p[:, :2]).query(centres[:, :2], k=k)
+    z = p[idx, 2]
+    order = np.argsort(z, axis=1)
+    z = np.take_along_axis(z, order, axis=1)
+    xy = p[np.take_along_axis(idx, order, axis=1), :2]  # (M,k,2) in the order of height
+    gap = np.diff(z, axis=1)
+    gap[:, : GAP_SIDE_POINTS - 1] = 0.0  # a jump with fewer than GAP_SIDE_POINTS points on a side
+    if GAP_SIDE_POINTS > 1:
+        gap[:, -(GAP_SIDE_POINTS - 1) :] = 0.0
+    at = np.argmax(gap, axis=1)  # the largest jump: points 0..at below it, at+1.. above
+    jump = gap[np.arange(len(z)), at]
+    # one surface climbs in steps of about its mean step; two leave one jump far above the others
+    others = (z[:, -1] - z[:, 0] - jump) / max(k - 2, 1)
+    limit = np.maximum(GAP_MM, GAP_RATIO * others)
+    low = np.arange(k)[None, :] <= at[:, None]
+    # the same ground: the lower and upper points are not on two sides of a line (a step's wall)
+    d = _mean(xy, ~low) - _mean(xy, low)
+    proj = np.einsum("mkj,mj->mk", xy, d)
+    lo_max, lo_min = np.where(low, proj, -np.inf).max(axis=1), np.where(low, proj, np.inf).min(axis=1)
+    hi_max, hi_min = np.where(~low, proj, -np.inf).max(axis=1), np.where(~low, proj, np.inf).min(axis=1)
+    overlap = ~((lo_max < hi_min) | (hi_max < lo_min))
+    two = np.flatnonzero((jump > limit) & overlap)
+    if len(two) < max(GAP_CELLS, GAP_FRACTION * len(centres)):
+        return
+    w = int(two[np.argmax(jump[two])])
+    x, y = centres[w, :2]
     raise InputError(
         f"{what}: the points are not one surface z(x, y): near x={x:.1f}, y={y:.1f} mm they stand at two "
-        f"heights, z {z[k]:.1f} and {z[k + 1]:.1f} mm ({len(cells)} of {len(starts)} cells of {size:.3g} mm "
-        "like it): a closed or undercut object scanned all round, or a cloud in another unit; crop it to "
-        "the surface to measure (or check --units)"
+        f"heights, z {z[w, at[w]]:.1f} and {z[w, at[w] + 1]:.1f} mm ({len(two)} of {len(centres)} places checked "
+        "like it): a closed or undercut object scanned all round, or a cloud in another unit; crop it to the "
+        "surface to measure (or check --units)"
     )
 
 
-def starts_of(k: int, c: np.ndarray, starts: np.ndarray) -> slice:
-    """The sorted points of the cell holding sorted point k."""
-    i = int(np.searchsorted(starts, k, side="right")) - 1
-    end = int(starts[i + 1]) if i + 1 < len(starts) else len(c)
-    return slice(int(starts[i]), end)
-
-
-def _overlap(xy: np.ndarray, rank: int) -> bool:
-    """Do the points below a jump (xy[:rank+1]) and above it (xy[rank+1:]) share the same ground? A
-    step (a wall between a top and the plate) leaves them on two sides of a line: along the line
-    between their centres, every lower point lies before every upper one or after it."""
-    low, high = xy[: rank + 1], xy[rank + 1 :]
-    d = high.mean(axis=0) - low.mean(axis=0)
-    if not np.linalg.norm(d) > 0:
-        return True
-    a, b = low @ d, high @ d
-    return not (a.max() < b.min() or b.max() < a.min())
+def _mean(xy: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Mean (M,2) of the points xy (M,k,2) where mask (M,k)."""
+    return (xy * mask[..., None]).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)[:, None]
 
 
 def check_fit_within_points(spline, points: np.ndarray, what: str = "scan surface") -> None:
