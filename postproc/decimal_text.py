@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 #: Integer parts the tables cover: |v| < INT_LIMIT.
-INT_LIMIT = 1_000_000
+INT_LIMIT = 100_000
 
 
 def decimal_pieces(values: np.ndarray, decimals: int, after: str = "") -> tuple[np.ndarray, np.ndarray] | None:

@@ -127,6 +127,10 @@ def test_robohm_adapt_writes_the_remaining_layers_and_refuses_bad_scans(tmp_path
     milled = json.loads((out / "adapt.json").read_text())
     assert milled["face_mill_z_mm"] == pytest.approx(top[0] - 0.5, abs=0.05) and milled["machining_moves"] > 0
     assert "PASSED" in milled["verification"]
+    # robohm run accepts the folder adapt wrote into, and a new plan drops the adapted steps
+    code, _, err = cli(capsys, "run", job, "--set", "post.program_number=30")
+    assert code == 0, err
+    assert not (job / "out" / "adapt-0").exists() and (job / "out" / "programs" / "SC300F-01-A.030").is_file()
 
 
 def test_built_heights_of_a_path_on_a_part_already_standing():

@@ -2,15 +2,19 @@
 
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from pipeline.cli import main
+from pipeline.cli.dispatch import guarded
+from robot.exceptions import InputError
 from robot.kinematics import fk
 from robot.poses import pose_vector
 from slicing.parametric import block_toolpath
+from vision.surface import SurfaceWarning
 
 
 def run(*args):
@@ -106,3 +110,24 @@ def test_surface_units_option(tmp_path, robohm):
     assert not (tmp_path / "mm").exists()
     r = robohm("surface", scan, "--units", "m", "-o", str(tmp_path / "m"))
     assert r.returncode == 0 and "z 749" in r.stdout and (tmp_path / "m" / "surface_grid.csv").exists()
+
+
+def test_a_failure_is_one_line_without_the_libraries_warnings(capsys):
+    """numpy's warning on the way to a refusal is dropped; robohm's own warning stays; on success both
+    are printed once the command ends."""
+
+    def failing():
+        np.array([1e308]) * 10.0  # numpy: overflow encountered in multiply
+        warnings.warn("scan surface: 3 of 90 points rejected as outliers", SurfaceWarning, stacklevel=1)
+        raise InputError("the refusal")
+
+    assert guarded("x", failing) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["robohm x: warning: scan surface: 3 of 90 points rejected as outliers", "robohm x: the refusal"]
+
+    def working():
+        np.array([1e308]) * 10.0
+        return 0
+
+    assert guarded("x", working) == 0
+    assert capsys.readouterr().err.strip() == "robohm x: warning: overflow encountered in multiply"

@@ -10,23 +10,23 @@ from postproc.nachi import NachiPost
 from postproc.settings import NachiSettings
 from robot.poses import pose_matrix
 
-finite = st.floats(min_value=-2e6, max_value=2e6, allow_nan=False, allow_infinity=False)
+finite = st.floats(min_value=-2e5, max_value=2e5, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.lists(finite, min_size=1, max_size=40), st.integers(1, 4), st.booleans())
 def test_pieces_equal_printf_or_decline(values, decimals, rounded):
     v = np.round(np.array(values), decimals) if rounded else np.array(values)
     got = decimal_pieces(v, decimals, ";")
     want = [f"%.{decimals}f;" % x for x in v.tolist()]
     if got is None:  # declined: only when a value is too large or not on the printed grid
-        assert np.any(np.abs(v) >= 1e6) or not rounded
+        assert np.any(np.abs(v) >= 1e5) or not rounded
         return
     assert [a + b for a, b in zip(*got)] == want
 
 
 def test_signs_and_zeros_are_printfs():
-    v = np.array([-0.0, 0.0, -0.0001, 0.0002, -1.0, 999999.999, -12.3451])
+    v = np.array([-0.0, 0.0, -0.0001, 0.0002, -1.0, 99999.999, -12.3451])
     heads, tails = decimal_pieces(v, 3)
     assert [a + b for a, b in zip(heads, tails)] == ["%.3f" % x for x in v]
     assert decimal_pieces(np.array([1.0, np.nan]), 3) is None

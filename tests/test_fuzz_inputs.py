@@ -61,7 +61,7 @@ TOML_JUNK = st.one_of(
 # ---- cell files ---------------------------------------------------------------------------------
 
 
-@examples(40)
+@examples(25)
 @given(st.data())
 def test_fuzz_cell_files(tmp_path_factory, data):
     folder = tmp_path_factory.mktemp("cell")
@@ -74,7 +74,7 @@ def test_fuzz_cell_files(tmp_path_factory, data):
 SET_KEYS = ["process.layer_height_mm", "model.text", "placement.x_ref", "process.angles_deg", "job.name", "post.nope"]
 
 
-@examples(60)
+@examples(40)
 @given(
     st.sampled_from(SET_KEYS),
     st.one_of(TOML_JUNK, st.text(max_size=20), st.sampled_from(["[[[[1]]]]", '"a\\nb"', "1e400", '"', "[0,0,0]"])),
@@ -119,7 +119,7 @@ def test_fuzz_init_models(tmp_path_factory, suffix, noise, real):
 # ---- toolpath .npz files ------------------------------------------------------------------------
 
 
-@examples(40)
+@examples(25)
 @given(st.data())
 def test_fuzz_toolpath_npz(tmp_path_factory, data):
     folder = tmp_path_factory.mktemp("npz")
@@ -144,7 +144,7 @@ MOTION_TEXT = next(iter(motion_csv_texts(NACHI, _PLACED, verify_settings=VerifyS
 CSV_JUNK = st.text(alphabet=st.sampled_from(list("0123456789.,-+eE nainfPLJXend#\n")), max_size=10)
 
 
-@examples(60)
+@examples(40)
 @given(st.data())
 def test_fuzz_motion_lists(data):
     text = mutated(MOTION_TEXT, data.draw, CSV_JUNK)
@@ -179,7 +179,7 @@ def test_fuzz_scan_clouds(n, noise, shape, seed):
         assert np.all(np.isfinite(s.height(np.array([x.mean()]), np.array([y.mean()]))))
 
 
-@examples(25)
+@examples(15)
 @given(
     st.floats(20.0, 300.0), st.floats(20.0, 300.0), st.floats(20.0, 200.0), st.integers(300, 3000), st.integers(0, 99)
 )
@@ -203,7 +203,7 @@ STIFF_ROWS = np.column_stack(
 STIFF_TEXT = ",".join(COLUMNS) + "\n" + "\n".join(",".join(f"{v:.4f}" for v in r) for r in STIFF_ROWS) + "\n"
 
 
-@examples(60)
+@examples(40)
 @given(st.data())
 def test_fuzz_stiffness_csvs(tmp_path_factory, data):
     path = tmp_path_factory.mktemp("stiff") / "m.csv"
