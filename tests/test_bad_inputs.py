@@ -478,7 +478,7 @@ def test_fail_closed_sample_refuses_what_it_shows(tmp_path):
     exe = Path(sys.executable).with_name("robohm")
     r = subprocess.run(["make", "-C", str(sample), f"ROBOHM={exe}"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert r.stdout.count("as expected") == 4
+    assert r.stdout.count("as expected") == 6, r.stdout
 
 
 # ---- process physics: settings the bead, the screw or its cutter cannot honour --------------------

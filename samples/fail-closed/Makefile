@@ -6,6 +6,10 @@
 # - cut-probe: a job whose probe grid has one value cut short: refused before any motion, exit 2.
 # - scan-in-metres.xyz: a scan written in metres, read as mm it spans 0.4 mm: refused with the
 #   unit that fits (exit 2); with --units m it is the 300 mm plate it is.
+# - part-in-inches.stl: a 60 mm part written in inches, read as mm it is 2.4 mm across: refused
+#   with the unit that fits and the size it would have (exit 2); with --units inch it slices.
+# - two-boxes-on-one-edge.stl: two bodies meeting along one edge, one mesh: not refused, but split
+#   into a 2-manifold of the same volume and sliced (the summary says so).
 SHELL := /bin/bash
 ROBOHM ?= robohm
 
@@ -16,6 +20,9 @@ all:
 	@$(ROBOHM) run cut-probe; test $$? -eq 2 && test ! -e cut-probe/out && echo "== damaged probe file refused as expected (exit 2), nothing written"
 	@rm -rf scan-surface; $(ROBOHM) surface scan-in-metres.xyz -o scan-surface; test $$? -eq 2 && test ! -e scan-surface && echo "== scan in the wrong unit refused as expected (exit 2)"
 	$(ROBOHM) surface scan-in-metres.xyz --units m -o scan-surface
+	@rm -rf inch-slices; $(ROBOHM) slice part-in-inches.stl -o inch-slices; test $$? -eq 2 && test ! -e inch-slices && echo "== model in the wrong unit refused as expected (exit 2)"
+	$(ROBOHM) slice part-in-inches.stl --units inch -o inch-slices --quiet
+	@rm -rf seam-slices; $(ROBOHM) slice two-boxes-on-one-edge.stl -o seam-slices --quiet | grep -q "touches itself" && echo "== touching bodies split and sliced as expected"
 
 clean:
-	rm -rf cut-probe/out cut-probe/.robohm-cache scan-surface
+	rm -rf cut-probe/out cut-probe/.robohm-cache scan-surface inch-slices seam-slices
