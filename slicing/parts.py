@@ -102,9 +102,9 @@ def check_part_size(mesh: trimesh.Trimesh, layer_mm: float, track_mm: float) -> 
     if ext[2] >= 2 * layer_mm and max(ext[0], ext[1]) >= 2 * track_mm:
         return
     why = (
-        f"thinner than two layers ({2 * layer_mm:g} mm)"
+        f"thinner than two layers ({2 * layer_mm:g} mm; or lower the layer height)"
         if ext[2] < 2 * layer_mm
-        else f"narrower than two tracks ({2 * track_mm:g} mm)"
+        else f"narrower than two tracks ({2 * track_mm:g} mm; or narrow the track)"
     )
     scale = float(mesh.metadata.get("robohm_unit_scale", 1.0))  # mm per unit of the file as it was read
     hints = []

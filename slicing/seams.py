@@ -65,10 +65,9 @@ def split_touching(vertices: np.ndarray, faces: np.ndarray) -> SeamSplit | None:
             return None
         pairs.append(p)
     pair = np.concatenate(pairs)
-    nxt = lambda h: h - h % 3 + (h % 3 + 1) % 3  # noqa: E731  the corner at the half-edge's head
     # corners joined across an edge hold one vertex: a's corner with a's corner, b's with b's
-    a = np.concatenate([pair[:, 0], nxt(pair[:, 0])])
-    b = np.concatenate([nxt(pair[:, 1]), pair[:, 1]])
+    a = np.concatenate([pair[:, 0], _head_corner(pair[:, 0])])
+    b = np.concatenate([_head_corner(pair[:, 1]), pair[:, 1]])
     graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(3 * m, 3 * m))
     n, label = connected_components(graph, directed=False)
     # number the new vertices in order of first use, so that the result does not depend on scipy's labels
@@ -80,6 +79,11 @@ def split_touching(vertices: np.ndarray, faces: np.ndarray) -> SeamSplit | None:
     new_vertices = np.empty((n, 3))
     new_vertices[corner_vertex] = V[tail]
     return SeamSplit(new_vertices, corner_vertex.reshape(m, 3), len(touching), n - len(np.unique(F)))
+
+
+def _head_corner(h: np.ndarray) -> np.ndarray:
+    """The corner (face * 3 + position) at the head of half-edges h: the next corner of the same face."""
+    return h - h % 3 + (h % 3 + 1) % 3
 
 
 def _pair_around_edge(V, F, tail, head, hs: np.ndarray) -> np.ndarray | None:
