@@ -232,10 +232,21 @@ _STRICT_MOVE = re.compile(  # values as one group (fast); each is then converted
     r"\((-?[0-9.]+(?:,-?[0-9.]+){5})\),([SR])=(-?[0-9.]+),H=(\d{1,4}),MS(?:,[ \t]*CONF=\d{4})?" + _TAIL,
     re.M,
 )
-_SETM_LINE = re.compile(r"^[ \t]*SETM[ \t]+O(\d{1,6})[ \t]*,[ \t]*(\d{1,6})" + _TAIL, re.M)
-_SET_LINE = re.compile(r"^[ \t]*(SET|RESET)[ \t]+O(\d{1,6})" + _TAIL, re.M)
-_WAIT_LINE = re.compile(r"^[ \t]*(WAITI|WAITJ)[ \t]+I(\d{1,6})" + _TAIL, re.M)
-_DELAY_LINE = re.compile(rf"^[ \t]*DELAY[ \t]+({_NUM})" + _TAIL, re.M)
+# signal lines in the one form real controller files show (one space, no blank around the comma):
+# another spacing may be valid FD, but an output robohm cannot be sure of is not verified as one
+_SETM_LINE = re.compile(r"^[ \t]*SETM O(\d{1,6}),(\d{1,6})" + _TAIL, re.M)
+_SET_LINE = re.compile(r"^[ \t]*(SET|RESET) O(\d{1,6})" + _TAIL, re.M)
+_WAIT_LINE = re.compile(r"^[ \t]*(WAITI|WAITJ) I(\d{1,6})" + _TAIL, re.M)
+_DELAY_LINE = re.compile(rf"^[ \t]*DELAY ({_NUM})" + _TAIL, re.M)
+#: The forms robohm checks of its signal and timing instructions, for the message of another spacing.
+SIGNAL_FORMS = {
+    "SETM": "SETM O<port>,<0|1>",
+    "SET": "SET O<port>",
+    "RESET": "RESET O<port>",
+    "WAITI": "WAITI I<port>",
+    "WAITJ": "WAITJ I<port>",
+    "DELAY": "DELAY <seconds>",
+}
 _CALL_LINE = re.compile(r"^[ \t]*CALLP[ \t]+(?:(\d{1,5})|\[[ \t]*(\d{1,5})[ \t]*\])" + _TAIL, re.M)
 _END_LINE = re.compile(r"^[ \t]*END" + _TAIL, re.M)
 _NOTE_LINE = re.compile(r"^[ \t]*(?:'[^\r\n]*|REM(?:[ \t][^\r\n]*)?)?\r?$", re.M)  # blank, ' comment, REM
@@ -550,7 +561,18 @@ def _scan_lines(text: str, name: str) -> MoveTable:
         if _END_LINE.match(line):
             ended = True
             continue
-        what = unsimulated(_first_word(line))
+        word = _first_word(line)
+        if word in SIGNAL_FORMS:
+            problems.append(
+                (
+                    no,
+                    step,
+                    f"'{line.strip()[:60]}' is not of the form {SIGNAL_FORMS[word]} (one space, no blank "
+                    "around a comma): robohm cannot be sure which output or input it drives",
+                )
+            )
+            continue
+        what = unsimulated(word)
         if what is None and (_ASSIGN.match(line) or _LABEL.match(line)):
             what = "a variable set" if _ASSIGN.match(line) else "a label (program flow)"
         if what is not None:

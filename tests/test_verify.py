@@ -186,3 +186,13 @@ def test_fd_list_sources_show_their_instructions():
             assert word in words, (word, source)
             checked += 1
     assert checked >= 15
+
+
+@pytest.mark.parametrize("line", ["SETM O1 ,1", "SETM  O11,1", "SETM O11, 1", "WAITI  I3", "DELAY  0.5"])
+def test_a_signal_line_in_another_spacing_is_not_passed(nachi, good, line):
+    """make fuzz's finding: 'SETM O1 ,1' (the extruder's O11 turned into O1) read as a signal and PASSED;
+    the independent oracle knows only the real files' form. It is a problem now, naming the form."""
+    file, path = good
+    _insert_line(file, line)
+    report = verify([file], nachi, planned=path)
+    assert any("is not of the form" in p.reason and line in p.reason for p in report.problems), report.summary()
