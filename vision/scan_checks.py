@@ -11,7 +11,10 @@ between a top and the plate leaves the two groups on either side of a line), sta
 A fitted spline can also swing far past its points
 (a cloud too sparse or too uneven for the knots): inside the cells that hold points, it may not
 leave the points' height range by more than max(OVERSHOOT_MM, OVERSHOOT_FRACTION x that range).
-mm throughout.
+And the points must lie close to their fit: a robust spread (1.4826 x the median absolute residual)
+above max(SPREAD_MM, SPREAD_FRACTION x their height range) is not a surface with some noise but
+points that no one surface describes (a pillar's walls between its top and the plate, or noise
+larger than the relief). mm throughout.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ NEIGHBOURS = 16
 MAX_CENTRES = 4000
 #: How far (mm) a fit may leave its points' height range: this, or this fraction of the range.
 OVERSHOOT_MM, OVERSHOOT_FRACTION = 1.0, 0.25
+#: The widest robust spread (mm) of the points about their fit: this, or this fraction of their height range.
+SPREAD_MM, SPREAD_FRACTION = 1.0, 0.10
 
 
 def _cells(p: np.ndarray) -> tuple[np.ndarray, float]:
@@ -119,4 +124,21 @@ def check_fit_within_points(spline, points: np.ndarray, what: str = "scan surfac
             f"{what}: the fitted surface reaches z {z[k]:.1f} mm at x={q[k, 0]:.1f}, y={q[k, 1]:.1f} mm, beyond "
             f"its points' heights {z0:.1f}..{z1:.1f} mm by more than {margin:.3g} mm: the points are too sparse "
             "or uneven to carry one smooth surface (scan more densely, or crop the cloud)"
+        )
+
+
+def check_fit_spread(residuals: np.ndarray, z: np.ndarray, what: str = "scan surface") -> None:
+    """InputError when the points (heights z, mm) lie too far about their fit (residuals, mm) to be one
+    surface with noise (module note)."""
+    r = np.asarray(residuals, dtype=float)
+    if len(r) < 2:
+        return
+    spread = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    lo, hi = np.percentile(np.asarray(z, dtype=float), [1, 99])
+    limit = max(SPREAD_MM, SPREAD_FRACTION * float(hi - lo))
+    if spread > limit:
+        raise InputError(
+            f"{what}: the points lie {spread:.3g} mm about their fitted surface (robust spread; limit {limit:.3g} mm): "
+            "they are not one surface with some noise (a closed object's walls, or noise larger than the relief); "
+            "crop the cloud to the surface to measure"
         )

@@ -20,7 +20,7 @@ from scipy.interpolate import LSQBivariateSpline, RectBivariateSpline
 from scipy.spatial import cKDTree
 
 from robot.exceptions import InputError
-from vision.scan_checks import check_fit_within_points, check_height_field
+from vision.scan_checks import check_fit_spread, check_fit_within_points, check_height_field
 
 
 class SurfaceWarning(UserWarning):
@@ -232,6 +232,7 @@ def fit_scan_surface(
             break
         keep = new
     check_fit_within_points(spline, p[keep])
+    check_fit_spread(res[keep], p[keep, 2])
     outliers = int((~keep).sum())
     if outliers > max_outlier_fraction * len(p):
         raise InputError(
