@@ -1,6 +1,6 @@
-"""What native libraries (libpng through OpenCV, OpenCASCADE through cascadio) print straight to
-the process's stdout and stderr, caught while a call runs, so that robohm can fold it into its own
-one-line message instead of letting it print before that line.
+"""What native libraries (libpng through OpenCV) print straight to the process's stdout and
+stderr, caught while a call runs, so that robohm can fold it into its own one-line message instead
+of letting it print before that line.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from contextlib import contextmanager
 from typing import Iterator
 
 #: Terminal colour codes some libraries put around their messages.
-_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
 @contextmanager
@@ -35,5 +35,5 @@ def native_messages(fds: tuple[int, ...] = (2,)) -> Iterator[list[str]]:
                 os.dup2(keep, fd)
                 os.close(keep)
             sink.seek(0)
-            text = _ANSI.sub("", sink.read(64 * 1024).decode("utf-8", "replace"))
+            text = ANSI.sub("", sink.read(64 * 1024).decode("utf-8", "replace"))
             lines += [ln.strip(" *\t") for ln in text.splitlines() if ln.strip(" *\t")]

@@ -8,15 +8,16 @@ from __future__ import annotations
 
 import difflib
 import re
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
-import cascadio
 import numpy as np
 import trimesh
 
 from robot.exceptions import InputError
-from robot.native_messages import native_messages
+from robot.native_messages import ANSI as _ANSI
 from slicing.crosssection import to_manifold
 from slicing.seams import split_touching
 
@@ -129,15 +130,31 @@ def _unit_name(loaded, kind: str, units: str | None) -> str:
     return units or getattr(loaded, "units", None) or _DEFAULT_UNITS.get(kind) or "mm"
 
 
+#: Longest a STEP conversion may take (s): OpenCASCADE on a hostile file must not hang a run.
+STEP_TIMEOUT_S = 900.0
+_STEP_TO_GLB = "import sys, cascadio; sys.exit(cascadio.step_to_glb(sys.argv[1], sys.argv[2], merge_primitives=True))"
+
+
 def _load_step(path: Path):
     """A STEP file as trimesh geometry (metres, as cascadio's GLB is), converted by OpenCASCADE
-    (cascadio); what OpenCASCADE prints of a file it cannot read becomes the error's reason."""
+    (cascadio) in a child process: what OpenCASCADE prints of a file it cannot read becomes the
+    error's reason, and a crash or a hang in it is an error, not the end of robohm."""
     with tempfile.TemporaryDirectory() as tmp:
         glb = Path(tmp) / "part.glb"
-        with native_messages((1, 2)) as said:
-            status = cascadio.step_to_glb(str(path), str(glb), merge_primitives=True)
-        if status != 0 or not glb.is_file() or glb.stat().st_size == 0:
-            why = "; ".join(said)[:200] or "no solid could be read from it"
+        try:
+            done = subprocess.run(
+                [sys.executable, "-c", _STEP_TO_GLB, str(path), str(glb)],
+                capture_output=True,
+                timeout=STEP_TIMEOUT_S,
+            )
+        except subprocess.TimeoutExpired:
+            raise InputError(f"{path}: OpenCASCADE did not read the STEP file within {STEP_TIMEOUT_S:g} s") from None
+        if done.returncode != 0 or not glb.is_file() or glb.stat().st_size == 0:
+            said = _ANSI.sub("", (done.stdout + done.stderr).decode("utf-8", "replace"))
+            lines = [ln.strip(" *\t") for ln in said.splitlines() if ln.strip(" *\t")]
+            if done.returncode < 0:
+                lines.append(f"OpenCASCADE stopped on signal {-done.returncode}")
+            why = "; ".join(lines)[:200] or "no solid could be read from it"
             raise InputError(f"{path}: cannot read the STEP file ({why})")
         return trimesh.load(str(glb), file_type="glb", force=None, process=False, merge_primitives=True)
 

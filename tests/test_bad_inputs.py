@@ -21,7 +21,7 @@ from pipeline.job import load_job
 from pipeline.outputs import atomic_dir, folder_lock
 from pipeline.run import run_job
 from robot.exceptions import InputError, PlanningError
-from slicing import sequence
+from slicing import parts, sequence
 from slicing.bead import void_density
 from slicing.parametric import block_toolpath
 from slicing.parts import load_model
@@ -709,3 +709,16 @@ def test_a_full_disk_names_the_output_folder(tmp_path):
             (tmp / "a.txt").write_text("partly")
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
     assert not target.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_a_step_conversion_that_crashes_or_hangs_is_an_error_not_the_end(monkeypatch, tmp_path):
+    """OpenCASCADE runs in a child process: its crash (here an abort) or a hang past the bound is one
+    InputError naming the file; robohm itself goes on."""
+    step = SAMPLES / "bearing-seat" / "bearing_seat.step"
+    monkeypatch.setattr(parts, "_STEP_TO_GLB", "import os; os.abort()")
+    with pytest.raises(InputError, match=r"bearing_seat.step: cannot read the STEP file \(.*stopped on signal 6"):
+        load_model(step)
+    monkeypatch.setattr(parts, "_STEP_TO_GLB", "import time; time.sleep(30)")
+    monkeypatch.setattr(parts, "STEP_TIMEOUT_S", 1.0)
+    with pytest.raises(InputError, match="did not read the STEP file within 1 s"):
+        load_model(step)
