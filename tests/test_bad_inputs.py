@@ -83,6 +83,8 @@ PROGRAMS = {
     "wrist-singular": (4, "wrist singularity"),
     "shoulder-singular": (4, "shoulder singularity"),
     "wrist-crossed-by-joint-move": (4, "wrist singularity"),
+    "multitask": (5, "a multitask program started beside this one"),
+    "setm-spacing": (4, "is not of the form SETM O<port>,<0|1>"),
 }
 
 
@@ -722,3 +724,28 @@ def test_a_step_conversion_that_crashes_or_hangs_is_an_error_not_the_end(monkeyp
     monkeypatch.setattr(parts, "STEP_TIMEOUT_S", 1.0)
     with pytest.raises(InputError, match="did not read the STEP file within 1 s"):
         load_model(step)
+
+
+@pytest.mark.parametrize(
+    "args, code, text",
+    [
+        (["surface", "scan-closed-box-in-metres.xyz", "--units", "m"], 2, "not one surface z(x, y)"),
+        (["surface", "scan-exact-probe-surface.xyz"], 0, ""),
+        (["slice", "ring-touching-itself.stl"], 0, ""),
+        (["post", "toolpath-1e308.npz", "--at", "0", "-1600", "900", "0", "0", "0"], 2, "point 3 is at [1e+308"),
+        (["post", "toolpath-cut.npz", "--at", "0", "-1600", "900", "0", "0", "0"], 2, "not a readable .npz file"),
+        (["identify-stiffness", "stiffness-unknown-column.csv"], 2, "unknown column temp"),
+    ],
+)
+def test_issue_31s_real_file_cases(capsys, tmp_path, args, code, text):
+    """tests/data/bad's real-file cases (make_bad.real_files): each refused in one line naming the file, or,
+    where the issue found a false refusal or a crash, processed."""
+    command, name, *rest = args
+    if code:
+        refused(capsys, code, text, command, BAD / name, *rest, "-o", tmp_path / "o")
+        assert not (tmp_path / "o").exists()
+        return
+    got, out, err = cli(capsys, command, BAD / name, *rest, "-o", tmp_path / "o")
+    assert got == 0, err
+    if command == "slice":
+        assert "touches itself" in out

@@ -12,6 +12,7 @@ import re
 import shutil
 from pathlib import Path
 
+import manifold3d as m3
 import numpy as np
 import open3d as o3d
 import trimesh
@@ -19,8 +20,10 @@ import trimesh
 from postproc.nachi import write_program
 from robot.model import load_robot
 from robot.poses import pose_matrix
+from slicing.crosssection import from_manifold
 from slicing.fonts import font_path
 from slicing.parametric import block_toolpath
+from vision.surface import fit_probe_surface, read_points
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
@@ -82,6 +85,9 @@ def programs() -> None:
     case("unreachable", edit(m, target(line, "9000.000,-1600.000,1000.000,0.000,0.000,180.000")))
     case("missing-chunk", ["' main", "CALLP 2", "END"])
     case("comment-glued-to-end", lines[:-1] + ["END'"])  # found by the fuzz suite: PASSED before
+    case("multitask", lines[:m] + ["FORKMCR 71,26"] + lines[m:])  # real FD robohm does not simulate
+    enable = next(k for k, ln in enumerate(lines) if ln == "SETM O11,1")
+    case("setm-spacing", edit(enable, "SETM O1 ,1"))  # found by make fuzz: read as a signal and PASSED
     # J5 = 0: the wrist singularity; J1..J6 of a pose whose wrist centre is 31 mm from the J1 axis
     joint = "MOVEX A=1P,AC=0,SM=0,M1J,P,({}),R=10.0,H=1,MS"
     case("wrist-singular", [joint.format("-90.000,80.000,-30.000,0.000,0.000,0.000"), "END"])
@@ -194,9 +200,54 @@ def other_files() -> None:
     )
 
 
+def real_files() -> None:
+    """Issue 31's real-file cases: a closed object's cloud in metres, robohm's own probe surface sampled as
+    a scan, a ring that touches itself, damaged toolpaths and a stiffness file with a column robohm
+    does not know."""
+    box = trimesh.creation.box((153.0, 147.0, 113.0))
+    box.apply_translation((0.0, 0.0, 56.5))
+    pts, _ = trimesh.sample.sample_surface(box, 397, seed=3)
+    np.savetxt(HERE / "scan-closed-box-in-metres.xyz", pts / 1000.0, fmt="%.6f")
+    probe = fit_probe_surface(read_points(ROOT / "samples" / "boeing-board" / "probe.csv"))
+    x0, x1, y0, y1 = probe.domain
+    x, y = np.meshgrid(np.linspace(x0, x1, 60), np.linspace(y0, y1, 60))
+    exact = np.column_stack([x.ravel(), y.ravel(), probe.height(x.ravel(), y.ravel())])
+    np.savetxt(HERE / "scan-exact-probe-surface.xyz", exact, fmt="%.6f")
+    c = (
+        m3.Manifold.cube([60, 20, 10])
+        + m3.Manifold.cube([20, 40, 10]).translate([0, 20, 0])
+        + m3.Manifold.cube([40, 20, 10]).translate([20, 40, 0])
+    )
+    closing = trimesh.creation.box((20.0, 20.0, 10.0))
+    closing.apply_translation((70.0, 30.0, 5.0))  # touches the C's two tips along vertical edges
+    trimesh.util.concatenate([from_manifold(c), closing]).export(HERE / "ring-touching-itself.stl")
+    good = block_toolpath()
+    arrays = dict(
+        format=np.array("robohm-toolpath/1"),
+        axis=good.axis,
+        kind=good.kind,
+        layer=good.layer,
+        speed=good.speed,
+        frame=np.array("part"),
+        meta=np.array("{}"),
+        width=good.width,
+    )
+    far = good.points.copy()
+    far[3, 0] = 1e308
+    np.savez(HERE / "toolpath-1e308.npz", points=far, **arrays)
+    np.savez(HERE / "toolpath-full.npz", points=good.points, **arrays)
+    raw = (HERE / "toolpath-full.npz").read_bytes()
+    (HERE / "toolpath-cut.npz").write_bytes(raw[: len(raw) // 2])
+    (HERE / "toolpath-full.npz").unlink()
+    header = "q1,q2,q3,q4,q5,q6,fx,fy,fz,mx,my,mz,dx,dy,dz,temp"
+    rows = [",".join(["10"] * 6 + ["1500", "1500", "-2000", "400", "400", "400", "0.1", "0.1", "0.1", "21"])] * 8
+    (HERE / "stiffness-unknown-column.csv").write_text("\n".join([header, *rows]) + "\n", encoding="ascii")
+
+
 if __name__ == "__main__":
     programs()
     meshes()
     measurements()
     vision_files()
     other_files()
+    real_files()
