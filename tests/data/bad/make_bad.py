@@ -210,8 +210,8 @@ def real_files() -> None:
     np.savetxt(HERE / "scan-closed-box-in-metres.xyz", pts / 1000.0, fmt="%.6f")
     probe = fit_probe_surface(read_points(ROOT / "samples" / "boeing-board" / "probe.csv"))
     x0, x1, y0, y1 = probe.domain
-    x, y = np.meshgrid(np.linspace(x0, x1, 60), np.linspace(y0, y1, 60))
-    exact = np.column_stack([x.ravel(), y.ravel(), probe.height(x.ravel(), y.ravel())])
+    xy = np.random.default_rng(31).uniform([x0, y0], [x1, y1], (3600, 2))  # scattered: a scan, not a probe grid
+    exact = np.column_stack([xy, probe.height(xy[:, 0], xy[:, 1])])
     np.savetxt(HERE / "scan-exact-probe-surface.xyz", exact, fmt="%.6f")
     c = (
         m3.Manifold.cube([60, 20, 10])
