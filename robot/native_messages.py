@@ -16,6 +16,13 @@ from typing import Iterator
 ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
+def message_lines(raw: bytes) -> list[str]:
+    """The lines a native library printed (bytes of its stdout / stderr): colour codes and the
+    decoration around them stripped, empty lines left out."""
+    text = ANSI.sub("", raw.decode("utf-8", "replace"))
+    return [ln.strip(" *\t") for ln in text.splitlines() if ln.strip(" *\t")]
+
+
 @contextmanager
 def native_messages(fds: tuple[int, ...] = (2,)) -> Iterator[list[str]]:
     """Redirect the file descriptors fds (default stderr) into a temporary file while the body runs;
@@ -35,5 +42,4 @@ def native_messages(fds: tuple[int, ...] = (2,)) -> Iterator[list[str]]:
                 os.dup2(keep, fd)
                 os.close(keep)
             sink.seek(0)
-            text = ANSI.sub("", sink.read(64 * 1024).decode("utf-8", "replace"))
-            lines += [ln.strip(" *\t") for ln in text.splitlines() if ln.strip(" *\t")]
+            lines += message_lines(sink.read(64 * 1024))

@@ -17,7 +17,7 @@ import numpy as np
 import trimesh
 
 from robot.exceptions import InputError
-from robot.native_messages import ANSI as _ANSI
+from robot.native_messages import message_lines
 from slicing.crosssection import to_manifold
 from slicing.seams import split_touching
 
@@ -150,8 +150,7 @@ def _load_step(path: Path):
         except subprocess.TimeoutExpired:
             raise InputError(f"{path}: OpenCASCADE did not read the STEP file within {STEP_TIMEOUT_S:g} s") from None
         if done.returncode != 0 or not glb.is_file() or glb.stat().st_size == 0:
-            said = _ANSI.sub("", (done.stdout + done.stderr).decode("utf-8", "replace"))
-            lines = [ln.strip(" *\t") for ln in said.splitlines() if ln.strip(" *\t")]
+            lines = message_lines(done.stdout + done.stderr)
             if done.returncode < 0:
                 lines.append(f"OpenCASCADE stopped on signal {-done.returncode}")
             why = "; ".join(lines)[:200] or "no solid could be read from it"
