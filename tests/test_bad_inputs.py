@@ -634,43 +634,20 @@ def test_negative_margin_is_refused(capsys, tmp_path):
     assert code == 2 and "'-10' is negative" in err and not (tmp_path / "c").exists()
 
 
-def _raw_npz(path: Path, path_arrays, **change) -> None:
-    """A toolpath .npz written array by array (robohm's own writer refuses what these tests need)."""
-    arrays = dict(
-        format=np.array("robohm-toolpath/1"),
-        points=path_arrays.points,
-        axis=path_arrays.axis,
-        kind=path_arrays.kind,
-        layer=path_arrays.layer,
-        speed=path_arrays.speed,
-        frame=np.array("part"),
-        meta=np.array("{}"),
-        width=path_arrays.width,
-    )
-    arrays.update(change)
-    np.savez(path, **arrays)
-
-
 def test_damaged_toolpath_files_are_one_line_naming_the_file(capsys, tmp_path):
-    good = block_toolpath()
-    far = good.points.copy()
-    far[3, 0] = 1e308
-    _raw_npz(tmp_path / "far.npz", good, points=far)
-    good.to_npz(tmp_path / "ok.npz")
-    data = (tmp_path / "ok.npz").read_bytes()
-    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
-    _raw_npz(tmp_path / "objects.npz", good, points=np.array([{"a": 1}], dtype=object))
-    _raw_npz(tmp_path / "column.npz", good, points=good.points[:, :, None])
+    """tests/data/bad's damaged toolpaths (make_bad.real_files): in post and in verify --toolpath, one line
+    naming the file, no warning and no advice to load pickled data."""
     for name, text in (
-        ("far.npz", "far.npz: toolpath points: point 3"),
-        ("cut.npz", "cut.npz: not a readable .npz file"),
-        ("objects.npz", "objects.npz: holds an array of Python objects"),
-        ("column.npz", "column.npz: array 'points' has shape"),
+        ("toolpath-1e308.npz", "toolpath-1e308.npz: toolpath points: point 3 is at [1e+308"),
+        ("toolpath-cut.npz", "toolpath-cut.npz: not a readable .npz file"),
+        ("toolpath-objects.npz", "toolpath-objects.npz: holds an array of Python objects"),
+        ("toolpath-column.npz", "toolpath-column.npz: array 'points' has shape"),
     ):
         at = ("--at", "0", "-1600", "900", "0", "0", "0")
-        err = refused(capsys, 2, text, "post", tmp_path / name, *at, "-o", tmp_path / "p")
+        err = refused(capsys, 2, text, "post", BAD / name, *at, "-o", tmp_path / "p")
         assert "warning" not in err and "allow_pickle" not in err
-        refused(capsys, 2, text, "verify", BAD / "programs" / "ok" / "SC300F-01-A.001", "--toolpath", tmp_path / name)
+        refused(capsys, 2, text, "verify", BAD / "programs" / "ok" / "SC300F-01-A.001", "--toolpath", BAD / name)
+    assert not (tmp_path / "p").exists()
 
 
 def test_an_image_librarys_complaint_is_part_of_the_one_line(capsys, tmp_path):
@@ -732,8 +709,6 @@ def test_a_step_conversion_that_crashes_or_hangs_is_an_error_not_the_end(monkeyp
         (["surface", "scan-closed-box-in-metres.xyz", "--units", "m"], 2, "not one surface z(x, y)"),
         (["surface", "scan-exact-probe-surface.xyz"], 0, ""),
         (["slice", "ring-touching-itself.stl"], 0, ""),
-        (["post", "toolpath-1e308.npz", "--at", "0", "-1600", "900", "0", "0", "0"], 2, "point 3 is at [1e+308"),
-        (["post", "toolpath-cut.npz", "--at", "0", "-1600", "900", "0", "0", "0"], 2, "not a readable .npz file"),
         (["identify-stiffness", "stiffness-unknown-column.csv"], 2, "unknown column temp"),
     ],
 )

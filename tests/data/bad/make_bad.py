@@ -235,6 +235,8 @@ def real_files() -> None:
     far = good.points.copy()
     far[3, 0] = 1e308
     np.savez(HERE / "toolpath-1e308.npz", points=far, **arrays)
+    np.savez(HERE / "toolpath-objects.npz", points=np.array([{"a": 1}], dtype=object), **arrays)  # pickled objects
+    np.savez(HERE / "toolpath-column.npz", points=good.points[:, :, None], **arrays)  # (N, 3, 1)
     np.savez(HERE / "toolpath-full.npz", points=good.points, **arrays)
     raw = (HERE / "toolpath-full.npz").read_bytes()
     (HERE / "toolpath-cut.npz").write_bytes(raw[: len(raw) // 2])
