@@ -58,7 +58,7 @@ def row(what: str, seconds: float, goal: float | None) -> None:
 def outputs_seconds(job: Path) -> float:
     """The outputs stage's time (s) in the job's last log."""
     log = (job / "out" / "robohm.log").read_text(encoding="utf-8")
-    return float(re.search(r"writing the outputs, pictures, viewer and report: (\d+\.\d+) s", log).group(1))
+    return float(re.search(r"writing the outputs[:,] pictures, viewer and report: (\d+\.\d+) s", log).group(1))
 
 
 def post_seconds(runs: int, moves: int, cell: bool) -> float:

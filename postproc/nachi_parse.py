@@ -11,6 +11,7 @@ import math
 import re
 import warnings
 from dataclasses import dataclass, field
+from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
@@ -219,6 +220,8 @@ def _strip_trailing_comment(line: str) -> tuple[str, str, str]:
 # 0..9999, accuracy A=1..8, acceleration AC=0..3, smoothing SM=0..3.
 
 MAX_IO = 2048
+#: How far from its end a program is read for its last line (its END) by the fast reading.
+_TAIL_CHARS = 4096
 MAX_DELAY_S = 600.0
 #: Kinds of the signal and call events a MoveTable lists (MoveTable.events).
 EVENT_OUTPUT, EVENT_WAIT, EVENT_CALL, EVENT_DELAY = 0, 1, 2, 3
@@ -389,10 +392,12 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
             ends += 1
         else:
             return None
-    if ends != 1 or text.rstrip().rsplit("\n", 1)[-1].strip() != "END":
+    tail = text[-_TAIL_CHARS:].rstrip()  # the last line, without copying a long program's text
+    if ends != 1 or ("\n" not in tail and len(text) > _TAIL_CHARS) or tail.rsplit("\n", 1)[-1].strip() != "END":
         return None
     m = len(moves)
-    cols = list(zip(*moves)) if m else [()] * 7
+    # one column at a time: zip(*moves) would unpack a million tuples as arguments (seconds per 1M moves)
+    cols = [list(map(itemgetter(k), moves)) for k in range(7)]
     try:  # "1.2.3" or "." match the pattern but are not numbers: such a program takes the line-by-line reading
         with warnings.catch_warnings():  # numpy < 2.3 warns (and stops short) where later ones raise
             warnings.simplefilter("error", DeprecationWarning)
