@@ -68,6 +68,7 @@ def cell_checks(
         "tool_change_home": tuple(change.home_deg),
         "tool_change_mode": change.mode,
         "tool_change_input": change.confirm_input,
+        "tool_change_s": change.seconds,
         "tool_outputs": {t.h: t.output for t in cell.tools.values()},
         "tool_work": {t.h: TOOL_WORK[t.kind] for t in cell.tools.values()},
         "collisions": CellCollisions(cell, robot, parts, operations, rules=rules),

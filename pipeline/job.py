@@ -326,6 +326,23 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "float", BOUND, "s", "screw reversed this long after each deposit segment (suck-back)", lo=0.0, hi=60.0
         ),
         "max_rpm": Key("float", BOUND, "rpm", "highest screw speed; a flow beyond it is refused", lo=1.0, hi=2000.0),
+        "response_s": Key(
+            "float", BOUND, "s", "the screw's melt-flow response time (first-order lag; provisional)", lo=0.001, hi=30.0
+        ),
+        "step_s": Key(
+            "float", BOUND, "s", "screw steps in the G-code where the robot speeds up or slows", lo=0.005, hi=5.0
+        ),
+        "step_tolerance": Key(
+            "float",
+            BOUND,
+            "",
+            "a new screw step where the flow moves by this fraction of the cruise flow",
+            lo=0.0,
+            hi=0.5,
+        ),
+        "bead_edge_mm": Key(
+            "float", BOUND, "mm", "length at each start and stop the bead's +-5 % check leaves out", lo=0.0, hi=1000.0
+        ),
         "screw_diameter_mm": Key(
             "float", 50.8, "mm", "screw diameter (Paper V: 2 in); other proportions follow Paper V", lo=10.0, hi=500.0
         ),

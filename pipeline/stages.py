@@ -17,6 +17,7 @@ from pipeline import __version__
 from pipeline.celltools import cell_checks, contact_rules, job_tools
 from pipeline.inputs import StereoInputs
 from pipeline.settings import build, verify_settings
+from postproc.bead import ScrewPlan, bead_summary
 from postproc.fixtures import check_fixtures
 from postproc.gcode import (
     cnc_gcode,
@@ -25,6 +26,7 @@ from postproc.gcode import (
     extruder_gcode,
     material_text,
     screw_machining_gcode,
+    screw_plan,
 )
 from postproc.nachi import program_name, program_texts
 from postproc.placecheck import motion_fault
@@ -46,6 +48,7 @@ from robot.kinematics import fk
 from robot.model import RobotModel
 from robot.placement import Placement, best_placement
 from robot.poses import pose_matrix, pose_vector
+from robot.trajectory import MotionLimits
 from slicing.bead import bead_voids, track_spacing
 from slicing.layers import Layer, slice_layers
 from slicing.multiaxis import plan_toolpath
@@ -441,14 +444,15 @@ def post_stage(
         if deposit_tool == "extruder" and (path.kind == DEPOSIT).any()
         else []
     )
-    summary = process_summary(path, process, screw, extruder, segs)
+    motion = build(MotionSettings, values)
+    plan = screw_plan(path, w, h, segs, screw, extruder, motion, MotionLimits.of(robot)) if segs else None
+    summary = process_summary(path, process, screw, extruder, segs, plan)
     nachi_settings = build(NachiSettings, values, job=job_name)
     siblings = [program_name(robot.program_prefix, nachi_settings.number)]
     siblings += ["extruder.gcode"] if segs else []
     siblings += ["machining.gcode"] if (path.kind == MACHINE).any() else []
     siblings += ["screw_machining.gcode"] if post["screw_machining"] else []
     date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC") if post["date"] else None
-    motion = build(MotionSettings, values)
     header = provenance(job_name, job_hash, tools, T_base_part, summary, motion, siblings, date)
     texts, report, jp = program_texts(
         robot,
@@ -464,7 +468,7 @@ def post_stage(
     header = (*header, *report.cycle.header_lines())  # the G-code files state the cycle time the programs do
     if segs:
         files["extruder.gcode"] = extruder_gcode(
-            path, w, h, screw, extruder, job=job_name, header=header, segments=segs
+            path, w, h, screw, extruder, job=job_name, header=header, segments=segs, motion=motion, plan=plan
         )
     if post["screw_machining"]:
         files["screw_machining.gcode"] = screw_machining_gcode(screw, build(MachiningSettings, values), header=header)
@@ -491,9 +495,13 @@ def _cnc_frame(name: str, T_base_part: np.ndarray | None, cell: Cell | None) -> 
     return T, "the table frame (origin at the build plate's centre, axes as the robot base)"
 
 
-def process_summary(path: Toolpath, process: dict, screw: Screw, extruder: ExtruderSettings, segs: list) -> dict:
+def process_summary(
+    path: Toolpath, process: dict, screw: Screw, extruder: ExtruderSettings, segs: list, plan: ScrewPlan | None = None
+) -> dict:
     """The process figures of a job for the headers and the report: bead, spacing, predicted voids
-    (Paper V eqs 2-3), material (cm^3, g), flow and screw speed, the screw model's assumptions."""
+    (Paper V eqs 2-3), material (cm^3, g: what leaves the nozzle, primes and suck-backs included, when
+    the screw's plan is given), flow and screw speed, the bead along the path (postproc.bead), the
+    screw model's assumptions."""
     w, h = process["track_width_mm"], process["layer_height_mm"]
     spacing = track_spacing(w, process["overlap"])
     out = {
@@ -516,6 +524,9 @@ def process_summary(path: Toolpath, process: dict, screw: Screw, extruder: Extru
             key = str(int(path.layer[g.start]))
             layer_cm3[key] = layer_cm3.get(key, 0.0) + g.volume_mm3 / 1000.0
         out["layer_cm3"] = layer_cm3
+        if plan is not None:
+            out["nominal_cm3"] = out["volume_cm3"]
+            out.update(bead_summary(plan, melt.density))
         out["screw"] = (
             f"D {screw.diameter:.1f} mm, metering H {screw.metering_depth:.2f} mm x W {screw.channel_width():.2f} mm, "
             f"flight width {screw.flight_width:.2f} mm, F_d {f_d:.3f}, F_p {f_p:.3f}, head pressure "

@@ -1,11 +1,12 @@
-"""The cycle time of a program: one formula for the moves, counted the same way where a program is
-written (its headers) and where it is read back (the verifier's verdict and the report).
+"""The cycle time of a program: one computation for the moves, counted the same way where a program
+is written (its headers) and where it is read back (the verifier's verdict and the report).
 
-A straight move takes its length over its programmed speed (mm/s); a joint move takes its largest
-joint travel over that joint's top speed times the R= percentage; dwells (DELAY: the primes after
-an enable output goes on, the retracts after it goes off) take their seconds. A tool change's own
-time (the operator's pace, or the cell's tool-change program) is not known: it is counted, not
-timed. No acceleration: the figure is the programmed-speed time, an estimate from below.
+The figure is the motion model's (robot.trajectory): each move with the arm's acceleration and jerk
+limits and the blending of its accuracy level, dwells (DELAY: the primes after an enable output goes
+on, the retracts after it goes off) at their seconds, tool changes at the cell's stated time for
+one (the operator's pace is not known: a provisional figure). Beside it, the programmed-speed time
+of the moves: a straight move's length over its S=, a joint move's largest joint travel over that
+joint's top speed times R=, no acceleration (an estimate from below).
 """
 
 from __future__ import annotations
@@ -14,14 +15,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robot.model import RobotModel
+from robot.trajectory import MotionLimits, MoveProfile, profile
 from slicing.toolpath import hours_minutes
 
 
 def move_seconds(
     xyz: np.ndarray, q: np.ndarray, speed: np.ndarray, pct: np.ndarray, joint_max_speed: np.ndarray
 ) -> np.ndarray:
-    """Seconds (M,) of each move from the one before (the first: 0): TCP positions xyz (M,3) mm, joints
-    q (M,6) deg, speed (M,) mm/s of straight moves or R= percent of joint moves (pct (M,) True)."""
+    """Seconds (M,) of each move at its programmed speed, from the one before (the first: 0): TCP
+    positions xyz (M,3) mm, joints q (M,6) deg, speed (M,) mm/s of straight moves or R= percent of joint
+    moves (pct (M,) True)."""
     t = np.zeros(len(xyz))
     if len(xyz) < 2:
         return t
@@ -39,25 +43,36 @@ def move_seconds(
 
 @dataclass(frozen=True)
 class CycleTime:
-    """A program's time (s) by what it does: work (moves with a tool's enable output on), travel
-    (straight moves with it off), joint moves (approach, tool changes, re-orienting), dwells, and the
-    number of tool changes (not timed)."""
+    """A program's time (s) by what it does, from the motion model: work (moves with a tool's enable
+    output on), travel (straight moves with it off), joint moves (approach, tool changes,
+    re-orienting), dwells, and tool changes (their number, at change_s each); programmed_s: the
+    moves at their programmed speeds without acceleration, for comparison."""
 
     work_s: float = 0.0
     travel_s: float = 0.0
     joint_s: float = 0.0
     dwell_s: float = 0.0
     tool_changes: int = 0
+    change_s: float = 0.0
+    programmed_s: float = 0.0
 
     @property
     def total_s(self) -> float:
-        """Seconds of the whole program at the programmed speeds."""
-        return self.work_s + self.travel_s + self.joint_s + self.dwell_s
+        """Seconds of the whole program as the motion model runs it."""
+        return self.work_s + self.travel_s + self.joint_s + self.dwell_s + self.tool_changes * self.change_s
+
+    @property
+    def programmed_total_s(self) -> float:
+        """Seconds at the programmed speeds without acceleration, with the same dwells and changes."""
+        return self.programmed_s + self.dwell_s + self.tool_changes * self.change_s
 
     def changes_text(self) -> str:
-        """ "plus N tool changes at the operator's pace" (their time is not known), or "" without any."""
+        """ "with N tool changes of M min each (provisional)", or "" without any."""
         n = self.tool_changes
-        return f"plus {n} tool change{'s' * (n != 1)} at the operator's pace" if n else ""
+        if not n:
+            return ""
+        each = hours_minutes(self.change_s)
+        return f"with {n} tool change{'s' * (n != 1)} of {each} each (the cell's provisional time)"
 
     def parts(self) -> str:
         """What the time is made of, e.g. "work 1 h 40 min, travel 6 min 50 s, dwells 10 min 08 s (primes
@@ -66,56 +81,137 @@ class CycleTime:
         out = [f"{name} {hours_minutes(s)}" for name, s in moves if s >= 0.5]  # what rounds to 0 s: left out
         if self.dwell_s >= 0.5:
             out.append(f"dwells {hours_minutes(self.dwell_s)} (primes and retracts)")
+        if self.tool_changes and self.change_s * self.tool_changes >= 0.5:
+            out.append(f"tool changes {hours_minutes(self.tool_changes * self.change_s)}")
         return ", ".join(out) or "no motion"
+
+    def verdict_text(self) -> str:
+        """The verdict's figure: "cycle time 2 min 25 s with acceleration (2 min 18 s at the programmed speeds)"."""
+        return (
+            f"cycle time {hours_minutes(self.total_s)} with acceleration "
+            f"({hours_minutes(self.programmed_total_s)} at the programmed speeds)"
+        )
 
     def header_lines(self) -> tuple[str, ...]:
         """The lines every emitted file's header carries (each under 120 characters)."""
         lines = (
-            f"cycle time {hours_minutes(self.total_s)} at the programmed speeds, without acceleration",
+            f"cycle time {hours_minutes(self.total_s)} with acceleration and blending (robot TOML [motion]),",
+            f"{hours_minutes(self.programmed_total_s)} at the programmed speeds without acceleration",
             f"of which {self.parts()}",
         )
         return lines + ((self.changes_text(),) if self.tool_changes else ())
 
 
+def program_cycle(
+    model: RobotModel,
+    xyz: np.ndarray,
+    q: np.ndarray,
+    speed: np.ndarray,
+    pct: np.ndarray,
+    on: np.ndarray,
+    zone_mm: np.ndarray,
+    stop: np.ndarray,
+    accel_level: np.ndarray,
+    dwell_before: np.ndarray,
+    dwell_s: float,
+    tool_changes: int,
+    change_s: float,
+) -> tuple[CycleTime, MoveProfile]:
+    """The cycle time and the motion of a program's moves (M,) in execution order: TCP positions xyz
+    (M,3) mm, joints q (M,6) deg, speed (M,) S= mm/s or R= % (pct (M,) True), a tool's enable output on
+    (M,), the blend zone of each target (M,) mm (0 exact), stop (M,) where a dwell, wait or call stops
+    the TCP at the target, AC= (M,), the dwell before each move (M,) s, all dwells (s), the tool
+    changes and the seconds of one. The one computation behind the headers and the verdict."""
+    lim = MotionLimits.of(model)
+    prof = profile(xyz, q, speed, pct, zone_mm, stop, lim, lim.accel_scale(accel_level), dwell_before)
+    t = prof.seconds
+    programmed = float(move_seconds(xyz, q, speed, pct, model.joint_max_speed).sum())
+    cycle = CycleTime(
+        float(t[~pct & on].sum()),
+        float(t[~pct & ~on].sum()),
+        float(t[pct].sum()),
+        float(dwell_s),
+        int(tool_changes),
+        float(change_s),
+        programmed,
+    )
+    return cycle, prof
+
+
 @dataclass
 class CycleClock:
     """The cycle time counted while a program is emitted (postproc.motion.emit_toolpath), by the
-    formula the verifier applies to the program read back: feed it the moves in program order."""
+    computation the verifier applies to the program read back: feed it the moves and dwells in
+    program order, with the zones the controller will blend within (Post.blend_zone)."""
 
-    joint_max_speed: np.ndarray
+    model: RobotModel
     joint_speed_pct: float
-    work_s: float = 0.0
-    travel_s: float = 0.0
-    joint_s: float = 0.0
-    dwell_s: float = 0.0
+    change_s: float = 0.0
+    accel_level: int = 0  # the program's AC=
+    _xyz: list = field(default_factory=list, repr=False)
+    _q: list = field(default_factory=list, repr=False)
+    _speed: list = field(default_factory=list, repr=False)
+    _pct: list = field(default_factory=list, repr=False)
+    _on: list = field(default_factory=list, repr=False)
+    _zone: list = field(default_factory=list, repr=False)
+    _stops: list = field(default_factory=list, repr=False)  # moves before each stopping dwell or wait
+    _dwells: list = field(default_factory=list, repr=False)  # (moves before, seconds)
+    _count: int = 0
     tool_changes: int = 0
-    _last: tuple | None = field(default=None, repr=False)
 
-    def moves(self, xyz: np.ndarray, q: np.ndarray, speed: np.ndarray | None, work: bool) -> None:
+    def moves(self, xyz: np.ndarray, q: np.ndarray, speed: np.ndarray | None, work: bool, zone: np.ndarray) -> None:
         """Straight moves to TCP positions xyz (N,3) mm (joints q (N,6) deg) at speed (N,) mm/s, or
-        joint moves (speed None) at the program's R=."""
+        joint moves (speed None) at the program's R=, each blending within zone (N,) mm (0 exact)."""
         xyz, q = np.atleast_2d(xyz), np.atleast_2d(q)
         n = len(xyz)
         joint = speed is None
-        sp = np.full(n, self.joint_speed_pct) if joint else np.asarray(speed, dtype=float)
-        if self._last is not None:
-            xyz, q = np.vstack([self._last[0], xyz]), np.vstack([self._last[1], q])
-            sp = np.concatenate([[0.0], sp])
-        t = move_seconds(xyz, q, sp, np.full(len(sp), joint), self.joint_max_speed)
-        total = float(t[1:].sum() if self._last is not None else t.sum())
-        if joint:
-            self.joint_s += total
-        elif work:
-            self.work_s += total
-        else:
-            self.travel_s += total
-        self._last = (xyz[-1:], q[-1:])
+        self._xyz.append(xyz)
+        self._q.append(q)
+        self._speed.append(np.full(n, self.joint_speed_pct) if joint else np.asarray(speed, dtype=float))
+        self._pct.append(np.full(n, joint))
+        self._on.append(np.full(n, work))
+        self._zone.append(np.broadcast_to(np.asarray(zone, dtype=float), (n,)))
+        self._count += n
 
     def dwell(self, seconds: float) -> None:
-        self.dwell_s += float(seconds)
+        """A DELAY of seconds after the moves so far (the TCP stands still)."""
+        self._dwells.append((self._count, float(seconds)))
+        self.stop()
+
+    def stop(self) -> None:
+        """A wait or call after the moves so far: the TCP stops at the last target."""
+        self._stops.append(self._count)
 
     def tool_change(self) -> None:
         self.tool_changes += 1
+        self.stop()
 
     def result(self) -> CycleTime:
-        return CycleTime(self.work_s, self.travel_s, self.joint_s, self.dwell_s, self.tool_changes)
+        if not self._count:
+            return CycleTime()
+        m = self._count
+        stop = np.zeros(m, dtype=bool)
+        at = np.asarray(self._stops, dtype=int)
+        stop[at[(at > 0) & (at <= m)] - 1] = True
+        dwell_before = np.zeros(m)
+        total = 0.0
+        for before, s in self._dwells:
+            total += s
+            if before < m:
+                dwell_before[before] += s
+        cycle, _ = program_cycle(
+            self.model,
+            np.vstack(self._xyz),
+            np.vstack(self._q),
+            np.concatenate(self._speed),
+            np.concatenate(self._pct),
+            np.concatenate(self._on),
+            np.concatenate(self._zone),
+            stop,
+            np.full(m, self.accel_level),
+            dwell_before,
+            total,
+            self.tool_changes,
+            self.change_s,
+        )
+        return cycle

@@ -1,10 +1,12 @@
 """G-code: the screw extruder synced to the robot, the screw's own machining, and CNC paths.
 
 Extruder sync (documented in each file's header): the robot program switches the extruder
-enable output (SETM O<n>,1 / ,0) around every deposit segment and moves at a constant TCP
-speed inside it; the extruder controller waits for that input to go high, runs the screw at
-the segment's rpm (or feeds the segment's melt volume as E in volumetric mode), and stops
-when the input drops. Segment k here is the k-th work segment of the NACHI program.
+enable output (SETM O<n>,1 / ,0) around every deposit segment, dwells its prime, and moves; the
+extruder controller waits for that input to go high, then runs the screw in steps timed from that
+edge to the robot's motion (postproc.bead: the refill of the last suck-back in the prime, then the
+speeds that keep the bead's section as the robot speeds up, blends and slows; in volumetric mode
+each step's melt volume as E), waits for the input to drop, and sucks back. Segment k here is the
+k-th work segment of the NACHI program.
 """
 
 from __future__ import annotations
@@ -13,10 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from postproc.bead import ScrewPlan, plan_screw
 from postproc.post import comment_text
 from postproc.screw import Melt, Screw
-from postproc.settings import FIRMWARE, ExtruderSettings, MachiningSettings
+from postproc.settings import FIRMWARE, ExtruderSettings, MachiningSettings, MotionSettings
 from robot.exceptions import InputError, PlanningError
+from robot.trajectory import MotionLimits
 from slicing.toolpath import DEPOSIT, MACHINE, MIN_WORK_MM, Toolpath
 
 
@@ -62,9 +66,8 @@ def deposit_segments(
     """
     if not (track_width > 0 and layer_height > 0):
         raise InputError("track width and layer height must be positive (mm)")
-    nominal = float(path.meta.get("spacing_mm", track_width))
     d = np.concatenate([[0.0], np.linalg.norm(np.diff(path.points, axis=0), axis=1)])
-    width = np.where(np.isnan(path.width), nominal, path.width)
+    section = deposit_sections(path, track_width, layer_height)
     out = []
     for kind, a, b in path.segments():
         if kind != DEPOSIT:
@@ -79,7 +82,7 @@ def deposit_segments(
         # a segment runs at one TCP speed: its time-weighted mean (robot-side speeds are constant)
         duration = float((d[a:b] / path.speed[a:b]).sum())
         speed = length / duration
-        volume = layer_height * float(np.dot(width[a:b], d[a:b]))
+        volume = float(np.dot(section[a:b], d[a:b]))
         flow = volume / duration
         try:
             rpm = screw.rpm_for_flow(flow, settings.head_pressure, melt, settings.max_rpm)
@@ -119,6 +122,60 @@ def material_text(volume_cm3: float, mass_g: float, name: str, ascii_only: bool 
     return f"{num(mass_g)} g ({num(volume_cm3)} {cm3}) of {name}"
 
 
+def deposit_sections(path: Toolpath, track_width: float, layer_height: float) -> np.ndarray:
+    """The section (mm^2) each move lays (N,): the layer width it fills (Toolpath.width, else the nominal
+    spacing meta["spacing_mm"], else the track width) times the layer height."""
+    nominal = float(path.meta.get("spacing_mm", track_width))
+    return np.where(np.isnan(path.width), nominal, path.width) * layer_height
+
+
+def screw_plan(
+    path: Toolpath,
+    track_width: float,
+    layer_height: float,
+    segments: list[DepositSegment],
+    screw: Screw = Screw(),
+    settings: ExtruderSettings = ExtruderSettings(),
+    motion: MotionSettings = MotionSettings(),
+    limits: MotionLimits | None = None,
+    melt: Melt = Melt(),
+) -> ScrewPlan:
+    """The screw's commands for the path's deposit segments, following the robot's motion as its program
+    runs it (robot.trajectory with limits: the robot model's; inside a segment the blend of the work zone
+    at its accuracy level), with the suck-backs and their refills (postproc.bead)."""
+    lim = limits or MotionLimits.default()
+    zone = float(lim.zone_mm(lim.level(np.array([motion.work_zone_mm])))[0])
+    top = float(screw.flow(settings.max_rpm, settings.head_pressure, melt))
+    retract = settings.retract_s if settings.mode == "spindle" else 0.0  # volumetric: no suck-back
+    return plan_screw(
+        path.points,
+        path.speed,
+        [(g.start, g.stop, g.flow_mm3_s, g.volume_mm3) for g in segments],
+        lim,
+        zone,
+        motion.prime_s,
+        retract,
+        settings.response_s,
+        settings.step_s,
+        settings.step_tolerance,
+        settings.bead_edge_mm,
+        top,
+    )
+
+
+def rpm_of_flows(screw: Screw, flows: np.ndarray, settings: ExtruderSettings, melt: Melt = Melt()) -> np.ndarray:
+    """Screw speeds (rpm) delivering flows (mm^3/s, > 0) against the head pressure: the screw model
+    (drag minus pressure flow, increasing in rpm) inverted on a fine table, capped at max_rpm."""
+    grid = np.linspace(0.0, settings.max_rpm, 60001)
+    table = screw.flow(grid, settings.head_pressure, melt)
+    if not np.all(np.diff(table) > 0):  # a melt whose flow is not monotone in rpm: solve each one
+        top = float(table[-1])
+        return np.array(
+            [screw.rpm_for_flow(min(f, top), settings.head_pressure, melt, settings.max_rpm) for f in flows]
+        )
+    return np.interp(flows, table, grid)
+
+
 def extruder_gcode(
     path: Toolpath,
     track_width: float,
@@ -129,17 +186,24 @@ def extruder_gcode(
     job: str = "",
     header: tuple[str, ...] = (),
     segments: list[DepositSegment] | None = None,
+    motion: MotionSettings = MotionSettings(),
+    limits: MotionLimits | None = None,
+    plan: ScrewPlan | None = None,
 ) -> str:
-    """Extruder G-code in step with the robot program of the same path (see the module doc).
-    header: lines (the job's provenance) written as comments after the title; segments: the
-    path's deposit_segments when already computed."""
+    """Extruder G-code in step with the robot program of the same path (see the module doc): per
+    segment the screw's steps timed to the robot's motion (postproc.bead). header: lines (the job's
+    provenance) written as comments after the title; segments: the path's deposit_segments and plan:
+    its screw_plan, when already computed."""
     segs = deposit_segments(path, track_width, layer_height, screw, settings, melt) if segments is None else segments
+    if plan is None:
+        plan = screw_plan(path, track_width, layer_height, segs, screw, settings, motion, limits, melt)
     s = settings
     f_d, f_p = screw.shape_factors()
 
     def wait(state):
         return s.wait_command.format(pin=s.enable_pin, state=state)
 
+    bead = plan.bead_after
     lines = [
         f"; robohm screw-extruder program{(' for ' + comment_text(job)) if job else ''}",
         *(f"; {comment_text(h)}" for h in header),
@@ -152,9 +216,13 @@ def extruder_gcode(
         f"; Carreau melt mu0 {melt.mu0:g} Pa*s, mu_inf {melt.mu_inf:g} Pa*s, n {melt.n:g}, lambda {melt.lam:g} s, "
         f"density {melt.density:g} kg/m3",
         f"; handshake: each segment waits for input {s.enable_pin} ON ({wait(1)}), set by the robot's",
-        "; extruder enable output, runs the screw, and stops when the input goes OFF again.",
-        f"; {len(segs)} deposit segments, bead {track_width:g} x {layer_height:g} mm, mode {s.mode}; each "
-        "segment's flow is the layer area it fills x the layer height over its time",
+        "; extruder enable output, then runs its screw steps timed from that edge, and waits for it to go OFF.",
+        f"; {len(segs)} deposit segments, bead {track_width:g} x {layer_height:g} mm, mode {s.mode}; the steps follow",
+        f"; the robot's speed (motion model) through the screw's {s.response_s:g} s response (provisional): the bead",
+        f"; stays within {100 * bead.worst:.1f} % of its section beyond {plan.edge_mm:g} mm of each start and stop "
+        f"({100 * plan.bead_before.worst:.0f} % at one speed per segment)",
+        f"; melt: {bead.volume_mm3 / 1000:.3f} cm3 leaves the nozzle; the primes push back what the suck-backs draw "
+        f"({bead.drawn_mm3 / 1000:.3f} cm3 in all)",
         "G21 ; mm",
         "M83 ; relative E" if s.mode == "volumetric" else "; spindle-style screw drive (M3/M5)",
     ]
@@ -162,25 +230,38 @@ def extruder_gcode(
         lines.append(f"M104 S{t:.0f} T{zone} ; barrel zone {zone}")
     for zone, t in enumerate(s.zone_temps):
         lines.append(f"M109 S{t:.0f} T{zone} ; wait for zone {zone}")
-    for g in segs:
+    flows = np.concatenate([g.flows for g in plan.after]) if plan.after else np.zeros(0)
+    rpm = rpm_of_flows(screw, np.abs(flows[flows != 0]), s, melt)
+    rpm_at = np.zeros(len(flows))
+    rpm_at[flows != 0] = rpm
+    k = 0
+    for g, steps, prof in zip(segs, plan.after, plan.motions):
+        n = len(steps.flows)
+        r = rpm_at[k : k + n]
+        k += n
+        ms = np.round(steps.times * 1000.0).astype(np.int64)
         lines.append(
             f"; segment {g.index}: points {g.start}..{g.stop - 1}, {g.length_mm:.2f} mm at {g.speed_mm_s:.2f} mm/s, "
-            f"fills {g.section_mm2:.3f} mm2, {g.flow_mm3_s:.2f} mm3/s, {g.duration_s:.2f} s"
+            f"fills {g.section_mm2:.3f} mm2, {g.flow_mm3_s:.2f} mm3/s, {prof.total_s:.2f} s moving"
         )
         lines.append(f"{wait(1)} ; wait for the robot")
-        if s.mode == "spindle":
-            lines.append(f"M3 S{g.rpm:.3f}")
-            if s.prime_s > 0:
-                lines.append(f"G4 P{s.prime_s * 1000:.0f} ; prime")
+        t_end = steps.motion_s[1]
+        for u, rr, t0, t1 in zip(steps.flows.tolist(), r.tolist(), ms[:-1].tolist(), ms[1:].tolist()):
+            if t0 == int(round(t_end * 1000.0)):
+                lines.append("M5" if s.mode == "spindle" else "; the robot stops")
+                lines.append(f"{wait(0)} ; until the robot ends the segment")
+            if s.mode == "spindle":
+                lines.append(f"M3 S{rr:.3f}" if u > 0 else (f"M4 S{rr:.3f} ; suck-back" if u < 0 else "M5"))
+                lines.append(f"G4 P{t1 - t0}")
+            elif u != 0:  # E over F takes the step's time; a negative E draws the melt back
+                lines.append(f"G1 E{u * (t1 - t0) / 1000.0:.3f} F{abs(u) * 60.0:.3f}")
+            else:
+                lines.append(f"G4 P{t1 - t0}")
+        if int(ms[-1]) == int(round(t_end * 1000.0)):  # no suck-back: the segment ends with the robot
+            lines.append("M5" if s.mode == "spindle" else "; the robot stops")
             lines.append(f"{wait(0)} ; until the robot ends the segment")
+        elif s.mode == "spindle":
             lines.append("M5")
-            if s.retract_s > 0:
-                lines.append(f"M4 S{g.rpm:.3f} ; suck-back")
-                lines.append(f"G4 P{s.retract_s * 1000:.0f}")
-                lines.append("M5")
-        else:
-            lines.append(f"G1 E{g.volume_mm3:.3f} F{g.flow_mm3_s * 60.0:.3f} ; melt volume at the bead rate")
-            lines.append(f"{wait(0)}")
     lines += ["M5", *(f"M104 S0 T{z}" for z in range(len(s.zone_temps))), "; end", ""]
     return "\n".join(lines)
 

@@ -190,14 +190,15 @@ def emit_toolpath(
     motion = motion or MotionSettings()
     signals = signals or CellSignals()
     jp = plan.joints
-    clock = CycleClock(post.model.joint_max_speed, post.joint_speed_pct)
+    change_s = plan.change.seconds if plan.change is not None else 0.0
+    clock = CycleClock(post.model, post.joint_speed_pct, change_s, post.accel_level)
     first = plan.tools[plan.tool[0]]
     post.prog_start(name)
     post.comment(f"{len(path)} points, IK branch {jp.label}, {post.tool_name(first.h)}")
     post.set_tool(first.h)
     post.set_zone(motion.travel_zone_mm)
     post.moves_j(jp.q[:1], zone=np.array([-1.0]))
-    clock.moves(plan.poses[0, :3, 3], jp.q[:1], None, False)
+    clock.moves(plan.poses[0, :3, 3], jp.q[:1], None, False, post.blend_zone(np.array([-1.0])))
     current = int(plan.tool[0])
     for kind, a, b in path.segments():
         a = max(a, 1)  # point 0 was the joint move
@@ -214,6 +215,7 @@ def emit_toolpath(
             continue
         if kind == DEPOSIT and signals.extruder_ready is not None:
             post.wait_di(signals.extruder_ready, 1)
+            clock.stop()
         post.comment(f"work segment, points {a}..{b - 1}")
         port = plan.outputs.get(kind, use.output)
         if port is not None:
@@ -243,10 +245,10 @@ def _moves(post: Post, plan: PlannedMotion, a: int, b: int, zone, label: str, sp
         q, xyz = plan.joints.q[a + u : a + w], plan.poses[a + u : a + w, :3, 3]
         if t[u]:
             post.moves_j(q, zone=zone[u:w])
-            clock.moves(xyz, q, None, work)
+            clock.moves(xyz, q, None, work, post.blend_zone(zone[u:w]))
         else:
             post.moves_l(plan.poses[a + u : a + w], speed[a + u : a + w], zone[u:w], branch=label)
-            clock.moves(xyz, q, speed[a + u : a + w], work)
+            clock.moves(xyz, q, post.written_speed(speed[a + u : a + w]), work, post.blend_zone(zone[u:w]))
 
 
 def _tool_change(post: Post, plan: PlannedMotion, old: int, new: int, clock: CycleClock) -> None:
@@ -256,7 +258,7 @@ def _tool_change(post: Post, plan: PlannedMotion, old: int, new: int, clock: Cyc
     post.comment(f"tool change: {a.name} ({post.tool_name(a.h)}) -> {b.name} ({post.tool_name(b.h)})")
     home = np.asarray(change.home_deg, dtype=float).reshape(1, 6)
     post.moves_j(home, zone=np.array([-1.0]))
-    clock.moves(fk(post.model.with_tool(a.tcp), home)[0, :3, 3], home, None, False)
+    clock.moves(fk(post.model.with_tool(a.tcp), home)[0, :3, 3], home, None, False, np.zeros(1))
     clock.tool_change()
     if change.mode == "pause":
         post.comment(f"operator: fit the {b.name}, then confirm on input {change.confirm_input}")

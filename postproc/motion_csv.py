@@ -128,7 +128,7 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
         name = name or path.name
     else:
         text, name = str(source), name or FILE_NAME
-    values, frame, interp, speed, pct, tool, lines = [], [], [], [], [], [], []
+    values, frame, interp, speed, pct, tool, lines, zone = [], [], [], [], [], [], [], []
     call_before, call_target, call_lines = [], [], []
     events = []  # (moves before, kind, port, value)
     problems: list[tuple[int, int, str]] = []
@@ -163,6 +163,7 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
             interp.append(INTERPS.index(ip))
             speed.append(float(f[8]))
             pct.append(f[9] == "%")
+            zone.append(float(f[10]))
             tool.append(int(f[11]))
             lines.append(k)
     if not ended:
@@ -189,6 +190,7 @@ def read_motion_csv(source: str | Path, name: str | None = None) -> MoveTable:
         ev[:, 1].astype(np.int8),
         ev[:, 2],
         ev[:, 3],
+        zone_mm=np.asarray(zone, dtype=float),
     )
 
 

@@ -24,6 +24,7 @@ from robot.exceptions import InputError, NotVerifiedError, VerificationError
 from robot.model import RobotModel
 from robot.poses import invert
 from robot.toolchange import ToolChange
+from robot.trajectory import MotionLimits
 
 CRLF = "\r\n"
 
@@ -40,7 +41,9 @@ class NachiPost(Post):
         self.settings = settings or NachiSettings()
         super().__init__(self.settings.tool)
         self.joint_speed_pct = self.settings.joint_speed_pct
+        self.accel_level = self.settings.accel
         self.model = model
+        self._limits = MotionLimits.of(model)
         self.verify_settings = verify_settings
         self.name = "robohm"
         self._header: list[str] = []
@@ -89,8 +92,11 @@ class NachiPost(Post):
     # -- motion -----------------------------------------------------------------------------
     def _level(self, zone: np.ndarray) -> np.ndarray:
         """Accuracy level 1..8 per zone (mm); 0 marks an exact stop."""
-        lv = np.searchsorted(np.asarray(self.settings.accuracy_mm), zone, side="left") + 1
-        return np.where(np.asarray(zone) < 0, 0, np.minimum(lv, 8))
+        return self._limits.level(zone)
+
+    def blend_zone(self, zone: np.ndarray) -> np.ndarray:
+        """The zone (mm) of the accuracy level each requested zone is written as (0 for A=1P)."""
+        return self._limits.zone_mm(self._level(zone))
 
     def _prefix(self, level: int, frame: str, interp: str) -> str:
         a = "1P" if level == 0 else str(level)

@@ -220,6 +220,8 @@ def _strip_trailing_comment(line: str) -> tuple[str, str, str]:
 # 0..9999, accuracy A=1..8, acceleration AC=0..3, smoothing SM=0..3.
 
 MAX_IO = 2048
+#: The accuracy level of an A= text: 1..8, 0 for an exact stop (A=1P .. A=8P).
+_LEVELS = {**{str(k): k for k in range(1, 9)}, **{f"{k}P": 0 for k in range(1, 9)}}
 #: How far from its end a program is read for its last line (its END) by the fast reading.
 _TAIL_CHARS = 4096
 MAX_DELAY_S = 600.0
@@ -231,7 +233,7 @@ INTERPS = ("P", "L", "C1", "C2")
 _NUM = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # plain decimals only: no exponent, nan or inf
 _TAIL = r"(?:[ \t]+'[^\r\n]*)?[ \t]*\r?$"  # a trailing comment needs a blank before its quote
 _STRICT_MOVE = re.compile(  # values as one group (fast); each is then converted and checked: plain decimals only
-    r"^[ \t]*MOVEX[ \t]+A=([1-8])P?,AC=[0-3],SM=[0-3],(M1[XJ]),(P|L|C1|C2),"
+    r"^[ \t]*MOVEX[ \t]+A=([1-8]P?),AC=([0-3]),SM=[0-3],(M1[XJ]),(P|L|C1|C2),"
     r"\((-?[0-9.]+(?:,-?[0-9.]+){5})\),([SR])=(-?[0-9.]+),H=(\d{1,4}),MS(?:,[ \t]*CONF=\d{4})?" + _TAIL,
     re.M,
 )
@@ -294,6 +296,12 @@ class MoveTable:
     event_kind: np.ndarray | None = None
     event_port: np.ndarray | None = None
     event_value: np.ndarray | None = None
+    #: how each move blends into the next (robot.trajectory): the accuracy level A= (M,) 1..8, 0 for
+    #: an exact stop (A=kP), with AC= (M,) 0..3 (NACHI); or the zone in mm (M,), negative for an exact
+    #: stop (the motion list); None: every move an exact stop
+    accuracy: np.ndarray | None = None
+    accel_level: np.ndarray | None = None
+    zone_mm: np.ndarray | None = None
 
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(before, kind, port, value) of the program's signals and calls in text order (see the fields)."""
@@ -397,34 +405,37 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         return None
     m = len(moves)
     # one column at a time: zip(*moves) would unpack a million tuples as arguments (seconds per 1M moves)
-    cols = [list(map(itemgetter(k), moves)) for k in range(7)]
+    # the groups: A=, AC=, frame, interpolation, values, S|R, speed, H=
+    acc, ac, frame, interp, vals, unit, sp, tool = (
+        ([list(map(itemgetter(k), moves)) for k in range(8)]) if m else [[]] * 8
+    )
     try:  # "1.2.3" or "." match the pattern but are not numbers: such a program takes the line-by-line reading
         with warnings.catch_warnings():  # numpy < 2.3 warns (and stops short) where later ones raise
             warnings.simplefilter("error", DeprecationWarning)
-            values = np.fromstring(",".join(cols[3]), sep=",") if m else np.empty(0)
-        speed = np.array(cols[5], dtype=float)
+            values = np.fromstring(",".join(vals), sep=",") if m else np.empty(0)
+        speed = np.array(sp, dtype=float)
     except (ValueError, DeprecationWarning):
         return None
     if values.size != 6 * m:
         return None
     values = values.reshape(m, 6)
-    pct = np.array(cols[4], dtype="<U1") == "R"
+    pct = np.array(unit, dtype="<U1") == "R"
     if np.any(speed <= 0) or np.any(pct & (speed > 100.0)):
         return None
     ev = np.array(events, dtype=np.int64).reshape(-1, 4)
     before = ev[:, 0]
     ev = ev[:, 1:]
     calls = ev[:, 0] == EVENT_CALL
-    interp = np.array(cols[2], dtype="<U2")
+    interp = np.array(interp, dtype="<U2")
     return MoveTable(
         name=name,
         text=text,
         values=values,
-        frame=np.where(np.array(cols[1], dtype="<U3") == "M1J", 2, 0).astype(np.int8),
+        frame=np.where(np.array(frame, dtype="<U3") == "M1J", 2, 0).astype(np.int8),
         interp=np.select([interp == i for i in INTERPS], range(len(INTERPS)), 0).astype(np.int8),
         speed=speed,
         pct=pct,
-        tool=np.array(cols[6], dtype=np.int64),
+        tool=np.array(tool, dtype=np.int64),
         variable=np.zeros(m, dtype=bool),
         call_before=before[calls],
         call_target=ev[calls, 1],
@@ -432,6 +443,8 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         event_kind=ev[:, 0].astype(np.int8),
         event_port=ev[:, 1],
         event_value=ev[:, 2],
+        accuracy=np.fromiter(map(_LEVELS.__getitem__, acc), dtype=np.int8, count=m),
+        accel_level=np.array(ac, dtype=np.int8),
     )
 
 
@@ -492,6 +505,7 @@ def _scan_lines(text: str, name: str) -> MoveTable:
     problems: list[tuple[int, int, str]] = []
     unverified: list[tuple[int, int, str]] = []
     rows, frames, interps, speeds, pct, tools, variable = [], [], [], [], [], [], []
+    levels, accels = [], []  # A= (0: exact stop) and AC= of each move
     call_before, call_target = [], []
     events = []  # (moves before, kind, port, value)
     step = 0
@@ -510,19 +524,21 @@ def _scan_lines(text: str, name: str) -> MoveTable:
         if ended:
             problems.append((no, step, "instruction after END"))
             continue
-        if (m := _STRICT_MOVE.match(line)) and all(re.fullmatch(_NUM, v) for v in (*m.group(4).split(","), m.group(6))):
-            g = m.groups()
-            sp = float(g[5])
-            rows.append([float(v) for v in g[3].split(",")])
-            frames.append(FRAMES.index(g[1]))
-            interps.append(INTERPS.index(g[2]))
+        if (m := _STRICT_MOVE.match(line)) and all(re.fullmatch(_NUM, v) for v in (*m.group(5).split(","), m.group(7))):
+            g = m.groups()  # A=, AC=, frame, interpolation, values, S|R, speed, H=
+            sp = float(g[6])
+            rows.append([float(v) for v in g[4].split(",")])
+            frames.append(FRAMES.index(g[2]))
+            interps.append(INTERPS.index(g[3]))
             speeds.append(sp)
-            pct.append(g[4] == "R")
-            tools.append(int(g[6]))
+            pct.append(g[5] == "R")
+            tools.append(int(g[7]))
             variable.append(False)
-            if sp <= 0 or (g[4] == "R" and sp > 100.0):
+            levels.append(_LEVELS[g[0]])
+            accels.append(int(g[1]))
+            if sp <= 0 or (g[5] == "R" and sp > 100.0):
                 problems.append(
-                    (no, step, f"speed {g[4]}={g[5]} must be {'in 0..100 %' if g[4] == 'R' else 'above 0 mm/s'}")
+                    (no, step, f"speed {g[5]}={g[6]} must be {'in 0..100 %' if g[5] == 'R' else 'above 0 mm/s'}")
                 )
             continue
         if _ANY_MOVEX.match(line):
@@ -535,6 +551,8 @@ def _scan_lines(text: str, name: str) -> MoveTable:
             pct.append(False)
             tools.append(-1)
             variable.append(True)
+            levels.append(0)
+            accels.append(0)
             continue
         if m := _SETM_LINE.match(line):
             port, value = int(m.group(1)), int(m.group(2))
@@ -610,4 +628,6 @@ def _scan_lines(text: str, name: str) -> MoveTable:
         event_kind=ev[:, 1].astype(np.int8),
         event_port=ev[:, 2],
         event_value=ev[:, 3],
+        accuracy=np.array(levels, dtype=np.int8),
+        accel_level=np.array(accels, dtype=np.int8),
     )

@@ -69,6 +69,18 @@ class Post(ABC):
     def move_c(self, pose1: np.ndarray, joints1: np.ndarray, pose2: np.ndarray, joints2: np.ndarray) -> None:
         """Circular move through pose1 to pose2 at the current speed and zone."""
 
+    #: the program's acceleration level (NACHI AC=; 0 normal)
+    accel_level = 0
+
+    def blend_zone(self, zone: np.ndarray) -> np.ndarray:
+        """The zone (mm) the controller blends each target within, for requested zones (N,) mm
+        (negative: an exact stop, 0 mm): as the program will say it."""
+        return np.maximum(np.asarray(zone, dtype=float), 0.0)
+
+    def written_speed(self, speed: np.ndarray) -> np.ndarray:
+        """The S= speeds (mm/s) the program will say for speeds (N,) mm/s (printed to 0.1)."""
+        return np.round(np.asarray(speed, dtype=float), 1)
+
     def move_j(self, joints: np.ndarray) -> None:
         """One joint move to joints (6,) deg at the current zone."""
         self.moves_j(np.asarray(joints, dtype=float).reshape(1, 6))

@@ -46,8 +46,15 @@ class ExtruderSettings:
     firmware: str = "marlin"
     wait_for: str | None = None
     max_rpm: float = 300.0
-    prime_s: float = 0.0  # dwell after starting the screw (the robot program dwells too)
     retract_s: float = 0.3  # suck-back: the screw reversed this long after each segment (0: none)
+    # the screw following the robot (postproc.bead): the melt flow's first-order response time (s,
+    # PROVISIONAL: a placeholder for a pellet screw, measure it by a step in rpm), the steps' length in
+    # the ramps (s), a new step where the command moves by this fraction of the cruise flow, and the
+    # length at each start and stop (mm) the bead check leaves out (the robot leaves and reaches rest there)
+    response_s: float = 0.3
+    step_s: float = 0.05
+    step_tolerance: float = 0.01
+    bead_edge_mm: float = 3.0
 
     def __post_init__(self) -> None:
         if self.firmware not in FIRMWARE:
@@ -62,6 +69,15 @@ class ExtruderSettings:
             raise InputError("extruder wait_for must contain {pin} and {state}")
         if not (np.isfinite(self.max_rpm) and 0 < self.max_rpm <= 2000):
             raise InputError(f"extruder max_rpm must be in (0, 2000] rpm, got {self.max_rpm!r}")
+        for name, lo, hi in (
+            ("response_s", 0.001, 30.0),
+            ("step_s", 0.005, 5.0),
+            ("step_tolerance", 0.0, 0.5),
+            ("bead_edge_mm", 0.0, 1000.0),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and lo <= v <= hi):
+                raise InputError(f"extruder {name} = {v!r}: expected a number in {lo:g}..{hi:g}")
 
     @property
     def wait_command(self) -> str:
@@ -110,8 +126,8 @@ class MachiningSettings:
 
 @dataclass(frozen=True)
 class NachiSettings:
-    """Writer settings. Zones map to accuracy levels A=1..8 by `accuracy_mm` (the largest
-    zone each level allows); smoothing SM follows the level (SM = (A-1)//2)."""
+    """Writer settings. Zones map to accuracy levels A=1..8 by the robot model's accuracy_mm (the
+    zone each level blends within, robot TOML [motion]); smoothing SM follows the level (SM = (A-1)//2)."""
 
     number: int = 1
     chunk_steps: int = 2000
@@ -119,7 +135,6 @@ class NachiSettings:
     joint_speed_pct: float = 10.0  # R= of joint moves, percent of the maximum
     accel: int = 0  # AC=
     tool: int = 1  # H=
-    accuracy_mm: tuple[float, ...] = (0.1, 0.5, 1.0, 2.0, 5.0, 10.0, 25.0, 50.0)
     conf_codes: dict = field(default_factory=dict)  # branch label -> CONF=dddd (UNCERTAIN digits)
     job: str = ""
     date: str | None = None  # only when the user asks: outputs are byte-identical by default
@@ -134,8 +149,6 @@ class NachiSettings:
             raise InputError(f"callp_style must be 'plain' or 'bracket', got {self.callp_style!r}")
         if not 0 < self.joint_speed_pct <= 100:
             raise InputError(f"joint_speed_pct must be in (0, 100], got {self.joint_speed_pct}")
-        if len(self.accuracy_mm) != 8 or list(self.accuracy_mm) != sorted(self.accuracy_mm):
-            raise InputError("accuracy_mm must be 8 increasing zone sizes in mm (levels A=1..8)")
 
 
 @dataclass(frozen=True)
@@ -191,6 +204,7 @@ class VerifySettings:
     # the tool change's confirm: the operator's input (mode "pause") or the cell's program (mode "callp")
     tool_change_mode: str = "pause"
     tool_change_input: int | None = None
+    tool_change_s: float = 0.0  # one tool change's time in the cycle time (the cell's [tool_change] seconds)
     collisions: object = field(default=None, compare=False)
     # the cell's tools: each tool number's enable output, and what its working end does while it is on
     # (robot.collision's NO_WORK, BEAD, SURFACE, STOCK)

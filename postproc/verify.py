@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
-from postproc.cycle import CycleTime, move_seconds
+from postproc.cycle import CycleTime, move_seconds, program_cycle
 from postproc.nachi_parse import (
     EVENT_CALL,
     EVENT_DELAY,
@@ -56,8 +56,9 @@ from robot.kinematics import (
 )
 from robot.model import RobotModel
 from robot.poses import pose_matrix, pose_vector
+from robot.trajectory import MotionLimits, MoveProfile
 from robot.wording import counted
-from slicing.toolpath import DEPOSIT, INK, MACHINE, hours_minutes
+from slicing.toolpath import DEPOSIT, INK, MACHINE
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,10 @@ class VerifyReport:
     loaded_error_mm: tuple[float, float] | None = None
     sag_mm: tuple[float, float] | None = None
     compensated: bool = False
+    #: the motion model's run of every move (robot.trajectory.MoveProfile, execution order; None when a
+    #: move is not simulated), and each enable output's runs of moves: port -> [(first, stop), ...]
+    motion: MoveProfile | None = None
+    work_runs: dict = field(default_factory=dict)
 
     @property
     def verdict(self) -> str:
@@ -135,8 +140,7 @@ class VerifyReport:
         figures = [counted(self.moves, "move")]
         if np.isfinite(self.min_margin_deg):
             figures += [
-                f"cycle time {hours_minutes(self.duration_s)}"
-                + (f" ({self.cycle.changes_text()})" if self.cycle.tool_changes else ""),
+                self.cycle.verdict_text() + (f" {self.cycle.changes_text()}" if self.cycle.tool_changes else ""),
                 f"smallest joint-limit margin {self.min_margin_deg:.2f} deg",
                 f"highest joint speed {100 * self.max_speed_ratio:.0f}% of its limit",
             ]
@@ -271,6 +275,11 @@ class _Moves:
     index: np.ndarray = field(init=False, default=None)
     #: the signal events in execution order: (moves before, table, kind, port, value) rows (E,5)
     events: np.ndarray = field(init=False, default=None)
+    #: each move's accuracy level (0: exact stop), its zone (mm) where the program states one in mm
+    #: (NaN: from the level), and its acceleration level AC=
+    level: np.ndarray = field(init=False, default=None)
+    zone_given: np.ndarray = field(init=False, default=None)
+    accel_level: np.ndarray = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         n = len(self.values)
@@ -346,6 +355,19 @@ def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Move
     m.where = where
     m.owner, m.index = owner, index
     m.events = np.array(events, dtype=np.int64).reshape(-1, 5)
+    # how each move blends: the accuracy level (NACHI) or the zone in mm (the motion list), and AC=
+    m.level = np.concatenate(
+        [tables[k].accuracy[idx] if tables[k].accuracy is not None else np.zeros(len(idx), np.int8) for k, idx in runs]
+    )
+    m.zone_given = np.concatenate(
+        [tables[k].zone_mm[idx] if tables[k].zone_mm is not None else np.full(len(idx), np.nan) for k, idx in runs]
+    )
+    m.accel_level = np.concatenate(
+        [
+            tables[k].accel_level[idx] if tables[k].accel_level is not None else np.zeros(len(idx), np.int8)
+            for k, idx in runs
+        ]
+    )
     if m.is_var.any():
         report.warnings.append(f"{counted(int(m.is_var.sum()), 'move')} not simulated (see the lines not verified)")
     return m
@@ -513,21 +535,49 @@ def _check_limits(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
 
 def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
     """Joint speeds for the commanded TCP speeds within speed_fraction of their limits; the cycle time
-    (postproc.cycle: moves at the programmed speeds, DELAY dwells, tool changes counted)."""
+    and the motion of every move (postproc.cycle: the motion model, DELAY dwells, tool changes)."""
     if len(m.q) < 2:
         return
-    t = move_seconds(m.tcp[:, :3, 3], m.q, m.speed, m.pct, model.joint_max_speed)
+    n = len(m.q)
     ports = [o for o in s.tool_outputs.values() if o is not None]
     states = _output_states(m, ports)
-    on = np.zeros(len(t), dtype=bool)
+    on = np.zeros(n, dtype=bool)
     for port in ports:
         on |= states[port]
-    dwell = m.events[m.events[:, 2] == EVENT_DELAY, 4].sum() / 1000.0
+    ev = m.events
+    delays = ev[ev[:, 2] == EVENT_DELAY]
+    dwell_before = np.zeros(n)
+    inside = delays[:, 0] < n
+    np.add.at(dwell_before, delays[inside, 0], delays[inside, 4] / 1000.0)
+    stop = np.zeros(n, dtype=bool)  # a dwell, a wait or a call stops the TCP at the target before it
+    at = ev[np.isin(ev[:, 2], (EVENT_DELAY, EVENT_WAIT, EVENT_CALL)), 0]
+    stop[at[(at > 0) & (at <= n)] - 1] = True
+    by_level = MotionLimits.of(model).zone_mm(m.level)
+    zone = np.where(np.isnan(m.zone_given), by_level, np.maximum(np.nan_to_num(m.zone_given), 0.0))
     changes = int(np.count_nonzero(m.tool[1:] != m.tool[:-1]))
-    report.cycle = CycleTime(
-        float(t[~m.pct & on].sum()), float(t[~m.pct & ~on].sum()), float(t[m.pct].sum()), float(dwell), changes
+    xyz = m.tcp[:, :3, 3]
+    ok = np.isfinite(xyz).all() and np.isfinite(m.speed).all()
+    report.cycle, prof = program_cycle(
+        model,
+        np.nan_to_num(xyz),
+        np.nan_to_num(m.q),
+        np.where(np.isfinite(m.speed), m.speed, 1.0),
+        m.pct,
+        on,
+        zone,
+        stop,
+        m.accel_level,
+        dwell_before,
+        float(delays[:, 4].sum() / 1000.0),
+        changes,
+        s.tool_change_s,
     )
+    report.motion = prof if ok else None
     report.duration_s = report.cycle.total_s
+    for port in ports:
+        flips = np.flatnonzero(np.diff(np.concatenate([[0], states[port].astype(np.int8), [0]])))
+        report.work_runs[port] = [(int(a), int(b)) for a, b in zip(flips[::2], flips[1::2])]
+    t = move_seconds(xyz, m.q, m.speed, m.pct, model.joint_max_speed)
     speed, pct = m.speed[1:], m.pct[1:]
     dq = np.abs(np.diff(m.q, axis=0))
     lin = ~pct & np.isfinite(speed) & (speed > 0)

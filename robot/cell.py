@@ -197,7 +197,7 @@ _TOP = {
 }
 _SOLID = {"name", "shape", "xyz", "rzyx", "size", "radius", "height", "file"}
 _TOOL = {"name", "kind", "h", "xyz", "rzyx", "mass_kg", "com_mm", "output", "body"}
-_CHANGE = {"mode", "confirm_input", "program", "home_deg"}
+_CHANGE = {"mode", "confirm_input", "program", "home_deg", "seconds"}
 
 
 def _solid(table, where: str, folder: Path, default_name: str | None = None) -> Solid:
@@ -286,6 +286,7 @@ def cell_from_mapping(data: dict, where: str = "<memory>", folder: Path = Path("
         whole(change, "confirm_input", f"{where}: [tool_change]", 1, 2048, default=20),
         whole(change, "program", f"{where}: [tool_change]", 0, 9999, optional=True),
         numbers(change, "home_deg", 6, f"{where}: [tool_change]", default=ToolChange.home_deg, lo=-360, hi=360),
+        number(change, "seconds", f"{where}: [tool_change]", default=ToolChange.seconds, lo=0.0, hi=86400.0),
     )
     if mode == "callp" and tc.program is None:
         raise InputError(f'{where}: [tool_change] mode = "callp" needs program = <the tool-change program number>')

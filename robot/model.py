@@ -20,7 +20,7 @@ from robot.poses import pose_matrix
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
 
-# section -> key -> (required, length) ; length None means scalar string
+# section -> key -> (required, length) ; length None means scalar string, 0 a number
 _SCHEMA: dict[str, dict[str, tuple[bool, int | None]]] = {
     "": {"name": (True, None), "program_prefix": (False, None)},
     "dh": {"d": (True, 6), "a": (True, 6), "alpha": (True, 6), "theta_offset": (False, 6)},
@@ -34,12 +34,27 @@ _SCHEMA: dict[str, dict[str, tuple[bool, int | None]]] = {
     "tool": {"xyz": (False, 3), "rzyx": (False, 3)},
     "base": {"xyz": (False, 3), "rzyx": (False, 3)},
     "links": {"radius": (False, 6)},
+    "motion": {
+        "tcp_accel": (False, 0),
+        "tcp_jerk": (False, 0),
+        "joint_accel": (False, 6),
+        "accuracy_mm": (False, 8),
+        "accel_levels": (False, 4),
+    },
 }
 
 #: Order-of-magnitude placeholder joint stiffness for a heavy-payload arm, N*m/rad.
 DEFAULT_STIFFNESS = (2.0e6, 2.0e6, 1.5e6, 0.5e6, 0.5e6, 0.3e6)
 #: Placeholder joint speed limits of a 300 kg class arm, deg/s (used when a model gives none).
 DEFAULT_MAX_SPEED = (85.0, 80.0, 80.0, 110.0, 110.0, 170.0)
+#: Placeholder motion limits of a 300 kg class arm carrying a heavy tool (robot.trajectory): TCP
+#: acceleration mm/s^2 and jerk mm/s^3 (a/j = 0.2 s to build the acceleration up), joint accelerations
+#: deg/s^2, the zone of each accuracy level A=1..8 (mm) and the acceleration factor of AC=0..3.
+DEFAULT_TCP_ACCEL = 1000.0
+DEFAULT_TCP_JERK = 5000.0
+DEFAULT_JOINT_ACCEL = (120.0, 120.0, 120.0, 200.0, 200.0, 300.0)
+DEFAULT_ACCURACY_MM = (0.1, 0.5, 1.0, 2.0, 5.0, 10.0, 25.0, 50.0)
+DEFAULT_ACCEL_LEVELS = (1.0, 0.75, 0.5, 0.25)
 
 
 @dataclass(frozen=True)
@@ -63,6 +78,13 @@ class RobotModel:
     source: str = "<memory>"
     #: collision capsules: link i runs from DH origin i-1 to origin i with this radius (mm); None: not modelled
     link_radius: np.ndarray | None = None
+    #: the motion model's limits (robot.trajectory): TCP acceleration mm/s^2 and jerk mm/s^3, joint
+    #: accelerations (6,) deg/s^2, zones of A=1..8 (mm), acceleration factors of AC=0..3
+    tcp_accel: float = DEFAULT_TCP_ACCEL
+    tcp_jerk: float = DEFAULT_TCP_JERK
+    joint_accel: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_JOINT_ACCEL))
+    accuracy_mm: tuple[float, ...] = DEFAULT_ACCURACY_MM
+    accel_levels: tuple[float, ...] = DEFAULT_ACCEL_LEVELS
 
     @cached_property
     def dh_rad(self) -> np.ndarray:
@@ -203,6 +225,11 @@ def robot_from_mapping(data: dict, where: str = "<memory>") -> RobotModel:
                 if not isinstance(table[key], str) or not table[key].strip():
                     raise InputError(f"{where}: {label} must be a non-empty string, got {table[key]!r}")
                 values[section][key] = table[key]
+            elif length == 0:
+                v = table[key]
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+                    raise InputError(f"{where}: {label} must be a positive number, got {v!r}")
+                values[section][key] = float(v)
             else:
                 values[section][key] = _vector(table, section, key, length, where)
 
@@ -234,11 +261,40 @@ def robot_from_mapping(data: dict, where: str = "<memory>") -> RobotModel:
         base=transform("base"),
         source=where,
         link_radius=values["links"].get("radius"),
+        **_motion(values["motion"], where),
     )
     if model.link_radius is not None and np.any(model.link_radius < 0):
         raise InputError(f"{where}: links.radius must be >= 0 mm, got {model.link_radius.tolist()}")
     _check_model(model, where)
     return model
+
+
+def _motion(table: dict, where: str) -> dict:
+    """The [motion] keys as RobotModel fields, checked: positive limits, increasing zones, factors in (0, 1]."""
+    out: dict[str, Any] = {}
+    if "tcp_accel" in table:
+        out["tcp_accel"] = table["tcp_accel"]
+    if "tcp_jerk" in table:
+        out["tcp_jerk"] = table["tcp_jerk"]
+    if "joint_accel" in table:
+        if np.any(table["joint_accel"] <= 0):
+            raise InputError(
+                f"{where}: motion.joint_accel must be positive (deg/s^2), got {table['joint_accel'].tolist()}"
+            )
+        out["joint_accel"] = table["joint_accel"]
+    if "accuracy_mm" in table:
+        zones = table["accuracy_mm"]
+        if np.any(zones <= 0) or np.any(np.diff(zones) <= 0):
+            raise InputError(
+                f"{where}: motion.accuracy_mm must be 8 increasing zone sizes above 0 mm (A=1..8), got {zones.tolist()}"
+            )
+        out["accuracy_mm"] = tuple(float(z) for z in zones)
+    if "accel_levels" in table:
+        f = table["accel_levels"]
+        if np.any(f <= 0) or np.any(f > 1):
+            raise InputError(f"{where}: motion.accel_levels must be factors in (0, 1] (AC=0..3), got {f.tolist()}")
+        out["accel_levels"] = tuple(float(x) for x in f)
+    return out
 
 
 #: NACHI program file names: <prefix>-A.<NNN>; the prefix is the controller's robot name.

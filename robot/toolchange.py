@@ -16,3 +16,4 @@ class ToolChange:
     confirm_input: int = 20
     program: int | None = None
     home_deg: tuple[float, ...] = (0.0, 90.0, 0.0, 0.0, -90.0, 0.0)
+    seconds: float = 120.0  # one change's time in the cycle time (s): the operator's pace, a provisional figure

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from gcodeparser import parse_gcode_lines
 
 from pipeline.cli import main
 from pipeline.run import run_job
@@ -167,3 +168,49 @@ def _counts(c) -> str:
         f"{c['cases']} cases, {c['ok']} accepted, {c['clear errors']} clear errors, {c['tracebacks']} tracebacks, "
         f"{c['hangs']} hangs, {c['false PASS']} false PASS"
     )
+
+
+def replay_screw(text: str, flow_of_rpm) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The screw commands of an extruder G-code, per deposit segment (from its M226 ... S1 wait): the step
+    start times (s, from that edge; the last entry the end) and the commanded flows (mm^3/s) of M3 S (+),
+    M4 S (-), M5 (0) and, in volumetric mode, G1 E F (E over its F), each held for its G4 P (ms): an
+    independent reading of what the file tells the extruder to do (flow_of_rpm: the screw model)."""
+    out, times, flows, now, cmd = [], None, None, 0.0, 0.0
+    for ln in parse_gcode_lines(text):
+        c, p = ln.command, ln.params
+        if c == ("M", 226) and p.get("S") == 1:
+            if times is not None:
+                out.append((np.array(times + [now]), np.array(flows)))
+            times, flows, now, cmd = [], [], 0.0, 0.0
+        elif times is None:
+            continue
+        elif c == ("M", 3):
+            cmd = float(flow_of_rpm(p["S"]))
+        elif c == ("M", 4):
+            cmd = -float(flow_of_rpm(p["S"]))
+        elif c == ("M", 5):
+            cmd = 0.0
+        elif c == ("G", 4):
+            times.append(now)
+            flows.append(cmd)
+            now += p["P"] / 1000.0
+        elif c == ("G", 1) and "E" in p:  # E mm^3 at F mm^3/min: |E| / F of the time, its sign the direction
+            times.append(now)
+            flows.append(np.sign(p["E"]) * p["F"] / 60.0)
+            now += abs(p["E"]) / (p["F"] / 60.0)
+    if times is not None:
+        out.append((np.array(times + [now]), np.array(flows)))
+    return out
+
+
+def lagged_delivery(times: np.ndarray, flows: np.ndarray, tau: float) -> np.ndarray:
+    """Cumulative melt (mm^3) at each step boundary that a first-order lag tau dq/dt + q = u delivers for
+    piecewise-constant commands from rest: over a step of length h, q -> u + (q - u) e^(-h/tau) and the
+    delivery grows by u h + (q - u) tau (1 - e^(-h/tau)) (the ODE's solution, written out here)."""
+    c, q, total = [0.0], 0.0, 0.0
+    for h, u in zip(np.diff(times).tolist(), np.asarray(flows, dtype=float).tolist()):
+        e = np.exp(-h / tau)
+        total += u * h + (q - u) * tau * (1.0 - e)
+        q = u + (q - u) * e
+        c.append(total)
+    return np.array(c)

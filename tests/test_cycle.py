@@ -1,6 +1,6 @@
-"""One cycle time (issue 33): the programs' headers, the G-code's, the verdict line and the report
-state one figure, and that figure is the program's moves and dwells as the controller runs them at
-the programmed speeds (computed here from the program text alone)."""
+"""One cycle time (issues 33, 36): the programs' headers, the G-code's, the verdict line and the report
+state one figure, the motion model's, and beside it the programmed-speed figure, which is the
+program's moves and dwells at their programmed speeds (computed here from the program text alone)."""
 
 import html
 import re
@@ -31,9 +31,10 @@ def test_the_cycle_time_is_the_programs_moves_and_dwells(nachi):
     segments = sum(1 for kind, a, b in path.segments() if kind != TRAVEL and b > max(a, 1))
     assert dwell == pytest.approx(segments * (0.7 + 0.4))
     # (the first straight move leaves from the joint move's pose, written to 0.001 deg: within a millisecond)
-    assert report.duration_s == pytest.approx(expected + dwell, abs=1e-3)
+    assert report.cycle.programmed_total_s == pytest.approx(expected + dwell, abs=1e-3)
     assert report.cycle.dwell_s == pytest.approx(dwell) and report.cycle.tool_changes == 0
-    assert f"' cycle time {hours_minutes(expected + dwell)} at the programmed speeds" in text
+    assert f"' {hours_minutes(expected + dwell)} at the programmed speeds without acceleration" in text
+    assert f"' cycle time {hours_minutes(report.duration_s)} with acceleration and blending" in text
 
 
 @pytest.mark.parametrize("sample", ["bearing-seat", "fpm-large"])
@@ -46,7 +47,7 @@ def test_the_report_the_verdict_and_every_header_state_one_cycle_time(sample_run
     headers = {}
     for f in sorted((out / "programs").iterdir()):
         text = f.read_text(errors="replace")
-        headers[f.name] = re.findall(r"^[';] cycle time (.+?) at the programmed speeds", text, re.M)
+        headers[f.name] = re.findall(r"^[';] cycle time (.+?) with acceleration and blending", text, re.M)
     assert headers and all(v == [shown] for v in headers.values()), (shown, headers)
-    if sample == "bearing-seat":  # three operator tool changes: counted, said, not timed
-        assert "plus 3 tool changes at the operator's pace" in verdict
+    if sample == "bearing-seat":  # three operator tool changes: counted and timed at the cell's 120 s each
+        assert "with 3 tool changes of 2 min 00 s each (the cell's provisional time)" in verdict

@@ -1,13 +1,14 @@
-"""The material balance: what the extruder G-code delivers is the part's volume.
+"""The material balance: what the extruder G-code delivers is the part's volume, dwells included.
 
-The G-code's screw speeds are turned back into flow with the screw model and integrated over
-each deposit segment's duration (the robot path's own lengths and speeds); the total is
-compared with the mesh volume (trimesh), an independent computation."""
+The G-code's screw steps (each held for its G4) are turned back into flow with the screw model,
+delivered through the screw's first-order lag, and let out by the nozzle only beyond the most it
+has held (the primes push back what the suck-backs draw); the total is compared with the mesh
+volume (trimesh), an independent computation, within 1 %."""
 
-import numpy as np
 import pytest
 import trimesh
-from gcodeparser import parse_gcode_lines
+from conftest import replay_screw
+from test_screw_gcode import nozzle_exits
 
 from postproc.gcode import extruder_gcode
 from postproc.screw import Screw
@@ -33,14 +34,11 @@ def test_extruder_gcode_delivers_the_part_volume(name, capsys):
     path = zigzag_toolpath(slice_layers(mesh, h), w, 0.3, (0, 90), deposit_speed=speed, travel_speed=200.0)
     screw, settings = Screw(), ExtruderSettings()
     text = extruder_gcode(path, w, h, screw, settings)
-    rpm = np.array([ln.params["S"] for ln in parse_gcode_lines(text) if ln.command == ("M", 3)])
-    d = np.linalg.norm(np.diff(path.points, axis=0), axis=1)
-    runs = [(a, b) for k, a, b in path.segments() if k == DEPOSIT]
-    durations = np.array([(d[a - 1 : b - 1] / path.speed[a:b]).sum() for a, b in runs])
-    assert len(rpm) == len(runs)
-    delivered = float((screw.flow(rpm, settings.head_pressure) * durations).sum())
+    segments = replay_screw(text, lambda rpm: screw.flow(rpm, settings.head_pressure))
+    assert len(segments) == sum(1 for k, a, b in path.segments() if k == DEPOSIT)
+    delivered = float(nozzle_exits(segments, settings.response_s).sum())
     error = delivered / mesh.volume - 1.0
     with capsys.disabled():
         cm3 = (delivered / 1e3, mesh.volume / 1e3)
         print(f"\n{name}: the G-code delivers {cm3[0]:.1f} cm3, the mesh holds {cm3[1]:.1f} cm3 ({error:+.2%})")
-    assert abs(error) < 0.03
+    assert abs(error) < 0.01

@@ -4,6 +4,7 @@ G-code is read back with gcodeparser (an independent parser from PyPI)."""
 
 import numpy as np
 import pytest
+from conftest import lagged_delivery, replay_screw
 from gcodeparser import parse_gcode_lines
 from scipy.optimize import brentq
 from scipy.sparse import diags_array, eye_array, kron
@@ -105,26 +106,39 @@ def fpm_path():
     return block_toolpath((100, 100, 30), 10.0, 20.0, 0.3, deposit_speed=25.0)
 
 
-def test_extruder_rpm_delivers_each_segments_material(fpm_path):
+def nozzle_exits(segments, tau):
+    """What leaves the nozzle in each segment (mm^3) of replayed screw commands (conftest.replay_screw):
+    the lag's delivery, each segment starting from rest (the screw settles on the robot's travel), and
+    the nozzle giving melt only beyond the most it has held (what a suck-back draws back, a prime
+    pushes back first)."""
+    cum, top, out = 0.0, 0.0, []
+    for times, flows in segments:
+        c = cum + lagged_delivery(np.append(times, times[-1] + 20 * tau), np.append(flows, 0.0), tau)
+        out.append(max(top, c.max()) - top)
+        top, cum = max(top, c.max()), c[-1]
+    return np.array(out)
+
+
+def test_extruder_steps_deliver_each_segments_material(fpm_path):
     s, settings = Screw(), ExtruderSettings()
     text = extruder_gcode(fpm_path, 20.0, 10.0, s, settings)
-    rpm = [ln.params["S"] for ln in gcode(text) if ln.command == ("M", 3)]
+    segments = replay_screw(text, lambda rpm: s.flow(rpm, settings.head_pressure))
     # independent material per run: the layer width each move fills x the layer height x its length
     d = np.linalg.norm(np.diff(fpm_path.points, axis=0), axis=1)
     runs = [(a, b) for k, a, b in fpm_path.segments() if k == DEPOSIT]
-    volumes = [10.0 * float(np.dot(fpm_path.width[a:b], d[a - 1 : b - 1])) for a, b in runs]
-    durations = [d[a - 1 : b - 1].sum() / 25.0 for a, b in runs]
-    assert len(rpm) == len(runs)
-    for r, t, v in zip(rpm, durations, volumes):
-        delivered = r / 60.0 * float(s.displacement(r, settings.head_pressure)) * t
-        assert abs(delivered - v) / v < 1e-4  # rpm printed to 0.001
+    volumes = np.array([10.0 * float(np.dot(fpm_path.width[a:b], d[a - 1 : b - 1])) for a, b in runs])
+    assert len(segments) == len(runs)
+    exits = nozzle_exits(segments, settings.response_s)
+    assert np.allclose(exits, volumes, rtol=1e-3)  # the primes refill the suck-backs: each segment its own
+    # the screw follows the robot: several speeds in a segment (its start, its corners, its stop)
+    assert all(len(np.unique(np.round(f[f > 0], 3))) > 2 for _, f in segments)
 
 
 def test_volumetric_mode_feeds_the_melt_volume(fpm_path):
     text = extruder_gcode(fpm_path, 20.0, 10.0, settings=ExtruderSettings(mode="volumetric"))
-    e = sum(ln.params["E"] for ln in gcode(text) if ln.command == ("G", 1) and "E" in ln.params)
-    # the block's volume: the path fills each layer's area (100 x 100 mm) at its height
-    assert abs(e - 100.0 * 100.0 * 30.0) < 1e-2 * len(fpm_path.segments())
+    feeds = [ln.params["E"] for ln in gcode(text) if ln.command == ("G", 1) and "E" in ln.params]
+    # the block's volume: the path fills each layer's area (100 x 100 mm) at its height (E printed to 0.001)
+    assert abs(sum(feeds) - 100.0 * 100.0 * 30.0) < 1e-3 * len(feeds)
 
 
 def test_unknown_firmware_is_a_clear_error():
