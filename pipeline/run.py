@@ -457,6 +457,7 @@ def _report_fields(report) -> dict:
         "report": report.summary(),
         "ok": report.ok,
         "duration_s": report.duration_s,
+        "programmed_s": report.cycle.programmed_total_s,
         "cycle_parts": "; ".join(p for p in (report.cycle.parts(), report.cycle.changes_text()) if p),
         "margin_deg": report.min_margin_deg,
         "speed_ratio": report.max_speed_ratio,

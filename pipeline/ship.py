@@ -22,7 +22,7 @@ from pipeline.celltools import job_tools, main_tool
 from pipeline.job import Job, toml_value
 from pipeline.jobfile import effective_values, resolved_text
 from pipeline.planjob import write_plan_graph
-from pipeline.report.figures import compensation_figure, joints_figure, sag_figure
+from pipeline.report.figures import bead_figure, compensation_figure, joints_figure, sag_figure
 from pipeline.report.maps import placement_figure, placement_files, trackwidth_figure
 from pipeline.report.page import write_report
 from pipeline.report.previews import layer_figure, overview_figure
@@ -140,6 +140,8 @@ def write_outputs(
     # the pictures about to be drawn (or copied from the cache), for the progress count
     pictures.expected = 4 + bool(placement.maps) + any(t.mass_kg > 0 for t in tools.values())
     pictures.expected += ("compensation" in placed.meta) + (len(layers) if previews != "none" else 0)
+    bead = posted.get("process", {})
+    pictures.expected += "bead_curve" in bead
     formats = [f for f in ("csv", "json") if job["outputs"][f]]
     names += write_toolpath(path, tmp, "toolpath_part", formats)
     names += write_toolpath(placed, tmp, "toolpath_robot", formats)
@@ -199,6 +201,18 @@ def write_outputs(
             *_robot_content(robot),
         )
         names.append("figures/sag.png")
+    if "bead_curve" in bead:
+        figure = (bead["bead_curve"], bead["bead_worst"], bead["bead_worst_before"], bead["bead_edge_mm"])
+        pictures.draw(
+            "bead",
+            figures / "bead.png",
+            lambda t: bead_figure(*figure, bead["screw_response_s"], t, title=job.name),
+            job.name,
+            *figure[1:],
+            bead["screw_response_s"],
+            *(np.asarray(v) for v in bead["bead_curve"].values()),
+        )
+        names.append("figures/bead.png")
     if "compensation" in placed.meta:
         flat = robot_frame_stage(path, placement)
         title = f"{job.name}: surface compensation"

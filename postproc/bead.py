@@ -263,6 +263,9 @@ class ScrewPlan:
     bead_before: BeadRun
     tau_s: float
     edge_mm: float
+    #: the deposit path's length as programmed and as the robot runs it (its blends cut the corners), mm
+    programmed_mm: float = 0.0
+    blended_mm: float = 0.0
 
 
 def plan_screw(
@@ -314,6 +317,7 @@ def plan_screw(
         c = simulate_flow(times, flows, tau_s, probe)
         drawn = max(float(np.max(c) - c[-1]), 0.0) if retract_s > 0 else 0.0
     sample = 0.5 * step_s
+    programmed = sum(float(np.linalg.norm(np.diff(points[a - 1 : b], axis=0), axis=1).sum()) for a, b, *_ in runs)
     return ScrewPlan(
         after,
         before,
@@ -323,6 +327,8 @@ def plan_screw(
         bead_along(before, motions, areas, tau_s, sample, edge_mm),
         tau_s,
         edge_mm,
+        programmed,
+        sum(float(p.length_mm.sum()) for p in motions),
     )
 
 
@@ -352,6 +358,7 @@ def bead_summary(plan: ScrewPlan, density_kg_m3: float) -> dict:
         "bead_worst": a.worst,
         "bead_worst_before": b.worst,
         "bead_edge_mm": plan.edge_mm,
+        "blend_cut": 1.0 - plan.blended_mm / plan.programmed_mm if plan.programmed_mm > 0 else 0.0,
         "screw_response_s": plan.tau_s,
         "bead_curve": {
             "s_mm": np.round(s, 3).tolist(),

@@ -52,7 +52,7 @@ class ExtruderSettings:
     # the ramps (s), a new step where the command moves by this fraction of the cruise flow, and the
     # length at each start and stop (mm) the bead check leaves out (the robot leaves and reaches rest there)
     response_s: float = 0.3
-    step_s: float = 0.05
+    step_s: float = 0.025
     step_tolerance: float = 0.01
     bead_edge_mm: float = 3.0
 

@@ -42,3 +42,25 @@ def test_extruder_gcode_delivers_the_part_volume(name, capsys):
         cm3 = (delivered / 1e3, mesh.volume / 1e3)
         print(f"\n{name}: the G-code delivers {cm3[0]:.1f} cm3, the mesh holds {cm3[1]:.1f} cm3 ({error:+.2%})")
     assert abs(error) < 0.01
+
+
+#: The samples that lay beads with the screw extruder, and their part's volume (mm^3) from its model.
+DEPOSITION_SAMPLES = {
+    "adaptive-wall": lambda job: 200.0 * 40.0 * 40.0,
+    "calibrated-cell": lambda job: 150.0 * 100.0 * 20.0,
+    "fpm-large": lambda job: 800.0 * 800.0 * 500.0,
+    "sharp-corners": lambda job: trimesh.load(job / "star.stl").volume,
+}
+
+
+@pytest.mark.parametrize("name", list(DEPOSITION_SAMPLES))
+def test_every_deposition_samples_gcode_delivers_its_part_with_the_dwells(sample_run, name):
+    job = sample_run(name)
+    text = (job / "out" / "programs" / "extruder.gcode").read_text()
+    screw, settings = Screw(), ExtruderSettings()  # the samples keep the screw's defaults
+    segments = replay_screw(text, lambda rpm: screw.flow(rpm, settings.head_pressure))
+    delivered = float(nozzle_exits(segments, settings.response_s).sum())
+    volume = DEPOSITION_SAMPLES[name](job)
+    assert abs(delivered / volume - 1.0) < 0.01, (delivered, volume)
+    # the primes and suck-backs are in it: every segment after the first refills what the last drew back
+    assert sum(1 for _, f in segments if (f < 0).any()) == len(segments)

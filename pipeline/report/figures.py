@@ -103,6 +103,46 @@ def sag_figure(robot: RobotModel, q: np.ndarray, placed, tools: dict, compensate
     return out
 
 
+def bead_figure(curve: dict, worst: float, worst_before: float, edge_mm: float, tau_s: float, out: Path, title=""):
+    """The deposited bead's section against its nominal (%) along the deposit segments' path length (mm):
+    one screw speed per segment (grey) and the screw's steps following the robot (blue), the +-5 % band;
+    the stretches within edge_mm of a start or stop marked (the check leaves them out)."""
+    s = np.asarray(curve["s_mm"], dtype=float)
+    after = 100.0 * (np.asarray(curve["after"], dtype=float) - 1.0)
+    before = 100.0 * (np.asarray(curve["before"], dtype=float) - 1.0)
+    edge = np.asarray(curve["edge"], dtype=bool)
+    fig, ax = plt.subplots(figsize=(9, 4.5), dpi=100)
+    ax.axhspan(-5.0, 5.0, color="tab:green", alpha=0.12, lw=0, label="+-5 % of the section")
+    ax.plot(s, np.where(edge, np.nan, before), lw=0.8, color="0.5", label="one screw speed per segment (before)")
+    ax.plot(
+        s, np.where(edge, np.nan, after), lw=1.2, color="tab:blue", label="screw steps following the robot (this job)"
+    )
+    if edge.any():
+        ax.plot(
+            s[edge],
+            np.clip(after[edge], -50, 50),
+            ".",
+            ms=2,
+            color="tab:orange",
+            label=f"within {edge_mm:g} mm of a start or stop",
+        )
+    lo = min(-10.0, float(np.nanmin(np.where(edge, np.nan, np.minimum(after, before)), initial=-10.0)))
+    hi = max(10.0, float(np.nanmax(np.where(edge, np.nan, np.maximum(after, before)), initial=10.0)))
+    ax.set_ylim(max(lo, -60.0) - 2, min(hi, 60.0) + 2)
+    ax.set_xlabel("path length along the deposit segments [mm]")
+    ax.set_ylabel("bead section from nominal [%]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    what = (
+        f"the bead stays within {100 * worst:.1f} % of its section beyond {edge_mm:g} mm of each start and stop "
+        f"({100 * worst_before:.0f} % at one screw speed per segment); screw response {tau_s:g} s (provisional)"
+    )
+    ax.set_title(textwrap.fill(f"{title}: {what}", 100), fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, out)
+    return out
+
+
 def compensation_figure(before, after, out: Path, title: str = "") -> Path:
     """Heat map of the compensation offset cv = z' - z over the path (Paper III), work points only."""
     work = after.kind != TRAVEL

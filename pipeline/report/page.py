@@ -223,8 +223,9 @@ def write_report(
         (
             "cycle time",
             hours_minutes(posted["duration_s"]),
-            f"{posted.get('cycle_parts', '')}; at the programmed speeds, without acceleration (an estimate "
-            "from below); the programs' headers and the verdict state the same",
+            f"{posted.get('cycle_parts', '')}; with the arm's acceleration, jerk and A= blending (the robot "
+            f"TOML's [motion], provisional); {hours_minutes(posted.get('programmed_s', 0.0))} at the programmed "
+            "speeds without acceleration; the programs' headers and the verdict state the same",
         ),
         (
             "path length",
@@ -238,7 +239,24 @@ def write_report(
             (
                 "material deposited",
                 material_text(proc["volume_cm3"], proc["mass_g"], proc.get("material", "melt")),
-                "what the extruder G-code delivers (bead x length), at the melt's density",
+                "what leaves the nozzle as the extruder G-code runs the screw (its lag, the primes that push back "
+                "what the suck-backs draw), at the melt's density",
+            )
+        )
+    if "bead_worst" in proc:
+        key.append(
+            (
+                "bead",
+                f"within {100 * proc['bead_worst']:.1f} % of its section",
+                f"beyond {proc['bead_edge_mm']:g} mm of each start and stop, the screw's steps following the robot "
+                f"(one screw speed per segment: {100 * proc['bead_worst_before']:.0f} %); screw response "
+                f"{proc['screw_response_s']:g} s, provisional ([extruder] response_s)"
+                + (
+                    f"; the blends of A= cut the corners: the deposit path is {100 * proc['blend_cut']:.1f} % shorter "
+                    "than programmed and its bead that much fuller (a tighter [post] work_zone_mm cuts less)"
+                    if proc.get("blend_cut", 0.0) >= 0.005
+                    else ""
+                ),
             )
         )
     if clearance is not None:
@@ -341,6 +359,7 @@ def write_report(
 {figure("Track width check", "figures/track_widths.png")}
 <h2>Joints along the path</h2>{_img(root / "figures/joints.png")}
 {figure("Sag under the tool's weight", "figures/sag.png")}
+{figure("The bead along the path", "figures/bead.png")}
 {figure("Surface compensation", "figures/compensation.png")}
 {layers_html(rows, previews)}
 <h2>Programs</h2>{_table(prog_rows)}{programs_html(data)}
