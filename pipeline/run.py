@@ -441,6 +441,10 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
             placed, robot, job.values, job.name, vs, cell, placement.T_base_part, step.keys["post"]
         )
         extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist(), "process": summary}
+        if report.point_seconds is not None:  # each layer's moves as the motion model runs them
+            layers, at = np.unique(placed.layer, return_inverse=True)
+            secs = np.bincount(at, weights=report.point_seconds, minlength=len(layers))
+            extra["layer_s"] = {str(int(v)): round(float(t), 6) for v, t in zip(layers, secs)}
         return {"files": files, **_report_fields(report), **extra}
 
     try:

@@ -116,6 +116,9 @@ class VerifyReport:
     #: move is not simulated), and each enable output's runs of moves: port -> [(first, stop), ...]
     motion: MoveProfile | None = None
     work_runs: dict = field(default_factory=dict)
+    #: the motion model's seconds of the move into each planned path point (N,), when the program's moves
+    #: on the plan are the plan's points one for one; None otherwise
+    point_seconds: np.ndarray | None = None
 
     @property
     def verdict(self) -> str:
@@ -315,6 +318,9 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     _check_speeds(model, m, s, report)
     if planned is not None:
         _check_plan(m, planned, s, report, follows)
+        on = np.flatnonzero(_on_plan(m, s))
+        if report.motion is not None and len(on) == len(getattr(planned, "points", planned)):
+            report.point_seconds = report.motion.seconds[on]
     report.ok = not report.problems and not report.unverified
     return report
 

@@ -359,17 +359,20 @@ def _junction_speeds(limit: np.ndarray, length: np.ndarray, acc: np.ndarray, jer
     u = np.sqrt(np.maximum(u2, 0.0))
     n = len(u)
     tol = 1e-9 * (1.0 + float(limit.max(initial=0.0)))
-    changed = np.arange(n)  # sorted and distinct throughout, so are its neighbours
-    while changed.size:
-        fw = changed[changed < n - 1] + 1
+    # only a junction faster than a neighbour can be out of that neighbour's S-curve reach (equal speeds
+    # always are): check those first, then the neighbours of whatever was lowered (sorted, distinct)
+    fw = np.flatnonzero(u[1:] > u[:-1]) + 1  # junctions checked against the one before
+    bw = np.flatnonzero(u[:-1] > u[1:])  # and against the one after
+    while fw.size or bw.size:
         new = reach(u[fw - 1], length[fw], acc[fw], jerk[fw])
         low = new < u[fw] - tol
         u[fw[low]] = new[low]
-        bw = changed[changed > 0] - 1
         new = reach(u[bw + 1], length[bw + 1], acc[bw + 1], jerk[bw + 1])
         low_b = new < u[bw] - tol
         u[bw[low_b]] = new[low_b]
         changed = np.union1d(fw[low], bw[low_b])
+        fw = changed[changed < n - 1] + 1
+        bw = changed[changed > 0] - 1
     return u
 
 

@@ -14,10 +14,13 @@ from slicing.toolpath import TRAVEL, hours_minutes
 HEAD_LINES = 8
 
 
-def layer_rows(placed, layer_cm3: dict, dwell_s: float, moves: dict) -> list[tuple[int, float, float, float, str]]:
+def layer_rows(
+    placed, layer_cm3: dict, dwell_s: float, moves: dict, layer_s: dict | None = None
+) -> list[tuple[int, float, float, float, str]]:
     """(layer, seconds, cm³, path length mm, first program line) of each layer of the robot-frame path:
-    its moves at the programmed speeds and the dwells of its work segments (dwell_s each); its material
-    from the extruder's segments (layer_cm3: {str(layer): cm³}); the program line of its first point (moves:
+    its moves as the motion model runs them (layer_s: {str(layer): s}, from the verifier) or else at the
+    programmed speeds, and the dwells of its work segments (dwell_s each); its material from the
+    extruder's segments (layer_cm3: {str(layer): cm³}); the program line of its first point (moves:
     {path point: (file, line, text)}, pipeline.report.program_pane)."""
     n = len(placed)
     if n < 2:
@@ -30,6 +33,8 @@ def layer_rows(placed, layer_cm3: dict, dwell_s: float, moves: dict) -> list[tup
     layers, first = np.unique(layer, return_index=True)
     length = np.bincount(np.searchsorted(layers, layer), weights=d, minlength=len(layers))
     secs = np.bincount(np.searchsorted(layers, layer), weights=t, minlength=len(layers))
+    if layer_s:
+        secs = np.array([float(layer_s.get(str(int(v)), s)) for v, s in zip(layers, secs)])
     secs += dwell_s * np.bincount(np.searchsorted(layers, layer[starts]), minlength=len(layers))
     keys = np.array(sorted(moves)) if moves else np.zeros(0, int)
     rows = []
@@ -56,7 +61,8 @@ def layers_html(rows, previews: list[str]) -> str:
     if len(rows) > 12:
         table = f"<details><summary>{len(rows)} layers: time, material, length, first line</summary>{table}</details>"
     note = (
-        "<p class=m>Each layer's moves at the programmed speeds and the dwells of its work segments (the "
+        "<p class=m>Each layer's moves as the motion model runs them (acceleration, jerk, A= blending) and the "
+        "dwells of its work segments (the "
         "joint moves of approaches and tool changes are in the cycle time only); material as the extruder "
         "G-code delivers it.</p>"
     )

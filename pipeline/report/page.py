@@ -325,7 +325,9 @@ def write_report(
             place_rows.append((name, f"{placement.scores[k]:.4g} {unit}".strip(), meaning))
     prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", f"{steps:,}")]
     dwell = job["post"]["prime_s"] + job["post"]["retract_s"]
-    rows = layer_rows(placed if placed is not None else path, proc.get("layer_cm3", {}), dwell, moves or {})
+    rows = layer_rows(
+        placed if placed is not None else path, proc.get("layer_cm3", {}), dwell, moves or {}, posted.get("layer_s")
+    )
     previews = sorted(f for f in files if f.startswith("figures/layers/") and f.endswith(".png"))
 
     def figure(title: str, name: str) -> str:  # a section for a picture the run may not have made
