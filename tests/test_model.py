@@ -42,6 +42,9 @@ def test_load_from_file(tmp_path):
     m = load_robot(p)
     assert m.name == "Test arm" and m.program_prefix == "T-01"
     assert np.array_equal(m.joint_sign, np.ones(6))
+    p.write_text(VALID + "\n[motion]\ntcp_accel = 2500\ntcp_jerk = 25000\naccuracy_mm = [1, 2, 3, 4, 5, 6, 7, 8]\n")
+    m = load_robot(p)  # the motion model's limits, and the zones the writer's levels stand for
+    assert (m.tcp_accel, m.tcp_jerk, m.accuracy_mm) == (2500.0, 25000.0, (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0))
 
 
 @pytest.mark.parametrize(
@@ -62,6 +65,18 @@ def test_load_from_file(tmp_path):
         (lambda s: s.replace("[joints]", "[joints]\nsign = [1, 1, 2, 1, 1, 1]"), "joints.sign must hold only 1 or -1"),
         (lambda s: s.replace("alpha = [90", "alpha = [9"), None),
         (lambda s: s.replace("[dh]", "[dh"), "invalid TOML"),
+        (lambda s: s + "\n[motion]\ntcp_accel = -5\n", "motion.tcp_accel must be a positive number"),
+        (lambda s: s + "\n[motion]\ntcp_jerk = true\n", "motion.tcp_jerk must be a positive number"),
+        (lambda s: s + "\n[motion]\njoint_accel = [1, 1, 0, 1, 1, 1]\n", "motion.joint_accel must be positive"),
+        (
+            lambda s: s + "\n[motion]\naccuracy_mm = [0.1, 0.5, 1, 1, 5, 10, 25, 50]\n",
+            "motion.accuracy_mm must be 8 increasing zone sizes",
+        ),
+        (
+            lambda s: s + "\n[motion]\naccel_levels = [1, 0.8, 1.5, 0.2]\n",
+            r"motion.accel_levels must be factors in \(0, 1\]",
+        ),
+        (lambda s: s + "\n[motion]\njerk = 5\n", "unknown key 'motion.jerk'"),
     ],
 )
 def test_bad_files_name_the_file_and_key(tmp_path, edit, message):

@@ -38,6 +38,26 @@ def sag_caution(sag_mm, compensated: bool, layer_mm: float) -> Caution | None:
     )
 
 
+#: A bead further than this from its section (beyond the starts and stops) is a warning.
+BEAD_TOLERANCE = 0.05
+
+
+def bead_caution(process: dict) -> Caution | None:
+    """The bead further than BEAD_TOLERANCE from its section beyond the edge length of the starts and stops,
+    with the screw's steps following the robot (postproc.bead)."""
+    worst = process.get("bead_worst")
+    if worst is None or worst <= BEAD_TOLERANCE:
+        return None
+    return Caution(
+        1,
+        f"the bead leaves its section by up to {100 * worst:.1f} % beyond {process['bead_edge_mm']:g} mm of each "
+        f"start and stop (the screw's {process['screw_response_s']:g} s response cannot follow the robot's speed)",
+        "beads that swell and thin where the arm speeds up or slows: a part out of tolerance there",
+        "a shorter [extruder] step_s, a gentler path (a larger [post] work_zone_mm, a lower [process] speed_mm_s), "
+        "or measure the screw's [extruder] response_s",
+    )
+
+
 def edge_caution(position, region, plate_xy, step_mm: float) -> Caution | None:
     """The placement found at the edge of its search region in x or y (the region cut to the plate)."""
     if position is None or region is None:

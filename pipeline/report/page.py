@@ -13,6 +13,7 @@ import re
 from pathlib import Path
 
 from pipeline.report.cautions import (
+    bead_caution,
     caution_of,
     edge_caution,
     problem_fix,
@@ -195,6 +196,7 @@ def write_report(
     warnings = ranked(
         [
             sag_caution(posted.get("sag_mm"), posted.get("compensated", False), job["process"]["layer_height_mm"]),
+            bead_caution(posted.get("process", {})),
             edge_caution(
                 placement.scores.get("position"),  # only a search scores a position
                 pl["region"],
