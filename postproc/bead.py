@@ -25,7 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robot.trajectory import MotionLimits, MoveProfile, profile
+from robot.trajectory import MotionLimits, MoveProfile, profile, ramp_seconds
+
+#: After a change of the screw's command the bead is sampled at these multiples of its response time.
+SETTLE = np.array([0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
 
 
 def segment_motion(points: np.ndarray, speed: np.ndarray, zone_mm: float, limits: MotionLimits) -> MoveProfile:
@@ -56,27 +59,43 @@ def follow_steps(
     """The command steps that keep the bead's section along a segment's motion: (times (K+1,) s from the
     start of the motion, flows (K,) mm^3/s, at most max_flow: the screw's top speed). area (M,): the
     nominal section (mm^2) of each move."""
-    t_end = float(prof.seconds.sum())
-    grid = np.append(np.arange(0.0, t_end, step_s), t_end)
-    if len(grid) > 2 and grid[-1] - grid[-2] < 0.25 * step_s:  # no sliver at the end
-        grid = np.delete(grid, -2)
+    grid = motion_grid(prof, step_s)
     vol, q = wanted(prof, area, grid)
     dt = np.diff(grid)
     u = (np.diff(vol) + tau * np.diff(q)) / np.where(dt > 0, dt, 1.0)
     u = _carried(u * dt, dt, max_flow) / np.where(dt > 0, dt, 1.0)
-    # merge steps within tolerance of the running step (a cruise is one step); the merged step keeps its volume
+    # a new step where the command leaves its band (bands tolerance x the cruise flow wide): a cruise is
+    # one step; each merged step keeps its volume
     nominal = max(float(np.max(area * np.where(prof.v_cruise > 0, prof.v_cruise, 0.0))), 1e-12)
-    starts = [0]
-    ref = u[0]
-    for k in range(1, len(u)):  # K ~ the motion's ramps in steps: few per corner
-        if abs(u[k] - ref) > tolerance * nominal:
-            starts.append(k)
-            ref = u[k]
-    starts = np.asarray(starts)
+    band = np.round(u / (tolerance * nominal)) if tolerance > 0 else u
+    starts = np.flatnonzero(np.concatenate([[True], band[1:] != band[:-1]]))
     volume = np.add.reduceat(u * dt, starts)
     span = np.add.reduceat(dt, starts)
     times = np.append(grid[starts], grid[-1])
     return times, volume / span
+
+
+def motion_grid(prof: MoveProfile, step_s: float) -> np.ndarray:
+    """Times (s from the motion's start, sorted) that follow a segment's motion: each move's start, its
+    speed ramps cut into pieces of at most step_s, the start and end of its cruise, and the end."""
+    ends = np.cumsum(prof.seconds)
+    k = np.arange(1, len(ends))
+    t0 = ends[k] - prof.seconds[k]
+    v0, v1, vc, a, j = prof.v_in[k], prof.v_out[k], prof.v_cruise[k], prof.accel[k], prof.jerk[k]
+    t_up = ramp_seconds(vc - v0, a, j)
+    t_dn = ramp_seconds(vc - v1, a, j)
+    t_flat = np.maximum(prof.seconds[k] - t_up - t_dn, 0.0)
+    n_up = np.ceil(t_up / step_s).astype(int)
+    n_dn = np.ceil(t_dn / step_s).astype(int)
+
+    def pieces(start, span, n):
+        idx = np.repeat(np.arange(len(n)), n)
+        within = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        return start[idx] + span[idx] * within / np.maximum(n[idx], 1)
+
+    t = np.concatenate([t0, pieces(t0, t_up, n_up), t0 + t_up, pieces(t0 + t_up + t_flat, t_dn, n_dn), [ends[-1]]])
+    t = np.sort(t)
+    return t[np.concatenate([[True], np.diff(t) > 1e-9])]
 
 
 def _carried(volume: np.ndarray, dt: np.ndarray, max_flow: float) -> np.ndarray:
@@ -189,10 +208,13 @@ def bead_along(
     sample_s: float,
     edge_mm: float,
     gap_s: float = 60.0,
+    also: tuple[list[SegmentFlow], ...] = (),
 ) -> BeadRun:
     """The bead of deposit segments (their commands, motions and nominal sections per move) laid one
     after the other, gap_s apart (the screw at rest in between; its lag settles): the exit volume
-    along each segment's motion per sample_s, as a fraction of the wanted section."""
+    along each segment's motion, as a fraction of the wanted section, over stretches of at most
+    sample_s where the robot's speed or the screw's flow changes (this plan's, and those of the plans in
+    `also`, so that plans of the same motion are sampled alike)."""
     # one timeline: segment k's commands from offset[k], zero between segments; the nozzle keeps its state
     offsets = np.concatenate([[0.0], np.cumsum([g.times[-1] + gap_s for g in segments])])[:-1]
     t_all, f_all = _with_gaps(segments, offsets)
@@ -200,8 +222,7 @@ def bead_along(
     run = 0.0
     for k, (g, prof, area) in enumerate(zip(segments, motions, areas)):
         t0, t1 = g.motion_s
-        n = max(int(np.ceil((t1 - t0) / sample_s)), 1)
-        t = np.linspace(0.0, t1 - t0, n + 1)
+        t = bead_times(prof, [g] + [other[k] for other in also], tau, sample_s)
         vol, _ = wanted(prof, area, t)
         ends = np.cumsum(prof.seconds)
         i = np.clip(np.searchsorted(ends, t, side="right"), 1, len(ends) - 1)
@@ -235,6 +256,17 @@ def bead_along(
     return BeadRun(
         np.concatenate(s_mid), np.concatenate(ratio), np.concatenate(edge), np.concatenate(dws), left, fwd, rev
     )
+
+
+def bead_times(prof: MoveProfile, flows: list[SegmentFlow], tau: float, sample_s: float) -> np.ndarray:
+    """Times (s from the motion's start) at which a segment's bead is sampled: the motion's ramps in
+    pieces of sample_s, the lag settling after each change of the commands `flows` (SETTLE x tau), and
+    every 20 sample_s along a cruise (for the picture)."""
+    t0, t1 = flows[0].motion_s
+    changes = np.concatenate([g.times[(g.times > t0) & (g.times < t1)] for g in flows]) - t0
+    settle = (changes[:, None] + tau * SETTLE[None, :]).ravel()
+    t = np.concatenate([motion_grid(prof, sample_s), settle, np.arange(0.0, t1 - t0, 20.0 * sample_s)])
+    return np.unique(np.clip(t, 0.0, t1 - t0))
 
 
 def _with_gaps(segments: list[SegmentFlow], offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -323,8 +355,8 @@ def plan_screw(
         before,
         motions,
         areas,
-        bead_along(after, motions, areas, tau_s, sample, edge_mm),
-        bead_along(before, motions, areas, tau_s, sample, edge_mm),
+        bead_along(after, motions, areas, tau_s, sample, edge_mm, also=(before,)),
+        bead_along(before, motions, areas, tau_s, sample, edge_mm, also=(after,)),
         tau_s,
         edge_mm,
         programmed,
