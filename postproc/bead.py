@@ -266,7 +266,9 @@ def bead_times(prof: MoveProfile, flows: list[SegmentFlow], tau: float, sample_s
     changes = np.concatenate([g.times[(g.times > t0) & (g.times < t1)] for g in flows]) - t0
     settle = (changes[:, None] + tau * SETTLE[None, :]).ravel()
     t = np.concatenate([motion_grid(prof, sample_s), settle, np.arange(0.0, t1 - t0, 20.0 * sample_s)])
-    return np.unique(np.clip(t, 0.0, t1 - t0))
+    # at most one sample per tenth of sample_s (a shorter stretch gives a section from rounding alone)
+    t = np.unique(np.round(np.clip(t, 0.0, t1 - t0) / (0.1 * sample_s))) * (0.1 * sample_s)
+    return np.unique(np.append(np.minimum(t, t1 - t0), [0.0, t1 - t0]))
 
 
 def _with_gaps(segments: list[SegmentFlow], offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
