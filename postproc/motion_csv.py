@@ -55,17 +55,23 @@ class MotionCsvPost(Post):
         self.file_name = file_name
         self.name = "robohm"
         self._lines: list[str] = []
+        self._header: list[str] = []
         self._base_inv = invert(model.base)
 
     def prog_start(self, name: str) -> None:
         self.name = name
-        self._lines = [f"# robohm motion list {comment_text(name)}", f"# robot {comment_text(self.model.name)}"]
+        self._header = [f"# robohm motion list {comment_text(name)}", f"# robot {comment_text(self.model.name)}"]
+        self._lines = []
+
+    def add_header(self, line: str) -> None:
+        """One more comment line in the list's head: the cycle time, once the program is emitted."""
+        self._header.append(f"# {comment_text(line)}")
 
     def prog_finish(self) -> None:
         self._lines.append("end")
 
     def texts(self) -> dict[str, str]:
-        return {self.file_name: "\n".join(self._lines) + "\n"}
+        return {self.file_name: "\n".join(self._header + self._lines) + "\n"}
 
     def _rows(self, interp: str, values: np.ndarray, speed: np.ndarray, unit: str, zone: np.ndarray) -> None:
         rows = np.column_stack([values, np.round(speed, 1), zone])
@@ -247,7 +253,8 @@ def motion_csv_texts(
     vs = verify_settings or VerifySettings(tools=(tool,))
     plan = plan_motion(model, path, motion, vs, tools or default_tools(model, tool, signals), change)
     post = MotionCsvPost(model, joint_speed_pct, tool)
-    emit_toolpath(post, path, plan, name, motion, signals)
+    for line in emit_toolpath(post, path, plan, name, motion, signals).header_lines():
+        post.add_header(line)
     texts = post.texts()
     report = verify([read_motion_csv(t, n) for n, t in texts.items()], model, planned=path, settings=vs)
     return texts, report, plan.joints
