@@ -113,9 +113,8 @@ class VerifyReport:
     sag_mm: tuple[float, float] | None = None
     compensated: bool = False
     #: the motion model's run of every move (robot.trajectory.MoveProfile, execution order; None when a
-    #: move is not simulated), and each enable output's runs of moves: port -> [(first, stop), ...]
+    #: move is not simulated)
     motion: MoveProfile | None = None
-    work_runs: dict = field(default_factory=dict)
     #: the motion model's seconds of the move into each planned path point (N,), when the program's moves
     #: on the plan are the plan's points one for one; None otherwise
     point_seconds: np.ndarray | None = None
@@ -580,9 +579,6 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     )
     report.motion = prof if ok else None
     report.duration_s = report.cycle.total_s
-    for port in ports:
-        flips = np.flatnonzero(np.diff(np.concatenate([[0], states[port].astype(np.int8), [0]])))
-        report.work_runs[port] = [(int(a), int(b)) for a, b in zip(flips[::2], flips[1::2])]
     t = move_seconds(xyz, m.q, m.speed, m.pct, model.joint_max_speed)
     speed, pct = m.speed[1:], m.pct[1:]
     dq = np.abs(np.diff(m.q, axis=0))
