@@ -9,6 +9,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import replace
 from datetime import datetime, timezone
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -447,6 +448,12 @@ def post_stage(
     motion = build(MotionSettings, values)
     plan = screw_plan(path, w, h, segs, screw, extruder, motion, MotionLimits.of(robot)) if segs else None
     summary = process_summary(path, process, screw, extruder, segs, plan)
+    lim = MotionLimits.of(robot)
+    summary["motion_limits"] = (
+        f"TCP {lim.accel:g} mm/s2, jerk {lim.jerk:g} mm/s3 ({lim.smoothing_s:g} s to build the acceleration up), "
+        f"joints {lim.joint_accel.min():g}..{lim.joint_accel.max():g} deg/s2, zones of A=1..8 "
+        f"{lim.accuracy_mm[0]:g}..{lim.accuracy_mm[-1]:g} mm ({Path(robot.source).name} [motion])"
+    )
     nachi_settings = build(NachiSettings, values, job=job_name)
     siblings = [program_name(robot.program_prefix, nachi_settings.number)]
     siblings += ["extruder.gcode"] if segs else []

@@ -210,6 +210,12 @@ def write_report(
     guessed = [k for k, status, _ in cell_rows if status == "provisional"]
     status = "PASSED" if ok else "FAILED"
     proc = posted.get("process", {})
+    if cell is not None and "motion_limits" in proc:  # the motion model's limits: the robot's, not measured
+        cell_rows.append(("the arm's motion limits", "provisional", proc["motion_limits"]))
+    if cell is not None and "screw_response_s" in proc:
+        cell_rows.append(
+            ("the screw's response time", "provisional", f"{proc['screw_response_s']:g} s, [extruder] response_s")
+        )
     clearance = posted.get("clearance_mm")
     key = [
         (
