@@ -223,6 +223,8 @@ def extruder_gcode(
         f"({100 * plan.bead_before.worst:.0f} % at one speed per segment)",
         f"; melt: {bead.volume_mm3 / 1000:.3f} cm3 leaves the nozzle; the primes push back what the suck-backs draw "
         f"({bead.drawn_mm3 / 1000:.3f} cm3 in all)",
+        "; RUN THE ROBOT AT 100 % SPEED OVERRIDE: the steps are timed to its programmed motion (each segment",
+        "; starts again in step at its enable edge); a slower robot gets its screw stopped before it stops.",
         "G21 ; mm",
         "M83 ; relative E" if s.mode == "volumetric" else "; spindle-style screw drive (M3/M5)",
     ]
