@@ -21,6 +21,7 @@ from robot.cell import Cell
 from robot.exceptions import InputError
 from robot.model import RobotModel
 from robot.poses import pose_matrix
+from robot.trajectory import MotionLimits
 from slicing.toolpath import DEPOSIT, Toolpath
 
 #: Controller formats `robohm post` writes.
@@ -88,7 +89,15 @@ def post_toolpath(
                     "track_width_mm / layer_height_mm): cannot size the extruder's flow"
                 )
             (tmp / "extruder.gcode").write_text(
-                extruder_gcode(path, w, h, screw or Screw(), extruder or ExtruderSettings(), job=settings.job),
+                extruder_gcode(
+                    path,
+                    w,
+                    h,
+                    screw or Screw(),
+                    extruder or ExtruderSettings(),
+                    job=settings.job,
+                    limits=MotionLimits.of(model),  # the screw's steps timed to this robot's motion
+                ),
                 encoding="ascii",
             )
             names.append("extruder.gcode")
