@@ -100,8 +100,9 @@ def motion_grid(prof: MoveProfile, step_s: float) -> np.ndarray:
 
 def _carried(volume: np.ndarray, dt: np.ndarray, max_flow: float) -> np.ndarray:
     """Step volumes (K,) mm^3 held to the screw's top speed either way (+-max_flow x dt): what a step
-    cannot deliver is carried to the next steps, so the total stays. (Braking to a stop, the lead
-    reverses the screw for a moment: the melt in the nozzle stops sooner.)"""
+    cannot deliver is carried to the next steps, and what is still carried at the end to the steps
+    before it (a slow screw must ease off before the stop), so the total stays. (Braking to a stop,
+    the lead reverses the screw for a moment: the melt in the nozzle stops sooner.)"""
     top = max_flow * dt
     out = np.clip(volume, -top, top)
     bad = np.flatnonzero(out != volume)
@@ -119,6 +120,12 @@ def _carried(volume: np.ndarray, dt: np.ndarray, max_flow: float) -> np.ndarray:
             k = int(nxt[0])
             continue
         k += 1
+    k = n - 1
+    while abs(carry) > 1e-12 and k >= 0:  # what the last steps could not take back: earlier steps give it up
+        want = out[k] + carry
+        out[k] = min(max(want, -top[k]), top[k])
+        carry = want - out[k]
+        k -= 1
     return out
 
 

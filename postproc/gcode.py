@@ -143,6 +143,13 @@ def screw_plan(
     """The screw's commands for the path's deposit segments, following the robot's motion as its program
     runs it (robot.trajectory with limits: the robot model's; inside a segment the blend of the work zone
     at its accuracy level), with the suck-backs and their refills (postproc.bead)."""
+    for g in segments:  # the program writes S= to 0.1 mm/s: a slower move would stand still
+        slow = float(np.min(path.speed[g.start : g.stop]))
+        if not np.round(slow, 1) > 0:
+            raise InputError(
+                f"deposit segment {g.index} (path points {g.start}..{g.stop - 1}) moves at {slow:g} mm/s: the robot "
+                "program writes S= to 0.1 mm/s (S=0.0 would not move); raise [process] speed_mm_s to 0.05 or more"
+            )
     lim = limits or MotionLimits.default()
     zone = float(lim.zone_mm(lim.level(np.array([motion.work_zone_mm])))[0])
     top = float(screw.flow(settings.max_rpm, settings.head_pressure, melt))

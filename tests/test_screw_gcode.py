@@ -10,7 +10,7 @@ from scipy.optimize import brentq
 from scipy.sparse import diags_array, eye_array, kron
 from scipy.sparse.linalg import spsolve
 
-from postproc.gcode import cnc_gcode, deposit_segments, extruder_gcode, screw_machining_gcode
+from postproc.gcode import cnc_gcode, deposit_segments, extruder_gcode, screw_machining_gcode, screw_plan
 from postproc.nachi import write_program
 from postproc.nachi_parse import parse_program
 from postproc.screw import INCH, Melt, Screw, shape_factors
@@ -329,3 +329,30 @@ def test_short_work_is_dropped_and_the_screw_stays_in_step(nachi, tmp_path):
     assert max(g.flow_mm3_s for g in segs) <= 1.0 * 3.0 * 20.0 + 1e-9  # layer x widest strip x speed
     again, none = clean.without_short_work()
     assert again is clean and none == []
+
+
+def test_a_deposit_slower_than_the_programs_speed_resolution_is_refused(fpm_path):
+    slow = Toolpath(
+        fpm_path.points,
+        fpm_path.axis,
+        fpm_path.kind,
+        fpm_path.layer,
+        np.full(len(fpm_path), 0.04),
+        width=fpm_path.width,
+    )
+    with pytest.raises(InputError, match=r"deposit segment 0 .* moves at 0.04 mm/s: .*S=0.0 would not move"):
+        extruder_gcode(slow, 20.0, 10.0)
+
+
+@pytest.mark.parametrize("response_s", [0.001, 3.0, 30.0])
+def test_any_screw_response_gives_steps_that_lay_the_block_and_say_what_they_lay(fpm_path, response_s):
+    s, settings = Screw(), ExtruderSettings(response_s=response_s)
+    segs = deposit_segments(fpm_path, 20.0, 10.0, s, settings)
+    plan = screw_plan(fpm_path, 20.0, 10.0, segs, s, settings)
+    text = extruder_gcode(fpm_path, 20.0, 10.0, s, settings, segments=segs, plan=plan)
+    exits = nozzle_exits(replay_screw(text, lambda rpm: s.flow(rpm, settings.head_pressure)), response_s)
+    # a screw far slower than the arm's starts and stops cannot follow them (the bead says so), but the
+    # steps still lay the block's material, and robohm's figure of it is what the G-code delivers
+    assert abs(exits.sum() / (100.0 * 100.0 * 30.0) - 1.0) < 0.015
+    assert exits.sum() == pytest.approx(plan.bead_after.volume_mm3, rel=2e-3)
+    assert (plan.bead_after.worst > 0.05) == (response_s > 1.0)
