@@ -72,7 +72,16 @@ def test_fuzz_cell_files(tmp_path_factory, data):
 
 # ---- --set overrides ----------------------------------------------------------------------------
 
-SET_KEYS = ["process.layer_height_mm", "model.text", "placement.x_ref", "process.angles_deg", "job.name", "post.nope"]
+SET_KEYS = [
+    "process.layer_height_mm",
+    "model.text",
+    "placement.x_ref",
+    "process.angles_deg",
+    "job.name",
+    "post.nope",
+    "extruder.response_s",
+    "extruder.step_s",
+]
 
 
 @examples(40)
