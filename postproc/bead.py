@@ -222,6 +222,8 @@ def bead_along(
     along each segment's motion, as a fraction of the wanted section, over stretches of at most
     sample_s where the robot's speed or the screw's flow changes (this plan's, and those of the plans in
     `also`, so that plans of the same motion are sampled alike)."""
+    if not segments:
+        return BeadRun()
     # one timeline: segment k's commands from offset[k], zero between segments; the nozzle keeps its state
     offsets = np.concatenate([[0.0], np.cumsum([g.times[-1] + gap_s for g in segments])])[:-1]
     t_all, f_all = _with_gaps(segments, offsets)
