@@ -30,12 +30,16 @@ from pipeline.report.program_pane import gcode_lines, move_lines
 from pipeline.report.scene import CellScene, cell_figure, cell_glb, cell_scene
 from pipeline.report.viewer import write_viewer
 from pipeline.report.webfont import subset_font
+from pipeline.settings import build
 from pipeline.stages import robot_frame_stage
 from pipeline.uptodate import LOG
+from postproc.bead import arrival_times
+from postproc.settings import MotionSettings
 from robot.evaluate import PAPER_ERROR_GROUPS
 from robot.trackwidth import track_widths
+from robot.trajectory import MotionLimits
 from slicing.raster import raster_tracks, write_contour_points
-from slicing.toolpath import Toolpath, write_toolpath
+from slicing.toolpath import DEPOSIT, Toolpath, write_toolpath
 
 #: Pictures this process drew or read lately, by key (a batch of runs of like jobs shares them).
 _RECENT: OrderedDict[str, bytes] = OrderedDict()
@@ -252,7 +256,7 @@ def write_outputs(
     )
     moves = move_lines(programs, placed.points)
     g = tmp / "programs" / "extruder.gcode"
-    gcode = gcode_lines(g) if g.exists() else []
+    gcode = gcode_lines(g, _arrivals(placed, job, robot)) if g.exists() else []
     names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface, pictures, moves, gcode)
     listed = sorted([*names, "report.html", LOG])
     settings = [(s, k, "not set" if x is None else toml_value(x), auto) for s, k, x, auto in effective_values(job)]
@@ -283,6 +287,16 @@ def placed_part(mesh, placement, kind: str):
     part = mesh.copy()
     part.apply_transform(placement.T_base_part)
     return part
+
+
+def _arrivals(placed: Toolpath, job: Job, robot) -> list[np.ndarray]:
+    """Per deposit segment of the robot-frame path, the seconds from its extruder's enable edge at which
+    the robot reaches each of its points: the prime dwell, then the motion model (postproc.bead)."""
+    motion = build(MotionSettings, job.values)
+    limits = MotionLimits.of(robot)
+    zone = float(limits.zone_mm(limits.level(np.array([motion.work_zone_mm])))[0])
+    runs = [(max(a, 1), b) for kind, a, b in placed.segments() if kind == DEPOSIT and b > max(a, 1)]
+    return [motion.prime_s + t for t in arrival_times(placed.points, placed.speed, runs, zone, limits)]
 
 
 def _cell_views(

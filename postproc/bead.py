@@ -42,6 +42,30 @@ def segment_motion(points: np.ndarray, speed: np.ndarray, zone_mm: float, limits
     return profile(points, np.zeros((n, 6)), sp, np.zeros(n, dtype=bool), zone, stop, limits)
 
 
+def arrival_times(
+    points: np.ndarray, speed: np.ndarray, runs: list[tuple[int, int]], zone_mm: float, limits: MotionLimits
+) -> list[np.ndarray]:
+    """For work runs (a, b) of a path (moves into points a..b-1 from a-1), the seconds from each run's
+    start of motion at which the robot reaches its points a..b-1, as segment_motion runs them: one
+    vectorised profile of every run laid end to end (the step between runs a joint move of no length)."""
+    if not runs:
+        return []
+    idx = np.concatenate([np.arange(a - 1, b) for a, b in runs])
+    first = np.cumsum([0] + [b - a + 1 for a, b in runs])[:-1]
+    n = len(idx)
+    sp = np.round(np.asarray(speed, dtype=float)[idx], 1)
+    joint = np.zeros(n, dtype=bool)
+    joint[first] = True  # into each run's start: not a move of the robot's deposit
+    stop = np.zeros(n, dtype=bool)
+    stop[first] = True
+    stop[np.append(first[1:], n) - 1] = True
+    prof = profile(
+        points[idx], np.zeros((n, 6)), np.where(joint, 100.0, sp), joint, np.full(n, float(zone_mm)), stop, limits
+    )
+    t = np.cumsum(prof.seconds)
+    return [t[f + 1 : f + 1 + (b - a)] - t[f] for f, (a, b) in zip(first, runs)]
+
+
 @dataclass(frozen=True)
 class SegmentFlow:
     """One deposit segment's screw command, timed from the moment the robot switches the extruder on:

@@ -260,7 +260,8 @@ def extruder_gcode(
                 lines.append("M5" if s.mode == "spindle" else "; the robot stops")
                 lines.append(f"{wait(0)} ; until the robot ends the segment")
             if s.mode == "spindle":
-                lines.append(f"M3 S{rr:.3f}" if u > 0 else (f"M4 S{rr:.3f} ; suck-back" if u < 0 else "M5"))
+                back = "suck-back" if t0 >= int(round(t_end * 1000.0)) else "braking: the lead reverses the screw"
+                lines.append(f"M3 S{rr:.3f}" if u > 0 else (f"M4 S{rr:.3f} ; {back}" if u < 0 else "M5"))
                 lines.append(f"G4 P{t1 - t0}")
             elif u != 0:  # E over F takes the step's time; a negative E draws the melt back
                 lines.append(f"G1 E{u * (t1 - t0) / 1000.0:.3f} F{abs(u) * 60.0:.3f}")

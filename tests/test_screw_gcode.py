@@ -10,6 +10,8 @@ from scipy.optimize import brentq
 from scipy.sparse import diags_array, eye_array, kron
 from scipy.sparse.linalg import spsolve
 
+from pipeline.report.program_pane import gcode_lines
+from postproc.bead import arrival_times
 from postproc.gcode import cnc_gcode, deposit_segments, extruder_gcode, screw_machining_gcode, screw_plan
 from postproc.nachi import write_program
 from postproc.nachi_parse import parse_program
@@ -17,6 +19,7 @@ from postproc.screw import INCH, Melt, Screw, shape_factors
 from postproc.settings import ExtruderSettings, MachiningSettings
 from robot.exceptions import InputError, PlanningError
 from robot.poses import pose_matrix
+from robot.trajectory import MotionLimits
 from slicing.parametric import block_toolpath
 from slicing.toolpath import DEPOSIT, MACHINE, Toolpath
 
@@ -356,3 +359,38 @@ def test_any_screw_response_gives_steps_that_lay_the_block_and_say_what_they_lay
     assert abs(exits.sum() / (100.0 * 100.0 * 30.0) - 1.0) < 0.015
     assert exits.sum() == pytest.approx(plan.bead_after.volume_mm3, rel=2e-3)
     assert (plan.bead_after.worst > 0.05) == (response_s > 1.0)
+
+
+def test_the_program_pane_names_the_screw_step_that_runs_at_each_point(tmp_path):
+    # a 100 mm square at 60 mm/s in 10 mm moves, one deposit segment: the pane's rows cover its points in
+    # order, the corners' points (where A=3's 1 mm blend holds the arm to sqrt(a R) = 32 mm/s) under steps of
+    # their own, the straight sides' under the cruise's step
+    side = np.linspace(0.0, 100.0, 11)
+    ring = np.concatenate(
+        [np.column_stack([side, 0 * side]), np.column_stack([100 + 0 * side, side])[1:]]
+        + [np.column_stack([side[::-1], 100 + 0 * side])[1:], np.column_stack([0 * side, side[::-1]])[1:]]
+    )
+    pts = np.column_stack([ring, np.zeros(len(ring))])
+    n = len(pts)
+    kind = np.full(n, DEPOSIT, dtype=np.int8)
+    kind[0] = 0
+    path = Toolpath(pts, np.tile([0, 0, 1.0], (n, 1)), kind, np.zeros(n, int), np.full(n, 60.0), width=np.full(n, 4.0))
+    s, settings = Screw(), ExtruderSettings()
+    (g,) = deposit_segments(path, 4.0, 2.0, s, settings)
+    f = tmp_path / "extruder.gcode"
+    f.write_text(extruder_gcode(path, 4.0, 2.0, s, settings))
+    lim = MotionLimits.default()
+    arrivals = [0.5 + t for t in arrival_times(path.points, path.speed, [(g.start, g.stop)], 1.0, lim)]
+    rows = gcode_lines(f, arrivals)
+    covered = [p for a, b, _, _ in rows for p in range(a, b + 1)]
+    assert covered == list(range(g.start, g.stop))
+    lines = f.read_text().splitlines()
+    assert all(lines[no - 1].strip() == text for _, _, no, text in rows)
+    cruise = [text for a, b, _, text in rows if a <= 5 <= b][0]
+    # the cruise lays the segment's material over the path the robot runs: A=3's 1 mm blends cut each of the
+    # three corners by 2 - pi/2 mm, so the bead's section is 4 x 2 mm^2 x 400 / (400 - 3 (2 - pi/2))
+    flow = 8.0 * 400.0 / (400.0 - 3.0 * (2.0 - np.pi / 2.0)) * 60.0
+    written = float(s.flow(float(cruise.split("S")[1]), settings.head_pressure))
+    assert cruise.startswith("M3 S") and written == pytest.approx(flow, rel=settings.step_tolerance)  # its band
+    corner = [text for a, b, _, text in rows if a <= 10 <= b][0]  # the move into the first corner
+    assert corner != cruise

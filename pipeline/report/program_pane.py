@@ -1,6 +1,7 @@
 """The program lines of path points, for the viewer's program pane: the MOVEX line that moves to each
 point (found in the written NACHI files by its target) and the extruder G-code line that drives the
-screw through it (from the G-code's "; segment k: points a..b" comments)."""
+screw through it (the G-code's "; segment k: points a..b" comments, its steps' G4 times against the
+motion model's arrival at each point)."""
 
 from __future__ import annotations
 
@@ -38,15 +39,48 @@ def move_lines(programs: list[Path], points: np.ndarray) -> dict[int, tuple[str,
     return out
 
 
-def gcode_lines(gcode: Path) -> list[tuple[int, int, int, str]]:
-    """(first point, last point, line number, line) of each deposit segment's screw command in an
-    extruder G-code file: the command after its segment comment."""
+def gcode_lines(gcode: Path, arrivals: list[np.ndarray] | None = None) -> list[tuple[int, int, int, str]]:
+    """(first point, last point, line number, line) rows of an extruder G-code file: for each deposit
+    segment (its "; segment k: points a..b" comment) the screw command that runs while the robot moves
+    to each stretch of its points. arrivals: per segment, the seconds from its enable edge at which the
+    robot reaches each of its points a..b (the motion model); without them (or when the file's segments
+    do not match), each segment's first command for all its points."""
     lines = gcode.read_text(encoding="utf-8", errors="replace").splitlines()
     out = []
-    for k, line in enumerate(lines):
-        m = _SEGMENT.match(line)
-        if m is None:
+    segments = [(k, m) for k, line in enumerate(lines) if (m := _SEGMENT.match(line))]
+    timed = arrivals is not None and len(arrivals) == len(segments)
+    for n, (k, m) in enumerate(segments):
+        a, b = int(m.group(2)), int(m.group(3))
+        end = segments[n + 1][0] if n + 1 < len(segments) else len(lines)
+        steps = _steps(lines, k + 1, end)
+        if not steps:
             continue
-        cmd = next((j for j in range(k + 1, min(k + 6, len(lines))) if lines[j][:2] in ("M3", "G1")), k)
-        out.append((int(m.group(2)), int(m.group(3)), cmd + 1, lines[cmd].strip()))
+        if not timed or len(arrivals[n]) != b - a + 1:
+            out.append((a, b, steps[0][1] + 1, steps[0][2]))
+            continue
+        t = np.asarray(arrivals[n], dtype=float)
+        start = np.concatenate([[t[0]], t[:-1]])  # the robot moves to point j between these two times
+        on = np.searchsorted([s[0] for s in steps], 0.5 * (start + t), side="right") - 1
+        on = np.clip(on, 0, len(steps) - 1)
+        cuts = np.flatnonzero(np.diff(on)) + 1
+        for lo, hi in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(on)]])):
+            _, no, text = steps[int(on[lo])]
+            out.append((a + int(lo), a + int(hi) - 1, no + 1, text))
     return out
+
+
+def _steps(lines: list[str], lo: int, hi: int) -> list[tuple[float, int, str]]:
+    """(start s from the segment's enable edge, line index, line) of each screw command in lines lo..hi-1
+    of robohm's extruder G-code: M3/M4/M5 held for the G4 P after them, or G1 E at F (E over F)."""
+    steps, now = [], 0.0
+    for j in range(lo, hi):
+        line = lines[j]
+        word = line.split(" ", 1)[0]
+        if word in ("M3", "M4", "M5"):
+            steps.append((now, j, line.strip()))
+        elif word == "G4" and (m := re.match(r"G4 P(\d+)", line)):
+            now += int(m.group(1)) / 1000.0
+        elif word == "G1" and (m := re.match(r"G1 E(-?[0-9.]+) F([0-9.]+)", line)):
+            steps.append((now, j, line.strip()))
+            now += abs(float(m.group(1))) / max(float(m.group(2)) / 60.0, 1e-12)
+    return steps
