@@ -81,8 +81,10 @@ PASSED, FAILED, NOT_VERIFIED = "PASSED", "FAILED", "NOT VERIFIED"
 JOINT_MOVE_SAMPLES = 17
 #: Cartesian moves of one run solved at once (with their interpolated samples).
 RUN_PIECE = 20_000
-#: The loaded arm's joints to 1e-6 deg (robot.deflection.loaded_joints): a few nm at the TCP, three Jacobians.
-SAG_TOL_DEG = 1e-6
+#: The loaded arm's joints to 1e-4 deg (robot.deflection.loaded_joints stops when an iteration moves no joint
+#: by more; the error left is the contraction, about 1e-3 for this arm under its 227 kg tool, times that:
+#: 1e-7 deg, a few nm at the TCP): two torque evaluations along the path instead of three.
+SAG_TOL_DEG = 1e-4
 
 
 @dataclass

@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from robot.exceptions import InputError
-from robot.kinematics import fk, jacobian
+from robot.kinematics import fk, jacobian, wrench_torques
 from robot.model import RobotModel
 
 #: Standard gravity, m/s^2.
@@ -29,10 +29,8 @@ GRAVITY = 9.81
 
 def load_torques(model: RobotModel, q: np.ndarray, wrench: np.ndarray) -> np.ndarray:
     """Joint torques tau (N, 6) in N*mm of a wrench (6,) or (N, 6) acting at the model's TCP:
-    force (N) and moment (N*mm) in the world frame of fk (tau = J^T w)."""
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    w = np.broadcast_to(np.asarray(wrench, dtype=float), (len(q), 6))
-    return np.einsum("nij,ni->nj", jacobian(model, q, frame="world"), w)
+    force (N) and moment (N*mm) in the world frame of fk (tau = J^T w, kinematics.wrench_torques)."""
+    return wrench_torques(model, np.atleast_2d(np.asarray(q, dtype=float)), wrench)
 
 
 def gravity_model(model: RobotModel, mass_kg: float, com_mm) -> tuple[RobotModel, np.ndarray]:

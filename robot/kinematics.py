@@ -160,6 +160,31 @@ def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return out
 
 
+def wrench_torques(model: RobotModel, q: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """Joint torques (N,6) (N*mm) of a wrench (6,) or (N,6) at the TCP in the world frame of fk (force N,
+    moment N*mm): J^T w with J the world-frame geometric Jacobian, each joint's sign_i (z_i x (p - o_i)
+    . F + z_i . M) from one chain walk, without forming the (N,6,6) Jacobian."""
+    n, chain, theta = _chain_angles(model, q)
+    w = np.broadcast_to(np.asarray(wrench, dtype=float), (n, 6))
+    sign = model.joint_sign
+    out = np.empty((n, 6))
+
+    def work(lo: int, hi: int) -> None:
+        th = theta[lo:hi].T
+        _, _, _, P, axes, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        F, M = w[lo:hi, :3].T, w[lo:hi, 3:].T
+        for i in range(6):
+            z = axes[i]
+            r = [P[k] - origins[i][k] for k in range(3)]
+            v = (z[1] * r[2] - z[2] * r[1], z[2] * r[0] - z[0] * r[2], z[0] * r[1] - z[1] * r[0])
+            out[lo:hi, i] = sign[i] * (
+                v[0] * F[0] + v[1] * F[1] + v[2] * F[2] + z[0] * M[0] + z[1] * M[1] + z[2] * M[2]
+            )
+
+    _chunked(n, work)
+    return out
+
+
 def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarray:
     """Geometric Jacobian (N,6,6) at the TCP w.r.t. controller angles in radians.
 

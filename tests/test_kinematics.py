@@ -25,6 +25,7 @@ from robot.kinematics import (
     min_singular_value,
     singularity_flags,
     unwrap_in_limits,
+    wrench_torques,
 )
 from robot.model import robot_from_dh
 from robot.pathsolve import solve_path
@@ -207,6 +208,19 @@ def test_jacobian_matches_finite_differences(nachi, rng, frame):
         R = {"world": np.eye(3), "base": model.base[:3, :3], "tool": T[:3, :3]}[frame]
         ref = np.vstack([R.T @ ref[:3], R.T @ ref[3:]])
         assert np.allclose(J[k], ref, atol=1e-5 * np.abs(ref).max())
+
+
+def test_wrench_torques_are_the_finite_difference_jacobians_transpose_times_the_wrench(nachi, rng):
+    # a signed, offset, moved arm; each row's torques against J^T w with J by finite differences of fk
+    model = robot_from_dh(
+        "signed", nachi.dh[:, 0], nachi.dh[:, 1], nachi.dh[:, 2], sign=[1, -1, 1, -1, 1, 1], tool_xyz=[10, 0, 235]
+    ).with_base(pose_matrix([100, 0, 50, 40, 0, 0])[0])
+    q = random_joints(model, rng, 20)
+    w = rng.normal(size=(20, 6)) * [500, 500, 2000, 1e5, 1e5, 1e5]
+    tau = wrench_torques(model, q, w)
+    for k in range(len(q)):
+        ref = _fd_jacobian(model, q[k]).T @ w[k]
+        assert np.allclose(tau[k], ref, atol=1e-5 * np.abs(ref).max())
 
 
 PSI = np.degrees(np.arctan2(-1300.0, 200.0))  # forearm vector angle in frame 2 at theta3 = 0
