@@ -294,7 +294,7 @@ def _arrivals(placed: Toolpath, job: Job, robot) -> list[np.ndarray]:
     the robot reaches each of its points: the prime dwell, then the motion model (postproc.bead)."""
     motion = build(MotionSettings, job.values)
     limits = MotionLimits.of(robot)
-    zone = float(limits.zone_mm(limits.level(np.array([motion.work_zone_mm])))[0])
+    zone = float(limits.blend_zone(np.array([motion.work_zone_mm]))[0])
     runs = [(max(a, 1), b) for kind, a, b in placed.segments() if kind == DEPOSIT and b > max(a, 1)]
     return [motion.prime_s + t for t in arrival_times(placed.points, placed.speed, runs, zone, limits)]
 

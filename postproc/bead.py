@@ -174,11 +174,23 @@ def _refill(volume: float, prime_s: float, tau: float, step_s: float, max_flow: 
 def wanted(prof: MoveProfile, area: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The bead's wanted cumulative volume (mm^3) and flow (mm^3/s) at times t (s from the motion's start):
     the nominal section of each move times the distance run and the speed."""
+    k, s, v = _along(prof, t)
+    return _run(prof, area, k, s), area[k] * v
+
+
+def _run(prof: MoveProfile, per_mm: np.ndarray, k: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """per_mm (M,) of each move (a section mm^2, or 1 for the distance) summed along the motion up to s mm
+    into moves k: the moves before in full, then s of move k."""
+    return np.concatenate([[0.0], np.cumsum(per_mm[1:] * prof.length_mm[1:])])[k - 1] + per_mm[k] * s
+
+
+def _along(prof: MoveProfile, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(move, distance into it mm, speed mm/s) at times t (s from the motion's start; move 0 is the start
+    point, so every time falls in a move 1..M-1)."""
     ends = np.cumsum(prof.seconds)
-    k = np.clip(np.searchsorted(ends, t, side="right"), 1, len(ends) - 1)  # move 0 is the start point
+    k = np.clip(np.searchsorted(ends, t, side="right"), 1, len(ends) - 1)
     s, v, _ = prof.state(k, t - (ends[k] - prof.seconds[k]))
-    done = np.concatenate([[0.0], np.cumsum(area[1:] * prof.length_mm[1:])])
-    return done[k - 1] + area[k] * s, area[k] * v
+    return k, s, v
 
 
 def simulate_flow(times: np.ndarray, flows: np.ndarray, tau: float, at: np.ndarray) -> np.ndarray:
@@ -218,10 +230,9 @@ class BeadRun:
     edge: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     #: the wanted volume (mm^3) of each sample's stretch: ratio x wanted is what it got
     wanted_mm3: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: material (mm^3): what left the nozzle, the screw's commands forward (beads and primes) and in
-    #: reverse (suck-backs, and the lead braking into a stop)
+    #: material (mm^3): what left the nozzle, and what the screw's reverse commands drew back (suck-backs,
+    #: and the lead braking into a stop)
     volume_mm3: float = 0.0
-    forward_mm3: float = 0.0
     drawn_mm3: float = 0.0
 
     @property
@@ -256,11 +267,8 @@ def bead_along(
     for k, (g, prof, area) in enumerate(zip(segments, motions, areas)):
         t0, t1 = g.motion_s
         t = bead_times(prof, [g] + [other[k] for other in also], tau, sample_s)
-        vol, _ = wanted(prof, area, t)
-        ends = np.cumsum(prof.seconds)
-        i = np.clip(np.searchsorted(ends, t, side="right"), 1, len(ends) - 1)
-        s, _, _ = prof.state(i, t - (ends[i] - prof.seconds[i]))
-        dist = np.concatenate([[0.0], np.cumsum(prof.length_mm[1:])])[i - 1] + s
+        i, s, _ = _along(prof, t)
+        vol, dist = _run(prof, area, i, s), _run(prof, np.ones(len(area)), i, s)
         total = float(prof.length_mm.sum())
         samples.append(offsets[k] + t0 + t)
         s_at.append(run + dist)
@@ -281,14 +289,11 @@ def bead_along(
         s_mid.append(0.5 * (s[1:] + s[:-1]))
         edge.append(e[1:] | e[:-1])
         dws.append(dw)
-    fwd = float(np.sum(np.clip(f_all, 0, None) * np.diff(t_all)))
     rev = float(np.sum(np.clip(-f_all, 0, None) * np.diff(t_all)))
     # what left: the highest the delivery reached once the lag has settled after the last command
     settled = simulate_flow(t_all, f_all, tau, np.array([t_all[-1] + 20.0 * tau]))[0]
     left = max(float(out_cum[-1]), float(settled))
-    return BeadRun(
-        np.concatenate(s_mid), np.concatenate(ratio), np.concatenate(edge), np.concatenate(dws), left, fwd, rev
-    )
+    return BeadRun(np.concatenate(s_mid), np.concatenate(ratio), np.concatenate(edge), np.concatenate(dws), left, rev)
 
 
 def bead_times(prof: MoveProfile, flows: list[SegmentFlow], tau: float, sample_s: float) -> np.ndarray:

@@ -116,16 +116,20 @@ def program_cycle(
     dwell_s: float,
     tool_changes: int,
     change_s: float,
+    programmed: np.ndarray | None = None,
 ) -> tuple[CycleTime, MoveProfile]:
     """The cycle time and the motion of a program's moves (M,) in execution order: TCP positions xyz
     (M,3) mm, joints q (M,6) deg, speed (M,) S= mm/s or R= % (pct (M,) True), a tool's enable output on
     (M,), the blend zone of each target (M,) mm (0 exact), stop (M,) where a dwell, wait or call stops
     the TCP at the target, AC= (M,), the dwell before each move (M,) s, all dwells (s), the tool
-    changes and the seconds of one. The one computation behind the headers and the verdict."""
+    changes and the seconds of one; programmed: the moves' move_seconds when the caller has them. The one
+    computation behind the headers and the verdict."""
     lim = MotionLimits.of(model)
     prof = profile(xyz, q, speed, pct, zone_mm, stop, lim, lim.accel_scale(accel_level), dwell_before)
     t = prof.seconds
-    programmed = float(move_seconds(xyz, q, speed, pct, model.joint_max_speed).sum())
+    if programmed is None:
+        programmed = move_seconds(xyz, q, speed, pct, model.joint_max_speed)
+    programmed = float(np.sum(programmed))
     cycle = CycleTime(
         float(t[~pct & on].sum()),
         float(t[~pct & ~on].sum()),

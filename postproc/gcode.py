@@ -151,7 +151,7 @@ def screw_plan(
                 "program writes S= to 0.1 mm/s (S=0.0 would not move); raise [process] speed_mm_s to 0.05 or more"
             )
     lim = limits or MotionLimits.default()
-    zone = float(lim.zone_mm(lim.level(np.array([motion.work_zone_mm])))[0])
+    zone = float(lim.blend_zone(np.array([motion.work_zone_mm]))[0])
     top = float(screw.flow(settings.max_rpm, settings.head_pressure, melt))
     retract = settings.retract_s if settings.mode == "spindle" else 0.0  # volumetric: no suck-back
     return plan_screw(

@@ -96,7 +96,7 @@ class NachiPost(Post):
 
     def blend_zone(self, zone: np.ndarray) -> np.ndarray:
         """The zone (mm) of the accuracy level each requested zone is written as (0 for A=1P)."""
-        return self._limits.zone_mm(self._level(zone))
+        return self._limits.blend_zone(zone)
 
     def _prefix(self, level: int, frame: str, interp: str) -> str:
         a = "1P" if level == 0 else str(level)

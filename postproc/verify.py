@@ -336,8 +336,14 @@ def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Move
     index = np.concatenate([idx for _, idx in runs])
     report.moves = int(len(owner))
 
-    def gather(attr: str) -> np.ndarray:
-        return np.concatenate([getattr(tables[k], attr)[idx] for k, idx in runs])
+    def gather(attr: str, fill=None) -> np.ndarray:
+        """The column of every move; fill where a table does not state it (None: every table does)."""
+        return np.concatenate(
+            [
+                getattr(tables[k], attr)[idx] if getattr(tables[k], attr) is not None else np.full(len(idx), fill)
+                for k, idx in runs
+            ]
+        )
 
     def problem(i: int, reason: str) -> None:
         t = tables[int(owner[i])]
@@ -363,18 +369,7 @@ def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Move
     m.owner, m.index = owner, index
     m.events = np.array(events, dtype=np.int64).reshape(-1, 5)
     # how each move blends: the accuracy level (NACHI) or the zone in mm (the motion list), and AC=
-    m.level = np.concatenate(
-        [tables[k].accuracy[idx] if tables[k].accuracy is not None else np.zeros(len(idx), np.int8) for k, idx in runs]
-    )
-    m.zone_given = np.concatenate(
-        [tables[k].zone_mm[idx] if tables[k].zone_mm is not None else np.full(len(idx), np.nan) for k, idx in runs]
-    )
-    m.accel_level = np.concatenate(
-        [
-            tables[k].accel_level[idx] if tables[k].accel_level is not None else np.zeros(len(idx), np.int8)
-            for k, idx in runs
-        ]
-    )
+    m.level, m.zone_given, m.accel_level = gather("accuracy", 0), gather("zone_mm", np.nan), gather("accel_level", 0)
     if m.is_var.any():
         report.warnings.append(f"{counted(int(m.is_var.sum()), 'move')} not simulated (see the lines not verified)")
     return m
@@ -564,6 +559,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     changes = int(np.count_nonzero(m.tool[1:] != m.tool[:-1]))
     xyz = m.tcp[:, :3, 3]
     ok = np.isfinite(xyz).all() and np.isfinite(m.speed).all()
+    t = move_seconds(xyz, m.q, m.speed, m.pct, model.joint_max_speed)
     report.cycle, prof = program_cycle(
         model,
         np.nan_to_num(xyz),
@@ -578,10 +574,10 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
         float(delays[:, 4].sum() / 1000.0),
         changes,
         s.tool_change_s,
+        programmed=t,
     )
     report.motion = prof if ok else None
     report.duration_s = report.cycle.total_s
-    t = move_seconds(xyz, m.q, m.speed, m.pct, model.joint_max_speed)
     speed, pct = m.speed[1:], m.pct[1:]
     dq = np.abs(np.diff(m.q, axis=0))
     lin = ~pct & np.isfinite(speed) & (speed > 0)

@@ -166,6 +166,11 @@ class MotionLimits:
         zones = np.concatenate([[0.0], self.accuracy_mm])
         return zones[np.clip(level, 0, 8)]
 
+    def blend_zone(self, zone_mm: np.ndarray) -> np.ndarray:
+        """The zone (mm) the controller blends within for requested zones (mm; negative: an exact stop):
+        that of the accuracy level each is written as (0 for an exact stop)."""
+        return self.zone_mm(self.level(zone_mm))
+
     def accel_scale(self, ac: np.ndarray) -> np.ndarray:
         """The acceleration factor of AC= levels 0..3."""
         return np.asarray(self.accel_levels)[np.clip(np.asarray(ac, dtype=int), 0, 3)]
