@@ -30,3 +30,8 @@ def file_digest(path: Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def text_digest(text: str) -> str:
+    """SHA-256 of a program text as written (ASCII bytes): equal to file_digest of the file that holds it."""
+    return hashlib.sha256(text.encode("ascii")).hexdigest()

@@ -29,6 +29,7 @@ from rich.progress import (
 from pipeline import __version__
 from pipeline.cache import Cache, file_digest, stage_key
 from pipeline.celltools import main_tool
+from pipeline.digests import text_digest
 from pipeline.inputs import read_cell, read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
 from pipeline.outputs import atomic_dir, folder_lock, remove_written
@@ -375,6 +376,7 @@ class _Computed:
     verify: object
     notes: list  # buildability warnings, for the report
     surface: Callable[[], object]  # the measured surface (None without one), fitted when first asked
+    verified_here: dict  # program name -> SHA-256 of the text this process verified (empty: posted from the cache)
 
 
 def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
@@ -436,10 +438,13 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
 
     placed = step("place", "toolpath", place)
 
+    verified_here: dict[str, str] = {}
+
     def post():
         files, report, jp, summary = post_stage(
             placed, robot, job.values, job.name, vs, cell, placement.T_base_part, step.keys["post"]
         )
+        verified_here.update({n: text_digest(t) for n, t in files.items() if not n.endswith(".gcode")})
         extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist(), "process": summary}
         if report.point_seconds is not None:  # each layer's moves as the motion model runs them
             layers, at = np.unique(placed.layer, return_inverse=True)
@@ -452,7 +457,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
     except VerificationError as exc:  # what the failure report draws: the cell, the part, the path
         exc.scene = (cell, robot, main_tool(cell, process), placed_part(mesh, placement, process["kind"]), placed)
         raise
-    return _Computed(mesh, plan, layers, path, placement, placed, posted, vs, notes, surface)
+    return _Computed(mesh, plan, layers, path, placement, placed, posted, vs, notes, surface, verified_here)
 
 
 def _report_fields(report) -> dict:
@@ -480,9 +485,16 @@ def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key:
     names = _write_programs(tmp, done.posted)
     # what is shipped is what was verified: the exact bytes about to move into out/, read back from disk
     nachi = [tmp / n for n in names if not n.endswith(".gcode")]
-    with steps.busy("verifying the programs as written"):
-        report = verify_shipped(nachi, robot, done.placed, done.verify, f"{job.name}: the programs written for out/")
-    done.posted = {**done.posted, **_report_fields(report)}
+    on_disk = {p.name: file_digest(p) for p in nachi}
+    if on_disk and on_disk == done.verified_here:
+        # the post stage verified these very bytes in this process (same programs, cell, plan and settings)
+        steps.note("the programs as written: the bytes this run verified (SHA-256 of each file read back)")
+    else:  # from the cache, or bytes that differ from what was verified: verify them as they are on disk
+        with steps.busy("verifying the programs as written"):
+            report = verify_shipped(
+                nachi, robot, done.placed, done.verify, f"{job.name}: the programs written for out/"
+            )
+        done.posted = {**done.posted, **_report_fields(report)}
     done.posted["warnings"] = [*done.notes, *done.posted["warnings"]]
     steps.log += [f"  {line}" for line in done.posted["report"].splitlines()]
     with steps.busy("writing the outputs: pictures, viewer and report", counted=True) as tick:
