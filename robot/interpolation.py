@@ -56,15 +56,38 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     mv = np.repeat(np.arange(m - 1), count)
     k = np.arange(total_samples) - np.repeat(np.cumsum(count) - count, count) + 1
     t = k / (count[mv] + 1.0)
-    need = np.flatnonzero(count)  # slerp only the moves that get samples
-    Ra = Rotation.from_matrix(T[need, :3, :3])
-    rel = (Ra.inv() * Rotation.from_matrix(T[need + 1, :3, :3])).as_rotvec()
-    idx = np.flatnonzero(~np.isin(np.arange(total), tgt))
+    need = np.flatnonzero(count)  # the relative rotation only of the moves that get samples
+    rel = np.zeros((m - 1, 3))
+    turning = need[(T[need, :3, :3] != T[need + 1, :3, :3]).any(axis=(1, 2))]
+    if len(turning):
+        Ra = Rotation.from_matrix(T[turning, :3, :3])
+        rel[turning] = (Ra.inv() * Rotation.from_matrix(T[turning + 1, :3, :3])).as_rotvec()
+    theta = np.linalg.norm(rel, axis=1)
+    axis = rel / np.where(theta > 0.0, theta, 1.0)[:, None]
+    sample = np.ones(total, dtype=bool)
+    sample[tgt] = False
+    idx = np.flatnonzero(sample)
     for a in range(0, total_samples, _SAMPLE_CHUNK):  # in chunks: the temporaries of millions of samples stay small
         c = slice(a, a + _SAMPLE_CHUNK)
         mc, tc = mv[c], t[c][:, None]
-        which = np.searchsorted(need, mc)
-        poses[idx[c], :3, :3] = (Ra[which] * Rotation.from_rotvec(rel[which] * tc)).as_matrix()
-        poses[idx[c], :3, 3] = T[mc, :3, 3] + tc * (T[mc + 1, :3, 3] - T[mc, :3, 3])
-        poses[idx[c], 3] = [0, 0, 0, 1]
+        block = np.empty((len(mc), 4, 4))
+        block[:, :3, :3] = _slerped(T[mc, :3, :3], axis[mc], theta[mc] * t[c])
+        block[:, :3, 3] = T[mc, :3, 3] + tc * (T[mc + 1, :3, 3] - T[mc, :3, 3])
+        block[:, 3] = (0.0, 0.0, 0.0, 1.0)
+        poses[idx[c]] = block
     return owner, poses
+
+
+def _slerped(Ra: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Ra (N,3,3) turned about its own unit axis (N,3) by angle (N,) rad: Ra exp(angle [axis]x), the
+    slerp from Ra (Rodrigues' formula; Ra itself where the angle is 0)."""
+    turn = np.flatnonzero(angle != 0.0)
+    if not len(turn):
+        return Ra
+    s, c1 = np.sin(angle[turn])[:, None, None], (1.0 - np.cos(angle[turn]))[:, None, None]
+    x, y, z = axis[turn].T
+    K = np.zeros((len(turn), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 0], K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -z, y, z, -x, -y, x
+    out = Ra.copy()
+    out[turn] = Ra[turn] @ (np.eye(3) + s * K + c1 * (K @ K))
+    return out

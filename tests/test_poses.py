@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from robot import interpolation as poses_module
 from robot.exceptions import InputError
@@ -81,3 +81,20 @@ def test_interpolated_samples_lie_on_the_moves_and_chunks_change_nothing(rng, mo
     p = poses[1:, :3, 3]
     t = np.einsum("ij,ij->i", p - a, b - a) / np.einsum("ij,ij->i", b - a, b - a)
     assert np.allclose(p, a + t[:, None] * (b - a), atol=1e-9) and t.min() > 0 and t.max() <= 1 + 1e-12
+
+
+def test_interpolated_orientations_equal_scipys_slerp(rng):
+    """The samples' orientations equal scipy's Slerp between each move's two targets at the samples'
+    own fractions of the move (a second implementation), and a move that does not turn keeps its
+    rotation exactly."""
+    T = pose_matrix(np.column_stack([rng.uniform(-300, 300, (9, 3)), rng.uniform(-170, 170, (9, 3))]))
+    T[5, :3, :3] = T[4, :3, :3]  # a move that only translates
+    owner, poses = interpolate_poses(T, 9.0, 4.0)
+    for k in range(1, len(T)):
+        mine = np.flatnonzero(owner == k)
+        a, b = T[k - 1, :3, 3], T[k, :3, 3]
+        frac = (poses[mine, :3, 3] - a) @ (b - a) / ((b - a) @ (b - a))
+        ref = Slerp([0.0, 1.0], Rotation.from_matrix(T[k - 1 : k + 1, :3, :3]))(frac).as_matrix()
+        assert np.allclose(poses[mine, :3, :3], ref, atol=1e-12)
+    flat = np.flatnonzero(owner == 5)[:-1]
+    assert len(flat) and np.array_equal(poses[flat, :3, :3], np.broadcast_to(T[4, :3, :3], (len(flat), 3, 3)))
