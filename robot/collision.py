@@ -245,8 +245,12 @@ def axis_frames(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def _meets(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Do boxes a (N,K,2,3) and b (N or 1,M,2,3) overlap: (N,K,M)."""
-    return np.all((a[:, :, None, 0] <= b[:, None, :, 1]) & (a[:, :, None, 1] >= b[:, None, :, 0]), axis=-1)
+    """Do boxes a (N,K,2,3) and b (N or 1,M,2,3) overlap: (N,K,M) (axis by axis: no (N,K,M,3) temporaries)."""
+    out = np.ones((a.shape[0], a.shape[1], b.shape[1]), dtype=bool)
+    for k in range(3):
+        out &= a[:, :, None, 0, k] <= b[:, None, :, 1, k]
+        out &= a[:, :, None, 1, k] >= b[:, None, :, 0, k]
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,6 +309,12 @@ class CellCollisions:
         self._ops = list(operations) if operations is not None else [("deposit", j) for j in range(len(self._parts))]
         # the pieces finished before each operation starts (deposited by an earlier operation)
         self._done = [{j for kind, j in self._ops[:k] if kind == "deposit"} for k in range(len(self._ops))]
+        # the same as look-up tables over operations: its piece, and (ops, pieces) finished before it
+        self._op_piece = np.array([j for _, j in self._ops], dtype=np.int64).reshape(-1)
+        width = max([len(self._parts), *(j + 1 for _, j in self._ops)])
+        self._done_before = np.zeros((len(self._ops), width), dtype=bool)
+        for k, done in enumerate(self._done):
+            self._done_before[k, sorted(done)] = True
         self._tools: dict[int, list[_ToolSolid]] = {}
         self._tcp: dict[int, np.ndarray] = {}
         for tool in cell.tools.values():
@@ -354,12 +364,13 @@ class CellCollisions:
     def _pieces_built(self, n: int, op, built) -> np.ndarray:
         """(N,J,2,3) boxes of the part's pieces as built at each configuration (empty: not begun)."""
         pieces = np.broadcast_to(self._piece_boxes, (n, *self._piece_boxes.shape)).copy()
-        current = np.array([self._ops[int(k)][1] for k in op])
+        op = np.asarray(op, dtype=np.int64)
+        current = self._op_piece[op]
         for j, (_, d) in enumerate(self._parts):
             mine = current == j
             if np.allclose(np.abs(d), [0, 0, 1]) and d[2] > 0:  # built up along +z: its box ends where built
                 pieces[:, j, 1, 2] = np.where(mine, np.minimum(pieces[:, j, 1, 2], built), pieces[:, j, 1, 2])
-            started = np.array([j in self._done[int(k)] for k in op]) | (mine & (built > -np.inf))
+            started = self._done_before[op, j] | (mine & (built > -np.inf))
             pieces[~started, j] = [[np.inf] * 3, [-np.inf] * 3]
         return pieces
 
