@@ -22,20 +22,19 @@ def move_lines(programs: list[Path], points: np.ndarray) -> dict[int, tuple[str,
     """{path point: (program file, line number, line)} for the straight moves of NACHI files given in
     execution order (a main program, then its chunks), matched in order to the path's points (N,3) mm."""
     out: dict[int, tuple[str, int, str]] = {}
-    p = 0
-    n = len(points)
+    pts = np.asarray(points, dtype=float).reshape(-1, 3).tolist()  # plain floats: one look-up per move
+    p, n = 0, len(pts)
     for f in programs:
         for no, line in enumerate(f.read_text(encoding="ascii", errors="replace").splitlines(), start=1):
-            m = _MOVE.match(line)
-            if m is None or p >= n:
+            if p >= n or not line.startswith("MOVEX") or (m := _MOVE.match(line)) is None:
                 continue
-            v = np.array([float(m.group(k)) for k in (1, 2, 3)])
-            ahead = points[p : p + LOOK_AHEAD]
-            hit = np.flatnonzero(np.abs(ahead - v).max(axis=1) < MATCH_MM)
-            if len(hit):
-                p += int(hit[0])
-                out[p] = (f.name, no, line.strip())
-                p += 1
+            x, y, z = float(m.group(1)), float(m.group(2)), float(m.group(3))
+            for j in range(p, min(p + LOOK_AHEAD, n)):
+                a = pts[j]
+                if abs(a[0] - x) < MATCH_MM and abs(a[1] - y) < MATCH_MM and abs(a[2] - z) < MATCH_MM:
+                    out[j] = (f.name, no, line.strip())
+                    p = j + 1
+                    break
     return out
 
 
