@@ -15,6 +15,7 @@ from conftest import cli, copy_sample, ran_copy, tiny_job
 from dask.distributed import LocalCluster
 from scipy.spatial import cKDTree
 
+from pipeline import run as run_module
 from pipeline.job import reference_markdown
 from pipeline.run import run_job
 from postproc.nachi_parse import FRAMES, parse_program, scan_moves
@@ -116,6 +117,35 @@ def test_second_run_does_no_work_and_one_setting_reruns_what_follows(tmp_path):
     )
     fifth = run_job(job)
     assert fifth.computed == ["placement", "place", "post"]
+
+
+def test_programs_are_verified_as_written_unless_they_are_the_bytes_just_verified(tmp_path, monkeypatch):
+    """The programs in out/ are the verified bytes: a run that verified them in this process checks the
+    written files' SHA-256 against those texts; programs posted from the cache, or bytes that differ from
+    what was verified, are verified again as they are on disk."""
+    job = tiny_job(tmp_path / "tiny")
+    assert run_job(job).code == 0
+    log = (job / "out" / "robohm.log").read_text()
+    assert "the bytes this run verified" in log and "verifying the programs as written" not in log
+    (job / "out" / "manifest.json").unlink()  # not up to date: the post stage comes from the cache
+    again = run_job(job)
+    assert again.code == 0 and "post" in again.reused
+    assert "verifying the programs as written" in (job / "out" / "robohm.log").read_text()
+    real = run_module._write_programs
+    seen = []
+
+    def tampered(tmp, posted):  # one written program gains a comment line: other bytes than were verified
+        names = real(tmp, posted)
+        f = tmp / names[0]
+        f.write_bytes(f.read_bytes().replace(b"\r\nEND\r\n", b"\r\n' changed\r\nEND\r\n"))
+        seen.append(f.name)
+        return names
+
+    monkeypatch.setattr(run_module, "_write_programs", tampered)
+    third = run_job(job, use_cache=False)
+    assert third.code == 0 and seen
+    assert "verifying the programs as written" in (job / "out" / "robohm.log").read_text()
+    assert b"' changed" in (job / "out" / "programs" / seen[0]).read_bytes()
 
 
 @pytest.mark.parametrize("name", ["zigzag-laser", "bearing-seat"])
