@@ -25,26 +25,11 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     Returns owner (K,) (the target index each pose leads up to; the target itself comes last
     in its group) and poses (K,4,4).
     """
-    if linear is None:
-        linear = np.ones(len(T), dtype=bool)
     m = len(T)
     if m < 2:
         return np.zeros(m, dtype=np.int64), T
-    if not np.all(np.isfinite(T)):
-        raise InputError("interpolate_poses: the poses hold non-finite values (NaN or inf)")
-    d = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
-    # rotation angle between neighbours from the trace of Ra^T Rb (no Rotation objects per move)
-    tr = np.einsum("nij,nij->n", T[:-1, :3, :3], T[1:, :3, :3])
-    ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
-    count = np.where(linear[1:], np.ceil(np.maximum(d / sample_mm, ang / sample_deg)).astype(np.int64) - 1, 0)
-    count = np.maximum(count, 0)
+    count = sample_counts(T, sample_mm, sample_deg, linear)
     total_samples = int(count.sum())
-    if total_samples > MAX_SAMPLES:
-        k = int(np.argmax(count))
-        raise InputError(
-            f"the straight moves would need {total_samples:,} interpolation samples (limit {MAX_SAMPLES:,}): "
-            f"move {k + 1} alone is {d[k]:.4g} mm long; check the path's sizes and clearances"
-        )
     if not count.any():
         return np.arange(m), T
     per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target
@@ -76,6 +61,29 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
         block[:, 3] = (0.0, 0.0, 0.0, 1.0)
         poses[idx[c]] = block
     return owner, poses
+
+
+def sample_counts(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None) -> np.ndarray:
+    """How many interior samples interpolate_poses puts on each move into T[1:] (N-1,): InputError
+    when they would be more than MAX_SAMPLES, or the poses are not finite."""
+    if linear is None:
+        linear = np.ones(len(T), dtype=bool)
+    if not np.all(np.isfinite(T)):
+        raise InputError("interpolate_poses: the poses hold non-finite values (NaN or inf)")
+    d = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+    # rotation angle between neighbours from the trace of Ra^T Rb (no Rotation objects per move)
+    tr = np.einsum("nij,nij->n", T[:-1, :3, :3], T[1:, :3, :3])
+    ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
+    count = np.where(linear[1:], np.ceil(np.maximum(d / sample_mm, ang / sample_deg)).astype(np.int64) - 1, 0)
+    count = np.maximum(count, 0)
+    total_samples = int(count.sum())
+    if total_samples > MAX_SAMPLES:
+        k = int(np.argmax(count))
+        raise InputError(
+            f"the straight moves would need {total_samples:,} interpolation samples (limit {MAX_SAMPLES:,}): "
+            f"move {k + 1} alone is {d[k]:.4g} mm long; check the path's sizes and clearances"
+        )
+    return count
 
 
 def _slerped(Ra: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

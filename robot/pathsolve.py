@@ -13,6 +13,7 @@ from robot.interpolation import interpolate_poses
 from robot.jointpath import JointPath
 from robot.kinematics import BRANCHES, Unwrapped, ik, inside_limits, singularity_flags, unwrap_in_limits
 from robot.model import RobotModel
+from robot.pathstream import PIECE_SAMPLES, solve_streamed, split
 from robot.poses import pose_vector
 
 
@@ -58,6 +59,13 @@ def solve_path(
         raise InputError("solve_path: the path has no points")
     singular = (wrist_deg, shoulder_mm, elbow_deg)
     if sample_mm is not None and n > 1:
+        pieces = split(T, sample_mm, sample_deg, joint_moves)
+        if pieces.total > PIECE_SAMPLES:  # a long sampled path: followed in pieces (robot.pathstream)
+            try:
+                return solve_streamed(model, pieces, q_start, max_step_deg, singular, min_margin_deg)
+            except UnreachableError as exc:  # name the path's own point the failing line leads to
+                i = pieces.owner(exc.index) if exc.index is not None else None
+                raise UnreachableError(f"{exc} (on the straight move into path point {i})", i, exc.pose) from None
         linear = None if joint_moves is None else ~np.asarray(joint_moves, dtype=bool)
         owner, dense = interpolate_poses(T, sample_mm, sample_deg, linear)
         if len(dense) > n:
