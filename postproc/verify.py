@@ -789,6 +789,7 @@ def _check_collisions(
         return
     q = np.concatenate(m.samples)
     move = np.concatenate(m.sample_move)
+    m.samples, m.sample_move = [], []  # held once, not twice (the pieces are not read again)
     built, at = None, None
     if s.collisions.has_part and not (planned is not None and hasattr(planned, "layer")):
         report.unverified.append(
