@@ -427,6 +427,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_path_points": Key(
             "int", MAX_PATH_POINTS, "", "refuse a toolpath estimated to need more points", lo=1, hi=500000000
         ),
+        "max_memory_gb": Key(
+            "float",
+            None,
+            "GB",
+            "stop the run (exit 2, naming the stage) rather than use more memory (default: what the machine has "
+            "free when the run starts)",
+            lo=0.1,
+            hi=1e6,
+        ),
         "max_placement_evaluations": Key(
             "int",
             MAX_EVALUATIONS,

@@ -32,6 +32,7 @@ from pipeline.celltools import main_tool
 from pipeline.digests import text_digest
 from pipeline.inputs import read_cell, read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
+from pipeline.memory import ceiling, out_of_memory
 from pipeline.outputs import atomic_dir, folder_lock, remove_written
 from pipeline.report.cautions import problem_fix
 from pipeline.report.page import write_failure_report
@@ -255,10 +256,18 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
     steps = _Steps(Cache(job.folder / CACHE_DIR, enabled=use_cache), keys, console)
     steps.note(f"robohm {__version__} job {job.name}" + (f" --set {' '.join(job.overrides)}" if job.overrides else ""))
     robot = load_robot(job["robot"]["model"])
-    with steps.bar if steps.bar is not None else nullcontext():
-        done = _compute(job, robot, cell, steps)
-        with atomic_dir(out, lock=False) as tmp:
-            names = _ship(tmp, job, robot, cell, done, steps, keys["outputs"], inputs)
+    max_gb = job["limits"]["max_memory_gb"]
+    try:
+        with ceiling(max_gb), steps.bar if steps.bar is not None else nullcontext():
+            done = _compute(job, robot, cell, steps)
+            with atomic_dir(out, lock=False) as tmp:
+                names = _ship(tmp, job, robot, cell, done, steps, keys["outputs"], inputs)
+    except MemoryError:  # the ceiling, not the kernel: say which stage and what the job would need
+        raise out_of_memory(steps.current, steps.points, max_gb) from None
+    except RuntimeError as exc:
+        if "can't start new thread" not in str(exc):  # a thread's stack is memory too
+            raise
+        raise out_of_memory(steps.current, steps.points, max_gb) from None
     if (job.folder / "out.failed").is_dir():
         remove_written(job.folder / "out.failed")  # a failure report older than this good run
     msg = f"{job.name}: {done.posted['report'].splitlines()[0]}"
@@ -286,6 +295,8 @@ class _Steps:
     def __init__(self, cache: Cache, keys: dict[str, str], console: Console | None):
         self.cache, self.keys = cache, keys
         self.log: list[str] = []
+        self.current = "the model stage"  # the work under way (named when memory runs out)
+        self.points: int | None = None  # the path's points, once it has them
         self.bar = None
         self.plain = None
         if console is not None:
@@ -310,6 +321,7 @@ class _Steps:
         """A progress line while the work inside runs (with counted, the work counts itself through the
         (done, total) callback this yields); its time goes to the log (if logged) and off a terminal to stderr."""
         task = None if self.bar is None else self.bar.add_task(label, total=None)
+        self.current = f"{label!r}"
         seen = [0, 0]
 
         def tick(k: int, n: int) -> None:
@@ -329,6 +341,7 @@ class _Steps:
     def __call__(self, stage: str, kind: str, compute):
         """The stage's value from the cache, else computed (and stored)."""
         key = self.keys[stage]
+        self.current = f"the {stage} stage ({STAGE_LABELS[stage]})"
         value = self.cache.get(stage, key, kind)
         if value is None:
             t0 = time.perf_counter()
@@ -407,6 +420,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
         notes += fill
         step.log += [f"buildability: {n}" for n in fill]
     path, short = path.without_short_work()
+    step.points = len(path)
     notes += short
     step.log += [f"buildability: {n}" for n in short]
     tool = main_tool(cell, process)

@@ -2,6 +2,7 @@
 
 import json
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -227,6 +228,22 @@ def test_malformed_job_one_line_exit_2(tmp_path, capsys, edit, message):
     assert code == 2, err
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (job / "out").exists()
+
+
+def test_a_job_beyond_its_memory_stops_in_a_stage_exit_2_and_writes_nothing(tmp_path):
+    """Memory exhausted is robohm's refusal, not the kernel's kill: exit 2 naming the stage at work and
+    the estimate, no out/; the run's memory ceiling is lifted afterwards (the next run passes)."""
+    job = tiny_job(tmp_path / "tiny")
+    toml = job / "job.toml"
+    plain = toml.read_text()
+    toml.write_text(plain + "\n[limits]\nmax_memory_gb = 0.1\n")
+    before = resource.getrlimit(resource.RLIMIT_DATA)
+    r = run_job(job)
+    assert r.code == 2 and "the job needs more memory than this machine has ([limits] max_memory_gb = 0.1)" in r.message
+    assert "it stopped in " in r.message and not (job / "out").exists()
+    assert resource.getrlimit(resource.RLIMIT_DATA) == before
+    toml.write_text(plain)
+    assert run_job(job).code == 0
 
 
 def test_unreachable_placement_exit_3(tmp_path, capsys):
