@@ -13,6 +13,7 @@ from pipeline.report.scene import (
     TOOL_COLOUR,
     arm_bodies,
     cell_scene,
+    every_nth_layer,
     path_polylines,
     polyline_points,
 )
@@ -95,3 +96,19 @@ def test_a_dense_part_is_simplified_for_the_view(nachi):
     simple = trimesh.Trimesh(shown.vertices, shown.faces)
     assert abs(simple.area - part.area) < 0.01 * part.area
     assert np.allclose(simple.bounds, part.bounds, atol=1.0)
+
+
+def test_a_dense_path_is_drawn_as_whole_layers_evenly_within_the_limit(rng):
+    """every_nth_layer: of 400 layers of uneven sizes, whole layers every n-th (n the least that keeps the
+    count within about the limit), in their order; a path within the limit is all drawn."""
+    sizes = rng.integers(50, 150, 400)
+    layer = np.repeat(np.arange(400), sizes)
+    n = len(layer)
+    path = Toolpath(rng.normal(size=(n, 3)), np.tile([0, 0, 1.0], (n, 1)), np.full(n, DEPOSIT), layer, np.ones(n))
+    limit = n // 7
+    kept, step = every_nth_layer(path, np.arange(n), limit)
+    assert step == int(np.ceil(n / limit)) and len(kept) < 1.2 * limit
+    assert np.array_equal(np.unique(layer[kept]), np.arange(0, 400, step))
+    assert np.array_equal(kept, np.flatnonzero(layer % step == 0))  # each kept layer whole, in order
+    small, one = every_nth_layer(path, kept, len(kept))
+    assert one == 1 and np.array_equal(small, kept)

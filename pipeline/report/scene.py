@@ -35,6 +35,8 @@ _SIDES = 16
 ALARM_COLOUR, MET_COLOUR, PROBLEM_ZOOM_MM = "#d62728", "#f4a0a0", 300.0
 #: At most this many path points in a drawn toolpath (whole layers are left out beyond it, evenly).
 MAX_DRAWN_POINTS = 150_000
+#: Path points the report's picture of the cell draws at most (it is 1200 x 560 pixels).
+MAX_FIGURE_POINTS = 30_000
 #: A part with more triangles than this is simplified for the view (the viewer page stays light).
 MAX_PART_FACES = 60_000
 #: How far the work zone (the view the viewer opens on) reaches beyond the part and its path, as a share
@@ -175,13 +177,21 @@ def arm_bodies(robot: RobotModel, tool: Tool | None) -> ArmBodies:
 
 def _drawn_points(path: Toolpath) -> tuple[np.ndarray, list[str]]:
     """The indices of the path points to draw: every point, or every n-th layer's beyond MAX_DRAWN_POINTS."""
-    if len(path) <= MAX_DRAWN_POINTS:
-        return np.arange(len(path)), []
-    layers = np.unique(path.layer)
-    step = int(np.ceil(len(path) / MAX_DRAWN_POINTS))
-    keep = np.isin(path.layer, layers[::step])
-    note = f"the path is drawn every {step}th layer ({keep.sum():,} of {len(path):,} points) to keep the view light"
-    return np.flatnonzero(keep), [note]
+    drawn, step = every_nth_layer(path, np.arange(len(path)), MAX_DRAWN_POINTS)
+    if step == 1:
+        return drawn, []
+    note = f"the path is drawn every {step}th layer ({len(drawn):,} of {len(path):,} points) to keep the view light"
+    return drawn, [note]
+
+
+def every_nth_layer(path: Toolpath, among: np.ndarray, limit: int) -> tuple[np.ndarray, int]:
+    """Of the path points `among` (indices), those of every n-th of their layers, n the least that keeps
+    them within about `limit` points; (indices, n)."""
+    if len(among) <= limit:
+        return among, 1
+    layers = np.unique(path.layer[among])
+    step = int(np.ceil(len(among) / limit))
+    return among[np.isin(path.layer[among], layers[::step])], step
 
 
 def cell_scene(
@@ -279,6 +289,11 @@ def cell_figure(scene: CellScene, out, problem: str | None = None) -> None:
     the second panel around the TCP there."""
     fig = plt.figure(figsize=(12, 5.6), dpi=100)
     robot0 = scene.robot_poses[0]
+    # a picture of this size shows no more: a dense path is drawn every n-th layer (said in the title)
+    drawn, step = scene.drawn, 1
+    if scene.path is not None:
+        drawn, step = every_nth_layer(scene.path, np.asarray(scene.drawn, dtype=int), MAX_FIGURE_POINTS)
+    thinned = f"; the path every {step}th layer of the view's" if step > 1 else ""
     scene = scene if problem is None else blamed(scene, problem)
     colours, meshes = scene.robot_colours, scene.meshes
     whole = bounding_cube(np.concatenate([m.vertices for m in meshes] + [robot0]))
@@ -298,7 +313,7 @@ def cell_figure(scene: CellScene, out, problem: str | None = None) -> None:
         _add(ax, _polys(robot0, scene.robot_faces, colours, 1.0 if box is None else 0.35, box), 3)
         if scene.path is not None:
             for kind in (DEPOSIT, INK, MACHINE):
-                line = path_polylines(scene.path, scene.drawn, kind)
+                line = path_polylines(scene.path, drawn, kind)
                 if len(line):
                     segs = np.stack([line[:-1], line[1:]], axis=1)
                     segs = segs[np.isfinite(segs).all(axis=(1, 2))]
@@ -313,7 +328,9 @@ def cell_figure(scene: CellScene, out, problem: str | None = None) -> None:
         ax.set_zlabel("z [mm]")
         ax.set_title(title, fontsize=9)
     if problem is None:
-        fig.suptitle(f"{scene.title}: robot frame, robot and tool at the first path point (red: the TCP)", fontsize=10)
+        fig.suptitle(
+            f"{scene.title}: robot frame, robot and tool at the first path point (red: the TCP){thinned}", fontsize=10
+        )
     else:
         caption = f"{scene.title}: {problem} (red: what collides or fails there; pink: what it meets)"
         fig.suptitle(textwrap.fill(caption, 130), fontsize=9)
