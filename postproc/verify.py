@@ -806,7 +806,7 @@ def _check_collisions(
             last = np.maximum.accumulate(np.where(on, np.arange(len(on)), 0))
             index = np.cumsum(on) - 1
             at = point[np.maximum(index[last], 0)]
-            op, built = op_p[at][move], built_p[at][move]
+            op, built = op_p[at], built_p[at]  # per move: the check takes each sample's by its move
         elif s.collisions.has_part:  # a part to check against, but no way to know how much of it stands
             report.unverified.append(
                 Problem(
@@ -823,7 +823,7 @@ def _check_collisions(
     target = np.append(move[1:] != move[:-1], True)
     ahead = np.minimum(move + 1, len(work) - 1)
     sample_work[target] = np.where(sample_work[target] == NO_WORK, work[ahead[target]], sample_work[target])
-    r = s.collisions.check(q, m.tool[move], None if built is None else op, built, sample_work)
+    r = s.collisions.check(q, m.tool, None if built is None else op, built, sample_work, rows=move)
     report.collision_checks = r.checked
     if np.isfinite(r.min_clearance_mm):
         report.min_clearance_mm = r.min_clearance_mm

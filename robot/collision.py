@@ -383,24 +383,32 @@ class CellCollisions:
         built: np.ndarray | None = None,
         work: np.ndarray | None = None,
         smallest: bool = True,
+        rows: np.ndarray | None = None,
     ) -> CollisionReport:
         """Check configurations q (N,6) deg with tool numbers h (N,). op (N,): the operation each
         configuration belongs to, built (N,) mm: how far along its piece's build direction that piece
         stands (-inf: nothing yet, +inf: all of it); the pieces of earlier operations are whole.
         Without op the part is not checked. work (N,): what the working end does (NO_WORK, BEAD,
         SURFACE, STOCK; default NO_WORK: nothing may touch). smallest=False leaves out the smallest
-        clearance figure (inf)."""
+        clearance figure (inf). rows (N,): the row of h, op and built each configuration takes (the
+        move a sample lies on: they are then given per move, not per configuration)."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
-        h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
+        if rows is None:
+            h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
+        else:
+            h = np.asarray(h).astype(int)
         work = np.zeros(len(q), np.int8) if work is None else np.broadcast_to(np.asarray(work), (len(q),))
+        op = None if op is None else np.asarray(op)
+        built = None if built is None else np.asarray(built, dtype=float)
         first = None
         for a in range(0, len(q), CHECK_CHUNK):  # in chunks: the frames of millions of samples do not fit at once
             part = slice(a, min(a + CHECK_CHUNK, len(q)))
+            at = part if rows is None else rows[part]
             first = self._first_hit(
                 q[part],
-                h[part],
-                None if op is None else np.asarray(op)[part],
-                None if built is None else np.asarray(built, dtype=float)[part],
+                h[at],
+                None if op is None else op[at],
+                None if built is None else built[at],
                 work[part],
                 a,
             )
