@@ -24,6 +24,7 @@ from pipeline.stages import cell_verify_settings, clear_stage, model_stage, part
 from robot.exceptions import InputError
 from robot.model import load_robot
 from robot.placement import Placement
+from slicing.npz import write_npz
 from slicing.toolpath import DEPOSIT, MACHINE, TRAVEL, Toolpath, load_toolpath, write_toolpath
 from vision.adapt import HeightGrid, footprint_grid, layer_moves, plan_layers, top_height_map
 from vision.adapt_settings import AdaptSettings
@@ -88,7 +89,7 @@ def adapt_outputs(job: Job, scan: str, after_layer: int, job_hash: str = "") -> 
             (tmp / "programs" / name).write_text(text, encoding="ascii", newline="\n")
         names = [f"programs/{n}" for n in files]
         names += write_toolpath(path, tmp, "toolpath_robot", ("npz",))
-        np.savez(
+        write_npz(
             tmp / "adapt.npz",
             x_edges=grid.x_edges,
             y_edges=grid.y_edges,

@@ -9,7 +9,6 @@ cache never runs code from the job folder.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import re
 from pathlib import Path
@@ -22,6 +21,7 @@ import trimesh
 from pipeline.digests import code_version, file_digest
 from robot.exceptions import InputError
 from slicing.layers import Layer
+from slicing.npz import write_npz
 from slicing.toolpath import Toolpath
 
 
@@ -143,9 +143,7 @@ class Cache:
 
 
 def _save_npz(path: Path, **arrays) -> None:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    path.write_bytes(buf.getvalue())
+    write_npz(path, **arrays)
 
 
 def _load_npz(path: Path) -> dict:

@@ -8,12 +8,14 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from robot.exceptions import InputError
+from slicing.npz import unpacked_bytes, write_npz
 
 #: Move kinds (Toolpath.kind values) and their names in files.
 TRAVEL, DEPOSIT, MACHINE, INK = 0, 1, 2, 3
@@ -279,10 +281,10 @@ class Toolpath:
         )
 
     def to_npz(self, path: str | Path) -> None:
-        """Write the path as one binary .npz (numpy arrays, exact float64, no pickles; the meta as JSON)."""
-        buf = io.BytesIO()
-        np.savez(
-            buf,
+        """Write the path as one compressed binary .npz (numpy arrays, exact float64, no pickles; the meta as
+        JSON)."""
+        write_npz(
+            path,
             format=np.asarray(NPZ_FORMAT),
             points=self.points,
             axis=self.axis,
@@ -293,7 +295,6 @@ class Toolpath:
             frame=np.asarray(self.frame),
             meta=np.asarray(json.dumps(self.meta, sort_keys=True)),
         )
-        Path(path).write_bytes(buf.getbuffer())
 
     @staticmethod
     def from_npz(path: str | Path) -> "Toolpath":
@@ -306,6 +307,8 @@ class Toolpath:
         if not zipfile.is_zipfile(path):  # numpy would read it as a pickle and advise loading it unsafely
             raise InputError(f"{path}: not a readable .npz file (not a zip archive: damaged, cut short or not .npz)")
         try:
+            if unpacked_bytes(path) > _MAX_BYTES:  # a compressed file's arrays, before they are inflated
+                raise InputError(f"{path}: its arrays unpack to more than {_MAX_BYTES // 2**20} MB")
             with np.load(path, allow_pickle=False) as z:
                 doc = {k: z[k] for k in z.files}
         except ValueError as exc:
@@ -315,7 +318,7 @@ class Toolpath:
                     "a toolpath .npz holds plain numeric arrays (robohm slice writes one)"
                 ) from None
             raise InputError(f"{path}: not a readable .npz file ({exc})") from None
-        except (OSError, EOFError, zipfile.BadZipFile) as exc:
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
             raise InputError(f"{path}: not a readable .npz file, damaged or cut short ({exc})") from None
         if str(doc.get("format", "")) != NPZ_FORMAT:
             raise InputError(f"{path}: not a robohm toolpath (expected the array format = {NPZ_FORMAT!r})")

@@ -3,6 +3,7 @@
 
 import os
 import stat
+import zipfile
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from pipeline.job import SCHEMA, load_job
 from pipeline.run import run_job
 from pipeline.slicejob import SliceSettings
 from robot.exceptions import InputError
+from slicing import toolpath as toolpath_module
 from slicing.parametric import block_toolpath
 from slicing.toolpath import load_toolpath
 
@@ -187,3 +189,23 @@ def test_toolpath_npz_round_trip_and_bad_files(tmp_path, robohm):
         load_toolpath(tmp_path / "other.npz")
     r = robohm("post", tmp_path / "bad.npz", "-o", tmp_path / "p")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "bad.npz" in r.stderr
+
+
+def test_toolpath_npz_is_compressed_deterministic_and_bounded_unpacked(tmp_path, monkeypatch):
+    """The .npz is deflated (smaller than numpy's plain savez of the same arrays, which np.load reads the
+    same), the same path gives the same bytes, and a small file whose arrays would unpack beyond the
+    limit is refused from its zip directory before anything is inflated."""
+    path = block_toolpath()
+    path.to_npz(tmp_path / "a.npz")
+    path.to_npz(tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    with np.load(tmp_path / "a.npz") as z:
+        np.savez(tmp_path / "plain.npz", **{k: z[k] for k in z.files})
+        assert np.array_equal(z["points"], path.points)
+    assert (tmp_path / "a.npz").stat().st_size < 0.5 * (tmp_path / "plain.npz").stat().st_size
+    with zipfile.ZipFile(tmp_path / "a.npz") as zf:
+        assert {i.compress_type for i in zf.infolist()} == {zipfile.ZIP_DEFLATED}
+    unpacked = sum(i.file_size for i in zipfile.ZipFile(tmp_path / "a.npz").infolist())
+    monkeypatch.setattr(toolpath_module, "_MAX_BYTES", unpacked - 1)
+    with pytest.raises(InputError, match=r"a.npz: its arrays unpack to more than"):
+        load_toolpath(tmp_path / "a.npz")
