@@ -3,9 +3,10 @@
 Run: .venv/bin/python bench/large_job.py [--sizes 0.3,0.6,1.2,2.4] [--command run|slice]
 The part is a 1280 x 144 x 133 mm block (the size of issue #14's real 1.5 MB STEP part) at a fixed
 placement (the placement search is bench/maps.py's), deposited with 1.6 mm tracks at a layer height
-chosen for about the asked number of millions of path points. Each size is one `robohm run --no-cache`
-in a child process: its stderr progress lines mark the stages, and the child's resident memory is
-polled every 20 ms, so that each stage's peak is its own. The last column is the cost per point
+chosen for about the asked number of millions of path points. Each size is one `robohm run` of a new
+job folder (every stage computed, and cached as in a user's first run) in a child process: its stderr
+progress lines mark the stages, and the child's resident memory is polled every 20 ms, so that each
+stage's peak is its own. The last column is the cost per point
 against the smallest size (linear growth: 1.0).
 Goals (issue #34, quiet 2 cores): 608k points <= 20 s and <= 1.0 GB; 2.4 M <= 60 s and <= 1.5 GB;
 cost per point at 2.4 M within 1.3x of that at 0.3 M.
@@ -72,7 +73,7 @@ def run_size(millions: float, command: str) -> dict:
         job = Path(tmp) / "large"
         job.mkdir()
         (job / "job.toml").write_text(JOB.format(layer=layer))
-        argv = [*ROBOHM, "run", str(job), "--no-cache"]
+        argv = [*ROBOHM, "run", str(job)]  # a new folder: every stage computed, and cached as a user's run is
         if command == "slice":
             trimesh.creation.box((1280, 144, 133)).export(job / "block.stl")
             argv = [*ROBOHM, "slice", str(job / "block.stl"), "-o", str(job / "out"), "--layer", str(layer)]

@@ -222,6 +222,28 @@ def _save_arrays(path: Path, value: dict) -> None:
     _save_npz(path, **{k: np.asarray(v) for k, v in value.items()})
 
 
+def _save_record(path: Path, value: dict) -> None:
+    """A record of JSON values, numpy arrays and a "files" dict of ASCII texts, as one .npz: the arrays
+    and the texts (as bytes) are its members, the rest one JSON document (a posted job's programs and
+    joints: no float written out as decimal text)."""
+    files = value.get("files", {})
+    arrays = {k: v for k, v in value.items() if isinstance(v, np.ndarray)}
+    doc = {k: v for k, v in value.items() if k != "files" and k not in arrays}
+    texts = {f"file_{k}": np.frombuffer(t.encode("ascii"), dtype=np.uint8) for k, t in enumerate(files.values())}
+    meta = {"doc": doc, "arrays": sorted(arrays), "files": list(files) if "files" in value else None}
+    write_npz(path, record=np.asarray(json.dumps(meta, sort_keys=True)), **arrays, **texts)
+
+
+def _load_record(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["record"]))
+        out = dict(meta["doc"])
+        out.update({k: z[k] for k in meta["arrays"]})
+        if meta["files"] is not None:
+            out["files"] = {n: z[f"file_{k}"].tobytes().decode("ascii") for k, n in enumerate(meta["files"])}
+    return out
+
+
 def _save_json(path: Path, value) -> None:
     path.write_text(json.dumps(value, sort_keys=True), encoding="utf-8")
 
@@ -237,6 +259,7 @@ _SAVE = {
     "toolpath": _save_toolpath,
     "json": _save_json,
     "arrays": _save_arrays,
+    "record": _save_record,
 }
 _LOAD = {
     "bytes": lambda path: path.read_bytes(),
@@ -245,4 +268,5 @@ _LOAD = {
     "toolpath": _load_toolpath,
     "json": _load_json,
     "arrays": _load_npz,
+    "record": _load_record,
 }

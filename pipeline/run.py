@@ -459,7 +459,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
             placed, robot, job.values, job.name, vs, cell, placement.T_base_part, step.keys["post"]
         )
         verified_here.update({n: text_digest(t) for n, t in files.items() if not n.endswith(".gcode")})
-        extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4).tolist(), "process": summary}
+        extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4), "process": summary}
         if report.point_seconds is not None:  # each layer's moves as the motion model runs them
             layers, at = np.unique(placed.layer, return_inverse=True)
             secs = np.bincount(at, weights=report.point_seconds, minlength=len(layers))
@@ -467,7 +467,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
         return {"files": files, **_report_fields(report), **extra}
 
     try:
-        posted = step("post", "json", post)
+        posted = step("post", "record", post)
     except VerificationError as exc:  # what the failure report draws: the cell, the part, the path
         exc.scene = (cell, robot, main_tool(cell, process), placed_part(mesh, placement, process["kind"]), placed)
         raise

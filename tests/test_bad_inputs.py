@@ -23,6 +23,7 @@ from pipeline.run import run_job
 from robot.exceptions import InputError, PlanningError
 from slicing import parts, sequence
 from slicing.bead import void_density
+from slicing.npz import write_npz
 from slicing.parametric import block_toolpath
 from slicing.parts import load_model
 
@@ -374,6 +375,17 @@ def _forge(program: str) -> str:
     return head + sep + body.replace("-1600.", "-9600.", 1)
 
 
+def _forge_entry(post: Path) -> None:
+    """Edit a posted cache entry (its members as np.load reads them) so that its first program is forged."""
+    with np.load(post) as z:
+        members = {k: z[k] for k in z.files}
+    names = json.loads(str(members["record"]))["files"]
+    k = next(k for k, n in enumerate(names) if n.startswith("SC300F"))
+    text = members[f"file_{k}"].tobytes().decode("ascii")
+    members[f"file_{k}"] = np.frombuffer(_forge(text).encode("ascii"), dtype=np.uint8)
+    write_npz(post, **members)
+
+
 def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
     job = tiny_job(tmp_path)
     assert cli(capsys, "run", job)[0] == 0
@@ -386,20 +398,14 @@ def test_tampered_cache_and_out_are_not_trusted(capsys, tmp_path):
     code, text, _ = cli(capsys, "run", job)
     assert code == 0 and "up to date" not in text and prog.read_bytes() == good
     # an edited cache entry (digest no longer matching) is recomputed, not shipped
-    post = next(cache.glob("post-*.json"))
-    doc = json.loads(post.read_text())
-    name = next(n for n in doc["files"] if n.startswith("SC300F"))
-    doc["files"][name] = _forge(doc["files"][name])
-    post.write_text(json.dumps(doc, sort_keys=True))
+    post = next(cache.glob("post-*.npz"))
+    _forge_entry(post)
     (out / "report.html").unlink()
     assert cli(capsys, "run", job)[0] == 0
     assert prog.read_bytes() == good and "post: computed" in (out / "robohm.log").read_text()
     # an edit that also forges the digest still never reaches out/: the shipped bytes are verified
-    post = next(cache.glob("post-*.json"))
-    doc = json.loads(post.read_text())
-    doc["files"][name] = _forge(doc["files"][name])
-    post.write_text(json.dumps(doc, sort_keys=True))
-
+    post = next(cache.glob("post-*.npz"))
+    _forge_entry(post)
     Path(str(post) + ".sha256").write_text(file_digest(post) + "\n")
     (out / "report.html").unlink()
     before = snapshot(out)
