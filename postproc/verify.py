@@ -640,7 +640,8 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loa
     if len(pts) == len(plan):
         err = np.linalg.norm(pts - plan, axis=1)
     else:
-        err = np.concatenate([cKDTree(plan).query(pts)[0], cKDTree(pts).query(plan)[0]])
+        # both ways, on both cores (each query is independent: the same distances)
+        err = np.concatenate([cKDTree(plan).query(pts, workers=-1)[0], cKDTree(pts).query(plan, workers=-1)[0]])
     report.path_error_mm = float(err.max()) if err.size else 0.0
     if loaded is not None:
         report.loaded_error_mm = (report.path_error_mm, float(np.sqrt(np.mean(err**2))) if err.size else 0.0)

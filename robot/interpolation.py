@@ -29,18 +29,12 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     if m < 2:
         return np.zeros(m, dtype=np.int64), T
     count = sample_counts(T, sample_mm, sample_deg, linear)
-    total_samples = int(count.sum())
     if not count.any():
         return np.arange(m), T
     per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target
     owner = np.repeat(np.arange(m), per)
     total = int(per.sum())
-    poses = np.empty((total, 4, 4))
     tgt = np.cumsum(per) - 1
-    poses[tgt] = T
-    mv = np.repeat(np.arange(m - 1), count)
-    k = np.arange(total_samples) - np.repeat(np.cumsum(count) - count, count) + 1
-    t = k / (count[mv] + 1.0)
     need = np.flatnonzero(count)  # the relative rotation only of the moves that get samples
     rel = np.zeros((m - 1, 3))
     turning = need[(T[need, :3, :3] != T[need + 1, :3, :3]).any(axis=(1, 2))]
@@ -49,17 +43,19 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
         rel[turning] = (Ra.inv() * Rotation.from_matrix(T[turning + 1, :3, :3])).as_rotvec()
     theta = np.linalg.norm(rel, axis=1)
     axis = rel / np.where(theta > 0.0, theta, 1.0)[:, None]
-    sample = np.ones(total, dtype=bool)
-    sample[tgt] = False
-    idx = np.flatnonzero(sample)
-    for a in range(0, total_samples, _SAMPLE_CHUNK):  # in chunks: the temporaries of millions of samples stay small
+    # every row in order (each move's samples, then its target), written in contiguous blocks; the
+    # targets are then set to T itself (the formula would give them to within rounding)
+    step = np.arange(total) - np.repeat(tgt - per + 1, per) + 1  # 1.. within each target's group
+    poses = np.empty((total, 4, 4))
+    for a in range(0, total, _SAMPLE_CHUNK):  # in chunks: the temporaries of millions of samples stay small
         c = slice(a, a + _SAMPLE_CHUNK)
-        mc, tc = mv[c], t[c][:, None]
-        block = np.empty((len(mc), 4, 4))
-        block[:, :3, :3] = _slerped(T[mc, :3, :3], axis[mc], theta[mc] * t[c])
-        block[:, :3, 3] = T[mc, :3, 3] + tc * (T[mc + 1, :3, 3] - T[mc, :3, 3])
+        mc = np.maximum(owner[c] - 1, 0)  # the move each row lies on (target 0's group: none; overwritten)
+        t = step[c] / per[owner[c]].astype(float)
+        block = poses[c]
+        block[:, :3, :3] = _slerped(T[mc, :3, :3], axis[mc], theta[mc] * t)
+        block[:, :3, 3] = T[mc, :3, 3] + t[:, None] * (T[mc + 1, :3, 3] - T[mc, :3, 3])
         block[:, 3] = (0.0, 0.0, 0.0, 1.0)
-        poses[idx[c]] = block
+    poses[tgt] = T
     return owner, poses
 
 
