@@ -39,11 +39,12 @@ from postproc.nachi_parse import (
     read_program_text,
     scan_moves,
 )
+from postproc.sample_check import CollisionContext, SampleCheck, sample_work
 from postproc.settings import VerifySettings
 from robot.collision import BEAD, NO_WORK, STOCK, SURFACE
 from robot.deflection import ToolLoad
 from robot.exceptions import InputError
-from robot.interpolation import interpolate_poses
+from robot.interpolation import interpolate_poses, sample_counts
 from robot.kinematics import (
     BRANCHES,
     branch_of,
@@ -79,6 +80,9 @@ class Problem:
 PASSED, FAILED, NOT_VERIFIED = "PASSED", "FAILED", "NOT VERIFIED"
 #: Configurations checked along each joint move (joint interpolation) for the singularity margins.
 JOINT_MOVE_SAMPLES = 17
+#: The collision check takes the joint samples as they are solved (memory O(piece)); False: all joined
+#: first, as for pre-compensated targets (the same findings: tests/test_verify.py).
+STREAM_SAMPLES = True
 #: Cartesian moves of one run solved at once (with their interpolated samples).
 RUN_PIECE = 20_000
 #: The loaded arm's joints to 1e-4 deg (robot.deflection.loaded_joints stops when an iteration moves no joint
@@ -308,13 +312,18 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
         return report
     _check_commands(m, s)
     _check_program_rules(m, tables, s)
-    _solve_moves(model, m, s, report)
+    # the samples are checked for collisions as they are solved, and let go (postproc.sample_check); for
+    # pre-compensated targets the plan is matched by the loaded arm, known only once every move is solved
+    streamed = STREAM_SAMPLES and s.collisions is not None and not s.compensated_deflection
+    check = _solve_moves(
+        model, m, s, report, (lambda pieces: _sample_check(m, s, planned, pieces)) if streamed else None
+    )
     _check_singularities(m.sing, s, m.problem, report.warnings, report)
     loaded = _loaded_arm(model, m, s, report) if planned is not None and s.tool_load else None
     # pre-compensated targets lie off the plan by the sag: the loaded TCP is what follows it
     follows = loaded if s.compensated_deflection else None
     if s.collisions is not None:
-        _check_collisions(m, s, planned, report, tables[0].name, follows)
+        _check_collisions(m, s, planned, report, tables[0].name, follows, check)
     _check_limits(model, m, s, report)
     _check_speeds(model, m, s, report)
     if planned is not None:
@@ -453,10 +462,13 @@ def _outputs_on(m: _Moves, i: int) -> list[int]:
     return sorted(p for p, v in state.items() if v)
 
 
-def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
+def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport, checking=None):
     """TCP poses and joints of every simulated move, each on its tool's TCP: joint targets through
     FK, each run of Cartesian moves (one tool) through IK in the posture it started in (with
-    interpolated samples), and the singularity measures along joint moves' interpolation."""
+    interpolated samples), and the singularity measures along joint moves' interpolation.
+
+    The samples go to m.samples, or with checking(pieces) (a SampleCheck made once the targets are
+    known) to its feed, piece by piece; returns that SampleCheck (None without)."""
     models = {h: model.with_tool(s.tool_tcp[h]) if h in s.tool_tcp else model for h in np.unique(m.tool).tolist()}
     joint = m.is_joint & ~m.is_var
     for h, mh in models.items():
@@ -485,8 +497,9 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     pieces = [
         (r, a, min(a + RUN_PIECE, b)) for r, (a0, b) in enumerate(zip(starts, ends)) for a in range(a0, b, RUN_PIECE)
     ]
+    check = checking(pieces) if checking is not None else None
     branches_used, failed, posture = set(), set(), {}
-    for run, a, b in pieces:
+    for k, (run, a, b) in enumerate(pieces):
         if run in failed:
             continue  # the run's first problem is reported; what follows it is not simulated
         mh = models[int(m.tool[a])]
@@ -501,8 +514,11 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
             continue
         m.q[a:b] = qrun[0]
         m.sing[a:b] = qrun[2]
-        m.samples.append(qrun[3])
-        m.sample_move.append(a + qrun[4])
+        if check is not None:
+            check.feed(k, qrun[3], a + qrun[4])
+        else:
+            m.samples.append(qrun[3])
+            m.sample_move.append(a + qrun[4])
         branches_used.add(qrun[1])
         posture[run] = BRANCHES.index(qrun[1])
     report.branches = sorted(branches_used)
@@ -514,8 +530,31 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         t = np.linspace(0.0, 1.0, JOINT_MOVE_SAMPLES)[None, :, None]
         along = prev[:, None, :] + t * (m.q[at_joint] - prev)[:, None, :]
         m.sing[at_joint] = _singularity_measures(model, along.reshape(-1, 6)).reshape(len(at_joint), -1, 3).min(axis=1)
-        m.samples.append(along.reshape(-1, 6))
-        m.sample_move.append(np.repeat(at_joint, JOINT_MOVE_SAMPLES))
+        if check is not None:
+            check.feed(len(pieces), along.reshape(-1, 6), np.repeat(at_joint, JOINT_MOVE_SAMPLES))
+        else:
+            m.samples.append(along.reshape(-1, 6))
+            m.sample_move.append(np.repeat(at_joint, JOINT_MOVE_SAMPLES))
+    return check
+
+
+def _sample_check(m: _Moves, s: VerifySettings, planned, pieces: list[tuple[int, int, int]]) -> SampleCheck:
+    """The streamed collision check of _solve_moves' samples, with the count each piece of runs (and then
+    the joint moves) will have when it is solved: (b - a) targets and the samples robot.interpolation
+    puts on its straight moves, from the configuration before if that is known (a joint move, or the
+    run's previous piece); JOINT_MOVE_SAMPLES along each joint move."""
+    expected = []
+    for k, (run, a, b) in enumerate(pieces):
+        first = k == 0 or pieces[k - 1][0] != run  # a run's first piece starts from what came before it
+        known = a > 0 and m.tool[a - 1] == m.tool[a] and (not first or bool(np.isfinite(m.q[a - 1]).all()))
+        seq = m.tcp[a - 1 : b] if known else m.tcp[a:b]
+        interp = m.interp[a:b] if known else m.interp[a + 1 : b]
+        linear = np.concatenate([[False], interp != "P"])
+        counts = sample_counts(seq, s.sample_mm, s.sample_deg, linear) if len(seq) > 1 else np.zeros(0, int)
+        expected.append((b - a) + int(counts.sum()))
+    joint = int((np.isfinite(m.q).all(axis=1) & m.is_joint).sum())
+    expected.append(JOINT_MOVE_SAMPLES * joint)
+    return SampleCheck(s.collisions, _collision_context(m, s, planned, None), expected)
 
 
 def _check_limits(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
@@ -779,23 +818,15 @@ def _is_target(owner: np.ndarray, k: int) -> bool:
     return k == len(owner) - 1 or owner[k + 1] != owner[k]
 
 
-def _check_collisions(
-    m: _Moves, s: VerifySettings, planned, report: VerifyReport, program: str, loaded: np.ndarray | None = None
-) -> None:
-    """Robot links and the active tool against the cell, and the part as built, at every simulated
-    configuration. With a part but no way to tell how much of it stands (no planned path, or
-    programs that do not follow it point for point) the verdict is NOT VERIFIED, never PASSED.
-    loaded: the loaded TCP positions (M,3) of pre-compensated targets, matched to the plan instead."""
-    if not m.samples:
-        return
-    q = np.concatenate(m.samples)
-    move = np.concatenate(m.sample_move)
-    m.samples, m.sample_move = [], []  # held once, not twice (the pieces are not read again)
-    built, at = None, None
+def _collision_context(m: _Moves, s: VerifySettings, planned, loaded: np.ndarray | None) -> CollisionContext:
+    """What the collision check needs per move: the tool, how much of the part stands (from the plan
+    point each move reaches) and what the working end does; and why the part cannot be checked, when
+    there is a part but no plan, or programs that do not follow the plan point for point. loaded: the
+    loaded TCP positions (M,3) of pre-compensated targets, matched to the plan instead."""
+    built = at = op = None
+    unverified = []
     if s.collisions.has_part and not (planned is not None and hasattr(planned, "layer")):
-        report.unverified.append(
-            Problem(program, 0, 0, "collisions with the part as built are not checked: no planned path")
-        )
+        unverified.append("collisions with the part as built are not checked: no planned path")
     if planned is not None and hasattr(planned, "layer"):
         on = _on_plan(m, s)
         pos = m.tcp[on, :3, 3] if loaded is None else loaded[on]
@@ -809,32 +840,53 @@ def _check_collisions(
             at = point[np.maximum(index[last], 0)]
             op, built = op_p[at], built_p[at]  # per move: the check takes each sample's by its move
         elif s.collisions.has_part:  # a part to check against, but no way to know how much of it stands
-            report.unverified.append(
-                Problem(
-                    program,
-                    0,
-                    0,
-                    "collisions with the part as built are not checked: the programs do not "
-                    "follow the planned path point for point",
-                )
+            unverified.append(
+                "collisions with the part as built are not checked: the programs do not "
+                "follow the planned path point for point"
             )
-    work = _work_codes(m, s, planned, at)
-    # a move's target is where the next move's work starts: it counts as that work
-    sample_work = work[move]
-    target = np.append(move[1:] != move[:-1], True)
-    ahead = np.minimum(move + 1, len(work) - 1)
-    sample_work[target] = np.where(sample_work[target] == NO_WORK, work[ahead[target]], sample_work[target])
-    r = s.collisions.check(q, m.tool, None if built is None else op, built, sample_work, rows=move)
-    report.collision_checks = r.checked
-    if np.isfinite(r.min_clearance_mm):
-        report.min_clearance_mm = r.min_clearance_mm
-        report.clearance_where = f"{r.min_clearance_to}, {m.where(int(move[r.min_clearance_at]))}"
-    if r.first is not None:
-        c = r.first
-        i = int(move[c.index])
+    return CollisionContext(m.tool, op, built, _work_codes(m, s, planned, at), at, unverified)
+
+
+def _check_collisions(
+    m: _Moves,
+    s: VerifySettings,
+    planned,
+    report: VerifyReport,
+    program: str,
+    loaded: np.ndarray | None = None,
+    check: SampleCheck | None = None,
+) -> None:
+    """Robot links and the active tool against the cell, and the part as built, at every simulated
+    configuration. With a part but no way to tell how much of it stands (no planned path, or
+    programs that do not follow it point for point) the verdict is NOT VERIFIED, never PASSED.
+    loaded: the loaded TCP positions (M,3) of pre-compensated targets, matched to the plan instead;
+    check: the samples already checked as they were solved (postproc.sample_check), else m.samples."""
+    if check is not None:
+        if not check.fed:
+            return
+        ctx = check.context
+        first, i, checked = check.first, check.first_move, check.checked
+        dist, near, to = check.clearance()
+    else:
+        if not m.samples:
+            return
+        q = np.concatenate(m.samples)
+        move = np.concatenate(m.sample_move)
+        m.samples, m.sample_move = [], []  # held once, not twice (the pieces are not read again)
+        ctx = _collision_context(m, s, planned, loaded)
+        r = s.collisions.check(q, ctx.tool, ctx.op, ctx.built, sample_work(ctx.work, move), rows=move)
+        first, i, checked = r.first, (int(move[r.first.index]) if r.first is not None else -1), r.checked
+        dist, near, to = r.min_clearance_mm, int(move[r.min_clearance_at]), r.min_clearance_to
+    report.unverified += [Problem(program, 0, 0, why) for why in ctx.unverified]
+    report.collision_checks = checked
+    if np.isfinite(dist):
+        report.min_clearance_mm = dist
+        report.clearance_where = f"{to}, {m.where(near)}"
+    if first is not None:
+        at, work = ctx.at, ctx.work
         doing = "while working" if work[i] else ("in a tool change" if _at_home(m, s, i) else "while travelling")
         where = f"on the way to path point {int(at[i])}" if at is not None else f"on the way to move {i + 1}"
-        m.problem(i, f"{c.describe(s.collisions.clearance)} {where} ({doing})")
+        m.problem(i, f"{first.describe(s.collisions.clearance)} {where} ({doing})")
 
 
 #: The working end's contact rule (robot.collision) for each kind of work of a planned path.

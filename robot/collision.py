@@ -417,7 +417,7 @@ class CellCollisions:
         if not len(q) or not smallest:
             return CollisionReport(first, np.inf, -1, "", len(q) if first is None else first.index + 1)
         spread = np.unique(np.linspace(0, len(q) - 1, min(len(q), CLEARANCE_SAMPLES)).astype(int))
-        dist, at, to = self._smallest_clearance(joint_origins(self.model, q[spread]))
+        dist, at, to = self.clearance_of(q[spread])
         at = int(spread[at]) if at >= 0 else -1
         return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
 
@@ -565,6 +565,11 @@ class CellCollisions:
             ok = cut is not None and len(cut.faces) > 0
             self._clipped[key] = fcl.CollisionObject(_bvh(cut), fcl.Transform()) if ok else None
         return self._clipped[key]
+
+    def clearance_of(self, q: np.ndarray) -> tuple[float, int, str]:
+        """The smallest distance (mm) of a link from an obstacle over configurations q (N,6) deg: (distance,
+        index into q, obstacle name); (inf, -1, "") without links or obstacles."""
+        return self._smallest_clearance(joint_origins(self.model, np.asarray(q, dtype=float).reshape(-1, 6)))
 
     def _smallest_clearance(self, origins: np.ndarray) -> tuple[float, int, str]:
         """The smallest distance (mm) of a link from an obstacle over configurations given by their DH

@@ -19,6 +19,7 @@ from test_bad_inputs import TINY, cli
 
 from pipeline.celltools import cell_checks, path_tools
 from pipeline.run import run_job
+from postproc import verify as verify_module
 from postproc.nachi import program_texts
 from postproc.nachi_parse import scan_moves
 from postproc.settings import NachiSettings, VerifySettings
@@ -426,3 +427,49 @@ def test_an_l_bracket_is_planned_multi_axis_and_placed_or_refused_with_the_reaso
     else:  # refused: no placement clear of the cell, or a path that meets the part wherever it stands
         clear = "no placement in the search region" in err and ("collides" in err or "comes within" in err)
         assert clear or "wherever the part is placed" in err, err
+
+
+@pytest.mark.parametrize("case", ["passes", "the nozzle under the plate", "a move out of reach", "no plan"])
+def test_samples_checked_as_they_are_solved_find_what_the_joined_samples_find(nachi, monkeypatch, case):
+    """The collision check fed piece by piece while the runs are solved (postproc.sample_check) gives the
+    report of one check over every sample joined: the verdict, every problem, the configurations
+    checked, the smallest clearance and where, and what is not verified; in runs cut into pieces of 7
+    moves and checks of 5 configurations. Where a run fails the clearance may be measured on fewer of
+    the spread samples, so there only the findings are compared."""
+    cell = load_cell("paper_cell")
+    path = _small_block(PLATE, size=(20, 20, 3))
+    texts = _programs(nachi, cell, path)
+    ((name, text),) = texts.items()
+    lines = text.split("\r\n")
+    moves = [i for i, ln in enumerate(lines) if ",M1X,L,(" in ln]
+    if case in ("the nozzle under the plate", "a move out of reach"):
+        k = moves[len(moves) // 2]
+        values = re.search(r"\(([^)]*)\)", lines[k]).group(1).split(",")
+        values[2 if case == "the nozzle under the plate" else 0] = f"{PLATE - 1:.3f}" if values else ""
+        if case == "a move out of reach":
+            values[0] = "4000.000"
+        lines[k] = re.sub(r"\([^)]*\)", "(" + ",".join(values) + ")", lines[k], count=1)
+    box = trimesh.creation.box((20, 20, 3))
+    box.apply_translation([0, -1600, PLATE + 1.5])
+    vs = VerifySettings(**cell_checks(cell, nachi, [(box, np.array([0.0, 0.0, 1.0]))], [("deposit", 0)]))
+    vs = replace(vs, sample_mm=0.5)  # thousands of samples: the clearance is measured on a spread of them
+    monkeypatch.setattr(verify_module, "RUN_PIECE", 7)
+    monkeypatch.setattr(collision, "CHECK_CHUNK", 5)
+    reports = []
+    for streamed in (True, False):
+        monkeypatch.setattr(verify_module, "STREAM_SAMPLES", streamed)
+        table = scan_moves("\r\n".join(lines), name)
+        reports.append(verify([table], nachi, planned=None if case == "no plan" else path, settings=vs))
+    a, b = reports
+    assert a.verdict == b.verdict == ("PASSED" if case == "passes" else "FAILED" if case != "no plan" else a.verdict)
+    assert [str(p) for p in a.problems] == [str(p) for p in b.problems]
+    assert [str(p) for p in a.unverified] == [str(p) for p in b.unverified]
+    if case != "a move out of reach":
+        assert a.summary() == b.summary() and a.collision_checks == b.collision_checks > 30
+    if case == "passes":
+        assert a.collision_checks > 2 * collision.CLEARANCE_SAMPLES
+        assert (a.min_clearance_mm, a.clearance_where) == (b.min_clearance_mm, b.clearance_where)
+    if case == "the nozzle under the plate":
+        assert "extruder nozzle collides with table" in a.problems[0].reason
+    if case == "no plan":
+        assert a.verdict == "NOT VERIFIED" and "no planned path" in str(a.unverified[0])
