@@ -431,8 +431,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "float",
             None,
             "GB",
-            "stop the run (exit 2, naming the stage) rather than use more memory (default: what the machine has "
-            "free when the run starts)",
+            "stop the run (exit 2, naming the stage) once it holds more memory than this (resident); without it, "
+            "once the machine has less than 3 % of its memory left",
             lo=0.1,
             hi=1e6,
         ),

@@ -32,7 +32,7 @@ from pipeline.celltools import main_tool
 from pipeline.digests import text_digest
 from pipeline.inputs import read_cell, read_part, read_stereo, read_surface
 from pipeline.job import Job, load_job
-from pipeline.memory import ceiling, out_of_memory
+from pipeline.memory import out_of_memory, watched
 from pipeline.outputs import atomic_dir, folder_lock, remove_written
 from pipeline.report.cautions import problem_fix
 from pipeline.report.page import write_failure_report
@@ -258,16 +258,12 @@ def _run(job: Job, console: Console | None, use_cache: bool, verbose: bool) -> R
     robot = load_robot(job["robot"]["model"])
     max_gb = job["limits"]["max_memory_gb"]
     try:
-        with ceiling(max_gb), steps.bar if steps.bar is not None else nullcontext():
+        with watched(max_gb), steps.bar if steps.bar is not None else nullcontext():
             done = _compute(job, robot, cell, steps)
             with atomic_dir(out, lock=False) as tmp:
                 names = _ship(tmp, job, robot, cell, done, steps, keys["outputs"], inputs)
-    except MemoryError:  # the ceiling, not the kernel: say which stage and what the job would need
-        raise out_of_memory(steps.current, steps.points, max_gb) from None
-    except RuntimeError as exc:
-        if "can't start new thread" not in str(exc):  # a thread's stack is memory too
-            raise
-        raise out_of_memory(steps.current, steps.points, max_gb) from None
+    except MemoryError as exc:  # robohm's stop, not the kernel's kill: say which stage and what the job needs
+        raise out_of_memory(steps.current, steps.points, str(exc) or "an allocation failed") from None
     if (job.folder / "out.failed").is_dir():
         remove_written(job.folder / "out.failed")  # a failure report older than this good run
     msg = f"{job.name}: {done.posted['report'].splitlines()[0]}"

@@ -2,7 +2,6 @@
 
 import json
 import re
-import resource
 import signal
 import subprocess
 import sys
@@ -231,17 +230,19 @@ def test_malformed_job_one_line_exit_2(tmp_path, capsys, edit, message):
 
 
 def test_a_job_beyond_its_memory_stops_in_a_stage_exit_2_and_writes_nothing(tmp_path):
-    """Memory exhausted is robohm's refusal, not the kernel's kill: exit 2 naming the stage at work and
-    the estimate, no out/; the run's memory ceiling is lifted afterwards (the next run passes)."""
+    """Memory exhausted is robohm's stop, not the kernel's kill: a run past [limits] max_memory_gb (here
+    below what robohm's libraries alone take) ends within moments with exit 2, one line naming the stage
+    at work and the limit, and no out/; the same job without the limit runs."""
     job = tiny_job(tmp_path / "tiny")
     toml = job / "job.toml"
     plain = toml.read_text()
     toml.write_text(plain + "\n[limits]\nmax_memory_gb = 0.1\n")
-    before = resource.getrlimit(resource.RLIMIT_DATA)
-    r = run_job(job)
-    assert r.code == 2 and "the job needs more memory than this machine has ([limits] max_memory_gb = 0.1)" in r.message
-    assert "it stopped in " in r.message and not (job / "out").exists()
-    assert resource.getrlimit(resource.RLIMIT_DATA) == before
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "pipeline.cli", "run", str(job)], capture_output=True, text=True)
+    assert r.returncode == 2 and time.perf_counter() - t0 < 60, r.stderr
+    (line,) = [ln for ln in r.stderr.splitlines() if not ln.startswith("robohm: ")]  # the progress lines aside
+    assert "the job needs more memory than this machine has ([limits] max_memory_gb = 0.1; it used" in line
+    assert "it stopped in " in line and not (job / "out").exists()
     toml.write_text(plain)
     assert run_job(job).code == 0
 
