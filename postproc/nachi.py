@@ -9,6 +9,7 @@ re-simulated (postproc.verify) before anything is written: one that fails is nev
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import replace
 from pathlib import Path
 
@@ -175,6 +176,7 @@ class NachiPost(Post):
                 "lower the program number or raise chunk_steps"
             )
         out, calls, notes = {}, [], []
+        at = [p[0] for p in self.restart_points]  # in instruction order: each chunk's points by bisection
         for k in range(n_chunks):
             number = s.number + k + 1
             head = [f"' robohm program {comment_text(self.name)}: chunk {k + 1} of {n_chunks}"]
@@ -190,7 +192,8 @@ class NachiPost(Post):
                 ]
             out[program_name(prefix, number)] = CRLF.join(head + body[bounds[k] : bounds[k + 1]] + ["END"]) + CRLF
             calls.append(self._callp(number))
-            layers = [p[2] for p in self.restart_points if bounds[k] < p[0] <= bounds[k + 1]]
+            mine = self.restart_points[bisect_right(at, bounds[k]) : bisect_right(at, bounds[k + 1])]
+            layers = [p[2] for p in mine]
             span = f"layers {min(layers)}..{max(layers)}" if layers else "no work segment"
             notes.append(f"' chunk {k + 1} (program {number}): {span}")
         main = self._header + [f"' main program: calls {n_chunks} chunks in order"] + notes + calls + ["END"]
@@ -200,13 +203,14 @@ class NachiPost(Post):
         """The restart points the program is cut at (none when it fits in one chunk)."""
         steps, body = self.settings.chunk_steps, self._body
         points = [p for p in self.restart_points if 0 < p[0] < len(body)]
+        at = [p[0] for p in points]  # in instruction order (non-decreasing): found by bisection
         cuts, start = [], 0
         while len(body) - start > steps:
-            within = [p for p in points if start < p[0] <= start + steps]
-            later = [p for p in points if p[0] > start]
-            if not within and not later:
+            later = bisect_right(at, start)  # the first point after start
+            if later == len(at):
                 break  # no place to cut safely: the rest stays one (longer) chunk
-            cut = within[-1] if within else later[0]
+            within = bisect_right(at, start + steps)  # one past the last point within chunk_steps of start
+            cut = points[within - 1] if within > later else points[later]
             cuts.append(cut)
             start = cut[0]
         return cuts
