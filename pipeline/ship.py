@@ -257,7 +257,7 @@ def write_outputs(
     moves = move_lines(programs, placed.points)
     g = tmp / "programs" / "extruder.gcode"
     gcode = gcode_lines(g, _arrivals(placed, job, robot)) if g.exists() else []
-    names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface, pictures, moves, gcode)
+    names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface, pictures, moves.pane(), gcode)
     listed = sorted([*names, "report.html", LOG])
     settings = [(s, k, "not set" if x is None else toml_value(x), auto) for s, k, x, auto in effective_values(job)]
     write_report(
@@ -300,7 +300,7 @@ def _arrivals(placed: Toolpath, job: Job, robot) -> list[np.ndarray]:
 
 
 def _cell_views(
-    tmp: Path, job: Job, mesh, placed, placement, posted, robot, cell, surface, pictures, moves: dict, gcode: list
+    tmp: Path, job: Job, mesh, placed, placement, posted, robot, cell, surface, pictures, pane: list, gcode: list
 ) -> list[str]:
     """The cell in 3D: figures/cell.png (the report's picture), viewer.html (its program pane: moves,
     gcode, pipeline.report.program_pane) and cell.glb, from one scene."""
@@ -324,10 +324,10 @@ def _cell_views(
     pictures.draw(
         "viewer",
         tmp / "viewer.html",
-        lambda t: write_viewer(scene, t, note=note, moves=moves, gcode=gcode),
+        lambda t: write_viewer(scene, t, note=note, pane=pane, gcode=gcode),
         note,
         *content,
-        sorted(moves.items()),
+        pane,
         gcode,
     )
     (tmp / "cell.glb").write_bytes(cell_glb(scene))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.report.program_pane import MoveLines
 from slicing.toolpath import TRAVEL, hours_minutes
 
 #: Lines of each program file the report shows.
@@ -15,13 +16,13 @@ HEAD_LINES = 8
 
 
 def layer_rows(
-    placed, layer_cm3: dict, dwell_s: float, moves: dict, layer_s: dict | None = None
+    placed, layer_cm3: dict, dwell_s: float, moves: MoveLines | None, layer_s: dict | None = None
 ) -> list[tuple[int, float, float, float, str]]:
     """(layer, seconds, cm³, path length mm, first program line) of each layer of the robot-frame path:
     its moves as the motion model runs them (layer_s: {str(layer): s}, from the verifier) or else at the
     programmed speeds, and the dwells of its work segments (dwell_s each); its material from the
-    extruder's segments (layer_cm3: {str(layer): cm³}); the program line of its first point (moves:
-    {path point: (file, line, text)}, pipeline.report.program_pane)."""
+    extruder's segments (layer_cm3: {str(layer): cm³}); the program line of its first point, or of the
+    first matched move after it (moves: pipeline.report.program_pane)."""
     n = len(placed)
     if n < 2:
         return []
@@ -36,11 +37,10 @@ def layer_rows(
     if layer_s:
         secs = np.array([float(layer_s.get(str(int(v)), s)) for v, s in zip(layers, secs)])
     secs += dwell_s * np.bincount(np.searchsorted(layers, layer[starts]), minlength=len(layers))
-    keys = np.array(sorted(moves)) if moves else np.zeros(0, int)
+    lines = moves.first_from(first) if moves is not None else [None] * len(first)
     rows = []
-    for k, (v, a) in enumerate(zip(layers.tolist(), first.tolist())):
-        at = keys[np.searchsorted(keys, a)] if len(keys) and a <= keys[-1] else None
-        line = f"{moves[int(at)][0]} line {moves[int(at)][1]}" if at is not None else ""
+    for k, (v, at) in enumerate(zip(layers.tolist(), lines)):
+        line = f"{at[0]} line {at[1]}" if at is not None else ""
         rows.append(
             (int(v), float(secs[k]), float(layer_cm3.get(str(v), layer_cm3.get(v, 0.0))), float(length[k]), line)
         )

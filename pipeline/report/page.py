@@ -22,6 +22,7 @@ from pipeline.report.cautions import (
     sag_caution,
 )
 from pipeline.report.layer_table import layer_rows, layers_html, programs_html
+from pipeline.report.program_pane import MoveLines
 from pipeline.report.webfont import font_face_css, font_stack, subset_font
 from postproc.gcode import material_text
 from robot.cell_measured import CALIBRATED_KEYS, value_rows
@@ -169,7 +170,7 @@ def write_report(
     settings: list[tuple[str, str, str, bool]] = (),
     subset=subset_font,
     placed=None,
-    moves: dict | None = None,
+    moves: MoveLines | None = None,
 ) -> Path:
     """Write report.html next to the other outputs (figures read from out's folder): the verdict and
     the key figures first, then the process, placement, pictures, programs, verification, the
@@ -334,7 +335,7 @@ def write_report(
     prog_rows = [("NACHI programs", ", ".join(Path(f).name for f in nachi)), ("program steps", f"{steps:,}")]
     dwell = job["post"]["prime_s"] + job["post"]["retract_s"]
     rows = layer_rows(
-        placed if placed is not None else path, proc.get("layer_cm3", {}), dwell, moves or {}, posted.get("layer_s")
+        placed if placed is not None else path, proc.get("layer_cm3", {}), dwell, moves, posted.get("layer_s")
     )
     previews = sorted(f for f in files if f.startswith("figures/layers/") and f.endswith(".png"))
 

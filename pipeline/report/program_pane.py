@@ -6,35 +6,113 @@ motion model's arrival at each point)."""
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-_MOVE = re.compile(r"^MOVEX [^(]*,M1X,L,\(([-0-9.]+),([-0-9.]+),([-0-9.]+),")
+#: One match per line: a straight move's target "x,y,z", or "" for any other line.
+_TARGETS = re.compile(r"^(?:MOVEX [^(\n]*,M1X,L,\(([-0-9.]+,[-0-9.]+,[-0-9.]+),)?.*$", re.M)
 _SEGMENT = re.compile(r"^; segment (\d+): points (\d+)\.\.(\d+)")
 #: How far (mm) a written target may lie from its path point (the targets are written to 0.001 mm).
 MATCH_MM = 0.01
 #: How many path points ahead a written move is looked for (points reached by joint moves have none).
 LOOK_AHEAD = 8
+#: The most program lines the viewer's page carries, evenly spaced over the moves beyond it (the pane
+#: shows the nearest at or before the point).
+MAX_PANE_LINES = 20_000
 
 
-def move_lines(programs: list[Path], points: np.ndarray) -> dict[int, tuple[str, int, str]]:
-    """{path point: (program file, line number, line)} for the straight moves of NACHI files given in
-    execution order (a main program, then its chunks), matched in order to the path's points (N,3) mm."""
-    out: dict[int, tuple[str, int, str]] = {}
-    pts = np.asarray(points, dtype=float).reshape(-1, 3).tolist()  # plain floats: one look-up per move
-    p, n = 0, len(pts)
-    for f in programs:
-        for no, line in enumerate(f.read_text(encoding="ascii", errors="replace").splitlines(), start=1):
-            if p >= n or not line.startswith("MOVEX") or (m := _MOVE.match(line)) is None:
+@dataclass(frozen=True)
+class MoveLines:
+    """The straight moves of a job's NACHI files matched to the path points they reach: row r is path
+    point point[r] (increasing), reached by line line[r] (1-based) of files[file[r]]; the text of the
+    rows the viewer's pane shows (at most MAX_PANE_LINES, evenly spaced) in pane_text."""
+
+    files: tuple[str, ...]
+    point: np.ndarray
+    file: np.ndarray
+    line: np.ndarray
+    pane_text: dict[int, str]
+
+    def __len__(self) -> int:
+        return len(self.point)
+
+    def pane(self) -> list[tuple[int, str, int, str]]:
+        """(path point, program file, line number, line) of the rows the viewer's pane shows."""
+        return [(int(self.point[r]), self.files[self.file[r]], int(self.line[r]), t) for r, t in self.pane_text.items()]
+
+    def first_from(self, points: np.ndarray) -> list[tuple[str, int] | None]:
+        """(program file, line number) of the first matched move at or after each of points (K,), None
+        past the last."""
+        at = np.searchsorted(self.point, np.asarray(points, dtype=np.int64))
+        return [None if r >= len(self) else (self.files[self.file[r]], int(self.line[r])) for r in at.tolist()]
+
+
+def move_lines(programs: list[Path], points: np.ndarray) -> MoveLines:
+    """The straight moves of NACHI files given in execution order (a main program, then its chunks),
+    matched in order to the path's points (N,3) mm: each MOVEX ...,M1X,L line to the first of the next
+    LOOK_AHEAD points its target lies within MATCH_MM of (per axis)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    texts, rows_file, rows_line, targets = [], [], [], []
+    for k, f in enumerate(programs):
+        text = f.read_text(encoding="ascii", errors="replace")
+        found = _TARGETS.findall(text)  # one per line: "x,y,z" of a straight move, else ""
+        at = np.flatnonzero(np.fromiter(map(len, found), dtype=np.int64, count=len(found)))
+        targets += filter(None, found)
+        rows_line.append(at)
+        rows_file.append(np.full(len(at), k))
+        texts.append(text)
+    xyz = np.fromstring(",".join(targets), sep=",").reshape(-1, 3) if targets else np.zeros((0, 3))
+    matched = _match_in_order(xyz, pts)
+    good = np.flatnonzero(matched >= 0)
+    file = np.concatenate([np.zeros(0, np.int64), *rows_file])[good]
+    line = np.concatenate([np.zeros(0, np.int64), *rows_line])[good]  # 0-based
+    shown = np.arange(len(good))
+    if len(good) > MAX_PANE_LINES:
+        shown = np.unique(np.linspace(0, len(good) - 1, MAX_PANE_LINES).astype(int))
+    pane = {}
+    for k, text in enumerate(texts):
+        mine = shown[file[shown] == k]
+        if len(mine):
+            starts = np.concatenate([[0], np.flatnonzero(np.frombuffer(text.encode("ascii"), np.uint8) == 10) + 1])
+            for r in mine.tolist():
+                a = int(starts[line[r]])
+                pane[r] = text[a : text.find("\n", a) % (len(text) + 1)].strip()
+    return MoveLines(tuple(f.name for f in programs), matched[good], file, line + 1, dict(sorted(pane.items())))
+
+
+def _match_in_order(xyz: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """For targets (M,3) mm in program order, the path point (of pts (N,3) mm) each reaches, or -1:
+    the first of the LOOK_AHEAD points from the one after the last match that lies within MATCH_MM
+    of it per axis. The same as asking target by target, in blocks: a run of targets that each reach
+    the very next point is checked at once, and so is a run that reaches none of the points ahead."""
+    m, n = len(xyz), len(pts)
+    out = np.full(m, -1, dtype=np.int64)
+    k = p = 0
+    run, stuck = 16, 16  # block sizes, doubled while they hold
+    while k < m and p < n:
+        b = min(run, m - k, n - p)
+        near = np.all(np.abs(xyz[k : k + b] - pts[p : p + b]) < MATCH_MM, axis=1)
+        c = b if near.all() else int(np.argmin(near))  # targets that reach the next point in turn
+        out[k : k + c] = np.arange(p, p + c)
+        k, p = k + c, p + c
+        if c == b:
+            run = min(2 * run, 1 << 16)
+            continue
+        run = 16
+        while k < m:  # target k does not reach point p: it and the next look over the points p.. ahead
+            b = min(stuck, m - k)
+            hit = np.all(np.abs(xyz[k : k + b, None, :] - pts[None, p : p + LOOK_AHEAD]) < MATCH_MM, axis=2)
+            reach = hit.any(axis=1)
+            if not reach.any():
+                k, stuck = k + b, min(2 * stuck, 1 << 12)  # none of them reaches a point: unmatched
                 continue
-            x, y, z = float(m.group(1)), float(m.group(2)), float(m.group(3))
-            for j in range(p, min(p + LOOK_AHEAD, n)):
-                a = pts[j]
-                if abs(a[0] - x) < MATCH_MM and abs(a[1] - y) < MATCH_MM and abs(a[2] - z) < MATCH_MM:
-                    out[j] = (f.name, no, line.strip())
-                    p = j + 1
-                    break
+            first = int(np.argmax(reach))
+            d = int(np.argmax(hit[first]))
+            k += first
+            out[k], p, k, stuck = p + d, p + d + 1, k + 1, 16
+            break
     return out
 
 

@@ -32,8 +32,6 @@ from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL
 DIV_ID = "robohm-cell"
 #: Opacity of the tool's body (see-through: the nozzle's work stays in sight).
 TOOL_OPACITY = 0.35
-#: At most this many program lines in the page (the pane shows the nearest at or before the point).
-MAX_PANE_LINES = 20_000
 KINDS = (DEPOSIT, INK, MACHINE, TRAVEL)
 
 
@@ -149,7 +147,7 @@ def viewer_figure(scene: CellScene) -> tuple[go.Figure, dict]:
     return fig, {"built": built, "robot": robot, "tool": tool, "tcp": tcp}
 
 
-def viewer_data(scene: CellScene, traces: dict, moves: dict, gcode: list) -> dict:
+def viewer_data(scene: CellScene, traces: dict, pane: list, gcode: list) -> dict:
     """What the page's script needs: the timeline's points, the built traces' vertices with the point
     each belongs to, the poses' DH frames, the arm's bodies in their frames, the layers, the lines."""
     path, drawn = scene.path, np.asarray(scene.drawn, dtype=int)
@@ -169,10 +167,6 @@ def viewer_data(scene: CellScene, traces: dict, moves: dict, gcode: list) -> dic
             layers.append([int(v), int(at[0]), int(at[-1])])  # layer, first and last timeline step
     arm = scene.arm
     frames = scene.frames[:, :, :3, :]  # (K,7,3,4): rotation and translation rows
-    pane = sorted(moves.items())
-    if len(pane) > MAX_PANE_LINES:
-        keep = np.unique(np.linspace(0, len(pane) - 1, MAX_PANE_LINES).astype(int))
-        pane = [pane[k] for k in keep]
     return {
         "points": drawn.tolist(),
         "layers": layers,
@@ -184,7 +178,7 @@ def viewer_data(scene: CellScene, traces: dict, moves: dict, gcode: list) -> dic
         "frameOf": arm.frame.tolist(),
         "toolFrom": int(arm.tool_vertex_from),
         "tcp": _round(scene.tcp, 3),
-        "moves": [[int(k), f, int(no), text] for k, (f, no, text) in pane],
+        "moves": [[int(k), f, int(no), text] for k, f, no, text in pane],
         "gcode": [[int(a), int(b), int(no), text] for a, b, no, text in gcode],
         "whole": _round(np.array(_whole(scene)), 1),
         "part": _round(np.array(work_zone(scene)), 2),
@@ -287,12 +281,12 @@ _SCRIPT = """
 """
 
 
-def write_viewer(scene: CellScene, out: Path, note: str = "", moves: dict | None = None, gcode=()) -> Path:
-    """Write the self-contained viewer page (no network: plotly.js is embedded). moves: {path point:
-    (program file, line number, line)} and gcode: (first, last point, line number, line) rows for the
-    program pane (pipeline.report.program_pane)."""
+def write_viewer(scene: CellScene, out: Path, note: str = "", pane=(), gcode=()) -> Path:
+    """Write the self-contained viewer page (no network: plotly.js is embedded). pane: (path point,
+    program file, line number, line) rows of the moves (pipeline.report.program_pane.MoveLines.pane)
+    and gcode: (first, last point, line number, line) rows, for the program pane."""
     fig, traces = viewer_figure(scene)
-    data = viewer_data(scene, traces, moves or {}, list(gcode))
+    data = viewer_data(scene, traces, list(pane), list(gcode))
     notes = " ".join(n for n in [note, *scene.notes] if n)
     plot = fig.to_html(
         include_plotlyjs=True, full_html=False, div_id=DIV_ID, config=dict(displaylogo=False, responsive=True)
