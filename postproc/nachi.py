@@ -253,8 +253,9 @@ def program_texts(
     cycle = emit_toolpath(post, path, plan, settings.job or "toolpath", motion, signals)
     for line in cycle.header_lines():
         post.add_header(line)
-    texts = post.texts()
-    return texts, verified(texts, model, post.name, path, vs), plan.joints
+    texts, name, joints = post.texts(), post.name, plan.joints
+    del post, plan, cycle  # the body's lines and the poses: not held while the texts are verified
+    return texts, verified(texts, model, name, path, vs), joints
 
 
 def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, verify_settings=None):
