@@ -395,8 +395,8 @@ class CellCollisions:
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         if rows is None:
             h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
-        else:
-            h = np.asarray(h).astype(int)
+        else:  # per move, for every piece of a long program: not copied when it is already integers
+            h = np.asarray(h, dtype=np.int64)
         work = np.zeros(len(q), np.int8) if work is None else np.broadcast_to(np.asarray(work), (len(q),))
         op = None if op is None else np.asarray(op)
         built = None if built is None else np.asarray(built, dtype=float)
