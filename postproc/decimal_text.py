@@ -11,6 +11,8 @@ question) make the batch fall back to %-formatting, so the text is always printf
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 #: Integer parts the tables cover: |v| < INT_LIMIT.
@@ -31,11 +33,30 @@ def decimal_pieces(values: np.ndarray, decimals: int, after: str = "") -> tuple[
         return None
     n = np.abs(n).astype(np.int64)
     whole, part = np.divmod(n, scale)
-    top = int(whole.max(initial=0)) + 1
-    integers = np.array([[f"{k}." for k in range(top)], [f"-{k}." for k in range(top)]], dtype=object)
-    fractions = np.array([f"{k:0{decimals}d}{after}" for k in range(scale)], dtype=object)
+    integers = _integers(int(whole.max(initial=0)) + 1)
     # printf keeps the sign of a negative value that rounds to zero ("-0.000"): signbit, not n
-    return integers[np.signbit(v).astype(np.intp), whole], fractions[part]
+    return integers[np.signbit(v).astype(np.intp), whole], _fractions(decimals, after)[part]
+
+
+@lru_cache(maxsize=8)
+def _integers_up_to(top: int) -> np.ndarray:
+    return _frozen(np.array([[f"{k}." for k in range(top)], [f"-{k}." for k in range(top)]], dtype=object))
+
+
+def _integers(top: int) -> np.ndarray:
+    """(2, >= top) object array: "k." and "-k." for k below at least top (a power of two above 1024)."""
+    return _integers_up_to(max(1024, 1 << (top - 1).bit_length()))
+
+
+@lru_cache(maxsize=64)
+def _fractions(decimals: int, after: str) -> np.ndarray:
+    """(10^decimals,) object array: k zero-padded to `decimals` digits, then `after`."""
+    return _frozen(np.array([f"{k:0{decimals}d}{after}" for k in range(10**decimals)], dtype=object))
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False  # shared by every batch: read only
+    return a
 
 
 def text_rows(columns: list, n: int) -> list[str]:
