@@ -46,14 +46,16 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     # every row in order (each move's samples, then its target), written in contiguous blocks; the
     # targets are then set to T itself (the formula would give them to within rounding)
     step = np.arange(total) - np.repeat(tgt - per + 1, per) + 1  # 1.. within each target's group
+    dp = T[1:, :3, 3] - T[:-1, :3, 3]
     poses = np.empty((total, 4, 4))
     for a in range(0, total, _SAMPLE_CHUNK):  # in chunks: the temporaries of millions of samples stay small
         c = slice(a, a + _SAMPLE_CHUNK)
         mc = np.maximum(owner[c] - 1, 0)  # the move each row lies on (target 0's group: none; overwritten)
         t = step[c] / per[owner[c]].astype(float)
         block = poses[c]
-        block[:, :3, :3] = _slerped(T[mc, :3, :3], axis[mc], theta[mc] * t)
-        block[:, :3, 3] = T[mc, :3, 3] + t[:, None] * (T[mc + 1, :3, 3] - T[mc, :3, 3])
+        np.take(T, mc, axis=0, out=block)  # the move's start pose, then turned and moved along it
+        _slerp_rows(block, axis[mc], theta[mc] * t)
+        block[:, :3, 3] += t[:, None] * dp[mc]
         block[:, 3] = (0.0, 0.0, 0.0, 1.0)
     poses[tgt] = T
     return owner, poses
@@ -82,16 +84,14 @@ def sample_counts(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np
     return count
 
 
-def _slerped(Ra: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Ra (N,3,3) turned about its own unit axis (N,3) by angle (N,) rad: Ra exp(angle [axis]x), the
-    slerp from Ra (Rodrigues' formula; Ra itself where the angle is 0)."""
+def _slerp_rows(P: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> None:
+    """Turn each rotation Ra = P[k, :3, :3] about its own unit axis (N,3) by angle (N,) rad, in place:
+    Ra exp(angle [axis]x), the slerp from Ra (Rodrigues' formula; rows whose angle is 0 stay)."""
     turn = np.flatnonzero(angle != 0.0)
     if not len(turn):
-        return Ra
+        return
     s, c1 = np.sin(angle[turn])[:, None, None], (1.0 - np.cos(angle[turn]))[:, None, None]
     x, y, z = axis[turn].T
     K = np.zeros((len(turn), 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 0], K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -z, y, z, -x, -y, x
-    out = Ra.copy()
-    out[turn] = Ra[turn] @ (np.eye(3) + s * K + c1 * (K @ K))
-    return out
+    P[turn, :3, :3] = P[turn, :3, :3] @ (np.eye(3) + s * K + c1 * (K @ K))
