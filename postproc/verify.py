@@ -801,9 +801,7 @@ def _solve_run(
     q_targets = qb[targets]
     # the smallest singularity measure over each target's incoming samples (the target included)
     meas = _singularity_measures(model, qb)
-    group = np.concatenate([[0], np.cumsum(mask[:-1])])
-    sing = np.full((len(targets), 3), np.inf)
-    np.minimum.at(sing, group, meas)
+    sing = np.minimum.reduceat(meas, np.concatenate([[0], targets[:-1] + 1]), axis=0)  # a target's samples follow it
     if T_prev is not None:
         q_targets, sing = q_targets[1:], sing[1:]
     keep = owner >= 0  # every sample on the way into the run's targets, with the target it leads to
