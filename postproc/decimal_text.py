@@ -59,11 +59,14 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def text_rows(columns: list, n: int) -> list[str]:
-    """n text rows, each the concatenation of the columns' pieces: a column is a string (the same
-    in every row) or an object array (n,) of strings (no newline in any)."""
+def text_block(columns: list, n: int, sep: str = "\n") -> str:
+    """n text rows joined by sep (none after the last), each the concatenation of the columns' pieces:
+    a column is a string (the same in every row) or an object array (n,) of strings."""
+    if n == 0:
+        return ""
     table = np.empty((n, len(columns) + 1), dtype=object)
     for k, c in enumerate(columns):
         table[:, k] = c
-    table[:, -1] = "\n"
-    return "".join(table.ravel().tolist()).split("\n")[:-1]
+    table[:, -1] = sep
+    table[-1, -1] = ""
+    return "".join(table.ravel().tolist())

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.decimal_text import decimal_pieces, text_rows
+from postproc.decimal_text import decimal_pieces, text_block
 from postproc.motion import ToolUse, default_tools, emit_toolpath, plan_motion, precompensate_motion
 from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
@@ -28,6 +28,56 @@ from robot.toolchange import ToolChange
 from robot.trajectory import MotionLimits
 
 CRLF = "\r\n"
+
+
+class _Body:
+    """A program's lines as blocks of CRLF-joined lines (a batch of moves is one block), so a long
+    program is never held as one string per line: counted, appended to, and cut at any line."""
+
+    def __init__(self) -> None:
+        self._blocks: list[str] = []
+        self._ends: list[int] = []  # the line count after each block
+
+    def __len__(self) -> int:
+        return self._ends[-1] if self._ends else 0
+
+    def append(self, line: str) -> None:
+        """One line."""
+        self.add(line, 1)
+
+    def add(self, block: str, n: int) -> None:
+        """n lines joined by CRLF (no CRLF at the end)."""
+        if n > 0:
+            self._blocks.append(block)
+            self._ends.append(len(self) + n)
+
+    def text(self, a: int, b: int) -> str:
+        """Lines a..b-1 joined by CRLF ("" when there are none)."""
+        if b <= a:
+            return ""
+        first, last = bisect_right(self._ends, a), bisect_right(self._ends, b - 1)
+        parts = self._blocks[first : last + 1]
+        start = self._ends[first - 1] if first > 0 else 0
+        if a > start or b < self._ends[last]:  # a cut inside a block: only the blocks at the ends are split
+            if first == last:
+                parts = [CRLF.join(parts[0].split(CRLF)[a - start : b - start])]
+            else:
+                head = parts[0].split(CRLF)[a - start :] if a > start else None
+                tail_start = self._ends[last - 1]
+                tail = parts[-1].split(CRLF)[: b - tail_start] if b < self._ends[last] else None
+                if head is not None:
+                    parts[0] = CRLF.join(head)
+                if tail is not None:
+                    parts[-1] = CRLF.join(tail)
+        return CRLF.join(parts)
+
+    def block(self, a: int, b: int) -> list[str]:
+        """[lines a..b-1 joined by CRLF], or [] when there are none (to join with other lines)."""
+        return [self.text(a, b)] if b > a else []
+
+    def lines(self) -> list[str]:
+        """Every line (for tests and small programs)."""
+        return self.text(0, len(self)).split(CRLF) if len(self) else []
 
 
 def program_name(prefix: str, number: int) -> str:
@@ -48,7 +98,7 @@ class NachiPost(Post):
         self.verify_settings = verify_settings
         self.name = "robohm"
         self._header: list[str] = []
-        self._body: list[str] = []
+        self._body = _Body()
         self._base_inv = invert(model.base)
         self._finished = False
 
@@ -110,8 +160,11 @@ class NachiPost(Post):
         lv = self._level(np.full(len(q), self.zone) if zone is None else zone)
         tail = f"),R={self.settings.joint_speed_pct:.1f},H={self.tool},MS"
         pre = {int(v): self._prefix(int(v), "M1J", "P") for v in np.unique(lv)}
-        self._body.extend(
-            pre[v] + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(r) + tail for v, r in zip(lv.tolist(), q.tolist())
+        self._body.add(
+            CRLF.join(
+                pre[v] + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(r) + tail for v, r in zip(lv.tolist(), q.tolist())
+            ),
+            len(q),
         )
 
     def moves_l(self, poses: np.ndarray, speed: np.ndarray, zone: np.ndarray, branch: str | None = None) -> None:
@@ -129,14 +182,14 @@ class NachiPost(Post):
             levels = np.unique(lv)
             prefix = np.array([self._prefix(int(a), "M1X", "L") for a in levels], dtype=object)
             heads = prefix[np.searchsorted(levels, lv)]
-            self._body.extend(text_rows([heads, *(x for p in pieces for x in p)], len(lv)))
+            self._body.add(text_block([heads, *(x for p in pieces for x in p)], len(lv), CRLF), len(lv))
             return
         rows = np.column_stack([v, sp])
         # runs of one accuracy level are formatted by one %-operation over the whole run
         cuts = np.flatnonzero(np.diff(lv)) + 1
         for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(lv)]])):
             line = self._prefix(int(lv[a]), "M1X", "L") + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f),S=%.1f" + tail
-            self._body.extend(("\n".join([line] * (b - a)) % tuple(rows[a:b].ravel().tolist())).split("\n"))
+            self._body.add(CRLF.join([line] * (b - a)) % tuple(rows[a:b].ravel().tolist()), int(b - a))
 
     def move_c(self, pose1, joints1, pose2, joints2) -> None:
         v = target_values(self._base_inv, np.stack([np.asarray(pose1), np.asarray(pose2)]))
@@ -167,7 +220,7 @@ class NachiPost(Post):
         body = self._body
         cuts = self._cuts()
         if not cuts:
-            return {program_name(prefix, s.number): CRLF.join(self._header + body + ["END"]) + CRLF}
+            return {program_name(prefix, s.number): CRLF.join([*self._header, *body.block(0, len(body)), "END"]) + CRLF}
         bounds = [0, *[c[0] for c in cuts], len(body)]
         n_chunks = len(bounds) - 1
         if s.number + n_chunks > 9999:
@@ -190,7 +243,8 @@ class NachiPost(Post):
                     + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(q.tolist())
                     + f"),R={s.joint_speed_pct:.1f},H={tool},MS",
                 ]
-            out[program_name(prefix, number)] = CRLF.join(head + body[bounds[k] : bounds[k + 1]] + ["END"]) + CRLF
+            lines = body.block(bounds[k], bounds[k + 1])
+            out[program_name(prefix, number)] = CRLF.join([*head, *lines, "END"]) + CRLF
             calls.append(self._callp(number))
             mine = self.restart_points[bisect_right(at, bounds[k]) : bisect_right(at, bounds[k + 1])]
             layers = [p[2] for p in mine]

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from postproc import nachi as nachi_module
-from postproc.decimal_text import decimal_pieces, text_rows
+from postproc.decimal_text import decimal_pieces, text_block
 from postproc.nachi import NachiPost
 from postproc.settings import NachiSettings
 from robot.poses import pose_matrix
@@ -35,8 +35,9 @@ def test_signs_and_zeros_are_printfs():
 
 def test_rows_join_the_columns():
     a = np.array(["x", "y"], dtype=object)
-    assert text_rows(["<", a, ">"], 2) == ["<x>", "<y>"]
-    assert text_rows(["<"], 0) == []
+    assert text_block(["<", a, ">"], 2) == "<x>\n<y>"
+    assert text_block(["<", a], 2, "\r\n") == "<x\r\n<y"
+    assert text_block(["<"], 0) == ""
 
 
 def test_linear_moves_are_the_text_printf_writes(nachi, rng, monkeypatch):
@@ -48,4 +49,4 @@ def test_linear_moves_are_the_text_printf_writes(nachi, rng, monkeypatch):
     monkeypatch.setattr(nachi_module, "decimal_pieces", lambda *a, **k: None)
     slow = NachiPost(nachi, NachiSettings(number=1, conf_codes={"front/up/flip": "0001"}))
     slow.moves_l(poses, speed, zone, "front/up/flip")
-    assert fast._body == slow._body and len(fast._body) >= 50
+    assert fast._body.lines() == slow._body.lines() and len(fast._body.lines()) == len(fast._body) >= 50

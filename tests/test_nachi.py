@@ -4,8 +4,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from postproc.nachi import NachiPost, program_name, write_program
+from postproc.nachi import NachiPost, _Body, program_name, write_program
 from postproc.nachi_parse import parse_program
 from postproc.settings import NachiSettings
 from postproc.verify import verify
@@ -159,3 +161,23 @@ def test_program_name_and_number_limits():
     assert program_name("SC300F-01", 1234) == "SC300F-01-A.1234"
     with pytest.raises(InputError, match="0..9999"):
         NachiSettings(number=10000)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.integers(1, 6), min_size=0, max_size=12), st.data())
+def test_the_body_cut_anywhere_is_its_lines_joined(sizes, data):
+    """The writer's body kept as blocks of lines (a batch of moves is one block) gives, for any range of
+    lines, what a plain list of the same lines joined by CRLF gives: across blocks, inside one, empty."""
+    body, plain = _Body(), []
+    for k, n in enumerate(sizes):
+        rows = [f"L{k}.{i}" for i in range(n)]
+        if n == 1 and k % 2:
+            body.append(rows[0])
+        else:
+            body.add("\r\n".join(rows), n)
+        plain += rows
+    assert len(body) == len(plain) and body.lines() == plain
+    a = data.draw(st.integers(0, len(plain)))
+    b = data.draw(st.integers(0, len(plain)))
+    assert body.text(a, b) == "\r\n".join(plain[a:b])
+    assert body.block(a, b) == (["\r\n".join(plain[a:b])] if b > a else [])

@@ -79,7 +79,7 @@ def test_wrist_flip_mid_segment_named_by_step(nachi, tmp_path):
     post.set_speed(20)
     for k in range(1, len(q)):
         post.move_l(T[k])
-    text = "\r\n".join(post._header + post._body + ["END"]) + "\r\n"
+    text = "\r\n".join(post._header + post._body.lines() + ["END"]) + "\r\n"
     prog = parse_program(text, name="SC300F-01-A.001")
     report = verify([prog], nachi)
     assert not report.ok
@@ -98,7 +98,7 @@ def test_joint_speed_limit(nachi):
     post.move_j(q[0])
     post.set_speed(1000)
     post.move_l(T1)
-    prog = parse_program("\r\n".join(post._header + post._body + ["END"]), name="SC300F-01-A.001")
+    prog = parse_program("\r\n".join(post._header + post._body.lines() + ["END"]), name="SC300F-01-A.001")
     report = verify([prog], nachi)
     assert not report.ok
     p = next(p for p in report.problems if "deg/s" in p.reason)
@@ -115,7 +115,7 @@ def test_linear_move_through_the_base_is_caught(nachi):
     post.move_j(qa)
     post.set_speed(50)
     post.move_l(b)
-    prog = parse_program("\r\n".join(post._header + post._body + ["END"]), name="SC300F-01-A.001")
+    prog = parse_program("\r\n".join(post._header + post._body.lines() + ["END"]), name="SC300F-01-A.001")
     report = verify([prog], nachi)
     assert not report.ok
     assert report.problems[0].step == prog.moves[1].step
