@@ -54,32 +54,34 @@ def move_lines(programs: list[Path], points: np.ndarray) -> MoveLines:
     matched in order to the path's points (N,3) mm: each MOVEX ...,M1X,L line to the first of the next
     LOOK_AHEAD points its target lies within MATCH_MM of (per axis)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    texts, rows_file, rows_line, targets = [], [], [], []
-    for k, f in enumerate(programs):
-        text = f.read_text(encoding="ascii", errors="replace")
-        found = _TARGETS.findall(text)  # one per line: "x,y,z" of a straight move, else ""
+    rows_file, rows_line, targets = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)], [np.zeros((0, 3))]
+    for k, f in enumerate(programs):  # one file at a time: a long program's text is not held whole
+        found = _TARGETS.findall(_text(f))  # one per line: "x,y,z" of a straight move, else ""
         at = np.flatnonzero(np.fromiter(map(len, found), dtype=np.int64, count=len(found)))
-        targets += filter(None, found)
+        if len(at):
+            targets.append(np.fromstring(",".join(filter(None, found)), sep=",").reshape(-1, 3))
         rows_line.append(at)
         rows_file.append(np.full(len(at), k))
-        texts.append(text)
-    xyz = np.fromstring(",".join(targets), sep=",").reshape(-1, 3) if targets else np.zeros((0, 3))
-    matched = _match_in_order(xyz, pts)
+    matched = _match_in_order(np.concatenate(targets), pts)
     good = np.flatnonzero(matched >= 0)
-    file = np.concatenate([np.zeros(0, np.int64), *rows_file])[good]
-    line = np.concatenate([np.zeros(0, np.int64), *rows_line])[good]  # 0-based
+    file = np.concatenate(rows_file)[good]
+    line = np.concatenate(rows_line)[good]  # 0-based
     shown = np.arange(len(good))
     if len(good) > MAX_PANE_LINES:
         shown = np.unique(np.linspace(0, len(good) - 1, MAX_PANE_LINES).astype(int))
     pane = {}
-    for k, text in enumerate(texts):
-        mine = shown[file[shown] == k]
-        if len(mine):
-            starts = np.concatenate([[0], np.flatnonzero(np.frombuffer(text.encode("ascii"), np.uint8) == 10) + 1])
-            for r in mine.tolist():
-                a = int(starts[line[r]])
-                pane[r] = text[a : text.find("\n", a) % (len(text) + 1)].strip()
+    for k in np.unique(file[shown]).tolist():  # the shown lines' text, read again file by file
+        text = _text(programs[k])
+        starts = np.concatenate([[0], np.flatnonzero(np.frombuffer(text.encode("ascii"), np.uint8) == 10) + 1])
+        for r in shown[file[shown] == k].tolist():
+            a = int(starts[line[r]])
+            end = text.find("\n", a)
+            pane[r] = text[a : end if end >= 0 else len(text)].strip()
     return MoveLines(tuple(f.name for f in programs), matched[good], file, line + 1, dict(sorted(pane.items())))
+
+
+def _text(f: Path) -> str:
+    return f.read_text(encoding="ascii", errors="replace")
 
 
 def _match_in_order(xyz: np.ndarray, pts: np.ndarray) -> np.ndarray:
