@@ -618,12 +618,16 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     report.motion = prof if ok else None
     report.duration_s = report.cycle.total_s
     speed, pct = m.speed[1:], m.pct[1:]
-    dq = np.abs(np.diff(m.q, axis=0))
     lin = ~pct & np.isfinite(speed) & (speed > 0)
     t_lin = np.where(lin, t[1:], 0.0)
+    timed = lin & (t_lin > 1e-9)
+    # each joint's speed over its limit on the timed linear moves (0 elsewhere), in one (M-1,6) array
+    ratio = np.abs(np.diff(m.q, axis=0))
     with np.errstate(divide="ignore", invalid="ignore"):
-        rate = dq / t_lin[:, None]
-    ratio = np.where(lin[:, None] & (t_lin[:, None] > 1e-9) & np.isfinite(rate), rate / model.joint_max_speed, 0.0)
+        ratio /= t_lin[:, None]
+        ratio /= model.joint_max_speed
+    ratio[~timed] = 0.0
+    ratio[~np.isfinite(ratio)] = 0.0
     report.max_speed_ratio = float(np.nanmax(ratio)) if ratio.size else 0.0
     for i in np.flatnonzero((ratio > s.speed_fraction).any(axis=1))[:5]:
         j = int(np.argmax(ratio[i]))
