@@ -628,7 +628,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
         ratio /= model.joint_max_speed
     ratio[~timed] = 0.0
     ratio[~np.isfinite(ratio)] = 0.0
-    report.max_speed_ratio = float(np.nanmax(ratio)) if ratio.size else 0.0
+    report.max_speed_ratio = float(ratio.max()) if ratio.size else 0.0  # finite everywhere (set above)
     for i in np.flatnonzero((ratio > s.speed_fraction).any(axis=1))[:5]:
         j = int(np.argmax(ratio[i]))
         m.problem(

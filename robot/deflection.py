@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from robot.exceptions import InputError
-from robot.kinematics import fk, jacobian, wrench_torques
+from robot.kinematics import jacobian, tcp_positions, wrench_torques
 from robot.model import RobotModel
 
 #: Standard gravity, m/s^2.
@@ -94,11 +94,11 @@ class ToolLoad:
         """The joints (N,6) deg commanded joints settle at under the weight (to tol_deg, see
         loaded_joints), and their TCP positions (N,3) mm."""
         qa = loaded_joints(self.load_model, q_cmd, self.wrench, tol_deg)
-        return qa, fk(self.tool_model, qa)[:, :3, 3]
+        return qa, tcp_positions(self.tool_model, qa)
 
     def tcp(self, q: np.ndarray) -> np.ndarray:
         """TCP positions (N,3) mm of joints q (N,6) deg, unloaded."""
-        return fk(self.tool_model, q)[:, :3, 3]
+        return tcp_positions(self.tool_model, q)
 
     def precompensate(self, q_plan: np.ndarray) -> np.ndarray:
         """Commanded joints (N,6) deg whose loaded pose is q_plan (see precompensate)."""

@@ -225,6 +225,21 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
     return out
 
 
+def tcp_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """The TCP positions (N,3) mm of fk(model, q), without its rotations (a third of the memory)."""
+    n, chain, theta = _chain_angles(model, q)
+    out = np.empty((n, 3))
+
+    def work(lo: int, hi: int) -> None:
+        th = theta[lo:hi].T
+        P = _frames(chain, np.cos(th), np.sin(th), keep=False)[3]
+        for k in range(3):
+            out[lo:hi, k] = P[k]
+
+    _chunked(n, work)
+    return out
+
+
 def fk_and_origins(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """fk(model, q) (N,4,4) and joint_origins(model, q) (N,7,3), mm, from one walk of the chain."""
     n, chain, theta = _chain_angles(model, q)

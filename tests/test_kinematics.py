@@ -24,6 +24,7 @@ from robot.kinematics import (
     manipulability,
     min_singular_value,
     singularity_flags,
+    tcp_positions,
     unwrap_in_limits,
     wrench_torques,
 )
@@ -100,6 +101,19 @@ def test_fk_matches_paper_eq24(nachi, rng):
     py = S[:, 0] * reach + a1 * S[:, 0]
     pz = S[:, 1] * (d4 * S[:, 2] + a3 * C[:, 2]) + C[:, 1] * (a3 * S[:, 2] - d4 * C[:, 2]) + a2 * S[:, 1] + d1
     assert np.allclose(fk(flange, q)[:, :3, 3], np.column_stack([px, py, pz]), atol=1e-9)
+
+
+def test_tcp_positions_are_the_plain_dh_products_tcp(nachi, rng):
+    """The TCP positions alone: the plain DH product's, for more configurations than one chunk (and
+    bit for bit fk's, which the sag check compares them with)."""
+    model = nachi.with_base(pose_matrix([100, -50, 20, 30, 5, -10])[0]).with_tool(
+        pose_matrix([10, 0, 150, 0, 45, 0])[0]
+    )
+    q = random_joints(model, rng, 50_000)
+    p = tcp_positions(model, q)
+    assert p.shape == (50_000, 3)
+    assert np.allclose(p[::997], dh_product(model, q[::997])[:, :3, 3], atol=1e-9)
+    assert np.array_equal(p, fk(model, q)[:, :3, 3])
 
 
 def test_fk_and_origins_in_one_walk(nachi, rng):
