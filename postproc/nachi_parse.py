@@ -232,11 +232,17 @@ INTERPS = ("P", "L", "C1", "C2")
 
 _NUM = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # plain decimals only: no exponent, nan or inf
 _TAIL = r"(?:[ \t]+'[^\r\n]*)?[ \t]*\r?$"  # a trailing comment needs a blank before its quote
-_STRICT_MOVE = re.compile(  # values as one group (fast); each is then converted and checked: plain decimals only
-    r"^[ \t]*MOVEX[ \t]+A=([1-8]P?),AC=([0-3]),SM=[0-3],(M1[XJ]),(P|L|C1|C2),"
-    r"\((-?[0-9.]+(?:,-?[0-9.]+){5})\),([SR])=(-?[0-9.]+),H=(\d{1,4}),MS(?:,[ \t]*CONF=\d{4})?" + _TAIL,
-    re.M,
-)
+# the strict MOVEX form: its head (A=, AC=, SM=, frame, interpolation), then the values as one group
+# (fast; each is then converted and checked: plain decimals only), S= or R=, H= and the tail
+_HEAD_FORM = "A={},AC={},SM=[0-3],{},{}"
+_HEAD_FIELDS = ("[1-8]P?", "[0-3]", "M1[XJ]", "(?:P|L|C1|C2)")
+_STRICT_HEAD = _HEAD_FORM.format(*(f"({f})" for f in _HEAD_FIELDS))  # A=, AC=, frame, interpolation
+_MOVE_REST = r",\((-?[0-9.]+(?:,-?[0-9.]+){5})\),([SR])=(-?[0-9.]+),H=(\d{1,4}),MS(?:,[ \t]*CONF=\d{4})?" + _TAIL
+#: groups: A=, AC=, frame, interpolation, values, S|R, speed, H=
+_STRICT_MOVE = re.compile(r"^[ \t]*MOVEX[ \t]+" + _STRICT_HEAD + _MOVE_REST, re.M)
+#: the same lines, the head as one group: head, values, S|R, speed, H= (fewer strings for the whole-text pass)
+_STRICT_MOVES = re.compile(r"^[ \t]*MOVEX[ \t]+(" + _HEAD_FORM.format(*_HEAD_FIELDS) + ")" + _MOVE_REST, re.M)
+_HEAD_PARTS = re.compile(_STRICT_HEAD)
 # signal lines in the one form real controller files show (one space, no blank around the comma):
 # another spacing may be valid FD, but an output robohm cannot be sure of is not verified as one
 _SETM_LINE = re.compile(r"^[ \t]*SETM O(\d{1,6}),(\d{1,6})" + _TAIL, re.M)
@@ -361,7 +367,7 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     """
     if text.count("\r") != text.count("\r\n"):
         return None
-    moves = _STRICT_MOVE.findall(text)
+    moves = _STRICT_MOVES.findall(text)
     lines = text.split("\n")
     if text.endswith("\n"):
         lines.pop()  # nothing after the last newline: not a line
@@ -405,10 +411,12 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         return None
     m = len(moves)
     # one column at a time: zip(*moves) would unpack a million tuples as arguments (seconds per 1M moves)
-    # the groups: A=, AC=, frame, interpolation, values, S|R, speed, H=
-    acc, ac, frame, interp, vals, unit, sp, tool = (
-        ([list(map(itemgetter(k), moves)) for k in range(8)]) if m else [[]] * 8
-    )
+    # the groups: the head (A=, AC=, frame, interpolation), values, S|R, speed, H=
+    heads, vals, unit, sp, tool = ([list(map(itemgetter(k), moves)) for k in range(5)]) if m else [[]] * 5
+    # a program has a few kinds of head: each is read once, and every move takes its kind's fields
+    kinds: dict[str, int] = {}
+    kind = np.fromiter((kinds.setdefault(h, len(kinds)) for h in heads), dtype=np.int64, count=m)
+    acc, ac, frame, interp = (np.array(c, dtype=np.int8).reshape(-1)[kind] for c in _head_fields(list(kinds)))
     try:  # "1.2.3" or "." match the pattern but are not numbers: such a program takes the line-by-line reading
         with warnings.catch_warnings():  # numpy < 2.3 warns (and stops short) where later ones raise
             warnings.simplefilter("error", DeprecationWarning)
@@ -426,13 +434,12 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     before = ev[:, 0]
     ev = ev[:, 1:]
     calls = ev[:, 0] == EVENT_CALL
-    interp = np.array(interp, dtype="<U2")
     return MoveTable(
         name=name,
         text=text,
         values=values,
-        frame=np.where(np.array(frame, dtype="<U3") == "M1J", 2, 0).astype(np.int8),
-        interp=np.select([interp == i for i in INTERPS], range(len(INTERPS)), 0).astype(np.int8),
+        frame=frame,
+        interp=interp,
         speed=speed,
         pct=pct,
         tool=np.array(tool, dtype=np.int64),
@@ -443,8 +450,20 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         event_kind=ev[:, 0].astype(np.int8),
         event_port=ev[:, 1],
         event_value=ev[:, 2],
-        accuracy=np.fromiter(map(_LEVELS.__getitem__, acc), dtype=np.int8, count=m),
-        accel_level=np.array(ac, dtype=np.int8),
+        accuracy=acc,
+        accel_level=ac,
+    )
+
+
+def _head_fields(heads: list[str]) -> tuple[list[int], list[int], list[int], list[int]]:
+    """Of strict MOVEX heads ("A=3,AC=0,SM=1,M1X,L"): the accuracy level (0 for an exact stop), AC=, the
+    frame code (2: joints M1J, 0: M1X) and the interpolation (its index in INTERPS)."""
+    fields = [_HEAD_PARTS.fullmatch(h).groups() for h in heads]
+    return (
+        [_LEVELS[a] for a, _, _, _ in fields],
+        [int(c) for _, c, _, _ in fields],
+        [2 if f == "M1J" else 0 for _, _, f, _ in fields],
+        [INTERPS.index(i) for _, _, _, i in fields],
     )
 
 

@@ -255,7 +255,19 @@ def oracle_problem(text: str) -> str | None:
     return None if moves else "no motion"
 
 
-FIELDS = ("values", "frame", "interp", "speed", "pct", "tool", "variable", "call_before", "call_target")
+FIELDS = (
+    "values",
+    "frame",
+    "interp",
+    "speed",
+    "pct",
+    "tool",
+    "variable",
+    "call_before",
+    "call_target",
+    "accuracy",
+    "accel_level",
+)
 
 
 @examples(300)

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from postproc.nachi import NachiPost, _Body, program_name, write_program
-from postproc.nachi_parse import parse_program
+from postproc.nachi_parse import _scan_fast, _scan_lines, parse_program
 from postproc.settings import NachiSettings
 from postproc.verify import verify
 from robot.exceptions import InputError, VerificationError
@@ -181,3 +181,26 @@ def test_the_body_cut_anywhere_is_its_lines_joined(sizes, data):
     b = data.draw(st.integers(0, len(plain)))
     assert body.text(a, b) == "\r\n".join(plain[a:b])
     assert body.block(a, b) == (["\r\n".join(plain[a:b])] if b > a else [])
+
+
+def test_the_whole_text_reading_of_every_head_is_the_line_by_line_one():
+    """Every accuracy level (A=1..8, exact stops A=1P..8P), AC= and SM=, both frames and the
+    interpolations: the fast reading (each kind of head read once) gives the line-by-line table."""
+    lines = ["' every head"]
+    for a in [*(str(k) for k in range(1, 9)), *(f"{k}P" for k in range(1, 9))]:
+        for ac in range(4):
+            for frame, interp, unit in (("M1X", "L", "S=20.0"), ("M1J", "P", "R=10.0"), ("M1X", "P", "S=5.5")):
+                sm = (int(a[0]) + ac) % 4
+                lines.append(f"MOVEX A={a},AC={ac},SM={sm},{frame},{interp},(1.0,2.0,3.0,4.0,5.0,6.0),{unit},H=1,MS")
+    text = "\r\n".join([*lines, "END"]) + "\r\n"
+    fast, slow = _scan_fast(text, "p"), _scan_lines(text, "p")
+    assert fast is not None and not slow.problems and not slow.unverified
+    assert len(fast.values) == 16 * 4 * 3
+    for f in ("values", "frame", "interp", "speed", "pct", "tool", "accuracy", "accel_level"):
+        assert np.array_equal(getattr(fast, f), getattr(slow, f)), f
+    assert sorted(set(fast.accuracy.tolist())) == list(range(9)) and sorted(set(fast.accel_level.tolist())) == [
+        0,
+        1,
+        2,
+        3,
+    ]
