@@ -88,3 +88,13 @@ def test_long_runs_and_a_program_that_reaches_no_point():
     assert _match_in_order(follow, pts).tolist() == _one_by_one(follow, pts)
     shifted = pts + np.array([0.0, 0.0, 0.4])
     assert np.all(_match_in_order(shifted, pts) == -1)
+
+
+def test_a_program_with_bytes_that_are_not_ascii_still_names_its_lines(tmp_path):
+    """A file edited by hand (a comment in Latin-1 before the moves): each move is named at its own line."""
+    f = tmp_path / "SC300F-01-A.001"
+    moves = [f"MOVEX A=3,AC=0,SM=1,M1X,L,({x}.000,-1600.000,800.000,0.000,0.000,180.000),S=20.0,H=1,MS" for x in (1, 2)]
+    f.write_bytes(b"' r\xe9glage\r\n" + "\r\n".join([*moves, "END"]).encode("ascii") + b"\r\n")
+    named = move_lines([f], np.array([[1.0, -1600.0, 800.0], [2.0, -1600.0, 800.0]]))
+    assert named.point.tolist() == [0, 1] and named.line.tolist() == [2, 3]
+    assert [text for _, _, _, text in named.pane()] == moves

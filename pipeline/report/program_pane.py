@@ -72,7 +72,9 @@ def move_lines(programs: list[Path], points: np.ndarray) -> MoveLines:
     pane = {}
     for k in np.unique(file[shown]).tolist():  # the shown lines' text, read again file by file
         text = _text(programs[k])
-        starts = np.concatenate([[0], np.flatnonzero(np.frombuffer(text.encode("ascii"), np.uint8) == 10) + 1])
+        starts = np.concatenate(
+            [[0], np.flatnonzero(np.frombuffer(text.encode("ascii", "replace"), np.uint8) == 10) + 1]
+        )
         for r in shown[file[shown] == k].tolist():
             a = int(starts[line[r]])
             end = text.find("\n", a)
