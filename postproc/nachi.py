@@ -308,7 +308,7 @@ def program_texts(
     for line in cycle.header_lines():
         post.add_header(line)
     texts, name, joints = post.texts(), post.name, plan.joints
-    del post, plan, cycle  # the body's lines and the poses: not held while the texts are verified
+    del post, plan, cycle  # the writer's body and the poses: not held while the texts are verified
     return texts, verified(texts, model, name, path, vs), joints
 
 
