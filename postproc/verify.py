@@ -332,6 +332,9 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
         if report.motion is not None and len(on) == len(getattr(planned, "points", planned)):
             report.point_seconds = report.motion.seconds[on]
     report.ok = not report.problems and not report.unverified
+    # m's problem() and where() close over m itself: without them the moves' arrays (and the tables
+    # they read) go as verify returns, not at the garbage collector's next full pass
+    m.problem = m.where = None
     return report
 
 

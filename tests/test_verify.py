@@ -1,5 +1,6 @@
 """Verification catches injected faults at the right step."""
 
+import gc
 from pathlib import Path
 
 import numpy as np
@@ -196,3 +197,18 @@ def test_a_signal_line_in_another_spacing_is_not_passed(nachi, good, line):
     _insert_line(file, line)
     report = verify([file], nachi, planned=path)
     assert any("is not of the form" in p.reason and line in p.reason for p in report.problems), report.summary()
+
+
+def test_the_moves_go_when_verify_returns(nachi, good):
+    """The verifier's per-move arrays (its moves' poses, joints, the tables read back) are let go as verify
+    returns, not kept by a reference cycle until the garbage collector's next full pass: with the
+    collector off, nothing of them is left."""
+    file, path = good
+    gc.collect()
+    gc.disable()
+    try:
+        report = verify([file], nachi, planned=path)
+        left = [o for o in gc.get_objects() if isinstance(o, verify_module._Moves)]
+    finally:
+        gc.enable()
+    assert report.ok and not left
