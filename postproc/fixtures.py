@@ -18,6 +18,9 @@ from robot.exceptions import PlanningError
 from robot.poses import tool_frames
 from slicing.toolpath import KIND_NAMES, TRAVEL, Toolpath
 
+#: Work moves whose tool poses are swept at once (bounded memory on long paths).
+SWEEP_MOVES = 100_000
+
 #: A fixture's overlap with the part counts from this volume (mm^3): meshes that only touch do not.
 MIN_OVERLAP_MM3 = 1.0
 
@@ -65,23 +68,35 @@ def check_fixtures(
                 f"{what} overlaps the part ({overlap.volume():.0f} mm^3 between z {box[0, 2]:.1f} and "
                 f"{box[1, 2]:.1f} mm, at {_layers(path, inside)}): move the fixture or the part"
             )
-    poses = tool_frames(path.points, path.axis, x_ref)
+    if cell.fixtures or cell.keepouts:  # what the tool's body is swept against (never the table)
+        problems += _in_the_way(path, collisions, tools, x_ref, work)
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        error = PlanningError(problems[0] + more)
+        error.problems = problems  # every one, for out.failed/problems.txt
+        raise error
+
+
+def _in_the_way(path: Toolpath, collisions: CellCollisions, tools: dict[int, int], x_ref, work) -> list[str]:
+    """What the tool's body runs into along each kind of work move, swept SWEEP_MOVES moves at a time
+    (their poses, not the whole path's)."""
+    problems = []
     move = np.flatnonzero(work[1:]) + 1  # work moves i-1 -> i
     for kind in np.unique(path.kind[move]).tolist():
         if kind not in tools:
             continue
         mine = move[path.kind[move] == kind]
-        start = poses[mine - 1].copy()
-        start[:, :3, :3] = poses[mine, :3, :3]  # the move at its own orientation
-        hits = collisions.tool_sweep(start, poses[mine], tools[kind])
+        hits: dict[str, np.ndarray] = {}
+        for a in range(0, len(mine), SWEEP_MOVES):
+            part = mine[a : a + SWEEP_MOVES]
+            end = tool_frames(path.points[part], path.axis[part], x_ref)
+            start = tool_frames(path.points[part - 1], path.axis[part], x_ref)  # the move at its own orientation
+            for name, mask in collisions.tool_sweep(start, end, tools[kind]).items():  # in the order they are met
+                hits.setdefault(name, np.zeros(len(mine), dtype=bool))[a : a + len(part)] = mask
         for name, mask in hits.items():
             points = mine[mask]
             problems.append(
                 f"the tool's body runs into {name!r} along the {KIND_NAMES[kind]} moves of {_layers(path, points)} "
                 f"(path points {int(points.min())}..{int(points.max())}): move the fixture or the part"
             )
-    if problems:
-        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-        error = PlanningError(problems[0] + more)
-        error.problems = problems  # every one, for out.failed/problems.txt
-        raise error
+    return problems

@@ -19,6 +19,7 @@ from test_bad_inputs import TINY, cli
 
 from pipeline.celltools import cell_checks, path_tools
 from pipeline.run import run_job
+from postproc import fixtures
 from postproc import verify as verify_module
 from postproc.nachi import program_texts
 from postproc.nachi_parse import scan_moves
@@ -252,6 +253,18 @@ def test_a_clamp_through_the_part_or_in_the_nozzle_zone_is_refused(tmp_path, cap
         assert report.verdict == "FAILED" and "laser nozzle collides with clamp" in report.problems[0].reason
     else:
         assert "PASSED" in out
+
+
+def test_the_tool_sweep_in_pieces_names_what_the_whole_sweep_names(tmp_path, capsys, monkeypatch):
+    """The tool's body swept against the clamp a few moves at a time (postproc.fixtures.SWEEP_MOVES)
+    refuses the job with the same words, layers and path points as one sweep over every move."""
+    job = _job(tmp_path, PAPER_CELL + CLAMP.format(x=0, z=750), TOWER)
+    errors = []
+    for moves in (fixtures.SWEEP_MOVES, 7):
+        monkeypatch.setattr(fixtures, "SWEEP_MOVES", moves)
+        got, _, err = cli(capsys, "run", job, "--no-cache")
+        errors.append((got, (job / "out.failed" / "problems.txt").read_text()))
+    assert errors[0] == errors[1] and errors[0][0] == 3 and "runs into 'clamp'" in errors[0][1]
 
 
 # ---- robohm's own rules on any program ----------------------------------------------------------------
