@@ -58,17 +58,15 @@ class _Body:
         first, last = bisect_right(self._ends, a), bisect_right(self._ends, b - 1)
         parts = self._blocks[first : last + 1]
         start = self._ends[first - 1] if first > 0 else 0
-        if a > start or b < self._ends[last]:  # a cut inside a block: only the blocks at the ends are split
-            if first == last:
+        # a cut inside a block: only the blocks at the ends are split
+        if first == last:
+            if a > start or b < self._ends[last]:
                 parts = [CRLF.join(parts[0].split(CRLF)[a - start : b - start])]
-            else:
-                head = parts[0].split(CRLF)[a - start :] if a > start else None
-                tail_start = self._ends[last - 1]
-                tail = parts[-1].split(CRLF)[: b - tail_start] if b < self._ends[last] else None
-                if head is not None:
-                    parts[0] = CRLF.join(head)
-                if tail is not None:
-                    parts[-1] = CRLF.join(tail)
+        else:
+            if a > start:
+                parts[0] = CRLF.join(parts[0].split(CRLF)[a - start :])
+            if b < self._ends[last]:
+                parts[-1] = CRLF.join(parts[-1].split(CRLF)[: b - self._ends[last - 1]])
         return CRLF.join(parts)
 
     def block(self, a: int, b: int) -> list[str]:

@@ -457,12 +457,12 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
 
 def _head_fields(heads: list[str]) -> tuple[list[int], list[int], list[int], list[int]]:
     """Of strict MOVEX heads ("A=3,AC=0,SM=1,M1X,L"): the accuracy level (0 for an exact stop), AC=, the
-    frame code (2: joints M1J, 0: M1X) and the interpolation (its index in INTERPS)."""
+    frame (its index in FRAMES) and the interpolation (its index in INTERPS)."""
     fields = [_HEAD_PARTS.fullmatch(h).groups() for h in heads]
     return (
         [_LEVELS[a] for a, _, _, _ in fields],
         [int(c) for _, c, _, _ in fields],
-        [2 if f == "M1J" else 0 for _, _, f, _ in fields],
+        [FRAMES.index(f) for _, _, f, _ in fields],
         [INTERPS.index(i) for _, _, _, i in fields],
     )
 

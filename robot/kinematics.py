@@ -226,7 +226,7 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
 
 
 def tcp_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
-    """The TCP positions (N,3) mm of fk(model, q), without its rotations (a third of the memory)."""
+    """The TCP positions (N,3) mm of fk(model, q), bit for bit, without the rotations (3 numbers a pose, not 16)."""
     n, chain, theta = _chain_angles(model, q)
     out = np.empty((n, 3))
 
