@@ -31,7 +31,7 @@ import numpy as np
 from scipy import stats
 
 from robot.exceptions import InputError
-from robot.kinematics import fk, ik, inside_limits, singularity_flags
+from robot.kinematics import fk, ik, inside_limits, singularity_flags, tcp_positions
 from robot.model import RobotModel
 
 #: Fewest poses for a TCP: 3N - 6 >= 6 degrees of freedom left for the noise estimate.
@@ -335,4 +335,4 @@ def _down_frame(axis: np.ndarray, spin: float) -> np.ndarray:
 
 def touched_points(model: RobotModel, tcp: np.ndarray, q_deg: np.ndarray) -> np.ndarray:
     """The tip positions (N,3) mm, base frame, of joint angles (N,6) deg with the tool `tcp` (4x4)."""
-    return fk(model.with_tool(np.asarray(tcp, dtype=float)), np.asarray(q_deg, dtype=float).reshape(-1, 6))[:, :3, 3]
+    return tcp_positions(model.with_tool(np.asarray(tcp, dtype=float)), np.asarray(q_deg, dtype=float).reshape(-1, 6))

@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from robot.kinematics import fk
+from robot.kinematics import tcp_positions
 from robot.model import RobotModel
 
 #: Paper I §5 base configuration, its minus signs restored (the same pose as J4 = 180, J5 = 50).
@@ -38,7 +38,7 @@ def position_error(
     model: RobotModel, q: np.ndarray, dparams: np.ndarray, tool_dl: float = 0.0, vector: bool = False
 ) -> np.ndarray:
     """TCP position error (N,) in mm, |P_r - P| (eq 37), for joints q (N,6) deg; (N,3) with vector=True."""
-    d = fk(perturbed(model, dparams, tool_dl), q)[:, :3, 3] - fk(model, q)[:, :3, 3]
+    d = tcp_positions(perturbed(model, dparams, tool_dl), q) - tcp_positions(model, q)
     return d if vector else np.linalg.norm(d, axis=1)
 
 
@@ -70,12 +70,12 @@ def joint_sensitivity(
         angles = np.arange(lo, hi + 1e-9, step_deg)
         q = np.tile(q0, (len(angles), 1))
         q[:, s] = angles
-        base = fk(model, q)[:, :3, 3]
+        base = tcp_positions(model, q)
         err = np.empty((len(angles), 6))
         for e in range(6):  # one perturbed chain per erroneous joint, batched over the sweep
             qe = q.copy()
             qe[:, e] += error_deg
-            err[:, e] = np.linalg.norm(fk(model, qe)[:, :3, 3] - base, axis=1)
+            err[:, e] = np.linalg.norm(tcp_positions(model, qe) - base, axis=1)
         curves.append((angles, err))
         per_sweep.append(err.mean(axis=0))
     average = np.mean(per_sweep, axis=0)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robot.kinematics import fk, jacobian
+from robot.kinematics import jacobian, tcp_positions
 from robot.model import RobotModel
 from robot.pathsolve import solve_path
 from robot.poses import tool_frames
@@ -23,7 +23,7 @@ def track_widths(
     slicing.raster.raster_tracks gives them. The spacing is the distance between neighbouring
     tracks' midpoints, across the track direction."""
     ends, pairs, world, q = _solved_tracks(model, T_base_part, path, tracks, x_ref)
-    actual = fk(model, q + np.asarray(joint_error_deg, dtype=float))[:, :3, 3]
+    actual = tcp_positions(model, q + np.asarray(joint_error_deg, dtype=float))
     return np.linalg.norm(_across(actual, ends, pairs), axis=1)
 
 
