@@ -318,7 +318,9 @@ class Toolpath:
                     "a toolpath .npz holds plain numeric arrays (robohm slice writes one)"
                 ) from None
             raise InputError(f"{path}: not a readable .npz file ({exc})") from None
-        except (OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError) as exc:  # a damaged header
+        # a damaged header or stream; zipfile raises NotImplementedError (not a stub here) for a header that
+        # names a compression method or zip version it cannot read
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError) as exc:
             raise InputError(f"{path}: not a readable .npz file, damaged or cut short ({exc})") from None
         if str(doc.get("format", "")) != NPZ_FORMAT:
             raise InputError(f"{path}: not a robohm toolpath (expected the array format = {NPZ_FORMAT!r})")
