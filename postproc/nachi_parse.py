@@ -414,8 +414,8 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     # the groups: the head (A=, AC=, frame, interpolation), values, S|R, speed, H=
     heads, vals, unit, sp, tool = ([list(map(itemgetter(k), moves)) for k in range(5)]) if m else [[]] * 5
     # a program has a few kinds of head: each is read once, and every move takes its kind's fields
-    kinds: dict[str, int] = {}
-    kind = np.fromiter((kinds.setdefault(h, len(kinds)) for h in heads), dtype=np.int64, count=m)
+    kinds = {h: k for k, h in enumerate(dict.fromkeys(heads))}  # in order of first appearance
+    kind = np.fromiter(map(kinds.__getitem__, heads), dtype=np.int64, count=m)
     acc, ac, frame, interp = (np.array(c, dtype=np.int8).reshape(-1)[kind] for c in _head_fields(list(kinds)))
     try:  # "1.2.3" or "." match the pattern but are not numbers: such a program takes the line-by-line reading
         with warnings.catch_warnings():  # numpy < 2.3 warns (and stops short) where later ones raise

@@ -473,17 +473,19 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     The samples go to m.samples, or with checking(pieces) (a SampleCheck made once the targets are
     known) to its feed, piece by piece; returns that SampleCheck (None without)."""
     models = {h: model.with_tool(s.tool_tcp[h]) if h in s.tool_tcp else model for h in np.unique(m.tool).tolist()}
+    cart = ~m.is_joint & ~m.is_var
+    cidx = np.flatnonzero(cart)
+    if cidx.size:  # every row's values as a pose, in place (no copy of a million poses); then the others'
+        pose_matrix(m.values, out=m.tcp)
+        m.tcp[~cart] = np.nan
+        if not np.array_equal(model.base, np.eye(4)):
+            m.tcp[cidx] = model.base @ m.tcp[cidx]
     joint = m.is_joint & ~m.is_var
     for h, mh in models.items():
         idx = np.flatnonzero(joint & (m.tool == h))
         if idx.size:
             m.q[idx] = m.values[idx]
             m.tcp[idx] = fk(mh, m.values[idx])
-    cart = ~m.is_joint & ~m.is_var
-    cidx = np.flatnonzero(cart)
-    if cidx.size:
-        targets = pose_matrix(m.values[cidx])
-        m.tcp[cidx] = targets if np.array_equal(model.base, np.eye(4)) else model.base @ targets
     # runs: consecutive Cartesian moves of one tool share the posture they started in
     switch = np.concatenate([[False], m.tool[1:] != m.tool[:-1]])
     for i in np.flatnonzero(switch & cart & np.concatenate([[False], cart[:-1]]))[:5]:

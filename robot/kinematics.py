@@ -20,10 +20,8 @@ Branch order (index = 4*shoulder + 2*elbow + wrist), see BRANCHES:
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -34,29 +32,11 @@ from robot.jointpath import (
     NEAR_WRIST_SINGULARITY,
 )
 from robot.model import RobotModel
+from robot.parallel import chunked
 
 BRANCHES: tuple[str, ...] = tuple(
     f"{s}/{e}/{w}" for s in ("front", "back") for e in ("up", "down") for w in ("noflip", "flip")
 )
-
-_CHUNK = 8192
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
-    return _POOL
-
-
-def _chunked(n: int, work: Callable[[int, int], None]) -> None:
-    """Run work(start, stop) over [0, n) in chunks, in parallel when there is enough."""
-    if n <= 2 * _CHUNK:
-        work(0, n)
-        return
-    starts = range(0, n, _CHUNK)
-    list(_pool().map(lambda s: work(s, min(s + _CHUNK, n)), starts))
 
 
 def _comb(terms):
@@ -156,7 +136,7 @@ def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
             o[:, k, 2] = Z[k]
             o[:, k, 3] = P[k]
 
-    _chunked(n, work)
+    chunked(n, work)
     return out
 
 
@@ -181,7 +161,7 @@ def wrench_torques(model: RobotModel, q: np.ndarray, wrench: np.ndarray) -> np.n
                 v[0] * F[0] + v[1] * F[1] + v[2] * F[2] + z[0] * M[0] + z[1] * M[1] + z[2] * M[2]
             )
 
-    _chunked(n, work)
+    chunked(n, work)
     return out
 
 
@@ -218,7 +198,7 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
                 o[:, r_, :] = C[0][:, None] * lin[:, 0] + C[1][:, None] * lin[:, 1] + C[2][:, None] * lin[:, 2]
                 o[:, 3 + r_, :] = C[0][:, None] * ang[:, 0] + C[1][:, None] * ang[:, 1] + C[2][:, None] * ang[:, 2]
 
-    _chunked(n, work)
+    chunked(n, work)
     if frame == "base" and not np.allclose(Rb, np.eye(3)):
         out[:, :3] = np.einsum("ji,njk->nik", Rb, out[:, :3])
         out[:, 3:] = np.einsum("ji,njk->nik", Rb, out[:, 3:])
@@ -236,7 +216,7 @@ def tcp_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
         for k in range(3):
             out[lo:hi, k] = P[k]
 
-    _chunked(n, work)
+    chunked(n, work)
     return out
 
 
@@ -257,7 +237,7 @@ def fk_and_origins(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.nda
             for k in range(3):
                 out[lo:hi, i, k] = p[k]
 
-    _chunked(n, work)
+    chunked(n, work)
     return poses, out
 
 
@@ -276,7 +256,7 @@ def dh_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
                 for k in range(3):
                     out[lo:hi, f, k, j] = col[k]
 
-    _chunked(n, work)
+    chunked(n, work)
     return out
 
 
@@ -292,7 +272,7 @@ def joint_origins(model: RobotModel, q: np.ndarray) -> np.ndarray:
             for k in range(3):
                 out[lo:hi, i, k] = o[k]
 
-    _chunked(n, work)
+    chunked(n, work)
     return out
 
 
@@ -392,7 +372,7 @@ def ik(
         q_out[lo:hi] = q.transpose(2, 0, 1)
         exists[lo:hi] = good.T
 
-    _chunked(n, work)
+    chunked(n, work)
     return q_out, exists
 
 

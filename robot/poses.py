@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from robot.exceptions import InputError
+from robot.parallel import chunked
 
 
 def rotation_zyx(angles_deg: np.ndarray) -> np.ndarray:
@@ -36,14 +37,21 @@ def _fill_rzyx(R: np.ndarray, a: np.ndarray) -> np.ndarray:
     return R
 
 
-def pose_matrix(xyzrzyx: np.ndarray) -> np.ndarray:
-    """4x4 transforms (N,4,4) from (N,6) NACHI vectors (mm, degrees)."""
+def pose_matrix(xyzrzyx: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """4x4 transforms (N,4,4) from (N,6) NACHI vectors (mm, degrees); written into out (N,4,4)
+    when given (and returned)."""
     v = np.asarray(xyzrzyx, dtype=float).reshape(-1, 6)
-    T = np.empty((v.shape[0], 4, 4))
-    _fill_rzyx(T, np.radians(v[:, 3:]))
-    T[:, :3, 3] = v[:, :3]
-    T[:, 3, :3] = 0.0
-    T[:, 3, 3] = 1.0
+    T = np.empty((v.shape[0], 4, 4)) if out is None else out
+    if T.shape != (v.shape[0], 4, 4):
+        raise InputError(f"pose_matrix: out has shape {T.shape}, expected ({v.shape[0]}, 4, 4)")
+
+    def work(lo: int, hi: int) -> None:
+        _fill_rzyx(T[lo:hi], np.radians(v[lo:hi, 3:]))
+        T[lo:hi, :3, 3] = v[lo:hi, :3]
+        T[lo:hi, 3, :3] = 0.0
+        T[lo:hi, 3, 3] = 1.0
+
+    chunked(len(v), work)
     return T
 
 
@@ -107,21 +115,26 @@ def tool_frames(points: np.ndarray, axis: np.ndarray, x_ref=(1.0, 0.0, 0.0)) -> 
     axis stays fixed along a path.
     """
     p = np.asarray(points, dtype=float).reshape(-1, 3)
-    z = -np.asarray(axis, dtype=float).reshape(-1, 3)
-    z = z / np.linalg.norm(z, axis=1, keepdims=True)
-    ref = np.broadcast_to(np.asarray(x_ref, dtype=float), z.shape)
-    x = ref - np.sum(ref * z, axis=1, keepdims=True) * z
-    bad = np.linalg.norm(x, axis=1) < 1e-9
-    if bad.any():
-        alt = np.array([0.0, 1.0, 0.0]) - z[bad, 1:2] * z[bad]
-        x[bad] = alt
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    axis = np.broadcast_to(np.asarray(axis, dtype=float).reshape(-1, 3), p.shape)
     T = np.zeros((len(p), 4, 4))
-    T[:, :3, 0] = x
-    T[:, 0, 1] = z[:, 1] * x[:, 2] - z[:, 2] * x[:, 1]  # y = z x x
-    T[:, 1, 1] = z[:, 2] * x[:, 0] - z[:, 0] * x[:, 2]
-    T[:, 2, 1] = z[:, 0] * x[:, 1] - z[:, 1] * x[:, 0]
-    T[:, :3, 2] = z
-    T[:, :3, 3] = p
-    T[:, 3, 3] = 1.0
+
+    def work(lo: int, hi: int) -> None:
+        z = -axis[lo:hi]
+        z = z / np.linalg.norm(z, axis=1, keepdims=True)
+        ref = np.broadcast_to(np.asarray(x_ref, dtype=float), z.shape)
+        x = ref - np.sum(ref * z, axis=1, keepdims=True) * z
+        bad = np.linalg.norm(x, axis=1) < 1e-9
+        if bad.any():
+            x[bad] = np.array([0.0, 1.0, 0.0]) - z[bad, 1:2] * z[bad]
+        x /= np.linalg.norm(x, axis=1, keepdims=True)
+        t = T[lo:hi]
+        t[:, :3, 0] = x
+        t[:, 0, 1] = z[:, 1] * x[:, 2] - z[:, 2] * x[:, 1]  # y = z x x
+        t[:, 1, 1] = z[:, 2] * x[:, 0] - z[:, 0] * x[:, 2]
+        t[:, 2, 1] = z[:, 0] * x[:, 1] - z[:, 1] * x[:, 0]
+        t[:, :3, 2] = z
+        t[:, :3, 3] = p[lo:hi]
+        t[:, 3, 3] = 1.0
+
+    chunked(len(p), work)
     return T

@@ -7,7 +7,8 @@ from scipy.spatial.transform import Rotation, Slerp
 from robot import interpolation as poses_module
 from robot.exceptions import InputError
 from robot.interpolation import interpolate_poses
-from robot.poses import check_rigid, invert, pose_matrix, pose_vector
+from robot import parallel
+from robot.poses import check_rigid, invert, pose_matrix, pose_vector, tool_frames
 
 
 def test_rotation_matches_scipy_intrinsic_zyx(rng):
@@ -23,6 +24,32 @@ def test_rotation_matches_scipy_intrinsic_zyx(rng):
     ref = Rotation.from_euler("ZYX", v[:, 3:], degrees=True).as_matrix()
     assert np.allclose(T[:, :3, :3], ref, atol=1e-12)
     assert np.allclose(T[:, :3, 3], v[:, :3])
+
+
+def test_batches_on_the_pool_equal_one_pass_and_scipy(rng, monkeypatch):
+    # chunks of 7 rows on the worker threads: every pose the same bits as one pass over the batch
+    n = 1000
+    v = np.column_stack([rng.uniform(-1000, 1000, (n, 3)), rng.uniform(-180, 180, (n, 3))])
+    axis = rng.normal(size=(n, 3))
+    axis[3] = (0.0, 0.0, -5.0)  # tool z straight up
+    axis[4] = (-2.0, 0.0, 0.0)  # tool z along x_ref (1, 0, 0): x falls back to the base y
+    whole_T, whole_F = pose_matrix(v), tool_frames(v[:, :3], axis)
+    monkeypatch.setattr(parallel.chunked, "__defaults__", (7,))  # chunks of 7 rows
+    out = np.full((n, 4, 4), np.nan)
+    assert pose_matrix(v, out=out) is out
+    assert np.array_equal(out, whole_T)
+    frames = tool_frames(v[:, :3], axis)
+    assert np.array_equal(frames, whole_F)
+    # the frames against their definition: tool z = -axis, x orthogonal to it, right-handed
+    z = -axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    assert np.allclose(frames[:, :3, 2], z, atol=1e-12)
+    assert np.allclose(np.einsum("nij,nik->njk", frames[:, :3, :3], frames[:, :3, :3]), np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(frames[:, :3, :3]), 1.0)
+    assert np.allclose(frames[4, :3, 0], (0.0, 1.0, 0.0))
+    ref = Rotation.from_euler("ZYX", v[:, 3:], degrees=True).as_matrix()
+    assert np.allclose(out[:, :3, :3], ref, atol=1e-12)
+    with pytest.raises(InputError, match="out has shape"):
+        pose_matrix(v, out=np.empty((n - 1, 4, 4)))
 
 
 def test_vector_round_trip(rng):
