@@ -5,9 +5,9 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from robot import interpolation as poses_module
+from robot import parallel
 from robot.exceptions import InputError
 from robot.interpolation import interpolate_poses
-from robot import parallel
 from robot.poses import check_rigid, invert, pose_matrix, pose_vector, tool_frames
 
 
