@@ -33,12 +33,13 @@ def move_seconds(
     lin = ~pct & np.isfinite(speed) & (speed > 0)
     dist = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
     t[1:] = np.where(lin, dist / np.where(lin, speed, 1.0), 0.0)
-    if pct.any():
-        dq = np.abs(np.diff(q, axis=0))
-        frac = np.where(pct, speed / 100.0, 1.0)
-        joint = np.nanmax(dq / (frac[:, None] * np.asarray(joint_max_speed, dtype=float)), axis=1, initial=0.0)
-        t[1:] = np.where(pct, np.nan_to_num(joint), t[1:])
-    return np.nan_to_num(t)
+    k = np.flatnonzero(pct)  # the joint moves (into targets k + 1), alone: no (M,6) temporaries
+    if k.size:
+        dq = np.abs(q[k + 1] - q[k])
+        top = (speed[k] / 100.0)[:, None] * np.asarray(joint_max_speed, dtype=float)  # deg/s at R=
+        joint = np.nanmax(dq / top, axis=1, initial=0.0)
+        t[k + 1] = np.nan_to_num(joint)
+    return np.nan_to_num(t, copy=False)
 
 
 @dataclass(frozen=True)

@@ -565,13 +565,19 @@ def _sample_check(m: _Moves, s: VerifySettings, planned, pieces: list[tuple[int,
 def _check_limits(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
     """Every joint inside its limits by margin_deg."""
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
-    ok_q = np.isfinite(m.q).all(axis=1)
-    margin = np.minimum(m.q - lo, hi - m.q)
-    if ok_q.any():
-        report.min_margin_deg = float(np.nanmin(margin[ok_q]))
-    bad = np.flatnonzero(ok_q & (margin < s.margin_deg).any(axis=1))
-    for i in bad[:5]:
-        j = int(np.argmin(margin[i]))
+    least, bad = np.inf, []
+    for a in range(0, len(m.q), RUN_PIECE):  # a piece at a time: no (M,6) temporaries
+        q = m.q[a : a + RUN_PIECE]
+        ok_q = np.isfinite(q).all(axis=1)
+        margin = np.minimum(q - lo, hi - q)
+        if ok_q.any():
+            least = min(least, float(margin[ok_q].min()))
+        if len(bad) < 5:
+            bad.extend((a + np.flatnonzero(ok_q & (margin < s.margin_deg).any(axis=1))[: 5 - len(bad)]).tolist())
+    if np.isfinite(least):
+        report.min_margin_deg = least
+    for i in bad:
+        j = int(np.argmin(np.minimum(m.q[i] - lo, hi - m.q[i])))
         m.problem(
             int(i),
             f"J{j + 1} = {m.q[i, j]:.3f} deg is within {s.margin_deg:g} deg of (or beyond) its limits "
@@ -607,7 +613,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     report.cycle, prof = program_cycle(
         model,
         np.nan_to_num(xyz),
-        np.nan_to_num(m.q),
+        m.q if np.isfinite(m.q).all() else np.nan_to_num(m.q),  # (no copy of a million joints when finite)
         np.where(np.isfinite(m.speed), m.speed, 1.0),
         m.pct,
         on,
@@ -627,7 +633,8 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     t_lin = np.where(lin, t[1:], 0.0)
     timed = lin & (t_lin > 1e-9)
     # each joint's speed over its limit on the timed linear moves (0 elsewhere), in one (M-1,6) array
-    ratio = np.abs(np.diff(m.q, axis=0))
+    ratio = np.subtract(m.q[1:], m.q[:-1])  # np.diff's steps, made absolute in place
+    np.abs(ratio, out=ratio)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio /= t_lin[:, None]
         ratio /= model.joint_max_speed
@@ -659,13 +666,19 @@ def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyR
     sag = np.full(len(m.q), np.nan)
     ok = np.isfinite(m.q).all(axis=1)
     for h in np.unique(m.tool[ok]):  # one batch per tool number
-        rows = ok & (m.tool == h)
+        rows = np.flatnonzero(ok & (m.tool == h))
         mass, com = s.tool_load.get(int(h), (0.0, (0.0, 0.0, 0.0)))
         load = ToolLoad.of(model, s.tool_tcp.get(int(h), model.tool), mass, com)
-        qa, out[rows] = load.loaded(m.q[rows], SAG_TOL_DEG)
+        q = m.q[rows]
+        qa = load.settled(q, SAG_TOL_DEG)  # one fixed point over the whole batch (its tolerance is on all)
         # the sag of the pose the loaded arm reaches (pre-compensated: the plan's), were it commanded as it is
-        sagged = load.loaded(qa, SAG_TOL_DEG)[1] if s.compensated_deflection else out[rows]
-        sag[rows] = np.linalg.norm(sagged - load.tcp(qa if s.compensated_deflection else m.q[rows]), axis=1)
+        again = load.settled(qa, SAG_TOL_DEG) if s.compensated_deflection else None
+        for a in range(0, len(rows), RUN_PIECE):  # the TCP positions a piece at a time: no (M,3) temporaries
+            r, b = rows[a : a + RUN_PIECE], a + RUN_PIECE
+            out[r] = load.tcp(qa[a:b])
+            sagged = load.tcp(again[a:b]) if again is not None else out[r]
+            sag[r] = np.linalg.norm(sagged - load.tcp(qa[a:b] if again is not None else q[a:b]), axis=1)
+        del q, qa, again
     on = _on_plan(m, s) & ok
     if on.any():
         report.sag_mm = (float(np.max(sag[on])), float(np.sqrt(np.mean(sag[on] ** 2))))

@@ -44,7 +44,9 @@ def gravity_model(model: RobotModel, mass_kg: float, com_mm) -> tuple[RobotModel
 def joint_deflection(model: RobotModel, q: np.ndarray, wrench: np.ndarray) -> np.ndarray:
     """Joint deflections (N, 6) deg of joints q (N, 6) deg under a wrench at the model's TCP."""
     k = np.asarray(model.joint_stiffness, dtype=float) * 1000.0  # N*m/rad -> N*mm/rad
-    return np.degrees(load_torques(model, q, wrench) / k)
+    out = load_torques(model, q, wrench)
+    out /= k  # in place: no (N, 6) temporaries beside the torques
+    return np.degrees(out, out=out)
 
 
 def loaded_joints(
@@ -59,14 +61,20 @@ def loaded_joints(
     q_cmd = np.atleast_2d(np.asarray(q_cmd, dtype=float))
     qa = q_cmd.copy()
     for _ in range(max_iter):  # each iteration is one batched Jacobian over the whole path
-        nxt = q_cmd + joint_deflection(model, qa, wrench)
-        done = np.abs(nxt - qa).max() < tol_deg
+        nxt = joint_deflection(model, qa, wrench)
+        nxt += q_cmd
+        done = _largest_change(nxt, qa) < tol_deg
         qa = nxt
         if done:
             return qa
     raise InputError(
         f"the loaded arm does not settle within {max_iter} iterations: the load is too large for the joint stiffnesses"
     )
+
+
+def _largest_change(a: np.ndarray, b: np.ndarray, rows: int = 65536) -> float:
+    """max |a - b| over arrays (N, 6), a block of rows at a time (no (N, 6) temporaries); NaN if any is."""
+    return float(np.max([np.abs(a[i : i + rows] - b[i : i + rows]).max() for i in range(0, len(a), rows)], initial=0.0))
 
 
 def precompensate(model: RobotModel, q_plan: np.ndarray, wrench: np.ndarray) -> np.ndarray:
@@ -93,8 +101,12 @@ class ToolLoad:
     def loaded(self, q_cmd: np.ndarray, tol_deg: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
         """The joints (N,6) deg commanded joints settle at under the weight (to tol_deg, see
         loaded_joints), and their TCP positions (N,3) mm."""
-        qa = loaded_joints(self.load_model, q_cmd, self.wrench, tol_deg)
+        qa = self.settled(q_cmd, tol_deg)
         return qa, tcp_positions(self.tool_model, qa)
+
+    def settled(self, q_cmd: np.ndarray, tol_deg: float = 1e-10) -> np.ndarray:
+        """The joints (N,6) deg commanded joints settle at under the weight (to tol_deg, see loaded_joints)."""
+        return loaded_joints(self.load_model, q_cmd, self.wrench, tol_deg)
 
     def tcp(self, q: np.ndarray) -> np.ndarray:
         """TCP positions (N,3) mm of joints q (N,6) deg, unloaded."""

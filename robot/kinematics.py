@@ -114,20 +114,21 @@ def _frames(chain: _Chain, c: np.ndarray, s: np.ndarray, keep: bool):
     return cols[0], cols[1], cols[2], Pt, axes, origins, frames
 
 
-def _chain_angles(model: RobotModel, q: np.ndarray) -> tuple[int, _Chain, np.ndarray]:
-    """(N, the model's DH chain constants, DH angles (N,6) rad) of joints q (N,6) or (6,) deg."""
+def _chain_joints(model: RobotModel, q: np.ndarray) -> tuple[int, _Chain, np.ndarray]:
+    """(N, the model's DH chain constants, joints (N,6) deg) of joints q (N,6) or (6,) deg; each chunk of
+    the work turns its own rows into DH angles (model.to_dh), on the pool's threads."""
     q = _as_joints(q)
-    return q.shape[0], model.derived("kinematics.chain", _Chain), model.to_dh(q)
+    return q.shape[0], model.derived("kinematics.chain", _Chain), q
 
 
 def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """World -> TCP poses (N,4,4), mm, for controller joint angles q (N,6) or (6,) in degrees."""
-    n, chain, theta = _chain_angles(model, q)
+    n, chain, q = _chain_joints(model, q)
     out = np.zeros((n, 4, 4))
     out[:, 3, 3] = 1.0
 
     def work(lo: int, hi: int) -> None:
-        th = theta[lo:hi].T
+        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
         X, Y, Z, P, *_ = _frames(chain, np.cos(th), np.sin(th), keep=False)
         o = out[lo:hi]
         for k in range(3):
@@ -144,13 +145,13 @@ def wrench_torques(model: RobotModel, q: np.ndarray, wrench: np.ndarray) -> np.n
     """Joint torques (N,6) (N*mm) of a wrench (6,) or (N,6) at the TCP in the world frame of fk (force N,
     moment N*mm): J^T w with J the world-frame geometric Jacobian, each joint's sign_i (z_i x (p - o_i)
     . F + z_i . M) from one chain walk, without forming the (N,6,6) Jacobian."""
-    n, chain, theta = _chain_angles(model, q)
+    n, chain, q = _chain_joints(model, q)
     w = np.broadcast_to(np.asarray(wrench, dtype=float), (n, 6))
     sign = model.joint_sign
     out = np.empty((n, 6))
 
     def work(lo: int, hi: int) -> None:
-        th = theta[lo:hi].T
+        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
         _, _, _, P, axes, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
         F, M = w[lo:hi, :3].T, w[lo:hi, 3:].T
         for i in range(6):
@@ -173,13 +174,13 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
     """
     if frame not in ("world", "base", "tool"):
         raise InputError(f"jacobian frame: expected 'world', 'base' or 'tool', got {frame!r}")
-    n, chain, theta = _chain_angles(model, q)
+    n, chain, q = _chain_joints(model, q)
     sign = model.joint_sign
     out = np.empty((n, 6, 6))
     Rb = model.base[:3, :3]
 
     def work(lo: int, hi: int) -> None:
-        th = theta[lo:hi].T
+        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
         X, Y, Z, P, axes, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
         m = hi - lo
         o = out[lo:hi]
@@ -207,11 +208,11 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
 
 def tcp_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """The TCP positions (N,3) mm of fk(model, q), bit for bit, without the rotations (3 numbers a pose, not 16)."""
-    n, chain, theta = _chain_angles(model, q)
+    n, chain, q = _chain_joints(model, q)
     out = np.empty((n, 3))
 
     def work(lo: int, hi: int) -> None:
-        th = theta[lo:hi].T
+        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
         P = _frames(chain, np.cos(th), np.sin(th), keep=False)[3]
         for k in range(3):
             out[lo:hi, k] = P[k]
@@ -222,13 +223,13 @@ def tcp_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def fk_and_origins(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """fk(model, q) (N,4,4) and joint_origins(model, q) (N,7,3), mm, from one walk of the chain."""
-    n, chain, theta = _chain_angles(model, q)
+    n, chain, q = _chain_joints(model, q)
     poses = np.zeros((n, 4, 4))
     poses[:, 3, 3] = 1.0
     out = np.empty((n, 7, 3))
 
     def work(lo: int, hi: int) -> None:
-        th = theta[lo:hi].T
+        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
         X, Y, Z, P, _, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
         o = poses[lo:hi]
         for k in range(3):
@@ -244,12 +245,12 @@ def fk_and_origins(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.nda
 def dh_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """The DH frames (N,7,4,4) in the world frame for joints q (N,6) deg: frame 0 (the base) .. frame 6
     (the flange), from the same chain walk as fk (a drawing of the links)."""
-    n, chain, theta = _chain_angles(model, q)
+    n, chain, q = _chain_joints(model, q)
     out = np.zeros((n, 7, 4, 4))
     out[:, :, 3, 3] = 1.0
 
     def work(lo: int, hi: int) -> None:
-        th = theta[lo:hi].T
+        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
         *_, frames = _frames(chain, np.cos(th), np.sin(th), keep=True)
         for f, cols in enumerate(frames):
             for j, col in enumerate(cols):
@@ -262,11 +263,11 @@ def dh_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def joint_origins(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """DH frame origins (N,7,3) mm in the world frame for joints q (N,6) deg: o_0 (the base) .. o_6 (the flange)."""
-    n, chain, theta = _chain_angles(model, q)
+    n, chain, q = _chain_joints(model, q)
     out = np.empty((n, 7, 3))
 
     def work(lo: int, hi: int) -> None:
-        th = theta[lo:hi].T
+        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
         _, _, _, _, _, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
         for i, o in enumerate(origins):
             for k in range(3):

@@ -261,11 +261,12 @@ def blends(xyz: np.ndarray, zone_mm: np.ndarray, stop: np.ndarray) -> tuple[np.n
     phi = np.zeros(m)
     if m < 3:
         return d, R, phi
-    seg = np.diff(xyz, axis=0)
-    L = np.linalg.norm(seg, axis=1)
-    u = seg / np.where(L > 0, L, 1.0)[:, None]
-    cosang = np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)
-    turn = np.arccos(cosang)  # at targets 1..m-2
+    u = np.diff(xyz, axis=0)
+    L = np.linalg.norm(u, axis=1)
+    u /= np.where(L > 0, L, 1.0)[:, None]  # the unit directions, in place of the steps
+    turn = np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)
+    del u
+    np.arccos(turn, out=turn)  # at targets 1..m-2
     inner = np.minimum(np.minimum(np.asarray(zone_mm, dtype=float)[1:-1], 0.5 * L[:-1]), 0.5 * L[1:])
     inner = np.where(np.asarray(stop, dtype=bool)[1:-1] | (L[:-1] <= 0) | (L[1:] <= 0), 0.0, np.maximum(inner, 0.0))
     bend = turn > STRAIGHT_RAD
@@ -323,7 +324,9 @@ def profile(
     arc = np.where(np.isfinite(R) & (phi > 0), np.where(np.isfinite(R), R, 0.0) * phi, 0.0)  # the arc at target i
     length = np.zeros(m)  # move i: half the arc at target i-1, the straight part, half the arc at target i
     length[1:] = np.maximum(L[1:] - d[:-1] - d[1:], 0.0) + 0.5 * (arc[:-1] + arc[1:])
+    del L, d, R, phi, a_j, centripetal, arc  # (a long program's per-move arrays: not held while solving)
     u = _junction_speeds(limit, length, acc, jerk)
+    del limit
     v_in = np.zeros(m)
     v_in[1:] = u[:-1]
     t_lin, vc = move_seconds_straight(v_in, u, vmax, length, acc, jerk)
@@ -354,14 +357,24 @@ def _junction_speeds(limit: np.ndarray, length: np.ndarray, acc: np.ndarray, jer
     recurrences, v_i^2 <= v_{i-1}^2 + 2 a s_i, solved with cumulative sums), which the S-curve can only
     lower; then lower the junctions that a neighbour's S-curve cannot reach, sweep by sweep, touching
     only the neighbours of what changed (a ramp over k moves takes k sweeps)."""
+    # (in place where the formula allows: a long program's per-move arrays, the same operations)
     u2 = limit**2
     gain = 2.0 * acc * length
     B = np.cumsum(gain)
-    u2 = B + np.minimum.accumulate(u2 - B)  # forward: v_i^2 <= min_k (v_k^2 + sum of gains k+1..i)
+    u2 -= B  # forward: v_i^2 <= min_k (v_k^2 + sum of gains k+1..i) = B_i + running min of (v^2 - B)
+    np.minimum.accumulate(u2, out=u2)
+    u2 += B
+    del B
     back = np.concatenate([gain[1:], [0.0]])[::-1]
+    del gain
     Bb = np.cumsum(back)
-    u2 = (Bb + np.minimum.accumulate(u2[::-1] - Bb))[::-1]
-    u = np.sqrt(np.maximum(u2, 0.0))
+    del back
+    u2 = u2[::-1] - Bb  # backward: the same, from the end
+    np.minimum.accumulate(u2, out=u2)
+    u2 += Bb
+    del Bb
+    u = np.sqrt(np.maximum(u2[::-1], 0.0))
+    del u2
     n = len(u)
     tol = 1e-9 * (1.0 + float(limit.max(initial=0.0)))
     # only a junction faster than a neighbour can be out of that neighbour's S-curve reach (equal speeds

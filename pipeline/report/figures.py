@@ -55,7 +55,7 @@ def sag_profile(robot: RobotModel, q: np.ndarray, placed, tools: dict, compensat
         load = ToolLoad.of(robot, use.tcp, use.mass_kg, use.com_mm)
         q_cmd = q[idx[rows]]
         # the joints the plan needs: the loaded pose of pre-compensated targets, else the targets
-        q_plan = load.loaded(q_cmd)[0] if compensated else q_cmd
+        q_plan = load.settled(q_cmd) if compensated else q_cmd
         target = load.tcp(q_plan)
         plain[rows] = np.linalg.norm(load.loaded(q_plan)[1] - target, axis=1)
         fixed[rows] = np.linalg.norm(load.loaded(load.precompensate(q_plan))[1] - target, axis=1)
