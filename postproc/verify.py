@@ -260,8 +260,9 @@ def _sequence(tables: list[MoveTable], problems: list[Problem], external=()):
 @dataclass
 class _Moves:
     """Every move of the programs in execution order: what the programs say (values, frame,
-    interpolation, speed, tool), then what re-simulation finds (TCP poses, joints, the smallest
-    singularity measures on the way into each move); problem(i, reason) reports move i."""
+    interpolation, speed, tool), then what re-simulation finds (TCP positions, joints, the smallest
+    singularity measures on the way into each move); problem(i, reason) reports move i. The TCP
+    poses are built a piece at a time when they are needed (poses), not held for every move."""
 
     values: np.ndarray
     is_joint: np.ndarray
@@ -271,7 +272,8 @@ class _Moves:
     pct: np.ndarray
     tool: np.ndarray
     problem: Callable[[int, str], None]
-    tcp: np.ndarray = field(init=False)
+    #: the TCP positions (M,3) mm of the simulated moves (NaN: not simulated)
+    xyz: np.ndarray = field(init=False)
     q: np.ndarray = field(init=False)
     sing: np.ndarray = field(init=False)
     #: every simulated configuration on the way (targets and interpolated samples) and the move it leads to
@@ -288,12 +290,33 @@ class _Moves:
     level: np.ndarray = field(init=False, default=None)
     zone_given: np.ndarray = field(init=False, default=None)
     accel_level: np.ndarray = field(init=False, default=None)
+    #: what poses() builds from (set by _solve_moves): the Cartesian moves (M,), the robot's base
+    #: (None: the world frame), and the joint moves' rows (J,) with their TCP poses (J,4,4) by FK
+    cart: np.ndarray = field(init=False, default=None)
+    base: np.ndarray | None = field(init=False, default=None)
+    joint_rows: np.ndarray = field(init=False, default=None)
+    joint_T: np.ndarray = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         n = len(self.values)
-        self.tcp = np.full((n, 4, 4), np.nan)
+        self.xyz = np.full((n, 3), np.nan)
         self.q = np.full((n, 6), np.nan)
         self.sing = np.full((n, 3), np.inf)  # wrist deg, shoulder mm, elbow deg
+
+    def poses(self, a: int, b: int) -> np.ndarray:
+        """The TCP poses (b-a,4,4) (mm) of moves a..b-1: a Cartesian move's target as written (in the
+        world frame), a joint move's by FK, NaN for a move not simulated."""
+        T = np.full((b - a, 4, 4), np.nan)
+        c = np.flatnonzero(self.cart[a:b])
+        if c.size == b - a:
+            pose_matrix(self.values[a:b], out=T)
+        elif c.size:
+            T[c] = pose_matrix(self.values[a + c])
+        if self.base is not None and c.size:
+            T[c] = self.base @ T[c]
+        lo, hi = np.searchsorted(self.joint_rows, [a, b])
+        T[self.joint_rows[lo:hi] - a] = self.joint_T[lo:hi]
+        return T
 
 
 def verify(programs, model: RobotModel, planned=None, settings: VerifySettings | None = None) -> VerifyReport:
@@ -475,17 +498,24 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     models = {h: model.with_tool(s.tool_tcp[h]) if h in s.tool_tcp else model for h in np.unique(m.tool).tolist()}
     cart = ~m.is_joint & ~m.is_var
     cidx = np.flatnonzero(cart)
-    if cidx.size:  # every row's values as a pose, in place (no copy of a million poses); then the others'
-        pose_matrix(m.values, out=m.tcp)
-        m.tcp[~cart] = np.nan
-        if not np.array_equal(model.base, np.eye(4)):
-            m.tcp[cidx] = model.base @ m.tcp[cidx]
+    m.cart = cart
+    m.base = None if np.array_equal(model.base, np.eye(4)) else model.base
+    if m.base is None:  # a target's position is its values' (pose_matrix copies them)
+        m.xyz[cidx] = m.values[cidx, :3]
+    else:
+        for a in range(0, len(cidx), RUN_PIECE):
+            r = cidx[a : a + RUN_PIECE]
+            m.xyz[r] = (m.base @ pose_matrix(m.values[r]))[:, :3, 3]
     joint = m.is_joint & ~m.is_var
+    m.joint_rows = np.flatnonzero(joint)
+    m.joint_T = np.empty((len(m.joint_rows), 4, 4))
     for h, mh in models.items():
-        idx = np.flatnonzero(joint & (m.tool == h))
-        if idx.size:
+        k = np.flatnonzero(m.tool[m.joint_rows] == h)
+        if k.size:
+            idx = m.joint_rows[k]
             m.q[idx] = m.values[idx]
-            m.tcp[idx] = fk(mh, m.values[idx])
+            m.joint_T[k] = fk(mh, m.values[idx])
+            m.xyz[idx] = m.joint_T[k, :3, 3]
     # runs: consecutive Cartesian moves of one tool share the posture they started in
     switch = np.concatenate([[False], m.tool[1:] != m.tool[:-1]])
     for i in np.flatnonzero(switch & cart & np.concatenate([[False], cart[:-1]]))[:5]:
@@ -510,8 +540,9 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         mh = models[int(m.tool[a])]
         prev = m.q[a - 1] if a > 0 and np.isfinite(m.q[a - 1]).all() and m.tool[a - 1] == m.tool[a] else None
         # a later piece keeps the posture its run began in (not re-derived from the configuration)
-        T_prev = m.tcp[a - 1] if prev is not None else None
-        qrun, fail = _solve_run(mh, T_prev, prev, m.tcp[a:b], m.interp[a:b], s, posture.get(run))
+        T = m.poses(a - 1, b) if prev is not None else m.poses(a, b)
+        T_prev, T = (T[0], T[1:]) if prev is not None else (None, T)
+        qrun, fail = _solve_run(mh, T_prev, prev, T, m.interp[a:b], s, posture.get(run))
         if fail is not None:
             i, reason = fail
             m.problem(a + i, reason)
@@ -552,7 +583,7 @@ def _sample_check(m: _Moves, s: VerifySettings, planned, pieces: list[tuple[int,
     for k, (run, a, b) in enumerate(pieces):
         first = k == 0 or pieces[k - 1][0] != run  # a run's first piece starts from what came before it
         known = a > 0 and m.tool[a - 1] == m.tool[a] and (not first or bool(np.isfinite(m.q[a - 1]).all()))
-        seq = m.tcp[a - 1 : b] if known else m.tcp[a:b]
+        seq = m.poses(a - 1, b) if known else m.poses(a, b)
         interp = m.interp[a:b] if known else m.interp[a + 1 : b]
         linear = np.concatenate([[False], interp != "P"])
         counts = sample_counts(seq, s.sample_mm, s.sample_deg, linear) if len(seq) > 1 else np.zeros(0, int)
@@ -607,7 +638,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     by_level = MotionLimits.of(model).zone_mm(m.level)
     zone = np.where(np.isnan(m.zone_given), by_level, np.maximum(np.nan_to_num(m.zone_given), 0.0))
     changes = int(np.count_nonzero(m.tool[1:] != m.tool[:-1]))
-    xyz = m.tcp[:, :3, 3]
+    xyz = m.xyz
     ok = np.isfinite(xyz).all() and np.isfinite(m.speed).all()
     t = move_seconds(xyz, m.q, m.speed, m.pct, model.joint_max_speed)
     report.cycle, prof = program_cycle(
@@ -652,7 +683,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
 
 def _on_plan(m: _Moves, s: VerifySettings) -> np.ndarray:
     """(M,) moves that belong to the planned path: simulated, and not a tool change's move home."""
-    keep = np.isfinite(m.tcp[:, 0, 3])
+    keep = np.isfinite(m.xyz[:, 0])
     if s.tool_change_home is not None:
         keep &= ~(m.is_joint & np.all(np.abs(m.values - np.asarray(s.tool_change_home)) < 1e-3, axis=1))
     return keep
@@ -689,7 +720,7 @@ def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyR
 def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loaded: np.ndarray | None = None) -> None:
     """The TCP targets on the planned path (a Toolpath or points (N,3) mm) within path_tolerance_mm;
     for pre-compensated targets the loaded TCP positions (M,3) within max_loaded_error_mm instead."""
-    tcp = m.tcp[:, :3, 3] if loaded is None else loaded
+    tcp = m.xyz if loaded is None else loaded
     tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
     on = np.flatnonzero(_on_plan(m, s))
     unsimulated = ~np.isfinite(tcp[on]).all(axis=1)
@@ -849,7 +880,7 @@ def _collision_context(m: _Moves, s: VerifySettings, planned, loaded: np.ndarray
         unverified.append("collisions with the part as built are not checked: no planned path")
     if planned is not None and hasattr(planned, "layer"):
         on = _on_plan(m, s)
-        pos = m.tcp[on, :3, 3] if loaded is None else loaded[on]
+        pos = m.xyz[on] if loaded is None else loaded[on]
         tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
         point = _plan_points(pos, np.asarray(planned.points, dtype=float), tol)
         if point is not None:
