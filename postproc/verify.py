@@ -89,6 +89,9 @@ RUN_PIECE = 20_000
 #: by more; the error left is the contraction, about 1e-3 for this arm under its 227 kg tool, times that:
 #: 1e-7 deg, a few nm at the TCP): two torque evaluations along the path instead of three.
 SAG_TOL_DEG = 1e-4
+#: Moves whose loaded TCP positions and sag are computed at once (large: each batch of FK shares out on the
+#: worker threads; small beside a long program's per-move arrays).
+SAG_PIECE = 250_000
 
 
 @dataclass
@@ -641,11 +644,12 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     xyz = m.xyz
     ok = np.isfinite(xyz).all() and np.isfinite(m.speed).all()
     t = move_seconds(xyz, m.q, m.speed, m.pct, model.joint_max_speed)
+    # (a million moves' columns are not copied where they are finite)
     report.cycle, prof = program_cycle(
         model,
-        np.nan_to_num(xyz),
-        m.q if np.isfinite(m.q).all() else np.nan_to_num(m.q),  # (no copy of a million joints when finite)
-        np.where(np.isfinite(m.speed), m.speed, 1.0),
+        xyz if ok else np.nan_to_num(xyz),
+        m.q if np.isfinite(m.q).all() else np.nan_to_num(m.q),
+        m.speed if ok else np.where(np.isfinite(m.speed), m.speed, 1.0),
         m.pct,
         on,
         zone,
@@ -700,12 +704,12 @@ def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyR
         rows = np.flatnonzero(ok & (m.tool == h))
         mass, com = s.tool_load.get(int(h), (0.0, (0.0, 0.0, 0.0)))
         load = ToolLoad.of(model, s.tool_tcp.get(int(h), model.tool), mass, com)
-        q = m.q[rows]
+        q = m.q if len(rows) == len(m.q) else m.q[rows]  # (every move: not copied)
         qa = load.settled(q, SAG_TOL_DEG)  # one fixed point over the whole batch (its tolerance is on all)
         # the sag of the pose the loaded arm reaches (pre-compensated: the plan's), were it commanded as it is
         again = load.settled(qa, SAG_TOL_DEG) if s.compensated_deflection else None
-        for a in range(0, len(rows), RUN_PIECE):  # the TCP positions a piece at a time: no (M,3) temporaries
-            r, b = rows[a : a + RUN_PIECE], a + RUN_PIECE
+        for a in range(0, len(rows), SAG_PIECE):  # the TCP positions a piece at a time: no (M,3) temporaries
+            r, b = rows[a : a + SAG_PIECE], a + SAG_PIECE
             out[r] = load.tcp(qa[a:b])
             sagged = load.tcp(again[a:b]) if again is not None else out[r]
             sag[r] = np.linalg.norm(sagged - load.tcp(qa[a:b] if again is not None else q[a:b]), axis=1)

@@ -25,6 +25,8 @@ from robot.model import RobotModel
 
 #: Standard gravity, m/s^2.
 GRAVITY = 9.81
+#: Joint configurations the loaded arm's fixed point updates at once (each row settles on its own).
+SETTLE_ROWS = 262_144
 
 
 def load_torques(model: RobotModel, q: np.ndarray, wrench: np.ndarray) -> np.ndarray:
@@ -59,22 +61,21 @@ def loaded_joints(
     factor (about 1e-3 for a stiff arm) times that: 1e-6 deg, nm at the TCP, takes three
     iterations, the default five."""
     q_cmd = np.atleast_2d(np.asarray(q_cmd, dtype=float))
+    w = np.asarray(wrench, dtype=float)
     qa = q_cmd.copy()
     for _ in range(max_iter):  # each iteration is one batched Jacobian over the whole path
-        nxt = joint_deflection(model, qa, wrench)
-        nxt += q_cmd
-        done = _largest_change(nxt, qa) < tol_deg
-        qa = nxt
-        if done:
+        change = 0.0
+        for a in range(0, len(qa), SETTLE_ROWS):  # a block of rows at a time, in place: no (N,6) temporaries
+            b = a + SETTLE_ROWS
+            nxt = joint_deflection(model, qa[a:b], w[a:b] if w.ndim == 2 else w)
+            nxt += q_cmd[a:b]
+            change = np.max([change, np.abs(nxt - qa[a:b]).max(initial=0.0)])  # NaN stays NaN: never settled
+            qa[a:b] = nxt
+        if change < tol_deg:
             return qa
     raise InputError(
         f"the loaded arm does not settle within {max_iter} iterations: the load is too large for the joint stiffnesses"
     )
-
-
-def _largest_change(a: np.ndarray, b: np.ndarray, rows: int = 65536) -> float:
-    """max |a - b| over arrays (N, 6), a block of rows at a time (no (N, 6) temporaries); NaN if any is."""
-    return float(np.max([np.abs(a[i : i + rows] - b[i : i + rows]).max() for i in range(0, len(a), rows)], initial=0.0))
 
 
 def precompensate(model: RobotModel, q_plan: np.ndarray, wrench: np.ndarray) -> np.ndarray:

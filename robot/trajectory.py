@@ -336,13 +336,15 @@ def profile(
         seconds[1:] = np.where(joint[1:], _joint_seconds(q, speed, joint, limits, scale), seconds[1:])
     dwell = np.zeros(m) if dwell_before is None else np.asarray(dwell_before, dtype=float)
     start = np.concatenate([[0.0], np.cumsum(seconds)[:-1]]) + np.cumsum(dwell)
+    for v in (v_in, u, vc, length):  # a joint move has no TCP speed profile (in place: these are this call's)
+        v[joint] = 0.0
     return MoveProfile(
         seconds=seconds,
         start_s=start,
-        v_in=np.where(joint, 0.0, v_in),
-        v_out=np.where(joint, 0.0, u),
-        v_cruise=np.where(joint, 0.0, vc),
-        length_mm=np.where(joint, 0.0, length),
+        v_in=v_in,
+        v_out=u,
+        v_cruise=vc,
+        length_mm=length,
         accel=acc,
         jerk=jerk,
         joint=joint,
