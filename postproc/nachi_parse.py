@@ -260,6 +260,7 @@ SIGNAL_FORMS = {
 }
 _CALL_LINE = re.compile(r"^[ \t]*CALLP[ \t]+(?:(\d{1,5})|\[[ \t]*(\d{1,5})[ \t]*\])" + _TAIL, re.M)
 _END_LINE = re.compile(r"^[ \t]*END" + _TAIL, re.M)
+_NOT_A_MOVE = re.compile(r"\n(?!MOVEX)")  # a line break before a line that does not start with MOVEX
 _NOTE_LINE = re.compile(r"^[ \t]*(?:'[^\r\n]*|REM(?:[ \t][^\r\n]*)?)?\r?$", re.M)  # blank, ' comment, REM
 _ANY_MOVEX = re.compile(r"^[ \t]*MOVEX\b", re.I)
 #: Controller syntax that is valid NACHI but that robohm does not model: such a line makes the
@@ -368,12 +369,9 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     if text.count("\r") != text.count("\r\n"):
         return None
     moves = _STRICT_MOVES.findall(text)
-    lines = text.split("\n")
-    if text.endswith("\n"):
-        lines.pop()  # nothing after the last newline: not a line
     # every line that is not a MOVEX (and, from the count, no MOVEX of another shape or indented)
-    others = [(k, ln) for k, ln in enumerate(lines) if ln[:5] != "MOVEX"]
-    if len(moves) + len(others) != len(lines):
+    others, n_lines = _other_lines(text)
+    if len(moves) + len(others) != n_lines:
         return None  # a MOVEX line of another shape
     ends = 0
     # (moves before, kind, port, value): an event on line k, the j-th line that is not a move, follows k - j moves
@@ -453,6 +451,22 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         accuracy=acc,
         accel_level=ac,
     )
+
+
+def _other_lines(text: str) -> tuple[list[tuple[int, str]], int]:
+    """(0-based line, its text) of every line of text that does not start with MOVEX, and the number of
+    lines (nothing after a last newline is a line), found without splitting the text into its lines."""
+    starts = [0] if text[:5] != "MOVEX" else []
+    starts += [m.end() for m in _NOT_A_MOVE.finditer(text)]
+    if starts and starts[-1] == len(text) and text.endswith("\n"):
+        starts.pop()  # nothing after the last newline: not a line
+    out, line, seen = [], 0, 0
+    for a in starts:
+        line += text.count("\n", seen, a)
+        seen = a
+        end = text.find("\n", a)
+        out.append((line, text[a : end if end >= 0 else len(text)]))
+    return out, text.count("\n") + (0 if text.endswith("\n") else 1)
 
 
 def _head_fields(heads: list[str]) -> tuple[list[int], list[int], list[int], list[int]]:
