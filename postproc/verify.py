@@ -57,7 +57,7 @@ from robot.kinematics import (
 )
 from robot.model import RobotModel
 from robot.poses import pose_matrix, pose_vector
-from robot.trajectory import MotionLimits, MoveProfile
+from robot.trajectory import MotionLimits
 from robot.wording import counted
 from slicing.toolpath import DEPOSIT, INK, MACHINE
 
@@ -121,9 +121,9 @@ class VerifyReport:
     loaded_error_mm: tuple[float, float] | None = None
     sag_mm: tuple[float, float] | None = None
     compensated: bool = False
-    #: the motion model's run of every move (robot.trajectory.MoveProfile, execution order; None when a
-    #: move is not simulated)
-    motion: MoveProfile | None = None
+    #: the motion model's seconds of every move (M,) s in execution order (robot.trajectory.profile; None
+    #: when a move is not simulated)
+    move_seconds: np.ndarray | None = None
     #: the motion model's seconds of the move into each planned path point (N,), when the program's moves
     #: on the plan are the plan's points one for one; None otherwise
     point_seconds: np.ndarray | None = None
@@ -299,12 +299,26 @@ class _Moves:
     base: np.ndarray | None = field(init=False, default=None)
     joint_rows: np.ndarray = field(init=False, default=None)
     joint_T: np.ndarray = field(init=False, default=None)
+    #: the joint moves to the tool change's home pose (M,) (none without a tool change)
+    at_home: np.ndarray = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         n = len(self.values)
         self.xyz = np.full((n, 3), np.nan)
         self.q = np.full((n, 6), np.nan)
         self.sing = np.full((n, 3), np.inf)  # wrist deg, shoulder mm, elbow deg
+
+    def home_moves(self, home) -> None:
+        """Mark the joint moves to the tool change's home pose `home` (6,) deg (None: no tool change)."""
+        self.at_home = np.zeros(len(self.q), dtype=bool)
+        if home is not None:
+            rows = np.flatnonzero(self.is_joint)
+            self.at_home[rows] = np.all(np.abs(self.values[rows] - np.asarray(home, dtype=float)) < 1e-3, axis=1)
+
+    def solved(self) -> None:
+        """Let go of what only solving reads: the written values, the interpolations and the singularity
+        measures (once checked), a long program's largest columns beside the joints and positions."""
+        self.values = self.interp = self.sing = None
 
     def poses(self, a: int, b: int) -> np.ndarray:
         """The TCP poses (b-a,4,4) (mm) of moves a..b-1: a Cartesian move's target as written (in the
@@ -336,6 +350,7 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     if m is None:
         report.unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
         return report
+    m.home_moves(s.tool_change_home)
     _check_commands(m, s)
     _check_program_rules(m, tables, s)
     # the samples are checked for collisions as they are solved, and let go (postproc.sample_check); for
@@ -345,6 +360,7 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
         model, m, s, report, (lambda pieces: _sample_check(m, s, planned, pieces)) if streamed else None
     )
     _check_singularities(m.sing, s, m.problem, report.warnings, report)
+    m.solved()
     loaded = _loaded_arm(model, m, s, report) if planned is not None and s.tool_load else None
     # pre-compensated targets lie off the plan by the sag: the loaded TCP is what follows it
     follows = loaded if s.compensated_deflection else None
@@ -355,8 +371,8 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     if planned is not None:
         _check_plan(m, planned, s, report, follows)
         on = np.flatnonzero(_on_plan(m, s))
-        if report.motion is not None and len(on) == len(getattr(planned, "points", planned)):
-            report.point_seconds = report.motion.seconds[on]
+        if report.move_seconds is not None and len(on) == len(getattr(planned, "points", planned)):
+            report.point_seconds = report.move_seconds[on]
     report.ok = not report.problems and not report.unverified
     # m's problem() and where() close over m itself: without them the moves' arrays (and the tables
     # they read) go as verify returns, not at the garbage collector's next full pass
@@ -453,7 +469,7 @@ def _check_program_rules(m: _Moves, tables: list[MoveTable], s: VerifySettings) 
             m.problem(i, f"{what}, but no tool change is defined (verify with the cell: --cell)")
             continue
         home = np.asarray(s.tool_change_home, dtype=float)
-        if not (m.is_joint[i - 1] and np.all(np.abs(m.values[i - 1] - home) < 1e-3)):
+        if not m.at_home[i - 1]:
             m.problem(i, f"{what} away from the tool change's home pose ({', '.join(f'{v:g}' for v in home)} deg)")
             continue
         here = m.events[m.events[:, 0] == i]
@@ -474,7 +490,7 @@ def _output_states(m: _Moves, ports) -> dict[int, np.ndarray]:
     """Each output port's state (M,) bool at each move: the value of its last SETM before the move."""
     out = {}
     ev = m.events[m.events[:, 2] == EVENT_OUTPUT]
-    moves = np.arange(len(m.values))
+    moves = np.arange(len(m.q))
     for port in sorted(set(ports)):
         e = ev[ev[:, 3] == port]
         last = np.searchsorted(e[:, 0], moves, side="right") - 1
@@ -661,7 +677,8 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
         s.tool_change_s,
         programmed=t,
     )
-    report.motion = prof if ok else None
+    report.move_seconds = prof.seconds if ok else None
+    del prof  # the profile's other columns (speeds, lengths: about 60 bytes a move) are not kept
     report.duration_s = report.cycle.total_s
     speed, pct = m.speed[1:], m.pct[1:]
     lin = ~pct & np.isfinite(speed) & (speed > 0)
@@ -687,10 +704,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
 
 def _on_plan(m: _Moves, s: VerifySettings) -> np.ndarray:
     """(M,) moves that belong to the planned path: simulated, and not a tool change's move home."""
-    keep = np.isfinite(m.xyz[:, 0])
-    if s.tool_change_home is not None:
-        keep &= ~(m.is_joint & np.all(np.abs(m.values - np.asarray(s.tool_change_home)) < 1e-3, axis=1))
-    return keep
+    return np.isfinite(m.xyz[:, 0]) & ~m.at_home
 
 
 def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> np.ndarray:
@@ -939,7 +953,7 @@ def _check_collisions(
         report.clearance_where = f"{to}, {m.where(near)}"
     if first is not None:
         at, work = ctx.at, ctx.work
-        doing = "while working" if work[i] else ("in a tool change" if _at_home(m, s, i) else "while travelling")
+        doing = "while working" if work[i] else ("in a tool change" if m.at_home[i] else "while travelling")
         where = f"on the way to path point {int(at[i])}" if at is not None else f"on the way to move {i + 1}"
         m.problem(i, f"{first.describe(s.collisions.clearance)} {where} ({doing})")
 
@@ -953,7 +967,7 @@ def _work_codes(m: _Moves, s: VerifySettings, planned, at: np.ndarray | None) ->
     STOCK): the planned kind of the point it goes to (when the moves follow the plan), and only while
     its tool's enable output is on (when the cell names one); without a plan, the tool's own work
     while its output is on."""
-    n = len(m.values)
+    n = len(m.q)
     states = _output_states(m, [o for o in s.tool_outputs.values() if o is not None])
     on = np.zeros(n, dtype=bool)
     has_output = np.zeros(n, dtype=bool)
@@ -968,12 +982,6 @@ def _work_codes(m: _Moves, s: VerifySettings, planned, at: np.ndarray | None) ->
         return np.where(~has_output | on, code, NO_WORK).astype(np.int8)
     work = np.array([s.tool_work.get(int(h), NO_WORK) for h in m.tool.tolist()], dtype=np.int8)
     return np.where(on, work, NO_WORK).astype(np.int8)
-
-
-def _at_home(m: _Moves, s: VerifySettings, i: int) -> bool:
-    """Is move i the tool change's joint move to its home pose?"""
-    home = s.tool_change_home
-    return home is not None and bool(m.is_joint[i] and np.all(np.abs(m.values[i] - np.asarray(home)) < 1e-3))
 
 
 def _plan_points(pos: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
