@@ -133,8 +133,10 @@ def plan_motion(
         names = ", ".join(t.name for t in distinct)
         raise InputError(f"the path uses the tools {names}: the cell needs a [tool_change] to switch between them")
     turn[starts[1:]] = True  # after a tool change the robot comes from the home pose: a joint move
-    q = np.empty((len(path), 6))
-    labels, flags, margin = [], np.zeros(len(path), dtype=np.uint8), np.empty(len(path))
+    whole = len(starts) == 1  # one tool: its solve is the plan's joints (no copy of them)
+    if not whole:
+        q, flags, margin = np.empty((len(path), 6)), np.zeros(len(path), dtype=np.uint8), np.empty(len(path))
+    labels = []
     for a, b in zip(starts, np.append(starts[1:], len(path))):
         use = distinct[code[a]]
         q_start = motion.q_start if a == 0 else change.home_deg
@@ -148,7 +150,10 @@ def plan_motion(
             joint_moves=turn[a:b],
             min_margin_deg=vs.margin_deg,
         )
-        q[a:b], flags[a:b], margin[a:b] = jp.q, jp.flags, jp.margin
+        if whole:
+            q, flags, margin = jp.q, jp.flags.astype(np.uint8, copy=False), jp.margin
+        else:
+            q[a:b], flags[a:b], margin[a:b] = jp.q, jp.flags, jp.margin
         labels.append(jp.label)
     joints = JointPath(q=q, branch=BRANCHES.index(labels[0]), label=labels[0], flags=flags, margin=margin)
     outputs = {k: t.output for k, t in tools.items()}

@@ -213,13 +213,12 @@ def solve_streamed(
                 _fmt(pose[None]),
             )
     br, shift = best
-    q = br.q + shift
+    q = br.q  # the branch's joints, shifted by whole turns in place (the branch goes with this call)
+    q += shift
     wrist_deg, shoulder_mm, elbow_deg = singular
-    chunk = PIECE_SAMPLES
-    flags = np.concatenate(
-        [singularity_flags(model, q[a : a + chunk], wrist_deg, shoulder_mm, elbow_deg) for a in range(0, n, chunk)]
-    )
-    margin = np.minimum(q - lo, hi - q).min(axis=1)
+    blocks = [q[a : a + PIECE_SAMPLES] for a in range(0, n, PIECE_SAMPLES)]  # (no whole-path temporaries)
+    flags = np.concatenate([singularity_flags(model, p, wrist_deg, shoulder_mm, elbow_deg) for p in blocks])
+    margin = np.concatenate([np.minimum(p - lo, hi - p).min(axis=1) for p in blocks])
     return JointPath(q=q, branch=br.b, label=BRANCHES[br.b], flags=flags, margin=margin)
 
 
@@ -237,6 +236,7 @@ def _search(model, pieces: Pieces, ids: list[int], q_start, max_step_deg, min_ma
             if br.missing is not None:
                 break
         if _fails(br, model, q_start, min_margin_deg):
+            br.q = None  # what _failure reads is kept, not the branch's joints
             failures.append(br)
             continue
         shift, margin, _ = br.unwrapped(lo, hi, q_start)
