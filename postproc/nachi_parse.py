@@ -296,6 +296,10 @@ class MoveTable:
     #: 1-based line of each move, for programs of other formats (NACHI programs: found on demand)
     move_lines: np.ndarray | None = None
     call_lines: np.ndarray | None = None
+    #: of a program read by the strict reading: the 0-based line of every line that is not a move (K,)
+    #: and which of them are blank or comments (K,), to find a move's line without reading the text again
+    other_lines: np.ndarray | None = None
+    other_notes: np.ndarray | None = None
     #: the signals, calls and dwells in text order: moves before each (E,), kind (EVENT_OUTPUT, EVENT_WAIT,
     #: EVENT_CALL, EVENT_DELAY), output / input / program number (E,: 0 for a dwell) and value (E,: 1 on,
     #: 0 off; a dwell's milliseconds); None: calls only
@@ -330,6 +334,11 @@ class MoveTable:
         if self.move_lines is not None:
             line = int(self.move_lines[move])
             return line, line
+        if self.other_lines is not None:  # the lines before it: `move` moves and the others before it
+            before = self.other_lines - np.arange(len(self.other_lines))  # moves before each other line
+            j = int(np.searchsorted(before, move, side="right"))
+            line = move + j + 1
+            return line, line - int(np.count_nonzero(self.other_notes[:j]))
         for k, m in enumerate(re.finditer(r"^[ \t]*MOVEX\b", self.text, re.M | re.I)):
             if k == move:
                 return self._line_of_offset(m.start())
@@ -376,8 +385,10 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     ends = 0
     # (moves before, kind, port, value): an event on line k, the j-th line that is not a move, follows k - j moves
     events = []
+    notes = np.zeros(len(others), dtype=bool)
     for j, (k, line) in enumerate(others):
         if _NOTE_LINE.match(line):
+            notes[j] = True
             continue
         if m := _SETM_LINE.match(line):
             if not (1 <= int(m.group(1)) <= MAX_IO and m.group(2) in ("0", "1")):
@@ -450,6 +461,8 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         event_value=ev[:, 2],
         accuracy=acc,
         accel_level=ac,
+        other_lines=np.array([k for k, _ in others], dtype=np.int64),
+        other_notes=notes,
     )
 
 

@@ -183,6 +183,33 @@ def test_the_body_cut_anywhere_is_its_lines_joined(sizes, data):
     assert body.block(a, b) == (["\r\n".join(plain[a:b])] if b > a else [])
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.sampled_from(["move", "move", "move", "comment", "blank", "setm", "delay", "rem"]), max_size=60))
+def test_a_moves_line_and_step_from_the_strict_reading_are_the_texts(kinds):
+    """The strict reading finds move k's line from the lines that are not moves it kept: the line and
+    program step the text itself gives (counted here line by line), and what the line-by-line reading says."""
+    forms = {
+        "move": "MOVEX A=3,AC=0,SM=0,M1X,L,(1.0,2.0,3.0,4.0,5.0,6.0),S=20.0,H=1,MS",
+        "comment": "' a note",
+        "blank": "",
+        "setm": "SETM O11,1",
+        "delay": "DELAY 0.5",
+        "rem": "REM a note",
+    }
+    lines = ["MOVEX A=1P,AC=0,SM=0,M1J,P,(0.0,90.0,0.0,0.0,-90.0,0.0),R=10.0,H=1,MS"]
+    lines += [forms[k] for k in kinds] + ["END"]
+    text = "\r\n".join(lines) + "\r\n"
+    fast, slow = _scan_fast(text, "p"), _scan_lines(text, "p")
+    assert fast is not None and fast.other_lines is not None
+    expected, step = [], 0
+    for number, line in enumerate(lines, start=1):
+        step += line not in (forms["comment"], forms["blank"], forms["rem"])
+        if line.startswith("MOVEX"):
+            expected.append((number, step))
+    assert [fast.line_step(k) for k in range(len(expected))] == expected
+    assert [slow.line_step(k) for k in range(len(expected))] == expected
+
+
 def test_the_whole_text_reading_of_every_head_is_the_line_by_line_one():
     """Every accuracy level (A=1..8, exact stops A=1P..8P), AC= and SM=, both frames and the
     interpolations: the fast reading (each kind of head read once) gives the line-by-line table."""
