@@ -15,7 +15,7 @@ picks the pairs that may meet, and fcl's narrow phase decides (with the depth of
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import fcl
@@ -45,6 +45,10 @@ _CONTACTS = 64
 RETRACT_TOLERANCE_MM = 0.001
 #: Boxes are widened by this much (mm): fcl's and numpy's arithmetic differ in the last bits.
 _PAD = 1e-3
+#: Neighbouring configurations screened together against the cell (see CellCollisions._suspects): one
+#: in this many goes through FK, its boxes grown by how far any point of the arm could move to reach
+#: the others; only a group whose grown boxes meet an obstacle is checked configuration by configuration.
+SCREEN_GROUP = 16
 
 
 @dataclass(frozen=True)
@@ -326,6 +330,28 @@ class CellCollisions:
                 solids.append(_ToolSolid(f"{tool.name} {s.name}", obj, offset, s, s.working, probe))
             self._tools[tool.h] = solids
             self._tcp[tool.h] = tool.tcp
+        self._reach_links, self._reach_tools = self._reaches(model)
+
+    def _reaches(self, model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+        """How far (mm) from each joint's axis any point of each link's capsule axis (6,L), and of any
+        tool's solids (6,), can lie, in any configuration: a joint turning by dtheta (rad) moves such a
+        point by at most that reach times dtheta. From the DH chain: consecutive frame origins are
+        hypot(d, a) apart, and joint j turns about an axis through origin j; a tool's solids lie within
+        the largest corner distance of their flange-frame boxes from the flange (origin 6)."""
+        dh = np.asarray(model.dh, dtype=float)
+        step = np.hypot(dh[:, 0], dh[:, 1])  # |o_{m+1} - o_m|
+        reach = np.zeros((6, 7))  # reach[j, k]: the most |o_k - o_j| can be (0 for k <= j: o_k does not move)
+        for j in range(6):
+            reach[j, j + 1 :] = np.cumsum(step[j:])
+        links = reach[:, self._links] if self._links else np.zeros((6, 0))
+        ends = reach[:, [i + 1 for i in self._links]] if self._links else np.zeros((6, 0))
+        extent = 0.0
+        for solids in self._tools.values():
+            for ts in solids:
+                box = ts.solid.boxes(ts.solid.T[None])[0]  # the solid's box in the flange frame
+                corners = np.stack(np.meshgrid(*box.T, indexing="ij"), axis=-1).reshape(-1, 3)
+                extent = max(extent, float(np.linalg.norm(corners, axis=1).max()))
+        return np.maximum(links, ends), reach[:, 6] + extent
 
     @property
     def has_part(self) -> bool:
@@ -421,8 +447,48 @@ class CellCollisions:
         at = int(spread[at]) if at >= 0 else -1
         return CollisionReport(first, dist, at, to, len(q) if first is None else first.index + 1)
 
+    def _suspects(self, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """The configurations (indices into q (N,6) deg) that may meet a cell obstacle in the broad
+        phase; the others cannot. Groups of SCREEN_GROUP neighbours: the middle one's link and tool
+        boxes grown by the reach times how far each joint turns to any other of the group (robot-frame
+        distances do not depend on the configuration: _reaches) hold every other one's boxes, so a group
+        whose grown boxes meet no obstacle has no configuration whose own boxes meet one. A group with
+        two tools is a suspect."""
+        n = len(q)
+        starts = np.arange(0, n, SCREEN_GROUP)
+        size = np.diff(np.append(starts, n))
+        key = starts + size // 2
+        turn = np.radians(np.maximum.reduceat(np.abs(q - np.repeat(q[key], size, axis=0)), starts, axis=0))
+        flange, o = fk_and_origins(self._flange, q[key])
+        links = self._link_boxes(o)
+        grow = turn @ self._reach_links + _PAD  # (G,L) mm, and (G,) for the tool
+        links[:, :, 0] -= grow[:, :, None]
+        links[:, :, 1] += grow[:, :, None]
+        tools, _ = self._tool_boxes(flange, h[key])
+        grow = turn @ self._reach_tools + _PAD
+        tools[:, :, 0] -= grow[:, None, None]
+        tools[:, :, 1] += grow[:, None, None]
+        obstacles = self._obstacle_boxes[None]
+        suspect = _meets(links, obstacles).any(axis=(1, 2)) | _meets(tools, obstacles).any(axis=(1, 2))
+        suspect |= np.minimum.reduceat(h, starts) != np.maximum.reduceat(h, starts)
+        return np.flatnonzero(np.repeat(suspect, size))
+
     def _first_hit(self, q, h, op, built, work, offset: int) -> Collision | None:
-        """The first collision among configurations q (a chunk starting at index offset), or None."""
+        """The first collision among configurations q (a chunk starting at index offset), or None. With
+        no part to check against, only the configurations _suspects lets through are looked at (the same
+        first collision: the others meet nothing in the broad phase)."""
+        if (op is None or not self._parts) and len(q) >= 2 * SCREEN_GROUP:
+            rows = self._suspects(q, h)
+            if len(rows) < len(q):
+                if not len(rows):
+                    return None
+                pick = (None if x is None else x[rows] for x in (op, built))
+                c = self._hit_among(q[rows], h[rows], *pick, work[rows], 0)
+                return None if c is None else replace(c, index=offset + int(rows[c.index]))
+        return self._hit_among(q, h, op, built, work, offset)
+
+    def _hit_among(self, q, h, op, built, work, offset: int) -> Collision | None:
+        """The first collision among configurations q (index offset), each through the broad phase."""
         flange, o = fk_and_origins(self._flange, q)
         links = self._link_boxes(o)
         tools, _ = self._tool_boxes(flange, h)

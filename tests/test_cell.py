@@ -19,10 +19,10 @@ from postproc.nachi_parse import parse_program, scan_moves
 from postproc.settings import VerifySettings
 from postproc.verify import built_heights, verify
 from robot import collision
-from robot.cell import load_cell
+from robot.cell import Solid, load_cell
 from robot.collision import CellCollisions
 from robot.exceptions import InputError
-from robot.kinematics import fk, ik, joint_origins
+from robot.kinematics import fk, fk_and_origins, ik, joint_origins
 from robot.poses import pose_matrix
 from slicing.buildability import overhang
 from slicing.parametric import block, block_toolpath
@@ -370,3 +370,53 @@ def test_chunked_collision_check_finds_the_same_first_hit(nachi, monkeypatch):
     assert whole.first is not None and whole.first.index == 9 and chunked.first == whole.first
     assert chunked.checked == whole.checked == 10
     assert (chunked.min_clearance_mm, chunked.min_clearance_at) == (whole.min_clearance_mm, whole.min_clearance_at)
+
+
+def _broad_phase_hits(cc: CellCollisions, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The configurations whose own link or tool boxes meet a cell obstacle's (each one through FK)."""
+    flange, o = fk_and_origins(cc._flange, q)
+    tools, _ = cc._tool_boxes(flange, h)
+    obstacles = cc._obstacle_boxes[None]
+    links = collision._meets(cc._link_boxes(o), obstacles).any(axis=(1, 2))
+    return np.flatnonzero(links | collision._meets(tools, obstacles).any(axis=(1, 2)))
+
+
+def test_screening_in_groups_lets_through_every_configuration_near_an_obstacle(nachi):
+    """The groups' grown boxes hold every member's own boxes: each configuration whose boxes meet an
+    obstacle (found one by one) is a suspect, on joint paths of large and small steps near the table and
+    a fixture, two tools changing mid-group among them."""
+    cell = load_cell("paper_cell")
+    at = np.eye(4)
+    at[:3, 3] = (0.0, -1500.0, 800.0)
+    cell = replace(cell, fixtures=(*cell.fixtures, Solid("fixture", "box", at, (300.0, 300.0, 300.0))))
+    cc = CellCollisions(cell, nachi)
+    tools = np.array(sorted(t.h for t in cell.tools.values()))
+    rng = np.random.default_rng(12345)  # paths that pass near the plate and the fixture, and away
+    for scale in (0.05, 0.5, 3.0):  # degrees a step: a dense path, a coarse one, jumps
+        start = rng.uniform([-120, 40, -90, -90, -100, -90], [-60, 110, 0, 90, -20, 90])
+        q = start + np.cumsum(rng.normal(0.0, scale, (3000, 6)), axis=0)
+        h = tools[np.minimum(np.arange(3000) // 1003, len(tools) - 1)]
+        near = _broad_phase_hits(cc, q, h)
+        suspects = cc._suspects(q, h)
+        assert len(near) and np.isin(near, suspects).all()
+        assert scale > 1.0 or len(suspects) < len(q)  # on dense paths it screens configurations out
+
+
+def test_screened_check_finds_the_first_collision_of_the_configuration_by_configuration_one(nachi, monkeypatch):
+    """A straight descent of the laser into the plate, densely sampled: the screened check's first
+    collision, its index and the count checked are those of checking every configuration on its own."""
+    cell = load_cell("paper_cell")
+    laser = cell.tool("laser")
+    held = nachi.with_tool(laser.tcp)
+    z = np.linspace(1200.0, 600.0, 4000)
+    n = len(z)
+    T = pose_matrix(np.column_stack([np.zeros(n), np.full(n, -1600.0), z, np.zeros((n, 2)), np.full(n, 180.0)]))
+    Q, ok = ik(held, T)
+    q = np.array([Q[i][np.argmax(ok[i])] for i in range(len(T))])
+    h = np.full(len(q), laser.h)
+    screened = CellCollisions(cell, nachi).check(q, h)
+    monkeypatch.setattr(collision, "SCREEN_GROUP", len(q))  # every configuration through FK and the boxes
+    alone = CellCollisions(cell, nachi).check(q, h)
+    assert screened.first is not None and screened.first == alone.first
+    assert screened.checked == alone.checked < len(q)
+    assert (screened.min_clearance_mm, screened.min_clearance_at) == (alone.min_clearance_mm, alone.min_clearance_at)
