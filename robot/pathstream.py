@@ -24,6 +24,9 @@ from robot.poses import pose_vector
 
 #: Sampled poses made and solved at once (a piece ends at the target where the count passes this).
 PIECE_SAMPLES = 250_000
+#: Candidate branches followed through the pieces together (each piece interpolated once for them,
+#: one IK call): a pair (a wrist and its flip share the arm's solution) holds two branches' joints at once.
+BRANCHES_AT_ONCE = 2
 
 
 @dataclass(frozen=True)
@@ -223,26 +226,30 @@ def solve_streamed(
 
 
 def _search(model, pieces: Pieces, ids: list[int], q_start, max_step_deg, min_margin_deg, n: int):
-    """pathsolve._branch_search over the branches ids, each followed through the pieces in turn (the
-    best so far keeps its joints at the targets). Returns (best (_Branch, shift) or None, the branches
+    """pathsolve._branch_search over the branches ids, followed through the pieces BRANCHES_AT_ONCE at a
+    time (the best so far keeps its joints at the targets). Returns (best (_Branch, shift) or None, the branches
     that cannot serve the path: _failure says where and why)."""
     lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
     best, best_score, failures = None, np.inf, []
-    for b in ids:
-        br = _Branch(b, n, keep_joints=True)
-        for off, owner, poses, free in pieces:
-            Qb, exb = ik(model, poses, limits=False, branches=[b])
-            br.feed(model, off, owner, poses, free, Qb[:, 0], exb[:, 0], max_step_deg)
-            if br.missing is not None:
+    for at in range(0, len(ids), BRANCHES_AT_ONCE):
+        followed = [_Branch(b, n, keep_joints=True) for b in ids[at : at + BRANCHES_AT_ONCE]]
+        for off, owner, poses, free in pieces:  # each piece sampled once for the branches followed together
+            going = [br for br in followed if br.missing is None]
+            if not going:
                 break
-        if _fails(br, model, q_start, min_margin_deg):
-            br.q = None  # what _failure reads is kept, not the branch's joints
-            failures.append(br)
-            continue
-        shift, margin, _ = br.unwrapped(lo, hi, q_start)
-        score = float(np.abs(br.first + shift - q_start).sum()) if q_start is not None else -margin
-        if score < best_score - 1e-12:
-            best, best_score = (br, shift), score
+            # one ik call: a flipped wrist shares its arm's solution (each branch's angles are those it gets alone)
+            Q, ex = ik(model, poses, limits=False, branches=[br.b for br in going])
+            for col, br in enumerate(going):
+                br.feed(model, off, owner, poses, free, Q[:, col], ex[:, col], max_step_deg)
+        for br in followed:  # in the order of ids: the same choice (and ties) as following each in turn
+            if _fails(br, model, q_start, min_margin_deg):
+                br.q = None  # what _failure reads is kept, not the branch's joints
+                failures.append(br)
+                continue
+            shift, margin, _ = br.unwrapped(lo, hi, q_start)
+            score = float(np.abs(br.first + shift - q_start).sum()) if q_start is not None else -margin
+            if score < best_score - 1e-12:
+                best, best_score = (br, shift), score
     return best, failures
 
 
