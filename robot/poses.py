@@ -61,17 +61,22 @@ def pose_vector(T: np.ndarray) -> np.ndarray:
     At gimbal lock (Ry = +-90 deg) Rz is set to 0 and the whole rotation goes into Rx.
     """
     T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
-    R = T[:, :3, :3]
-    cy = np.hypot(R[:, 0, 0], R[:, 1, 0])
-    ry = np.arctan2(-R[:, 2, 0], cy)
-    lock = cy < 1e-12
-    rz = np.where(lock, 0.0, np.arctan2(R[:, 1, 0], R[:, 0, 0]))
-    rx = np.where(lock, np.arctan2(-R[:, 1, 2], R[:, 1, 1]), np.arctan2(R[:, 2, 1], R[:, 2, 2]))
     out = np.empty((T.shape[0], 6))
-    out[:, :3] = T[:, :3, 3]
-    out[:, 3] = np.degrees(rz)
-    out[:, 4] = np.degrees(ry)
-    out[:, 5] = np.degrees(rx)
+
+    def work(lo: int, hi: int) -> None:
+        R = T[lo:hi, :3, :3]
+        cy = np.hypot(R[:, 0, 0], R[:, 1, 0])
+        ry = np.arctan2(-R[:, 2, 0], cy)
+        lock = cy < 1e-12
+        rz = np.where(lock, 0.0, np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+        rx = np.where(lock, np.arctan2(-R[:, 1, 2], R[:, 1, 1]), np.arctan2(R[:, 2, 1], R[:, 2, 2]))
+        o = out[lo:hi]
+        o[:, :3] = T[lo:hi, :3, 3]
+        o[:, 3] = np.degrees(rz)
+        o[:, 4] = np.degrees(ry)
+        o[:, 5] = np.degrees(rx)
+
+    chunked(len(T), work)
     return out
 
 

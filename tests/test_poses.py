@@ -34,7 +34,10 @@ def test_batches_on_the_pool_equal_one_pass_and_scipy(rng, monkeypatch):
     axis[3] = (0.0, 0.0, -5.0)  # tool z straight up
     axis[4] = (-2.0, 0.0, 0.0)  # tool z along x_ref (1, 0, 0): x falls back to the base y
     whole_T, whole_F = pose_matrix(v), tool_frames(v[:, :3], axis)
+    whole_v = pose_vector(whole_T)
     monkeypatch.setattr(parallel.chunked, "__defaults__", (7,))  # chunks of 7 rows
+    assert np.array_equal(pose_vector(whole_T), whole_v)
+    assert np.allclose(pose_matrix(whole_v), whole_T, atol=1e-9)  # the same poses (Ry folded into +-90)
     out = np.full((n, 4, 4), np.nan)
     assert pose_matrix(v, out=out) is out
     assert np.array_equal(out, whole_T)
