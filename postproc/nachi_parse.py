@@ -296,10 +296,6 @@ class MoveTable:
     #: 1-based line of each move, for programs of other formats (NACHI programs: found on demand)
     move_lines: np.ndarray | None = None
     call_lines: np.ndarray | None = None
-    #: of a program read by the strict reading: the 0-based line of every line that is not a move (K,)
-    #: and which of them are blank or comments (K,), to find a move's line without reading the text again
-    other_lines: np.ndarray | None = None
-    other_notes: np.ndarray | None = None
     #: the signals, calls and dwells in text order: moves before each (E,), kind (EVENT_OUTPUT, EVENT_WAIT,
     #: EVENT_CALL, EVENT_DELAY), output / input / program number (E,: 0 for a dwell) and value (E,: 1 on,
     #: 0 off; a dwell's milliseconds); None: calls only
@@ -313,6 +309,10 @@ class MoveTable:
     accuracy: np.ndarray | None = None
     accel_level: np.ndarray | None = None
     zone_mm: np.ndarray | None = None
+    #: of a program read by the strict reading: the 0-based line of every line that is not a move (K,)
+    #: and which of them are blank or comments (K,), to find a move's line without reading the text again
+    other_lines: np.ndarray | None = None
+    other_notes: np.ndarray | None = None
 
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(before, kind, port, value) of the program's signals and calls in text order (see the fields)."""
