@@ -551,7 +551,7 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     pieces = [
         (r, a, min(a + RUN_PIECE, b)) for r, (a0, b) in enumerate(zip(starts, ends)) for a in range(a0, b, RUN_PIECE)
     ]
-    check = checking(pieces) if checking is not None else None
+    check, counts = checking(pieces) if checking is not None else (None, None)
     branches_used, failed, posture = set(), set(), {}
     for k, (run, a, b) in enumerate(pieces):
         if run in failed:
@@ -561,7 +561,8 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         # a later piece keeps the posture its run began in (not re-derived from the configuration)
         T = m.poses(a - 1, b) if prev is not None else m.poses(a, b)
         T_prev, T = (T[0], T[1:]) if prev is not None else (None, T)
-        qrun, fail = _solve_run(mh, T_prev, prev, T, m.interp[a:b], s, posture.get(run))
+        count = counts[k] if counts is not None else None
+        qrun, fail = _solve_run(mh, T_prev, prev, T, m.interp[a:b], s, posture.get(run), count)
         if fail is not None:
             i, reason = fail
             m.problem(a + i, reason)
@@ -593,12 +594,15 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     return check
 
 
-def _sample_check(m: _Moves, s: VerifySettings, planned, pieces: list[tuple[int, int, int]]) -> SampleCheck:
+def _sample_check(
+    m: _Moves, s: VerifySettings, planned, pieces: list[tuple[int, int, int]]
+) -> tuple[SampleCheck, list[np.ndarray]]:
     """The streamed collision check of _solve_moves' samples, with the count each piece of runs (and then
     the joint moves) will have when it is solved: (b - a) targets and the samples robot.interpolation
     puts on its straight moves, from the configuration before if that is known (a joint move, or the
-    run's previous piece); JOINT_MOVE_SAMPLES along each joint move."""
-    expected = []
+    run's previous piece); JOINT_MOVE_SAMPLES along each joint move. And each piece's sample counts per
+    move (what its solve interpolates: not counted twice)."""
+    expected, per_piece = [], []
     for k, (run, a, b) in enumerate(pieces):
         first = k == 0 or pieces[k - 1][0] != run  # a run's first piece starts from what came before it
         known = a > 0 and m.tool[a - 1] == m.tool[a] and (not first or bool(np.isfinite(m.q[a - 1]).all()))
@@ -607,9 +611,10 @@ def _sample_check(m: _Moves, s: VerifySettings, planned, pieces: list[tuple[int,
         linear = np.concatenate([[False], interp != "P"])
         counts = sample_counts(seq, s.sample_mm, s.sample_deg, linear) if len(seq) > 1 else np.zeros(0, int)
         expected.append((b - a) + int(counts.sum()))
+        per_piece.append(counts)
     joint = int((np.isfinite(m.q).all(axis=1) & m.is_joint).sum())
     expected.append(JOINT_MOVE_SAMPLES * joint)
-    return SampleCheck(s.collisions, _collision_context(m, s, planned, None), expected)
+    return SampleCheck(s.collisions, _collision_context(m, s, planned, None), expected), per_piece
 
 
 def _check_limits(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyReport) -> None:
@@ -805,10 +810,18 @@ def _check_singularities(
 
 
 def _solve_run(
-    model: RobotModel, T_prev, q_prev, T: np.ndarray, interp: np.ndarray, s: VerifySettings, branch: int | None = None
+    model: RobotModel,
+    T_prev,
+    q_prev,
+    T: np.ndarray,
+    interp: np.ndarray,
+    s: VerifySettings,
+    branch: int | None = None,
+    count: np.ndarray | None = None,
 ):
     """Joint angles of a run of Cartesian moves in one posture, with interpolated samples; branch:
-    the posture (an index of BRANCHES) when the run began in an earlier piece.
+    the posture (an index of BRANCHES) when the run began in an earlier piece; count: the samples of
+    each move (robot.interpolation.sample_counts), when they are known.
 
     Returns ((q (m,6), branch label), None) or (None, (index in run, reason)).
     """
@@ -816,7 +829,7 @@ def _solve_run(
     seq = T if T_prev is None else np.concatenate([T_prev[None], T])
     # linear[k]: the move into seq[k] is interpolated in Cartesian space
     linear = np.concatenate([[False], (interp if T_prev is not None else interp[1:]) != "P"])
-    owner, poses = interpolate_poses(seq, s.sample_mm, s.sample_deg, linear)
+    owner, poses = interpolate_poses(seq, s.sample_mm, s.sample_deg, linear, count)
     linear_pose = linear[owner]
     if T_prev is not None:
         owner = owner - 1  # -1: the start pose

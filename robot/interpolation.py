@@ -17,10 +17,10 @@ MAX_SAMPLES = 20_000_000
 _SAMPLE_CHUNK = 250_000
 
 
-def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None):
+def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None, count=None):
     """Poses along a sequence of targets T (N,4,4): for each linear move (linear[k]: the move
     into T[k]; default all) interior samples at most sample_mm / sample_deg apart (position
-    lerp, orientation slerp).
+    lerp, orientation slerp); count (N-1,): sample_counts of these arguments, when the caller has them.
 
     Returns owner (K,) (the target index each pose leads up to; the target itself comes last
     in its group) and poses (K,4,4).
@@ -28,7 +28,10 @@ def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear
     m = len(T)
     if m < 2:
         return np.zeros(m, dtype=np.int64), T
-    count = sample_counts(T, sample_mm, sample_deg, linear)
+    if count is None:
+        count = sample_counts(T, sample_mm, sample_deg, linear)
+    elif len(count) != m - 1:
+        raise ValueError(f"interpolate_poses: {len(count)} sample counts for {m - 1} moves")
     if not count.any():
         return np.arange(m), T
     per = np.concatenate([[1], count + 1])  # target 0, then for each move: samples + target
