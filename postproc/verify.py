@@ -370,7 +370,7 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     _check_speeds(model, m, s, report)
     if planned is not None:
         _check_plan(m, planned, s, report, follows)
-        on = np.flatnonzero(_on_plan(m, s))
+        on = np.flatnonzero(_on_plan(m))
         if report.move_seconds is not None and len(on) == len(getattr(planned, "points", planned)):
             report.point_seconds = report.move_seconds[on]
     report.ok = not report.problems and not report.unverified
@@ -519,12 +519,6 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
     cidx = np.flatnonzero(cart)
     m.cart = cart
     m.base = None if np.array_equal(model.base, np.eye(4)) else model.base
-    if m.base is None:  # a target's position is its values' (pose_matrix copies them)
-        m.xyz[cidx] = m.values[cidx, :3]
-    else:
-        for a in range(0, len(cidx), RUN_PIECE):
-            r = cidx[a : a + RUN_PIECE]
-            m.xyz[r] = (m.base @ pose_matrix(m.values[r]))[:, :3, 3]
     joint = m.is_joint & ~m.is_var
     m.joint_rows = np.flatnonzero(joint)
     m.joint_T = np.empty((len(m.joint_rows), 4, 4))
@@ -534,7 +528,12 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
             idx = m.joint_rows[k]
             m.q[idx] = m.values[idx]
             m.joint_T[k] = fk(mh, m.values[idx])
-            m.xyz[idx] = m.joint_T[k, :3, 3]
+    if m.base is None:  # a target's position is its values' (pose_matrix copies them)
+        m.xyz[cidx] = m.values[cidx, :3]
+        m.xyz[m.joint_rows] = m.joint_T[:, :3, 3]
+    else:  # through the base: the positions of the poses poses() builds, a piece at a time
+        for a in range(0, len(m.q), RUN_PIECE):
+            m.xyz[a : a + RUN_PIECE] = m.poses(a, min(a + RUN_PIECE, len(m.q)))[:, :3, 3]
     # runs: consecutive Cartesian moves of one tool share the posture they started in
     switch = np.concatenate([[False], m.tool[1:] != m.tool[:-1]])
     for i in np.flatnonzero(switch & cart & np.concatenate([[False], cart[:-1]]))[:5]:
@@ -707,7 +706,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
         )
 
 
-def _on_plan(m: _Moves, s: VerifySettings) -> np.ndarray:
+def _on_plan(m: _Moves) -> np.ndarray:
     """(M,) moves that belong to the planned path: simulated, and not a tool change's move home."""
     return np.isfinite(m.xyz[:, 0]) & ~m.at_home
 
@@ -733,7 +732,7 @@ def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyR
             sagged = load.tcp(again[a:b]) if again is not None else out[r]
             sag[r] = np.linalg.norm(sagged - load.tcp(qa[a:b] if again is not None else q[a:b]), axis=1)
         del q, qa, again
-    on = _on_plan(m, s) & ok
+    on = _on_plan(m) & ok
     if on.any():
         report.sag_mm = (float(np.max(sag[on])), float(np.sqrt(np.mean(sag[on] ** 2))))
     report.compensated = s.compensated_deflection
@@ -745,7 +744,7 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loa
     for pre-compensated targets the loaded TCP positions (M,3) within max_loaded_error_mm instead."""
     tcp = m.xyz if loaded is None else loaded
     tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
-    on = np.flatnonzero(_on_plan(m, s))
+    on = np.flatnonzero(_on_plan(m))
     unsimulated = ~np.isfinite(tcp[on]).all(axis=1)
     if unsimulated.any():  # a loaded pose that could not be simulated is no pose on the plan
         m.problem(int(on[np.argmax(unsimulated)]), "the loaded arm could not be simulated at this move")
@@ -910,7 +909,7 @@ def _collision_context(m: _Moves, s: VerifySettings, planned, loaded: np.ndarray
     if s.collisions.has_part and not (planned is not None and hasattr(planned, "layer")):
         unverified.append("collisions with the part as built are not checked: no planned path")
     if planned is not None and hasattr(planned, "layer"):
-        on = _on_plan(m, s)
+        on = _on_plan(m)
         pos = m.xyz[on] if loaded is None else loaded[on]
         tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
         point = _plan_points(pos, np.asarray(planned.points, dtype=float), tol)
