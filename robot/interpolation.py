@@ -17,7 +17,13 @@ MAX_SAMPLES = 20_000_000
 _SAMPLE_CHUNK = 250_000
 
 
-def interpolate_poses(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np.ndarray | None = None, count=None):
+def interpolate_poses(
+    T: np.ndarray,
+    sample_mm: float,
+    sample_deg: float,
+    linear: np.ndarray | None = None,
+    count: np.ndarray | None = None,
+):
     """Poses along a sequence of targets T (N,4,4): for each linear move (linear[k]: the move
     into T[k]; default all) interior samples at most sample_mm / sample_deg apart (position
     lerp, orientation slerp); count (N-1,): sample_counts of these arguments, when the caller has them.

@@ -116,9 +116,16 @@ def _frames(chain: _Chain, c: np.ndarray, s: np.ndarray, keep: bool):
 
 def _chain_joints(model: RobotModel, q: np.ndarray) -> tuple[int, _Chain, np.ndarray]:
     """(N, the model's DH chain constants, joints (N,6) deg) of joints q (N,6) or (6,) deg; each chunk of
-    the work turns its own rows into DH angles (model.to_dh), on the pool's threads."""
+    the work turns its own rows into DH angles (_chunk_frames), on the pool's threads."""
     q = _as_joints(q)
     return q.shape[0], model.derived("kinematics.chain", _Chain), q
+
+
+def _chunk_frames(model: RobotModel, chain: _Chain, q: np.ndarray, keep: bool):
+    """_frames of joints q (k,6) deg, a chunk of a batch: its DH angles made here, on the worker's thread
+    (no (N,6) temporaries for the whole batch)."""
+    th = model.to_dh(q).T
+    return _frames(chain, np.cos(th), np.sin(th), keep=keep)
 
 
 def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -128,8 +135,7 @@ def fk(model: RobotModel, q: np.ndarray) -> np.ndarray:
     out[:, 3, 3] = 1.0
 
     def work(lo: int, hi: int) -> None:
-        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
-        X, Y, Z, P, *_ = _frames(chain, np.cos(th), np.sin(th), keep=False)
+        X, Y, Z, P, *_ = _chunk_frames(model, chain, q[lo:hi], keep=False)
         o = out[lo:hi]
         for k in range(3):
             o[:, k, 0] = X[k]
@@ -151,8 +157,7 @@ def wrench_torques(model: RobotModel, q: np.ndarray, wrench: np.ndarray) -> np.n
     out = np.empty((n, 6))
 
     def work(lo: int, hi: int) -> None:
-        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
-        _, _, _, P, axes, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        _, _, _, P, axes, origins, _ = _chunk_frames(model, chain, q[lo:hi], keep=True)
         F, M = w[lo:hi, :3].T, w[lo:hi, 3:].T
         for i in range(6):
             z = axes[i]
@@ -180,8 +185,7 @@ def jacobian(model: RobotModel, q: np.ndarray, frame: str = "base") -> np.ndarra
     Rb = model.base[:3, :3]
 
     def work(lo: int, hi: int) -> None:
-        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
-        X, Y, Z, P, axes, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        X, Y, Z, P, axes, origins, _ = _chunk_frames(model, chain, q[lo:hi], keep=True)
         m = hi - lo
         o = out[lo:hi]
         for i in range(6):
@@ -212,8 +216,7 @@ def tcp_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
     out = np.empty((n, 3))
 
     def work(lo: int, hi: int) -> None:
-        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
-        P = _frames(chain, np.cos(th), np.sin(th), keep=False)[3]
+        P = _chunk_frames(model, chain, q[lo:hi], keep=False)[3]
         for k in range(3):
             out[lo:hi, k] = P[k]
 
@@ -229,8 +232,7 @@ def fk_and_origins(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.nda
     out = np.empty((n, 7, 3))
 
     def work(lo: int, hi: int) -> None:
-        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
-        X, Y, Z, P, _, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        X, Y, Z, P, _, origins, _ = _chunk_frames(model, chain, q[lo:hi], keep=True)
         o = poses[lo:hi]
         for k in range(3):
             o[:, k, 0], o[:, k, 1], o[:, k, 2], o[:, k, 3] = X[k], Y[k], Z[k], P[k]
@@ -250,8 +252,7 @@ def dh_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     out[:, :, 3, 3] = 1.0
 
     def work(lo: int, hi: int) -> None:
-        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
-        *_, frames = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        *_, frames = _chunk_frames(model, chain, q[lo:hi], keep=True)
         for f, cols in enumerate(frames):
             for j, col in enumerate(cols):
                 for k in range(3):
@@ -267,8 +268,7 @@ def joint_origins(model: RobotModel, q: np.ndarray) -> np.ndarray:
     out = np.empty((n, 7, 3))
 
     def work(lo: int, hi: int) -> None:
-        th = model.to_dh(q[lo:hi]).T  # each chunk's DH angles: no (N,6) temporaries
-        _, _, _, _, _, origins, _ = _frames(chain, np.cos(th), np.sin(th), keep=True)
+        _, _, _, _, _, origins, _ = _chunk_frames(model, chain, q[lo:hi], keep=True)
         for i, o in enumerate(origins):
             for k in range(3):
                 out[lo:hi, i, k] = o[k]
