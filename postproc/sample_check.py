@@ -20,7 +20,8 @@ from robot.collision import CLEARANCE_SAMPLES, NO_WORK, CellCollisions, Collisio
 @dataclass
 class CollisionContext:
     """Per move (M,): the tool number, the operation and how far its piece stands (None: the part is not
-    checked), what the working end does; the planned point each move reaches (None: no plan)."""
+    checked), what the working end does; the planned point each move reaches (None: no plan); whether
+    its samples lie on one straight Cartesian move (robot.collision's check: straight)."""
 
     tool: np.ndarray
     op: np.ndarray | None
@@ -28,6 +29,7 @@ class CollisionContext:
     work: np.ndarray
     at: np.ndarray | None
     unverified: list[str] = field(default_factory=list)  # why parts of the check could not be made
+    straight: np.ndarray | None = None
 
 
 def sample_work(work: np.ndarray, move: np.ndarray) -> np.ndarray:
@@ -63,7 +65,8 @@ class SampleCheck:
         c = self.context
         self.fed = True
         if self.first is None:
-            r = self.collisions.check(q, c.tool, c.op, c.built, sample_work(c.work, move), smallest=False, rows=move)
+            work = sample_work(c.work, move)
+            r = self.collisions.check(q, c.tool, c.op, c.built, work, smallest=False, rows=move, straight=c.straight)
             self.checked += r.checked
             if r.first is not None:
                 self.first, self.first_move = r.first, int(move[r.first.index])

@@ -925,7 +925,9 @@ def _collision_context(m: _Moves, s: VerifySettings, planned, loaded: np.ndarray
                 "collisions with the part as built are not checked: the programs do not "
                 "follow the planned path point for point"
             )
-    return CollisionContext(m.tool, op, built, _work_codes(m, s, planned, at), at, unverified)
+    # a Cartesian move's samples lie on its straight line (robot.interpolation), a joint move's do not
+    straight = ~m.is_joint & ~m.is_var
+    return CollisionContext(m.tool, op, built, _work_codes(m, s, planned, at), at, unverified, straight)
 
 
 def _check_collisions(
@@ -955,7 +957,8 @@ def _check_collisions(
         move = np.concatenate(m.sample_move)
         m.samples, m.sample_move = [], []  # held once, not twice (the pieces are not read again)
         ctx = _collision_context(m, s, planned, loaded)
-        r = s.collisions.check(q, ctx.tool, ctx.op, ctx.built, sample_work(ctx.work, move), rows=move)
+        work = sample_work(ctx.work, move)
+        r = s.collisions.check(q, ctx.tool, ctx.op, ctx.built, work, rows=move, straight=ctx.straight)
         first, i, checked = r.first, (int(move[r.first.index]) if r.first is not None else -1), r.checked
         dist, near, to = r.min_clearance_mm, int(move[r.min_clearance_at]), r.min_clearance_to
     report.unverified += [Problem(program, 0, 0, why) for why in ctx.unverified]

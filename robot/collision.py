@@ -45,6 +45,11 @@ _CONTACTS = 64
 RETRACT_TOLERANCE_MM = 0.001
 #: Boxes are widened by this much (mm): fcl's and numpy's arithmetic differ in the last bits.
 _PAD = 1e-3
+#: Along a straight move, its samples' flange rotations may differ by this much (matrix entries) and the
+#: middle one's flange lie this far (mm) off the line between its ends, to count as one orientation on one
+#: line (rounding of FK and IK; far inside _PAD at any reach of the arm).
+_SAME_TURN = 1e-9
+_ON_LINE_MM = 1e-6
 #: Neighbouring configurations screened together against the cell (see CellCollisions._suspects): one
 #: in this many goes through FK, its boxes grown by how far any point of the arm could move to reach
 #: the others; only a group whose grown boxes meet an obstacle is checked configuration by configuration.
@@ -248,6 +253,14 @@ def axis_frames(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return T
 
 
+def _off_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """How far (mm) points p (N,3) lie from the segments a-b (N,3)."""
+    d = b - a
+    length2 = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * d), axis=1)
+
+
 def _meets(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Do boxes a (N,K,2,3) and b (N or 1,M,2,3) overlap: (N,K,M) (axis by axis: no (N,K,M,3) temporaries)."""
     out = np.ones((a.shape[0], a.shape[1], b.shape[1]), dtype=bool)
@@ -330,14 +343,19 @@ class CellCollisions:
                 solids.append(_ToolSolid(f"{tool.name} {s.name}", obj, offset, s, s.working, probe))
             self._tools[tool.h] = solids
             self._tcp[tool.h] = tool.tcp
-        self._reach_links, self._reach_tools = self._reaches(model)
+        self._reach_origins, self._reach_links, self._reach_tools = self._reaches(model)
+        # the DH origins that are the flange's in every configuration (no joint after them moves them:
+        # the later rows translate nothing), e.g. a spherical wrist's centre
+        dh = np.asarray(model.dh, dtype=float)
+        self._at_flange = [k for k in range(7) if not np.any(dh[k:, :2])]
 
-    def _reaches(self, model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-        """How far (mm) from each joint's axis any point of each link's capsule axis (6,L), and of any
-        tool's solids (6,), can lie, in any configuration: a joint turning by dtheta (rad) moves such a
-        point by at most that reach times dtheta. From the DH chain: consecutive frame origins are
-        hypot(d, a) apart, and joint j turns about an axis through origin j; a tool's solids lie within
-        the largest corner distance of their flange-frame boxes from the flange (origin 6)."""
+    def _reaches(self, model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """How far (mm) from each joint's axis each DH origin (6,7), any point of each link's capsule
+        axis (6,L), and of any tool's solids (6,), can lie, in any configuration: a joint turning by
+        dtheta (rad) moves such a point by at most that reach times dtheta. From the DH chain:
+        consecutive frame origins are hypot(d, a) apart, and joint j turns about an axis through origin
+        j; a tool's solids lie within the largest corner distance of their flange-frame boxes from the
+        flange (origin 6)."""
         dh = np.asarray(model.dh, dtype=float)
         step = np.hypot(dh[:, 0], dh[:, 1])  # |o_{m+1} - o_m|
         reach = np.zeros((6, 7))  # reach[j, k]: the most |o_k - o_j| can be (0 for k <= j: o_k does not move)
@@ -351,7 +369,7 @@ class CellCollisions:
                 box = ts.solid.boxes(ts.solid.T[None])[0]  # the solid's box in the flange frame
                 corners = np.stack(np.meshgrid(*box.T, indexing="ij"), axis=-1).reshape(-1, 3)
                 extent = max(extent, float(np.linalg.norm(corners, axis=1).max()))
-        return np.maximum(links, ends), reach[:, 6] + extent
+        return reach, np.maximum(links, ends), reach[:, 6] + extent
 
     @property
     def has_part(self) -> bool:
@@ -410,6 +428,7 @@ class CellCollisions:
         work: np.ndarray | None = None,
         smallest: bool = True,
         rows: np.ndarray | None = None,
+        straight: np.ndarray | None = None,
     ) -> CollisionReport:
         """Check configurations q (N,6) deg with tool numbers h (N,). op (N,): the operation each
         configuration belongs to, built (N,) mm: how far along its piece's build direction that piece
@@ -417,7 +436,9 @@ class CellCollisions:
         Without op the part is not checked. work (N,): what the working end does (NO_WORK, BEAD,
         SURFACE, STOCK; default NO_WORK: nothing may touch). smallest=False leaves out the smallest
         clearance figure (inf). rows (N,): the row of h, op and built each configuration takes (the
-        move a sample lies on: they are then given per move, not per configuration)."""
+        move a sample lies on: they are then given per move, not per configuration); straight (per row,
+        with rows): the row's configurations are samples of one straight Cartesian move, in order (the
+        controller's linear interpolation; what is rigid with the flange then sweeps a straight line)."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         if rows is None:
             h = np.broadcast_to(np.asarray(h), (len(q),)).astype(int)
@@ -437,6 +458,8 @@ class CellCollisions:
                 None if built is None else built[at],
                 work[part],
                 a,
+                None if straight is None else at,
+                straight,
             )
             if first is not None:
                 break
@@ -473,12 +496,76 @@ class CellCollisions:
         suspect |= np.minimum.reduceat(h, starts) != np.maximum.reduceat(h, starts)
         return np.flatnonzero(np.repeat(suspect, size))
 
-    def _first_hit(self, q, h, op, built, work, offset: int) -> Collision | None:
+    def _move_suspects(self, q, h, op, built, moves: np.ndarray, straight: np.ndarray) -> np.ndarray:
+        """The configurations (indices into q (N,6) deg) that may meet a cell obstacle or the part as
+        built in the broad phase, screened a move at a time (a long one SCREEN_GROUP samples at a time):
+        moves (N,) the row of each (consecutive samples of one move), straight (per row) as in check();
+        h, op, built (N,) per configuration (one value per move). A group's middle sample goes through
+        FK, and each DH origin's box is grown by the reach times how far each joint turns to any other
+        sample of the group (as _suspects). Along a straight move of one orientation (confirmed: the
+        group's first, middle and last samples have the same orientation, the middle one's flange on the
+        line between the others), what is rigid with the flange (the tool's solids, the origins at the
+        flange) sweeps the box of the group's two ends: a tool beside the part as it works is then
+        screened without growing its boxes. A link's box holds its two origins' boxes, grown by its
+        radius and the clearance."""
+        n = len(q)
+        begins = np.append(True, moves[1:] != moves[:-1])
+        along = np.arange(n) - np.maximum.accumulate(
+            np.where(begins, np.arange(n), 0)
+        )  # the sample's place in its move
+        first = np.flatnonzero(begins | (along % SCREEN_GROUP == 0))  # a long move in groups of SCREEN_GROUP
+        size = np.diff(np.append(first, n))
+        last, key = first + size - 1, first + size // 2
+        flange, o = fk_and_origins(self._flange, q[key])
+        g = len(first)
+        turn = np.radians(np.maximum.reduceat(np.abs(q - np.repeat(q[key], size, axis=0)), first, axis=0))
+        grow = turn @ self._reach_origins + _PAD  # (G,7) mm
+        lo, hi = o - grow[:, :, None], o + grow[:, :, None]
+        tools, _ = self._tool_boxes(flange, h[key])
+        tool_grow = turn @ self._reach_tools + _PAD
+        tools[:, :, 0] -= tool_grow[:, None, None]
+        tools[:, :, 1] += tool_grow[:, None, None]
+        line = np.flatnonzero((size > 1) & np.asarray(straight)[moves[key]])
+        if len(line):
+            fa, oa = fk_and_origins(self._flange, q[first[line]])
+            fb, ob = fk_and_origins(self._flange, q[last[line]])
+            mid = flange[line]
+            same = (np.abs(fa[:, :3, :3] - fb[:, :3, :3]).max(axis=(1, 2)) <= _SAME_TURN) & (
+                np.abs(mid[:, :3, :3] - fb[:, :3, :3]).max(axis=(1, 2)) <= _SAME_TURN
+            )
+            same &= _off_segment(mid[:, :3, 3], fa[:, :3, 3], fb[:, :3, 3]) <= _ON_LINE_MM
+            sel = line[same]
+            fa, oa, fb, ob = fa[same], oa[same], fb[same], ob[same]
+            rigid = self._at_flange
+            lo[sel[:, None], rigid] = np.minimum(oa[:, rigid], ob[:, rigid]) - _PAD
+            hi[sel[:, None], rigid] = np.maximum(oa[:, rigid], ob[:, rigid]) + _PAD
+            ta, _ = self._tool_boxes(fa, h[key[sel]])
+            tb, _ = self._tool_boxes(fb, h[key[sel]])
+            tools[sel, :, 0] = np.minimum(ta[:, :, 0], tb[:, :, 0])
+            tools[sel, :, 1] = np.maximum(ta[:, :, 1], tb[:, :, 1])
+        links = np.zeros((g, len(self._links), 2, 3))
+        if self._links:
+            r = (self._radius[self._links] + self.clearance)[None, :, None]
+            ends = [i + 1 for i in self._links]
+            links[:, :, 0] = np.minimum(lo[:, self._links], lo[:, ends]) - r
+            links[:, :, 1] = np.maximum(hi[:, self._links], hi[:, ends]) + r
+        pieces = self._pieces_built(g, op[key], built[key])
+        obstacles = self._obstacle_boxes[None]
+        suspect = _meets(links, obstacles).any(axis=(1, 2)) | _meets(tools, obstacles).any(axis=(1, 2))
+        suspect |= _meets(links, pieces).any(axis=(1, 2)) | _meets(tools, pieces).any(axis=(1, 2))
+        return np.flatnonzero(np.repeat(suspect, size))
+
+    def _first_hit(self, q, h, op, built, work, offset: int, moves=None, straight=None) -> Collision | None:
         """The first collision among configurations q (a chunk starting at index offset), or None. With
-        no part to check against, only the configurations _suspects lets through are looked at (the same
-        first collision: the others meet nothing in the broad phase)."""
+        no part to check against, only the configurations _suspects lets through are looked at; with a
+        part and the moves of samples (moves, straight: see _move_suspects) those _move_suspects lets
+        through (the same first collision: the others meet nothing in the broad phase)."""
+        rows = None
         if (op is None or not self._parts) and len(q) >= 2 * SCREEN_GROUP:
             rows = self._suspects(q, h)
+        elif moves is not None and op is not None and self._parts:
+            rows = self._move_suspects(q, h, op, built, moves, straight)
+        if rows is not None:
             if len(rows) < len(q):
                 if not len(rows):
                     return None

@@ -22,6 +22,7 @@ from robot import collision
 from robot.cell import Solid, load_cell
 from robot.collision import CellCollisions
 from robot.exceptions import InputError
+from robot.interpolation import interpolate_poses
 from robot.kinematics import fk, fk_and_origins, ik, joint_origins
 from robot.poses import pose_matrix
 from slicing.buildability import overhang
@@ -400,6 +401,116 @@ def test_screening_in_groups_lets_through_every_configuration_near_an_obstacle(n
         suspects = cc._suspects(q, h)
         assert len(near) and np.isin(near, suspects).all()
         assert scale > 1.0 or len(suspects) < len(q)  # on dense paths it screens configurations out
+
+
+def _straight_moves(held, xyzrpy: np.ndarray, sample_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples of straight moves between poses xyzrpy (M,6) as the verifier makes them (robot.interpolation,
+    then IK in the first pose's branch): joints (K,6) and the move each sample lies on (K,)."""
+    owner, poses = interpolate_poses(pose_matrix(xyzrpy), sample_mm, 1.0)
+    Q, ok = ik(held, poses, limits=False)
+    b = int(np.argmax(ok[0]))
+    assert ok[:, b].all()
+    return Q[:, b], owner
+
+
+def _beside_the_part(nachi, sample_mm: float = 5.0, beam: tuple | None = (320.0, -1180.0, 1560.0)):
+    """A laser's straight moves over, into and beside a 300 x 150 x 100 mm block on the plate (with a
+    fixture beside it, and a beam along y centred at `beam` (mm), if given), tilting on some: the
+    checker, the samples (K,6), their moves, the tool, the moves' heights built (M,) (the nozzle's tip
+    clear by -3 .. 8 mm of the part as built) and whether each move is flagged straight."""
+    cell = load_cell("paper_cell")
+    at, over = np.eye(4), np.eye(4)
+    at[:3, 3] = (260.0, -1600.0, 780.0)
+    over[:3, 3] = beam or (0.0, 0.0, 0.0)
+    solids = (Solid("fixture", "box", at, (60.0, 60.0, 90.0)), Solid("beam", "box", over, (60.0, 400.0, 60.0)))
+    cell = replace(cell, fixtures=(*cell.fixtures, *solids[: 1 if beam is None else 2]))
+    part = trimesh.creation.box((300.0, 150.0, 100.0))
+    part.apply_translation([0.0, -1600.0, 785.0])
+    cc = CellCollisions(cell, nachi, parts=[(part, np.array([0.0, 0.0, 1.0]))])
+    laser = cell.tool("laser")
+    rng = np.random.default_rng(7)
+    m = 60
+    x = np.where(np.arange(m) % 2, 200.0, -200.0) + rng.uniform(-30, 30, m)  # across the block and past it
+    y = -1600.0 + rng.uniform(-90, 90, m)
+    z = 780.0 + rng.uniform(0.0, 120.0, m)
+    tilt = np.where(rng.random(m) < 0.2, rng.uniform(-15, 15, m), 0.0)  # a fifth of the moves turn the tool
+    poses = np.column_stack([x, y, z, tilt, np.zeros(m), np.full(m, 180.0)])
+    q, move = _straight_moves(nachi.with_tool(laser.tcp), poses, sample_mm)
+    built = z - rng.uniform(-3.0, 8.0, m)  # the part as built ends this far under each target's tip
+    built[rng.random(m) < 0.1] = -np.inf  # nothing built yet
+    return cc, q, move, laser.h, built, np.ones(m, dtype=bool)
+
+
+@pytest.mark.parametrize("beam", [None, (290.0, -1180.0, 1560.0), (350.0, -1180.0, 1560.0), (280.0, -760.0, 2060.0)])
+def test_screening_by_move_lets_through_every_configuration_near_the_part_or_the_cell(nachi, beam):
+    """With a part, each straight move is screened at once: every configuration whose own boxes meet the
+    part as built or a cell obstacle (found one by one) is a suspect. On the laser's moves over and into
+    a block (some of them tilting the tool), and on joint-space paths falsely flagged straight (the check
+    of the move's orientation and line refuses them: their boxes are grown instead)."""
+    cc, q, move, h, built, straight = _beside_the_part(nachi, beam=beam)
+    op = np.zeros(len(built), dtype=np.int64)
+    hh = np.full(len(q), h)
+
+    def near(q, move):
+        flange, o = fk_and_origins(cc._flange, q)
+        tools, _ = cc._tool_boxes(flange, hh[: len(q)])
+        links = cc._link_boxes(o)
+        pieces = cc._pieces_built(len(q), op[move], built[move])
+        hits = [
+            collision._meets(x, y).any(axis=(1, 2)) for x in (links, tools) for y in (cc._obstacle_boxes[None], pieces)
+        ]
+        return np.flatnonzero(np.any(hits, axis=0))
+
+    hits = near(q, move)
+    suspects = cc._move_suspects(q, hh, op[move], built[move], move, straight)
+    assert len(hits) and np.isin(hits, suspects).all()
+    assert beam is not None or len(suspects) < 0.8 * len(q)  # the moves clear of the part are screened out
+    rng = np.random.default_rng(3)
+    found = 0
+    for scale in (0.05, 0.5):  # degrees a step, in groups of 12 that claim to be straight moves
+        walk = q[len(q) // 2] + np.cumsum(rng.normal(0.0, scale, (1200, 6)), axis=0)
+        groups = np.arange(len(walk)) // 12 % len(built)
+        hits = near(walk, groups)
+        suspects = cc._move_suspects(walk, hh[: len(walk)], op[groups], built[groups], groups, straight)
+        assert np.isin(hits, suspects).all()
+        found += len(hits)
+    assert found
+
+
+@pytest.mark.parametrize("d6", [0.0, 150.0])
+def test_the_origins_at_the_flange_are_the_flanges_in_every_configuration(nachi, d6):
+    """The DH origins the screening by move treats as rigid with the flange are the flange's position in
+    random configurations (FK), and the others are not; a flange offset along the last axis (d6) leaves
+    only the flange's own."""
+    dh = np.array(nachi.dh, dtype=float)
+    dh[5, 0] = d6
+    model = replace(nachi, dh=dh)
+    cc = CellCollisions(load_cell("paper_cell"), model)
+    q = np.random.default_rng(5).uniform(model.joint_limits[:, 0], model.joint_limits[:, 1], (1000, 6))
+    flange, o = fk_and_origins(cc._flange, q)
+    at = [k for k in range(7) if np.abs(o[:, k] - flange[:, :3, 3]).max() < 1e-6]
+    assert cc._at_flange == at == ([4, 5, 6] if d6 == 0.0 else [6])
+
+
+def test_checking_by_move_finds_what_checking_each_configuration_finds(nachi, monkeypatch):
+    """The check of straight moves' samples beside the part, screened a move at a time, gives the first
+    collision (the tool into the part as built), the count checked and the smallest clearance of the check
+    of every configuration on its own; in one check and in chunks that cut moves apart."""
+    cc, q, move, h, built, straight = _beside_the_part(nachi, sample_mm=2.0, beam=None)
+    built[:40] = np.minimum(built[:40], 780.0 + np.zeros(40) - 5.0)  # the first 40 moves clear of it
+    op = np.zeros(len(built), dtype=np.int64)
+    args = (q, np.full(len(built), h), op, built, np.zeros(len(q), np.int8))
+    alone = cc.check(*args, rows=move)  # no straight flags: every configuration through the broad phase
+    for chunk in (collision.CHECK_CHUNK, 37):
+        monkeypatch.setattr(collision, "CHECK_CHUNK", chunk)
+        screened = cc.check(*args, rows=move, straight=straight)
+        assert alone.first is not None and screened.first == alone.first
+        assert move[alone.first.index] >= 40 and alone.first.obstacle == "the part as built so far"
+        assert screened.checked == alone.checked
+        assert (screened.min_clearance_mm, screened.min_clearance_at) == (
+            alone.min_clearance_mm,
+            alone.min_clearance_at,
+        )
 
 
 def test_screened_check_finds_the_first_collision_of_the_configuration_by_configuration_one(nachi, monkeypatch):
