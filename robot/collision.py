@@ -510,10 +510,9 @@ class CellCollisions:
         radius and the clearance."""
         n = len(q)
         begins = np.append(True, moves[1:] != moves[:-1])
-        along = np.arange(n) - np.maximum.accumulate(
-            np.where(begins, np.arange(n), 0)
-        )  # the sample's place in its move
-        first = np.flatnonzero(begins | (along % SCREEN_GROUP == 0))  # a long move in groups of SCREEN_GROUP
+        # each sample's place in its move: a long move is screened in groups of SCREEN_GROUP
+        along = np.arange(n) - np.maximum.accumulate(np.where(begins, np.arange(n), 0))
+        first = np.flatnonzero(begins | (along % SCREEN_GROUP == 0))
         size = np.diff(np.append(first, n))
         last, key = first + size - 1, first + size // 2
         flange, o = fk_and_origins(self._flange, q[key])
@@ -521,28 +520,21 @@ class CellCollisions:
         turn = np.radians(np.maximum.reduceat(np.abs(q - np.repeat(q[key], size, axis=0)), first, axis=0))
         grow = turn @ self._reach_origins + _PAD  # (G,7) mm
         lo, hi = o - grow[:, :, None], o + grow[:, :, None]
-        tools, _ = self._tool_boxes(flange, h[key])
-        tool_grow = turn @ self._reach_tools + _PAD
-        tools[:, :, 0] -= tool_grow[:, None, None]
-        tools[:, :, 1] += tool_grow[:, None, None]
         line = np.flatnonzero((size > 1) & np.asarray(straight)[moves[key]])
-        if len(line):
-            fa, oa = fk_and_origins(self._flange, q[first[line]])
-            fb, ob = fk_and_origins(self._flange, q[last[line]])
-            mid = flange[line]
-            same = (np.abs(fa[:, :3, :3] - fb[:, :3, :3]).max(axis=(1, 2)) <= _SAME_TURN) & (
-                np.abs(mid[:, :3, :3] - fb[:, :3, :3]).max(axis=(1, 2)) <= _SAME_TURN
-            )
-            same &= _off_segment(mid[:, :3, 3], fa[:, :3, 3], fb[:, :3, 3]) <= _ON_LINE_MM
-            sel = line[same]
-            fa, oa, fb, ob = fa[same], oa[same], fb[same], ob[same]
-            rigid = self._at_flange
-            lo[sel[:, None], rigid] = np.minimum(oa[:, rigid], ob[:, rigid]) - _PAD
-            hi[sel[:, None], rigid] = np.maximum(oa[:, rigid], ob[:, rigid]) + _PAD
-            ta, _ = self._tool_boxes(fa, h[key[sel]])
-            tb, _ = self._tool_boxes(fb, h[key[sel]])
-            tools[sel, :, 0] = np.minimum(ta[:, :, 0], tb[:, :, 0])
-            tools[sel, :, 1] = np.maximum(ta[:, :, 1], tb[:, :, 1])
+        line, fa, oa, fb, ob = self._on_one_line(q, first[line], last[line], flange[line], line)
+        rigid = self._at_flange
+        lo[line[:, None], rigid] = np.minimum(oa[:, rigid], ob[:, rigid]) - _PAD
+        hi[line[:, None], rigid] = np.maximum(oa[:, rigid], ob[:, rigid]) + _PAD
+        tools = np.empty((g, max((len(v) for v in self._tools.values()), default=0), 2, 3))
+        ta, _ = self._tool_boxes(fa, h[key[line]])
+        tb, _ = self._tool_boxes(fb, h[key[line]])
+        tools[line, :, 0] = np.minimum(ta[:, :, 0], tb[:, :, 0])
+        tools[line, :, 1] = np.maximum(ta[:, :, 1], tb[:, :, 1])
+        rest = np.setdiff1d(np.arange(g), line, assume_unique=True)
+        tools[rest], _ = self._tool_boxes(flange[rest], h[key[rest]])
+        tool_grow = turn[rest] @ self._reach_tools + _PAD
+        tools[rest, :, 0] -= tool_grow[:, None, None]
+        tools[rest, :, 1] += tool_grow[:, None, None]
         links = np.zeros((g, len(self._links), 2, 3))
         if self._links:
             r = (self._radius[self._links] + self.clearance)[None, :, None]
@@ -554,6 +546,18 @@ class CellCollisions:
         suspect = _meets(links, obstacles).any(axis=(1, 2)) | _meets(tools, obstacles).any(axis=(1, 2))
         suspect |= _meets(links, pieces).any(axis=(1, 2)) | _meets(tools, pieces).any(axis=(1, 2))
         return np.flatnonzero(np.repeat(suspect, size))
+
+    def _on_one_line(self, q, a: np.ndarray, b: np.ndarray, mid: np.ndarray, groups: np.ndarray):
+        """Of groups running from sample a to sample b (indices into q (N,6) deg) with the middle sample's
+        flange poses mid (G,4,4), those whose first, middle and last flange poses have one orientation and
+        whose middle flange lies on the line between the others: (those groups, the flange poses and DH
+        origins at their first and at their last samples)."""
+        f, o = fk_and_origins(self._flange, q[np.concatenate([a, b])])
+        fa, fb = f[: len(a)], f[len(a) :]
+        same = np.abs(fa[:, :3, :3] - fb[:, :3, :3]).max(axis=(1, 2), initial=0.0) <= _SAME_TURN
+        same &= np.abs(mid[:, :3, :3] - fb[:, :3, :3]).max(axis=(1, 2), initial=0.0) <= _SAME_TURN
+        same &= _off_segment(mid[:, :3, 3], fa[:, :3, 3], fb[:, :3, 3]) <= _ON_LINE_MM
+        return groups[same], fa[same], o[: len(a)][same], fb[same], o[len(a) :][same]
 
     def _first_hit(self, q, h, op, built, work, offset: int, moves=None, straight=None) -> Collision | None:
         """The first collision among configurations q (a chunk starting at index offset), or None. With
