@@ -5,9 +5,9 @@ The part is a 1280 x 144 x 133 mm block (the size of issue #14's real 1.5 MB STE
 placement (the placement search is bench/maps.py's), deposited with 1.6 mm tracks at a layer height
 chosen for about the asked number of millions of path points. Each size is one `robohm run` of a new
 job folder (every stage computed, and cached as in a user's first run) in a child process: its stderr
-progress lines mark the stages, and the child's resident memory is polled every 20 ms, so that each
-stage's peak is its own. The last column is the cost per point
-against the smallest size (linear growth: 1.0).
+progress lines mark the stages, and the child's resident memory (with the private pages of the
+processes it forks to draw the pictures) is polled every 20 ms, so that each stage's peak is its own.
+The last column is the cost per point against the smallest size (linear growth: 1.0).
 Goals (issue #34, quiet 2 cores): 608k points <= 20 s and <= 1.0 GB; 2.4 M <= 60 s and <= 1.5 GB;
 cost per point at 2.4 M within 1.3x of that at 0.3 M.
 """
@@ -54,16 +54,37 @@ STAGE = re.compile(r"^robohm: (.+?)(?: \(\d+ of \d+\))?: (?:\d+ of \d+, )?([0-9.
 POINTS = re.compile(r"([0-9,]+) moves")
 
 
-def rss_gb(pid: int) -> float:
-    """The resident memory (GB) of process pid now (0 once it is gone)."""
+def _kb(path: str, field: str) -> int:
+    """A kB field of a /proc file (0 when the file or the field is gone)."""
     try:
-        with open(f"/proc/{pid}/status") as fh:
+        with open(path) as fh:
             for line in fh:
-                if line.startswith("VmRSS"):
-                    return int(line.split()[1]) / 2**20
+                if line.startswith(field):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def _children(pid: int) -> list[int]:
+    """The child processes of pid now (the run's forked picture drawers)."""
+    out = []
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            out += [int(c) for c in (task / "children").read_text().split()]
     except OSError:
         pass
-    return 0.0
+    return out
+
+
+def rss_gb(pid: int) -> float:
+    """The memory (GB) process pid holds now: its resident memory and its children's own pages (a forked
+    child shares the parent's pages until it writes them: only its private ones count); 0 once gone."""
+    kb = _kb(f"/proc/{pid}/status", "VmRSS")
+    for child in _children(pid):
+        rollup = f"/proc/{child}/smaps_rollup"
+        kb += _kb(rollup, "Private_Clean") + _kb(rollup, "Private_Dirty")
+    return kb / 2**20
 
 
 def run_size(millions: float, command: str) -> dict:

@@ -507,8 +507,10 @@ def _ship(tmp: Path, job: Job, robot, cell, done: _Computed, steps: _Steps, key:
         done.posted = {**done.posted, **_report_fields(report)}
     done.posted["warnings"] = [*done.notes, *done.posted["warnings"]]
     steps.log += [f"  {line}" for line in done.posted["report"].splitlines()]
-    with steps.busy("writing the outputs: pictures, viewer and report", counted=True) as tick:
-        pictures = Pictures(steps.cache, tick)
+    with (
+        steps.busy("writing the outputs: pictures, viewer and report", counted=True) as tick,
+        Pictures(steps.cache, tick) as pictures,
+    ):
         names = write_outputs(
             tmp,
             job,

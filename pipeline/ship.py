@@ -19,6 +19,7 @@ import shapely
 
 from pipeline.cache import Cache, content_key
 from pipeline.celltools import job_tools, main_tool
+from pipeline.forked import Forked
 from pipeline.job import Job, toml_value
 from pipeline.jobfile import effective_values, resolved_text
 from pipeline.planjob import write_plan_graph
@@ -48,54 +49,91 @@ RECENT_PICTURES = 64
 
 
 class Pictures:
-    """Pictures drawn into out/, or copied from the cache when their inputs are unchanged."""
+    """Pictures drawn into out/, or copied from the cache when their inputs are unchanged. The ones to
+    draw are drawn in forked children on every core (pipeline.forked) while the run writes the rest;
+    finish() waits for them and keeps them in the cache (the report, which holds them, comes after).
+    As a context manager, leaving it kills whatever is still being drawn (an error on the way)."""
 
-    def __init__(self, cache: Cache, progress: Callable[[int, int], None] | None = None):
+    def __init__(self, cache: Cache, progress: Callable[[int, int], None] | None = None, workers: int | None = None):
         self.cache = cache
         self.drawn: list[str] = []
         self.reused: list[str] = []
         self.progress = progress  # (pictures done, pictures expected), after each picture
         self.done, self.expected = 0, 0
+        self._forked = Forked(workers, on_done=lambda _: self._tick())
+        self._pending: list[tuple[str, str, Path]] = []  # (stage, key, file) of the pictures being drawn
 
-    def cached(self, stage: str, make: Callable[[], bytes], *inputs) -> bytes:
-        """The bytes of `stage` for these inputs: from the job's cache, from this process's latest, or
-        made by make() (and kept in both)."""
-        key = content_key(stage, *inputs)
+    def __enter__(self) -> Pictures:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._forked.stop()
+
+    def _stored(self, stage: str, key: str) -> bytes | None:
+        """The bytes of `stage` for this key, from the job's cache or this process's latest (None: none)."""
         entry = f"picture_{stage}"  # apart from the stages' own entries (a stage keeps its newest few)
         data = self.cache.get(entry, key, "bytes", record=False)
         if data is None and self.cache.enabled and key in _RECENT:  # made for another job of this batch
             data = _RECENT[key]
             self.cache.put(entry, key, "bytes", data, record=False)
         if data is not None:
-            self.reused.append(stage)
-        else:
-            data = make()
-            self.cache.put(entry, key, "bytes", data, record=False)
-            self.drawn.append(stage)
+            self._recent(key, data)
+        return data
+
+    def _keep(self, stage: str, key: str, data: bytes) -> None:
+        """Keep the bytes just made of `stage` in the job's cache and this process's latest."""
+        self.cache.put(f"picture_{stage}", key, "bytes", data, record=False)
+        self.drawn.append(stage)
+        self._recent(key, data)
+
+    @staticmethod
+    def _recent(key: str, data: bytes) -> None:
         _RECENT[key] = data
         _RECENT.move_to_end(key)
         while len(_RECENT) > RECENT_PICTURES:
             _RECENT.popitem(last=False)
-        return data
 
-    def draw(self, stage: str, target: Path, draw: Callable[[Path], object], *inputs) -> None:
-        """Write the picture `stage` to target: drawn by draw(target), or the cached bytes of the same
-        inputs (a picture's stage name holds letters, digits and underscores)."""
-
-        def make() -> bytes:
-            draw(target)
-            return target.read_bytes()
-
-        data = self.cached(stage, make, *inputs)
-        if not target.exists():
-            target.write_bytes(data)
+    def _tick(self) -> None:
         self.done += 1
         if self.progress is not None:
             self.progress(self.done, max(self.done, self.expected))
 
+    def cached(self, stage: str, make: Callable[[], bytes], *inputs) -> bytes:
+        """The bytes of `stage` for these inputs: from the job's cache, from this process's latest, or
+        made by make() here (and kept in both)."""
+        key = content_key(stage, *inputs)
+        data = self._stored(stage, key)
+        if data is not None:
+            self.reused.append(stage)
+            return data
+        data = make()
+        self._keep(stage, key, data)
+        return data
+
+    def draw(self, stage: str, target: Path, draw: Callable[[Path], object], *inputs) -> None:
+        """Write the picture `stage` to target: the cached bytes of the same inputs, or drawn by
+        draw(target) in a forked child (a picture's stage name holds letters, digits and underscores)."""
+        key = content_key(stage, *inputs)
+        data = self._stored(stage, key)
+        if data is not None:
+            self.reused.append(stage)
+            if not target.exists():
+                target.write_bytes(data)
+            self._tick()
+            return
+        self._pending.append((stage, key, target))
+        self._forked.start(stage, lambda: draw(target))
+
     def font(self, alias: str, chars: str) -> bytes:
         """The report's font subset of `chars` from font `alias` (the web fonts' subsetter, cached)."""
         return self.cached("font", lambda: subset_font(alias, chars), alias, chars)
+
+    def finish(self) -> None:
+        """Wait for the pictures being drawn (a failure raises), and keep them in the cache."""
+        self._forked.wait()
+        for stage, key, target in self._pending:
+            self._keep(stage, key, target.read_bytes())
+        self._pending.clear()
 
 
 def _path_content(path: Toolpath) -> tuple:
@@ -258,6 +296,7 @@ def write_outputs(
     g = tmp / "programs" / "extruder.gcode"
     gcode = gcode_lines(g, _arrivals(placed, job, robot)) if g.exists() else []
     names += _cell_views(tmp, job, mesh, placed, placement, posted, robot, cell, surface, pictures, moves.pane(), gcode)
+    pictures.finish()  # the report holds the pictures
     listed = sorted([*names, "report.html", LOG])
     settings = [(s, k, "not set" if x is None else toml_value(x), auto) for s, k, x, auto in effective_values(job)]
     write_report(

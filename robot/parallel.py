@@ -23,6 +23,15 @@ def pool() -> ThreadPoolExecutor:
     return _POOL
 
 
+def _forget_pool() -> None:
+    """In a forked child the parent's pool threads do not exist: a new pool is made when asked for."""
+    global _POOL
+    _POOL = None
+
+
+os.register_at_fork(after_in_child=_forget_pool)
+
+
 def chunked(n: int, work: Callable[[int, int], None], chunk: int = CHUNK) -> None:
     """Run work(start, stop) over rows [0, n) in chunks of `chunk` rows, on the pool when there
     are more than two chunks (work writes its rows of an output array: chunks are disjoint)."""

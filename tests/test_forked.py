@@ -1,0 +1,122 @@
+"""Work in forked children (pipeline.forked, the pictures of out/): results, failures, time bounds."""
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+from pipeline import forked
+from pipeline.forked import ChildFailed, Forked
+from robot.parallel import CHUNK, chunked
+
+
+def _children() -> set[int]:
+    """The pids of this process's living children now (from /proc; other tests may have left some)."""
+    me = str(os.getpid())
+    out = set()
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                with open(f"/proc/{pid}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if fields[1] == me and fields[0] != "Z":
+                out.add(int(pid))
+    return out
+
+
+def test_children_write_what_the_parent_would_and_run_side_by_side(tmp_path):
+    """Four pieces of work that each write a file and the times they ran: with two workers the files are
+    the ones written in the parent (workers=1), two at a time run side by side (never more), and each
+    name is reported done."""
+
+    def work(k: int, root):
+        def run():
+            t = time.time()
+            time.sleep(0.3)
+            (root / f"{k}.txt").write_text(f"{k}: " + ",".join(str(i * i) for i in range(100 * k)))
+            (root / f"{k}.time").write_text(f"{t!r} {time.time()!r}")
+
+        return run
+
+    def most_at_once(root) -> int:
+        spans = [tuple(map(float, (root / f"{k}.time").read_text().split())) for k in range(4)]
+        return max(sum(a <= t < b for a, b in spans) for t, _ in spans)
+
+    before = _children()
+    for workers in (1, 2):
+        root = tmp_path / str(workers)
+        root.mkdir()
+        done = []
+        f = Forked(workers, on_done=done.append)
+        for k in range(4):
+            f.start(f"w{k}", work(k, root))
+        assert sorted(f.wait()) == sorted(done) == [f"w{k}" for k in range(4)]
+        assert most_at_once(root) == workers
+    for k in range(4):
+        assert (tmp_path / "1" / f"{k}.txt").read_bytes() == (tmp_path / "2" / f"{k}.txt").read_bytes()
+    assert not _children() - before
+
+
+def test_a_failing_child_fails_the_parent_with_its_message():
+    before = _children()
+    f = Forked(2)
+    f.start("fine", lambda: None)
+    f.start("broken picture", lambda: 1 / 0)
+    with pytest.raises(ChildFailed, match=r"drawing broken picture failed: ZeroDivisionError: division by zero"):
+        f.wait()
+    f = Forked(2)
+
+    def greedy():
+        raise MemoryError("cannot allocate 9 GB")
+
+    f.start("big", greedy)
+    with pytest.raises(MemoryError, match="drawing big: cannot allocate 9 GB"):
+        f.wait()
+    assert not _children() - before
+
+
+def test_a_child_killed_or_hung_is_reported_in_bounded_time(monkeypatch):
+    """A child the kernel kills (SIGKILL, as out of memory) is a MemoryError; one that hangs is killed
+    after CHILD_TIMEOUT_S and named; none is left running."""
+    before = _children()
+    f = Forked(2)
+    f.start("killed", lambda: os.kill(os.getpid(), 9))
+    with pytest.raises(MemoryError, match="killed by signal SIGKILL"):
+        f.wait()
+    monkeypatch.setattr(forked, "CHILD_TIMEOUT_S", 1.0)
+    f = Forked(2)
+    f.start("hung", lambda: time.sleep(60))
+    t = time.perf_counter()
+    with pytest.raises(ChildFailed, match="drawing hung failed: TimeoutError: still running after 1 s"):
+        f.wait()
+    assert time.perf_counter() - t < 10 and not _children() - before
+
+
+def test_an_error_in_the_parent_kills_the_children():
+    before = _children()
+    f = Forked(2)
+    f.start("slow", lambda: time.sleep(60))
+    assert len(_children() - before) == 1
+    f.stop()
+    assert not _children() - before
+
+
+def test_a_child_uses_the_thread_pool_of_batched_numpy(tmp_path, monkeypatch):
+    """The parent's worker threads do not exist in a child: its batched numpy (robot.parallel) makes a new
+    pool there, and gets what the parent gets (without that it would wait for threads that are gone)."""
+    n = 5 * CHUNK
+    x = np.arange(n, dtype=float)
+
+    def squares(out):
+        chunked(n, lambda a, b: np.multiply(x[a:b], x[a:b], out=out[a:b]))
+        return out
+
+    here = squares(np.empty(n))  # the pool exists, with its threads, before the fork
+    monkeypatch.setattr(forked, "CHILD_TIMEOUT_S", 30.0)
+    f = Forked(2)
+    f.start("pool", lambda: np.save(tmp_path / "child.npy", squares(np.empty(n))))
+    f.wait()
+    assert np.array_equal(np.load(tmp_path / "child.npy"), here)
