@@ -1,5 +1,5 @@
 """python -m pipeline.cli: robohm, as the console script runs it."""
 
-from pipeline.cli.entry import main
+from pipeline.cli.entry import console
 
-raise SystemExit(main())
+console()

@@ -6,10 +6,16 @@ the initialisation of a native extension can crash the interpreter. So while rob
 libraries of the command load, SIGINT is only recorded; the command then ends with
 "interrupted" and exit code 130. From then on pipeline.cli.dispatch turns Ctrl-C into the same.
 A caller that ignores SIGINT is respected.
+
+The console script (console()) leaves at once when the command is done: its output flushed, the
+interpreter's teardown (its garbage collector's passes over what a large job built: most of a second)
+skipped. robohm keeps no file open and registers no exit handler by then: every file it writes is
+closed, every temporary folder removed, as each command ends.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -37,5 +43,22 @@ def main() -> int:
     return dispatch.main()
 
 
+def console() -> None:
+    """The console script: main(), then exit with its code without the interpreter's teardown."""
+    try:
+        code = main()
+    except SystemExit as exc:  # argparse's --help and usage errors, as Python itself would leave
+        code = exc.code
+        if code is not None and not isinstance(code, int):
+            sys.stderr.write(f"{code}\n")
+            code = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a reader that went away (robohm ... | head), a closed stream
+            pass
+    os._exit(0 if code is None else code & 0xFF)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    console()
