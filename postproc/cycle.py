@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robot.model import RobotModel
+from robot.reductions import row_norm
 from robot.trajectory import MotionLimits, MoveProfile, profile
 from slicing.toolpath import hours_minutes
 
@@ -31,7 +32,7 @@ def move_seconds(
         return t
     speed, pct = np.asarray(speed[1:], dtype=float), np.asarray(pct[1:], dtype=bool)
     lin = ~pct & np.isfinite(speed) & (speed > 0)
-    dist = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+    dist = row_norm(np.diff(xyz, axis=0))
     t[1:] = np.where(lin, dist / np.where(lin, speed, 1.0), 0.0)
     k = np.flatnonzero(pct)  # the joint moves (into targets k + 1), alone: no (M,6) temporaries
     if k.size:

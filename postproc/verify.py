@@ -57,6 +57,7 @@ from robot.kinematics import (
 )
 from robot.model import RobotModel
 from robot.poses import pose_matrix, pose_vector
+from robot.reductions import row_norm
 from robot.trajectory import MotionLimits
 from robot.wording import counted
 from slicing.toolpath import DEPOSIT, INK, MACHINE
@@ -730,7 +731,7 @@ def _loaded_arm(model: RobotModel, m: _Moves, s: VerifySettings, report: VerifyR
             r, b = rows[a : a + SAG_PIECE], a + SAG_PIECE
             out[r] = load.tcp(qa[a:b])
             sagged = load.tcp(again[a:b]) if again is not None else out[r]
-            sag[r] = np.linalg.norm(sagged - load.tcp(qa[a:b] if again is not None else q[a:b]), axis=1)
+            sag[r] = row_norm(sagged - load.tcp(qa[a:b] if again is not None else q[a:b]))
         del q, qa, again
     on = _on_plan(m) & ok
     if on.any():
@@ -752,7 +753,7 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loa
     pts = tcp[on]
     plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
     if len(pts) == len(plan):
-        err = np.linalg.norm(pts - plan, axis=1)
+        err = row_norm(pts - plan)
     else:
         # both ways, on both cores (each query is independent: the same distances)
         err = np.concatenate([cKDTree(plan).query(pts, workers=-1)[0], cKDTree(pts).query(plan, workers=-1)[0]])
@@ -1006,10 +1007,10 @@ def _plan_points(pos: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | 
     count as one); None otherwise."""
     if not np.isfinite(pos).all():
         return None
-    repeat = np.concatenate([[False], np.linalg.norm(np.diff(pos, axis=0), axis=1) <= tol])
+    repeat = np.concatenate([[False], row_norm(np.diff(pos, axis=0)) <= tol])
     point = np.cumsum(~repeat) - 1
-    distinct = np.flatnonzero(np.concatenate([[True], np.linalg.norm(np.diff(plan, axis=0), axis=1) > tol]))
-    if point[-1] != len(distinct) - 1 or np.linalg.norm(pos - plan[distinct[point]], axis=1).max() > tol:
+    distinct = np.flatnonzero(np.concatenate([[True], row_norm(np.diff(plan, axis=0)) > tol]))
+    if point[-1] != len(distinct) - 1 or row_norm(pos - plan[distinct[point]]).max() > tol:
         return None
     # of planned points counted as one, the last: the part stands highest there (the safe side)
     last = np.append(distinct[1:] - 1, len(plan) - 1)

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from robot.exceptions import InputError
+from robot.reductions import row_norm
 
 #: Most interpolation samples one call may create (each is a 4x4 pose: 128 bytes).
 MAX_SAMPLES = 20_000_000
@@ -50,7 +51,7 @@ def interpolate_poses(
     if len(turning):
         Ra = Rotation.from_matrix(T[turning, :3, :3])
         rel[turning] = (Ra.inv() * Rotation.from_matrix(T[turning + 1, :3, :3])).as_rotvec()
-    theta = np.linalg.norm(rel, axis=1)
+    theta = row_norm(rel)
     axis = rel / np.where(theta > 0.0, theta, 1.0)[:, None]
     # every row in order (each move's samples, then its target), written in contiguous blocks; the
     # targets are then set to T itself (the formula would give them to within rounding)
@@ -77,7 +78,7 @@ def sample_counts(T: np.ndarray, sample_mm: float, sample_deg: float, linear: np
         linear = np.ones(len(T), dtype=bool)
     if not np.all(np.isfinite(T)):
         raise InputError("interpolate_poses: the poses hold non-finite values (NaN or inf)")
-    d = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+    d = row_norm(np.diff(T[:, :3, 3], axis=0))
     # rotation angle between neighbours from the trace of Ra^T Rb (no Rotation objects per move)
     tr = np.einsum("nij,nij->n", T[:-1, :3, :3], T[1:, :3, :3])
     ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))

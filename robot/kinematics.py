@@ -33,6 +33,7 @@ from robot.jointpath import (
 )
 from robot.model import RobotModel
 from robot.parallel import chunked
+from robot.reductions import column_max, column_min, max_over_last
 
 BRANCHES: tuple[str, ...] = tuple(
     f"{s}/{e}/{w}" for s in ("front", "back") for e in ("up", "down") for w in ("noflip", "flip")
@@ -605,13 +606,13 @@ def unwrap_in_limits(
     lead = Q.shape[:-2]
     first_jump = np.full(lead, -1)
     if max_step_deg is not None and d.shape[-2]:
-        big = np.abs(d).max(axis=-1) > max_step_deg
+        big = max_over_last(np.abs(d)) > max_step_deg
         if free_steps is not None:
             big &= ~np.asarray(free_steps, dtype=bool)[..., 1:]
         first_jump = np.where(big.any(axis=-1), big.argmax(axis=-1) + 1, -1)
     np.cumsum(d, axis=-2, out=d)
     q = np.concatenate([Q[..., :1, :], Q[..., :1, :] + d], axis=-2)
-    qmin, qmax = q.min(axis=-2), q.max(axis=-2)
+    qmin, qmax = column_min(q), column_max(q)
     kmin = np.ceil((lower - qmin) / 360.0 - 1e-12)
     kmax = np.floor((upper - qmax) / 360.0 + 1e-12)
     toward = (np.asarray(ref, dtype=float) - Q[..., 0, :]) if ref is not None else (lower + upper - qmin - qmax) / 2.0
@@ -640,7 +641,7 @@ def branch_of(model: RobotModel, q: np.ndarray, tol_deg: float = 1e-6) -> np.nda
     """
     q = _as_joints(q)
     Q, exists = ik(model, fk(model, q), limits=False)
-    diff = np.abs(np.remainder(Q - q[:, None, :] + 180.0, 360.0) - 180.0).max(axis=2)
+    diff = max_over_last(np.abs(np.remainder(Q - q[:, None, :] + 180.0, 360.0) - 180.0))
     diff = np.where(exists, diff, np.inf)
     best = np.argmin(diff, axis=1)
     return np.where(diff[np.arange(len(q)), best] <= tol_deg, best, -1)

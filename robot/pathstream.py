@@ -21,6 +21,7 @@ from robot.jointpath import JointPath
 from robot.kinematics import BRANCHES, ik, inside_limits, singularity_flags
 from robot.model import RobotModel
 from robot.poses import pose_vector
+from robot.reductions import column_max, column_min, max_over_last, min_over_last
 
 #: Sampled poses made and solved at once (a piece ends at the target where the count passes this).
 PIECE_SAMPLES = 250_000
@@ -138,7 +139,7 @@ class _Branch:
             self.first = Q[0].copy()
         jump = None
         if self.jump is None and max_step_deg is not None and len(d):
-            big = (np.abs(d).max(axis=1) > max_step_deg) & ~(free if off > 0 else free[1:])
+            big = (max_over_last(np.abs(d)) > max_step_deg) & ~(free if off > 0 else free[1:])
             if big.any():
                 jump = int(big.argmax()) + (1 if off == 0 else 0)  # the sample the step leads to, in the piece
         if self.carry is not None:
@@ -152,8 +153,8 @@ class _Branch:
         if len(d):
             self.carry = d[-1].copy()
         self.last, self.q_last = Q[-1].copy(), q[-1].copy()
-        self.qmin = np.minimum(self.qmin, q.min(axis=0))
-        self.qmax = np.maximum(self.qmax, q.max(axis=0))
+        self.qmin = np.minimum(self.qmin, column_min(q))
+        self.qmax = np.maximum(self.qmax, column_max(q))
         if self.q is not None:
             at_target = np.concatenate([owner[1:] != owner[:-1], [True]])
             self.q[owner[at_target]] = q[at_target]
@@ -221,7 +222,7 @@ def solve_streamed(
     wrist_deg, shoulder_mm, elbow_deg = singular
     blocks = [q[a : a + PIECE_SAMPLES] for a in range(0, n, PIECE_SAMPLES)]  # (no whole-path temporaries)
     flags = np.concatenate([singularity_flags(model, p, wrist_deg, shoulder_mm, elbow_deg) for p in blocks])
-    margin = np.concatenate([np.minimum(p - lo, hi - p).min(axis=1) for p in blocks])
+    margin = np.concatenate([min_over_last(np.minimum(p - lo, hi - p)) for p in blocks])
     return JointPath(q=q, branch=br.b, label=BRANCHES[br.b], flags=flags, margin=margin)
 
 

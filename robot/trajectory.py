@@ -36,6 +36,7 @@ from robot.model import (
     DEFAULT_TCP_JERK,
     RobotModel,
 )
+from robot.reductions import row_norm
 
 #: Blending: turns below this (rad) are straight on, with no speed limit of their own.
 STRAIGHT_RAD = 1e-9
@@ -262,7 +263,7 @@ def blends(xyz: np.ndarray, zone_mm: np.ndarray, stop: np.ndarray) -> tuple[np.n
     if m < 3:
         return d, R, phi
     u = np.diff(xyz, axis=0)
-    L = np.linalg.norm(u, axis=1)
+    L = row_norm(u)
     u /= np.where(L > 0, L, 1.0)[:, None]  # the unit directions, in place of the steps
     turn = np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)
     del u
@@ -310,7 +311,7 @@ def profile(
     stop[:-1] |= joint[1:]
     stop[0] = True
     L = np.zeros(m)
-    L[1:] = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+    L[1:] = row_norm(np.diff(xyz, axis=0))
     vmax = np.where(joint | ~np.isfinite(speed), 0.0, np.maximum(speed, 0.0))
     d, R, phi = blends(xyz, np.asarray(zone_mm, dtype=float), stop)
     # the junction at target i joins move i (ending there) and move i+1: both must be straight
