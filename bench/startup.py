@@ -139,7 +139,7 @@ def main() -> None:
     row(f"{args.moves:,} MOVEX moves written and verified", post_seconds(args.runs, args.moves, False), 1.0)
     row(f"{args.moves:,} MOVEX moves, with the paper cell's checks", post_seconds(args.runs, args.moves, True), 1.5)
     if args.million:
-        row("1,000,000 MOVEX moves written and verified, paper cell", post_seconds(1, 1_000_000, True), 8.0)
+        row("1,000,000 MOVEX moves written and verified, paper cell", post_seconds(args.runs, 1_000_000, True), 8.0)
 
 
 if __name__ == "__main__":
