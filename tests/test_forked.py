@@ -5,9 +5,11 @@ import time
 
 import numpy as np
 import pytest
+from conftest import tiny_job
 
-from pipeline import forked
+from pipeline import forked, ship
 from pipeline.forked import ChildFailed, Forked
+from pipeline.run import run_job
 from robot.parallel import CHUNK, chunked
 
 
@@ -120,3 +122,25 @@ def test_a_child_uses_the_thread_pool_of_batched_numpy(tmp_path, monkeypatch):
     f.start("pool", lambda: np.save(tmp_path / "child.npy", squares(np.empty(n))))
     f.wait()
     assert np.array_equal(np.load(tmp_path / "child.npy"), here)
+
+
+@pytest.mark.parametrize("error", [ValueError, MemoryError])
+def test_a_picture_that_fails_in_its_child_fails_the_run_and_writes_nothing(tmp_path, monkeypatch, error):
+    """The joints picture raising in its child: the run stops (an internal error naming the picture; a
+    child out of memory: exit 2 naming the outputs stage), out/ is not written, nothing is left in the
+    job folder but its cache, and no child is left running."""
+    job = tiny_job(tmp_path / "job")
+
+    def broken(*args, **kwargs):
+        raise error("the joints picture cannot be drawn")
+
+    monkeypatch.setattr(ship, "joints_figure", broken)
+    before = _children()
+    if error is ValueError:
+        with pytest.raises(ChildFailed, match="drawing joints failed: ValueError: the joints picture cannot"):
+            run_job(job)
+    else:
+        r = run_job(job)
+        assert r.code == 2 and "needs more memory" in r.message and "writing the outputs" in r.message, r.message
+    assert sorted(p.name for p in job.iterdir()) == [".robohm-cache", "job.toml"]
+    assert not _children() - before
