@@ -46,6 +46,11 @@ def _field(path: str, name: str) -> int | None:
     return None
 
 
+def resident_bytes() -> int | None:
+    """This process's resident memory now (bytes; None where /proc does not tell)."""
+    return _field("/proc/self/status", "VmRSS")
+
+
 class Watch:
     """What the watch saw: tripped once the run passed its limit (then `why` says how)."""
 
@@ -60,7 +65,7 @@ class Watch:
 
     def look(self) -> bool:
         """One look; True when the run is to stop."""
-        rss = _field("/proc/self/status", "VmRSS")
+        rss = resident_bytes()
         free = _field("/proc/meminfo", "MemAvailable")
         if rss is not None:
             self.peak = max(self.peak, rss)

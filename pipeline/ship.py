@@ -22,6 +22,7 @@ from pipeline.celltools import job_tools, main_tool
 from pipeline.forked import Forked
 from pipeline.job import Job, toml_value
 from pipeline.jobfile import effective_values, resolved_text
+from pipeline.memory import resident_bytes
 from pipeline.planjob import write_plan_graph
 from pipeline.report.figures import bead_figure, compensation_figure, joints_figure, sag_figure
 from pipeline.report.maps import placement_figure, placement_files, trackwidth_figure
@@ -46,15 +47,21 @@ from slicing.toolpath import DEPOSIT, Toolpath, write_toolpath
 _RECENT: OrderedDict[str, bytes] = OrderedDict()
 #: How many pictures _RECENT holds at most.
 RECENT_PICTURES = 64
+#: A run holding more than this (GB resident, a large job's) draws its pictures one at a time in its own
+#: process: each forked child adds its own pages (60-130 MB a picture) to the run's peak memory.
+FORK_BELOW_GB = 0.6
 
 
 class Pictures:
     """Pictures drawn into out/, or copied from the cache when their inputs are unchanged. The ones to
-    draw are drawn in forked children on every core (pipeline.forked) while the run writes the rest;
-    finish() waits for them and keeps them in the cache (the report, which holds them, comes after).
-    As a context manager, leaving it kills whatever is still being drawn (an error on the way)."""
+    draw are drawn in forked children on every core (pipeline.forked) while the run writes the rest,
+    unless the run holds more than FORK_BELOW_GB; finish() waits for them and keeps them in the cache
+    (the report, which holds them, comes after). As a context manager, leaving it kills whatever is
+    still being drawn (an error on the way)."""
 
     def __init__(self, cache: Cache, progress: Callable[[int, int], None] | None = None, workers: int | None = None):
+        if workers is None and (resident_bytes() or 0) > FORK_BELOW_GB * 2**30:
+            workers = 1  # a large job: memory before speed
         self.cache = cache
         self.drawn: list[str] = []
         self.reused: list[str] = []

@@ -8,6 +8,7 @@ import pytest
 from conftest import tiny_job
 
 from pipeline import forked, ship
+from pipeline.cache import Cache
 from pipeline.forked import ChildFailed, Forked
 from pipeline.run import run_job
 from robot.parallel import CHUNK, chunked
@@ -144,3 +145,17 @@ def test_a_picture_that_fails_in_its_child_fails_the_run_and_writes_nothing(tmp_
         assert r.code == 2 and "needs more memory" in r.message and "writing the outputs" in r.message, r.message
     assert sorted(p.name for p in job.iterdir()) == [".robohm-cache", "job.toml"]
     assert not _children() - before
+
+
+def test_a_large_job_draws_its_pictures_in_its_own_process(tmp_path, monkeypatch):
+    """Past FORK_BELOW_GB of resident memory the pictures are drawn one at a time in the run's process
+    (forked children would add their pages to a large job's peak); below it, on several cores, in
+    forked children."""
+    cores = (os.cpu_count() or 1) > 1
+    for below, forks in ((1e6, cores), (0.0, False)):  # every run is small; every run is large
+        monkeypatch.setattr(ship, "FORK_BELOW_GB", below)
+        target = tmp_path / f"{below}.txt"
+        with ship.Pictures(Cache(tmp_path / "cache", enabled=False)) as pictures:
+            pictures.draw("probe", target, lambda t: t.write_text(str(os.getpid())), "inputs")
+            pictures.finish()
+        assert (int(target.read_text()) != os.getpid()) == forks and pictures.drawn == ["probe"]
