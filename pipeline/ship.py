@@ -119,7 +119,8 @@ class Pictures:
 
     def draw(self, stage: str, target: Path, draw: Callable[[Path], object], *inputs) -> None:
         """Write the picture `stage` to target: the cached bytes of the same inputs, or drawn by
-        draw(target) in a forked child (a picture's stage name holds letters, digits and underscores)."""
+        draw(target) in a forked child (here, for a large job); a picture's stage name holds letters,
+        digits and underscores."""
         key = content_key(stage, *inputs)
         data = self._stored(stage, key)
         if data is not None:
