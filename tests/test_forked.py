@@ -2,6 +2,7 @@
 
 import os
 import time
+from collections import OrderedDict
 
 import numpy as np
 import pytest
@@ -136,6 +137,7 @@ def test_a_picture_that_fails_in_its_child_fails_the_run_and_writes_nothing(tmp_
         raise error("the joints picture cannot be drawn")
 
     monkeypatch.setattr(ship, "joints_figure", broken)
+    monkeypatch.setattr(ship, "_RECENT", OrderedDict())  # not the pictures this process drew for other tests
     before = _children()
     if error is ValueError:
         with pytest.raises(ChildFailed, match="drawing joints failed: ValueError: the joints picture cannot"):
