@@ -138,6 +138,7 @@ def test_a_picture_that_fails_in_its_child_fails_the_run_and_writes_nothing(tmp_
 
     monkeypatch.setattr(ship, "joints_figure", broken)
     monkeypatch.setattr(ship, "_RECENT", OrderedDict())  # not the pictures this process drew for other tests
+    monkeypatch.setattr(ship, "FORK_BELOW_GB", 1e6)  # drawn in children, however much this test process holds
     before = _children()
     if error is ValueError:
         with pytest.raises(ChildFailed, match="drawing joints failed: ValueError: the joints picture cannot"):
