@@ -497,7 +497,7 @@ def test_checking_by_move_finds_what_checking_each_configuration_finds(nachi, mo
     collision (the tool into the part as built), the count checked and the smallest clearance of the check
     of every configuration on its own; in one check and in chunks that cut moves apart."""
     cc, q, move, h, built, straight = _beside_the_part(nachi, sample_mm=2.0, beam=None)
-    built[:40] = np.minimum(built[:40], 780.0 + np.zeros(40) - 5.0)  # the first 40 moves clear of it
+    built[:40] = np.minimum(built[:40], 775.0)  # the first 40 moves 5 mm or more above the part as built
     op = np.zeros(len(built), dtype=np.int64)
     args = (q, np.full(len(built), h), op, built, np.zeros(len(q), np.int8))
     alone = cc.check(*args, rows=move)  # no straight flags: every configuration through the broad phase
