@@ -343,16 +343,16 @@ class CellCollisions:
                 solids.append(_ToolSolid(f"{tool.name} {s.name}", obj, offset, s, s.working, probe))
             self._tools[tool.h] = solids
             self._tcp[tool.h] = tool.tcp
-        self._reach_origins, self._reach_links, self._reach_tools = self._reaches(model)
+        self._reach_origins, self._reach_tools = self._reaches(model)
         # the DH origins that are the flange's in every configuration (no joint after them moves them:
         # the later rows translate nothing), e.g. a spherical wrist's centre
         dh = np.asarray(model.dh, dtype=float)
         self._at_flange = [k for k in range(7) if not np.any(dh[k:, :2])]
 
-    def _reaches(self, model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """How far (mm) from each joint's axis each DH origin (6,7), any point of each link's capsule
-        axis (6,L), and of any tool's solids (6,), can lie, in any configuration: a joint turning by
-        dtheta (rad) moves such a point by at most that reach times dtheta. From the DH chain:
+    def _reaches(self, model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+        """How far (mm) from each joint's axis each DH origin (6,7) and any point of any tool's solids
+        (6,) can lie, in any configuration: a joint turning by dtheta (rad) moves such a point by at
+        most that reach times dtheta (a link's capsule axis lies between two origins). From the DH chain:
         consecutive frame origins are hypot(d, a) apart, and joint j turns about an axis through origin
         j; a tool's solids lie within the largest corner distance of their flange-frame boxes from the
         flange (origin 6)."""
@@ -361,15 +361,13 @@ class CellCollisions:
         reach = np.zeros((6, 7))  # reach[j, k]: the most |o_k - o_j| can be (0 for k <= j: o_k does not move)
         for j in range(6):
             reach[j, j + 1 :] = np.cumsum(step[j:])
-        links = reach[:, self._links] if self._links else np.zeros((6, 0))
-        ends = reach[:, [i + 1 for i in self._links]] if self._links else np.zeros((6, 0))
         extent = 0.0
         for solids in self._tools.values():
             for ts in solids:
                 box = ts.solid.boxes(ts.solid.T[None])[0]  # the solid's box in the flange frame
                 corners = np.stack(np.meshgrid(*box.T, indexing="ij"), axis=-1).reshape(-1, 3)
                 extent = max(extent, float(np.linalg.norm(corners, axis=1).max()))
-        return reach, np.maximum(links, ends), reach[:, 6] + extent
+        return reach, reach[:, 6] + extent
 
     @property
     def has_part(self) -> bool:
@@ -381,13 +379,15 @@ class CellCollisions:
         return [t.label for t in self._tools.get(int(h), [])]
 
     # -- the broad phase ------------------------------------------------------------------------
-    def _link_boxes(self, o: np.ndarray) -> np.ndarray:
-        """(N,L,2,3) boxes of the links' capsules grown by the clearance, from DH origins (N,7,3)."""
+    def _link_boxes(self, lo: np.ndarray, hi: np.ndarray | None = None) -> np.ndarray:
+        """(N,L,2,3) boxes of the links' capsules grown by the clearance, from DH origins (N,7,3), or
+        from boxes lo..hi (N,7,3) each origin lies in (a capsule's axis lies between its two origins)."""
         if not self._links:
-            return np.zeros((len(o), 0, 2, 3))
+            return np.zeros((len(lo), 0, 2, 3))
+        hi = lo if hi is None else hi
         r = (self._radius[self._links] + self.clearance)[None, :, None]
-        a, b = o[:, self._links], o[:, [i + 1 for i in self._links]]
-        return np.stack([np.minimum(a, b) - r, np.maximum(a, b) + r], axis=2)
+        a, b = self._links, [i + 1 for i in self._links]
+        return np.stack([np.minimum(lo[:, a], lo[:, b]) - r, np.maximum(hi[:, a], hi[:, b]) + r], axis=2)
 
     def _tool_boxes(self, flange: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, int]:
         """(N,S,2,3) boxes of the active tool's solids (S: the most solids of any tool; empty boxes
@@ -472,25 +472,17 @@ class CellCollisions:
 
     def _suspects(self, q: np.ndarray, h: np.ndarray) -> np.ndarray:
         """The configurations (indices into q (N,6) deg) that may meet a cell obstacle in the broad
-        phase; the others cannot. Groups of SCREEN_GROUP neighbours: the middle one's link and tool
-        boxes grown by the reach times how far each joint turns to any other of the group (robot-frame
-        distances do not depend on the configuration: _reaches) hold every other one's boxes, so a group
-        whose grown boxes meet no obstacle has no configuration whose own boxes meet one. A group with
-        two tools is a suspect."""
+        phase; the others cannot. Groups of SCREEN_GROUP neighbours: the middle one's origin and tool
+        boxes grown by the reach times how far each joint turns to any other of the group
+        (_group_bounds, _grown_tools) hold every other one's boxes, so a group whose grown boxes meet no
+        obstacle has no configuration whose own boxes meet one. A group with two tools is a suspect."""
         n = len(q)
         starts = np.arange(0, n, SCREEN_GROUP)
         size = np.diff(np.append(starts, n))
         key = starts + size // 2
-        turn = np.radians(np.maximum.reduceat(np.abs(q - np.repeat(q[key], size, axis=0)), starts, axis=0))
-        flange, o = fk_and_origins(self._flange, q[key])
-        links = self._link_boxes(o)
-        grow = turn @ self._reach_links + _PAD  # (G,L) mm, and (G,) for the tool
-        links[:, :, 0] -= grow[:, :, None]
-        links[:, :, 1] += grow[:, :, None]
-        tools, _ = self._tool_boxes(flange, h[key])
-        grow = turn @ self._reach_tools + _PAD
-        tools[:, :, 0] -= grow[:, None, None]
-        tools[:, :, 1] += grow[:, None, None]
+        flange, lo, hi, turn = self._group_bounds(q, starts, size, key)
+        links = self._link_boxes(lo, hi)
+        tools = self._grown_tools(flange, h[key], turn)
         obstacles = self._obstacle_boxes[None]
         suspect = _meets(links, obstacles).any(axis=(1, 2)) | _meets(tools, obstacles).any(axis=(1, 2))
         suspect |= np.minimum.reduceat(h, starts) != np.maximum.reduceat(h, starts)
@@ -515,11 +507,8 @@ class CellCollisions:
         first = np.flatnonzero(begins | (along % SCREEN_GROUP == 0))
         size = np.diff(np.append(first, n))
         last, key = first + size - 1, first + size // 2
-        flange, o = fk_and_origins(self._flange, q[key])
+        flange, lo, hi, turn = self._group_bounds(q, first, size, key)
         g = len(first)
-        turn = np.radians(np.maximum.reduceat(np.abs(q - np.repeat(q[key], size, axis=0)), first, axis=0))
-        grow = turn @ self._reach_origins + _PAD  # (G,7) mm
-        lo, hi = o - grow[:, :, None], o + grow[:, :, None]
         line = np.flatnonzero((size > 1) & np.asarray(straight)[moves[key]])
         line, fa, oa, fb, ob = self._on_one_line(q, first[line], last[line], flange[line], line)
         rigid = self._at_flange
@@ -531,21 +520,32 @@ class CellCollisions:
         tools[line, :, 0] = np.minimum(ta[:, :, 0], tb[:, :, 0])
         tools[line, :, 1] = np.maximum(ta[:, :, 1], tb[:, :, 1])
         rest = np.setdiff1d(np.arange(g), line, assume_unique=True)
-        tools[rest], _ = self._tool_boxes(flange[rest], h[key[rest]])
-        tool_grow = turn[rest] @ self._reach_tools + _PAD
-        tools[rest, :, 0] -= tool_grow[:, None, None]
-        tools[rest, :, 1] += tool_grow[:, None, None]
-        links = np.zeros((g, len(self._links), 2, 3))
-        if self._links:
-            r = (self._radius[self._links] + self.clearance)[None, :, None]
-            ends = [i + 1 for i in self._links]
-            links[:, :, 0] = np.minimum(lo[:, self._links], lo[:, ends]) - r
-            links[:, :, 1] = np.maximum(hi[:, self._links], hi[:, ends]) + r
+        tools[rest] = self._grown_tools(flange[rest], h[key[rest]], turn[rest])
+        links = self._link_boxes(lo, hi)
         pieces = self._pieces_built(g, op[key], built[key])
         obstacles = self._obstacle_boxes[None]
         suspect = _meets(links, obstacles).any(axis=(1, 2)) | _meets(tools, obstacles).any(axis=(1, 2))
         suspect |= _meets(links, pieces).any(axis=(1, 2)) | _meets(tools, pieces).any(axis=(1, 2))
         return np.flatnonzero(np.repeat(suspect, size))
+
+    def _group_bounds(self, q, first: np.ndarray, size: np.ndarray, key: np.ndarray):
+        """Groups of samples of q (N,6) deg (starting at first, of size, with the key sample key): the key
+        samples' flange poses (G,4,4), boxes lo..hi (G,7,3) mm holding each DH origin at every sample of
+        its group (the key's origin grown by the reach times how far each joint turns to any other
+        sample: robot-frame reaches do not depend on the configuration) and those turns (G,6) rad."""
+        flange, o = fk_and_origins(self._flange, q[key])
+        turn = np.radians(np.maximum.reduceat(np.abs(q - np.repeat(q[key], size, axis=0)), first, axis=0))
+        grow = (turn @ self._reach_origins + _PAD)[:, :, None]
+        return flange, o - grow, o + grow, turn
+
+    def _grown_tools(self, flange: np.ndarray, h: np.ndarray, turn: np.ndarray) -> np.ndarray:
+        """(G,S,2,3) boxes of the tools' solids at flange poses (G,4,4), grown by the reach times the joints'
+        turns (G,6) rad: they hold the solids wherever the group's samples put them."""
+        tools, _ = self._tool_boxes(flange, h)
+        grow = (turn @ self._reach_tools + _PAD)[:, None, None]
+        tools[:, :, 0] -= grow
+        tools[:, :, 1] += grow
+        return tools
 
     def _on_one_line(self, q, a: np.ndarray, b: np.ndarray, mid: np.ndarray, groups: np.ndarray):
         """Of groups running from sample a to sample b (indices into q (N,6) deg) with the middle sample's
