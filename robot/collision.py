@@ -27,6 +27,7 @@ from robot.cell import Cell, Solid
 from robot.kinematics import fk_and_origins, joint_origins
 from robot.model import RobotModel
 from robot.poses import invert
+from robot.reductions import row_norm
 
 #: How many configurations of a check the smallest-clearance figure is measured on (evenly spread).
 CLEARANCE_SAMPLES = 400
@@ -258,7 +259,7 @@ def _off_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     d = b - a
     length2 = np.einsum("ij,ij->i", d, d)
     t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * d), axis=1)
+    return row_norm(p - (a + t[:, None] * d))
 
 
 def _meets(a: np.ndarray, b: np.ndarray) -> np.ndarray:
