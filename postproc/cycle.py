@@ -17,8 +17,11 @@ import numpy as np
 
 from robot.model import RobotModel
 from robot.reductions import row_norm
-from robot.trajectory import MotionLimits, MoveProfile, profile
+from robot.trajectory import MotionLimits, profile
 from slicing.toolpath import hours_minutes
+
+#: A program of more moves than this is profiled section by section (program_cycle: the same seconds).
+SECTION_MOVES = 250_000
 
 
 def move_seconds(
@@ -119,19 +122,29 @@ def program_cycle(
     tool_changes: int,
     change_s: float,
     programmed: np.ndarray | None = None,
-) -> tuple[CycleTime, MoveProfile]:
-    """The cycle time and the motion of a program's moves (M,) in execution order: TCP positions xyz
-    (M,3) mm, joints q (M,6) deg, speed (M,) S= mm/s or R= % (pct (M,) True), a tool's enable output on
-    (M,), the blend zone of each target (M,) mm (0 exact), stop (M,) where a dwell, wait or call stops
-    the TCP at the target, AC= (M,), the dwell before each move (M,) s, all dwells (s), the tool
-    changes and the seconds of one; programmed: the moves' move_seconds when the caller has them. The one
-    computation behind the headers and the verdict."""
+) -> tuple[CycleTime, np.ndarray]:
+    """The cycle time and the seconds (M,) of a program's moves (M,) in execution order by the motion
+    model: TCP positions xyz (M,3) mm, joints q (M,6) deg, speed (M,) S= mm/s or R= % (pct (M,) True), a
+    tool's enable output on (M,), the blend zone of each target (M,) mm (0 exact), stop (M,) where a
+    dwell, wait or call stops the TCP at the target, AC= (M,), the dwell before each move (M,) s, all
+    dwells (s), the tool changes and the seconds of one; programmed: the moves' move_seconds when the
+    caller has them. The one computation behind the headers and the verdict. xyz and q need only be
+    sliceable by a section's rows (CycleClock's are its pieces, not joined)."""
     lim = MotionLimits.of(model)
-    prof = profile(xyz, q, speed, pct, zone_mm, stop, lim, lim.accel_scale(accel_level), dwell_before)
-    t = prof.seconds
-    if programmed is None:
-        programmed = move_seconds(xyz, q, speed, pct, model.joint_max_speed)
-    programmed = float(np.sum(programmed))
+    scale = lim.accel_scale(accel_level)
+    t = np.zeros(len(xyz))
+    at_speed = np.zeros(len(xyz)) if programmed is None else programmed
+    # a long program in sections that end where the TCP stands still (the motion model's passes stop
+    # there): each section's temporaries, not the whole program's
+    for a, b in stop_sections(stop, pct, SECTION_MOVES):
+        c = slice(a, b + 1)
+        xyz_c, q_c = xyz[c], q[c]
+        part = profile(xyz_c, q_c, speed[c], pct[c], zone_mm[c], stop[c], lim, scale[c], dwell_before[c])
+        t[a + 1 : b + 1] = part.seconds[1:]  # (a section's first target is the last one's end)
+        if programmed is None:
+            at_speed[a + 1 : b + 1] = move_seconds(xyz_c, q_c, speed[c], pct[c], model.joint_max_speed)[1:]
+        del part, xyz_c, q_c
+    programmed = float(np.sum(at_speed))
     cycle = CycleTime(
         float(t[~pct & on].sum()),
         float(t[~pct & ~on].sum()),
@@ -141,7 +154,26 @@ def program_cycle(
         float(change_s),
         programmed,
     )
-    return cycle, prof
+    return cycle, t
+
+
+def stop_sections(stop: np.ndarray, joint: np.ndarray, size: int) -> list[tuple[int, int]]:
+    """Sections (a, b) of M moves, a..b inclusive, that together cover them all: each starts where the
+    one before ends and ends where the TCP stands still at the target (stop (M,); joint (M,) moves,
+    which stop it at both ends) or at the last move, at least `size` moves long where the stops allow
+    (one section for M <= size + 1)."""
+    m = len(stop)
+    still = np.asarray(stop, dtype=bool).copy()
+    still |= joint
+    still[:-1] |= joint[1:]
+    at = np.flatnonzero(still[: max(m - 1, 0)])
+    out, a = [], 0
+    while a < m - 1:
+        k = int(np.searchsorted(at, a + size))
+        b = int(at[k]) if k < len(at) else m - 1
+        out.append((a, b))
+        a = b
+    return out or [(0, max(m - 1, 0))]
 
 
 @dataclass
@@ -207,8 +239,8 @@ class CycleClock:
                 dwell_before[before] += s
         cycle, _ = program_cycle(
             self.model,
-            np.vstack(self._xyz),
-            np.vstack(self._q),
+            _Stacked(self._xyz),
+            _Stacked(self._q),
             np.concatenate(self._speed),
             np.concatenate(self._pct),
             np.concatenate(self._on),
@@ -221,3 +253,24 @@ class CycleClock:
             self.change_s,
         )
         return cycle
+
+
+class _Stacked:
+    """The rows of arrays fed piece by piece, as one array to slice: a slice joins only the pieces it
+    covers (a section of a long program, not every move's joints and positions at once)."""
+
+    def __init__(self, pieces: list[np.ndarray]) -> None:
+        self.pieces = pieces
+        self.ends = np.cumsum([len(p) for p in pieces])
+
+    def __len__(self) -> int:
+        return int(self.ends[-1]) if len(self.ends) else 0
+
+    def __getitem__(self, rows: slice) -> np.ndarray:
+        a, b, _ = rows.indices(len(self))
+        first, last = np.searchsorted(self.ends, [a, b], side="right")
+        starts = np.concatenate([[0], self.ends])
+        parts = [
+            self.pieces[k][max(a - starts[k], 0) : b - starts[k]] for k in range(first, min(last + 1, len(self.pieces)))
+        ]
+        return np.concatenate(parts) if len(parts) != 1 else parts[0]

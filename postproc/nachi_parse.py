@@ -281,7 +281,7 @@ class MoveTable:
     """
 
     name: str
-    text: str
+    text: str  # "" where every line is found without it (the strict reading: other_lines, call_lines)
     values: np.ndarray
     frame: np.ndarray
     interp: np.ndarray
@@ -314,6 +314,14 @@ class MoveTable:
     other_lines: np.ndarray | None = None
     other_notes: np.ndarray | None = None
 
+    def release(self) -> None:
+        """Let go of the moves' columns once a reader has copied them (postproc.verify gathers them), and
+        of the text where a move's line is found without it: a long program's arrays, not held twice."""
+        self.values = self.frame = self.interp = self.speed = self.pct = self.tool = self.variable = None
+        self.accuracy = self.accel_level = self.zone_mm = None
+        if self.other_lines is not None or self.move_lines is not None:
+            self.text = ""
+
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(before, kind, port, value) of the program's signals and calls in text order (see the fields)."""
         if self.event_before is not None:
@@ -345,9 +353,13 @@ class MoveTable:
         return 0, 0
 
     def call_line_step(self, call: int) -> tuple[int, int]:
+        """(1-based line, program step) of CALLP number `call` (computed on demand, for reports)."""
         if self.call_lines is not None:
             line = int(self.call_lines[call])
-            return line, line
+            if self.other_lines is None:
+                return line, line
+            j = int(np.searchsorted(self.other_lines, line - 1))  # the call's place among the lines that are not moves
+            return line, line - int(np.count_nonzero(self.other_notes[:j]))
         m = list(_CALL_LINE.finditer(self.text))[call]
         return self._line_of_offset(m.start())
 
@@ -384,7 +396,7 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         return None  # a MOVEX line of another shape
     ends = 0
     # (moves before, kind, port, value): an event on line k, the j-th line that is not a move, follows k - j moves
-    events = []
+    events, call_lines = [], []
     notes = np.zeros(len(others), dtype=bool)
     for j, (k, line) in enumerate(others):
         if _NOTE_LINE.match(line):
@@ -411,6 +423,7 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
             if target > 9999:
                 return None
             events.append((k - j, EVENT_CALL, target, 1))
+            call_lines.append(k + 1)
         elif _END_LINE.match(line):
             ends += 1
         else:
@@ -443,9 +456,10 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
     before = ev[:, 0]
     ev = ev[:, 1:]
     calls = ev[:, 0] == EVENT_CALL
+    # every line is found from other_lines and call_lines: the table does not hold the program's text
     return MoveTable(
         name=name,
-        text=text,
+        text="",
         values=values,
         frame=frame,
         interp=interp,
@@ -461,6 +475,7 @@ def _scan_fast(text: str, name: str) -> MoveTable | None:
         event_value=ev[:, 2],
         accuracy=acc,
         accel_level=ac,
+        call_lines=np.array(call_lines, dtype=np.int64),
         other_lines=np.array([k for k, _ in others], dtype=np.int64),
         other_notes=notes,
     )

@@ -185,10 +185,13 @@ _NUMBER_IN_NAME = re.compile(r"-A\.(\d{3,4})$")
 
 
 def _table(p) -> MoveTable:
+    """The table of a program given as a MoveTable, a parsed Program, a (name, text) pair or a file."""
     if isinstance(p, MoveTable):
         return p
     if isinstance(p, Program):
         return scan_moves(p.text, p.name)
+    if isinstance(p, tuple):
+        return scan_moves(p[1], p[0])
     return scan_moves(read_program_text(p), Path(p).name)
 
 
@@ -338,16 +341,22 @@ class _Moves:
 
 
 def verify(programs, model: RobotModel, planned=None, settings: VerifySettings | None = None) -> VerifyReport:
-    """Re-simulate NACHI programs (paths, parsed Programs or MoveTables) on `model`; see the module doc."""
+    """Re-simulate NACHI programs (paths, parsed Programs, (name, text) pairs or MoveTables) on `model`;
+    see the module doc."""
     s = settings or VerifySettings()
-    tables = [_table(p) for p in programs]
+    # (an iterable: programs given as texts are read one at a time) the tables read here from texts or
+    # files let go of their columns once gathered; the caller's own tables are kept as they are
+    tables, owned = [], []
+    for p in programs:
+        tables.append(_table(p))
+        owned.append(not isinstance(p, MoveTable))
     if not tables:
         raise InputError("verify: no programs given")
     report = VerifyReport(ok=False)
     for t in tables:
         report.problems += [Problem(t.name, line, step, reason) for line, step, reason in t.problems]
         report.unverified += [Problem(t.name, line, step, reason) for line, step, reason in t.unverified]
-    m = _gather(tables, report, s.external_programs)
+    m = _gather(tables, report, s.external_programs, owned)
     if m is None:
         report.unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
         return report
@@ -381,24 +390,48 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     return report
 
 
-def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Moves | None:
-    """The moves of all tables in execution order (CALLPs expanded), or None when there are none."""
+#: The columns a table gives every move (MoveTable's names), each with its fill where a table does not state it.
+_COLUMNS = {
+    "values": None,
+    "frame": None,
+    "variable": None,
+    "interp": None,
+    "speed": None,
+    "pct": None,
+    "tool": None,
+    "accuracy": 0,
+    "zone_mm": np.nan,
+    "accel_level": 0,
+}
+
+
+def _gather(tables: list[MoveTable], report: VerifyReport, external=(), owned=None) -> _Moves | None:
+    """The moves of all tables in execution order (CALLPs expanded), or None when there are none;
+    owned[k]: table k's columns may be let go once copied (MoveTable.release)."""
     runs, events = _sequence(tables, report.problems, external)
     runs = [(k, idx) for k, idx in runs if len(idx)]
     if not runs:
         return None
     owner = np.concatenate([np.full(len(idx), k) for k, idx in runs])
     index = np.concatenate([idx for _, idx in runs])
-    report.moves = int(len(owner))
-
-    def gather(attr: str, fill=None) -> np.ndarray:
-        """The column of every move; fill where a table does not state it (None: every table does)."""
-        return np.concatenate(
-            [
-                getattr(tables[k], attr)[idx] if getattr(tables[k], attr) is not None else np.full(len(idx), fill)
-                for k, idx in runs
-            ]
-        )
+    report.moves = n = int(len(owner))
+    # each column filled run by run, a table let go after its last run: never every table's and every move's at once
+    cols = {}
+    for attr, fill in _COLUMNS.items():
+        given = [getattr(tables[k], attr) for k in dict.fromkeys(k for k, _ in runs)]
+        kinds = [c for c in given if c is not None] + ([np.asarray(fill)] if any(c is None for c in given) else [])
+        shape = next((c.shape[1:] for c in given if c is not None), ())
+        cols[attr] = np.empty((n, *shape), dtype=np.result_type(*kinds))
+    last = {k: j for j, (k, _) in enumerate(runs)}
+    at = 0
+    for j, (k, idx) in enumerate(runs):
+        t = tables[k]
+        for attr, fill in _COLUMNS.items():
+            c = getattr(t, attr)
+            cols[attr][at : at + len(idx)] = c[idx] if c is not None else fill
+        at += len(idx)
+        if owned is not None and owned[k] and last[k] == j:
+            t.release()
 
     def problem(i: int, reason: str) -> None:
         t = tables[int(owner[i])]
@@ -411,20 +444,20 @@ def _gather(tables: list[MoveTable], report: VerifyReport, external=()) -> _Move
         return f"{t.name} line {t.line_step(int(index[i]))[0]}"
 
     m = _Moves(
-        gather("values"),
-        gather("frame") == FRAMES.index("M1J"),
-        gather("variable"),
-        np.asarray(INTERPS, dtype=object)[gather("interp")],
-        gather("speed"),
-        gather("pct"),
-        gather("tool"),
+        cols["values"],
+        cols.pop("frame") == FRAMES.index("M1J"),
+        cols["variable"],
+        np.asarray(INTERPS, dtype=object)[cols.pop("interp")],
+        cols["speed"],
+        cols["pct"],
+        cols["tool"],
         problem,
     )
     m.where = where
     m.owner, m.index = owner, index
     m.events = np.array(events, dtype=np.int64).reshape(-1, 5)
     # how each move blends: the accuracy level (NACHI) or the zone in mm (the motion list), and AC=
-    m.level, m.zone_given, m.accel_level = gather("accuracy", 0), gather("zone_mm", np.nan), gather("accel_level", 0)
+    m.level, m.zone_given, m.accel_level = cols["accuracy"], cols["zone_mm"], cols["accel_level"]
     if m.is_var.any():
         report.warnings.append(f"{counted(int(m.is_var.sum()), 'move')} not simulated (see the lines not verified)")
     return m
@@ -666,7 +699,7 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
     ok = np.isfinite(xyz).all() and np.isfinite(m.speed).all()
     t = move_seconds(xyz, m.q, m.speed, m.pct, model.joint_max_speed)
     # (a million moves' columns are not copied where they are finite)
-    report.cycle, prof = program_cycle(
+    report.cycle, seconds = program_cycle(
         model,
         xyz if ok else np.nan_to_num(xyz),
         m.q if np.isfinite(m.q).all() else np.nan_to_num(m.q),
@@ -682,29 +715,32 @@ def _check_speeds(model: RobotModel, m: _Moves, s: VerifySettings, report: Verif
         s.tool_change_s,
         programmed=t,
     )
-    report.move_seconds = prof.seconds if ok else None
-    del prof  # the profile's other columns (speeds, lengths: about 60 bytes a move) are not kept
+    report.move_seconds = seconds if ok else None
     report.duration_s = report.cycle.total_s
     speed, pct = m.speed[1:], m.pct[1:]
     lin = ~pct & np.isfinite(speed) & (speed > 0)
     t_lin = np.where(lin, t[1:], 0.0)
     timed = lin & (t_lin > 1e-9)
-    # each joint's speed over its limit on the timed linear moves (0 elsewhere), in one (M-1,6) array
-    ratio = np.subtract(m.q[1:], m.q[:-1])  # np.diff's steps, made absolute in place
-    np.abs(ratio, out=ratio)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio /= t_lin[:, None]
-        ratio /= model.joint_max_speed
-    ratio[~timed] = 0.0
-    ratio[~np.isfinite(ratio)] = 0.0
-    report.max_speed_ratio = float(ratio.max()) if ratio.size else 0.0  # finite everywhere (set above)
-    for i in np.flatnonzero((ratio > s.speed_fraction).any(axis=1))[:5]:
-        j = int(np.argmax(ratio[i]))
-        m.problem(
-            int(i) + 1,
-            f"J{j + 1} would turn at {ratio[i, j] * model.joint_max_speed[j]:.0f} deg/s at "
-            f"S={speed[i]:g} mm/s (limit {model.joint_max_speed[j]:g} deg/s)",
-        )
+    report.max_speed_ratio, reported = 0.0, 0
+    for a in range(0, n - 1, RUN_PIECE):  # (M-1,6) ratios a piece at a time
+        b = min(a + RUN_PIECE, n - 1)
+        # each joint's speed over its limit on the timed linear moves (0 elsewhere)
+        ratio = np.subtract(m.q[a + 1 : b + 1], m.q[a:b])  # np.diff's steps, made absolute in place
+        np.abs(ratio, out=ratio)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio /= t_lin[a:b, None]
+            ratio /= model.joint_max_speed
+        ratio[~timed[a:b]] = 0.0
+        ratio[~np.isfinite(ratio)] = 0.0
+        report.max_speed_ratio = max(report.max_speed_ratio, float(ratio.max()))  # finite everywhere (set above)
+        for i in np.flatnonzero((ratio > s.speed_fraction).any(axis=1))[: 5 - reported]:
+            j = int(np.argmax(ratio[i]))
+            m.problem(
+                a + int(i) + 1,
+                f"J{j + 1} would turn at {ratio[i, j] * model.joint_max_speed[j]:.0f} deg/s at "
+                f"S={speed[a + i]:g} mm/s (limit {model.joint_max_speed[j]:g} deg/s)",
+            )
+            reported += 1
 
 
 def _on_plan(m: _Moves) -> np.ndarray:
@@ -746,14 +782,16 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loa
     tcp = m.xyz if loaded is None else loaded
     tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
     on = np.flatnonzero(_on_plan(m))
-    unsimulated = ~np.isfinite(tcp[on]).all(axis=1)
+    unsimulated = ~np.isfinite(tcp).all(axis=1)[on]
     if unsimulated.any():  # a loaded pose that could not be simulated is no pose on the plan
         m.problem(int(on[np.argmax(unsimulated)]), "the loaded arm could not be simulated at this move")
         on = on[~unsimulated]
-    pts = tcp[on]
+    pts = tcp if len(on) == len(tcp) else tcp[on]  # (every move, as a rule: no copy)
     plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
-    if len(pts) == len(plan):
-        err = row_norm(pts - plan)
+    if len(pts) == len(plan):  # a piece at a time: no (M,3) temporaries
+        err = np.empty(len(pts))
+        for a in range(0, len(pts), RUN_PIECE):
+            err[a : a + RUN_PIECE] = row_norm(pts[a : a + RUN_PIECE] - plan[a : a + RUN_PIECE])
     else:
         # both ways, on both cores (each query is independent: the same distances)
         err = np.concatenate([cKDTree(plan).query(pts, workers=-1)[0], cKDTree(pts).query(plan, workers=-1)[0]])
@@ -911,7 +949,8 @@ def _collision_context(m: _Moves, s: VerifySettings, planned, loaded: np.ndarray
         unverified.append("collisions with the part as built are not checked: no planned path")
     if planned is not None and hasattr(planned, "layer"):
         on = _on_plan(m)
-        pos = m.xyz[on] if loaded is None else loaded[on]
+        pos = m.xyz if loaded is None else loaded
+        pos = pos if on.all() else pos[on]  # (every move, as a rule: no copy)
         tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
         point = _plan_points(pos, np.asarray(planned.points, dtype=float), tol)
         if point is not None:
@@ -1007,14 +1046,27 @@ def _plan_points(pos: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | 
     count as one); None otherwise."""
     if not np.isfinite(pos).all():
         return None
-    repeat = np.concatenate([[False], row_norm(np.diff(pos, axis=0)) <= tol])
+    repeat = np.concatenate([[False], _step_lengths(pos) <= tol])
     point = np.cumsum(~repeat) - 1
-    distinct = np.flatnonzero(np.concatenate([[True], row_norm(np.diff(plan, axis=0)) > tol]))
-    if point[-1] != len(distinct) - 1 or row_norm(pos - plan[distinct[point]]).max() > tol:
+    distinct = np.flatnonzero(np.concatenate([[True], _step_lengths(plan) > tol]))
+    if point[-1] != len(distinct) - 1:
         return None
+    for a in range(0, len(pos), RUN_PIECE):  # each move's distance to its point, a piece at a time
+        if row_norm(pos[a : a + RUN_PIECE] - plan[distinct[point[a : a + RUN_PIECE]]]).max() > tol:
+            return None
     # of planned points counted as one, the last: the part stands highest there (the safe side)
     last = np.append(distinct[1:] - 1, len(plan) - 1)
     return last[point]
+
+
+def _step_lengths(x: np.ndarray) -> np.ndarray:
+    """The lengths (N-1,) of the steps between consecutive rows of x (N,3), a piece at a time (no (N,3)
+    temporaries for a long program's moves)."""
+    out = np.empty(max(len(x) - 1, 0))
+    for a in range(0, len(out), RUN_PIECE):
+        b = min(a + RUN_PIECE, len(out))
+        out[a:b] = row_norm(x[a + 1 : b + 1] - x[a:b])
+    return out
 
 
 def built_heights(path) -> tuple[np.ndarray, np.ndarray]:

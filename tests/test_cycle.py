@@ -4,13 +4,19 @@ program's moves and dwells at their programmed speeds (computed here from the pr
 
 import html
 import re
+from unittest.mock import patch
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from postproc import cycle as cycle_module
+from postproc.cycle import program_cycle, stop_sections
 from postproc.nachi import program_texts
 from postproc.settings import MotionSettings
 from robot.poses import pose_matrix
+from robot.trajectory import MotionLimits, profile
 from slicing.parametric import block_toolpath
 from slicing.toolpath import TRAVEL, hours_minutes
 
@@ -51,3 +57,59 @@ def test_the_report_the_verdict_and_every_header_state_one_cycle_time(sample_run
     assert headers and all(v == [shown] for v in headers.values()), (shown, headers)
     if sample == "bearing-seat":  # three operator tool changes: counted and timed at the cell's 120 s each
         assert "with 3 tool changes of 2 min 00 s each (the cell's provisional time)" in verdict
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(2, 40))
+def test_a_long_program_profiled_in_sections_is_the_whole_profile(nachi, seed, size):
+    """Cut where the TCP stands still (dwells, joint moves, the ends), the sections' seconds are the
+    motion model's over the whole program (robot.trajectory.profile), and the sections cover every move
+    once: a section starts where the one before ends, at a stop."""
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(2, 400))
+    xyz = np.cumsum(rng.normal(0.0, 3.0, (m, 3)), axis=0)
+    q = np.cumsum(rng.normal(0.0, 0.5, (m, 6)), axis=0)
+    pct = rng.random(m) < 0.05
+    speed = np.where(pct, 30.0, rng.uniform(5.0, 80.0, m))
+    zone = rng.choice([0.0, 0.5, 2.0], m)
+    stop = rng.random(m) < 0.03
+    level = rng.integers(0, 4, m)
+    dwell = np.where(stop, 0.5, 0.0)
+    lim = MotionLimits.of(nachi)
+    whole = profile(xyz, q, speed, pct, zone, stop, lim, lim.accel_scale(level), dwell).seconds
+    sections = stop_sections(stop, pct, size)
+    assert sections[0][0] == 0 and sections[-1][1] == m - 1
+    assert all(b == a2 for (_, b), (a2, _) in zip(sections, sections[1:]))
+    still = stop | pct | np.append(pct[1:], False)
+    assert all(still[b] for _, b in sections[:-1]) and all(b - a >= size for a, b in sections[:-1])
+    on = rng.random(m) < 0.5
+    args = (xyz, q, speed, pct, on, zone, stop, level, dwell, float(dwell.sum()), 0, 0.0)
+    with patch.object(cycle_module, "SECTION_MOVES", size):
+        cycle, seconds = program_cycle(nachi, *args)
+    np.testing.assert_allclose(seconds, whole, rtol=1e-9, atol=1e-9)
+    assert cycle.total_s == pytest.approx(float(whole.sum()) + float(dwell.sum()), rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(1, 9), min_size=1, max_size=8), st.data())
+def test_stacked_pieces_slice_as_their_join(lengths, data):
+    pieces = [np.arange(6 * n, dtype=float).reshape(n, 6) + 100 * k for k, n in enumerate(lengths)]
+    whole = np.concatenate(pieces)
+    a = data.draw(st.integers(0, len(whole) - 1))
+    b = data.draw(st.integers(a + 1, len(whole)))
+    stacked = cycle_module._Stacked(pieces)
+    assert len(stacked) == len(whole) and np.array_equal(stacked[a:b], whole[a:b])
+
+
+def test_the_headers_cycle_time_counted_in_sections_is_the_verifiers(nachi, monkeypatch):
+    """Emitted and verified in sections of 8 moves or more (the long-program path), the programs' headers state
+    the cycle time the verifier finds, and it is the one-section figure."""
+    path = block_toolpath((40.0, 30.0, 4.0), 2.0, 5.0).transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], "base")
+    motion = MotionSettings(prime_s=0.7, retract_s=0.4)
+    _, whole, _ = program_texts(nachi, path, motion=motion)
+    monkeypatch.setattr(cycle_module, "SECTION_MOVES", 8)
+    texts, report, _ = program_texts(nachi, path, motion=motion)
+    assert len(path) > 32 and report.duration_s == pytest.approx(whole.duration_s, rel=1e-9)
+    assert report.cycle.programmed_total_s == pytest.approx(whole.cycle.programmed_total_s, rel=1e-12)
+    ((_, text),) = texts.items()
+    assert f"' cycle time {hours_minutes(report.duration_s)} with acceleration and blending" in text

@@ -279,6 +279,13 @@ def test_fuzz_nachi_programs(text):
         assert not slow.problems and not slow.unverified, slow.problems + slow.unverified
         for f in FIELDS:
             assert np.array_equal(getattr(fast, f), getattr(slow, f), equal_nan=True), f
+        # the fast table finds each line without the text; the line-by-line one searches the text for it
+        assert fast.text == ""
+        assert [fast.line_step(k) for k in range(len(slow.values))] == [
+            slow.line_step(k) for k in range(len(slow.values))
+        ]
+        calls = range(len(slow.call_target))
+        assert [fast.call_line_step(j) for j in calls] == [slow.call_line_step(j) for j in calls]
     outcome, report = record("NACHI programs", lambda: verify([scan_moves(text, "SC300F-01-A.001")], NACHI))
     if outcome == "ok":
         assert report.exit_code in CODES

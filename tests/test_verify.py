@@ -9,7 +9,8 @@ import pytest
 from postproc import verify as verify_module
 from postproc.fd_instructions import FD_UNSIMULATED
 from postproc.nachi import NachiPost, write_program
-from postproc.nachi_parse import parse_program
+from postproc.nachi_parse import parse_program, scan_moves
+from postproc.settings import NachiSettings
 from postproc.verify import verify
 from robot.kinematics import fk
 from robot.pathsolve import solve_path
@@ -90,20 +91,27 @@ def test_wrist_flip_mid_segment_named_by_step(nachi, tmp_path):
     assert abs(p.step - prog.moves[crossing].step) <= 1
 
 
-def test_joint_speed_limit(nachi):
-    T0 = pose_matrix([0, -1600, 900, 0, 0, 180])[0]
+@pytest.mark.parametrize("piece", [20_000, 2])
+def test_joint_speed_limit(nachi, piece, monkeypatch):
+    """A 30 deg turn of J6 over 1 mm at 1000 mm/s is found at its move, after slow moves (the moves'
+    joint speeds checked a piece at a time: the same move named)."""
+    monkeypatch.setattr(verify_module, "RUN_PIECE", piece)
+    slow = [pose_matrix([x, -1600, 900, 0, 0, 180])[0] for x in (-5, -4, -3, -2, -1, 0)]
     T1 = pose_matrix([1, -1600, 900, 30, 0, 180])[0]  # 1 mm and 30 deg about the tool axis
     post = NachiPost(nachi)
     post.prog_start("fast")
-    q = solve_path(nachi, np.stack([T0, T1]), max_step_deg=None).q
+    q = solve_path(nachi, np.stack([*slow, T1]), max_step_deg=None).q
     post.move_j(q[0])
+    post.set_speed(20)
+    for T in slow[1:]:
+        post.move_l(T)
     post.set_speed(1000)
     post.move_l(T1)
     prog = parse_program("\r\n".join(post._header + post._body.lines() + ["END"]), name="SC300F-01-A.001")
     report = verify([prog], nachi)
     assert not report.ok
-    p = next(p for p in report.problems if "deg/s" in p.reason)
-    assert p.step == prog.moves[1].step and "J6" in p.reason
+    (p,) = [p for p in report.problems if "deg/s" in p.reason]
+    assert p.step == prog.moves[-1].step and "J6" in p.reason and "S=1000 mm/s" in p.reason
 
 
 def test_linear_move_through_the_base_is_caught(nachi):
@@ -212,3 +220,25 @@ def test_the_moves_go_when_verify_returns(nachi, good):
     finally:
         gc.enable()
     assert report.ok and not left
+
+
+def test_programs_given_as_texts_tables_or_files_verify_alike(nachi, tmp_path):
+    """A main program and its chunks verified from their files, from (name, text) pairs and from the
+    caller's own tables: the same report; the caller's tables keep their columns (the ones verify read
+    itself are let go), and a fault in a chunk is named at the line and step the parser gives it."""
+    path = block_toolpath().transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
+    files = write_program(nachi, path, tmp_path, 10, NachiSettings(number=10, chunk_steps=40))
+    assert len(files) > 3
+    texts = [(f.name, f.read_bytes().decode("ascii")) for f in files]
+    tables = [scan_moves(t, n) for n, t in texts]
+    values = [t.values.copy() for t in tables]
+    by_file, by_text, by_table = (verify(p, nachi, planned=path) for p in (files, iter(texts), tables))
+    assert by_file.ok and by_text.summary() == by_file.summary() == by_table.summary()
+    assert by_text.moves == by_table.moves == len(path) + len(files) - 2  # each chunk after the first opens at rest
+    assert all(np.array_equal(t.values, v) for t, v in zip(tables, values))
+    chunk = files[2]
+    step = _move_steps(chunk)[5]
+    line = _edit(chunk, step, lambda s: _set_xyz(s, 9000.0))
+    bad = verify(((f.name, f.read_bytes().decode("ascii")) for f in files), nachi)
+    first = bad.problems[0]
+    assert (first.program, first.line, first.step) == (chunk.name, line, step) and "out of reach" in first.reason
