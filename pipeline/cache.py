@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -229,9 +230,14 @@ def _save_record(path: Path, value: dict) -> None:
     files = value.get("files", {})
     arrays = {k: v for k, v in value.items() if isinstance(v, np.ndarray)}
     doc = {k: v for k, v in value.items() if k != "files" and k not in arrays}
-    texts = {f"file_{k}": np.frombuffer(t.encode("ascii"), dtype=np.uint8) for k, t in enumerate(files.values())}
+    # each text read (from disk, for spilled texts) as its member is written: one at a time
+    texts = {f"file_{k}": partial(_text_bytes, files, n) for k, n in enumerate(files)}
     meta = {"doc": doc, "arrays": sorted(arrays), "files": list(files) if "files" in value else None}
     write_npz(path, record=np.asarray(json.dumps(meta, sort_keys=True)), **arrays, **texts)
+
+
+def _text_bytes(files, name: str) -> np.ndarray:
+    return np.frombuffer(files[name].encode("ascii"), dtype=np.uint8)
 
 
 def _load_record(path: Path) -> dict:

@@ -452,7 +452,7 @@ def _compute(job: Job, robot, cell, step: _Steps) -> _Computed:
 
     def post():
         files, report, jp, summary = post_stage(
-            placed, robot, job.values, job.name, vs, cell, placement.T_base_part, step.keys["post"]
+            placed, robot, job.values, job.name, vs, cell, placement.T_base_part, step.keys["post"], job.folder
         )
         verified_here.update({n: text_digest(t) for n, t in files.items() if not n.endswith(".gcode")})
         extra = {"branch": jp.label, "flags": jp.describe_flags(), "q": np.round(jp.q, 4), "process": summary}

@@ -423,13 +423,15 @@ def post_stage(
     cell: Cell | None = None,
     T_base_part: np.ndarray | None = None,
     job_hash: str = "",
+    spill: Path | None = None,
 ):
     """NACHI programs (verified), the synced extruder G-code, the job's machining G-code and, if
     asked, the screw's machining G-code, every file headed by the job's provenance.
 
     values: the job's sections (pipeline.settings builds the postproc settings from them); cell:
     the tools (H=, TCP, enable output) and the tool change; T_base_part: the placement (the part
-    frame of machining.gcode); job_hash: the job's content hash for the headers. Returns
+    frame of machining.gcode); job_hash: the job's content hash for the headers; spill: a folder
+    to keep the files' texts in on disk (postproc.spilled), else they are held in memory. Returns
     ({file: text}, VerifyReport, JointPath, process summary dict).
     """
     post, process, ext, cnc = values["post"], values["process"], values["extruder"], values["cnc"]
@@ -470,8 +472,9 @@ def post_stage(
         verify_settings=verify,
         tools=tools,
         change=cell.tool_change if cell is not None else None,
+        spill=spill,
     )
-    files = dict(texts)
+    files = texts  # the G-code files join the programs (on disk too, with spill)
     header = (*header, *report.cycle.header_lines())  # the G-code files state the cycle time the programs do
     if segs:
         files["extruder.gcode"] = extruder_gcode(

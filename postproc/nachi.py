@@ -10,6 +10,7 @@ re-simulated (postproc.verify) before anything is written: one that fails is nev
 from __future__ import annotations
 
 from bisect import bisect_right
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -17,9 +18,9 @@ import numpy as np
 
 from postproc.decimal_text import decimal_pieces, text_block
 from postproc.motion import ToolUse, default_tools, emit_toolpath, plan_motion, precompensate_motion
-from postproc.nachi_parse import scan_moves
 from postproc.post import Post, comment_text, target_values, write_texts
 from postproc.settings import CellSignals, MotionSettings, NachiSettings, VerifySettings
+from postproc.spilled import SpilledTexts
 from postproc.verify import verify
 from robot.exceptions import InputError, NotVerifiedError, VerificationError
 from robot.model import RobotModel
@@ -32,10 +33,11 @@ CRLF = "\r\n"
 
 class _Body:
     """A program's lines as blocks of CRLF-joined lines (a batch of moves is one block), so a long
-    program is never held as one string per line: counted, appended to, and cut at any line."""
+    program is never held as one string per line: counted, appended to, and cut at any line. With
+    spill (a folder), the blocks are kept on disk as they come (postproc.spilled), not in memory."""
 
-    def __init__(self) -> None:
-        self._blocks: list[str] = []
+    def __init__(self, spill: str | Path | None = None) -> None:
+        self._blocks: list[str] | SpilledTexts = [] if spill is None else SpilledTexts(spill)
         self._ends: list[int] = []  # the line count after each block
 
     def __len__(self) -> int:
@@ -48,7 +50,10 @@ class _Body:
     def add(self, block: str, n: int) -> None:
         """n lines joined by CRLF (no CRLF at the end)."""
         if n > 0:
-            self._blocks.append(block)
+            if isinstance(self._blocks, list):
+                self._blocks.append(block)
+            else:
+                self._blocks[len(self._ends)] = block  # (block k under key k)
             self._ends.append(len(self) + n)
 
     def text(self, a: int, b: int) -> str:
@@ -56,7 +61,7 @@ class _Body:
         if b <= a:
             return ""
         first, last = bisect_right(self._ends, a), bisect_right(self._ends, b - 1)
-        parts = self._blocks[first : last + 1]
+        parts = [self._blocks[k] for k in range(first, last + 1)]
         start = self._ends[first - 1] if first > 0 else 0
         # a cut inside a block: only the blocks at the ends are split
         if first == last:
@@ -86,7 +91,14 @@ def program_name(prefix: str, number: int) -> str:
 class NachiPost(Post):
     """NACHI writer implementing the Post interface, with batch moves for long paths."""
 
-    def __init__(self, model: RobotModel, settings: NachiSettings | None = None, verify_settings=None):
+    def __init__(
+        self,
+        model: RobotModel,
+        settings: NachiSettings | None = None,
+        verify_settings=None,
+        spill: str | Path | None = None,
+    ):
+        """spill: a folder to keep the program's lines in on disk as they are written (a long job's)."""
         self.settings = settings or NachiSettings()
         super().__init__(self.settings.tool)
         self.joint_speed_pct = self.settings.joint_speed_pct
@@ -96,7 +108,7 @@ class NachiPost(Post):
         self.verify_settings = verify_settings
         self.name = "robohm"
         self._header: list[str] = []
-        self._body = _Body()
+        self._body = _Body(spill)
         self._base_inv = invert(model.base)
         self._finished = False
 
@@ -213,12 +225,24 @@ class NachiPost(Post):
         most chunk_steps instructions apart where the points allow; each chunk after the first
         starts with an exact joint move to where the robot is, so any chunk can be restarted alone.
         The main program calls the chunks in order and lists the layers each one works."""
+        return dict(self._texts())
+
+    def spilled(self, folder: str | Path | None = None) -> SpilledTexts:
+        """The texts() written to disk one at a time as they are made (postproc.spilled), in `folder`."""
+        out = SpilledTexts(folder)
+        for name, text in self._texts():
+            out[name] = text
+        return out
+
+    def _texts(self) -> Iterator[tuple[str, str]]:
+        """(file name, text) of the main program, then of each chunk in order (see texts)."""
         s = self.settings
         prefix = self.model.program_prefix
         body = self._body
         cuts = self._cuts()
         if not cuts:
-            return {program_name(prefix, s.number): CRLF.join([*self._header, *body.block(0, len(body)), "END"]) + CRLF}
+            yield program_name(prefix, s.number), CRLF.join([*self._header, *body.block(0, len(body)), "END"]) + CRLF
+            return
         bounds = [0, *[c[0] for c in cuts], len(body)]
         n_chunks = len(bounds) - 1
         if s.number + n_chunks > 9999:
@@ -226,8 +250,17 @@ class NachiPost(Post):
                 f"program {s.number} needs {n_chunks} chunk programs, beyond number 9999: "
                 "lower the program number or raise chunk_steps"
             )
-        out, calls, notes = {}, [], []
+        calls, notes = [], []
         at = [p[0] for p in self.restart_points]  # in instruction order: each chunk's points by bisection
+        for k in range(n_chunks):
+            number = s.number + k + 1
+            calls.append(self._callp(number))
+            mine = self.restart_points[bisect_right(at, bounds[k]) : bisect_right(at, bounds[k + 1])]
+            layers = [p[2] for p in mine]
+            span = f"layers {min(layers)}..{max(layers)}" if layers else "no work segment"
+            notes.append(f"' chunk {k + 1} (program {number}): {span}")
+        main = self._header + [f"' main program: calls {n_chunks} chunks in order"] + notes + calls + ["END"]
+        yield program_name(prefix, s.number), CRLF.join(main) + CRLF
         for k in range(n_chunks):
             number = s.number + k + 1
             head = [f"' robohm program {comment_text(self.name)}: chunk {k + 1} of {n_chunks}"]
@@ -241,15 +274,7 @@ class NachiPost(Post):
                     + "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f" % tuple(q.tolist())
                     + f"),R={s.joint_speed_pct:.1f},H={tool},MS",
                 ]
-            lines = body.block(bounds[k], bounds[k + 1])
-            out[program_name(prefix, number)] = CRLF.join([*head, *lines, "END"]) + CRLF
-            calls.append(self._callp(number))
-            mine = self.restart_points[bisect_right(at, bounds[k]) : bisect_right(at, bounds[k + 1])]
-            layers = [p[2] for p in mine]
-            span = f"layers {min(layers)}..{max(layers)}" if layers else "no work segment"
-            notes.append(f"' chunk {k + 1} (program {number}): {span}")
-        main = self._header + [f"' main program: calls {n_chunks} chunks in order"] + notes + calls + ["END"]
-        return {program_name(prefix, s.number): CRLF.join(main) + CRLF, **out}
+            yield program_name(prefix, number), CRLF.join([*head, *body.block(bounds[k], bounds[k + 1]), "END"]) + CRLF
 
     def _cuts(self) -> list[tuple[int, np.ndarray, int, int]]:
         """The restart points the program is cut at (none when it fits in one chunk)."""
@@ -284,14 +309,16 @@ def program_texts(
     verify_settings: VerifySettings | None = None,
     tools: dict[int, ToolUse] | None = None,
     change: ToolChange | None = None,
+    spill: str | Path | None = None,
 ):
     """The verified NACHI program files of a Toolpath (frame "base": world coordinates).
 
     tools: the tool of each kind of work (default: the robot's own TCP as tool settings.tool, switched
-    by the signals' outputs); change: how to change between them. The motion is planned
-    (postproc.motion.plan_motion), emitted (emit_toolpath) and the texts parsed back and
-    re-simulated (verified). Returns ({file name: text}, VerifyReport, JointPath); raises
-    VerificationError when the parsed-back program fails re-simulation.
+    by the signals' outputs); change: how to change between them; spill: a folder to keep the texts
+    in on disk while they are verified (postproc.spilled: a long job's), else they are held in memory.
+    The motion is planned (postproc.motion.plan_motion), emitted (emit_toolpath) and the texts parsed
+    back and re-simulated (verified). Returns ({file name: text} (a SpilledTexts with spill),
+    VerifyReport, JointPath); raises VerificationError when the parsed-back program fails re-simulation.
     """
     settings = settings or NachiSettings()
     vs = verify_settings or VerifySettings(tools=(settings.tool,))
@@ -301,11 +328,11 @@ def program_texts(
     if motion.compensate_deflection:
         plan = precompensate_motion(model, plan)
         vs = replace(vs, compensated_deflection=True)
-    post = NachiPost(model, settings, verify_settings)
+    post = NachiPost(model, settings, verify_settings, spill)
     cycle = emit_toolpath(post, path, plan, settings.job or "toolpath", motion, signals)
     for line in cycle.header_lines():
         post.add_header(line)
-    texts, name, joints = post.texts(), post.name, plan.joints
+    texts, name, joints = post.texts() if spill is None else post.spilled(spill), post.name, plan.joints
     del post, plan, cycle  # the writer's body and the poses: not held while the texts are verified
     return texts, verified(texts, model, name, path, vs), joints
 
@@ -314,7 +341,8 @@ def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, 
     """Parse program texts back (as they will be written) and re-simulate them; the VerifyReport,
     or VerificationError naming the first failing step."""
 
-    report = verify([scan_moves(t, n) for n, t in texts.items()], model, planned=planned, settings=verify_settings)
+    # each text read as verify comes to it, and its table let go once gathered
+    report = verify(texts.items(), model, planned=planned, settings=verify_settings)
     raise_unless_passed(report, f"program {name}")
     return report
 

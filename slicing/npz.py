@@ -16,18 +16,25 @@ LEVEL = 1
 
 def npz_bytes(**arrays) -> bytes:
     """The .npz of named arrays (np.load reads it), each member deflated; no pickles, and the zip
-    members carry zipfile's fixed 1980 date, so the same arrays give the same bytes."""
+    members carry zipfile's fixed 1980 date, so the same arrays give the same bytes. A value may be a
+    callable giving the array, called as its member is written (one such array held at a time)."""
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=LEVEL) as zf:
-        for name, value in arrays.items():
-            with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+    _write_members(buf, arrays)
     return buf.getvalue()
 
 
 def write_npz(path: str | Path, **arrays) -> None:
-    """Write npz_bytes(**arrays) to path."""
-    Path(path).write_bytes(npz_bytes(**arrays))
+    """Write npz_bytes(**arrays) to path, member by member (the file is never held in memory whole)."""
+    with open(path, "wb") as f:
+        _write_members(f, arrays)
+
+
+def _write_members(f, arrays: dict) -> None:
+    with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=LEVEL) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                array = value() if callable(value) else value
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
 
 
 def unpacked_bytes(path: str | Path) -> int:

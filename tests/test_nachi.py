@@ -164,11 +164,12 @@ def test_program_name_and_number_limits():
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.lists(st.integers(1, 6), min_size=0, max_size=12), st.data())
-def test_the_body_cut_anywhere_is_its_lines_joined(sizes, data):
-    """The writer's body kept as blocks of lines (a batch of moves is one block) gives, for any range of
-    lines, what a plain list of the same lines joined by CRLF gives: across blocks, inside one, empty."""
-    body, plain = _Body(), []
+@given(st.lists(st.integers(1, 6), min_size=0, max_size=12), st.data(), st.booleans())
+def test_the_body_cut_anywhere_is_its_lines_joined(tmp_path_factory, sizes, data, on_disk):
+    """The writer's body kept as blocks of lines (a batch of moves is one block), in memory or on disk,
+    gives, for any range of lines, what a plain list of the same lines joined by CRLF gives: across
+    blocks, inside one, empty."""
+    body, plain = _Body(tmp_path_factory.mktemp("body") if on_disk else None), []
     for k, n in enumerate(sizes):
         rows = [f"L{k}.{i}" for i in range(n)]
         if n == 1 and k % 2:
