@@ -6,21 +6,37 @@ import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from conftest import ran_copy, tiny_job
 
 from pipeline.run import run_job
 
-HEAVY = ("numpy", "scipy", "trimesh", "matplotlib", "open3d", "cv2", "plotly", "fcl", "shapely", "pipeline.run")
+HEAVY = (
+    "numpy",
+    "scipy",
+    "trimesh",
+    "matplotlib",
+    "open3d",
+    "cascadio",
+    "cv2",
+    "plotly",
+    "fcl",
+    "shapely",
+    "pipeline.run",
+)
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
 def loaded(*argv: str) -> tuple[set[str], str]:
-    """The HEAVY modules `robohm ARGV...` has loaded when it finishes, and its stdout."""
+    """The HEAVY modules `robohm ARGV...` has loaded (run: a module only named for loading on first use,
+    as vision.open3d_lazy names open3d, is not) when it finishes, and its stdout."""
     code = (
         f"import sys\nsys.argv = ['robohm', *{list(argv)!r}]\nfrom pipeline.cli import entry\n"
         "try:\n    code = entry.main()\nexcept SystemExit as exc:\n    code = exc.code\n"
-        f"print('loaded:', ','.join(m for m in {HEAVY!r} if m in sys.modules))"
+        "ran = [m for m, v in sys.modules.items() if v is not None and type(v).__name__ != '_LazyModule']\n"
+        f"print('loaded:', ','.join(m for m in {HEAVY!r} if m in ran))"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     last = r.stdout.strip().splitlines()[-1]
@@ -81,3 +97,14 @@ def test_pictures_come_from_the_cache_when_what_they_show_is_unchanged(tmp_path,
     assert run_job(fresh, use_cache=False).code == 0
     for name in ("figures/toolpath.png", "figures/joints.png", "figures/cell.png", "viewer.html", "report.html"):
         assert (job / "out" / name).read_bytes() == (fresh / "out" / name).read_bytes(), name
+
+
+def test_a_run_and_a_step_model_load_neither_open3d_nor_opencascade(tmp_path):
+    """A job with no scan and no dense part never loads open3d (170 MB resident), and a STEP model is
+    converted by OpenCASCADE in a child process: cascadio (120 MB) is not loaded in robohm's own."""
+    job = tiny_job(tmp_path / "job")
+    modules, out = loaded("run", str(job), "--quiet")
+    assert "pipeline.run" in modules and not modules & {"open3d", "cascadio"}, modules
+    step = SAMPLES / "bearing-seat" / "bearing_seat.step"
+    modules, out = loaded("slice", str(step), "-o", str(tmp_path / "sliced"), "--layer", "5", "--quiet")
+    assert (tmp_path / "sliced").is_dir() and "trimesh" in modules and not modules & {"open3d", "cascadio"}, out

@@ -10,10 +10,10 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 
 from robot.exceptions import InputError
 from vision.cloud_files import check_pcd, check_ply
+from vision.open3d_lazy import o3d
 from vision.surface import read_points
 
 MAX_CLOUD_BYTES = 1024 * 1024 * 1024

@@ -25,6 +25,11 @@ _DEFERRING = signal.getsignal(signal.SIGINT) is signal.default_int_handler
 if _DEFERRING:
     signal.signal(signal.SIGINT, lambda signum, frame: _PENDING.append(signum))
 
+# robohm converts STEP files with OpenCASCADE (cascadio) in a child process (slicing.parts); trimesh would
+# load it into every command for a STEP loader of its own, which robohm does not call (120 MB resident,
+# 0.8 s): trimesh finds it missing instead
+sys.modules.setdefault("cascadio", None)
+
 from robot.exceptions import INTERRUPTED  # noqa: E402
 
 

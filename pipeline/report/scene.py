@@ -11,9 +11,8 @@ import textwrap
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import open3d as o3d
 import trimesh
-from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from pipeline.report.plotting import plt, save_figure
 from robot.cell import Cell, Tool
@@ -21,6 +20,7 @@ from robot.collision import axis_frames
 from robot.kinematics import dh_frames, fk
 from robot.model import RobotModel
 from slicing.toolpath import DEPOSIT, INK, KIND_NAMES, MACHINE, TRAVEL, Toolpath
+from vision.open3d_lazy import o3d
 
 #: Colour of each move kind (the viewer, the picture and the legend agree).
 KIND_COLOURS = {DEPOSIT: "#1f77b4", INK: "#222222", MACHINE: "#d62728", TRAVEL: "#ff9f1c"}
@@ -314,10 +314,9 @@ def cell_figure(scene: CellScene, out, problem: str | None = None) -> None:
         if scene.path is not None:
             for kind in (DEPOSIT, INK, MACHINE):
                 line = path_polylines(scene.path, drawn, kind)
-                if len(line):
-                    segs = np.stack([line[:-1], line[1:]], axis=1)
-                    segs = segs[np.isfinite(segs).all(axis=(1, 2))]
-                    _add(ax, Line3DCollection(segs, colors=KIND_COLOURS[kind], linewidths=0.6), 2)
+                if len(line):  # one line broken at the NaN rows (a collection of its segments draws 3x slower)
+                    (drawn_line,) = ax.plot(*line.T, color=KIND_COLOURS[kind], linewidth=0.6)
+                    drawn_line.set_zorder(2)
         ax.scatter(*scene.tcp[0], color="#d62728", s=20, depthshade=False, zorder=4)
         for setter, lo, hi in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), *cube):
             setter(lo, hi)
