@@ -1,4 +1,4 @@
-"""Poses sampled along straight moves: positions lerped, orientations slerped (scipy's Rotation).
+"""Poses sampled along straight moves: positions lerped, orientations slerped about each move's turn axis.
 
 The verifier and the path solver sample each linear move this way, as the controller moves the TCP.
 Lengths in mm, angles in degrees.
@@ -7,15 +7,16 @@ Lengths in mm, angles in degrees.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from robot.exceptions import InputError
+from robot.parallel import chunked
+from robot.poses import relative_rotvec
 from robot.reductions import row_norm
 
 #: Most interpolation samples one call may create (each is a 4x4 pose: 128 bytes).
 MAX_SAMPLES = 20_000_000
-#: Samples interpolated at once (bounds the temporaries of the slerp).
-_SAMPLE_CHUNK = 250_000
+#: Samples interpolated at once by one thread (bounds the temporaries of the slerp; a chunk per core).
+_SAMPLE_CHUNK = 16_384
 
 
 def interpolate_poses(
@@ -49,8 +50,7 @@ def interpolate_poses(
     rel = np.zeros((m - 1, 3))
     turning = need[(T[need, :3, :3] != T[need + 1, :3, :3]).any(axis=(1, 2))]
     if len(turning):
-        Ra = Rotation.from_matrix(T[turning, :3, :3])
-        rel[turning] = (Ra.inv() * Rotation.from_matrix(T[turning + 1, :3, :3])).as_rotvec()
+        rel[turning] = relative_rotvec(T[turning, :3, :3], T[turning + 1, :3, :3])
     theta = row_norm(rel)
     axis = rel / np.where(theta > 0.0, theta, 1.0)[:, None]
     # every row in order (each move's samples, then its target), written in contiguous blocks; the
@@ -58,8 +58,9 @@ def interpolate_poses(
     step = np.arange(total) - np.repeat(tgt - per + 1, per) + 1  # 1.. within each target's group
     dp = T[1:, :3, 3] - T[:-1, :3, 3]
     poses = np.empty((total, 4, 4))
-    for a in range(0, total, _SAMPLE_CHUNK):  # in chunks: the temporaries of millions of samples stay small
-        c = slice(a, a + _SAMPLE_CHUNK)
+
+    def rows(a: int, b: int) -> None:  # rows a..b-1, their own temporaries (chunks: on both cores)
+        c = slice(a, b)
         mc = np.maximum(owner[c] - 1, 0)  # the move each row lies on (target 0's group: none; overwritten)
         t = step[c] / per[owner[c]].astype(float)
         block = poses[c]
@@ -67,6 +68,8 @@ def interpolate_poses(
         _slerp_rows(block, axis[mc], theta[mc] * t)
         block[:, :3, 3] += t[:, None] * dp[mc]
         block[:, 3] = (0.0, 0.0, 0.0, 1.0)
+
+    chunked(total, rows, _SAMPLE_CHUNK)
     poses[tgt] = T
     return owner, poses
 

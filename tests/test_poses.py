@@ -2,13 +2,15 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
 from robot import interpolation as poses_module
 from robot import parallel
 from robot.exceptions import InputError
 from robot.interpolation import interpolate_poses
-from robot.poses import check_rigid, invert, pose_matrix, pose_vector, tool_frames
+from robot.poses import check_rigid, invert, pose_matrix, pose_vector, relative_rotvec, tool_frames
 
 
 def test_rotation_matches_scipy_intrinsic_zyx(rng):
@@ -128,3 +130,23 @@ def test_interpolated_orientations_equal_scipys_slerp(rng):
         assert np.allclose(poses[mine, :3, :3], ref, atol=1e-12)
     flat = np.flatnonzero(owner == 5)[:-1]
     assert len(flat) and np.array_equal(poses[flat, :3, :3], np.broadcast_to(T[4, :3, :3], (len(flat), 3, 3)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1), st.sampled_from([0.0, 1e-12, 1e-7, 0.3, 2.0, 2.6179, 2.6181, 3.0, np.pi - 1e-9, np.pi])
+)
+def test_relative_rotvec_is_scipys(seed, angle):
+    """The turn from Ra to Rb by the matrix's own skew part and trace (scipy's Rotation past 150 deg):
+    scipy's rotation vector of Ra^T Rb, at every angle from none to a half turn."""
+    rng = np.random.default_rng(seed)
+    Ra = Rotation.random(50, random_state=rng).as_matrix()
+    axis = rng.normal(size=(50, 3))
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    Rb = Ra @ Rotation.from_rotvec(axis * angle).as_matrix()
+    ours = relative_rotvec(Ra, Rb)
+    rel = np.einsum("nji,njk->nik", Ra, Rb)
+    np.testing.assert_allclose(Rotation.from_rotvec(ours).as_matrix(), rel, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(ours, axis=1), angle, atol=1e-9)
+    if angle < 3.0:  # (at a half turn the vector's sign is either)
+        np.testing.assert_allclose(ours, Rotation.from_matrix(rel).as_rotvec(), atol=1e-12)
