@@ -10,6 +10,8 @@ verification), the smallest clearance is measured on the spread samples that exi
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import wait as futures_wait
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +61,33 @@ class SampleCheck:
         self.fed = False  # has any piece come?
         self._q: list[np.ndarray] = []
         self._move: list[np.ndarray] = []
+        self._behind: ThreadPoolExecutor | None = None  # feed_behind's thread
+        self._pending: Future | None = None
+
+    def feed_behind(self, k: int, q: np.ndarray, move: np.ndarray) -> None:
+        """feed() on the check's own thread, one piece behind the caller (which solves the next piece
+        meanwhile): it first waits for the piece before, so the pieces are checked in order, and at
+        most one is held beyond the caller's."""
+        self.wait()
+        if self._behind is None:
+            self._behind = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sample-check")
+        self._pending = self._behind.submit(self.feed, k, q, move)
+
+    def wait(self) -> None:
+        """Every piece fed behind checked (a failure in one raised here)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def close(self) -> None:
+        """Wait for the piece being checked (its failure not raised: the caller is failing already) and
+        end the check's thread."""
+        if self._pending is not None:
+            futures_wait([self._pending])
+            self._pending = None
+        if self._behind is not None:
+            self._behind.shutdown(wait=True)
+            self._behind = None
 
     def feed(self, k: int, q: np.ndarray, move: np.ndarray) -> None:
         """Piece k's samples (K,6) deg and the move each lies on (K,)."""

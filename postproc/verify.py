@@ -585,6 +585,19 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         (r, a, min(a + RUN_PIECE, b)) for r, (a0, b) in enumerate(zip(starts, ends)) for a in range(a0, b, RUN_PIECE)
     ]
     check, counts = checking(pieces) if checking is not None else (None, None)
+    try:
+        _solve_pieces(model, models, m, s, pieces, counts, check, report)
+    finally:
+        if check is not None:
+            check.close()
+    return check
+
+
+def _solve_pieces(
+    model: RobotModel, models: dict, m: _Moves, s: VerifySettings, pieces: list, counts, check, report: VerifyReport
+) -> None:
+    """_solve_moves' runs piece by piece (models: each tool's), then the joint moves' samples: the samples
+    go to check (each piece checked on its own thread while the next is solved), else to m.samples."""
     branches_used, failed, posture = set(), set(), {}
     for k, (run, a, b) in enumerate(pieces):
         if run in failed:
@@ -604,7 +617,7 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         m.q[a:b] = qrun[0]
         m.sing[a:b] = qrun[2]
         if check is not None:
-            check.feed(k, qrun[3], a + qrun[4])
+            check.feed_behind(k, qrun[3], a + qrun[4])
         else:
             m.samples.append(qrun[3])
             m.sample_move.append(a + qrun[4])
@@ -620,11 +633,12 @@ def _solve_moves(model: RobotModel, m: _Moves, s: VerifySettings, report: Verify
         along = prev[:, None, :] + t * (m.q[at_joint] - prev)[:, None, :]
         m.sing[at_joint] = _singularity_measures(model, along.reshape(-1, 6)).reshape(len(at_joint), -1, 3).min(axis=1)
         if check is not None:
-            check.feed(len(pieces), along.reshape(-1, 6), np.repeat(at_joint, JOINT_MOVE_SAMPLES))
+            check.feed_behind(len(pieces), along.reshape(-1, 6), np.repeat(at_joint, JOINT_MOVE_SAMPLES))
         else:
             m.samples.append(along.reshape(-1, 6))
             m.sample_move.append(np.repeat(at_joint, JOINT_MOVE_SAMPLES))
-    return check
+    if check is not None:
+        check.wait()
 
 
 def _sample_check(
