@@ -7,14 +7,9 @@ angles in degrees. All functions take a single item or a batch (leading axis).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from robot.exceptions import InputError
 from robot.parallel import chunked
-from robot.reductions import row_norm
-
-#: cos of the widest turn relative_rotvec takes from the matrix's skew part (wider: scipy's Rotation).
-_WIDE_COS = float(np.cos(np.radians(150.0)))
 
 
 def rotation_zyx(angles_deg: np.ndarray) -> np.ndarray:
@@ -82,24 +77,6 @@ def pose_vector(T: np.ndarray) -> np.ndarray:
         o[:, 5] = np.degrees(rx)
 
     chunked(len(T), work)
-    return out
-
-
-def relative_rotvec(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """The rotation vectors (N,3) (axis times angle, rad, angle in [0, pi]) of Ra^T Rb for rotation
-    matrices Ra, Rb (N,3,3): the turn from each Ra to its Rb in Ra's own frame.
-
-    From the matrix itself: its skew part is sin(angle) times the axis, its trace 1 + 2 cos(angle);
-    turns past 150 deg (where the skew part vanishes) go through scipy's Rotation."""
-    R = np.einsum("nji,njk->nik", Ra, Rb)
-    w = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    cos = 0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0)
-    sin = row_norm(w)
-    angle = np.arctan2(sin, cos)
-    out = w * np.where(sin > 0.0, angle / np.where(sin > 0.0, sin, 1.0), 1.0)[:, None]
-    wide = np.flatnonzero(cos < _WIDE_COS)
-    if len(wide):
-        out[wide] = Rotation.from_matrix(R[wide]).as_rotvec()
     return out
 
 

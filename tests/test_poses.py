@@ -9,8 +9,8 @@ from scipy.spatial.transform import Rotation, Slerp
 from robot import interpolation as poses_module
 from robot import parallel
 from robot.exceptions import InputError
-from robot.interpolation import interpolate_poses
-from robot.poses import check_rigid, invert, pose_matrix, pose_vector, relative_rotvec, tool_frames
+from robot.interpolation import interpolate_poses, relative_rotvec
+from robot.poses import check_rigid, invert, pose_matrix, pose_vector, tool_frames
 
 
 def test_rotation_matches_scipy_intrinsic_zyx(rng):
