@@ -60,6 +60,7 @@ from pipeline.stages import (
 from pipeline.uptodate import LOG, MANIFEST, quick_record
 from pipeline.verifyjob import verify_shipped
 from robot.exceptions import InputError, NotVerifiedError, PlanningError, RobohmError, VerificationError
+from robot.heap import release_free_memory
 from robot.model import load_robot
 from robot.placement import MAX_ACCEPT_CHECKS
 from slicing.buildability import check_planar, fill_notes, steep_faces
@@ -347,6 +348,7 @@ class _Steps:
                 with self.busy(STAGE_LABELS[stage], logged=False):
                     value = compute()
             self.cache.put(stage, key, kind, value)
+            release_free_memory(self.points or 0)  # what the stage freed, given back before the next
             damaged = " (its cache entry did not match its digest)" if stage in self.cache.damaged else ""
             self.note(f"{stage}: computed in {time.perf_counter() - t0:.2f} s ({key}){damaged}")
         else:

@@ -23,6 +23,7 @@ from postproc.settings import CellSignals, MotionSettings, NachiSettings, Verify
 from postproc.spilled import SpilledTexts
 from postproc.verify import verify
 from robot.exceptions import InputError, NotVerifiedError, VerificationError
+from robot.heap import release_free_memory
 from robot.model import RobotModel
 from robot.poses import invert
 from robot.toolchange import ToolChange
@@ -328,12 +329,14 @@ def program_texts(
     if motion.compensate_deflection:
         plan = precompensate_motion(model, plan)
         vs = replace(vs, compensated_deflection=True)
+    release_free_memory(len(path))  # (a long path's: what planning freed, given back)
     post = NachiPost(model, settings, verify_settings, spill)
     cycle = emit_toolpath(post, path, plan, settings.job or "toolpath", motion, signals)
     for line in cycle.header_lines():
         post.add_header(line)
     texts, name, joints = post.texts() if spill is None else post.spilled(spill), post.name, plan.joints
     del post, plan, cycle  # the writer's body and the poses: not held while the texts are verified
+    release_free_memory(len(path))
     return texts, verified(texts, model, name, path, vs), joints
 
 

@@ -44,6 +44,7 @@ from postproc.settings import VerifySettings
 from robot.collision import BEAD, NO_WORK, STOCK, SURFACE
 from robot.deflection import ToolLoad
 from robot.exceptions import InputError
+from robot.heap import release_free_memory
 from robot.interpolation import interpolate_poses, sample_counts
 from robot.kinematics import (
     BRANCHES,
@@ -86,6 +87,8 @@ JOINT_MOVE_SAMPLES = 17
 STREAM_SAMPLES = True
 #: Cartesian moves of one run solved at once (with their interpolated samples).
 RUN_PIECE = 20_000
+#: Every this many pieces the solve gives the heap's free pages back (robot.heap).
+TRIM_PIECES = 8
 #: The loaded arm's joints to 1e-4 deg (robot.deflection.loaded_joints stops when an iteration moves no joint
 #: by more; the error left is the contraction, about 1e-3 for this arm under its 227 kg tool, times that:
 #: 1e-7 deg, a few nm at the TCP): two torque evaluations along the path instead of three.
@@ -360,6 +363,8 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     if m is None:
         report.unverified.append(Problem(tables[0].name, 0, 0, "no motion: there is nothing to verify"))
         return report
+    n = len(m.q)
+    release_free_memory(n)  # (each step of a long program's: what the one before freed, given back)
     m.home_moves(s.tool_change_home)
     _check_commands(m, s)
     _check_program_rules(m, tables, s)
@@ -371,12 +376,14 @@ def verify(programs, model: RobotModel, planned=None, settings: VerifySettings |
     )
     _check_singularities(m.sing, s, m.problem, report.warnings, report)
     m.solved()
+    release_free_memory(n)
     loaded = _loaded_arm(model, m, s, report) if planned is not None and s.tool_load else None
     # pre-compensated targets lie off the plan by the sag: the loaded TCP is what follows it
     follows = loaded if s.compensated_deflection else None
     if s.collisions is not None:
         _check_collisions(m, s, planned, report, tables[0].name, follows, check)
     _check_limits(model, m, s, report)
+    release_free_memory(n)
     _check_speeds(model, m, s, report)
     if planned is not None:
         _check_plan(m, planned, s, report, follows)
@@ -600,6 +607,8 @@ def _solve_pieces(
     go to check (each piece checked on its own thread while the next is solved), else to m.samples."""
     branches_used, failed, posture = set(), set(), {}
     for k, (run, a, b) in enumerate(pieces):
+        if k % TRIM_PIECES == TRIM_PIECES - 1:
+            release_free_memory(len(m.q))  # what the pieces before left free in the heap
         if run in failed:
             continue  # the run's first problem is reported; what follows it is not simulated
         mh = models[int(m.tool[a])]
