@@ -26,18 +26,29 @@ from slicing.npz import write_npz
 from slicing.toolpath import Toolpath
 
 
-def content_key(name: str, *parts) -> str:
-    """A key of the content of values (arrays by their dtype, shape and bytes; anything else by its
-    JSON or repr) and the code version: the same inputs give the same key."""
+def content_key(name: str, *parts, memo: dict | None = None) -> str:
+    """A key of the content of values (arrays by their dtype, shape and bytes' digest; anything else by
+    its JSON or repr) and the code version: the same inputs give the same key. memo: arrays' digests
+    by the array (an id with the array kept), for keys made of the same unchanged arrays again."""
     h = hashlib.sha256(f"{name}|{code_version()}".encode())
     for part in parts:
         if isinstance(part, np.ndarray):
-            a = np.ascontiguousarray(part)
-            h.update(f"|{a.dtype.str}{a.shape}".encode())
-            h.update(a.tobytes())
+            h.update(f"|{part.dtype.str}{part.shape}".encode())
+            h.update(_array_digest(part) if memo is None else _memo_digest(part, memo))
         else:
             h.update(b"|" + json.dumps(part, sort_keys=True, default=repr).encode())
     return h.hexdigest()[:24]
+
+
+def _array_digest(a: np.ndarray) -> bytes:
+    return hashlib.sha256(np.ascontiguousarray(a).data).digest()
+
+
+def _memo_digest(a: np.ndarray, memo: dict) -> bytes:
+    kept = memo.get(id(a))
+    if kept is None or kept[0] is not a:
+        kept = memo[id(a)] = (a, _array_digest(a))
+    return kept[1]
 
 
 def stage_key(stage: str, upstream: str | None, settings: Any, files: list[Path] = ()) -> str:

@@ -30,14 +30,16 @@ class ChildFailed(RuntimeError):
 
 class Forked:
     """Work started with start(name, work) runs in a forked child, at most `workers` at a time (the
-    machine's cores by default); wait() returns once every child is done, in the order started, and
+    machine's cores by default, none on one core; 0: each in the parent, in order); wait() returns once
+    every child is done, in the order started, and
     raises the first failure; on_done(name) as each ends well. The parent's objects are frozen for the
     garbage collector while children run (a child's collection then copies none of the parent's pages)."""
 
     def __init__(self, workers: int | None = None, on_done: Callable[[str], None] | None = None):
         self.on_done = on_done  # called with a work's name when it has finished well
-        self.workers = max(1, workers if workers is not None else (os.cpu_count() or 1))
-        self.forking = hasattr(os, "fork") and self.workers > 1
+        cores = os.cpu_count() or 1
+        self.workers = max(0, workers if workers is not None else (cores if cores > 1 else 0))
+        self.forking = hasattr(os, "fork") and self.workers >= 1
         self._running: dict[int, tuple[str, int]] = {}  # pid -> (name, read end of its pipe)
         self._failed: list[tuple[str, str, str]] = []  # (name, exception type, message)
         self.finished: list[str] = []  # names in the order their children ended

@@ -51,6 +51,11 @@ def resident_bytes() -> int | None:
     return _field("/proc/self/status", "VmRSS")
 
 
+def peak_resident_bytes() -> int | None:
+    """The most resident memory this process has held so far (bytes; None where /proc does not tell)."""
+    return _field("/proc/self/status", "VmHWM")
+
+
 class Watch:
     """What the watch saw: tripped once the run passed its limit (then `why` says how)."""
 

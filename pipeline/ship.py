@@ -10,6 +10,7 @@ fresh drawing would.
 
 from __future__ import annotations
 
+import os
 from collections import OrderedDict
 from pathlib import Path
 from typing import Callable
@@ -22,7 +23,7 @@ from pipeline.celltools import job_tools, main_tool
 from pipeline.forked import Forked
 from pipeline.job import Job, toml_value
 from pipeline.jobfile import effective_values, resolved_text
-from pipeline.memory import resident_bytes
+from pipeline.memory import peak_resident_bytes, resident_bytes
 from pipeline.planjob import write_plan_graph
 from pipeline.report.figures import bead_figure, compensation_figure, joints_figure, sag_figure
 from pipeline.report.maps import placement_figure, placement_files, trackwidth_figure
@@ -47,21 +48,25 @@ from slicing.toolpath import DEPOSIT, Toolpath, write_toolpath
 _RECENT: OrderedDict[str, bytes] = OrderedDict()
 #: How many pictures _RECENT holds at most.
 RECENT_PICTURES = 64
-#: A run holding more than this (GB resident, a large job's) draws its pictures one at a time in its own
-#: process: each forked child adds its own pages (60-130 MB a picture) to the run's peak memory.
+#: A run holding more than FORK_BELOW_GB (resident: a large job) draws its pictures in as many forked
+#: children as fit under the most it has held so far, CHILD_GB each (the pages a child adds: 60-130 MB a
+#: picture), in its own process when none fits: its pictures never raise a large job's peak memory.
 FORK_BELOW_GB = 0.6
+CHILD_GB = 0.13
 
 
 class Pictures:
     """Pictures drawn into out/, or copied from the cache when their inputs are unchanged. The ones to
-    draw are drawn in forked children on every core (pipeline.forked) while the run writes the rest,
-    unless the run holds more than FORK_BELOW_GB; finish() waits for them and keeps them in the cache
-    (the report, which holds them, comes after). As a context manager, leaving it kills whatever is
-    still being drawn (an error on the way)."""
+    draw are drawn in forked children on every core (pipeline.forked) while the run writes the rest (past
+    FORK_BELOW_GB in as many as fit under the run's peak so far, or in its own process); finish() waits
+    for them and keeps them in the cache (the report, which holds them, comes after). As a context
+    manager, leaving it kills whatever is still being drawn (an error on the way)."""
 
     def __init__(self, cache: Cache, progress: Callable[[int, int], None] | None = None, workers: int | None = None):
-        if workers is None and (resident_bytes() or 0) > FORK_BELOW_GB * 2**30:
-            workers = 1  # a large job: memory before speed
+        held = (resident_bytes() or 0) / 2**30
+        if workers is None and held > FORK_BELOW_GB:  # a large job: memory before speed
+            room = (peak_resident_bytes() or 0) / 2**30 - held
+            workers = min(os.cpu_count() or 1, max(0, int(room / CHILD_GB)))
         self.cache = cache
         self.drawn: list[str] = []
         self.reused: list[str] = []
@@ -69,6 +74,8 @@ class Pictures:
         self.done, self.expected = 0, 0
         self._forked = Forked(workers, on_done=lambda _: self._tick())
         self._pending: list[tuple[str, str, Path]] = []  # (stage, key, file) of the pictures being drawn
+        # the digests of the arrays the pictures' keys are made of (the outputs stage changes none of them)
+        self._digests: dict = {}
 
     def __enter__(self) -> Pictures:
         return self
@@ -108,7 +115,7 @@ class Pictures:
     def cached(self, stage: str, make: Callable[[], bytes], *inputs) -> bytes:
         """The bytes of `stage` for these inputs: from the job's cache, from this process's latest, or
         made by make() here (and kept in both)."""
-        key = content_key(stage, *inputs)
+        key = content_key(stage, *inputs, memo=self._digests)
         data = self._stored(stage, key)
         if data is not None:
             self.reused.append(stage)
@@ -121,7 +128,7 @@ class Pictures:
         """Write the picture `stage` to target: the cached bytes of the same inputs, or drawn by
         draw(target) in a forked child (here, for a large job); a picture's stage name holds letters,
         digits and underscores."""
-        key = content_key(stage, *inputs)
+        key = content_key(stage, *inputs, memo=self._digests)
         data = self._stored(stage, key)
         if data is not None:
             self.reused.append(stage)

@@ -32,9 +32,9 @@ def _children() -> set[int]:
 
 
 def test_children_write_what_the_parent_would_and_run_side_by_side(tmp_path):
-    """Four pieces of work that each write a file and the times they ran: with two workers the files are
-    the ones written in the parent (workers=1), two at a time run side by side (never more), and each
-    name is reported done."""
+    """Four pieces of work that each write a file and the times they ran: in one child at a time and in
+    two the files are the ones written in the parent (workers=0), as many at a time run side by side
+    as there are workers (never more), and each name is reported done."""
 
     def work(k: int, root):
         def run():
@@ -50,7 +50,7 @@ def test_children_write_what_the_parent_would_and_run_side_by_side(tmp_path):
         return max(sum(a <= t < b for a, b in spans) for t, _ in spans)
 
     before = _children()
-    for workers in (1, 2):
+    for workers in (0, 1, 2):
         root = tmp_path / str(workers)
         root.mkdir()
         done = []
@@ -58,9 +58,10 @@ def test_children_write_what_the_parent_would_and_run_side_by_side(tmp_path):
         for k in range(4):
             f.start(f"w{k}", work(k, root))
         assert sorted(f.wait()) == sorted(done) == [f"w{k}" for k in range(4)]
-        assert most_at_once(root) == workers
+        assert most_at_once(root) == max(workers, 1)
     for k in range(4):
-        assert (tmp_path / "1" / f"{k}.txt").read_bytes() == (tmp_path / "2" / f"{k}.txt").read_bytes()
+        here = (tmp_path / "0" / f"{k}.txt").read_bytes()
+        assert here == (tmp_path / "1" / f"{k}.txt").read_bytes() == (tmp_path / "2" / f"{k}.txt").read_bytes()
     assert not _children() - before
 
 
@@ -151,14 +152,19 @@ def test_a_picture_that_fails_in_its_child_fails_the_run_and_writes_nothing(tmp_
 
 
 def test_a_large_job_draws_its_pictures_in_its_own_process(tmp_path, monkeypatch):
-    """Past FORK_BELOW_GB of resident memory the pictures are drawn one at a time in the run's process
-    (forked children would add their pages to a large job's peak); below it, on several cores, in
-    forked children."""
-    cores = (os.cpu_count() or 1) > 1
-    for below, forks in ((1e6, cores), (0.0, False)):  # every run is small; every run is large
-        monkeypatch.setattr(ship, "FORK_BELOW_GB", below)
-        target = tmp_path / f"{below}.txt"
+    """Below FORK_BELOW_GB of resident memory the pictures are drawn in forked children on several cores;
+    past it in as many children as fit under the run's peak so far (CHILD_GB each), else one at a time
+    in the run's process: the pictures of a large job never raise its peak."""
+    cores = os.cpu_count() or 1
+    gb = 2**30
+    # (resident, peak so far) GB -> children at a time; a small run: the machine's cores (none on one)
+    cases = (((0.3, 0.4), cores if cores > 1 else 0), ((1.0, 1.0), 0), ((1.0, 1.2), 1), ((1.0, 3.0), cores))
+    for (held, peak), workers in cases:
+        monkeypatch.setattr(ship, "resident_bytes", lambda held=held: int(held * gb))
+        monkeypatch.setattr(ship, "peak_resident_bytes", lambda peak=peak: int(peak * gb))
+        target = tmp_path / f"{held}-{peak}.txt"
         with ship.Pictures(Cache(tmp_path / "cache", enabled=False)) as pictures:
             pictures.draw("probe", target, lambda t: t.write_text(str(os.getpid())), "inputs")
             pictures.finish()
-        assert (int(target.read_text()) != os.getpid()) == forks and pictures.drawn == ["probe"]
+        assert pictures._forked.workers == workers and pictures.drawn == ["probe"]
+        assert (int(target.read_text()) != os.getpid()) == (workers > 0)
