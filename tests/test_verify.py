@@ -242,3 +242,31 @@ def test_programs_given_as_texts_tables_or_files_verify_alike(nachi, tmp_path):
     bad = verify(((f.name, f.read_bytes().decode("ascii")) for f in files), nachi)
     first = bad.problems[0]
     assert (first.program, first.line, first.step) == (chunk.name, line, step) and "out of reach" in first.reason
+
+
+def test_a_chunked_programs_path_error_is_the_nearest_points_and_a_stray_target_is_named(nachi, tmp_path, monkeypatch):
+    """A main program and chunks (each chunk opening with a joint move where the one before ended: more
+    moves than planned points) is matched to the plan point for point: its path error is the both-ways
+    nearest-point distance that scipy's KD-tree finds (the reference: the matching turned off), and a
+    target moved 0.5 mm off is named at its line."""
+    path = block_toolpath().transformed(pose_matrix([0, -1600, 800, 0, 0, 0])[0], frame="base")
+    files = write_program(nachi, path, tmp_path, 10, NachiSettings(number=10, chunk_steps=40))
+    report = verify(files, nachi, planned=path)
+    with monkeypatch.context() as mp:
+        mp.setattr(verify_module, "_plan_match", lambda *args: None)
+        nearest = verify(files, nachi, planned=path)
+    assert report.ok and report.moves > len(path) and report.summary() == nearest.summary()
+    assert report.path_error_mm == pytest.approx(nearest.path_error_mm, rel=1e-12)
+    chunk = files[3]
+    step = _move_steps(chunk)[6]
+
+    def off(line):
+        head, rest = line.split(",L,(")
+        nums, tail = rest.split(")", 1)
+        v = [float(x) for x in nums.split(",")]
+        return head + ",L,(" + ",".join(f"{x:.3f}" for x in [v[0] + 0.5, *v[1:]]) + ")" + tail
+
+    line = _edit(chunk, step, off)
+    bad = verify(files, nachi, planned=path)
+    first = next(p for p in bad.problems if "planned path" in p.reason)
+    assert (first.program, first.line, first.step) == (chunk.name, line, step) and "0.5000 mm" in first.reason
