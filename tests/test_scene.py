@@ -1,6 +1,8 @@
 """The cell scene the viewer, the report's picture and cell.glb are drawn from: the robot's bodies
 where FK puts them, the path's polylines move for move, a dense part simplified but the same shape."""
 
+import json
+import struct
 from dataclasses import replace
 
 import numpy as np
@@ -12,6 +14,7 @@ from pipeline.report.scene import (
     ROBOT_COLOUR,
     TOOL_COLOUR,
     arm_bodies,
+    cell_glb,
     cell_scene,
     every_nth_layer,
     path_polylines,
@@ -112,3 +115,43 @@ def test_a_dense_path_is_drawn_as_whole_layers_evenly_within_the_limit(rng):
     assert np.array_equal(kept, np.flatnonzero(layer % step == 0))  # each kept layer whole, in order
     small, one = every_nth_layer(path, kept, len(kept))
     assert one == 1 and np.array_equal(small, kept)
+
+
+def _glb_lines(data: bytes, name: str) -> np.ndarray:
+    """The segments (S,2,3) of the LINES primitive of node `name` in a binary glTF, read from its bytes."""
+    n = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20 : 20 + n])
+    binary = 20 + n + 8
+    mesh = next(node["mesh"] for node in doc["nodes"] if node.get("name") == name)
+    (prim,) = doc["meshes"][mesh]["primitives"]
+    assert prim.get("mode") == 1  # LINES: each pair of vertices one segment
+
+    def read(k, dtype, width):
+        acc = doc["accessors"][k]
+        view = doc["bufferViews"][acc["bufferView"]]
+        at = binary + view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+        return np.frombuffer(data, dtype=dtype, count=acc["count"] * width, offset=at).reshape(acc["count"], -1)
+
+    xyz = read(prim["attributes"]["POSITION"], np.float32, 3)
+    if "indices" in prim:
+        kind = {5125: np.uint32, 5123: np.uint16}[doc["accessors"][prim["indices"]]["componentType"]]
+        xyz = xyz[read(prim["indices"], kind, 1)[:, 0]]
+    return xyz.reshape(-1, 2, 3)
+
+
+def test_cell_glb_holds_every_drawn_move_as_a_segment(nachi, rng):
+    """The path in cell.glb: each work move of the drawn points is one segment of the file's lines (read
+    from the glTF's own bytes), and nothing else."""
+    n = 400
+    pts = np.column_stack([np.cumsum(rng.uniform(0.5, 2.0, n)), rng.uniform(-5, 5, n), np.full(n, 5.0)])
+    pts += [0.0, -1600.0, 740.0]
+    kind = np.where(rng.random(n) < 0.2, TRAVEL, DEPOSIT)
+    path = Toolpath(pts, np.tile([0, 0, 1.0], (n, 1)), kind, np.zeros(n, int), np.full(n, 10.0), frame="base")
+    scene = cell_scene("t", load_cell("paper_cell"), nachi, np.zeros((1, 6)), None, None, path)
+    segs = _glb_lines(cell_glb(scene), "path deposit")
+    line = path_polylines(path, scene.drawn, DEPOSIT)
+    expected = np.stack([line[:-1], line[1:]], axis=1)
+    expected = expected[np.isfinite(expected).all(axis=(1, 2))].astype(np.float32)
+
+    assert len(segs) == len(expected) == int(((kind == DEPOSIT) & np.append(False, np.ones(n - 1, bool))).sum())
+    assert sorted(map(tuple, segs.reshape(-1, 6).tolist())) == sorted(map(tuple, expected.reshape(-1, 6).tolist()))

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import trimesh
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from trimesh.path.entities import Line
 
 from pipeline.report.plotting import plt, save_figure
 from robot.cell import Cell, Tool
@@ -430,6 +431,16 @@ def _polys(v: np.ndarray, f: np.ndarray, colour, alpha: float, box=None) -> Poly
     return Poly3DCollection(v[f], facecolors=colours, edgecolors="none", alpha=alpha, linewidths=0)
 
 
+def _polyline_path(line: np.ndarray) -> trimesh.path.Path3D | None:
+    """A polyline with NaN rows between its runs (P,3) as a trimesh path of one line entity a run (None
+    without a segment): the segments trimesh.load_path would make of it, without merging them one by one."""
+    at = np.flatnonzero(np.isfinite(line).all(axis=1))
+    runs = [r for r in np.split(np.arange(len(at)), np.flatnonzero(np.diff(at) > 1) + 1) if len(r) >= 2]
+    if not runs:
+        return None
+    return trimesh.path.Path3D(entities=[Line(points=r) for r in runs], vertices=line[at], process=False)
+
+
 def cell_glb(scene: CellScene) -> bytes:
     """The scene at the first path point as binary glTF (trimesh): the meshes, the robot and the
     path's work moves as lines, for any glTF viewer. Units: mm (glTF's metres are not rescaled)."""
@@ -442,12 +453,9 @@ def cell_glb(scene: CellScene) -> bytes:
         s.add_geometry(mesh, node_name=m.name, geom_name=m.name)
     if scene.path is not None:
         for kind in (DEPOSIT, INK, MACHINE, TRAVEL):
-            line = path_polylines(scene.path, scene.drawn, kind)
-            if len(line) < 2:
+            p = _polyline_path(path_polylines(scene.path, scene.drawn, kind))
+            if p is None:
                 continue
-            segs = np.stack([line[:-1], line[1:]], axis=1)
-            segs = segs[np.isfinite(segs).all(axis=(1, 2))]
-            p = trimesh.load_path(segs)
             p.colors = np.tile(trimesh.visual.color.hex_to_rgba(KIND_COLOURS[kind]), (len(p.entities), 1))
             s.add_geometry(p, node_name=f"path {KIND_NAMES[kind]}", geom_name=f"path {KIND_NAMES[kind]}")
     return s.export(file_type="glb")
