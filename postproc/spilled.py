@@ -13,6 +13,8 @@ import tempfile
 from collections.abc import Hashable, Iterator, MutableMapping
 from pathlib import Path
 
+from robot.exceptions import InputError
+
 
 class SpilledTexts(MutableMapping):
     """File name (or any key: a writer's block number) -> ASCII text, the texts in an unlinked temporary
@@ -20,7 +22,11 @@ class SpilledTexts(MutableMapping):
     keeps them."""
 
     def __init__(self, folder: str | Path | None = None) -> None:
-        self._file = tempfile.TemporaryFile(dir=folder)  # unlinked: nothing is left behind, even on a crash
+        self.folder = Path(folder) if folder is not None else Path(tempfile.gettempdir())
+        try:
+            self._file = tempfile.TemporaryFile(dir=self.folder)  # unlinked: nothing is left behind, even on a crash
+        except OSError as exc:
+            raise InputError(f"{self.folder}: cannot keep the programs' texts there ({exc.strerror})") from None
         self._at: dict[Hashable, tuple[int, int]] = {}  # key -> (offset, bytes)
         self._end = 0
 
@@ -28,7 +34,10 @@ class SpilledTexts(MutableMapping):
         data = memoryview(text.encode("ascii"))
         start = at = self._end
         while data:  # a write may take less than it is given (over 2 GB at once, on Linux)
-            n = os.pwrite(self._file.fileno(), data, at)
+            try:
+                n = os.pwrite(self._file.fileno(), data, at)
+            except OSError as exc:  # a full disk, above all
+                raise InputError(f"{self.folder}: cannot keep the programs' texts there ({exc.strerror})") from None
             data, at = data[n:], at + n
         self._at[name] = (start, at - start)
         self._end = at

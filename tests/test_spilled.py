@@ -2,14 +2,17 @@
 and the cache's and out/'s files do not change when a job's texts are spilled."""
 
 import os
+from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from postproc.nachi import program_texts
 from postproc.settings import NachiSettings
 from postproc.spilled import SpilledTexts
+from robot.exceptions import InputError
 from robot.poses import pose_matrix
 from slicing.npz import npz_bytes, write_npz
 from slicing.parametric import block_toolpath
@@ -32,6 +35,12 @@ def test_spilled_texts_behave_as_a_dict(tmp_path_factory, writes):
     assert dict(store.items()) == reference and len(store) == len(reference)
     assert os.listdir(folder) == []  # unlinked from the start: nothing left behind
     store.close()
+
+
+def test_a_folder_the_texts_cannot_go_in_is_named():
+    missing = Path("/nonexistent-robohm-folder")
+    with pytest.raises(InputError, match="nonexistent-robohm-folder: cannot keep the programs' texts there"):
+        SpilledTexts(missing)
 
 
 def test_a_forked_child_reads_the_texts_without_moving_the_parents(tmp_path):
