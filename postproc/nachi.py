@@ -10,7 +10,7 @@ re-simulated (postproc.verify) before anything is written: one that fails is nev
 from __future__ import annotations
 
 from bisect import bisect_right
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import replace
 from pathlib import Path
 
@@ -340,7 +340,7 @@ def program_texts(
     return texts, verified(texts, model, name, path, vs), joints
 
 
-def verified(texts: dict[str, str], model: RobotModel, name: str, planned=None, verify_settings=None):
+def verified(texts: Mapping[str, str], model: RobotModel, name: str, planned=None, verify_settings=None):
     """Parse program texts back (as they will be written) and re-simulate them; the VerifyReport,
     or VerificationError naming the first failing step."""
 
