@@ -39,6 +39,7 @@ from postproc.nachi_parse import (
     read_program_text,
     scan_moves,
 )
+from postproc.plan_match import group_of, matched_errors, plan_match, plan_points
 from postproc.sample_check import CollisionContext, SampleCheck, sample_work
 from postproc.settings import VerifySettings
 from robot.collision import BEAD, NO_WORK, STOCK, SURFACE
@@ -811,13 +812,13 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loa
         on = on[~unsimulated]
     pts = tcp if len(on) == len(tcp) else tcp[on]  # (every move, as a rule: no copy)
     plan = np.asarray(planned.points if hasattr(planned, "points") else planned, dtype=float)
-    match = None if len(pts) == len(plan) else _plan_match(pts, plan, tol)
+    match = None if len(pts) == len(plan) else plan_match(pts, plan, tol)
     if len(pts) == len(plan):  # a piece at a time: no (M,3) temporaries
         err = np.empty(len(pts))
         for a in range(0, len(pts), RUN_PIECE):
             err[a : a + RUN_PIECE] = row_norm(pts[a : a + RUN_PIECE] - plan[a : a + RUN_PIECE])
     elif match is not None:  # point for point, with repeats (a chunk's opening move): each to its own point
-        err = _matched_errors(pts, plan, *match)
+        err = matched_errors(pts, plan, *match)
     else:
         # both ways, on both cores (each query is independent: the same distances)
         err = np.concatenate([cKDTree(plan).query(pts, workers=-1)[0], cKDTree(pts).query(plan, workers=-1)[0]])
@@ -828,7 +829,7 @@ def _check_plan(m: _Moves, planned, s: VerifySettings, report: VerifyReport, loa
         i = 0
         if len(on) and (len(pts) == len(plan) or match is not None):
             k = int(np.argmax(err))  # a move's own distance, or a planned point's: named at its first move
-            i = k if k < len(pts) else int(np.searchsorted(match[0], _group_of(match[1], k - len(pts))))
+            i = k if k < len(pts) else int(np.searchsorted(match[0], group_of(match[1], k - len(pts))))
         what = "TCP target" if loaded is None else "loaded TCP (pre-compensated for the tool's weight)"
         m.problem(
             int(on[i]) if len(on) else 0,
@@ -981,7 +982,7 @@ def _collision_context(m: _Moves, s: VerifySettings, planned, loaded: np.ndarray
         pos = m.xyz if loaded is None else loaded
         pos = pos if on.all() else pos[on]  # (every move, as a rule: no copy)
         tol = s.path_tolerance_mm if loaded is None else s.max_loaded_error_mm
-        point = _plan_points(pos, np.asarray(planned.points, dtype=float), tol)
+        point = plan_points(pos, np.asarray(planned.points, dtype=float), tol)
         if point is not None:
             op_p, built_p = built_heights(planned)
             # a move off the plan (a tool change at home) keeps the state of the move before it
@@ -1066,66 +1067,6 @@ def _work_codes(m: _Moves, s: VerifySettings, planned, at: np.ndarray | None) ->
         return np.where(~has_output | on, code, NO_WORK).astype(np.int8)
     work = np.array([s.tool_work.get(int(h), NO_WORK) for h in m.tool.tolist()], dtype=np.int8)
     return np.where(on, work, NO_WORK).astype(np.int8)
-
-
-def _plan_points(pos: np.ndarray, plan: np.ndarray, tol: float) -> np.ndarray | None:
-    """The planned point (M,) each move's TCP position pos (M,3) reaches, when the moves follow the
-    plan point for point (a move that repeats the one before, as a chunk's opening joint move does,
-    reaches the same point; planned points closer than tol to the one before, a bead's tangent dot,
-    count as one); None otherwise."""
-    match = _plan_match(pos, plan, tol)
-    if match is None:
-        return None
-    point, distinct = match
-    for a in range(0, len(pos), RUN_PIECE):  # each move's distance to its point, a piece at a time
-        if row_norm(pos[a : a + RUN_PIECE] - plan[distinct[point[a : a + RUN_PIECE]]]).max() > tol:
-            return None
-    # of planned points counted as one, the last: the part stands highest there (the safe side)
-    last = np.append(distinct[1:] - 1, len(plan) - 1)
-    return last[point]
-
-
-def _plan_match(pos: np.ndarray, plan: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """How moves at pos (M,3) line up with the planned points plan (N,3), as _plan_points counts them: the
-    group of planned points (M,) each move reaches and the first point of each group (G,) (a group: a
-    point and those within tol after it); None when the moves' count of distinct places is not the plan's."""
-    if not len(pos) or not np.isfinite(pos).all():
-        return None
-    repeat = np.concatenate([[False], _step_lengths(pos) <= tol])
-    point = np.cumsum(~repeat) - 1
-    distinct = np.flatnonzero(np.concatenate([[True], _step_lengths(plan) > tol]))
-    return (point, distinct) if point[-1] == len(distinct) - 1 else None
-
-
-def _matched_errors(pos: np.ndarray, plan: np.ndarray, point: np.ndarray, distinct: np.ndarray) -> np.ndarray:
-    """The distances (M + N,) from each move to the first point of the group it reaches, then from each
-    planned point to the first move reaching its group (_plan_match), a piece at a time: each at least
-    the distance to the nearest point the other way, so their largest bounds the path error from above."""
-    starts = np.zeros(len(plan), dtype=bool)
-    starts[distinct] = True
-    group = np.cumsum(starts) - 1  # each planned point's group
-    first_move = np.searchsorted(point, np.arange(len(distinct)))  # (point is non-decreasing)
-    moves, points = np.empty(len(pos)), np.empty(len(plan))
-    for a in range(0, len(pos), RUN_PIECE):
-        moves[a : a + RUN_PIECE] = row_norm(pos[a : a + RUN_PIECE] - plan[distinct[point[a : a + RUN_PIECE]]])
-    for a in range(0, len(plan), RUN_PIECE):
-        points[a : a + RUN_PIECE] = row_norm(plan[a : a + RUN_PIECE] - pos[first_move[group[a : a + RUN_PIECE]]])
-    return np.concatenate([moves, points])
-
-
-def _group_of(distinct: np.ndarray, j: int) -> int:
-    """The group (_plan_match) of planned point j."""
-    return int(np.searchsorted(distinct, j, side="right")) - 1
-
-
-def _step_lengths(x: np.ndarray) -> np.ndarray:
-    """The lengths (N-1,) of the steps between consecutive rows of x (N,3), a piece at a time (no (N,3)
-    temporaries for a long program's moves)."""
-    out = np.empty(max(len(x) - 1, 0))
-    for a in range(0, len(out), RUN_PIECE):
-        b = min(a + RUN_PIECE, len(out))
-        out[a:b] = row_norm(x[a + 1 : b + 1] - x[a:b])
-    return out
 
 
 def built_heights(path) -> tuple[np.ndarray, np.ndarray]:

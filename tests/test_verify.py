@@ -253,7 +253,7 @@ def test_a_chunked_programs_path_error_is_the_nearest_points_and_a_stray_target_
     files = write_program(nachi, path, tmp_path, 10, NachiSettings(number=10, chunk_steps=40))
     report = verify(files, nachi, planned=path)
     with monkeypatch.context() as mp:
-        mp.setattr(verify_module, "_plan_match", lambda *args: None)
+        mp.setattr(verify_module, "plan_match", lambda *args: None)
         nearest = verify(files, nachi, planned=path)
     assert report.ok and report.moves > len(path) and report.summary() == nearest.summary()
     assert report.path_error_mm == pytest.approx(nearest.path_error_mm, rel=1e-12)
