@@ -17,7 +17,7 @@ import numpy as np
 
 from robot.model import RobotModel
 from robot.reductions import row_norm
-from robot.trajectory import MotionLimits, profile
+from robot.trajectory import MotionLimits, profile, standstill
 from slicing.toolpath import hours_minutes
 
 #: A program of more moves than this is profiled section by section (program_cycle: the same seconds).
@@ -159,14 +159,11 @@ def program_cycle(
 
 def stop_sections(stop: np.ndarray, joint: np.ndarray, size: int) -> list[tuple[int, int]]:
     """Sections (a, b) of M moves, a..b inclusive, that together cover them all: each starts where the
-    one before ends and ends where the TCP stands still at the target (stop (M,); joint (M,) moves,
-    which stop it at both ends) or at the last move, at least `size` moves long where the stops allow
+    one before ends and ends where the TCP stands still at the target (robot.trajectory.standstill of
+    stop (M,) and the joint moves joint (M,)) or at the last move, at least `size` moves long where the stops allow
     (one section for M <= size + 1)."""
     m = len(stop)
-    still = np.asarray(stop, dtype=bool).copy()
-    still |= joint
-    still[:-1] |= joint[1:]
-    at = np.flatnonzero(still[: max(m - 1, 0)])
+    at = np.flatnonzero(standstill(stop, np.asarray(joint, dtype=bool))[1 : max(m - 1, 0)]) + 1
     out, a = [], 0
     while a < m - 1:
         k = int(np.searchsorted(at, a + size))

@@ -278,6 +278,18 @@ def blends(xyz: np.ndarray, zone_mm: np.ndarray, stop: np.ndarray) -> tuple[np.n
     return d, R, phi
 
 
+def standstill(stop: np.ndarray, joint: np.ndarray) -> np.ndarray:
+    """Where the TCP stands still (M,): at the targets stop (M,) marks, at both ends of each joint move
+    (joint (M,)), at the program's first and last targets (a new array)."""
+    still = np.asarray(stop, dtype=bool).copy()
+    if not len(still):
+        return still
+    still |= joint  # a joint move stops the TCP at both its ends
+    still[:-1] |= joint[1:]
+    still[0] = still[-1] = True
+    return still
+
+
 def profile(
     xyz: np.ndarray,
     q: np.ndarray,
@@ -304,12 +316,7 @@ def profile(
     scale = np.ones(m) if accel_scale is None else np.asarray(accel_scale, dtype=float)
     acc = limits.accel * scale
     jerk = limits.jerk * scale  # the smoothing time a/j stays the level's
-    stop = np.asarray(stop, dtype=bool).copy()
-    stop[-1:] = True
-    # a joint move stops the TCP at both its ends
-    stop |= joint
-    stop[:-1] |= joint[1:]
-    stop[0] = True
+    stop = standstill(stop, joint)
     L = np.zeros(m)
     L[1:] = row_norm(np.diff(xyz, axis=0))
     vmax = np.where(joint | ~np.isfinite(speed), 0.0, np.maximum(speed, 0.0))
